@@ -1,0 +1,3 @@
+from skydesign.cli import main
+
+main()

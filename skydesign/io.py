@@ -1,0 +1,148 @@
+"""Reading and writing files: GraphML networks (safely), JSON, and atomic writes.
+
+Only this module, the report writer and the CLI touch the disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import networkx as nx
+from defusedxml import DefusedXmlException
+from defusedxml.ElementTree import fromstring as defused_fromstring
+from networkx.readwrite.graphml import GraphMLReader
+
+from skydesign.errors import InputError
+
+#: Largest GraphML file read by default (bytes). A whole city of 100k airways is ~60 MB.
+MAX_INPUT_BYTES = int(os.environ.get("SKYDESIGN_MAX_INPUT_BYTES", 1 << 30))
+
+
+@dataclass(frozen=True)
+class RawGraph:
+    """A parsed GraphML graph with where it came from.
+
+    ``declared`` holds the node ids declared by ``<node>`` elements (networkx silently adds the
+    endpoints of edges that name undeclared nodes; validation reports them).
+    """
+
+    graph: nx.Graph
+    path: str
+    sha256: str
+    declared: frozenset
+
+
+def read_graph(path: str | Path) -> RawGraph:
+    """Read a GraphML file with a size cap and no DTD, entities or external references."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}; check the path")
+    if path.is_dir():
+        raise InputError(f"{path} is a folder, not a GraphML file")
+    if size > MAX_INPUT_BYTES:
+        raise InputError(
+            f"{path} is {size / 2**20:.0f} MiB, over the {MAX_INPUT_BYTES / 2**20:.0f} MiB limit; "
+            "raise SKYDESIGN_MAX_INPUT_BYTES if the file is trusted"
+        )
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}")
+    return parse_graph(data, source=str(path))
+
+
+def parse_graph(data: bytes | str, source: str = "<string>") -> RawGraph:
+    """Parse GraphML text or bytes (see `read_graph`)."""
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    if len(data) > MAX_INPUT_BYTES:
+        raise InputError(f"{source} is over the {MAX_INPUT_BYTES / 2**20:.0f} MiB input limit")
+    sha256 = hashlib.sha256(data).hexdigest()
+    if not data.strip():
+        raise InputError(f"{source} is empty: give a GraphML network file")
+    if b"\x00" in data[:4096] and not data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise InputError(f"{source} is binary, not GraphML text: give a GraphML network file")
+    try:
+        root = defused_fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
+    except DefusedXmlException as exc:
+        raise InputError(
+            f"{source} declares a DTD, entities or external references ({type(exc).__name__}); "
+            "GraphML needs none, and they are refused for safety: remove the <!DOCTYPE ...> block"
+        )
+    except Exception as exc:  # ParseError, and decoding errors of malformed encodings
+        raise InputError(f"{source} is not well-formed XML: {exc}; is it a GraphML file?")
+    reader = GraphMLReader(node_type=str)
+    ns = reader.NS_GRAPHML
+    if root.tag != f"{{{ns}}}graphml":
+        raise InputError(
+            f"{source} is XML but not GraphML (root element <{root.tag}>, expected <graphml> "
+            f"in the namespace {ns})"
+        )
+    graphs = root.findall(f"{{{ns}}}graph")
+    if not graphs:
+        raise InputError(f"{source} holds no <graph> element: it has no network")
+    if len(graphs) > 1:
+        raise InputError(f"{source} holds {len(graphs)} graphs; skydesign reads one network per file")
+    declared = frozenset(node.get("id") for node in graphs[0].iter(f"{{{ns}}}node"))
+    try:
+        reader.xml = root
+        keys, defaults = reader.find_graphml_keys(root)
+        graph = reader.make_graph(graphs[0], keys, defaults)
+    except (nx.NetworkXError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{source}: invalid GraphML: {exc}")
+    return RawGraph(graph=graph, path=source, sha256=sha256, declared=declared)
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write text through a temporary file in the same folder and a rename: never half a file."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}; choose a writable folder")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError):
+            raise InputError(f"cannot write {path}: {exc.strerror or exc}; choose a writable folder")
+        raise
+
+
+def refuse_overwriting_input(output: str | Path, input_path: str | Path) -> None:
+    """An input file is never overwritten (interface.md)."""
+    try:
+        same = Path(output).resolve() == Path(input_path).resolve()
+    except OSError:
+        same = False
+    if same:
+        raise InputError(f"output {output} is the input file; skydesign never overwrites its input: choose -o/--output")
+
+
+def graphml_text(graph: nx.Graph) -> str:
+    """GraphML of a graph (networkx's writer, attribute types inferred)."""
+    return "\n".join(nx.generate_graphml(graph, prettyprint=True)) + "\n"
+
+
+def json_text(data) -> str:
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"

@@ -1,0 +1,511 @@
+"""The validated network: node positions in metres, airways, node kinds and angles between airways.
+
+``build_network`` turns a raw GraphML graph into a `Network`, collecting every input problem before
+it raises (each says what failed, where, and how to fix it). Everything downstream works on the
+arrays of a `Network`; the raw graph is kept only so that outputs can carry every input attribute.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+
+from skydesign.errors import InputError
+from skydesign.io import RawGraph, read_graph
+
+log = logging.getLogger("skydesign")
+
+KIND_NAMES = ("termination", "connection", "hub")
+TERMINATION, CONNECTION, HUB = 0, 1, 2
+
+#: Two ends whose altitudes differ by at most this make a level airway; an airway whose ends are at
+#: most this far apart horizontally is vertical (a connector to an airport below or above).
+LEVEL_TOL_M = 1e-3
+#: Airways shorter than this are zero-length.
+MIN_LENGTH_M = 1e-6
+
+#: A problem list is cut after this many entries per kind of problem, so a broken city file does
+#: not print a hundred thousand lines.
+MAX_PROBLEMS_PER_KIND = 20
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """A UAV network: nodes with positions (metres, local frame) and straight airways between them.
+
+    Attributes
+    ----------
+    node_ids : node ids exactly as in the file.
+    xyz : (n, 3) positions in metres in a local frame (input CRS projected, minus ``origin_m``).
+    edges : (m, 2) node indices of each airway, in the orientation first met in the file.
+    kind : (n,) node kind codes, indices into `KIND_NAMES`.
+    r_IT, h_IT : (n,) stored intersection radius and height (NaN where the file has none).
+    r_IS : (m,) stored isolation-strip width per airway (NaN where the file has none).
+    crs : the CRS of the input coordinates (None: metres in a local frame).
+    origin_m : the metric position subtracted from every node (keeps numbers small).
+    graph : the raw graph as read, for writing results with every input attribute kept.
+    edge_refs : per airway, the raw edges it stands for (``(u, v)`` or ``(u, v, key)``).
+    """
+
+    node_ids: tuple
+    xyz: np.ndarray
+    edges: np.ndarray
+    kind: np.ndarray
+    r_IT: np.ndarray
+    h_IT: np.ndarray
+    r_IS: np.ndarray
+    crs: str | None = None
+    origin_m: tuple = (0.0, 0.0, 0.0)
+    graph: nx.Graph | None = None
+    edge_refs: tuple = ()
+    source: str = "<memory>"
+    sha256: str = ""
+    graph_attrs: dict = field(default_factory=dict)
+    warnings: tuple = ()
+    local_crs: str | None = None
+    unit_m: float = 1.0
+
+    # ----------------------------------------------------------------- sizes and lookups
+    @property
+    def n_nodes(self) -> int:
+        return len(self.node_ids)
+
+    @property
+    def n_airways(self) -> int:
+        return len(self.edges)
+
+    @cached_property
+    def index(self) -> dict:
+        """Node id -> node index."""
+        return {node: i for i, node in enumerate(self.node_ids)}
+
+    def airway_name(self, e: int) -> str:
+        u, v = self.edges[e]
+        return f"{self.node_ids[u]}-{self.node_ids[v]}"
+
+    def airway_ids(self, e: int) -> list:
+        u, v = self.edges[e]
+        return [self.node_ids[u], self.node_ids[v]]
+
+    # ----------------------------------------------------------------- airway geometry
+    @cached_property
+    def delta(self) -> np.ndarray:
+        """(m, 3) vector from the first to the second end of each airway."""
+        return self.xyz[self.edges[:, 1]] - self.xyz[self.edges[:, 0]]
+
+    @cached_property
+    def length_m(self) -> np.ndarray:
+        """(m,) length of each airway's centre line, l_e."""
+        return np.linalg.norm(self.delta, axis=1)
+
+    @cached_property
+    def vertical(self) -> np.ndarray:
+        """(m,) True for vertical connectors (no horizontal extent)."""
+        return np.hypot(self.delta[:, 0], self.delta[:, 1]) <= LEVEL_TOL_M
+
+    @cached_property
+    def degree(self) -> np.ndarray:
+        return np.bincount(self.edges.ravel(), minlength=self.n_nodes)
+
+    @cached_property
+    def half_edges(self) -> "HalfEdges":
+        """Each airway seen from each of its two ends, grouped by node."""
+        m = self.n_airways
+        node = self.edges.T.ravel()  # first ends, then second ends
+        airway = np.concatenate([np.arange(m), np.arange(m)])
+        far = self.edges[:, ::-1].T.ravel()
+        vec = self.xyz[far] - self.xyz[node]
+        unit = vec / np.maximum(np.linalg.norm(vec, axis=1), MIN_LENGTH_M)[:, None]
+        order = np.argsort(node, kind="stable")
+        start = np.zeros(self.n_nodes + 1, dtype=np.int64)
+        np.cumsum(np.bincount(node, minlength=self.n_nodes), out=start[1:])
+        return HalfEdges(node=node[order], airway=airway[order], far=far[order], unit=unit[order], start=start)
+
+    @cached_property
+    def node_pairs(self) -> "NodePairs":
+        """Every pair of airways meeting at a node, with the angle between them.
+
+        ``sin_half`` is sin(θ_jk / 2) = ‖u_j − u_k‖ / 2 for the unit vectors from the node to the far
+        ends (exact for unit vectors and well conditioned at θ → 0 and θ → π).
+        """
+        he = self.half_edges
+        deg = np.diff(he.start)
+        nodes, a_idx, b_idx = [], [], []
+        for d in np.unique(deg[deg >= 2]):
+            at = np.flatnonzero(deg == d)
+            ia, ib = np.triu_indices(d, k=1)
+            base = he.start[at][:, None]
+            nodes.append(np.repeat(at, len(ia)))
+            a_idx.append((base + ia).ravel())
+            b_idx.append((base + ib).ravel())
+        if nodes:
+            node = np.concatenate(nodes)
+            a = np.concatenate(a_idx)
+            b = np.concatenate(b_idx)
+        else:
+            node = a = b = np.zeros(0, dtype=np.int64)
+        sin_half = np.linalg.norm(he.unit[a] - he.unit[b], axis=1) / 2.0
+        theta = 2.0 * np.arcsin(np.clip(sin_half, 0.0, 1.0))
+        return NodePairs(node=node, j=he.airway[a], k=he.airway[b], sin_half=sin_half, theta=theta)
+
+    @cached_property
+    def bounds(self) -> tuple:
+        """(xmin, ymin, xmax, ymax) of the nodes, metres."""
+        if not self.n_nodes:
+            return (0.0, 0.0, 0.0, 0.0)
+        lo = self.xyz[:, :2].min(axis=0)
+        hi = self.xyz[:, :2].max(axis=0)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+    def to_input_crs(self, xy: np.ndarray) -> np.ndarray:
+        """Local metric x, y back to the input's coordinates (for GeoJSON and maps)."""
+        xy = np.asarray(xy, dtype=float) + np.asarray(self.origin_m[:2])
+        if self.local_crs is None or self.crs is None:
+            return xy / self.unit_m
+        back = Transformer.from_crs(self.local_crs, CRS.from_user_input(self.crs), always_xy=True)
+        x, y = back.transform(xy[..., 0], xy[..., 1])
+        return np.stack([x, y], axis=-1)
+
+    def summary(self) -> dict:
+        counts = np.bincount(self.kind, minlength=3)
+        return {
+            "nodes": self.n_nodes,
+            "airways": self.n_airways,
+            **{KIND_NAMES[i] + "s": int(counts[i]) for i in range(3)},
+        }
+
+
+@dataclass(frozen=True)
+class HalfEdges:
+    """Airway ends grouped by node: the ends at node ``v`` are ``start[v]:start[v+1]``."""
+
+    node: np.ndarray
+    airway: np.ndarray
+    far: np.ndarray
+    unit: np.ndarray
+    start: np.ndarray
+
+
+@dataclass(frozen=True)
+class NodePairs:
+    """Pairs of airways ``j, k`` meeting at ``node``, with the angle ``theta`` (rad) between them."""
+
+    node: np.ndarray
+    j: np.ndarray
+    k: np.ndarray
+    sin_half: np.ndarray
+    theta: np.ndarray
+
+
+# --------------------------------------------------------------------------- building a Network
+class _Problems:
+    """Collects input problems, at most `MAX_PROBLEMS_PER_KIND` of each kind."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.items: list[str] = []
+        self.counts: dict[str, int] = {}
+
+    def add(self, kind: str, message: str) -> None:
+        n = self.counts.get(kind, 0)
+        self.counts[kind] = n + 1
+        if n < MAX_PROBLEMS_PER_KIND:
+            self.items.append(f"{self.source}: {message}")
+
+    def raise_if_any(self) -> None:
+        if not self.counts:
+            return
+        for kind, n in self.counts.items():
+            if n > MAX_PROBLEMS_PER_KIND:
+                self.items.append(f"{self.source}: ... and {n - MAX_PROBLEMS_PER_KIND} more problems of the kind '{kind}'")
+        raise InputError(self.items)
+
+
+def _number(value) -> float | None:
+    """A finite float from a typed or string attribute; None when absent, NaN when not a number."""
+    if value is None:
+        return None
+    if isinstance(value, bool):
+        return float("nan")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+_DEGREE_LIKE = re.compile(r"^-?\d{1,3}\.\d{5,}$")
+
+
+def _resolve_crs(crs_text, problems: _Problems):
+    try:
+        return CRS.from_user_input(crs_text)
+    except (CRSError, TypeError, ValueError):
+        problems.add("crs", f"CRS {crs_text!r} is not a CRS pyproj knows: give an EPSG code (e.g. EPSG:4326) or a PROJ string")
+        return None
+
+
+def _to_metres(xyz: np.ndarray, crs, problems: _Problems):
+    """Project x, y to a local metric frame; returns (xyz_m, origin_m, local_crs_text)."""
+    if crs is None:
+        big = np.abs(xyz[:, :2]).max() > 1e5 if len(xyz) else False
+        origin = np.round(xyz.mean(axis=0) / 1000.0) * 1000.0 if big else np.zeros(3)
+        origin[2] = 0.0
+        return xyz - origin, origin, None
+    if crs.is_geographic:
+        lon0, lat0 = (float(v) for v in np.nanmean(xyz[:, :2], axis=0))
+        if not (np.all(np.abs(xyz[:, 1]) <= 90) and np.all(np.abs(xyz[:, 0]) <= 360)):
+            problems.add("crs", f"coordinates are outside longitude/latitude ranges but the CRS {crs.to_string()} is geographic: check the crs attribute or --crs")
+            return xyz, np.zeros(3), None
+        local = f"+proj=tmerc +lat_0={lat0:.7f} +lon_0={lon0:.7f} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+        fwd = Transformer.from_crs(crs, CRS.from_user_input(local), always_xy=True)
+        x, y = fwd.transform(xyz[:, 0], xyz[:, 1])
+        out = np.column_stack([x, y, xyz[:, 2]])
+        return out, np.zeros(3), local
+    try:
+        factor = float(crs.axis_info[0].unit_conversion_factor or 1.0)
+    except (IndexError, AttributeError):
+        factor = 1.0
+    metric = xyz * factor  # z is taken to be in the CRS's unit too (feet in a feet CRS)
+    origin = np.round(metric.mean(axis=0) / 1000.0) * 1000.0
+    origin[2] = 0.0
+    return metric - origin, origin, None
+
+
+def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
+    """Validate a raw graph and build the `Network`; raise `InputError` listing every problem.
+
+    Parameters
+    ----------
+    raw : a `RawGraph` from `read_graph`, or a networkx graph built in memory.
+    crs : CRS of x/y when the graph carries none (a ``crs`` graph attribute wins over it only when
+        this is None).
+    """
+    if isinstance(raw, nx.Graph):
+        raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
+    G = raw.graph
+    problems = _Problems(raw.path)
+    warnings: list[str] = []
+    graph_attrs = dict(G.graph)
+
+    # ---- nodes
+    undeclared = sorted(str(n) for n in G.nodes if str(n) not in raw.declared)
+    for node in undeclared:
+        users = [f"{u}-{v}" for u, v in list(G.edges(node))[:3]] if not G.is_directed() else \
+            [f"{u}-{v}" for u, v in list(G.in_edges(node))[:2] + list(G.out_edges(node))[:2]]
+        problems.add("undeclared", f"airway {', '.join(users)} refers to node {node!r}, which is not declared: add <node id=\"{node}\"> with x and y, or remove the edge")
+    altitude = _number(graph_attrs.get("altitude"))
+    if altitude is not None and not math.isfinite(altitude):
+        problems.add("altitude", f"graph attribute altitude = {graph_attrs['altitude']!r} is not a number")
+        altitude = 0.0
+    default_z = altitude if altitude is not None else 0.0
+
+    # Isolated nodes are not part of any airway: dropped with a warning.
+    isolated = [n for n in G.nodes if G.degree(n) == 0 and str(n) in raw.declared]
+    if isolated:
+        shown = ", ".join(repr(str(n)) for n in isolated[:5])
+        more = f" and {len(isolated) - 5} more" if len(isolated) > 5 else ""
+        warnings.append(f"{raw.path}: {len(isolated)} node(s) with no airway ignored: {shown}{more}")
+    keep = [n for n in G.nodes if G.degree(n) > 0]
+    node_ids = tuple(str(n) for n in keep)
+    index = {n: i for i, n in enumerate(keep)}
+    n = len(keep)
+    xyz = np.zeros((n, 3))
+    r_IT = np.full(n, np.nan)
+    h_IT = np.full(n, np.nan)
+    kind_attr: list = [None] * n
+    for i, node in enumerate(keep):
+        data = G.nodes[node]
+        for axis, name in enumerate(("x", "y", "z")):
+            value = _number(data.get(name))
+            if value is None:
+                if name == "z":
+                    value = default_z
+                elif str(node) in raw.declared:
+                    problems.add("coordinates", f"node {str(node)!r} has no {name} coordinate: add a numeric {name} attribute")
+                    value = 0.0
+                else:
+                    value = 0.0
+            elif not math.isfinite(value):
+                problems.add("coordinates", f"node {str(node)!r} has {name} = {data.get(name)!r}, not a finite number: give {name} in the CRS's units")
+                value = 0.0
+            xyz[i, axis] = value
+        for name, target in (("r_IT", r_IT), ("h_IT", h_IT)):
+            value = _number(data.get(name))
+            if value is None:
+                continue
+            if not math.isfinite(value) or value <= 0:
+                problems.add("geometry", f"node {str(node)!r} has {name} = {data.get(name)!r}: it must be a positive number of metres")
+            else:
+                target[i] = value
+        if data.get("kind") is not None:
+            k = str(data["kind"]).strip().lower()
+            if k not in KIND_NAMES:
+                problems.add("kind", f"node {str(node)!r} has kind = {data['kind']!r}: use termination, connection or hub")
+            else:
+                kind_attr[i] = k
+
+    # ---- edges -> airways (reciprocal directed edges are one airway)
+    multi = G.is_multigraph()
+    directed = G.is_directed()
+    pair_of: dict = {}
+    refs: list[list] = []
+    ends: list[tuple] = []
+    seen_dir: dict = {}
+    r_IS_values: list[list] = []
+    edge_iter = G.edges(keys=True, data=True) if multi else ((u, v, None, d) for u, v, d in G.edges(data=True))
+    for u, v, key, data in edge_iter:
+        if u == v:
+            problems.add("self-loop", f"edge {u}-{v} is a self-loop: an airway joins two different nodes; remove it")
+            continue
+        iu, iv = index[u], index[v]
+        pair = (min(iu, iv), max(iu, iv))
+        direction = (iu, iv) if directed else pair
+        count = seen_dir.get(direction, 0) + 1
+        seen_dir[direction] = count
+        if count == 2:
+            problems.add("duplicate", f"airway {u}-{v} appears more than once: keep one edge per airway (one per direction in a directed graph)")
+        ref = (u, v, key) if multi else (u, v)
+        if pair in pair_of:
+            e = pair_of[pair]
+            refs[e].append(ref)
+        else:
+            e = pair_of[pair] = len(ends)
+            ends.append((iu, iv))
+            refs.append([ref])
+            r_IS_values.append([])
+        value = _number(data.get("r_IS"))
+        if value is not None:
+            if not math.isfinite(value) or value <= 0:
+                problems.add("geometry", f"airway {u}-{v} has r_IS = {data.get('r_IS')!r}: it must be a positive number of metres")
+            else:
+                r_IS_values[e].append(value)
+    m = len(ends)
+    edges = np.array(ends, dtype=np.int64).reshape(m, 2)
+    r_IS = np.full(m, np.nan)
+    for e, values in enumerate(r_IS_values):
+        if values:
+            if max(values) - min(values) > 1e-9 * max(values):
+                problems.add("geometry", f"airway {node_ids[edges[e, 0]]}-{node_ids[edges[e, 1]]} has different r_IS on its two directed edges ({min(values):g} and {max(values):g}): give one value")
+            r_IS[e] = max(values)
+    if n == 0 or m == 0:
+        problems.add("empty", "the network has no airways: a network needs at least one edge between two nodes with x and y")
+        problems.raise_if_any()
+
+    # ---- coordinates to metres
+    crs_text = graph_attrs.get("crs")
+    if crs is not None and crs_text is not None and str(crs).lower() != str(crs_text).lower():
+        warnings.append(f"{raw.path}: --crs {crs} overrides the file's crs {crs_text}")
+    crs_text = crs if crs is not None else crs_text
+    crs_obj = _resolve_crs(crs_text, problems) if crs_text is not None else None
+    if crs_obj is None and crs_text is None and n:
+        looks_like_degrees = (
+            np.all(np.abs(xyz[:, 0]) <= 180) and np.all(np.abs(xyz[:, 1]) <= 90)
+            and any(_DEGREE_LIKE.match(str(G.nodes[node].get("x", ""))) for node in keep[:50])
+        )
+        if looks_like_degrees:
+            warnings.append(
+                f"{raw.path}: the file has no crs, so x and y are read as metres, but they look like "
+                "longitude/latitude; if they are, pass --crs EPSG:4326"
+            )
+    xyz_m, origin, local_crs = _to_metres(xyz, crs_obj, problems)
+    unit_m = 1.0
+    if crs_obj is not None and not crs_obj.is_geographic:
+        try:
+            unit_m = float(crs_obj.axis_info[0].unit_conversion_factor or 1.0)
+        except (IndexError, AttributeError):
+            unit_m = 1.0
+
+    # ---- airway shape checks
+    if m:
+        delta = xyz_m[edges[:, 1]] - xyz_m[edges[:, 0]]
+        length = np.linalg.norm(delta, axis=1)
+        horizontal = np.hypot(delta[:, 0], delta[:, 1])
+        for e in np.flatnonzero(length < MIN_LENGTH_M):
+            a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
+            problems.add("zero-length", f"airway {a}-{b} has zero length (both nodes at the same position): merge the two nodes or move one")
+        sloped = (np.abs(delta[:, 2]) > LEVEL_TOL_M) & (horizontal > LEVEL_TOL_M) & (length >= MIN_LENGTH_M)
+        for e in np.flatnonzero(sloped):
+            a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
+            problems.add(
+                "sloped",
+                f"airway {a}-{b} climbs {delta[e, 2]:+.3f} m over {horizontal[e]:.3f} m horizontally; the model has level "
+                "airways and vertical connectors only (the paper covers one altitude): put both nodes at one z, or insert "
+                "a node above one end and join it by a vertical connector",
+            )
+
+    # ---- kinds: by degree, `kind` attribute honoured
+    degree = np.bincount(edges.ravel(), minlength=n) if m else np.zeros(n, dtype=np.int64)
+    kind = np.where(degree <= 1, TERMINATION, np.where(degree == 2, CONNECTION, HUB)).astype(np.int8)
+    for i, k in enumerate(kind_attr):
+        if k is None:
+            continue
+        if k == "termination":
+            kind[i] = TERMINATION
+        elif degree[i] <= 1:
+            problems.add("kind", f"node {node_ids[i]!r} has kind = {k} but only one airway: a node with one airway is a termination")
+        elif k == "connection" and degree[i] > 2:
+            problems.add("kind", f"node {node_ids[i]!r} has kind = connection but {degree[i]} airways: a connection joins exactly two; use hub")
+        else:
+            kind[i] = CONNECTION if k == "connection" else HUB
+
+    problems.raise_if_any()
+    for w in warnings:
+        log.warning(w)
+    return Network(
+        node_ids=node_ids,
+        xyz=xyz_m,
+        edges=edges,
+        kind=kind,
+        r_IT=r_IT,
+        h_IT=h_IT,
+        r_IS=r_IS,
+        crs=None if crs_obj is None else str(crs_text),
+        origin_m=tuple(float(v) for v in origin),
+        graph=G,
+        edge_refs=tuple(tuple(r) for r in refs),
+        source=raw.path,
+        sha256=raw.sha256,
+        graph_attrs=graph_attrs,
+        warnings=tuple(warnings),
+        local_crs=local_crs,
+        unit_m=unit_m,
+    )
+
+
+def read_network(path, crs: str | None = None) -> Network:
+    """Read and validate a GraphML network file (see `build_network`)."""
+    return build_network(read_graph(path), crs=crs)
+
+
+def from_arrays(xyz, edges, node_ids=None, r_IT=None, h_IT=None, r_IS=None, kind=None) -> Network:
+    """A `Network` straight from arrays in metres (for tests, generators and the API)."""
+    xyz = np.asarray(xyz, dtype=float)
+    if xyz.shape[1] == 2:
+        xyz = np.column_stack([xyz, np.zeros(len(xyz))])
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    n, m = len(xyz), len(edges)
+    ids = node_ids if node_ids is not None else [str(i) for i in range(n)]
+    G = nx.Graph()
+    for i, node in enumerate(ids):
+        attrs = {"x": float(xyz[i, 0]), "y": float(xyz[i, 1]), "z": float(xyz[i, 2])}
+        if kind is not None and kind[i] is not None:
+            attrs["kind"] = kind[i]
+        if r_IT is not None and np.isfinite(r_IT[i]):
+            attrs["r_IT"] = float(r_IT[i])
+        if h_IT is not None and np.isfinite(h_IT[i]):
+            attrs["h_IT"] = float(h_IT[i])
+        G.add_node(str(node), **attrs)
+    for e, (u, v) in enumerate(edges):
+        attrs = {}
+        if r_IS is not None and np.isfinite(r_IS[e]):
+            attrs["r_IS"] = float(r_IS[e])
+        G.add_edge(str(ids[u]), str(ids[v]), **attrs)
+    return build_network(G)
