@@ -1,0 +1,343 @@
+"""Certification: a verdict on a design, recomputed from its geometry alone, with every violation.
+
+Methods (interface.md):
+
+- ``paper``: Propositions 1–4 and the added conditions C1–C4, T, V (sufficient conditions);
+- ``exact``: the exact clearance between the actual volumes (rule X) plus the conditions that are not
+  distances between volumes and are exact in themselves: P1 (the strip is the gap between the two
+  carriageways), P4 (the chords through a connection), C4, T and V (the cylinder holds the mouths);
+- ``both`` (default): the exact method decides; the paper's conditions are reported beside it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skydesign import propositions as P
+from skydesign.design import Design
+from skydesign.geometry import exact_clearances
+from skydesign.network import KIND_NAMES, TERMINATION
+from skydesign.propositions import Check
+
+METHODS = ("paper", "exact", "both")
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One failed check instance: rule, stable label, place, required vs actual (metres), and a fix."""
+
+    rule: str
+    label: str
+    where: dict
+    required: float | None
+    actual: float | None
+    quantity: str
+    message: str
+    fix: str
+
+    @property
+    def shortfall(self) -> float:
+        if self.required is None or self.actual is None:
+            return math.inf
+        return self.required - self.actual
+
+    def to_dict(self) -> dict:
+        return {
+            "rule": self.rule,
+            "label": self.label,
+            "where": self.where,
+            "required": self.required,
+            "actual": self.actual,
+            "quantity": self.quantity,
+            "message": self.message,
+            "fix": self.fix,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    """The verdict on a design.
+
+    ``violations`` are the failures of the checks that decide (worst first); with method ``both``
+    the paper's failures are in ``paper_violations`` and do not decide.
+    """
+
+    design: Design
+    method: str
+    checks: tuple
+    violations: tuple
+    paper_checks: tuple = ()
+    paper_violations: tuple = ()
+    min_clearance_m: float | None = None
+    clearance_cutoff_m: float | None = None
+
+    @property
+    def certified(self) -> bool:
+        return not self.violations
+
+    @property
+    def status(self) -> str:
+        return "certified" if self.certified else "not_certified"
+
+    @property
+    def n_checks(self) -> int:
+        return sum(len(c) for c in self.checks)
+
+    @property
+    def paper_certified(self) -> bool | None:
+        if not self.paper_checks:
+            return None
+        return not self.paper_violations
+
+
+# --------------------------------------------------------------------------- labels and messages
+def _fmt(x: float) -> str:
+    return f"{x:.3f}".rstrip("0").rstrip(".") if abs(x) < 1e6 else f"{x:.4g}"
+
+
+def _finite(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def airway_from(net, e: int, node: int) -> str:
+    """Airway ``e`` named from ``node``: ``"16-7"`` for the airway from node 16 to node 7."""
+    u, v = net.edges[e]
+    far = v if u == node else u
+    return f"{net.node_ids[node]}-{net.node_ids[far]}"
+
+
+def _node_title(net, v: int) -> str:
+    return f"{KIND_NAMES[net.kind[v]]} {net.node_ids[v]}"
+
+
+def check_label(check: Check, i: int, net, volumes=None) -> str:
+    """The stable label of instance ``i``: ``P3[hub 16: airways 16-7,16-9]``."""
+    r = check.rule
+    v, e, v2, e2 = int(check.node[i]), int(check.airway[i]), int(check.node2[i]), int(check.airway2[i])
+    if r in ("P1", "C1"):
+        return f"{r}[airway {net.airway_name(e)}]"
+    if r == "P2":
+        return f"P2[airways {net.airway_name(e)},{net.airway_name(e2)}]"
+    if r == "P3":
+        return f"P3[{_node_title(net, v)}: airways {airway_from(net, e, v)},{airway_from(net, e2, v)}]"
+    if r == "P4":
+        return f"P4[{_node_title(net, v)}: airway {airway_from(net, e, v)}]"
+    if r == "C2":
+        return f"C2[intersections {net.node_ids[v]},{net.node_ids[v2]}]"
+    if r == "C3":
+        return f"C3[intersection {net.node_ids[v]}: airway {net.airway_name(e)}]"
+    if r == "C4":
+        return f"C4[{_node_title(net, v)}]"
+    if r == "T":
+        return f"T[{_node_title(net, v)}: airway {airway_from(net, e, v)}]"
+    if r == "V":
+        return f"V[{_node_title(net, v)}: connector {airway_from(net, e, v)}]"
+    if r == "X":
+        return f"X[{volume_name(volumes, v, net)} | {volume_name(volumes, v2, net)}]"
+    return f"{r}[{i}]"
+
+
+def volume_name(volumes, k: int, net) -> str:
+    """``carriageway 1>2``, ``connector 1-7`` or ``intersection 5`` for volume ``k``."""
+    e = int(volumes.owner_airway[k])
+    if e < 0:
+        return f"intersection {net.node_ids[volumes.owner_node[k]]}"
+    if volumes.side[k] < 0:
+        return f"connector {net.airway_name(e)}"
+    a, b = net.edges[e] if volumes.side[k] == 0 else net.edges[e][::-1]
+    return f"carriageway {net.node_ids[a]}>{net.node_ids[b]}"
+
+
+def _where(check: Check, i: int, net, volumes=None) -> dict:
+    v, e, v2, e2 = int(check.node[i]), int(check.airway[i]), int(check.node2[i]), int(check.airway2[i])
+    r = check.rule
+    if r == "X":
+        return {"volumes": [_volume_where(volumes, v, net), _volume_where(volumes, v2, net)]}
+    if r == "P2":
+        return {"airways": [net.airway_ids(e), net.airway_ids(e2)]}
+    if r == "C2":
+        return {"nodes": [net.node_ids[v], net.node_ids[v2]]}
+    out: dict = {}
+    if v >= 0:
+        out["node"] = net.node_ids[v]
+    if e >= 0 and e2 >= 0:
+        out["airways"] = [net.airway_ids(e), net.airway_ids(e2)]
+    elif e >= 0:
+        out["airway"] = net.airway_ids(e)
+    return out
+
+
+def _volume_where(volumes, k: int, net) -> dict:
+    e = int(volumes.owner_airway[k])
+    if e < 0:
+        return {"intersection": net.node_ids[volumes.owner_node[k]]}
+    if volumes.side[k] < 0:
+        return {"connector": net.airway_ids(e)}
+    a, b = net.edges[e] if volumes.side[k] == 0 else net.edges[e][::-1]
+    return {"carriageway": [net.node_ids[a], net.node_ids[b]]}
+
+
+def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, str]:
+    """(what failed, how to fix it) for instance ``i``."""
+    net = design.network
+    p = design.params
+    r = check.rule
+    req, act = float(check.required[i]), float(check.actual[i])
+    v, e, v2, e2 = int(check.node[i]), int(check.airway[i]), int(check.node2[i]), int(check.airway2[i])
+    op = "more than" if check.strict[i] else "at least"
+    if r == "P1":
+        return (f"the isolation strip of airway {net.airway_name(e)} is {_fmt(act)} m wide; it must be wider than r_a = {_fmt(req)} m",
+                f"set r_IS of airway {net.airway_name(e)} above {_fmt(req)} m")
+    if r == "P2":
+        a, b = net.airway_name(e), net.airway_name(e2)
+        if act < 1e-9:
+            return (f"airways {a} and {b} cross without a node",
+                    "add a node at the crossing (it becomes a hub), or move one airway to another altitude")
+        return (f"the centre lines of airways {a} and {b} are {_fmt(act)} m apart; Proposition 2 needs {op} {_fmt(req)} m (r_a + (D_i + D_j)/2)",
+                f"move the airways {_fmt(req - act)} m further apart, or narrow them (smaller r_AW)")
+    if r in ("P3", "C4", "T", "V"):
+        where = _node_title(net, v)
+        if r == "P3":
+            theta = math.degrees(2 * math.asin(min(1.0, float(net.node_pairs.sin_half[(net.node_pairs.node == v) & (((net.node_pairs.j == e) & (net.node_pairs.k == e2)) | ((net.node_pairs.j == e2) & (net.node_pairs.k == e)))][0]))))
+            if not math.isfinite(req) or theta < 1e-6:
+                return (f"airways {airway_from(net, e, v)} and {airway_from(net, e2, v)} leave {where} in the same direction (θ = {theta:.2g}°): no intersection radius separates them",
+                        "merge the two airways into one, or move one of their far nodes to open the angle")
+            what = f"airways {airway_from(net, e, v)} and {airway_from(net, e2, v)} (θ = {theta:.1f}°) need r_IT {op} {_fmt(req)} m"
+        elif r == "C4":
+            what = f"UAVs turning at {where} need r_IT {op} r_t = {_fmt(req)} m"
+        elif r == "T":
+            what = f"the mouth of airway {airway_from(net, e, v)} (half-width {_fmt(req)} m) needs r_IT {op} {_fmt(req)} m"
+        else:
+            what = (f"vertical connector {airway_from(net, e, v)} needs r_IT {op} {_fmt(req)} m"
+                    + (" (r_a + D/2, clear of the level airways)" if check.strict[i] else " (D/2, to hold the connector)"))
+        return (f"{what} at {where}; it is {_fmt(act)} m", f"enlarge r_IT at node {net.node_ids[v]} to {op} {_fmt(req)} m")
+    if r == "P4":
+        theta = math.degrees(2 * math.asin(min(1.0, p.r_a / req))) if math.isfinite(req) else 0.0
+        return (f"{_node_title(net, v)} turns by θ = {theta:.1f}° between airways {airway_from(net, e, v)} and {airway_from(net, e2, v)}: "
+                f"r_IS of airway {airway_from(net, e, v)} must exceed r_a / sin(θ/2) = {_fmt(req)} m; it is {_fmt(act)} m",
+                f"widen r_IS of airway {net.airway_name(e)} above {_fmt(req)} m, or straighten the connection")
+    if r == "C1":
+        u, w = net.edges[e]
+        return (f"airway {net.airway_name(e)} is {_fmt(act)} m long; its intersections (r_IT {_fmt(design.r_IT[u])} m and {_fmt(design.r_IT[w])} m) with r_a between them need more than {_fmt(req)} m",
+                f"lengthen the airway by {_fmt(req - act)} m, shrink the intersections (--method exact may allow smaller radii), or narrow the airways")
+    if r == "C2":
+        return (f"intersections {net.node_ids[v]} and {net.node_ids[v2]} are {_fmt(act)} m apart (cylinder to cylinder); more than r_a = {_fmt(req)} m needed",
+                "move the two nodes apart, merge them into one intersection, or shrink their radii")
+    if r == "C3":
+        return (f"intersection {net.node_ids[v]} is {_fmt(act)} m from airway {net.airway_name(e)}, which does not meet it; more than r_a = {_fmt(req)} m needed",
+                f"move node {net.node_ids[v]} away from the airway, or split the airway at a node there")
+    if r == "X":
+        a, b = volume_name(volumes, v, net), volume_name(volumes, v2, net)
+        return (f"{a} and {b} are {_fmt(act)} m apart; UAVs in them must be more than r_a = {_fmt(req)} m apart",
+                "enlarge the intersection between them, widen the isolation strip, or move the airways apart")
+    return (f"{r} failed: {_fmt(act)} vs {_fmt(req)}", "")
+
+
+def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
+    """Every failed instance of the checks, worst (largest shortfall) first."""
+    out = []
+    net = design.network
+    for check in checks:
+        for i in np.flatnonzero(~check.passed):
+            what, fix = _message(check, i, design, volumes)
+            out.append(Violation(
+                rule=check.rule,
+                label=check_label(check, i, net, volumes),
+                where=_where(check, i, net, volumes),
+                required=_finite(check.required[i]),
+                actual=_finite(check.actual[i]),
+                quantity=check.quantity,
+                message=what,
+                fix=fix,
+            ))
+    out.sort(key=lambda v: (-v.shortfall, v.rule, v.label))
+    return out
+
+
+# --------------------------------------------------------------------------- the checks of each method
+def paper_checks(design: Design) -> tuple:
+    """Every paper condition P1–P4 and added condition C1–C4, T, V."""
+    return tuple(f(design) for f in P.PAPER_CHECKS)
+
+
+def x_check(design: Design):
+    """Rule X: every foreign volume pair closer than 2 r_a, with its exact clearance."""
+    cl = exact_clearances(design)
+    k = len(cl.a)
+    check = Check("X", "clearance", np.full(k, design.params.r_a), cl.clearance, True, cl.a, np.full(k, -1), node2=cl.b)
+    return check, cl
+
+
+def exact_checks(design: Design):
+    """Rule X plus P1, P4, C4, T (every mouth) and V (connector fits); returns (checks, clearances)."""
+    x, cl = x_check(design)
+    t_all = P.Check("T", "r_IT", *_t_all(design))
+    v_fit = _v_fit(design)
+    return (P.p1_isolation_strip(design), P.p4_connection(design), P.c4_turning(design), t_all, v_fit, x), cl
+
+
+def _t_all(design: Design):
+    node, airway = P.level_ends(design.network)
+    return design.w[airway], design.r_IT[node], False, node, airway
+
+
+def _v_fit(design: Design) -> Check:
+    node, airway, _ = P.vertical_ends(design.network)
+    return Check("V", "r_IT", design.D[airway] / 2.0, design.r_IT[node], False, node, airway)
+
+
+def certify(design: Design, method: str = "both") -> Certificate:
+    """Judge a design (see the module docstring for the methods)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, not {method!r}")
+    paper = paper_checks(design) if method in ("paper", "both") else ()
+    paper_v = tuple(violations_of(paper, design)) if paper else ()
+    if method == "paper":
+        return Certificate(design, method, paper, paper_v)
+    exact, cl = exact_checks(design)
+    exact_v = tuple(violations_of(exact, design, cl.volumes))
+    min_cl = float(cl.clearance.min()) if len(cl.clearance) else None
+    return Certificate(
+        design, method, exact, exact_v,
+        paper_checks=paper if method == "both" else (),
+        paper_violations=paper_v if method == "both" else (),
+        min_clearance_m=min_cl,
+        clearance_cutoff_m=cl.within,
+    )
+
+
+# --------------------------------------------------------------------------- per-element tables
+def node_requirements(checks, n: int):
+    """Per node: the largest r_IT any check requires, and the rule that requires it."""
+    required = np.zeros(n)
+    binding = np.full(n, "", dtype=object)
+    for check in checks:
+        if check.quantity != "r_IT" or not len(check):
+            continue
+        order = np.argsort(check.required, kind="stable")
+        node, req = check.node[order], check.required[order]
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, node, req)
+        better = top > required
+        required = np.where(better, top, required)
+        binding[better] = check.rule
+    return required, binding
+
+
+def airway_requirements(checks, m: int):
+    """Per airway: the largest r_IS any check requires, and the rule that requires it."""
+    required = np.zeros(m)
+    binding = np.full(m, "", dtype=object)
+    for check in checks:
+        if check.quantity != "r_IS" or not len(check):
+            continue
+        top = np.full(m, -np.inf)
+        np.maximum.at(top, check.airway, check.required)
+        better = top > required
+        required = np.where(better, top, required)
+        binding[better] = check.rule
+    return required, binding

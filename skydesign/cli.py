@@ -1,0 +1,240 @@
+"""The command line: parse arguments, call the pipeline, map exceptions to exit codes.
+
+Exit codes: 0 feasible / certified / simulation checks held; 1 infeasible / not certified / a
+simulation check failed; 2 usage error or invalid input; 3 internal error.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+import sys
+import traceback
+
+import click
+
+from skydesign import __version__
+from skydesign.errors import InputError, SkydesignError, SolverFailure
+
+EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+
+log = logging.getLogger("skydesign")
+
+
+class _StderrHandler(logging.Handler):
+    def emit(self, record):
+        prefix = "warning: " if record.levelno >= logging.WARNING else ""
+        click.echo(prefix + record.getMessage(), err=True)
+
+
+def _setup_logging(quiet: bool) -> None:
+    log.handlers[:] = [_StderrHandler()]
+    log.setLevel(logging.WARNING if quiet else logging.INFO)
+    log.propagate = False
+
+
+def _guarded(func):
+    """Run a command; InputError -> 2, SolverFailure and unexpected errors -> 3, never a traceback."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            code = func(*args, **kwargs)
+        except InputError as exc:
+            for problem in exc.problems:
+                click.echo(f"error: {problem}", err=True)
+            sys.exit(EXIT_INPUT)
+        except SolverFailure as exc:
+            click.echo(f"error: solver failure: {exc}", err=True)
+            sys.exit(EXIT_INTERNAL)
+        except SkydesignError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(EXIT_INTERNAL)
+        except KeyboardInterrupt:
+            click.echo("interrupted: no output was left half-written", err=True)
+            sys.exit(130)
+        except click.exceptions.Exit:
+            raise
+        except Exception as exc:  # an internal error: say so, keep the traceback for --debug
+            click.echo(f"internal error: {type(exc).__name__}: {exc}", err=True)
+            if os.environ.get("SKYDESIGN_DEBUG"):
+                traceback.print_exc()
+            else:
+                click.echo("this is a bug in skydesign; rerun with SKYDESIGN_DEBUG=1 for the traceback and report it", err=True)
+            sys.exit(EXIT_INTERNAL)
+        sys.exit(code)
+
+    return wrapper
+
+
+def _param_options(func):
+    options = [
+        click.option("--r-a", "r_a", type=float, help="separation r_a (m); default 3"),
+        click.option("--r-aw", "r_AW", type=float, help="carriageway width r_AW (m); default 9"),
+        click.option("--h-aw", "h_AW", type=float, help="airway height h_AW (m); default 9"),
+        click.option("--r-t", "r_t", type=float, help="smallest turning radius r_t (m); default 0"),
+        click.option("--margin", type=float, help="a strict inequality x > b is sized as x >= b + margin (m); default 0.001"),
+        click.option("--config", "config_path", type=click.Path(dir_okay=False), help="TOML file with parameters"),
+        click.option("--crs", help="CRS of x/y when the file carries none, e.g. EPSG:4326"),
+        click.option("--json", "json_path", help="write the JSON result to FILE ('-' = stdout)"),
+        click.option("--quiet", "-q", is_flag=True, help="no progress on stderr"),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _flags(kwargs) -> dict:
+    return {k: kwargs.pop(k) for k in ("r_a", "r_AW", "h_AW", "r_t", "margin")}
+
+
+def _emit_json(json_path, data) -> None:
+    from skydesign.io import json_text, write_text_atomic
+
+    if not json_path:
+        return
+    text = json_text(data)
+    if json_path == "-":
+        click.echo(text, nl=False)
+    else:
+        write_text_atomic(json_path, text)
+        log.info("wrote %s", json_path)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="skydesign")
+def main():
+    """Design and verify sky highways for dense drone traffic (Quan & Li)."""
+
+
+# --------------------------------------------------------------------------- certify
+@main.command()
+@click.argument("network", type=click.Path(dir_okay=False))
+@_param_options
+@click.option("--method", type=click.Choice(["paper", "exact", "both"]), default="both", show_default=True,
+              help="paper: Propositions 1-4 and C1-C4; exact: exact clearance between the volumes; both: exact decides, paper reported")
+@click.option("--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]), default="text", show_default=True)
+@click.option("--output", "-o", "output", help="write the --format output to FILE instead of stdout")
+@click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")
+@click.option("--r-is", "r_IS", type=float, help="uniform r_IS (m) for airways the file gives none")
+@click.option("--report", "report_path", help="also write an HTML report to FILE")
+@_guarded
+def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_path, crs, report_path, **kwargs):
+    """Judge the geometry stored in NETWORK (exit 0 certified, 1 not certified)."""
+    from skydesign import formats
+    from skydesign.io import write_text_atomic
+    from skydesign.pipeline import certify_file
+
+    _setup_logging(quiet or fmt != "text" and not output)
+    flags = _flags(kwargs)
+    cert = certify_file(network, method=method, crs=crs, flags=flags, config_path=config_path, r_IT=r_IT, r_IS=r_IS)
+    render = {
+        "text": formats.certificate_text,
+        "json": lambda c: __import__("skydesign.io", fromlist=["json_text"]).json_text(formats.certificate_json(c)),
+        "junit": formats.junit_xml,
+        "github": formats.github_annotations,
+    }[fmt]
+    text = render(cert)
+    if output:
+        write_text_atomic(output, text)
+        log.info("wrote %s", output)
+    else:
+        click.echo(text, nl=False)
+    _emit_json(json_path, formats.certificate_json(cert))
+    if report_path:
+        from skydesign.report import write_certificate_report
+
+        write_certificate_report(report_path, cert)
+        log.info("wrote %s", report_path)
+    return EXIT_OK if cert.certified else EXIT_FAIL
+
+
+# --------------------------------------------------------------------------- size
+@main.command()
+@click.argument("network", type=click.Path(dir_okay=False))
+@_param_options
+@click.option("--method", type=click.Choice(["paper", "exact"]), default="paper", show_default=True,
+              help="paper: Propositions 1-4 as stated; exact: least radii by exact geometry")
+@click.option("--maximize-width", is_flag=True, help="capacity mode: the largest r_AW the network can host")
+@click.option("--output", "-o", "output", help="sized GraphML (default <stem>.sized.graphml beside the report)")
+@click.option("--report", "report_path", help="HTML report (default reports/<stem>.html)")
+@click.option("--no-report", is_flag=True, help="do not write the HTML report")
+@click.option("--simulate/--no-simulate", "run_simulation", default=True, show_default=True,
+              help="a short end-to-end simulation in the report")
+@_guarded
+def size(network, method, maximize_width, output, report_path, no_report, run_simulation, json_path, quiet, config_path, crs, **kwargs):
+    """Size NETWORK: least r_IS per airway and r_IT per intersection (exit 0 feasible, 1 infeasible)."""
+    from skydesign import pipeline
+    from skydesign.formats import violations_text
+
+    _setup_logging(quiet)
+    flags = _flags(kwargs)
+    net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
+    report_file, output_file = pipeline.default_outputs(network, report_path, output)
+    from skydesign.io import refuse_overwriting_input
+
+    refuse_overwriting_input(output_file, network)
+    if not no_report:
+        refuse_overwriting_input(report_file, network)
+    result = pipeline.size(net, params, method=method, maximize_width=maximize_width,
+                           progress=lambda msg: log.info("%s", msg))
+    d = result.design
+    log.info("%s: %s (method %s)", network, result.status.upper(), method)
+    summary = _size_summary(result)
+    click.echo(summary, nl=False)
+    if result.violations:
+        click.echo("\n".join(violations_text(result.violations)) + "\n", nl=False)
+    pipeline.write_sized(output_file, result)
+    log.info("wrote %s", output_file)
+    data = pipeline.size_json(result)
+    sim = None
+    if run_simulation and result.feasible and not no_report:
+        sim = _short_simulation(d)
+        if sim is not None:
+            data["simulation"] = sim.metrics
+    _emit_json(json_path, data)
+    if not no_report:
+        from skydesign.report import write_sizing_report
+
+        write_sizing_report(report_file, result, simulation=sim)
+        log.info("wrote %s", report_file)
+    return EXIT_OK if result.feasible else EXIT_FAIL
+
+
+def _short_simulation(design):
+    """The end-to-end check of `size`: a short, bounded simulation (None when the simulator is absent)."""
+    try:
+        from skydesign.simulate import SwarmSettings, simulate
+    except ImportError:
+        return None
+    settings = SwarmSettings(uavs=min(40, 4 * max(1, int((design.network.kind == 0).sum()))), seed=0)
+    log.info("simulating %d UAVs through the design (--no-simulate skips this)", settings.uavs)
+    return simulate(design, settings)
+
+
+def _size_summary(result) -> str:
+    import numpy as np
+
+    d = result.design
+    net = d.network
+    s = net.summary()
+    lines = [
+        f"skydesign size {net.source}  (method {result.method})",
+        f"  network: {s['nodes']} nodes ({s['hubs']} hubs, {s['connections']} connections, {s['terminations']} terminations), {s['airways']} airways",
+        "  parameters: " + ", ".join(f"{k} = {v:g} m" for k, v in d.params.to_dict().items()),
+        f"  r_IS: {d.r_IS.min():.3f} to {d.r_IS.max():.3f} m; r_IT: {d.r_IT.min():.3f} to {d.r_IT.max():.3f} m",
+    ]
+    if result.method == "exact":
+        ratio = d.r_IT / result.paper_r_IT
+        lines.append(f"  exact radii / paper radii: median {np.median(ratio):.3f}, smallest {ratio.min():.3f}")
+    if result.max_r_AW is not None:
+        lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
+        if result.max_r_AW_local is not None and len(result.max_r_AW_local):
+            lines.append(f"    90 % of the airways could host r_AW = {np.quantile(result.max_r_AW_local, 0.1):.4g} m on their own conditions")
+    lines.append(f"  {result.status.upper()}: {len(result.violations)} violation(s)")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

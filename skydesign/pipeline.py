@@ -1,0 +1,125 @@
+"""Short orchestrators that the CLI and the Python API both call: load, certify, size, write."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from skydesign.certify import Certificate, certify
+from skydesign.design import Design, design_from_network
+from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows
+from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, write_text_atomic
+from skydesign.network import KIND_NAMES, Network, build_network
+from skydesign.params import Params, read_config, resolve_params
+from skydesign.sizing import SizingResult, size
+
+log = logging.getLogger("skydesign")
+
+
+def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[Network, Params, dict]:
+    """Read and validate a network and resolve its parameters (flag > config > graph > default).
+
+    Returns the network, the parameters, and the config table (for other keys it may hold).
+    """
+    config = read_config(config_path) if config_path else {}
+    raw = read_graph(path)
+    crs = crs if crs is not None else config.get("crs")
+    network = build_network(raw, crs=crs)
+    params = resolve_params(flags, config, network.graph_attrs, config_source=str(config_path or "config"))
+    log.info(
+        "read %s: %d nodes, %d airways; parameters %s",
+        network.source, network.n_nodes, network.n_airways,
+        ", ".join(f"{k}={v:g}" for k, v in params.to_dict().items()),
+    )
+    return network, params, config
+
+
+def certify_file(path, method="both", crs=None, flags=None, config_path=None, r_IT=None, r_IS=None) -> Certificate:
+    network, params, config = load(path, crs, flags, config_path)
+    design = design_from_network(network, params, r_IT=r_IT if r_IT is not None else config.get("r_it"),
+                                 r_IS=r_IS if r_IS is not None else config.get("r_is"))
+    return certify(design, method)
+
+
+# --------------------------------------------------------------------------- sizing outputs
+def size_json(result: SizingResult) -> dict:
+    d = result.design
+    net = d.network
+    cert = result.certificate
+    out = base_json(net, d.params, result.method, result.status)
+    out["nodes"] = node_rows(net, d.r_IT, cert.checks, binding=result.binding_r_IT)
+    for row, paper in zip(out["nodes"], result.paper_r_IT):
+        row["paper_r_IT"] = _num(paper)
+        row.pop("required_r_IT", None)
+        row.pop("slack", None)
+    out["airways"] = airway_rows(net, d.r_IS, cert.checks, binding=result.binding_r_IS)
+    for row in out["airways"]:
+        row.pop("required_r_IS", None)
+    if result.max_r_AW_local is not None:
+        for row, lim in zip(out["airways"], result.max_r_AW_local):
+            row["max_r_AW"] = _num(lim)
+    out["violations"] = [v.to_dict() for v in result.violations]
+    if result.max_r_AW is not None:
+        out["max_r_AW"] = _num(result.max_r_AW)
+    if result.method == "exact":
+        ratio = d.r_IT / np.maximum(result.paper_r_IT, 1e-300)
+        out["exact"] = {
+            "min_clearance_m": _num(cert.min_clearance_m),
+            "r_IT_exact_over_paper": {"min": _num(ratio.min()), "median": _num(np.median(ratio)), "max": _num(ratio.max())},
+        }
+    out["notes"] = list(result.notes)
+    return out
+
+
+def sized_graph(result: SizingResult) -> nx.Graph:
+    """The input graph with every attribute kept, plus the design (interface.md)."""
+    d = result.design
+    net = d.network
+    G = net.graph.copy()
+    for i, node in enumerate(net.node_ids):
+        key = node if node in G.nodes else _raw_node(G, node)
+        G.nodes[key].update(r_IT=float(d.r_IT[i]), h_IT=float(d.h_IT[i]), kind=KIND_NAMES[net.kind[i]])
+    multi = G.is_multigraph()
+    for e, refs in enumerate(net.edge_refs):
+        for ref in refs:
+            data = G.edges[ref] if multi else G.edges[ref[0], ref[1]]
+            data["r_IS"] = float(d.r_IS[e])
+            if not np.all(d.r_AW == d.params.r_AW):
+                data["r_AW"] = float(d.r_AW[e])
+    for k, v in d.params.to_dict().items():
+        G.graph[k] = v
+    G.graph["method"] = result.method
+    G.graph.pop("node_default", None)
+    G.graph.pop("edge_default", None)
+    return G
+
+
+def _raw_node(G, node_id: str):
+    for n in G.nodes:
+        if str(n) == node_id:
+            return n
+    raise KeyError(node_id)
+
+
+def write_sized(path, result: SizingResult) -> None:
+    refuse_overwriting_input(path, result.design.network.source)
+    write_text_atomic(path, graphml_text(sized_graph(result)))
+
+
+def default_outputs(input_path, report=None, output=None) -> tuple[Path, Path]:
+    """``reports/<stem>.html`` and ``<stem>.sized.graphml`` beside the report."""
+    stem = Path(input_path).name
+    for suffix in (".graphml", ".xml", ".gml"):
+        if stem.lower().endswith(suffix):
+            stem = stem[: -len(suffix)]
+            break
+    report_path = Path(report) if report else Path("reports") / f"{stem}.html"
+    output_path = Path(output) if output else report_path.parent / f"{stem}.sized.graphml"
+    return report_path, output_path
+
+
+__all__ = ["certify_file", "default_outputs", "load", "size", "size_json", "sized_graph", "write_sized",
+           "certificate_json", "Design"]

@@ -1,0 +1,385 @@
+"""Sizing: the least strip widths and intersection radii that make a network safe.
+
+With ``r_a, r_AW, h_AW, r_t`` fixed every requirement grows with the strip widths, so there is a
+componentwise-least design (geometry.md §4):
+
+1. ``r_IS_e = max(r_a, r_a / sin(θ/2) at each connection end) + margin`` (P1, P4);
+2. ``r_IT_v = max(P3 bound + margin, r_t, w_e, V bound (+ margin))`` (P3, C4, T, V);
+3. ``h_IT_v = h_AW``.
+
+C1–C3 and P2 then only test that least design: if it fails them, no design with these parameters
+exists, and the violations say where and by how much. `convex_least_design` states the same as a
+cvxpy/Clarabel program (a test checks the two agree); `max_width` finds the widest carriageways
+(capacity mode) by a vectorised bisection per constraint.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skydesign import propositions as P
+from skydesign.certify import Certificate, certify
+from skydesign.design import Design
+from skydesign.errors import InputError
+from skydesign.network import TERMINATION, Network
+from skydesign.params import Params
+
+log = logging.getLogger("skydesign")
+
+SIZING_METHODS = ("paper", "exact")
+
+#: Relative tolerance of every bisection over a width or a radius.
+BISECTION_RTOL = 1e-10
+
+
+@dataclass(frozen=True, eq=False)
+class SizingResult:
+    """The outcome of `size`.
+
+    Attributes
+    ----------
+    design : the least design (at ``max_r_AW`` in capacity mode).
+    method : ``paper`` or ``exact``.
+    certificate : the certification of ``design`` with the same method (``paper`` or ``exact``).
+    binding_r_IS, binding_r_IT : per airway / node, the rule that sets the value.
+    paper_r_IT : the paper method's radii (equal to ``design.r_IT`` for ``method="paper"``).
+    max_r_AW : capacity mode: the widest uniform carriageway the geometry hosts (None otherwise).
+    max_r_AW_local : capacity mode: per airway, the widest carriageway its own conditions allow.
+    """
+
+    design: Design
+    method: str
+    certificate: Certificate
+    binding_r_IS: np.ndarray
+    binding_r_IT: np.ndarray
+    paper_r_IT: np.ndarray
+    max_r_AW: float | None = None
+    max_r_AW_local: np.ndarray | None = None
+    notes: tuple = field(default=())
+
+    @property
+    def feasible(self) -> bool:
+        return self.certificate.certified
+
+    @property
+    def status(self) -> str:
+        return "feasible" if self.feasible else "infeasible"
+
+    @property
+    def violations(self) -> tuple:
+        return self.certificate.violations
+
+
+# --------------------------------------------------------------------------- closed form
+def least_strips(network: Network, params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """Least r_IS per airway and its binding rule (P1 or P4)."""
+    m = network.n_airways
+    r_IS = np.full(m, params.r_a + params.margin)
+    binding = np.full(m, "P1", dtype=object)
+    node, j, k, sin_half = P.connection_pairs(network)
+    req = P.p4_required(params.r_a, sin_half) + params.margin
+    for airway in (j, k):
+        top = np.full(m, -np.inf)
+        np.maximum.at(top, airway, req)
+        better = top > r_IS
+        r_IS = np.where(better, top, r_IS)
+        binding[better] = "P4"
+    return r_IS, binding
+
+
+@dataclass(frozen=True)
+class _NodeRules:
+    """The per-node requirement terms of one network, grouped by node for fast re-evaluation."""
+
+    p3_node: np.ndarray
+    p3_j: np.ndarray
+    p3_k: np.ndarray
+    p3_sin: np.ndarray
+    t_node: np.ndarray
+    t_airway: np.ndarray
+    v_node: np.ndarray
+    v_airway: np.ndarray
+    v_with_level: np.ndarray
+    c4: np.ndarray
+
+
+def _node_rules(network: Network) -> _NodeRules:
+    node, j, k, sin_half = P.level_pairs(network)
+    t_node, t_airway = P.level_ends(network)
+    sel = P.t_required_nodes(network)
+    v_node, v_airway, v_with_level = P.vertical_ends(network)
+    return _NodeRules(node, j, k, sin_half, t_node[sel], t_airway[sel], v_node, v_airway, v_with_level,
+                      network.kind != TERMINATION)
+
+
+def node_radii(network: Network, params: Params, r_IS: np.ndarray, r_AW) -> tuple[np.ndarray, np.ndarray]:
+    """Least r_IT per node (margins included) and the binding rule, for strips ``r_IS`` and widths ``r_AW``.
+
+    ``r_AW`` is a scalar or one value per airway.
+    """
+    rules = _node_rules(network)
+    r_AW = np.broadcast_to(np.asarray(r_AW, dtype=float), r_IS.shape)
+    w = r_AW + r_IS / 2.0
+    D = np.hypot(params.h_AW, 2.0 * r_AW + r_IS)
+    n = network.n_nodes
+    r_IT = np.zeros(n)
+    binding = np.full(n, "", dtype=object)
+    terms = [
+        ("P3", rules.p3_node, P.p3_required(params.r_a, w[rules.p3_j], w[rules.p3_k], D[rules.p3_j], D[rules.p3_k], rules.p3_sin) + params.margin),
+        ("C4", np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t)),
+        ("T", rules.t_node, w[rules.t_airway]),
+        ("V", rules.v_node, P.v_required(params.r_a, D[rules.v_airway], rules.v_with_level) + np.where(rules.v_with_level, params.margin, 0.0)),
+    ]
+    for rule, node, req in terms:
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, node, req)
+        better = top > r_IT
+        r_IT = np.where(better, top, r_IT)
+        binding[better] = rule
+    return r_IT, binding
+
+
+def least_design(network: Network, params: Params, r_AW=None) -> tuple[Design, np.ndarray, np.ndarray]:
+    """The componentwise-least design by the paper's conditions, with binding rules (r_IS, r_IT)."""
+    r_AW = params.r_AW if r_AW is None else r_AW
+    r_IS, bind_is = least_strips(network, params)
+    r_IT, bind_it = node_radii(network, params, r_IS, r_AW)
+    design = Design(
+        network=network,
+        params=params.with_(r_AW=float(np.max(r_AW))) if np.ndim(r_AW) == 0 else params,
+        r_IS=r_IS,
+        r_IT=r_IT,
+        h_IT=np.full(network.n_nodes, params.h_AW),
+        r_AW=np.broadcast_to(np.asarray(r_AW, dtype=float), (network.n_airways,)).copy(),
+    )
+    return design, bind_is, bind_it
+
+
+# --------------------------------------------------------------------------- capacity mode
+def _expand(start: np.ndarray, query_node: np.ndarray):
+    """For each query, the indices ``start[node]:start[node+1]`` concatenated, and their query ids."""
+    counts = start[query_node + 1] - start[query_node]
+    q = np.repeat(np.arange(len(query_node)), counts)
+    offsets = np.cumsum(counts) - counts
+    idx = start[query_node][q] + (np.arange(counts.sum()) - offsets[q])
+    return q, idx
+
+
+def _csr(keys: np.ndarray, n: int):
+    order = np.argsort(keys, kind="stable")
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(keys, minlength=n), out=start[1:])
+    return order, start
+
+
+class _RadiusAt:
+    """Least r_IT at given nodes for given uniform widths: ``at(nodes, r_AW) -> r_IT`` (vectorised)."""
+
+    def __init__(self, network: Network, params: Params, r_IS: np.ndarray):
+        self.net, self.p, self.r_IS = network, params, r_IS
+        rules = _node_rules(network)
+        n = network.n_nodes
+        self.groups = []
+        for node, cols in (
+            (rules.p3_node, (rules.p3_j, rules.p3_k, rules.p3_sin)),
+            (rules.t_node, (rules.t_airway,)),
+            (rules.v_node, (rules.v_airway, rules.v_with_level)),
+        ):
+            order, start = _csr(node, n)
+            self.groups.append((start, tuple(c[order] for c in cols)))
+        self.c4 = rules.c4
+
+    def at(self, nodes: np.ndarray, r_AW: np.ndarray) -> np.ndarray:
+        p, r_IS = self.p, self.r_IS
+        out = np.where(self.c4[nodes], p.r_t, 0.0)
+        (s3, (j, k, sin)), (st, (ta,)), (sv, (va, vl)) = self.groups
+        q, i = _expand(s3, nodes)
+        r = r_AW[q]
+        wj, wk = r + r_IS[j[i]] / 2, r + r_IS[k[i]] / 2
+        Dj, Dk = np.hypot(p.h_AW, 2 * r + r_IS[j[i]]), np.hypot(p.h_AW, 2 * r + r_IS[k[i]])
+        np.maximum.at(out, q, P.p3_required(p.r_a, wj, wk, Dj, Dk, sin[i]) + p.margin)
+        q, i = _expand(st, nodes)
+        np.maximum.at(out, q, r_AW[q] + r_IS[ta[i]] / 2)
+        q, i = _expand(sv, nodes)
+        Dv = np.hypot(p.h_AW, 2 * r_AW[q] + r_IS[va[i]])
+        np.maximum.at(out, q, P.v_required(p.r_a, Dv, vl[i]) + np.where(vl[i], p.margin, 0.0))
+        return out
+
+
+@dataclass(frozen=True)
+class Capacity:
+    """Widest carriageways a network hosts under the paper method.
+
+    ``max_r_AW`` is the supremum of the uniform widths for which the least design is feasible;
+    ``per_airway``/``per_node`` the widest each element's own conditions allow (capped at
+    ``cap``, which means "at least this"); ``limit_rule`` per airway the rule that limits it.
+    """
+
+    max_r_AW: float
+    per_airway: np.ndarray
+    per_node: np.ndarray
+    limit_rule: np.ndarray
+    cap: float
+
+
+def _bisect(ok, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Largest value in [lo, hi] for which the monotone predicate ``ok`` holds, element-wise."""
+    for _ in range(200):
+        mid = (lo + hi) / 2.0
+        good = ok(mid)
+        lo = np.where(good, mid, lo)
+        hi = np.where(good, hi, mid)
+        if np.all(hi - lo <= BISECTION_RTOL * np.maximum(hi, 1.0)):
+            break
+    return lo
+
+
+def capacity(network: Network, params: Params, progress=None) -> Capacity:
+    """The widest uniform carriageway width ``r_AW`` the network hosts (paper method), and where it binds.
+
+    Every condition that the least design can fail (C1, C2, C3, P2) is monotone in ``r_AW``, so the
+    feasible widths form an interval ``(0, max_r_AW)`` and ``max_r_AW`` is the smallest of the
+    per-condition limits. Each limit is found by a bisection vectorised over all conditions at once.
+    Pairs for P2/C2/C3 come from a spatial index at a trial width ``cap``, doubled until the
+    smallest limit lies below it (a pair not near at ``cap`` cannot fail below ``cap``).
+    """
+    r_IS, _ = least_strips(network, params)
+    radius = _RadiusAt(network, params, r_IS)
+    m, n = network.n_airways, network.n_nodes
+    length = network.length_m
+    edges = network.edges
+    cap = max(params.r_AW, float(np.median(length)) / 4.0, 1.0)
+    z = network.xyz[:, 2]
+    h_IT = np.full(n, params.h_AW)
+    vertical = network.vertical
+    while True:
+        per_airway = np.full(m, cap)
+        rule = np.full(m, "", dtype=object)
+        per_node = np.full(n, cap)
+
+        def take(airways, limits, name):
+            order = np.argsort(-limits, kind="stable")
+            a, lim = airways[order], limits[order]
+            better = lim < per_airway[a]
+            per_airway[a[better]] = lim[better]
+            rule[a[better]] = name
+
+        # C1: l_e > r_IT_u + r_IT_v + r_a (vertical connectors do not depend on r_AW)
+        level = np.flatnonzero(~vertical)
+        u, v = edges[level, 0], edges[level, 1]
+
+        def c1_ok(r):
+            return radius.at(u, r) + radius.at(v, r) + params.r_a < length[level]
+
+        zero = np.zeros(len(level))
+        lim = np.where(c1_ok(zero + 1e-12), _bisect(c1_ok, zero, zero + cap), 0.0)
+        take(level, lim, "C1")
+        vert = np.flatnonzero(vertical)
+        bad_v = length[vert] <= (h_IT[edges[vert, 0]] + h_IT[edges[vert, 1]]) / 2 + params.r_a
+        take(vert[bad_v], np.zeros(int(bad_v.sum())), "C1")
+
+        trial, _, _ = least_design(network, params.with_(r_AW=cap))
+        # P2 pairs: d > r_a + (D_i + D_j)/2
+        i, j, d = P.p2_pairs(trial)
+
+        def p2_ok(r):
+            return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i]) + np.hypot(params.h_AW, 2 * r + r_IS[j])) / 2 < d
+
+        z0 = np.zeros(len(i))
+        lim = np.where(p2_ok(z0), _bisect(p2_ok, z0, z0 + cap), 0.0)
+        take(i, lim, "P2")
+        take(j, lim, "P2")
+        # C2 pairs of intersections
+        a, b, _ = P.c2_pairs(trial)
+        d_ab = np.linalg.norm(network.xyz[a, :2] - network.xyz[b, :2], axis=1)
+        gap = np.maximum(0.0, np.abs(z[a] - z[b]) - params.h_AW)
+
+        def c2_ok(r):
+            return np.hypot(np.maximum(0.0, d_ab - radius.at(a, r) - radius.at(b, r)), gap) > params.r_a
+
+        z0 = np.zeros(len(a))
+        lim = np.where(c2_ok(z0), _bisect(c2_ok, z0, z0 + cap), 0.0)
+        np.minimum.at(per_node, a, lim)
+        np.minimum.at(per_node, b, lim)
+        # C3 pairs (node, foreign airway)
+        cv, ce, _ = P.c3_pairs(trial)
+        seg_a = network.xyz[edges[ce, 0], :2]
+        seg_b = network.xyz[edges[ce, 1], :2]
+        from skydesign.geometry import airway_z_range, point_segment_distance
+
+        d_ve = point_segment_distance(network.xyz[cv, :2], seg_a, seg_b)
+        zl, zh = airway_z_range(trial)
+        gap3 = np.maximum(0.0, np.maximum(z[cv] - params.h_AW / 2 - zh[ce], zl[ce] - z[cv] - params.h_AW / 2))
+
+        def c3_ok(r):
+            reach = np.where(vertical[ce], np.hypot(params.h_AW, 2 * r + r_IS[ce]) / 2, r + r_IS[ce] / 2)
+            return np.hypot(np.maximum(0.0, d_ve - radius.at(cv, r) - reach), gap3) > params.r_a
+
+        z0 = np.zeros(len(cv))
+        lim = np.where(c3_ok(z0), _bisect(c3_ok, z0, z0 + cap), 0.0)
+        take(ce, lim, "C3")
+        np.minimum.at(per_node, cv, lim)
+        # an airway is limited by the C2/C3 limits of its end nodes too
+        node_lim = np.minimum(per_node[edges[:, 0]], per_node[edges[:, 1]])
+        take(np.arange(m), node_lim, "C2/C3")
+        best = float(min(per_airway.min(initial=cap), per_node.min(initial=cap)))
+        if best < cap or cap >= float(length.max()):
+            if progress:
+                progress(f"capacity: max r_AW = {best:.4g} m")
+            return Capacity(max_r_AW=best, per_airway=per_airway, per_node=per_node, limit_rule=rule, cap=cap)
+        cap = min(2.0 * cap, float(length.max()))
+
+
+# --------------------------------------------------------------------------- size
+def size(
+    network: Network,
+    params: Params,
+    method: str = "paper",
+    maximize_width: bool = False,
+    progress=None,
+) -> SizingResult:
+    """Size a network: the least design by ``method`` (``paper`` or ``exact``), certified.
+
+    With ``maximize_width`` the carriageway width ``r_AW`` is the largest the geometry hosts
+    (``params.r_AW`` is then ignored) and the design is the least one at that width.
+    """
+    if method not in SIZING_METHODS:
+        raise InputError(f"--method must be paper or exact for size, not {method!r}")
+    notes = []
+    max_r = None
+    local = None
+    if maximize_width:
+        if progress:
+            progress("capacity: bisection over r_AW")
+        cap = capacity(network, params, progress)
+        local = cap.per_airway
+        max_r = max(0.0, cap.max_r_AW - params.margin) if cap.max_r_AW < cap.cap else cap.max_r_AW
+        if max_r <= 0.0:
+            notes.append("no carriageway width makes this network feasible: see the violations at r_AW = the given value")
+        else:
+            params = params.with_(r_AW=max_r)
+    design, bind_is, bind_it = least_design(network, params)
+    paper_r_IT = design.r_IT.copy()
+    if method == "exact":
+        from skydesign.exact_sizing import exact_radii
+
+        if progress:
+            progress("exact: tightest radii by exact clearance")
+        r_IT_exact, bind_exact = exact_radii(design, bind_it)
+        design = Design(network, design.params, design.r_IS, r_IT_exact, design.h_IT, design.r_AW)
+        bind_it = bind_exact
+    cert = certify(design, "paper" if method == "paper" else "exact")
+    return SizingResult(
+        design=design,
+        method=method,
+        certificate=cert,
+        binding_r_IS=bind_is,
+        binding_r_IT=bind_it,
+        paper_r_IT=paper_r_IT,
+        max_r_AW=max_r,
+        max_r_AW_local=local,
+        notes=tuple(notes),
+    )
