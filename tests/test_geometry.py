@@ -1,0 +1,186 @@
+"""Exact clearance (rule X) against hand-computed distances and an independent boundary computation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import star
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from skydesign.certify import certify
+from skydesign.design import Design, design_from_network
+from skydesign.geometry import CIRCLE_VERTICES, exact_clearances, segment_distance
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.propositions import p3_intersection
+
+#: the inscribed 128-gon cut removes less than the disk: found distances may be short of the true
+#: ones by at most about r (1 - cos(pi / 128)) per disk, times two for a pair of cuts
+POLYGON_TOL = lambda r: 2 * r * (1 - math.cos(math.pi / CIRCLE_VERTICES)) + 1e-9  # noqa: E731
+
+
+def min_clearance(design, within=None, carriageways_only=False):
+    cl = exact_clearances(design, within=within or 4 * design.params.r_a + 100)
+    keep = np.ones(len(cl.a), dtype=bool)
+    if carriageways_only:
+        keep = (cl.volumes.owner_airway[cl.a] >= 0) & (cl.volumes.owner_airway[cl.b] >= 0)
+    return float(cl.clearance[keep].min()) if keep.any() else math.inf
+
+
+def test_segment_distance_against_brute_force():
+    rng = np.random.default_rng(1)
+    p0, p1, q0, q1 = (rng.normal(size=(300, 3)) for _ in range(4))
+    p1[:50] = p0[:50] + (q1[:50] - q0[:50])  # parallel pairs
+    q1[50:60] = q0[50:60]  # degenerate (point) segments
+    d = segment_distance(p0, p1, q0, q1)
+    s = np.linspace(0, 1, 801)
+    for k in range(0, 300, 7):
+        P = p0[k] + np.outer(s, p1[k] - p0[k])
+        Q = q0[k] + np.outer(s, q1[k] - q0[k])
+        brute = np.min(np.linalg.norm(P[:, None] - Q[None], axis=2))
+        assert d[k] <= brute + 1e-12
+        assert brute - d[k] < 5e-3
+
+
+def test_right_angle_hub_clearance_by_hand():
+    # airways along +x and +y from a node: the near carriageways' corners are at (sqrt(r^2 - w^2), w)
+    # and (w, sqrt(r^2 - w^2)), so the exact clearance is sqrt(2) (sqrt(r^2 - w^2) - w)
+    params = Params()
+    r, r_IS = 16.0, 3.1
+    w = params.r_AW + r_IS / 2
+    d = design_from_network(star([0, 90]), params, r_IT=r, r_IS=r_IS)
+    expected = math.sqrt(2) * (math.sqrt(r * r - w * w) - w)
+    got = min_clearance(d)
+    assert got <= expected + 1e-9
+    assert expected - got < POLYGON_TOL(r) * 2
+
+
+def test_straight_through_connection_clearance_by_hand():
+    # a straight road through a connection: the carriageway ends on one side face each other across
+    # the cylinder, 2 sqrt(r^2 - w^2) apart at the curb
+    params = Params()
+    r_IS = 3.1
+    w = params.r_AW + r_IS / 2
+    r = w + 0.2
+    net = from_arrays([(-300, 0), (0, 0), (300, 0)], [(0, 1), (1, 2)])
+    d = design_from_network(net, params, r_IT=r, r_IS=r_IS)
+    expected = 2 * math.sqrt(r * r - w * w)
+    got = min_clearance(d)
+    assert got <= expected + 1e-9 and expected - got < 0.05
+
+
+def test_parallel_airways_clearance_by_hand():
+    # two parallel airways 50 m apart: facing curbs are 50 - 2 w apart; the end cylinders
+    # (r_IT = 12) are 50 - 24 apart, less the circumscribed polygon's excess
+    params = Params()
+    net = from_arrays([(0, 0), (300, 0), (0, 50), (300, 50)], [(0, 1), (2, 3)])
+    d = design_from_network(net, params, r_IT=12.0, r_IS=3.1)
+    assert min_clearance(d, carriageways_only=True) == pytest.approx(50 - 2 * 10.55, abs=1e-9)
+    excess = 12.0 * (1 / math.cos(math.pi / CIRCLE_VERTICES) - 1)
+    assert min_clearance(d) == pytest.approx(50 - 24 - 2 * excess, abs=1e-9)
+
+
+def test_vertical_gap_between_levels():
+    # two airways crossing at different altitudes, 15 m apart vertically, h_AW = 9: clearance 6
+    params = Params()
+    net = from_arrays([(-300, 0, 0), (300, 0, 0), (0, -300, 15), (0, 300, 15)], [(0, 1), (2, 3)])
+    d = design_from_network(net, params, r_IT=12.0, r_IS=3.1)
+    assert min_clearance(d) == pytest.approx(6.0, abs=1e-9)
+    cert = certify(d, "exact")
+    assert cert.certified  # 6 > r_a = 3
+    d2 = design_from_network(from_arrays([(-300, 0, 0), (300, 0, 0), (0, -300, 11), (0, 300, 11)], [(0, 1), (2, 3)]), params, r_IT=12.0, r_IS=3.1)
+    cert2 = certify(d2, "exact")
+    assert not cert2.certified and cert2.violations[0].rule == "X"
+    assert cert2.violations[0].actual == pytest.approx(2.0, abs=1e-9)
+
+
+def test_same_airway_carriageways_are_not_paired():
+    params = Params()
+    d = design_from_network(from_arrays([(0, 0), (300, 0)], [(0, 1)]), params, r_IT=12.0, r_IS=2.0)
+    cert = certify(d, "exact")
+    assert [v.rule for v in cert.violations] == ["P1"]
+
+
+# --------------------------------------------------------------------------- independent check
+def _boundary(design: Design, e: int, sign: float, node: int, s_far: float):
+    """Segments and arc samples of the outside part near ``node`` of one carriageway of airway e."""
+    net = design.network
+    u, v = net.edges[e]
+    far = v if u == node else u
+    o = net.xyz[node, :2]
+    t = net.xyz[far, :2] - o
+    t /= np.linalg.norm(t)
+    n = np.array([t[1], -t[0]]) * sign
+    r = design.r_IT[node]
+    a, b = design.r_IS[e] / 2, design.r_IS[e] / 2 + design.r_AW[e]
+    segs = []
+    for off in (a, b):
+        s0 = math.sqrt(max(r * r - off * off, 0.0))
+        segs.append((o + s0 * t + off * n, o + s_far * t + off * n))
+    offs = np.linspace(a, b, 2001)
+    arc = o + np.sqrt(np.maximum(r * r - offs**2, 0.0))[:, None] * t + offs[:, None] * n
+    return segs, arc
+
+
+def _pt_seg(points, p, q):
+    ab = q - p
+    tt = np.clip(((points - p) @ ab) / (ab @ ab), 0, 1)
+    return np.linalg.norm(points - (p + np.outer(tt, ab)), axis=1)
+
+
+def independent_hub_clearance(design: Design, node: int = 0, s_far: float = 150.0) -> float:
+    """Min distance between carriageways of different airways at a hub, from their exact boundaries."""
+    from scipy.spatial import cKDTree
+
+    net = design.network
+    he = net.half_edges
+    airways = he.airway[he.start[node]:he.start[node + 1]]
+    parts = [(e, _boundary(design, e, s, node, s_far)) for e in airways for s in (1.0, -1.0)]
+    best = math.inf
+    for i in range(len(parts)):
+        for j in range(i + 1, len(parts)):
+            (ea, (sa, arc_a)), (eb, (sb, arc_b)) = parts[i], parts[j]
+            if ea == eb:
+                continue
+            for p, q in sa:
+                for p2, q2 in sb:
+                    d = segment_distance(np.array([[*p, 0]]), np.array([[*q, 0]]), np.array([[*p2, 0]]), np.array([[*q2, 0]]))[0]
+                    best = min(best, d)
+                best = min(best, _pt_seg(arc_b, p, q).min())
+            for p2, q2 in sb:
+                best = min(best, _pt_seg(arc_a, p2, q2).min())
+            best = min(best, cKDTree(arc_a).query(arc_b)[0].min())
+    return best
+
+
+hub_angles = st.lists(st.floats(0, 360), min_size=3, max_size=6).filter(
+    lambda a: min((x - y) % 360 for i, x in enumerate(a) for j, y in enumerate(a) if i != j) > 20
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(angles=hub_angles, scale=st.floats(0.55, 1.4), r_IS=st.floats(3.01, 6.0))
+def test_soundness_random_hubs(angles, scale, r_IS):
+    """Certified => independent clearance > r_a; independent clearance < r_a => not certified."""
+    params = Params()
+    net = star(angles, length=500.0)
+    probe = design_from_network(net, params, r_IT=1.0, r_IS=r_IS)
+    r_p3 = float(p3_intersection(probe).required.max())
+    r = r_p3 * scale
+    d = design_from_network(net, params, r_IT=r, r_IS=r_IS)
+    d = Design(net, params, d.r_IS, np.where(np.arange(net.n_nodes) == 0, r, 30.0), d.h_IT, d.r_AW)
+    truth = independent_hub_clearance(d)
+    found = min_clearance(d)
+    assert found <= truth + 1e-6
+    assert truth - found <= POLYGON_TOL(r) + 1e-3
+    cert = certify(d, "both")
+    if cert.certified:
+        assert truth > params.r_a
+    if truth < params.r_a - 1e-3:
+        assert not cert.certified
+        assert any(v.rule == "X" for v in cert.violations)
+    if scale >= 1.0:  # radii at or above the P3 bound: the paper's conditions are sound
+        assert truth > params.r_a and found > params.r_a

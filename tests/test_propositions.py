@@ -1,0 +1,138 @@
+"""Each condition against a value derived by hand or in closed form."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import NETWORKS, star
+
+from skydesign import propositions as P
+from skydesign.design import design_from_network
+from skydesign.network import from_arrays
+from skydesign.params import Params
+
+
+def _design(net, params, r_IT=30.0, r_IS=3.5):
+    return design_from_network(net, params, r_IT=r_IT, r_IS=r_IS)
+
+
+@pytest.mark.parametrize("deg", [20, 45, 90, 135, 170, 180])
+def test_p4_is_r_a_over_sin_half_angle(deg, params):
+    # a connection turning so that the two airways make angle deg at the node
+    net = from_arrays([(300, 0), (0, 0), (300 * math.cos(math.radians(deg)), 300 * math.sin(math.radians(deg)))], [(0, 1), (1, 2)])
+    check = P.p4_connection(_design(net, params))
+    assert len(check) == 2
+    np.testing.assert_allclose(check.required, params.r_a / math.sin(math.radians(deg) / 2), rtol=1e-12)
+
+
+def _paper_implicit_p3(r_a, D, w, theta):
+    """Solve the paper's r = (r_a + D) / (2 cos θ_v sin(θ/2)), θ_v = arcsin(w / r), by bisection."""
+    lo, hi = w * (1 + 1e-12), 1e6
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        rhs = (r_a + D) / (2 * math.cos(math.asin(w / mid)) * math.sin(theta / 2))
+        if mid < rhs:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@pytest.mark.parametrize("deg", [15, 30, 60, 90, 120, 180])
+def test_p3_closed_form_equals_the_papers_implicit_form(deg, params):
+    net = star([0, deg])
+    d = _design(net, params)
+    check = P.p3_intersection(d)
+    w, D = float(d.w[0]), float(d.D[0])
+    assert check.required[0] == pytest.approx(_paper_implicit_p3(params.r_a, D, w, math.radians(deg)), rel=1e-9)
+
+
+def test_p3_hand_value_right_angle():
+    # r_a = 3, r_AW = h_AW = 9, r_IS = 3.1: w = 10.55, D = sqrt(81 + 21.1^2), A = 3 + D
+    params = Params()
+    d = _design(star([0, 90]), params, r_IS=3.1)
+    D = math.hypot(9, 21.1)
+    expected = math.hypot(10.55, (3 + D) / (2 * math.sin(math.pi / 4)))
+    assert P.p3_intersection(d).required[0] == pytest.approx(expected, rel=1e-12)
+    assert expected == pytest.approx(21.1595, abs=1e-4)
+
+
+def test_p3_unequal_widths_use_the_wider_airway(params):
+    net = star([0, 90])
+    d = _design(net, params)
+    d = type(d)(d.network, d.params, np.array([3.2, 5.0]), d.r_IT, d.h_IT, d.r_AW)
+    req = P.p3_intersection(d).required[0]
+    w = 9 + 5.0 / 2
+    A = 3 + (math.hypot(9, 21.2) + math.hypot(9, 23.0)) / 2
+    assert req == pytest.approx(math.hypot(w, A / (2 * math.sin(math.pi / 4))))
+
+
+def test_p1_and_c1_by_hand(params):
+    net = from_arrays([(0, 0), (100, 0)], [(0, 1)])
+    d = design_from_network(net, params, r_IT=20.0, r_IS=2.5)
+    p1 = P.p1_isolation_strip(d)
+    assert not p1.passed[0] and p1.required[0] == 3.0 and p1.actual[0] == 2.5
+    c1 = P.c1_fit(d)
+    assert c1.required[0] == pytest.approx(43.0) and c1.actual[0] == pytest.approx(100.0) and c1.passed[0]
+
+
+@pytest.mark.parametrize("gap", [20.0, 25.0, 40.0])
+def test_p2_parallel_airways_by_hand(gap, params):
+    # two parallel 200 m airways `gap` m apart: P2 needs gap > 3 + D with D = hypot(9, 21) = 22.85;
+    # pairs farther apart than r_a + max D cannot fail and are not listed
+    net = from_arrays([(0, 0), (200, 0), (0, gap), (200, gap)], [(0, 1), (2, 3)])
+    d = design_from_network(net, params, r_IT=12.0, r_IS=3.0)
+    check = P.p2_airways(d)
+    required = 3 + math.hypot(9, 21)
+    if gap > required:
+        assert len(check) == 0 or check.passed.all()
+    else:
+        assert len(check) == 1
+        assert check.actual[0] == pytest.approx(gap)
+        assert check.required[0] == pytest.approx(required)
+        assert not check.passed[0]
+
+
+def test_c2_counts_the_vertical_gap(params):
+    # two intersections 30 m apart horizontally, 20 m apart vertically, r_IT = 14, h_IT = 9:
+    # horizontal gap 2, vertical gap 20 - 9 = 11: clearance hypot(2, 11)
+    net = from_arrays([(0, 0, 0), (100, 0, 0), (30, 0, 20), (30, 100, 20)], [(0, 1), (2, 3)])
+    d = design_from_network(net, params, r_IT=14.0, r_IS=3.1)
+    check = P.c2_intersections(d)
+    pairs = {(int(a), int(b)): c for a, b, c in zip(check.node, check.node2, check.actual)}
+    assert pairs[(0, 2)] == pytest.approx(math.hypot(2.0, 11.0))
+
+
+def test_c4_turning_radius():
+    params = Params(r_t=25.0)
+    d = _design(star([0, 90, 180]), params, r_IT=24.0)
+    check = P.c4_turning(d)
+    assert list(check.node) == [0] and not check.passed[0]
+
+
+def test_t_mouth_at_terminations(params):
+    d = _design(from_arrays([(0, 0), (100, 0)], [(0, 1)]), params, r_IT=10.0, r_IS=3.1)
+    check = P.t_mouth(d)
+    assert len(check) == 2
+    np.testing.assert_allclose(check.required, 10.55)
+    assert not check.passed.any()
+
+
+def test_v_connector_rule(params):
+    # a hub at z = 30 with an airport directly below: r_IT > r_a + D/2 at the hub, >= D/2 at the airport
+    net = from_arrays([(0, 0, 30), (200, 0, 30), (0, 200, 30), (0, 0, 0)], [(0, 1), (0, 2), (0, 3)])
+    d = _design(net, params, r_IT=20.0, r_IS=3.1)
+    check = P.v_connector(d)
+    D = math.hypot(9, 21.1)
+    got = {int(n): r for n, r in zip(check.node, check.required)}
+    assert got[0] == pytest.approx(3 + D / 2) and got[3] == pytest.approx(D / 2)
+
+
+@pytest.mark.parametrize("name", sorted(NETWORKS))
+def test_every_check_is_finite_on_named_networks(name, params):
+    d = _design(NETWORKS[name](), params)
+    for f in P.PAPER_CHECKS:
+        c = f(d)
+        assert np.all(np.isfinite(c.required)) and np.all(np.isfinite(c.actual)), f.__name__
