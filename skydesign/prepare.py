@@ -60,8 +60,9 @@ SIMPLIFY_TOLERANCE_M = 2.0
 #: Default junction consolidation distance, metres: junction nodes closer than this are one
 #: intersection (an intersection cylinder of the paper's sizes is ~20 m in radius).
 CONSOLIDATE_TOLERANCE_M = 10.0
-#: Default shortest dead-end branch kept, metres.
-MIN_STUB_M = 10.0
+#: Default stub length, metres: the chains within this of a dead end are clipped (twice the
+#: consolidation distance, so a stub is what consolidation did not already absorb).
+MIN_STUB_M = 20.0
 #: Two points closer than this are one point (matches ``network.MIN_LENGTH_M``).
 SAME_POINT_M = 1e-6
 #: Geometry ends farther than this from their nodes are reported (they are snapped either way).
@@ -82,8 +83,8 @@ class PrepareSummary:
     ----------
     input_nodes, input_edges : nodes and (directed or undirected) edges of the street graph.
     bent_edges : input edges whose geometry has interior vertices.
-    vertices_simplified : interior geometry vertices removed by Douglas–Peucker or because they lay
-        inside a consolidated junction area.
+    vertices_simplified : interior geometry vertices of the chains removed by Douglas–Peucker or
+        because they lay inside a consolidated junction area.
     bends_split : connection nodes inserted at the bends that remain (each splits a chain).
     clusters_consolidated : intersections made from two or more junction nodes.
     nodes_consolidated : junction nodes merged away (members minus clusters).
@@ -495,10 +496,10 @@ def _rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarra
     """Move each line's ends to its intersections' centres, dropping the interior vertices that
     lie inside a consolidated junction area next to that end.
 
-    Returns the new lines and the number of interior vertices dropped.
+    Returns the new lines and the number of interior vertices dropped from each.
     """
     out = np.empty(len(lines_m), dtype=object)
-    dropped = 0
+    dropped = np.zeros(len(lines_m), dtype=np.int64)
     for e, line in enumerate(lines_m):
         c = shapely.get_coordinates(line)[1:-1]
         n0 = len(c)
@@ -508,7 +509,7 @@ def _rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarra
         if len(c) and areas[b[e]] is not None:
             inside = shapely.contains_xy(areas[b[e]], c[::-1, 0], c[::-1, 1])
             c = c[:0] if inside.all() else c[:len(c) - np.argmin(inside)]
-        dropped += n0 - len(c)
+        dropped[e] = n0 - len(c)
         out[e] = shapely.linestrings(np.vstack([centre[a[e]], c, centre[b[e]]]))
     return out, dropped
 
@@ -554,17 +555,20 @@ def merge_parallel(lines: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance_m:
 
 # --------------------------------------------------------------------------- step 5: stubs
 def clip_stubs(a: np.ndarray, b: np.ndarray, length_m: np.ndarray, min_stub_m: float) -> np.ndarray:
-    """Mask of the chains kept after clipping dead-end branches shorter than ``min_stub_m``.
+    """Mask of the chains kept after clipping stubs: the ends of dead-end branches.
 
-    A dead-end branch runs from a node with one chain through nodes with two chains to the first
-    node with another number of chains; it is clipped when its length is below ``min_stub_m``.
-    Repeated until nothing changes (clipping can leave a new, short dead end behind).
+    From each node with one chain, walk along the branch (through nodes with two chains) and
+    remove the chains that lie entirely within ``min_stub_m`` of the dead end; stop at the first
+    chain that reaches farther, or at a node with three or more chains. So a stub sticking a few
+    metres past a junction goes, a whole tiny dead-end street goes, and a long street loses at most
+    its last pieces shorter than ``min_stub_m`` in total. Repeated until nothing changes (a
+    junction whose other chains were all stubs becomes a dead end itself).
 
     Parameters
     ----------
     a, b : (m,) end labels of the chains.
     length_m : (m,) chain lengths, metres.
-    min_stub_m : shortest dead-end branch kept, metres (0 keeps every branch).
+    min_stub_m : length of the end of a dead-end branch that is clipped, metres (0: none).
     """
     keep = np.ones(len(a), dtype=bool)
     if min_stub_m <= 0 or not len(a):
@@ -573,23 +577,16 @@ def clip_stubs(a: np.ndarray, b: np.ndarray, length_m: np.ndarray, min_stub_m: f
     G.add_edges_from((int(x), int(y), e) for e, (x, y) in enumerate(zip(a, b)))
     while True:
         removed: list[int] = []
-        for end in [node for node, d in G.degree() if d == 1]:
-            if G.degree(end) != 1:  # changed by a branch clipped earlier in this round
-                continue
-            branch, total_m, node, came_by = [], 0.0, end, None
-            while total_m < min_stub_m:
-                nxt = [(x, y, e) for x, y, e in G.edges(node, keys=True) if e != came_by]
-                if not nxt:
+        for node in [n for n, d in G.degree() if d == 1]:
+            total_m = 0.0
+            while G.degree(node) == 1:
+                (x, y, e), = G.edges(node, keys=True)
+                if total_m + float(length_m[e]) >= min_stub_m:
                     break
-                x, y, e = nxt[0]
-                branch.append(e)
                 total_m += float(length_m[e])
-                node, came_by = (y if x == node else x), e
-                if G.degree(node) != 2:
-                    break
-            if branch and total_m < min_stub_m:
-                removed.extend(branch)
-                G.remove_edges_from([(int(a[e]), int(b[e]), e) for e in branch])
+                G.remove_edge(x, y, e)
+                removed.append(e)
+                node = y if x == node else x
         if not removed:
             return keep
         keep[removed] = False
@@ -680,9 +677,10 @@ def prepare(
     before = shapely.get_num_coordinates(lines)
     lines = shapely.simplify(lines, simplify_tolerance_m, preserve_topology=False)
     lines = shapely.remove_repeated_points(lines, SAME_POINT_M)
-    vertices_simplified = int(dropped_inside + (before - shapely.get_num_coordinates(lines)).sum())
     rep = merge_parallel(lines, a, b, merge_tol)
     chains = np.unique(rep)
+    # counted on the chains kept (a two-way street's twin would count every vertex twice)
+    vertices_simplified = int((dropped_inside + before - shapely.get_num_coordinates(lines))[chains].sum())
     fwd_count = np.bincount(rep, weights=forward, minlength=len(rep))[chains]
     all_count = np.bincount(rep, minlength=len(rep))[chains]
     # within a chain, edges of opposite directions pair up as reciprocal twins; the rest are parallel
