@@ -1,0 +1,108 @@
+"""The terms of the velocity command (flight-control.md), vectorised over UAVs and pairs.
+
+All feedback acts on the filtered position ``xi = p + v / l``. The avoidance and curb terms are
+the barrier form of the note::
+
+    V(x) = k sigma(x; r_in, r_a) / D(x),   D(x) = (1 + eps) x - r_in s(x / r_in, eps_s)
+    -V'(x) = -k (sigma' D - sigma D') / D**2,   D'(x) = (1 + eps) - s'(x / r_in)
+
+with ``r_in = 2 r_s`` between UAVs and ``r_in = r_s`` at walls. ``-V'(x) >= 0`` for every ``x > 0``
+(``sigma' <= 0`` and ``D' >= eps > 0``), so the term always pushes *away*; `barrier_push` returns it
+normalised by ``(r_a - r_in)**2`` so that a gain in m/s sets its size at every scale.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Norms are floored at this (metres) before dividing.
+NORM_FLOOR_M = 1e-9
+#: The barrier push is capped here (dimensionless, before the gain): far beyond any saturation.
+PUSH_CAP = 1e12
+
+
+def sat(u: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """Norm saturation row by row: ``u`` if ``|u| <= limit`` else ``limit u / |u|`` (keeps direction)."""
+    norm = np.sqrt(np.einsum("ij,ij->i", u, u))
+    scale = np.minimum(1.0, limit / np.maximum(norm, NORM_FLOOR_M))
+    return u * scale[:, None]
+
+
+def bump(x: np.ndarray, d1: float, d2: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothstep bump sigma(x; d1, d2) and its derivative: 1 below d1, 0 above d2."""
+    tau = np.clip((x - d1) / (d2 - d1), 0.0, 1.0)
+    sigma = (2.0 * tau - 3.0) * tau * tau + 1.0
+    dsigma = 6.0 * tau * (tau - 1.0) / (d2 - d1)
+    return sigma, dsigma
+
+
+def smooth_min1(x: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """``s(x, eps)``: min(x, 1) with a C1 circular fillet of radius eps at the corner, and ``s'``.
+
+    The fillet circle is tangent to ``y = x`` at ``x1 = 1 - eps (1 - 1/sqrt 2)`` and to ``y = 1`` at
+    ``x2 = 1 + (sqrt 2 - 1) eps``; its centre is ``(1 + (sqrt 2 - 1) eps, 1 - eps)``.
+    """
+    r2 = np.sqrt(2.0)
+    x1 = 1.0 - eps * (1.0 - 1.0 / r2)
+    x2 = 1.0 + (r2 - 1.0) * eps
+    cx, cy = x2, 1.0 - eps
+    s = np.where(x <= x1, x, 1.0)
+    ds = np.where(x <= x1, 1.0, 0.0)
+    mid = (x > x1) & (x < x2)
+    if np.any(mid):
+        dx = x[mid] - cx
+        root = np.sqrt(np.maximum(eps * eps - dx * dx, 0.0))
+        s[mid] = cy + root
+        ds[mid] = np.clip(-dx / np.maximum(root, 1e-300), 0.0, 1.0)
+    return s, ds
+
+
+def barrier_push(x: np.ndarray, r_in: float, r_a: float, eps: float = 1e-6, eps_s: float = 1e-6) -> np.ndarray:
+    """``-V'(x) (r_a - r_in)**2 / k >= 0``: the size of the barrier's push away at distance ``x``.
+
+    Zero for ``x >= r_a``; grows without bound as ``x -> 0`` (capped at `PUSH_CAP`); a distance at or
+    below zero (already through a wall) gets the cap, never a push the wrong way.
+    """
+    x = np.clip(x, NORM_FLOOR_M, r_a)
+    sigma, dsigma = bump(x, r_in, r_a)
+    s, ds = smooth_min1(x / r_in, eps_s)
+    D = np.maximum((1.0 + eps) * x - r_in * s, 1e-300)
+    dD = (1.0 + eps) - ds  # chain rule: d/dx [r_in s(x / r_in)] = s'(x / r_in)
+    push = -(dsigma * D - sigma * dD) / (D * D) * (r_a - r_in) ** 2
+    return np.minimum(push, PUSH_CAP)
+
+
+def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray, weight_j: np.ndarray,
+              r_s: float, r_a: float, near_i: np.ndarray | None = None, near_j: np.ndarray | None = None,
+              r_near: float | None = None) -> np.ndarray:
+    """Avoidance velocity terms (N, 3) from candidate pairs ``(I, J)``.
+
+    ``u_i = sum_j w_ij push(x_ij) (xi_i - xi_j) / x_ij``; ``weight_i`` (per pair) is the gain of
+    UAV ``I`` in m/s, zero where ``I`` does not yield to ``J`` (higher priority) or either is gone.
+    ``near_i``/``near_j`` (optional) are gains of a second, shorter barrier with outer edge
+    ``r_near < r_a``: a UAV with right of way keeps only that one, so it reacts later than the UAV
+    that yields but still never lets the protected discs meet.
+    Coincident filtered positions get a fixed direction (+x for ``I``) rather than a NaN.
+    """
+    n = len(xi)
+    out = np.zeros((n, 3))
+    if len(I) == 0:
+        return out
+    diff = xi[I] - xi[J]
+    x = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    near = x < r_a
+    if not np.any(near):
+        return out
+    I, J, diff, x = I[near], J[near], diff[near], x[near]
+    push = barrier_push(x, 2.0 * r_s, r_a)
+    ci = push * weight_i[near]
+    cj = push * weight_j[near]
+    if near_i is not None:
+        push2 = barrier_push(x, 2.0 * r_s, r_near)
+        ci = ci + push2 * near_i[near]
+        cj = cj + push2 * near_j[near]
+    unit = diff / np.maximum(x, NORM_FLOOR_M)[:, None]
+    unit[x < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
+    for k in range(3):
+        out[:, k] = np.bincount(I, weights=ci * unit[:, k], minlength=n) - np.bincount(J, weights=cj * unit[:, k], minlength=n)
+    return out

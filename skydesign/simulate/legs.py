@@ -1,0 +1,262 @@
+"""Legs: the pieces of volume a UAV flies through, one after another, and where each one ends.
+
+A route (node sequence) becomes a sequence of legs:
+
+* an **airway leg** per airway: the carriageway of the direction of travel (right of the direction,
+  lateral offsets ``[r_IS/2, r_IS/2 + r_AW]``, height ``h_AW``), ending at its finishing line;
+* a **transit leg** per node passed, by the kind of node and the hub mode:
+
+  - *strip chord* (connections, and hubs in ``direct`` mode): the straight chord joining the ends of
+    the isolation strips on the cylinder wall (Prop. 4), left curb on that chord, right curb on the
+    parallel line through the outer carriageway edges (cut so that it stays in the cylinder);
+  - *ring* (hubs in ``rotary`` mode): the annulus between an island of radius ``r_in`` (the largest
+    carriageway-centre offset ``r_IS/2 + r_AW/2`` of the hub's airways) and the cylinder, travelled
+    counter-clockwise; it is left when the UAV is at the mouth of its next carriageway (ahead of
+    the node along that airway, lateral offset between ``r_IS/2`` and the carriageway centre);
+  - *merge chord* (any transit involving a vertical connector): a straight chord from the end of the
+    inbound carriageway to the start of the outbound one, kept in the cylinder by its wall.
+
+Straight legs are described by a frame (origin ``A``, direction ``t``, right normal ``n``, third axis
+``b``), the finishing line ``s_end`` along ``t``, and walls on ``n`` and ``b``; rings by their centre,
+radii and exit test. Vertical connectors carry their carriageways on either side of the x axis
+through the connector (up traffic at +x, down traffic at -x).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydesign.design import Design
+from skydesign.network import CONNECTION, TERMINATION
+
+STRAIGHT, RING = 0, 1
+#: Mode codes recorded per UAV and sample.
+MODE_NAMES = ("waiting", "highway", "transit", "rotary", "arrived", "waypoint")
+WAITING, HIGHWAY, TRANSIT, ROTARY, ARRIVED, WAYPOINT = range(6)
+
+EZ = np.array([0.0, 0.0, 1.0])
+EX = np.array([1.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True, eq=False)
+class LegTable:
+    """Arrays of every leg used by the traffic, one row per leg (see the module docstring)."""
+
+    kind: np.ndarray
+    mode: np.ndarray
+    A: np.ndarray
+    t: np.ndarray
+    n: np.ndarray
+    b: np.ndarray
+    s_end: np.ndarray
+    lat_lo: np.ndarray
+    lat_hi: np.ndarray
+    b_lo: np.ndarray
+    b_hi: np.ndarray
+    cyl_R: np.ndarray
+    exit_t: np.ndarray
+    exit_n: np.ndarray
+    exit_lo: np.ndarray
+    exit_hi: np.ndarray
+    wp: np.ndarray
+    cw: np.ndarray
+    s_lo: np.ndarray
+    s_hi: np.ndarray
+    airway: np.ndarray
+    airway2: np.ndarray
+    node: np.ndarray
+    node2: np.ndarray
+    label: tuple
+
+
+class LegBuilder:
+    """Builds legs on demand (shared between UAVs) and turns routes into leg sequences."""
+
+    def __init__(self, design: Design, hub_mode: str = "rotary"):
+        self.design = design
+        self.net = design.network
+        self.hub_mode = hub_mode
+        self.r_a = design.params.r_a
+        self.rows: list[dict] = []
+        self.keys: dict = {}
+        net = self.net
+        self.pair_to_airway = {}
+        for e, (u, v) in enumerate(net.edges):
+            self.pair_to_airway[(int(u), int(v))] = (e, 0)
+            self.pair_to_airway[(int(v), int(u))] = (e, 1)
+
+    # ------------------------------------------------------------------ geometry helpers
+    def frame(self, e: int, d: int):
+        """Start node, end node, origin, t, n, b, length of airway ``e`` travelled in direction ``d``."""
+        net = self.net
+        a, z = (int(net.edges[e, 0]), int(net.edges[e, 1])) if d == 0 else (int(net.edges[e, 1]), int(net.edges[e, 0]))
+        A = net.xyz[a]
+        vec = net.xyz[z] - A
+        length = float(np.linalg.norm(vec))
+        t = vec / max(length, 1e-12)
+        if net.vertical[e]:
+            n = EX if d == 0 else -EX
+            b = np.cross(t, n)
+        else:
+            n = np.cross(t, EZ)
+            n = n / max(np.linalg.norm(n), 1e-12)
+            b = EZ
+        return a, z, A, t, n, b, length
+
+    def centre_offset(self, e: int) -> float:
+        d = self.design
+        return float(d.r_IS[e] / 2.0 + d.r_AW[e] / 2.0)
+
+    def mouth(self, node: int, e: int) -> float:
+        """Along-track distance from ``node`` where airway ``e``'s whole cross-section leaves the cylinder."""
+        d = self.design
+        if self.net.vertical[e]:
+            return float(d.h_IT[node] / 2.0)
+        return float(np.sqrt(max(d.r_IT[node] ** 2 - d.w[e] ** 2, 0.0)))
+
+    def strip_end(self, node: int, e: int) -> float:
+        """Along-track distance from ``node`` where the isolation strip's edge meets the cylinder wall."""
+        d = self.design
+        return float(np.sqrt(max(d.r_IT[node] ** 2 - (d.r_IS[e] / 2.0) ** 2, 0.0)))
+
+    def inner(self, node: int, e: int) -> float:
+        """Along-track distance where the carriageway centre is ``r_a`` inside the cylinder wall."""
+        R = self.design.r_IT[node]
+        c = self.centre_offset(e)
+        return float(min(self.mouth(node, e), np.sqrt(max((R - self.r_a) ** 2 - c * c, 0.0))))
+
+    def transit_kind(self, node: int, e1: int, e2: int) -> str:
+        if self.net.vertical[e1] or self.net.vertical[e2]:
+            return "merge"
+        if self.net.kind[node] == CONNECTION or self.hub_mode == "direct":
+            return "strip"
+        return "ring"
+
+    # ------------------------------------------------------------------ rows
+    def _add(self, key, row) -> int:
+        if key in self.keys:
+            return self.keys[key]
+        idx = len(self.rows)
+        defaults = dict(exit_t=np.zeros(3), exit_n=np.zeros(3), exit_lo=0.0, exit_hi=0.0)
+        self.rows.append({**defaults, **row})
+        self.keys[key] = idx
+        return idx
+
+    def airway_leg(self, e: int, d: int, end: str) -> int:
+        key = ("aw", e, d, end)
+        if key in self.keys:
+            return self.keys[key]
+        des = self.design
+        a, z, A, t, n, b, length = self.frame(e, d)
+        s_lo = self.mouth(a, e)
+        s_hi = length - self.mouth(z, e)
+        if end == "term":
+            s_end = s_hi
+        elif end == "strip":
+            s_end = length - self.strip_end(z, e)
+        elif self.net.vertical[e]:
+            s_end = length
+        else:
+            s_end = length - self.inner(z, e)
+        c = self.centre_offset(e)
+        row = dict(kind=STRAIGHT, mode=HIGHWAY, A=A, t=t, n=n, b=b, s_end=s_end,
+                   lat_lo=des.r_IS[e] / 2.0, lat_hi=des.r_IS[e] / 2.0 + des.r_AW[e],
+                   b_lo=-des.params.h_AW / 2.0, b_hi=des.params.h_AW / 2.0, cyl_R=np.inf,
+                   wp=A + s_end * t + c * n, cw=2 * e + d, s_lo=s_lo, s_hi=s_hi,
+                   airway=e, airway2=-1, node=a, node2=z,
+                   label=f"airway {self.net.node_ids[a]}->{self.net.node_ids[z]}")
+        return self._add(key, row)
+
+    def transit_leg(self, node: int, e1: int, d1: int, e2: int, d2: int) -> int:
+        key = ("tr", node, e1, d1, e2, d2)
+        if key in self.keys:
+            return self.keys[key]
+        des, net = self.design, self.net
+        o = net.xyz[node]
+        R = float(des.r_IT[node])
+        kind = self.transit_kind(node, e1, e2)
+        _, _, _, t_in, n_in, _, l_in = self.frame(e1, d1)
+        _, _, _, t_out, n_out, _, _ = self.frame(e2, d2)
+        name = net.node_ids[node]
+        common = dict(exit_t=np.zeros(3), exit_n=np.zeros(3), exit_lo=0.0, exit_hi=0.0, cw=-1, s_lo=0.0, s_hi=0.0,
+                      airway=e1, airway2=e2, node=node, node2=-1)
+        if kind == "ring":
+            incident = net.half_edges.airway[net.half_edges.start[node]:net.half_edges.start[node + 1]]
+            level = [int(e) for e in incident if not net.vertical[e]]
+            r_in = max(self.centre_offset(e) for e in level)
+            row = dict(kind=RING, mode=ROTARY, A=o, t=np.zeros(3), n=np.zeros(3), b=EZ, s_end=0.0,
+                       lat_lo=r_in, lat_hi=R, b_lo=-des.params.h_AW / 2.0, b_hi=des.params.h_AW / 2.0, cyl_R=np.inf,
+                       wp=o, label=f"rotary {name}", **common)
+            row.update(exit_t=t_out, exit_n=n_out, exit_lo=des.r_IS[e2] / 2.0, exit_hi=self.centre_offset(e2))
+            return self._add(key, row)
+        if kind == "strip":
+            u_in = -t_in
+            P_in = o + self.strip_end(node, e1) * u_in + des.r_IS[e1] / 2.0 * n_in
+            Q_in = P_in + des.r_AW[e1] * n_in
+            P_out = o + self.strip_end(node, e2) * t_out + des.r_IS[e2] / 2.0 * n_out
+            Q_out = P_out + des.r_AW[e2] * n_out
+            chord = P_out - P_in
+            s_end = float(np.linalg.norm(chord))
+            t = chord / s_end if s_end > 1e-12 else t_out
+            n = np.cross(t, EZ)
+            n = n / max(np.linalg.norm(n), 1e-12)
+            lat_hi = min(float((Q_in - P_in) @ n), float((Q_out - P_in) @ n), float((o - P_in) @ n) + R)
+            row = dict(kind=STRAIGHT, mode=TRANSIT, A=P_in, t=t, n=n, b=EZ, s_end=s_end, lat_lo=0.0, lat_hi=lat_hi,
+                       b_lo=-des.params.h_AW / 2.0, b_hi=des.params.h_AW / 2.0, cyl_R=np.inf,
+                       wp=P_in + s_end * t + lat_hi / 2.0 * n, label=f"chord {name}", **common)
+            return self._add(key, row)
+        # merge chord (vertical connector involved)
+        if net.vertical[e1]:
+            A = o + self.centre_offset(e1) * n_in
+        else:
+            A = o - self.inner(node, e1) * t_in + self.centre_offset(e1) * n_in
+        if net.vertical[e2]:
+            B = o + self.centre_offset(e2) * n_out
+        else:
+            B = o + self.inner(node, e2) * t_out + self.centre_offset(e2) * n_out
+        chord = B - A
+        s_end = float(np.linalg.norm(chord))
+        t = chord / s_end if s_end > 1e-12 else EX
+        n = np.cross(t, EZ)
+        n = n / max(np.linalg.norm(n), 1e-12)
+        row = dict(kind=STRAIGHT, mode=TRANSIT, A=A, t=t, n=n, b=EZ, s_end=s_end, lat_lo=-np.inf, lat_hi=np.inf,
+                   b_lo=-des.h_IT[node] / 2.0, b_hi=des.h_IT[node] / 2.0, cyl_R=R, wp=B,
+                   label=f"merge {name}", **common)
+        return self._add(key, row)
+
+    def route_legs(self, route: np.ndarray) -> list[int]:
+        """Leg indices of a route (node indices, airport to airport)."""
+        steps = [self.pair_to_airway[(int(u), int(v))] for u, v in zip(route[:-1], route[1:])]
+        legs = []
+        for k, (e, d) in enumerate(steps):
+            if k + 1 == len(steps):
+                legs.append(self.airway_leg(e, d, "term"))
+                break
+            e2, d2 = steps[k + 1]
+            node = int(route[k + 1])
+            kind = self.transit_kind(node, e, e2)
+            legs.append(self.airway_leg(e, d, "strip" if kind == "strip" else "wall"))
+            legs.append(self.transit_leg(node, e, d, e2, d2))
+        return legs
+
+    def spawn_point(self, leg: int) -> np.ndarray:
+        """Departure point of a route's first leg: the carriageway centre at the airport's mouth."""
+        row = self.rows[leg]
+        return row["A"] + row["s_lo"] * row["t"] + (row["lat_lo"] + row["lat_hi"]) / 2.0 * row["n"]
+
+    def table(self) -> LegTable:
+        rows = self.rows
+        def col(name, dtype=float):
+            return np.array([r[name] for r in rows], dtype=dtype)
+        return LegTable(
+            kind=col("kind", np.int8), mode=col("mode", np.int8),
+            A=col("A").reshape(-1, 3), t=col("t").reshape(-1, 3), n=col("n").reshape(-1, 3), b=col("b").reshape(-1, 3),
+            s_end=col("s_end"), lat_lo=col("lat_lo"), lat_hi=col("lat_hi"), b_lo=col("b_lo"), b_hi=col("b_hi"),
+            cyl_R=col("cyl_R"), exit_t=col("exit_t").reshape(-1, 3), exit_n=col("exit_n").reshape(-1, 3),
+            exit_lo=col("exit_lo"), exit_hi=col("exit_hi"), wp=col("wp").reshape(-1, 3),
+            cw=col("cw", np.int64), s_lo=col("s_lo"), s_hi=col("s_hi"),
+            airway=col("airway", np.int64), airway2=col("airway2", np.int64),
+            node=col("node", np.int64), node2=col("node2", np.int64), label=tuple(r["label"] for r in rows),
+        )

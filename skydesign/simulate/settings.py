@@ -1,0 +1,133 @@
+"""Swarm settings: one frozen, validated dataclass."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from skydesign.errors import InputError
+
+MODES = ("highway", "waypoint")
+HUB_MODES = ("rotary", "direct")
+
+
+@dataclass(frozen=True)
+class SwarmSettings:
+    """How many UAVs fly, how they behave, and how the simulation steps.
+
+    Attributes
+    ----------
+    uavs : number of UAVs (routes).
+    seed : seed of the default ``numpy.random.Generator``.
+    duration_s : simulated time limit; None = long enough for every route (a bound computed from the
+        routes, speeds and spawn schedule), the run stops early once every UAV has arrived.
+    dt_s : control period; each period is split into sub-steps so that ``2 v_max dt_sub`` is at most
+        ``substep_band_fraction (r_a - 2 r_s)`` (the barrier band is never jumped).
+    mode : ``highway`` (finishing-line attraction) or ``waypoint`` (train-like lane following).
+    hub : ``rotary`` (rotary island at hubs) or ``direct`` (straight chord through hubs).
+    r_s_m : safety radius; None = ``r_a / 3``. Must satisfy ``2 r_s < r_a``.
+    speed_min_mps, speed_max_mps : per-UAV maximum speed drawn uniformly from this range; None =
+        ``2 r_a`` and ``10 r_a / 3`` per second (the journal paper's 6-10 m/s at ``r_a = 3 m``).
+    spawn_rate_per_s : network-wide Poisson rate of departures; None = every UAV is ready at t = 0
+        and leaves as soon as its airport's departure point is clear.
+    spawn_times_s : explicit departure times (one per UAV), overriding the rate.
+    routes : explicit routes, one node-id sequence per UAV (airport to airport); None = random
+        origin/destination airports and shortest paths by length.
+    priority_levels : priorities drawn uniformly from ``0 .. priority_levels - 1`` (1 = all equal);
+        a UAV of higher priority does not yield to lower ones.
+    l_per_s : velocity-tracking rate ``l`` of the vehicle model.
+    avoid_gain, curb_gain : barrier gains relative to a UAV's maximum speed
+        (``k = gain v_max (r_a - r_in)**2``).
+    substep_band_fraction : see ``dt_s``.
+    sample_hz : rate of the recorded trajectory / mode samples.
+    record_trajectory : keep the decimated positions (off for large benchmarks).
+    """
+
+    uavs: int = 80
+    seed: int = 0
+    duration_s: float | None = None
+    dt_s: float = 0.05
+    mode: str = "highway"
+    hub: str = "rotary"
+    r_s_m: float | None = None
+    speed_min_mps: float | None = None
+    speed_max_mps: float | None = None
+    spawn_rate_per_s: float | None = None
+    spawn_times_s: tuple | None = None
+    routes: tuple | None = None
+    priority_levels: int = 1
+    l_per_s: float = 5.0
+    avoid_gain: float = 1.0
+    curb_gain: float = 1.0
+    substep_band_fraction: float = 0.25
+    sample_hz: float = 2.0
+    record_trajectory: bool = True
+
+    def problems(self, r_a: float | None = None) -> list[str]:
+        """Every invalid setting, as messages naming it and the fix (``r_a`` enables the r_s check)."""
+        out = []
+
+        def positive(name, value, allow_none=False):
+            if value is None and allow_none:
+                return
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                out.append(f"simulation setting {name} = {value!r} must be a positive finite number")
+
+        if isinstance(self.uavs, bool) or not isinstance(self.uavs, int) or self.uavs < 1:
+            out.append(f"simulation setting uavs = {self.uavs!r} must be a whole number >= 1 (--uavs)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            out.append(f"simulation setting seed = {self.seed!r} must be a whole number >= 0 (--seed)")
+        positive("duration_s", self.duration_s, allow_none=True)
+        positive("dt_s", self.dt_s)
+        if self.mode not in MODES:
+            out.append(f"simulation setting mode = {self.mode!r}: use highway or waypoint (--mode)")
+        if self.hub not in HUB_MODES:
+            out.append(f"simulation setting hub = {self.hub!r}: use rotary or direct (--hub)")
+        positive("r_s_m", self.r_s_m, allow_none=True)
+        positive("speed_min_mps", self.speed_min_mps, allow_none=True)
+        positive("speed_max_mps", self.speed_max_mps, allow_none=True)
+        if (self.speed_min_mps is not None and self.speed_max_mps is not None
+                and all(isinstance(v, (int, float)) for v in (self.speed_min_mps, self.speed_max_mps))
+                and self.speed_min_mps > self.speed_max_mps):
+            out.append(f"simulation setting speed_min_mps = {self.speed_min_mps:g} exceeds speed_max_mps = {self.speed_max_mps:g}")
+        positive("spawn_rate_per_s", self.spawn_rate_per_s, allow_none=True)
+        if self.spawn_times_s is not None:
+            try:
+                times = [float(t) for t in self.spawn_times_s]
+            except (TypeError, ValueError):
+                times = None
+            if times is None or len(times) != self.uavs or not all(math.isfinite(t) and t >= 0 for t in times):
+                out.append(f"simulation setting spawn_times_s must give {self.uavs} finite times >= 0 (one per UAV)")
+        if self.routes is not None and (not hasattr(self.routes, "__len__") or len(self.routes) != self.uavs):
+            out.append(f"simulation setting routes must give {self.uavs} routes (one per UAV)")
+        if isinstance(self.priority_levels, bool) or not isinstance(self.priority_levels, int) or self.priority_levels < 1:
+            out.append(f"simulation setting priority_levels = {self.priority_levels!r} must be a whole number >= 1")
+        positive("l_per_s", self.l_per_s)
+        positive("avoid_gain", self.avoid_gain)
+        positive("curb_gain", self.curb_gain)
+        positive("sample_hz", self.sample_hz)
+        if not (isinstance(self.substep_band_fraction, (int, float)) and 0 < self.substep_band_fraction <= 1):
+            out.append(f"simulation setting substep_band_fraction = {self.substep_band_fraction!r} must be in (0, 1]")
+        if r_a is not None and self.r_s_m is not None and isinstance(self.r_s_m, (int, float)) and 2 * self.r_s_m >= r_a:
+            out.append(
+                f"safety radius r_s = {self.r_s_m:g} m is too large for r_a = {r_a:g} m: the avoidance acts on "
+                f"2 r_s < d < r_a, so r_s must be below {r_a / 2:g} m (default r_a / 3)"
+            )
+        return out
+
+    def validated(self, r_a: float | None = None) -> "SwarmSettings":
+        problems = self.problems(r_a)
+        if problems:
+            raise InputError(problems)
+        return self
+
+    def to_dict(self) -> dict:
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "routes" and value is not None:
+                value = [list(map(str, r)) for r in value]
+            elif isinstance(value, tuple):
+                value = list(value)
+            out[f.name] = value
+        return out

@@ -1,0 +1,117 @@
+"""Traffic: who flies where and when (routes between airports, departure times, speeds, priorities)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from skydesign.errors import InputError
+from skydesign.network import TERMINATION, Network
+from skydesign.simulate.settings import SwarmSettings
+
+
+@dataclass(frozen=True, eq=False)
+class Traffic:
+    """One row per UAV.
+
+    Attributes
+    ----------
+    routes : tuple of (k,) int arrays, node indices from the departure airport to the arrival airport.
+    depart_s : (N,) earliest departure time.
+    speed_max_mps : (N,) maximum speed.
+    priority : (N,) integer priority (higher does not yield to lower).
+    """
+
+    routes: tuple
+    depart_s: np.ndarray
+    speed_max_mps: np.ndarray
+    priority: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.routes)
+
+
+def airports(network: Network) -> np.ndarray:
+    """Node indices of the airports: terminations with exactly one airway."""
+    return np.flatnonzero((network.kind == TERMINATION) & (network.degree == 1))
+
+
+def default_speeds(r_a: float) -> tuple[float, float]:
+    """The journal paper's 6-10 m/s at r_a = 3 m, scaled with r_a."""
+    return 2.0 * r_a, 10.0 * r_a / 3.0
+
+
+def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.random.Generator) -> Traffic:
+    """Draw routes, departures, speeds and priorities for ``settings.uavs`` UAVs.
+
+    Random routes join two different airports, uniformly drawn, by the shortest path by length.
+    Draws happen in a fixed order (routes, departures, speeds, priorities), so a seed fixes all.
+    """
+    n = settings.uavs
+    ports = airports(network)
+    if settings.routes is not None:
+        routes = tuple(_explicit_route(network, r, k) for k, r in enumerate(settings.routes))
+    else:
+        if len(ports) < 2:
+            raise InputError(
+                f"{network.source}: the network has {len(ports)} airport(s) (termination nodes with one airway); "
+                "UAVs fly between airports, so it needs at least two"
+            )
+        w = csr_matrix((np.r_[network.length_m, network.length_m],
+                        (np.r_[network.edges[:, 0], network.edges[:, 1]], np.r_[network.edges[:, 1], network.edges[:, 0]])),
+                       shape=(network.n_nodes, network.n_nodes))
+        dist, pred = dijkstra(w, directed=True, indices=ports, return_predecessors=True)
+        reach = np.isfinite(dist[:, ports])
+        np.fill_diagonal(reach, False)
+        pairs = np.argwhere(reach)
+        if not len(pairs):
+            raise InputError(f"{network.source}: no airport can reach another: the airports lie in different components")
+        pick = pairs[rng.integers(0, len(pairs), size=n)]
+        cache: dict = {}
+        out = []
+        for a, b in pick:
+            key = (int(a), int(b))
+            if key not in cache:
+                path = [int(ports[b])]
+                while path[-1] != ports[a]:
+                    path.append(int(pred[a, path[-1]]))
+                cache[key] = np.array(path[::-1], dtype=np.int64)
+            out.append(cache[key])
+        routes = tuple(out)
+    if settings.spawn_times_s is not None:
+        depart = np.asarray(settings.spawn_times_s, dtype=float)
+    elif settings.spawn_rate_per_s is not None:
+        depart = np.cumsum(rng.exponential(1.0 / settings.spawn_rate_per_s, size=n))
+        depart -= depart[0]
+    else:
+        depart = np.zeros(n)
+    lo, hi = default_speeds(r_a)
+    lo = settings.speed_min_mps if settings.speed_min_mps is not None else lo
+    hi = settings.speed_max_mps if settings.speed_max_mps is not None else max(hi, lo)
+    speed = rng.uniform(lo, hi, size=n) if hi > lo else np.full(n, float(lo))
+    priority = rng.integers(0, settings.priority_levels, size=n)
+    return Traffic(routes=routes, depart_s=depart, speed_max_mps=speed, priority=priority)
+
+
+def _explicit_route(network: Network, route, k: int) -> np.ndarray:
+    index = network.index
+    try:
+        nodes = np.array([index[str(v)] for v in route], dtype=np.int64)
+    except KeyError as exc:
+        raise InputError(f"route {k}: node {exc.args[0]!r} is not in the network")
+    if len(nodes) < 2:
+        raise InputError(f"route {k}: a route needs at least two nodes")
+    ports = set(airports(network).tolist())
+    if nodes[0] not in ports or nodes[-1] not in ports:
+        raise InputError(f"route {k}: a route starts and ends at an airport (a termination with one airway)")
+    edge_set = {(int(u), int(v)) for u, v in network.edges} | {(int(v), int(u)) for u, v in network.edges}
+    for u, v in zip(nodes[:-1], nodes[1:]):
+        if (int(u), int(v)) not in edge_set:
+            raise InputError(f"route {k}: no airway joins {network.node_ids[u]!r} and {network.node_ids[v]!r}")
+    if len(set(nodes.tolist())) != len(nodes):
+        raise InputError(f"route {k}: a route must not visit a node twice")
+    return nodes
