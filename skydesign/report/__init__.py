@@ -1,0 +1,24 @@
+"""HTML reports: one self-contained page per sizing, certificate or simulation result (issue 5).
+
+``render_*_html`` return the page as a string (pure); ``write_*_report`` write it atomically.
+"""
+
+from skydesign.report.render import (
+    regenerate_case_reports,
+    render_certificate_html,
+    render_simulation_html,
+    render_sizing_html,
+    write_certificate_report,
+    write_simulation_report,
+    write_sizing_report,
+)
+
+__all__ = [
+    "regenerate_case_reports",
+    "render_certificate_html",
+    "render_simulation_html",
+    "render_sizing_html",
+    "write_certificate_report",
+    "write_simulation_report",
+    "write_sizing_report",
+]

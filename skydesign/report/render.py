@@ -1,0 +1,536 @@
+"""The HTML report: one self-contained file per result (issue 5).
+
+``render_*_html(...) -> str`` are pure; ``write_*_report(path, ...)`` write them atomically. The page
+has no external resource: CSS, the script and the data are inline, the Content-Security-Policy
+allows only the inline script (by its hash) and inline styles, and every text from the input (node
+ids, file names) goes through Jinja2's autoescaping or ``textContent``.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import hashlib
+import json
+import logging
+import math
+import os
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from jinja2 import Environment, PackageLoader, StrictUndefined
+from markupsafe import Markup
+
+from skydesign import __version__
+from skydesign.certify import airway_requirements, node_requirements
+from skydesign.formats import _num, airway_rows, node_rows
+from skydesign.io import write_text_atomic
+from skydesign.network import KIND_NAMES
+from skydesign.propositions import RULE_TITLES
+from skydesign.report import mapdata, svg
+
+log = logging.getLogger("skydesign")
+
+#: Rows shown per table; the JSON result (--json) has them all.
+MAX_TABLE_ROWS = 5000
+#: Simulations with more UAV samples than this are not replayed (the charts remain).
+MAX_REPLAY_VALUES = 600_000
+
+OSM_ATTRIBUTION = "Contains data © OpenStreetMap contributors, ODbL"
+
+
+# --------------------------------------------------------------------------- environment
+def _env() -> Environment:
+    env = Environment(
+        loader=PackageLoader("skydesign.report", "templates"),
+        autoescape=True,
+        undefined=StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.filters["m"] = fmt_m
+    env.filters["num"] = fmt_num
+    return env
+
+
+def _asset(name: str) -> str:
+    return resources.files("skydesign.report").joinpath("templates", name).read_text(encoding="utf-8")
+
+
+def fmt_m(x, digits: int = 3) -> str:
+    """Metres for the page: fixed decimals, '—' for missing."""
+    if x is None:
+        return "—"
+    x = float(x)
+    if not math.isfinite(x):
+        return "∞" if x > 0 else "—"
+    return f"{x:.{digits}f}"
+
+
+def fmt_num(x) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, (int, np.integer)):
+        return f"{int(x):,}".replace(",", "\u202f")
+    return f"{float(x):.4g}"
+
+
+def json_for_script(data) -> Markup:
+    """JSON safe inside ``<script type="application/json">`` (no ``</script>``, no ``<!--``)."""
+    text = json.dumps(data, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    text = text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    text = text.replace("\u2028", "\\u2028").replace("\u2029", "\\u2029")
+    return Markup(text)
+
+
+def generated_at(now=None) -> str:
+    """ISO time of making (UTC); ``SOURCE_DATE_EPOCH`` makes regenerated reports reproducible."""
+    if now is not None:
+        return now if isinstance(now, str) else now.astimezone(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    when = _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc) if epoch and epoch.isdigit() else _dt.datetime.now(_dt.timezone.utc)
+    return when.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def from_openstreetmap(network) -> bool:
+    """True when the input came from OpenStreetMap (OSMnx graph attributes or osmid attributes)."""
+    attrs = network.graph_attrs or {}
+    for key in ("created_with", "created_by", "source"):
+        text = str(attrs.get(key, "")).lower()
+        if "osmnx" in text or "openstreetmap" in text:
+            return True
+    G = network.graph
+    if G is None:
+        return False
+    for _, data in G.nodes(data=True):
+        if "osmid" in data:
+            return True
+        break
+    edges = G.edges(data=True)
+    for item in edges:
+        if "osmid" in item[-1]:
+            return True
+        break
+    return False
+
+
+# --------------------------------------------------------------------------- shared pieces
+def _head(design, method: str, status: str, title: str, now=None) -> dict:
+    net = design.network
+    return {
+        "title": title,
+        "input_name": Path(net.source).name if net.source else "<memory>",
+        "input_path": net.source,
+        "sha256": net.sha256 or "—",
+        "crs": net.crs or "local metres",
+        "version": __version__,
+        "generated_at": generated_at(now),
+        "parameters": design.params.to_dict(),
+        "method": method,
+        "status": status,
+        "ok": status in ("feasible", "certified", "pass"),
+        "osm": from_openstreetmap(net),
+        "attribution": OSM_ATTRIBUTION,
+        "warnings": list(net.warnings),
+    }
+
+
+def _counts(design) -> dict:
+    s = design.network.summary()
+    return {"nodes": s["nodes"], "airways": s["airways"], "hubs": s["hubs"],
+            "connections": s["connections"], "terminations": s["terminations"]}
+
+
+def _rule_table(checks) -> list[dict]:
+    rows: dict = {}
+    for c in checks:
+        row = rows.setdefault(c.rule, {"rule": c.rule, "title": RULE_TITLES.get(c.rule, c.rule), "count": 0, "failed": 0})
+        row["count"] += len(c)
+        row["failed"] += int((~c.passed).sum())
+    return list(rows.values())
+
+
+def _place(label: str) -> str:
+    return label[label.index("[") + 1:-1] if "[" in label and label.endswith("]") else label
+
+
+def _violation_rows(violations, design) -> list[dict]:
+    net = design.network
+    pairs = mapdata.airway_index(net)
+    out = []
+    for v in violations[:MAX_TABLE_ROWS]:
+        nodes, airways = mapdata.violation_elements(v, net, pairs)
+        focus = mapdata.focus_of(nodes, airways, design)
+        short = None if v.required is None or v.actual is None else v.required - v.actual
+        out.append({
+            "rule": v.rule, "label": v.label, "place": _place(v.label), "required": v.required,
+            "actual": v.actual, "short": short, "quantity": v.quantity, "message": v.message, "fix": v.fix,
+            "focus": focus,
+        })
+    return out
+
+
+def _node_table(design, r_IT, checks, binding, paper_r_IT=None) -> list[dict]:
+    rows = node_rows(design.network, r_IT, checks, binding=binding)
+    xy = design.network.xyz[:, :2]
+    for i, row in enumerate(rows):
+        row["focus"] = (float(xy[i, 0]), float(xy[i, 1]), max(3.0 * float(r_IT[i]), 4 * design.params.r_a))
+        row["paper_r_IT"] = None if paper_r_IT is None else _num(paper_r_IT[i])
+        row["ok"] = row["slack"] is None or row["slack"] >= -1e-9
+    rows.sort(key=lambda r: (math.inf if r["slack"] is None else r["slack"], r["id"]))
+    return rows
+
+
+def _airway_table(design, r_IS, checks, binding, local_r_AW=None) -> list[dict]:
+    rows = airway_rows(design.network, r_IS, checks, binding=binding)
+    net = design.network
+    for e, row in enumerate(rows):
+        a, b = net.xyz[net.edges[e], :2]
+        c = (a + b) / 2
+        row["focus"] = (float(c[0]), float(c[1]), max(float(net.length_m[e]) / 2 + float(design.w[e]), 4 * design.params.r_a))
+        row["max_r_AW"] = None if local_r_AW is None else _num(local_r_AW[e])
+        row["slack"] = None if row["required_r_IS"] is None else _num(row["r_IS"] - row["required_r_IS"])
+    rows.sort(key=lambda r: (math.inf if r["slack"] is None else r["slack"], r["u"], r["v"]))
+    return rows
+
+
+def _largest(design) -> dict:
+    net = design.network
+    if not net.n_nodes:
+        return {}
+    i = int(np.argmax(design.r_IT))
+    return {
+        "max_r_IT": _num(design.r_IT[i]), "max_r_IT_node": net.node_ids[i],
+        "min_r_IS": _num(design.r_IS.min()) if net.n_airways else None,
+        "max_r_IS": _num(design.r_IS.max()) if net.n_airways else None,
+    }
+
+
+def _legend(md: dict) -> list[dict]:
+    return [{"rule": r or "—", "title": RULE_TITLES.get(r, "no rule binds"), "colour": c}
+            for r, c in zip(md["rules"], md["rule_colours"])]
+
+
+def _render(context: dict) -> str:
+    env = _env()
+    script = _asset("report.js")
+    digest = base64.b64encode(hashlib.sha256(script.encode("utf-8")).digest()).decode("ascii")
+    csp = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
+           f"script-src 'sha256-{digest}'; base-uri 'none'; form-action 'none'")
+    context = dict(context, csp=csp, css=Markup(_asset("report.css")), script=Markup(script),
+                   data_json=json_for_script(context.pop("data")), fmt_m=fmt_m)
+    return env.get_template("report.html.j2").render(**context)
+
+
+# --------------------------------------------------------------------------- simulation
+def _get(obj, *names):
+    """A field of a result object or mapping under the first of ``names`` it has."""
+    if obj is None:
+        return None
+    for name in names:
+        if isinstance(obj, dict):
+            if name in obj and obj[name] is not None:
+                return obj[name]
+        elif getattr(obj, name, None) is not None:
+            return getattr(obj, name)
+    return None
+
+
+def simulation_context(sim, design) -> dict | None:
+    """The simulation section: metrics, charts (inline SVG) and the replay data; None without a result."""
+    if sim is None:
+        return None
+    metrics = dict(_get(sim, "metrics") or {})
+    series = _get(sim, "series")
+    r_a = design.params.r_a
+    t = _get(series, "t_s", "t")
+    charts = {}
+    replay = None
+    if t is not None:
+        t = np.asarray(t, dtype=float)
+        sep = _get(series, "min_separation_m", "min_sep_m", "min_separation")
+        cross = _get(series, "min_separation_cross_m", "min_sep_cross_m")
+        lines = []
+        if sep is not None and len(sep) == len(t):
+            lines.append((np.asarray(sep, dtype=float), "any two UAVs", "#3b7dd8"))
+        if cross is not None and len(cross) == len(t):
+            lines.append((np.asarray(cross, dtype=float), "different carriageways", "#e08a2e"))
+        if lines:
+            charts["separation"] = Markup(svg.line_chart(
+                t, lines, hlines=[(r_a, f"r_a = {r_a:g} m", "#d62839")], ylabel="min separation (m)",
+                title="minimum separation between UAVs over time"))
+        arrived = _get(series, "completed", "arrived", "arrivals")
+        if arrived is not None and len(arrived) == len(t):
+            charts["arrivals"] = Markup(svg.line_chart(
+                t, [(np.asarray(arrived, dtype=float), "UAVs arrived", "#3e9e6a")], ylabel="UAVs arrived",
+                title="UAVs arrived over time", height=200))
+        mode_names = tuple(_get(series, "mode_names") or _get(sim, "mode_names") or ())
+        modes = _get(series, "mode", "modes")
+        mode_t = _get(series, "mode_t_s", "sample_t_s") or t
+        if modes is not None:
+            m = np.asarray(modes)
+            if m.ndim == 2 and m.shape[0] != len(mode_t) and m.shape[1] == len(mode_t):
+                m = m.T
+            charts["modes"] = Markup(svg.mode_strip(mode_t, m, mode_names or [f"mode {k}" for k in range(int(m.max()) + 1 if m.size else 0)]))
+        positions = _get(series, "positions", "xy", "trajectory", "trajectories", "positions_m")
+        pos_t = _get(series, "positions_t_s", "trajectory_t_s", "sample_t_s", "mode_t_s") or t
+        if positions is not None:
+            pos = np.asarray(positions, dtype=float)
+            if pos.ndim == 3 and pos.shape[0] != len(pos_t) and pos.shape[1] == len(pos_t):
+                pos = pos.transpose(1, 0, 2)
+            T, N = pos.shape[:2] if pos.ndim == 3 else (0, 0)
+            if 0 < T * N <= 20 * MAX_REPLAY_VALUES:
+                m = np.asarray(modes) if modes is not None else None
+                if m is not None and m.ndim == 2 and m.shape != (T, N) and m.shape == (N, T):
+                    m = m.T
+                replay = mapdata.replay_data(design, pos_t, pos, m if m is not None and m.shape == (T, N) else None,
+                                             mode_names or (), MAX_REPLAY_VALUES)
+                if replay is not None:
+                    replay["mode_colours"] = list(svg.MODE_COLOURS)
+    rows = []
+    labels = {
+        "status": "verdict", "uavs": "UAVs", "completed": "completed their route", "duration_s": "simulated time (s)",
+        "min_separation_m": "min separation, any two UAVs (m)",
+        "min_separation_cross_m": "min separation, different carriageways (m)", "collisions": "collisions (closer than r_a)",
+        "containment_violations": "containment violations", "throughput_per_min": "throughput (UAVs / min)",
+        "mean_travel_time_s": "mean travel time (s)", "steps": "steps", "wall_s": "wall time (s)",
+    }
+    for key, value in metrics.items():
+        if isinstance(value, (dict, list, tuple)):
+            continue
+        rows.append({"key": key, "label": labels.get(key, key), "value": value})
+    return {
+        "metrics": metrics,
+        "rows": rows,
+        "ok": metrics.get("status") == "pass",
+        "charts": charts,
+        "replay": replay,
+        "replay_omitted": replay is None and _get(series, "positions", "xy", "trajectory", "trajectories", "positions_m") is not None,
+        "sentence": _simulation_sentence(metrics, r_a),
+    }
+
+
+def _simulation_sentence(metrics: dict, r_a: float) -> str:
+    if not metrics:
+        return "The simulation ran; it reported no metrics."
+    n, done = metrics.get("uavs"), metrics.get("completed")
+    sep = metrics.get("min_separation_m")
+    head = "Every simulation check held" if metrics.get("status") == "pass" else "A simulation check failed"
+    parts = []
+    if n is not None:
+        parts.append(f"{done if done is not None else '?'} of {n} UAVs completed their routes")
+    if sep is not None:
+        parts.append(f"the closest two UAVs came {float(sep):.3f} m apart (r_a = {r_a:g} m)")
+    if metrics.get("collisions") is not None:
+        parts.append(f"{metrics['collisions']} collision(s)")
+    if metrics.get("throughput_per_min") is not None:
+        parts.append(f"throughput {float(metrics['throughput_per_min']):.3g} UAVs/min")
+    return head + (": " + "; ".join(parts) if parts else "") + "."
+
+
+# --------------------------------------------------------------------------- sizing
+def _sizing_sentence(result, n_checks: int) -> str:
+    d = result.design
+    method = "the paper's method (Propositions 1–4 with C1–C4, T, V)" if result.method == "paper" else "exact geometry"
+    if result.feasible:
+        s = f"Feasible: the least design by {method} passes all {n_checks} checks"
+        if d.network.n_nodes:
+            i = int(np.argmax(d.r_IT))
+            s += f"; the largest intersection is r_IT = {d.r_IT[i]:.3f} m at node {d.network.node_ids[i]}"
+        if result.max_r_AW is not None:
+            s += f"; the widest uniform carriageway it hosts is r_AW = {result.max_r_AW:.4g} m"
+        return s + "."
+    v = result.violations
+    s = (f"Infeasible: no design exists with these parameters — the least design by {method} fails "
+         f"{len(v)} of {n_checks} checks")
+    if v:
+        w = v[0]
+        short = "" if w.required is None or w.actual is None else f" (short by {w.required - w.actual:.3f} m)"
+        s += f"; the worst is {w.label}{short}"
+    return s + "."
+
+
+def sizing_context(result, simulation=None, now=None) -> dict:
+    """Everything the sizing report shows (plain data; the template only lays it out)."""
+    d = result.design
+    cert = result.certificate
+    ctx = _head(d, result.method, result.status, "sizing", now)
+    n_checks = cert.n_checks
+    nodes = _node_table(d, d.r_IT, cert.checks, result.binding_r_IT,
+                        paper_r_IT=result.paper_r_IT if result.method != "paper" else None)
+    airways = _airway_table(d, d.r_IS, cert.checks, result.binding_r_IS, result.max_r_AW_local)
+    md = mapdata.map_data(d, result.binding_r_IT, result.binding_r_IS, result.violations)
+    ctx.update(
+        kind="sizing",
+        sentence=_sizing_sentence(result, n_checks),
+        counts=_counts(d),
+        n_checks=n_checks,
+        n_violations=len(result.violations),
+        largest=_largest(d),
+        max_r_AW=result.max_r_AW,
+        min_clearance=cert.min_clearance_m,
+        rules=_rule_table(cert.checks),
+        violations=_violation_rows(result.violations, d),
+        violations_title="Violations",
+        paper_violations=None,
+        paper_rules=None,
+        paper_status=None,
+        nodes=nodes,
+        airways=airways,
+        show_paper_r_IT=result.method != "paper",
+        show_max_r_AW=result.max_r_AW_local is not None,
+        comparison=_comparison(result) if result.method != "paper" else None,
+        legend=_legend(md),
+        notes=list(result.notes),
+        simulation=simulation_context(simulation, d),
+        max_rows=MAX_TABLE_ROWS,
+    )
+    ctx["data"] = {"map": md, "replay": ctx["simulation"]["replay"] if ctx["simulation"] else None}
+    return ctx
+
+
+def _comparison(result) -> dict:
+    d = result.design
+    ratio = d.r_IT / np.maximum(result.paper_r_IT, 1e-300)
+    return {"min": float(ratio.min()), "median": float(np.median(ratio)), "max": float(ratio.max()),
+            "paper_max": float(result.paper_r_IT.max()), "exact_max": float(d.r_IT.max()),
+            "paper_sum": float(result.paper_r_IT.sum()), "exact_sum": float(d.r_IT.sum())}
+
+
+def render_sizing_html(result, simulation=None, now=None) -> str:
+    """The sizing report of a `SizingResult` (and an optional `SimulationResult`) as one HTML page."""
+    return _render(sizing_context(result, simulation, now))
+
+
+def write_sizing_report(path, result, simulation=None) -> None:
+    write_text_atomic(path, render_sizing_html(result, simulation))
+
+
+# --------------------------------------------------------------------------- certificate
+def _certificate_sentence(cert) -> str:
+    n = cert.n_checks
+    d = cert.design
+    if cert.method == "paper":
+        base = "the paper's conditions (Propositions 1–4 with C1–C4, T, V)"
+    else:
+        base = "the exact clearance between the volumes (rule X) and P1, P4, C4, T, V"
+    if cert.certified:
+        s = f"Certified: {base} hold in all {n} checks"
+        if cert.min_clearance_m is not None:
+            s += f"; the closest two foreign volumes are {cert.min_clearance_m:.3f} m apart (r_a = {d.params.r_a:g} m)"
+    else:
+        v = cert.violations
+        s = f"Not certified: {len(v)} of {n} checks of {base} fail"
+        if v:
+            w = v[0]
+            short = "" if w.required is None or w.actual is None else f" (short by {w.required - w.actual:.3f} m)"
+            s += f"; the worst is {w.label}{short}"
+    if cert.method == "both":
+        s += (". The paper's sufficient conditions hold too" if cert.paper_certified
+              else f". The paper's sufficient conditions fail in {len(cert.paper_violations)} places (they do not decide)")
+    return s + "."
+
+
+def certificate_context(cert, now=None) -> dict:
+    d = cert.design
+    ctx = _head(d, cert.method, cert.status, "certificate", now)
+    table_checks = cert.paper_checks or cert.checks
+    _, binding = node_requirements(table_checks, d.network.n_nodes)
+    _, a_binding = airway_requirements(table_checks, d.network.n_airways)
+    md = mapdata.map_data(d, binding, a_binding, cert.violations)
+    ctx.update(
+        kind="certificate",
+        sentence=_certificate_sentence(cert),
+        counts=_counts(d),
+        n_checks=cert.n_checks,
+        n_violations=len(cert.violations),
+        largest=_largest(d),
+        max_r_AW=None,
+        min_clearance=cert.min_clearance_m,
+        rules=_rule_table(cert.checks),
+        violations=_violation_rows(cert.violations, d),
+        violations_title="Violations",
+        paper_violations=_violation_rows(cert.paper_violations, d) if cert.method == "both" else None,
+        paper_rules=_rule_table(cert.paper_checks) if cert.method == "both" else None,
+        paper_status=("certified" if cert.paper_certified else "not_certified") if cert.method == "both" else None,
+        nodes=_node_table(d, d.r_IT, table_checks, None),
+        airways=_airway_table(d, d.r_IS, table_checks, None),
+        show_paper_r_IT=False,
+        show_max_r_AW=False,
+        comparison=None,
+        legend=_legend(md),
+        notes=[],
+        simulation=None,
+        max_rows=MAX_TABLE_ROWS,
+    )
+    ctx["data"] = {"map": md, "replay": None}
+    return ctx
+
+
+def render_certificate_html(cert, now=None) -> str:
+    """The certification report of a `Certificate` as one HTML page."""
+    return _render(certificate_context(cert, now))
+
+
+def write_certificate_report(path, cert) -> None:
+    write_text_atomic(path, render_certificate_html(cert))
+
+
+# --------------------------------------------------------------------------- simulation report
+def simulation_report_context(design, sim_result, now=None) -> dict:
+    from skydesign.certify import certify
+
+    cert = certify(design, "paper")
+    sim = simulation_context(sim_result, design)
+    status = (sim or {}).get("metrics", {}).get("status", "pass" if sim and sim["ok"] else "fail")
+    ctx = certificate_context(cert, now)
+    ctx.update(_head(design, "paper", status, "simulation", now))
+    ctx.update(kind="simulation", simulation=sim,
+               sentence=sim["sentence"] if sim else "No simulation result.")
+    ctx["data"] = {"map": ctx["data"]["map"], "replay": sim["replay"] if sim else None}
+    return ctx
+
+
+def render_simulation_html(design, sim_result, now=None) -> str:
+    """The simulation report: the design's map and tables with the simulation on top."""
+    return _render(simulation_report_context(design, sim_result, now))
+
+
+def write_simulation_report(path, design, sim_result) -> None:
+    write_text_atomic(path, render_simulation_html(design, sim_result))
+
+
+# --------------------------------------------------------------------------- the example reports
+def regenerate_case_reports(cases_dir="cases", reports_dir="reports", simulate: bool = True, method: str = "paper",
+                            progress=None) -> list[Path]:
+    """Size every ``cases_dir/*.graphml`` and write ``reports_dir/<stem>.html`` (what ``size`` writes).
+
+    With ``simulate`` a short simulation is added to feasible designs when the simulator is
+    installed (as ``skydesign size`` does). Returns the written paths.
+    """
+    from skydesign import pipeline
+
+    cases = sorted(Path(cases_dir).glob("*.graphml"))
+    out = []
+    for case in cases:
+        if case.name.endswith(".sized.graphml"):
+            continue
+        net, params, _ = pipeline.load(case)
+        result = pipeline.size(net, params, method=method)
+        sim = _short_simulation(result.design) if simulate and result.feasible else None
+        report, _ = pipeline.default_outputs(case, Path(reports_dir) / (case.name[: -len(".graphml")] + ".html"))
+        write_sizing_report(report, result, simulation=sim)
+        if progress:
+            progress(f"{case}: {result.status}, wrote {report} ({report.stat().st_size / 1024:.0f} KiB)")
+        out.append(report)
+    return out
+
+
+def _short_simulation(design):
+    try:
+        from skydesign.simulate import SwarmSettings, simulate
+    except ImportError:
+        return None
+    settings = SwarmSettings(uavs=min(40, 4 * max(1, int((design.network.kind == 0).sum()))), seed=0)
+    return simulate(design, settings)

@@ -1,0 +1,155 @@
+"""Small inline SVG charts for the report (no plotting library, no external resources).
+
+Every function returns an SVG string; text in it is escaped here, so the caller may mark it safe.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from markupsafe import escape
+
+MODE_COLOURS = ("#9aa3ad", "#3b7dd8", "#e08a2e", "#3e9e6a", "#8a5cc2", "#c2410c", "#2a9aa6", "#b5a33a")
+
+
+def nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
+    """Round tick values covering [lo, hi]."""
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        return [lo]
+    raw = (hi - lo) / max(n, 1)
+    mag = 10 ** math.floor(math.log10(raw))
+    step = min((s * mag for s in (1, 2, 2.5, 5, 10) if s * mag >= raw), default=10 * mag)
+    start = math.ceil(lo / step) * step
+    out = []
+    v = start
+    while v <= hi + 1e-9 * step:
+        out.append(round(v, 10))
+        v += step
+    return out
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def bucket_min(t: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
+    """Thin a series to at most ``buckets`` points keeping each bucket's minimum (the worst moment)."""
+    if len(t) <= buckets:
+        return t, y
+    edges = np.linspace(0, len(t), buckets + 1).astype(int)
+    tt, yy = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b <= a:
+            continue
+        seg = y[a:b]
+        if np.all(~np.isfinite(seg)):
+            continue
+        k = a + int(np.nanargmin(seg))
+        tt.append(t[k])
+        yy.append(y[k])
+    return np.asarray(tt), np.asarray(yy)
+
+
+def line_chart(t, series, hlines=(), xlabel="time (s)", ylabel="", width=760, height=260, title="") -> str:
+    """A line chart: ``series`` = [(values, label, colour)], ``hlines`` = [(y, label, colour)]."""
+    t = np.asarray(t, dtype=float)
+    ml, mr, mt, mb = 58, 16, 14, 38
+    pw, ph = width - ml - mr, height - mt - mb
+    ys = [np.asarray(v, dtype=float) for v, _, _ in series]
+    finite = np.concatenate([y[np.isfinite(y)] for y in ys] + [np.asarray([h for h, _, _ in hlines], dtype=float)])
+    if len(t) == 0 or finite.size == 0:
+        return ""
+    y0 = min(0.0, float(finite.min()))
+    y1 = float(finite.max()) * 1.08 or 1.0
+    x0, x1 = float(t.min()), float(t.max())
+    if x1 <= x0:
+        x1 = x0 + 1.0
+
+    def sx(v):
+        return ml + (v - x0) / (x1 - x0) * pw
+
+    def sy(v):
+        return mt + ph - (v - y0) / (y1 - y0) * ph
+
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" class="chart" viewBox="0 0 {width} {height}" role="img" aria-label="{escape(title or ylabel)}">']
+    parts.append(f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="#fff" stroke="#c8cdd3"/>')
+    for v in nice_ticks(y0, y1):
+        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{sy(v):.1f}" y2="{sy(v):.1f}" stroke="#eceef1"/>'
+                     f'<text x="{ml - 6}" y="{sy(v) + 4:.1f}" text-anchor="end">{_fmt(v)}</text>')
+    for v in nice_ticks(x0, x1, 8):
+        parts.append(f'<line x1="{sx(v):.1f}" x2="{sx(v):.1f}" y1="{mt + ph}" y2="{mt + ph + 4}" stroke="#888"/>'
+                     f'<text x="{sx(v):.1f}" y="{mt + ph + 16}" text-anchor="middle">{_fmt(v)}</text>')
+    for (values, label, colour), y in zip(series, ys):
+        tt, yy = bucket_min(t, y, 1200)
+        path, pen = [], "M"
+        for a, b in zip(tt, yy):
+            if not np.isfinite(b):
+                pen = "M"
+                continue
+            path.append(f"{pen}{sx(a):.1f},{sy(b):.1f}")
+            pen = "L"
+        if path:
+            parts.append(f'<path d="{"".join(path)}" fill="none" stroke="{escape(colour)}" stroke-width="1.6"><title>{escape(label)}</title></path>')
+    for h, label, colour in hlines:
+        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{sy(h):.1f}" y2="{sy(h):.1f}" stroke="{escape(colour)}" stroke-width="1.4" stroke-dasharray="6 4"/>'
+                     f'<text x="{ml + pw - 4}" y="{sy(h) - 5:.1f}" text-anchor="end" fill="{escape(colour)}" font-weight="600">{escape(label)}</text>')
+    parts.append(f'<text x="{ml + pw / 2}" y="{height - 4}" text-anchor="middle">{escape(xlabel)}</text>')
+    parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
+    # legend
+    lx = ml + 8
+    for _, label, colour in series:
+        parts.append(f'<line x1="{lx}" x2="{lx + 18}" y1="{mt + 12}" y2="{mt + 12}" stroke="{escape(colour)}" stroke-width="2"/>'
+                     f'<text x="{lx + 22}" y="{mt + 16}">{escape(label)}</text>')
+        lx += 30 + 7 * len(label)
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def mode_strip(t, modes, mode_names, width=760, max_rows=400) -> str:
+    """Each UAV's mode over time: one row per UAV, one colour per mode (run-length rectangles)."""
+    t = np.asarray(t, dtype=float)
+    m = np.asarray(modes)
+    if m.ndim != 2 or len(t) == 0 or m.shape[0] != len(t):
+        return ""
+    T, N = m.shape
+    rows = min(N, max_rows)
+    row_h = max(2.0, min(10.0, 420.0 / rows))
+    ml, mr, mt, mb = 58, 16, 8, 56
+    pw = width - ml - mr
+    ph = rows * row_h
+    height = mt + ph + mb
+    x0, x1 = float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0
+    dt = np.diff(t).mean() if T > 1 else 1.0
+
+    def sx(v):
+        return ml + (v - x0) / (x1 - x0) * pw
+
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" class="chart" viewBox="0 0 {width} {height:.0f}" role="img" aria-label="mode of each UAV over time">']
+    parts.append(f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph:.1f}" fill="#f7f8fa" stroke="#c8cdd3"/>')
+    for i in range(rows):
+        col = m[:, i]
+        change = np.flatnonzero(np.diff(col) != 0) + 1
+        starts = np.concatenate([[0], change])
+        ends = np.concatenate([change, [T]])
+        y = mt + i * row_h
+        for a, b in zip(starts, ends):
+            k = int(col[a])
+            if k < 0:
+                continue
+            xa = sx(t[a])
+            xb = sx(t[b - 1] + dt) if b - 1 < T else sx(x1)
+            parts.append(f'<rect x="{xa:.1f}" y="{y:.1f}" width="{max(xb - xa, 0.5):.1f}" height="{row_h * 0.86:.1f}" fill="{MODE_COLOURS[k % len(MODE_COLOURS)]}"/>')
+    step = max(1, rows // 10)
+    for i in range(0, rows, step):
+        parts.append(f'<text x="{ml - 6}" y="{mt + i * row_h + row_h:.1f}" text-anchor="end">{i + 1}</text>')
+    for v in nice_ticks(x0, x1, 8):
+        parts.append(f'<text x="{sx(v):.1f}" y="{mt + ph + 14:.1f}" text-anchor="middle">{_fmt(v)}</text>')
+    parts.append(f'<text x="{ml + pw / 2}" y="{mt + ph + 30:.1f}" text-anchor="middle">time (s); rows: UAVs{"" if rows == N else f" (first {rows} of {N})"}</text>')
+    lx = ml
+    for k, name in enumerate(mode_names):
+        parts.append(f'<rect x="{lx}" y="{mt + ph + 40:.1f}" width="12" height="10" fill="{MODE_COLOURS[k % len(MODE_COLOURS)]}"/>'
+                     f'<text x="{lx + 16}" y="{mt + ph + 49:.1f}">{escape(str(name))}</text>')
+        lx += 30 + 7 * len(str(name))
+    parts.append("</svg>")
+    return "".join(parts)
