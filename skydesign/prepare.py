@@ -311,6 +311,12 @@ def _read_streets(raw: RawGraph, crs: str | None) -> _Streets:
             problems.append(f"node {str(node)!r} has x = {data.get('x')!r}, y = {data.get('y')!r}: give both as numbers in the CRS's units")
         xy_in[i] = (x, y)
 
+    z = np.array([_number(d.get("z")) for _, d in G.nodes(data=True)])
+    if np.isfinite(z).any() and np.nanmax(z) - np.nanmin(z) > 1e-3:
+        warnings.append(
+            f"{raw.path}: node z values from {np.nanmin(z):g} to {np.nanmax(z):g} are ignored: the prepared "
+            "airways are all at one altitude (set the graph attribute altitude to choose it)"
+        )
     crs_text = crs if crs is not None else graph_attrs.get("crs")
     if crs is not None and graph_attrs.get("crs") is not None and str(crs).lower() != str(graph_attrs["crs"]).lower():
         warnings.append(f"{raw.path}: --crs {crs} overrides the file's crs {graph_attrs['crs']}")
@@ -421,9 +427,9 @@ def _edge_lines(source, xy_m, u, v, refs, wkt, geoms, frame, warnings) -> np.nda
             )
         coords[start] = pu
         coords[end] = pv
-        for j, e in enumerate(bent):
-            c = coords[first[j]:last[j] + 1]
-            lines[e] = shapely.linestrings(c[::-1] if flip[j] else c)
+        bent_lines = shapely.linestrings(coords, indices=which)
+        bent_lines[flip] = shapely.reverse(bent_lines[flip])
+        lines[bent] = bent_lines
     return lines
 
 
@@ -498,10 +504,11 @@ def _rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarra
 
     Returns the new lines and the number of interior vertices dropped from each.
     """
-    out = np.empty(len(lines_m), dtype=object)
+    out = lines_m.copy()  # an end at a single node is already on it: only cluster ends move
     dropped = np.zeros(len(lines_m), dtype=np.int64)
-    for e, line in enumerate(lines_m):
-        c = shapely.get_coordinates(line)[1:-1]
+    moved = np.flatnonzero((areas[a] != None) | (areas[b] != None))  # noqa: E711 (object array)
+    for e in moved:
+        c = shapely.get_coordinates(lines_m[e])[1:-1]
         n0 = len(c)
         if len(c) and areas[a[e]] is not None:
             inside = shapely.contains_xy(areas[a[e]], c[:, 0], c[:, 1])
@@ -538,10 +545,11 @@ def merge_parallel(lines: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance_m:
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     sizes = np.diff(np.r_[starts, m])
     ii, jj = [], []
-    for s, g in zip(starts[sizes > 1], sizes[sizes > 1]):
+    for g in np.unique(sizes[sizes > 1]):  # all groups of one size at once
         p, q = np.triu_indices(g, k=1)
-        ii.append(order[s + p])
-        jj.append(order[s + q])
+        base = starts[sizes == g][:, None]
+        ii.append(order[(base + p).ravel()])
+        jj.append(order[(base + q).ravel()])
     if not ii:
         return np.arange(m)
     ii = np.concatenate(ii)
@@ -747,8 +755,18 @@ def _build_graph(st, members_of, centre, lines, a, b, forward, keep, chains, gro
     G.graph.update(st.graph_attrs)
     if st.frame.crs_text is not None:
         G.graph["crs"] = st.frame.crs_text
-    # intersection ids: the node's own id, or its members' ids joined by '+'
-    ids = [st.node_ids[m[0]] if len(m) == 1 else "+".join(sorted(st.node_ids[i] for i in m)) for m in members_of]
+    # intersection ids: the node's own id, or its members' ids joined by '+' (primed if that is
+    # already the id of another input node)
+    taken = set(st.node_ids)
+    ids = []
+    for m in members_of:
+        nid = st.node_ids[m[0]]
+        if len(m) > 1:
+            nid = "+".join(sorted(st.node_ids[i] for i in m))
+            while nid in taken:
+                nid += "'"
+            taken.add(nid)
+        ids.append(nid)
     used = np.zeros(len(centre), dtype=bool)
     used[a[chains]] = True
     used[b[chains]] = True
@@ -802,6 +820,8 @@ def _build_graph(st, members_of, centre, lines, a, b, forward, keep, chains, gro
         if len(coords_m) > 2:
             for j, (x, y) in enumerate(st.frame.from_m(coords_m[1:-1]), start=1):
                 nid = f"{chain_id}#{j}"
+                while nid in G:  # an input node already has this id (never in OSMnx files)
+                    nid += "'"
                 G.add_node(nid, x=float(x), y=float(y), role="bend", source_nodes="[]", source_edges=edge_attrs["source_edges"])
                 seq.append(nid)
             bends += len(coords_m) - 2

@@ -19,7 +19,7 @@ import shapely
 from pyproj import Geod
 
 from skydesign.errors import InputError
-from skydesign.io import parse_graph, read_graph
+from skydesign.io import read_graph
 from skydesign.network import build_network
 from skydesign.prepare import (
     clip_stubs,
@@ -258,6 +258,25 @@ def test_every_input_problem_is_reported_at_once():
         prepare(G)
     with pytest.raises(InputError, match="simplify_tolerance_m"):
         prepare(G, simplify_tolerance_m=-1)
+
+
+def test_ids_never_collide_and_node_z_is_flattened_with_a_warning():
+    G = nx.Graph()
+    G.add_node("a", x=0.0, y=0.0, z=5.0)
+    G.add_node("b", x=3.0, y=0.0, z=0.0)  # within 10 m of a: the intersection "a+b"
+    G.add_node("a+b", x=200.0, y=0.0, z=0.0)  # an input node already called so
+    G.add_node("a+b'~a+b#1", x=100.0, y=300.0)  # ... and one called as the bend of a+b'~a+b
+    G.add_node("c", x=100.0, y=400.0)
+    G.add_edge("a", "a+b", geometry="LINESTRING (0 0, 100 50, 200 0)")
+    G.add_edge("a+b'~a+b#1", "c")
+    G.add_edge("a", "b")
+    prepared = prepare(G)
+    H = prepared.graph
+    assert {"a+b", "a+b'", "a+b'~a+b#1", "a+b'~a+b#1'"} == set(H) - {"c"}
+    assert H.nodes["a+b'~a+b#1'"]["role"] == "bend" and H.nodes["a+b'~a+b#1"]["y"] == 300.0
+    assert any("altitude" in w for w in prepared.warnings)
+    net = build_network(H)
+    assert net.n_airways == 3 and np.all(net.xyz[:, 2] == 0.0)
 
 
 def test_no_crs_degree_like_values_warn():
