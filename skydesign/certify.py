@@ -222,6 +222,9 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
                 f"widen r_IS of airway {net.airway_name(e)} above {_fmt(req)} m, or straighten the connection")
     if r == "C1":
         u, w = net.edges[e]
+        if net.vertical[e]:
+            return (f"vertical connector {net.airway_name(e)} is {_fmt(act)} m long; its intersections (h_IT {_fmt(design.h_IT[u])} m and {_fmt(design.h_IT[w])} m) with r_a between them need more than {_fmt(req)} m",
+                    f"raise the upper node by {_fmt(req - act)} m or more, or lower the airway height h_AW")
         return (f"airway {net.airway_name(e)} is {_fmt(act)} m long; its intersections (r_IT {_fmt(design.r_IT[u])} m and {_fmt(design.r_IT[w])} m) with r_a between them need more than {_fmt(req)} m",
                 f"lengthen the airway by {_fmt(req - act)} m, shrink the intersections (--method exact may allow smaller radii), or narrow the airways")
     if r == "C2":

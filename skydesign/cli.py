@@ -157,13 +157,15 @@ def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_p
 @click.option("--method", type=click.Choice(["paper", "exact"]), default="paper", show_default=True,
               help="paper: Propositions 1-4 as stated; exact: least radii by exact geometry")
 @click.option("--maximize-width", is_flag=True, help="capacity mode: the largest r_AW the network can host")
+@click.option("--engine", type=click.Choice(["closed", "convex"]), default="closed", show_default=True,
+              help="closed form, or the cvxpy/Clarabel convex program (same answer; a cross-check)")
 @click.option("--output", "-o", "output", help="sized GraphML (default <stem>.sized.graphml beside the report)")
 @click.option("--report", "report_path", help="HTML report (default reports/<stem>.html)")
 @click.option("--no-report", is_flag=True, help="do not write the HTML report")
 @click.option("--simulate/--no-simulate", "run_simulation", default=True, show_default=True,
               help="a short end-to-end simulation in the report")
 @_guarded
-def size(network, method, maximize_width, output, report_path, no_report, run_simulation, json_path, quiet, config_path, crs, **kwargs):
+def size(network, method, maximize_width, engine, output, report_path, no_report, run_simulation, json_path, quiet, config_path, crs, **kwargs):
     """Size NETWORK: least r_IS per airway and r_IT per intersection (exit 0 feasible, 1 infeasible)."""
     from skydesign import pipeline
     from skydesign.formats import violations_text
@@ -177,7 +179,7 @@ def size(network, method, maximize_width, output, report_path, no_report, run_si
     refuse_overwriting_input(output_file, network)
     if not no_report:
         refuse_overwriting_input(report_file, network)
-    result = pipeline.size(net, params, method=method, maximize_width=maximize_width,
+    result = pipeline.size(net, params, method=method, maximize_width=maximize_width, engine=engine,
                            progress=lambda msg: log.info("%s", msg))
     d = result.design
     log.info("%s: %s (method %s)", network, result.status.upper(), method)
@@ -233,6 +235,7 @@ def _size_summary(result) -> str:
         if result.max_r_AW_local is not None and len(result.max_r_AW_local):
             lines.append(f"    90 % of the airways could host r_AW = {np.quantile(result.max_r_AW_local, 0.1):.4g} m on their own conditions")
     lines.append(f"  {result.status.upper()}: {len(result.violations)} violation(s)")
+    lines += [f"  note: {note}" for note in result.notes]
     return "\n".join(lines) + "\n"
 
 

@@ -237,6 +237,16 @@ def _bisect(ok, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return lo
 
 
+def _limits(ok, k: int, cap: float) -> np.ndarray:
+    """Per condition: ``cap`` where it holds at ``cap``, 0 where it fails as r_AW -> 0, else its limit."""
+    zero = np.zeros(k)
+    top = np.full(k, cap)
+    at_cap = ok(top)
+    at_zero = ok(zero)
+    lim = np.where(at_zero, _bisect(ok, zero, top), 0.0)
+    return np.where(at_cap, cap, lim)
+
+
 def capacity(network: Network, params: Params, progress=None) -> Capacity:
     """The widest uniform carriageway width ``r_AW`` the network hosts (paper method), and where it binds.
 
@@ -274,8 +284,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         def c1_ok(r):
             return radius.at(u, r) + radius.at(v, r) + params.r_a < length[level]
 
-        zero = np.zeros(len(level))
-        lim = np.where(c1_ok(zero + 1e-12), _bisect(c1_ok, zero, zero + cap), 0.0)
+        lim = _limits(c1_ok, len(level), cap)
         take(level, lim, "C1")
         vert = np.flatnonzero(vertical)
         bad_v = length[vert] <= (h_IT[edges[vert, 0]] + h_IT[edges[vert, 1]]) / 2 + params.r_a
@@ -288,8 +297,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         def p2_ok(r):
             return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i]) + np.hypot(params.h_AW, 2 * r + r_IS[j])) / 2 < d
 
-        z0 = np.zeros(len(i))
-        lim = np.where(p2_ok(z0), _bisect(p2_ok, z0, z0 + cap), 0.0)
+        lim = _limits(p2_ok, len(i), cap)
         take(i, lim, "P2")
         take(j, lim, "P2")
         # C2 pairs of intersections
@@ -300,8 +308,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         def c2_ok(r):
             return np.hypot(np.maximum(0.0, d_ab - radius.at(a, r) - radius.at(b, r)), gap) > params.r_a
 
-        z0 = np.zeros(len(a))
-        lim = np.where(c2_ok(z0), _bisect(c2_ok, z0, z0 + cap), 0.0)
+        lim = _limits(c2_ok, len(a), cap)
         np.minimum.at(per_node, a, lim)
         np.minimum.at(per_node, b, lim)
         # C3 pairs (node, foreign airway)
@@ -318,8 +325,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
             reach = np.where(vertical[ce], np.hypot(params.h_AW, 2 * r + r_IS[ce]) / 2, r + r_IS[ce] / 2)
             return np.hypot(np.maximum(0.0, d_ve - radius.at(cv, r) - reach), gap3) > params.r_a
 
-        z0 = np.zeros(len(cv))
-        lim = np.where(c3_ok(z0), _bisect(c3_ok, z0, z0 + cap), 0.0)
+        lim = _limits(c3_ok, len(cv), cap)
         take(ce, lim, "C3")
         np.minimum.at(per_node, cv, lim)
         # an airway is limited by the C2/C3 limits of its end nodes too
@@ -333,18 +339,49 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         cap = min(2.0 * cap, float(length.max()))
 
 
+# --------------------------------------------------------------------------- diagnosis
+def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Certificate, str]:
+    """Add to each violation of an infeasible least design the widest r_AW that would pass there."""
+    from dataclasses import replace
+
+    cap = capacity(network, params)
+    index = network.index
+    edge_of = {tuple(sorted((int(u), int(v)))): e for e, (u, v) in enumerate(network.edges)}
+    out = []
+    for v in cert.violations:
+        airways = [v.where["airway"]] if "airway" in v.where else v.where.get("airways", [])
+        limits = [cap.per_airway[edge_of[tuple(sorted((index[a], index[b])))]] for a, b in airways]
+        nodes = [v.where["node"]] if "node" in v.where else v.where.get("nodes", [])
+        limits += [cap.per_node[index[n]] for n in nodes]
+        if limits and v.rule in ("C1", "C2", "C3", "P2"):
+            widest = min(limits)
+            hint = (f"; the widest carriageway that passes here is r_AW = {widest:.3g} m" if widest > 0
+                    else "; no carriageway width passes here")
+            v = replace(v, fix=v.fix + hint)
+        out.append(v)
+    if cap.max_r_AW > 0:
+        note = (f"no design exists with r_AW = {params.r_AW:g} m; the widest uniform carriageway this network "
+                f"hosts is r_AW = {cap.max_r_AW:.4g} m (skydesign size --maximize-width)")
+    else:
+        note = "no design exists at any carriageway width: the violations name the airways and nodes to change"
+    return replace(cert, violations=tuple(out)), note
+
+
 # --------------------------------------------------------------------------- size
 def size(
     network: Network,
     params: Params,
     method: str = "paper",
     maximize_width: bool = False,
+    engine: str = "closed",
     progress=None,
 ) -> SizingResult:
     """Size a network: the least design by ``method`` (``paper`` or ``exact``), certified.
 
     With ``maximize_width`` the carriageway width ``r_AW`` is the largest the geometry hosts
     (``params.r_AW`` is then ignored) and the design is the least one at that width.
+    ``engine="convex"`` solves the paper method's program with cvxpy/Clarabel instead of the closed
+    form (the same answer to solver tolerance; for cross-checking).
     """
     if method not in SIZING_METHODS:
         raise InputError(f"--method must be paper or exact for size, not {method!r}")
@@ -362,6 +399,18 @@ def size(
         else:
             params = params.with_(r_AW=max_r)
     design, bind_is, bind_it = least_design(network, params)
+    if engine == "convex":
+        from skydesign.convex import solve
+
+        if progress:
+            progress("convex program (cvxpy + Clarabel)")
+        solved = solve(network, params, design)
+        if solved.status == "feasible":
+            design, bind_it = solved.design, solved.binding_r_IT
+        else:
+            notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
+    elif engine != "closed":
+        raise InputError(f"--engine must be closed or convex, not {engine!r}")
     paper_r_IT = design.r_IT.copy()
     if method == "exact":
         from skydesign.exact_sizing import exact_radii
@@ -372,6 +421,9 @@ def size(
         design = Design(network, design.params, design.r_IS, r_IT_exact, design.h_IT, design.r_AW)
         bind_it = bind_exact
     cert = certify(design, "paper" if method == "paper" else "exact")
+    if not cert.certified and not maximize_width:
+        cert, note = _diagnose(network, params, cert)
+        notes.append(note)
     return SizingResult(
         design=design,
         method=method,

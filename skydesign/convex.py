@@ -1,0 +1,193 @@
+"""The sizing problem as a convex program (cvxpy + Clarabel), geometry.md §4.
+
+Variables ``r_IS_e``, ``r_IT_v``, ``t_e ≥ D_e`` and, in capacity mode, ``r_AW`` (uniform or per
+airway). Proposition 3 is a pair of second-order cones per pair of airways at a node,
+
+    r_IT_v - margin ≥ ‖(w_j, (r_a + (t_j + t_k)/2) / (2 sin(θ_jk/2)))‖   (and the same with w_k),
+
+P1, P4, C1, C4, T linear, P2/C2/C3 linear in the variables for the candidate pairs of a spatial index.
+Every constraint is built over arrays (one cvxpy constraint per rule, not per pair), and labelled by
+rule so that a status or a dual maps back to the rule. Strict inequalities get ``+ margin``.
+
+The least design is the optimum of any strictly increasing objective; we minimise
+``Σ r_IT + Σ r_IS``. In capacity mode we maximise the width (with a tiny pull on the radii to make
+the optimum unique).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from skydesign import propositions as P
+from skydesign.design import Design
+from skydesign.errors import SolverFailure
+from skydesign.geometry import airway_z_range, point_segment_distance
+from skydesign.network import Network, TERMINATION
+from skydesign.params import Params
+
+
+@dataclass(frozen=True, eq=False)
+class ConvexResult:
+    """Outcome of the convex program.
+
+    ``status`` is ``"feasible"`` or ``"infeasible"`` (anything else raises `SolverFailure`).
+    ``binding_r_IT`` per node: the rule whose constraint sets ``r_IT`` at the optimum.
+    """
+
+    status: str
+    design: Design | None
+    binding_r_IT: np.ndarray | None
+    max_r_AW: float | None
+    compile_s: float
+    solve_s: float
+    n_constraints: int
+
+
+def _candidate_pairs(design: Design):
+    """P2, C2, C3 candidates at a trial design (pairs that cannot fail there are left out)."""
+    net = design.network
+    p2 = P.p2_pairs(design)
+    a, b, _ = P.c2_pairs(design)
+    z = net.xyz[:, 2]
+    h = design.params.h_AW
+    gap2 = np.maximum(0.0, np.abs(z[a] - z[b]) - h)
+    v, e, _ = P.c3_pairs(design)
+    seg_a = net.xyz[net.edges[e, 0], :2]
+    seg_b = net.xyz[net.edges[e, 1], :2]
+    d_ve = point_segment_distance(net.xyz[v, :2], seg_a, seg_b)
+    zl, zh = airway_z_range(design)
+    gap3 = np.maximum(0.0, np.maximum(z[v] - h / 2 - zh[e], zl[e] - z[v] - h / 2))
+    d_ab = np.linalg.norm(net.xyz[a, :2] - net.xyz[b, :2], axis=1)
+    return p2, (a, b, d_ab, gap2), (v, e, d_ve, gap3)
+
+
+def solve(
+    network: Network,
+    params: Params,
+    trial: Design,
+    maximize_width: bool = False,
+    per_airway: bool = False,
+    solver_options: dict | None = None,
+) -> ConvexResult:
+    """Solve the sizing program; ``trial`` is a design whose neighbourhoods give the candidate pairs.
+
+    Raises `SolverFailure` for any status other than optimal or infeasible (an inaccurate status is
+    never taken as an answer).
+    """
+    t0 = time.perf_counter()
+    m, n = network.n_airways, network.n_nodes
+    r_a, h, margin = params.r_a, params.h_AW, params.margin
+    r_IS = cp.Variable(m, name="r_IS")
+    r_IT = cp.Variable(n, name="r_IT")
+    t = cp.Variable(m, name="t")  # t_e >= D_e
+    if maximize_width:
+        r_AW = cp.Variable(m if per_airway else 1, name="r_AW", nonneg=True)
+        r_AW_e = r_AW if per_airway else r_AW[np.zeros(m, dtype=int)]
+    else:
+        r_AW = None
+        r_AW_e = np.full(m, params.r_AW)
+    w = r_AW_e + r_IS / 2
+    cons: dict[str, list] = {}
+    node_req: list[tuple[str, np.ndarray, object]] = []  # (rule, node index, requirement expression)
+
+    def add(rule, c):
+        cons.setdefault(rule, []).append(c)
+
+    add("P1", r_IS >= r_a + margin)
+    cnode, cj, ck, csin = P.connection_pairs(network)
+    if len(cnode):
+        req = P.p4_required(r_a, csin) + margin
+        add("P4", r_IS[cj] >= req)
+        add("P4", r_IS[ck] >= req)
+    add("D", cp.SOC(t, cp.vstack([np.full(m, h), 2 * r_AW_e + r_IS]), axis=0))
+    pnode, pj, pk, psin = P.level_pairs(network)
+    if len(pnode):
+        along = (r_a + (t[pj] + t[pk]) / 2) / (2 * np.maximum(psin, P.MIN_SIN_HALF))
+        for wide in (w[pj], w[pk]):
+            add("P3", cp.SOC(r_IT[pnode] - margin, cp.vstack([wide, along]), axis=0))
+        node_req.append(("P3", pnode, None))
+    turning = np.flatnonzero(network.kind != TERMINATION)
+    if len(turning) and params.r_t > 0:
+        add("C4", r_IT[turning] >= params.r_t)
+        node_req.append(("C4", turning, np.full(len(turning), params.r_t)))
+    tnode, tair = P.level_ends(network)
+    sel = P.t_required_nodes(network)
+    tnode, tair = tnode[sel], tair[sel]
+    if len(tnode):
+        add("T", r_IT[tnode] >= w[tair])
+        node_req.append(("T", tnode, w[tair]))
+    vnode, vair, vlevel = P.vertical_ends(network)
+    if len(vnode):
+        vreq = t[vair] / 2 + np.where(vlevel, r_a + margin, 0.0)
+        add("V", r_IT[vnode] >= vreq)
+        node_req.append(("V", vnode, vreq))
+    level = np.flatnonzero(~network.vertical)
+    if len(level):
+        u, v = network.edges[level, 0], network.edges[level, 1]
+        add("C1", r_IT[u] + r_IT[v] <= network.length_m[level] - r_a - margin)
+    (i, j, d), (a, b, d_ab, gap2), (cv, ce, d_ve, gap3) = _candidate_pairs(trial)
+    if len(i):
+        add("P2", (t[i] + t[j]) / 2 <= d - r_a - margin)
+    near = gap2 < r_a
+    if near.any():
+        add("C2", r_IT[a[near]] + r_IT[b[near]] <= d_ab[near] - np.sqrt(r_a**2 - gap2[near] ** 2) - margin)
+    near = gap3 < r_a
+    if near.any():
+        e = ce[near]
+        reach = cp.hstack([w[k] if not network.vertical[k] else t[k] / 2 for k in e]) if network.vertical[e].any() else w[e]
+        add("C3", r_IT[cv[near]] + reach <= d_ve[near] - np.sqrt(r_a**2 - gap3[near] ** 2) - margin)
+    constraints = [c for group in cons.values() for c in group]
+    size_terms = cp.sum(r_IT) + cp.sum(r_IS)
+    if maximize_width:
+        objective = cp.Maximize(cp.sum(r_AW) - 1e-7 * size_terms / max(m + n, 1))
+    else:
+        objective = cp.Minimize(size_terms)
+    problem = cp.Problem(objective, constraints)
+    try:
+        data = problem.get_problem_data(cp.CLARABEL)
+        compile_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        problem.solve(solver=cp.CLARABEL, **(solver_options or {}))
+        solve_s = time.perf_counter() - t1
+    except cp.error.SolverError as exc:
+        raise SolverFailure(f"Clarabel failed: {exc}; try a larger --margin, or --engine closed") from None
+    del data
+    status = problem.status
+    if status in (cp.INFEASIBLE,):
+        return ConvexResult("infeasible", None, None, None, compile_s, solve_s, len(constraints))
+    if status != cp.OPTIMAL:
+        raise SolverFailure(
+            f"Clarabel returned status {status!r}, which is not a certificate; "
+            "try --engine closed (the closed form needs no solver) or rescale the network"
+        )
+    r_AW_val = np.broadcast_to(np.asarray(r_AW_e.value if maximize_width else r_AW_e, dtype=float), (m,)).copy()
+    design = Design(network, params if not maximize_width or per_airway else params.with_(r_AW=float(r_AW_val[0])),
+                    np.asarray(r_IS.value, dtype=float), np.asarray(r_IT.value, dtype=float),
+                    np.full(n, h), r_AW_val)
+    binding = _binding(network, node_req, design, pnode, pj, pk, psin, r_a, margin)
+    max_r = float(r_AW_val.min()) if maximize_width else None
+    return ConvexResult("feasible", design, binding, max_r, compile_s, solve_s, len(constraints))
+
+
+def _binding(network, node_req, design, pnode, pj, pk, psin, r_a, margin):
+    """Per node, the rule whose requirement expression is largest at the optimum."""
+    n = network.n_nodes
+    best = np.full(n, -np.inf)
+    rule = np.full(n, "", dtype=object)
+    t = design.D
+    for name, nodes, expr in node_req:
+        if name == "P3":
+            req = P.p3_required(r_a, design.w[pj], design.w[pk], t[pj], t[pk], psin) + margin
+        else:
+            req = np.asarray(expr.value if hasattr(expr, "value") else expr, dtype=float)
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, nodes, req)
+        with np.errstate(invalid="ignore"):
+            better = np.isfinite(top) & (top > best + 1e-7 * np.maximum(1.0, np.abs(np.where(np.isfinite(top), top, 0.0))))
+        best = np.where(better, top, best)
+        rule[better] = name
+    return rule
