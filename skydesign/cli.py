@@ -233,10 +233,112 @@ def _size_summary(result) -> str:
     if result.max_r_AW is not None:
         lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
         if result.max_r_AW_local is not None and len(result.max_r_AW_local):
-            lines.append(f"    90 % of the airways could host r_AW = {np.quantile(result.max_r_AW_local, 0.1):.4g} m on their own conditions")
+            q50, q90 = np.quantile(result.max_r_AW_local, [0.5, 0.1])
+            lines.append(f"    on their own conditions, half of the airways could host r_AW = {q50:.4g} m, 90 % r_AW = {q90:.4g} m")
     lines.append(f"  {result.status.upper()}: {len(result.violations)} violation(s)")
     lines += [f"  note: {note}" for note in result.notes]
     return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- simulate
+@main.command()
+@click.argument("network", type=click.Path(dir_okay=False))
+@_param_options
+@click.option("--uavs", type=int, default=80, show_default=True, help="number of UAVs")
+@click.option("--seed", type=int, default=0, show_default=True, help="seed of the traffic (routes, speeds, spawns)")
+@click.option("--duration", "duration_s", type=float, help="simulated seconds (default: until every route ends, bounded)")
+@click.option("--dt", "dt_s", type=float, default=0.05, show_default=True, help="control step (s); sub-steps keep the barrier stable")
+@click.option("--mode", type=click.Choice(["highway", "waypoint"]), default="highway", show_default=True,
+              help="highway: finishing lines; waypoint: train-like lane following (baseline)")
+@click.option("--hub", type=click.Choice(["rotary", "direct"]), default="rotary", show_default=True,
+              help="rotary island through hubs, or direct highway mode (baseline)")
+@click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")
+@click.option("--r-is", "r_IS", type=float, help="uniform r_IS (m) for airways the file gives none")
+@click.option("--size/--no-size", "size_first", default=False,
+              help="size the network (paper method) first instead of flying the geometry stored in it")
+@click.option("--report", "report_path", help="write an HTML report of the run to FILE")
+@_guarded
+def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_first, report_path, json_path, quiet, config_path, crs, **kwargs):
+    """Fly UAVs through a sized NETWORK (exit 0 when every simulation check held, 1 otherwise)."""
+    from skydesign import pipeline
+    from skydesign.design import design_from_network
+    from skydesign.simulate import SwarmSettings
+    from skydesign.simulate import simulate as run_swarm
+
+    _setup_logging(quiet)
+    flags = _flags(kwargs)
+    net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
+    if size_first:
+        sized = pipeline.size(net, params)
+        if not sized.feasible:
+            raise InputError(f"{network} is infeasible with these parameters ({len(sized.violations)} violations): run skydesign size to see why")
+        design = sized.design
+    else:
+        design = design_from_network(net, params, r_IT=r_IT, r_IS=r_IS)
+    settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub)
+    last = [-1.0]
+
+    def progress(fraction, message=""):
+        if fraction - last[0] >= 0.1 or fraction >= 1.0:
+            last[0] = fraction
+            log.info("simulate: %3.0f %% %s", 100 * fraction, message)
+
+    result = run_swarm(design, settings, progress=progress)
+    m = result.metrics
+
+    def metres(x):
+        return "n/a" if x is None else f"{x:.3f} m"
+
+    click.echo(
+        f"skydesign simulate {network}: {m['status'].upper()}: {m['completed']}/{m['uavs']} routes completed, "
+        f"min separation {metres(m['min_separation_m'])} (between carriageways {metres(m['min_separation_cross_m'])}, "
+        f"r_a = {params.r_a:g} m), {m['collisions']} collisions, {m['containment_violations']} containment violations, "
+        f"{m['duration_s']:.1f} s simulated in {m['wall_s']:.1f} s\n", nl=False)
+    data = pipeline.base_json(net, design.params, "simulate", m["status"])
+    data["simulation"] = m
+    _emit_json(json_path, data)
+    if report_path:
+        from skydesign.report import write_simulation_report
+
+        write_simulation_report(report_path, design, result)
+        log.info("wrote %s", report_path)
+    return EXIT_OK if m["status"] == "pass" else EXIT_FAIL
+
+
+# --------------------------------------------------------------------------- prepare
+@main.command()
+@click.argument("network", type=click.Path(dir_okay=False))
+@click.option("--output", "-o", "output", help="airway network GraphML (default <stem>.airways.graphml beside the input)")
+@click.option("--crs", help="CRS of x/y when the file carries none, e.g. EPSG:4326")
+@click.option("--simplify-tolerance", "simplify_tolerance_m", type=float, default=2.0, show_default=True,
+              help="Douglas-Peucker tolerance (m) when bent streets become chains of straight airways")
+@click.option("--consolidate-tolerance", "consolidate_tolerance_m", type=float, default=10.0, show_default=True,
+              help="junction nodes closer than this (m) become one intersection")
+@click.option("--min-stub", "min_stub_m", type=float, default=20.0, show_default=True,
+              help="dead-end chains shorter than this (m) are clipped")
+@click.option("--quiet", "-q", is_flag=True, help="no progress on stderr")
+@_guarded
+def prepare(network, output, crs, simplify_tolerance_m, consolidate_tolerance_m, min_stub_m, quiet):
+    """Turn a street network (OSMnx / BlueSky GraphML) into straight airways that size and certify read."""
+    from pathlib import Path
+
+    from skydesign.io import read_graph
+    from skydesign.prepare import prepare as prepare_streets
+    from skydesign.prepare import write_prepared
+
+    _setup_logging(quiet)
+    raw = read_graph(network)
+    prepared = prepare_streets(raw, crs=crs, simplify_tolerance_m=simplify_tolerance_m,
+                               consolidate_tolerance_m=consolidate_tolerance_m, min_stub_m=min_stub_m)
+    for warning in prepared.warnings:
+        log.warning("%s", warning)
+    if output is None:
+        path = Path(network)
+        output = path.with_name(path.name.rsplit(".", 1)[0] + ".airways.graphml")
+    write_prepared(output, prepared)
+    click.echo(prepared.summary.line())
+    log.info("wrote %s", output)
+    return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover

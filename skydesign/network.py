@@ -360,10 +360,11 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
     ends: list[tuple] = []
     seen_dir: dict = {}
     r_IS_values: list[list] = []
+    bent_count = 0
     edge_iter = G.edges(keys=True, data=True) if multi else ((u, v, None, d) for u, v, d in G.edges(data=True))
     for u, v, key, data in edge_iter:
         if u == v:
-            problems.add("self-loop", f"edge {u}-{v} is a self-loop: an airway joins two different nodes; remove it")
+            problems.add("self-loop", f"edge {u}-{v} is a self-loop: an airway joins two different nodes; remove it (for a street network, run skydesign prepare first)")
             continue
         iu, iv = index[u], index[v]
         pair = (min(iu, iv), max(iu, iv))
@@ -371,8 +372,14 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
         count = seen_dir.get(direction, 0) + 1
         seen_dir[direction] = count
         if count == 2:
-            problems.add("duplicate", f"airway {u}-{v} appears more than once: keep one edge per airway (one per direction in a directed graph)")
+            problems.add("duplicate", f"airway {u}-{v} appears more than once: keep one edge per airway (one per direction in a directed graph); for a street network, skydesign prepare merges or splits parallel streets")
         ref = (u, v, key) if multi else (u, v)
+        if bent_count < 1 and isinstance(data.get("geometry"), str) and data["geometry"].count(",") >= 2:
+            bent_count += 1
+            warnings.append(
+                f"{raw.path}: edge {u}-{v} has a bent geometry (WKT with interior vertices), but an airway is the straight "
+                "segment between its nodes; run skydesign prepare to turn bent streets into chains of straight airways"
+            )
         if pair in pair_of:
             e = pair_of[pair]
             refs[e].append(ref)

@@ -10,7 +10,7 @@ import numpy as np
 
 from skydesign.certify import Certificate, certify
 from skydesign.design import Design, design_from_network
-from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows
+from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows  # noqa: F401
 from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, write_text_atomic
 from skydesign.network import KIND_NAMES, Network, build_network
 from skydesign.params import Params, read_config, resolve_params

@@ -1,0 +1,121 @@
+"""Benchmark of the core stages on synthetic grid cities (figures, not timed tests).
+
+    python benchmarks/bench_core.py [--sizes 1000 10000 100000] [--convex-max 10000]
+
+For each city (a jittered square grid of blocks, deterministic) it writes a GraphML file and prints
+the time of each stage, the ratio of each to networkx's own parse of the same file, and the peak
+RSS of ``skydesign size`` run as a separate process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+
+def grid_city(n_airways: int, spacing_m: float = 120.0, seed: int = 0) -> nx.Graph:
+    """A k x k grid (2 k (k - 1) ≈ n_airways airways) with nodes jittered by up to 10 % of a block."""
+    k = max(2, int(round((1 + math.sqrt(1 + 2 * n_airways)) / 2)))
+    rng = np.random.default_rng(seed)
+    jitter = rng.uniform(-0.1, 0.1, (k * k, 2)) * spacing_m
+    G = nx.Graph()
+    for i in range(k):
+        for j in range(k):
+            a = i * k + j
+            G.add_node(str(a), x=float(i * spacing_m + jitter[a, 0]), y=float(j * spacing_m + jitter[a, 1]))
+    for i in range(k):
+        for j in range(k):
+            a = i * k + j
+            if i + 1 < k:
+                G.add_edge(str(a), str(a + k))
+            if j + 1 < k:
+                G.add_edge(str(a), str(a + 1))
+    return G
+
+
+def timed(fn, *args, **kwargs):
+    t = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t
+
+
+def child_peak_rss_mb(cmd) -> tuple[float, float]:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t
+    return wall, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+
+
+def main() -> None:
+    from skydesign import convex
+    from skydesign.certify import certify
+    from skydesign.io import read_graph
+    from skydesign.network import build_network
+    from skydesign.params import Params
+    from skydesign.sizing import capacity, least_design, size
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
+    ap.add_argument("--convex-max", type=int, default=10000, help="largest city for the convex program")
+    args = ap.parse_args()
+    params = Params()
+    print(f"machine: {platform.machine()}, {platform.python_implementation()} {platform.python_version()}, "
+          f"{__import__('os').cpu_count()} cores")
+    header = f"{'airways':>8} {'stage':<28} {'seconds':>9} {'x parse':>8}"
+    print(header)
+    print("-" * len(header))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in args.sizes:
+            path = Path(tmp) / f"grid_{n}.graphml"
+            nx.write_graphml(grid_city(n), path)
+            _, t_nx = timed(nx.read_graphml, path)
+            raw, t_read = timed(read_graph, path)
+            net, t_build = timed(build_network, raw)
+            m = net.n_airways
+            result, t_size = timed(size, net, params)
+            _, t_cert_paper = timed(certify, result.design, "paper")
+            _, t_cert_both = timed(certify, result.design, "both")
+            _, t_cap = timed(capacity, net, params)
+            stages = [
+                ("networkx read_graphml", t_nx),
+                ("read (safe parse)", t_read),
+                ("validate + model", t_build),
+                ("size --method paper", t_size),
+                ("size end to end (in process)", t_read + t_build + t_size),
+                ("certify --method paper", t_cert_paper),
+                ("certify --method both", t_cert_both),
+                ("certify both end to end", t_read + t_build + t_cert_both),
+                ("capacity (uniform width)", t_cap),
+                ("size --maximize-width e2e", t_read + t_build + t_size + t_cap),
+            ]
+            if m <= args.convex_max:
+                design, _, _ = least_design(net, params)
+                solved, t_cvx = timed(convex.solve, net, params, design)
+                stages.append(("convex: cvxpy compile", solved.compile_s))
+                stages.append(("convex: Clarabel solve", solved.solve_s))
+            wall, rss = child_peak_rss_mb([sys.executable, "-m", "skydesign", "size", str(path), "--no-report",
+                                           "--no-simulate", "-q", "-o", str(Path(tmp) / f"out_{n}.graphml")])
+            stages.append(("skydesign size CLI (process)", wall))
+            for name, t in stages:
+                print(f"{m:>8} {name:<28} {t:>9.3f} {t / t_nx:>8.2f}")
+            print(f"{m:>8} {'peak RSS of size CLI (MB)':<28} {rss:>9.0f}")
+            rows.append((m, t_read + t_build + t_size))
+    if len(rows) >= 2:
+        ms, ts = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
+        slope = np.polyfit(ms, ts, 1)[0]
+        print(f"fitted exponent of size end to end vs airways: {slope:.2f}")
+
+
+if __name__ == "__main__":
+    main()
