@@ -224,6 +224,14 @@ def _render(context: dict) -> str:
 
 
 # --------------------------------------------------------------------------- simulation
+def _first(*values):
+    """The first value that is not None (arrays have no truth value)."""
+    for v in values:
+        if v is not None:
+            return v
+    return None
+
+
 def _get(obj, *names):
     """A field of a result object or mapping under the first of ``names`` it has."""
     if obj is None:
@@ -247,34 +255,47 @@ def simulation_context(sim, design) -> dict | None:
     t = _get(series, "t_s", "t")
     charts = {}
     replay = None
+    replay_legend = []
     if t is not None:
         t = np.asarray(t, dtype=float)
         sep = _get(series, "min_separation_m", "min_sep_m", "min_separation")
         cross = _get(series, "min_separation_cross_m", "min_sep_cross_m")
         lines = []
         if sep is not None and len(sep) == len(t):
-            lines.append((np.asarray(sep, dtype=float), "any two UAVs", "#3b7dd8"))
+            lines.append((t, np.asarray(sep, dtype=float), "any two UAVs", "#3b7dd8"))
         if cross is not None and len(cross) == len(t):
-            lines.append((np.asarray(cross, dtype=float), "different carriageways", "#e08a2e"))
+            lines.append((t, np.asarray(cross, dtype=float), "different carriageways", "#e08a2e"))
+        st, ss = _get(series, "sample_t_s"), _get(series, "sample_min_separation_m")
+        if st is not None and ss is not None and len(st) == len(ss) and len(st):
+            lines.append((np.asarray(st, dtype=float), np.asarray(ss, dtype=float), "nearest pair at the samples", "#9aa3ad"))
         if lines:
             charts["separation"] = Markup(svg.line_chart(
-                t, lines, hlines=[(r_a, f"r_a = {r_a:g} m", "#d62839")], ylabel="min separation (m)",
-                title="minimum separation between UAVs over time"))
-        arrived = _get(series, "completed", "arrived", "arrivals")
-        if arrived is not None and len(arrived) == len(t):
-            charts["arrivals"] = Markup(svg.line_chart(
-                t, [(np.asarray(arrived, dtype=float), "UAVs arrived", "#3e9e6a")], ylabel="UAVs arrived",
-                title="UAVs arrived over time", height=200))
-        mode_names = tuple(_get(series, "mode_names") or _get(sim, "mode_names") or ())
+                None, lines, hlines=[(r_a, f"r_a = {r_a:g} m", "#d62839")], ylabel="min separation (m)",
+                title="minimum separation between UAVs over time", y_cap=6 * r_a))
+        flow = []
+        arrive = _get(_get(sim, "traffic"), "arrive_s")
+        if arrive is not None:
+            a = np.sort(np.asarray(arrive, dtype=float))
+            a = a[np.isfinite(a)]
+            if len(a):
+                ta = np.concatenate([[t[0]], np.repeat(a, 2), [max(t[-1], a[-1])]])
+                ya = np.concatenate([[0.0], np.repeat(np.arange(len(a) + 1, dtype=float), 2)[1:-1], [float(len(a))]])
+                flow.append((ta, ya, "arrived (cumulative)", "#3e9e6a"))
+        in_flight = _get(series, "in_flight")
+        if in_flight is not None and len(in_flight) == len(t):
+            flow.append((t, np.asarray(in_flight, dtype=float), "in flight", "#3b7dd8"))
+        if flow:
+            charts["arrivals"] = Markup(svg.line_chart(None, flow, ylabel="UAVs", title="UAVs in flight and arrived", height=220))
+        mode_names = tuple(_first(_get(series, "mode_names"), _get(sim, "mode_names"), ()))
         modes = _get(series, "mode", "modes")
-        mode_t = _get(series, "mode_t_s", "sample_t_s") or t
+        mode_t = np.asarray(_first(_get(series, "mode_t_s", "sample_t_s"), t), dtype=float)
         if modes is not None:
             m = np.asarray(modes)
             if m.ndim == 2 and m.shape[0] != len(mode_t) and m.shape[1] == len(mode_t):
                 m = m.T
             charts["modes"] = Markup(svg.mode_strip(mode_t, m, mode_names or [f"mode {k}" for k in range(int(m.max()) + 1 if m.size else 0)]))
         positions = _get(series, "positions", "xy", "trajectory", "trajectories", "positions_m")
-        pos_t = _get(series, "positions_t_s", "trajectory_t_s", "sample_t_s", "mode_t_s") or t
+        pos_t = np.asarray(_first(_get(series, "positions_t_s", "trajectory_t_s", "sample_t_s", "mode_t_s"), t), dtype=float)
         if positions is not None:
             pos = np.asarray(positions, dtype=float)
             if pos.ndim == 3 and pos.shape[0] != len(pos_t) and pos.shape[1] == len(pos_t):
@@ -287,8 +308,9 @@ def simulation_context(sim, design) -> dict | None:
                 replay = mapdata.replay_data(design, pos_t, pos, m if m is not None and m.shape == (T, N) else None,
                                              mode_names or (), MAX_REPLAY_VALUES)
                 if replay is not None:
-                    replay["mode_colours"] = list(svg.MODE_COLOURS)
-    rows = []
+                    replay["mode_colours"] = svg.mode_colours(mode_names)
+                    replay_legend = [{"name": nm, "colour": c} for nm, c in zip(mode_names, replay["mode_colours"]) if c]
+    rows, extra = [], []
     labels = {
         "status": "verdict", "uavs": "UAVs", "completed": "completed their route", "duration_s": "simulated time (s)",
         "min_separation_m": "min separation, any two UAVs (m)",
@@ -299,13 +321,15 @@ def simulation_context(sim, design) -> dict | None:
     for key, value in metrics.items():
         if isinstance(value, (dict, list, tuple)):
             continue
-        rows.append({"key": key, "label": labels.get(key, key), "value": value})
+        (rows if key in labels else extra).append({"key": key, "label": labels.get(key, key), "value": value})
     return {
         "metrics": metrics,
         "rows": rows,
+        "extra": extra,
         "ok": metrics.get("status") == "pass",
         "charts": charts,
         "replay": replay,
+        "replay_legend": replay_legend,
         "replay_omitted": replay is None and _get(series, "positions", "xy", "trajectory", "trajectories", "positions_m") is not None,
         "sentence": _simulation_sentence(metrics, r_a),
     }
@@ -315,15 +339,25 @@ def _simulation_sentence(metrics: dict, r_a: float) -> str:
     if not metrics:
         return "The simulation ran; it reported no metrics."
     n, done = metrics.get("uavs"), metrics.get("completed")
-    sep = metrics.get("min_separation_m")
+    sep, cross = metrics.get("min_separation_m"), metrics.get("min_separation_cross_m")
     head = "Every simulation check held" if metrics.get("status") == "pass" else "A simulation check failed"
     parts = []
     if n is not None:
         parts.append(f"{done if done is not None else '?'} of {n} UAVs completed their routes")
     if sep is not None:
-        parts.append(f"the closest two UAVs came {float(sep):.3f} m apart (r_a = {r_a:g} m)")
+        coll = metrics.get("collision_distance_m")
+        parts.append(f"the closest two UAVs came {float(sep):.3f} m apart"
+                     + (f" (a collision is closer than {float(coll):g} m)" if coll is not None else ""))
+    if cross is not None:
+        parts.append(f"UAVs in different carriageways came {float(cross):.3f} m apart (they must stay more than r_a = {r_a:g} m apart)")
+    elif "min_separation_cross_m" in metrics:
+        radius = metrics.get("search_radius_m")
+        parts.append(f"UAVs in different carriageways never came within "
+                     + (f"{float(radius):.3g} m" if radius is not None else "the search radius") + f" (r_a = {r_a:g} m)")
     if metrics.get("collisions") is not None:
         parts.append(f"{metrics['collisions']} collision(s)")
+    if metrics.get("containment_violations") is not None:
+        parts.append(f"{metrics['containment_violations']} containment violation(s)")
     if metrics.get("throughput_per_min") is not None:
         parts.append(f"throughput {float(metrics['throughput_per_min']):.3g} UAVs/min")
     return head + (": " + "; ".join(parts) if parts else "") + "."
@@ -370,6 +404,7 @@ def sizing_context(result, simulation=None, now=None) -> dict:
         largest=_largest(d),
         max_r_AW=result.max_r_AW,
         min_clearance=cert.min_clearance_m,
+        clearance_cutoff=cert.clearance_cutoff_m if cert.method != "paper" else None,
         rules=_rule_table(cert.checks),
         violations=_violation_rows(result.violations, d),
         violations_title="Violations",
@@ -448,6 +483,7 @@ def certificate_context(cert, now=None) -> dict:
         largest=_largest(d),
         max_r_AW=None,
         min_clearance=cert.min_clearance_m,
+        clearance_cutoff=cert.clearance_cutoff_m if cert.method != "paper" else None,
         rules=_rule_table(cert.checks),
         violations=_violation_rows(cert.violations, d),
         violations_title="Violations",

@@ -10,7 +10,22 @@ import math
 import numpy as np
 from markupsafe import escape
 
-MODE_COLOURS = ("#9aa3ad", "#3b7dd8", "#e08a2e", "#3e9e6a", "#8a5cc2", "#c2410c", "#2a9aa6", "#b5a33a")
+MODE_COLOURS = ("#3b7dd8", "#e08a2e", "#3e9e6a", "#8a5cc2", "#c2410c", "#2a9aa6", "#b5a33a", "#9aa3ad")
+#: Fixed colours of the simulator's modes (others take the palette in turn); None = not drawn.
+MODE_COLOUR_BY_NAME = {"waiting": "#d5d9de", "highway": "#3b7dd8", "transit": "#e08a2e", "rotary": "#3e9e6a",
+                       "arrived": None, "waypoint": "#8a5cc2"}
+
+
+def mode_colours(mode_names) -> list:
+    """One colour per mode name (None: not drawn, e.g. arrived UAVs)."""
+    out, k = [], 0
+    for name in mode_names:
+        if str(name) in MODE_COLOUR_BY_NAME:
+            out.append(MODE_COLOUR_BY_NAME[str(name)])
+        else:
+            out.append(MODE_COLOURS[k % len(MODE_COLOURS)])
+            k += 1
+    return out
 
 
 def nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
@@ -51,18 +66,26 @@ def bucket_min(t: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, 
     return np.asarray(tt), np.asarray(yy)
 
 
-def line_chart(t, series, hlines=(), xlabel="time (s)", ylabel="", width=760, height=260, title="") -> str:
-    """A line chart: ``series`` = [(values, label, colour)], ``hlines`` = [(y, label, colour)]."""
-    t = np.asarray(t, dtype=float)
-    ml, mr, mt, mb = 58, 16, 14, 38
+def line_chart(_unused, series, hlines=(), xlabel="time (s)", ylabel="", width=760, height=260, title="",
+               y_cap=None) -> str:
+    """A line chart: ``series`` = [(t, values, label, colour)], ``hlines`` = [(y, label, colour)].
+
+    ``y_cap``: the axis ends there; larger values are drawn at the top edge.
+    """
+    ml, mr, mt, mb = 58, 16, 22, 38
     pw, ph = width - ml - mr, height - mt - mb
-    ys = [np.asarray(v, dtype=float) for v, _, _ in series]
+    ts = [np.asarray(t, dtype=float) for t, _, _, _ in series]
+    ys = [np.asarray(v, dtype=float) for _, v, _, _ in series]
     finite = np.concatenate([y[np.isfinite(y)] for y in ys] + [np.asarray([h for h, _, _ in hlines], dtype=float)])
-    if len(t) == 0 or finite.size == 0:
+    allt = np.concatenate(ts) if ts else np.zeros(0)
+    if allt.size == 0 or finite.size == 0:
         return ""
     y0 = min(0.0, float(finite.min()))
     y1 = float(finite.max()) * 1.08 or 1.0
-    x0, x1 = float(t.min()), float(t.max())
+    if y_cap is not None and y1 > y_cap:
+        y1 = float(y_cap)
+        ys = [np.minimum(y, y1) for y in ys]
+    x0, x1 = float(allt.min()), float(allt.max())
     if x1 <= x0:
         x1 = x0 + 1.0
 
@@ -80,7 +103,7 @@ def line_chart(t, series, hlines=(), xlabel="time (s)", ylabel="", width=760, he
     for v in nice_ticks(x0, x1, 8):
         parts.append(f'<line x1="{sx(v):.1f}" x2="{sx(v):.1f}" y1="{mt + ph}" y2="{mt + ph + 4}" stroke="#888"/>'
                      f'<text x="{sx(v):.1f}" y="{mt + ph + 16}" text-anchor="middle">{_fmt(v)}</text>')
-    for (values, label, colour), y in zip(series, ys):
+    for (_, _, label, colour), t, y in zip(series, ts, ys):
         tt, yy = bucket_min(t, y, 1200)
         path, pen = [], "M"
         for a, b in zip(tt, yy):
@@ -97,10 +120,10 @@ def line_chart(t, series, hlines=(), xlabel="time (s)", ylabel="", width=760, he
     parts.append(f'<text x="{ml + pw / 2}" y="{height - 4}" text-anchor="middle">{escape(xlabel)}</text>')
     parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
     # legend
-    lx = ml + 8
-    for _, label, colour in series:
-        parts.append(f'<line x1="{lx}" x2="{lx + 18}" y1="{mt + 12}" y2="{mt + 12}" stroke="{escape(colour)}" stroke-width="2"/>'
-                     f'<text x="{lx + 22}" y="{mt + 16}">{escape(label)}</text>')
+    lx = ml
+    for _, _, label, colour in series:
+        parts.append(f'<line x1="{lx}" x2="{lx + 18}" y1="{mt - 9}" y2="{mt - 9}" stroke="{escape(colour)}" stroke-width="2"/>'
+                     f'<text x="{lx + 22}" y="{mt - 5}">{escape(label)}</text>')
         lx += 30 + 7 * len(label)
     parts.append("</svg>")
     return "".join(parts)
@@ -113,6 +136,9 @@ def mode_strip(t, modes, mode_names, width=760, max_rows=400) -> str:
     if m.ndim != 2 or len(t) == 0 or m.shape[0] != len(t):
         return ""
     T, N = m.shape
+    top = int(m.max()) + 1 if m.size else 0
+    mode_names = list(mode_names) + [f"mode {k}" for k in range(len(mode_names), top)]
+    colours = mode_colours(mode_names)
     rows = min(N, max_rows)
     row_h = max(2.0, min(10.0, 420.0 / rows))
     ml, mr, mt, mb = 58, 16, 8, 56
@@ -135,11 +161,11 @@ def mode_strip(t, modes, mode_names, width=760, max_rows=400) -> str:
         y = mt + i * row_h
         for a, b in zip(starts, ends):
             k = int(col[a])
-            if k < 0:
+            if k < 0 or k >= len(colours) or colours[k] is None:
                 continue
             xa = sx(t[a])
             xb = sx(t[b - 1] + dt) if b - 1 < T else sx(x1)
-            parts.append(f'<rect x="{xa:.1f}" y="{y:.1f}" width="{max(xb - xa, 0.5):.1f}" height="{row_h * 0.86:.1f}" fill="{MODE_COLOURS[k % len(MODE_COLOURS)]}"/>')
+            parts.append(f'<rect x="{xa:.1f}" y="{y:.1f}" width="{max(xb - xa, 0.5):.1f}" height="{row_h * 0.86:.1f}" fill="{colours[k]}"/>')
     step = max(1, rows // 10)
     for i in range(0, rows, step):
         parts.append(f'<text x="{ml - 6}" y="{mt + i * row_h + row_h:.1f}" text-anchor="end">{i + 1}</text>')
@@ -148,7 +174,9 @@ def mode_strip(t, modes, mode_names, width=760, max_rows=400) -> str:
     parts.append(f'<text x="{ml + pw / 2}" y="{mt + ph + 30:.1f}" text-anchor="middle">time (s); rows: UAVs{"" if rows == N else f" (first {rows} of {N})"}</text>')
     lx = ml
     for k, name in enumerate(mode_names):
-        parts.append(f'<rect x="{lx}" y="{mt + ph + 40:.1f}" width="12" height="10" fill="{MODE_COLOURS[k % len(MODE_COLOURS)]}"/>'
+        if colours[k] is None:
+            continue
+        parts.append(f'<rect x="{lx}" y="{mt + ph + 40:.1f}" width="12" height="10" fill="{colours[k]}"/>'
                      f'<text x="{lx + 16}" y="{mt + ph + 49:.1f}">{escape(str(name))}</text>')
         lx += 30 + 7 * len(str(name))
     parts.append("</svg>")

@@ -208,14 +208,18 @@
   }
   function drawUavs() {
     var f = frameAt(simT), i0 = f[0], a = f[1], n = R.n, q = R.q, xy = R.xy, i1 = Math.min(i0 + 1, R.t.length - 1);
-    var rad = Math.max(M.r_a / 2 * k, 2.5);
+    var rad = Math.max(M.r_a / 2 * k, 3.5);
     for (var u = 0; u < n; u++) {
       var p = 2 * (i0 * n + u), x = xy[p], y = xy[p + 1];
       if (x === null || y === null) continue;
       var p1 = 2 * (i1 * n + u);
       if (a > 0 && xy[p1] !== null) { x += (xy[p1] - x) * a; y += (xy[p1 + 1] - y) * a; }
       var c = "#111";
-      if (R.mode) { var md = R.mode[i0 * n + u]; c = md >= 0 ? R.mode_colours[md % R.mode_colours.length] : "#111"; }
+      if (R.mode) {
+        var md = R.mode[i0 * n + u];
+        if (R.mode_colours[md] === null) continue;
+        c = R.mode_colours[md] || "#111";
+      }
       ctx.beginPath(); ctx.arc(sx(x * q), sy(y * q), rad, 0, 2 * Math.PI);
       ctx.fillStyle = c; ctx.fill(); ctx.strokeStyle = "#fff"; ctx.lineWidth = 1; ctx.stroke();
     }

@@ -1,0 +1,374 @@
+"""The HTML report (issue 5): self-contained, escaped, numbers equal to the JSON result, and it works
+in a real browser (Debian's chromium driven by Playwright; skipped with a reason where absent)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from html.parser import HTMLParser
+from pathlib import Path
+from types import SimpleNamespace
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from skydesign.certify import certify
+from skydesign.network import build_network, from_arrays
+from skydesign.params import Params
+from skydesign.pipeline import size_json
+from skydesign.report import (
+    regenerate_case_reports,
+    render_certificate_html,
+    render_simulation_html,
+    render_sizing_html,
+    write_certificate_report,
+    write_simulation_report,
+    write_sizing_report,
+)
+from skydesign.report.render import OSM_ATTRIBUTION, json_for_script
+from skydesign.sizing import size
+
+EVIL = "<script>alert('x')</script>"
+NOW = "2024-01-01T00:00:00Z"
+
+
+# --------------------------------------------------------------------------- networks
+def city(k: int = 3, spacing_m: float = 200.0, stub_m: float = 120.0, first_id: str = EVIL):
+    """A k × k grid of hubs with an airport stub at both ends of each row; node 0 has a hostile id."""
+    xy = [(i * spacing_m, j * spacing_m) for i in range(k) for j in range(k)]
+    edges = []
+    for i in range(k):
+        for j in range(k):
+            a = i * k + j
+            if i + 1 < k:
+                edges.append((a, a + k))
+            if j + 1 < k:
+                edges.append((a, a + 1))
+    for j in range(k):
+        xy.append((-stub_m, j * spacing_m))
+        edges.append((len(xy) - 1, j))
+        xy.append(((k - 1) * spacing_m + stub_m, j * spacing_m))
+        edges.append((len(xy) - 1, (k - 1) * k + j))
+    ids = [first_id] + [f"n{i}" for i in range(1, len(xy))]
+    return from_arrays(np.array(xy), np.array(edges), node_ids=ids)
+
+
+def grid(k: int, spacing_m: float = 200.0):
+    xy = [(i * spacing_m, j * spacing_m) for i in range(k) for j in range(k)]
+    edges = [(i * k + j, i * k + j + 1) for i in range(k) for j in range(k - 1)]
+    edges += [(i * k + j, (i + 1) * k + j) for i in range(k - 1) for j in range(k)]
+    return from_arrays(np.array(xy), np.array(edges))
+
+
+@pytest.fixture(scope="module")
+def feasible():
+    return size(city(), Params())
+
+
+@pytest.fixture(scope="module")
+def infeasible():
+    result = size(city(spacing_m=40.0, stub_m=30.0), Params())
+    assert not result.feasible
+    return result
+
+
+def fake_simulation(design, n_uavs: int = 5, samples: int = 40):
+    """A stand-in with the shape of `skydesign.simulate.SimulationResult` (no simulation run)."""
+    t = np.linspace(0.0, 20.0, 4 * samples)
+    st = t[::4]
+    net = design.network
+    a, b = net.xyz[net.edges[0], :2]
+    frac = np.clip((st[:, None] - np.arange(n_uavs)[None, :]) / 15.0, 0, 1)
+    pos = a + (b - a) * frac[..., None]
+    pos = np.concatenate([pos, np.zeros((samples, n_uavs, 1))], axis=2).astype(np.float32)
+    modes = np.where(frac < 1, 1, 4).astype(np.int8)
+    pos[frac >= 1] = np.nan
+    sep = 5.0 + np.sin(t)
+    metrics = {"status": "pass", "uavs": n_uavs, "completed": n_uavs, "duration_s": 20.0,
+               "min_separation_m": float(sep.min()), "min_separation_cross_m": None, "collisions": 0,
+               "containment_violations": 0, "throughput_per_min": 15.0, "mean_travel_time_s": 15.0,
+               "steps": len(t), "wall_s": 0.1, "collision_distance_m": 2.0}
+    series = {"t_s": t, "min_separation_m": sep, "min_separation_cross_m": np.full(len(t), np.nan),
+              "in_flight": np.full(len(t), n_uavs), "sample_t_s": st, "sample_min_separation_m": sep[::4],
+              "modes": modes, "mode_names": ("waiting", "highway", "transit", "rotary", "arrived", "waypoint"),
+              "positions": pos}
+    traffic = {"arrive_s": 15.0 + np.arange(n_uavs, dtype=float)}
+    return SimpleNamespace(metrics=metrics, series=series, traffic=traffic, settings={})
+
+
+# --------------------------------------------------------------------------- reading a page
+class _Keys(HTMLParser):
+    """Text of every element with a data-key attribute, and the CSP meta tag."""
+
+    def __init__(self):
+        super().__init__()
+        self.keys: dict = {}
+        self.csp = None
+        self.stack: list = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "meta" and a.get("http-equiv") == "Content-Security-Policy":
+            self.csp = a.get("content")
+        if tag in ("meta", "br", "input", "img", "link"):
+            return
+        self.stack.append(a.get("data-key"))
+        if a.get("data-key"):
+            self.keys[a["data-key"]] = ""
+
+    def handle_endtag(self, tag):
+        if tag in ("meta", "br", "input", "img", "link"):
+            return
+        if self.stack:
+            self.stack.pop()
+
+    def handle_data(self, data):
+        for key in self.stack:
+            if key:
+                self.keys[key] += data
+
+
+def page_keys(html: str) -> _Keys:
+    p = _Keys()
+    p.feed(html)
+    return p
+
+
+def assert_self_contained(html: str) -> None:
+    lowered = html.lower()
+    assert "<link" not in lowered and "@import" not in lowered and "url(" not in lowered
+    assert not re.search(r"""\b(src|href|action)\s*=\s*["']?\s*(https?:|//)""", lowered)
+    assert not re.search(r"<script[^>]*\bsrc=", lowered)
+    assert "fetch(" not in html and "XMLHttpRequest" not in html and "WebSocket" not in html
+
+
+# --------------------------------------------------------------------------- the page as text
+def test_sizing_report_is_self_contained_with_csp(feasible):
+    html = render_sizing_html(feasible, now=NOW)
+    assert_self_contained(html)
+    csp = page_keys(html).csp
+    assert csp and "default-src 'none'" in csp and "script-src 'sha256-" in csp
+    assert "unsafe-eval" not in csp and "connect-src" not in csp
+
+
+def test_untrusted_node_id_is_escaped(feasible):
+    html = render_sizing_html(feasible, now=NOW)
+    assert EVIL not in html
+    assert "&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;" in html
+    # in the inline data the id cannot close the script element either
+    data = html[html.index('id="skd-data">'):]
+    data = data[: data.index("</script>")]
+    assert "<" not in data[len('id="skd-data">'):]
+    assert "\\u003cscript\\u003e" in data
+
+
+def test_json_for_script_escapes_closing_tags():
+    text = str(json_for_script({"id": "</script><!--", "amp": "&"}))
+    assert "</" not in text and "<!--" not in text and "&" not in text
+    assert json.loads(text) == {"id": "</script><!--", "amp": "&"}
+
+
+def test_sizing_numbers_match_json(feasible):
+    html = render_sizing_html(feasible, now=NOW)
+    data = size_json(feasible)
+    keys = page_keys(html).keys
+    assert keys["status"] == data["status"] == "feasible"
+    assert int(keys["violations"]) == len(data["violations"]) == 0
+    assert int(keys["nodes"]) == data["input"]["nodes"] and int(keys["airways"]) == data["input"]["airways"]
+    assert float(keys["max-r_IT"]) == pytest.approx(max(n["r_IT"] for n in data["nodes"]), abs=5e-4)
+    for name, value in data["parameters"].items():
+        assert float(keys[f"param-{name}"]) == pytest.approx(value)
+    assert keys["version"] == data["tool"]["version"]
+    assert keys["generated-at"] == NOW
+    assert keys["sentence"].startswith("Feasible")
+
+
+def test_every_intersection_is_a_row_worst_first(feasible):
+    html = render_sizing_html(feasible, now=NOW)
+    body = html[html.index('id="nodes-table"'):]
+    body = body[: body.index("</table>")]
+    assert body.count("<tr data-f=") == feasible.design.network.n_nodes
+    slack = [float(s) for s in re.findall(r"<td>(-?\d+\.\d+)</td></tr>", body)]
+    assert slack == sorted(slack)
+
+
+def test_infeasible_report_lists_violations_worst_first(infeasible):
+    html = render_sizing_html(infeasible, now=NOW)
+    data = size_json(infeasible)
+    keys = page_keys(html).keys
+    assert keys["status"] == "infeasible"
+    assert int(keys["violations"]) == len(data["violations"]) > 0
+    table = html[html.index('id="violations-table"'):]
+    table = table[: table.index("</table>")]
+    assert table.count("<tr data-f=") == len(data["violations"])
+    worst = data["violations"][0]
+    assert f"{worst['required']:.3f}" in table.split("</tr>")[1]
+    assert keys["sentence"].startswith("Infeasible") and worst["label"].split("[")[0] in keys["sentence"]
+
+
+def test_certificate_report_shows_exact_and_paper(infeasible):
+    cert = certify(infeasible.design, "both")
+    html = render_certificate_html(cert, now=NOW)
+    keys = page_keys(html).keys
+    assert keys["status"] == cert.status
+    assert int(keys["violations"]) == len(cert.violations)
+    assert keys["paper-status"] == ("certified" if cert.paper_certified else "not_certified")
+    assert float(keys["min-clearance"]) == pytest.approx(cert.min_clearance_m, abs=5e-4)
+    assert_self_contained(html)
+
+
+def test_osm_attribution_only_for_openstreetmap_input():
+    G = nx.Graph(created_with="OSMnx 1.9.1", crs=None)
+    G.graph.pop("crs")
+    for i, (x, y) in enumerate([(0, 0), (300, 0), (600, 0), (300, 300)]):
+        G.add_node(str(i), x=float(x), y=float(y), osmid=1000 + i)
+    G.add_edges_from([("0", "1"), ("1", "2"), ("1", "3")])
+    osm = render_sizing_html(size(build_network(G), Params()), now=NOW)
+    assert OSM_ATTRIBUTION in osm and page_keys(osm).keys["attribution"] == OSM_ATTRIBUTION
+    plain = render_sizing_html(size(city(first_id="a"), Params()), now=NOW)
+    assert OSM_ATTRIBUTION not in plain
+
+
+def test_simulation_section_present_only_with_a_result(feasible):
+    assert 'id="simulation"' not in render_sizing_html(feasible, now=NOW)
+    sim = fake_simulation(feasible.design)
+    html = render_sizing_html(feasible, simulation=sim, now=NOW)
+    keys = page_keys(html).keys
+    assert keys["sim-status"] == "pass" and keys["sim-sentence"].startswith("Every simulation check held")
+    assert int(keys["sim-uavs"]) == 5
+    assert "r_a = 3 m" in html  # the r_a line of the separation chart
+    assert 'id="play"' in html and 'id="scrub"' in html
+    assert_self_contained(html)
+
+
+def test_simulation_report(feasible):
+    html = render_simulation_html(feasible.design, fake_simulation(feasible.design), now=NOW)
+    assert page_keys(html).keys["status"] == "pass"
+
+
+def test_writers_write_the_rendered_page(tmp_path, feasible, infeasible):
+    write_sizing_report(tmp_path / "a" / "s.html", feasible, simulation=None)
+    write_certificate_report(tmp_path / "c.html", certify(infeasible.design, "paper"))
+    write_simulation_report(tmp_path / "sim.html", feasible.design, fake_simulation(feasible.design))
+    for name in ("a/s.html", "c.html", "sim.html"):
+        text = (tmp_path / name).read_text(encoding="utf-8")
+        assert text.startswith("<!DOCTYPE html>") and text.rstrip().endswith("</html>")
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_large_grid_report_stays_small():
+    net = grid(23)  # 1012 airways
+    assert net.n_airways > 1000
+    html = render_sizing_html(size(net, Params()), now=NOW)
+    assert len(html.encode("utf-8")) < 3_000_000
+
+
+def test_regenerate_case_reports(tmp_path):
+    cases = tmp_path / "cases"
+    cases.mkdir()
+    G = nx.Graph()
+    for i, (x, y) in enumerate([(0, 0), (300, 0), (600, 0), (300, 300)]):
+        G.add_node(str(i), x=float(x), y=float(y))
+    G.add_edges_from([("0", "1"), ("1", "2"), ("1", "3")])
+    nx.write_graphml(G, cases / "tee.graphml")
+    out = regenerate_case_reports(cases, tmp_path / "reports", simulate=False)
+    assert [p.name for p in out] == ["tee.html"]
+    assert page_keys(out[0].read_text(encoding="utf-8")).keys["status"] == "feasible"
+
+
+# --------------------------------------------------------------------------- in a real browser
+CHROMIUM = os.environ.get("SKYDESIGN_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
+    if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
+        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium, or set SKYDESIGN_CHROMIUM)")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+def open_report(browser, path: Path):
+    """Open a report; returns (page, console errors, requests other than the file itself)."""
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page.set_default_timeout(5000)
+    errors, outside = [], []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    url = path.resolve().as_uri()
+    page.on("request", lambda r: outside.append(r.url) if r.url != url else None)
+    page.goto(url)
+    page.wait_for_load_state("load")
+    return page, errors, outside
+
+
+def map_ink(page) -> int:
+    """Pixels of the map canvas that differ from its background."""
+    return page.evaluate("""() => {
+        const c = document.getElementById('map'), g = c.getContext('2d');
+        const d = g.getImageData(0, 0, c.width, c.height).data; let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i] < 240 || d[i+1] < 240 || d[i+2] < 240) n++;
+        return n; }""")
+
+
+def test_browser_sizing_report(browser, tmp_path, infeasible):
+    path = tmp_path / "report.html"
+    write_sizing_report(path, infeasible, simulation=fake_simulation(infeasible.design))
+    data = size_json(infeasible)
+    page, errors, outside = open_report(browser, path)
+    try:
+        assert page.locator("[data-key=status]").inner_text().strip().lower() == data["status"]
+        assert int(page.locator("[data-key=violations]").inner_text()) == len(data["violations"])
+        assert float(page.locator("[data-key=max-r_IT]").inner_text()) == pytest.approx(
+            max(n["r_IT"] for n in data["nodes"]), abs=5e-4)
+        assert page.locator("#violations-table tbody tr").count() == len(data["violations"])
+        assert page.locator("#nodes-table tbody tr").count() == data["input"]["nodes"]
+        assert map_ink(page) > 1000
+        # the hostile node id is text, not markup: no alert, and it reads back verbatim
+        assert EVIL in page.locator("#nodes-table").inner_text()
+        # sorting by a header reorders the rows
+        page.locator("#nodes-table thead th", has_text="r_IT (m)").first.click()
+        first = page.locator("#nodes-table tbody tr").first.inner_text()
+        page.locator("#nodes-table thead th", has_text="r_IT (m)").first.click()
+        assert page.locator("#nodes-table tbody tr").first.inner_text() != first
+        # a violation row takes the map there; zoom, colour mode and replay run without errors
+        page.locator("#violations-table tbody tr").first.click()
+        page.locator("input[name=colour][value=status]").check()
+        page.locator("#zoom-out").click()
+        page.locator("#play").click()
+        page.wait_for_timeout(300)
+        page.locator("#play").click()
+        page.locator("#scrub").fill("20")
+        page.mouse.move(400, 500)
+        page.mouse.wheel(0, -300)
+        assert map_ink(page) > 1000
+        assert not errors, errors
+        assert not outside, outside
+    finally:
+        page.close()
+
+
+def test_browser_certificate_report(browser, tmp_path, feasible):
+    path = tmp_path / "cert.html"
+    cert = certify(feasible.design, "both")
+    write_certificate_report(path, cert)
+    page, errors, outside = open_report(browser, path)
+    try:
+        assert page.locator("[data-key=status]").inner_text().strip().lower() == cert.status
+        if cert.min_clearance_m is None:
+            assert float(page.locator("[data-key=clearance-cutoff]").inner_text()) == pytest.approx(cert.clearance_cutoff_m, abs=5e-4)
+        else:
+            assert float(page.locator("[data-key=min-clearance]").inner_text()) == pytest.approx(cert.min_clearance_m, abs=5e-4)
+        assert map_ink(page) > 1000
+        assert not errors, errors
+        assert not outside, outside
+    finally:
+        page.close()
