@@ -74,7 +74,8 @@ def barrier_push(x: np.ndarray, r_in: float, r_a: float, eps: float = 1e-6, eps_
 
 def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray, weight_j: np.ndarray,
               r_s: float, r_a: float, near_i: np.ndarray | None = None, near_j: np.ndarray | None = None,
-              r_near: float | None = None) -> np.ndarray:
+              r_near: float | None = None, side_i: np.ndarray | None = None,
+              side_j: np.ndarray | None = None) -> np.ndarray:
     """Avoidance velocity terms (N, 3) from candidate pairs ``(I, J)``.
 
     ``u_i = sum_j w_ij push(x_ij) (xi_i - xi_j) / x_ij``; ``weight_i`` (per pair) is the gain of
@@ -82,6 +83,8 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     ``near_i``/``near_j`` (optional) are gains of a second, shorter barrier with outer edge
     ``r_near < r_a``: a UAV with right of way keeps only that one, so it reacts later than the UAV
     that yields but still never lets the protected discs meet.
+    ``side_i``/``side_j`` (optional, per pair, (P, 3)) add ``push w side`` to the term: a sideways
+    share that lets a UAV pass one straight ahead of it instead of queueing behind it (overtaking).
     Coincident filtered positions get a fixed direction (+x for ``I``) rather than a NaN.
     """
     n = len(xi)
@@ -103,6 +106,45 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
         cj = cj + push2 * near_j[near]
     unit = diff / np.maximum(x, NORM_FLOOR_M)[:, None]
     unit[x < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
+    vi = ci[:, None] * unit
+    vj = -cj[:, None] * unit
+    if side_i is not None:
+        vi += ci[:, None] * side_i[near]
+        vj += cj[:, None] * side_j[near]
     for k in range(3):
-        out[:, k] = np.bincount(I, weights=ci * unit[:, k], minlength=n) - np.bincount(J, weights=cj * unit[:, k], minlength=n)
+        out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
     return out
+
+
+def curb_terms(rel: np.ndarray, n: np.ndarray, b: np.ndarray, lat_lo: np.ndarray, lat_hi: np.ndarray,
+               b_lo: np.ndarray, b_hi: np.ndarray, gain_mps: np.ndarray, r_s: float, r_a: float,
+               rate_per_s: float = np.inf) -> np.ndarray:
+    """Curb, floor and ceiling repulsion (N, 3) of a carriageway: ``u = -sum_w V_t'(d_w) n_w``.
+
+    ``rel`` is ``xi`` relative to the leg origin; walls lie at lateral offsets ``lat_lo`` (inward
+    normal ``+n``) and ``lat_hi`` (``-n``) and at ``b_lo`` (``+b``), ``b_hi`` (``-b``); an infinite
+    offset is no wall. The push always points into the carriageway, also from outside a wall.
+
+    Two opposite walls push in balance at their midline. Where both bands overlap (a carriageway
+    narrower than ``2 r_a``) their net push is stiff there, and a discrete step overshoots the
+    midline and chatters at full speed across the lane; ``rate_per_s`` caps the net push of a wall
+    pair at ``rate_per_s * |offset from the midline|`` (with ``rate_per_s * dt_sub <= 1`` no step
+    can cross the midline). The cap keeps the sign, so the push still points inward.
+    """
+    y = np.einsum("ij,ij->i", rel, n)
+    z = np.einsum("ij,ij->i", rel, b)
+    d = np.stack([y - lat_lo, lat_hi - y, z - b_lo, b_hi - z])
+    push = barrier_push(d, r_s, r_a) * gain_mps
+    f_n = push[0] - push[1]
+    f_b = push[2] - push[3]
+    if np.isfinite(rate_per_s):
+        f_n = np.clip(f_n, *_midline_cap(y, lat_lo, lat_hi, rate_per_s))
+        f_b = np.clip(f_b, *_midline_cap(z, b_lo, b_hi, rate_per_s))
+    return f_n[:, None] * n + f_b[:, None] * b
+
+
+def _midline_cap(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate_per_s: float):
+    both = np.isfinite(lo) & np.isfinite(hi)
+    mid = (np.where(both, lo, 0.0) + np.where(both, hi, 0.0)) / 2.0
+    cap = np.where(both, rate_per_s * np.abs(x - mid), np.inf)
+    return -cap, cap

@@ -33,6 +33,8 @@ class SwarmSettings:
     spawn_times_s : explicit departure times (one per UAV), overriding the rate.
     routes : explicit routes, one node-id sequence per UAV (airport to airport); None = random
         origin/destination airports and shortest paths by length.
+    speeds_mps : explicit per-UAV maximum speeds, overriding the range.
+    priorities : explicit per-UAV priorities, overriding ``priority_levels``.
     priority_levels : priorities drawn uniformly from ``0 .. priority_levels - 1`` (1 = all equal);
         a UAV of higher priority does not yield to lower ones.
     l_per_s : velocity-tracking rate ``l`` of the vehicle model.
@@ -55,6 +57,8 @@ class SwarmSettings:
     spawn_rate_per_s: float | None = None
     spawn_times_s: tuple | None = None
     routes: tuple | None = None
+    speeds_mps: tuple | None = None
+    priorities: tuple | None = None
     priority_levels: int = 1
     l_per_s: float = 5.0
     avoid_gain: float = 1.0
@@ -100,6 +104,18 @@ class SwarmSettings:
                 out.append(f"simulation setting spawn_times_s must give {self.uavs} finite times >= 0 (one per UAV)")
         if self.routes is not None and (not hasattr(self.routes, "__len__") or len(self.routes) != self.uavs):
             out.append(f"simulation setting routes must give {self.uavs} routes (one per UAV)")
+        for name in ("speeds_mps", "priorities"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            try:
+                arr = [float(x) for x in value]
+            except (TypeError, ValueError):
+                arr = None
+            if arr is None or len(arr) != self.uavs or not all(math.isfinite(x) for x in arr) \
+                    or (name == "speeds_mps" and min(arr) <= 0) or (name == "priorities" and any(x != int(x) for x in arr)):
+                out.append(f"simulation setting {name} must give {self.uavs} values (one per UAV): "
+                           + ("positive speeds in m/s" if name == "speeds_mps" else "whole numbers"))
         if isinstance(self.priority_levels, bool) or not isinstance(self.priority_levels, int) or self.priority_levels < 1:
             out.append(f"simulation setting priority_levels = {self.priority_levels!r} must be a whole number >= 1")
         positive("l_per_s", self.l_per_s)

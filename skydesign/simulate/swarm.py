@@ -17,13 +17,17 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from skydesign.design import Design
-from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, sat
+from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, sat
 from skydesign.simulate.legs import ARRIVED, HIGHWAY, MODE_NAMES, RING, WAITING, WAYPOINT, LegBuilder
 from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean
 from skydesign.simulate.settings import SwarmSettings
 from skydesign.simulate.traffic import make_traffic
 
 log = logging.getLogger("skydesign")
+
+#: Sideways share of the avoidance term of a UAV straight behind (toward its left) or straight
+#: ahead (toward its right) of another one.
+OVERTAKE_SHARE = 0.5
 
 _FIELDS3 = ("A", "t", "n", "b", "exit_t", "exit_n", "wp")
 _FIELDS1 = ("kind", "mode", "s_end", "lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R", "exit_lo", "exit_hi",
@@ -205,11 +209,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                     er = rr / r[:, None]
                     T[ring] = np.column_stack([-er[:, 1], er[:, 0], np.zeros(len(r))])
                     Nn[ring] = np.column_stack([er, np.zeros(len(r))])
-                y = np.einsum("ij,ij->i", rel, Nn)
-                zb = np.einsum("ij,ij->i", rel, B)
-                d = np.stack([y - F["lat_lo"], F["lat_hi"] - y, zb - F["b_lo"], F["b_hi"] - zb])
-                push = barrier_push(d, r_s, r_a) * ck
-                u = (push[0] - push[1])[:, None] * Nn + (push[2] - push[3])[:, None] * B
+                u = curb_terms(rel, Nn, B, F["lat_lo"], F["lat_hi"], F["b_lo"], F["b_hi"], ck, r_s, r_a, 0.5 / dts)
                 cyl = np.isfinite(F["cyl_R"])
                 if np.any(cyl):
                     rh = xi[cyl, :2] - F["C"][cyl, :2]
@@ -224,8 +224,15 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                     line = T * vm[:, None]
                 u += line
                 lv = live[IX] & live[JX]
+                # overtaking: the UAV behind also steers to its left, the one ahead to its right
+                # (right-hand traffic passes on the left), in proportion to how much one is
+                # straight ahead of the other (zero side by side, so no switching of sides)
+                gap = xi[JX] - xi[IX]
+                gap /= np.maximum(np.sqrt(np.einsum("ij,ij->i", gap, gap)), NORM_FLOOR_M)[:, None]
+                side_i = (-OVERTAKE_SHARE * np.einsum("ij,ij->i", gap, T[IX]))[:, None] * Nn[IX]
+                side_j = (OVERTAKE_SHARE * np.einsum("ij,ij->i", gap, T[JX]))[:, None] * Nn[JX]
                 u += avoidance(xi, IX, JX, ak[IX] * full_i * lv, ak[JX] * full_j * lv, r_s, r_a,
-                               ak[IX] * near_i * lv, ak[JX] * near_j * lv, r_near)
+                               ak[IX] * near_i * lv, ak[JX] * near_j * lv, r_near, side_i, side_j)
                 vc = sat(u, vm)
                 vc[~live] = 0.0
                 p = p + vc * dts + (v - vc) * b_zoh

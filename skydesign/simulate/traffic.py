@@ -94,6 +94,10 @@ def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.
     hi = settings.speed_max_mps if settings.speed_max_mps is not None else max(hi, lo)
     speed = rng.uniform(lo, hi, size=n) if hi > lo else np.full(n, float(lo))
     priority = rng.integers(0, settings.priority_levels, size=n)
+    if settings.speeds_mps is not None:
+        speed = np.asarray(settings.speeds_mps, dtype=float)
+    if settings.priorities is not None:
+        priority = np.asarray(settings.priorities, dtype=np.int64)
     return Traffic(routes=routes, depart_s=depart, speed_max_mps=speed, priority=priority)
 
 

@@ -1,0 +1,282 @@
+"""Tests of the swarm simulator (skydesign.simulate): control terms, single-UAV kinematics, pair
+interactions, rotary exits, determinism, and an end-to-end check on sized designs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from skydesign.errors import InputError
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.simulate import METRIC_KEYS, SwarmSettings, simulate
+from skydesign.simulate.control import avoidance, barrier_push, bump, curb_terms, smooth_min1
+from skydesign.simulate.legs import ROTARY, LegBuilder
+from skydesign.sizing import size
+
+R_A = 3.0
+R_S = 1.0
+
+
+# ----------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def straight():
+    """One 200 m airway between two airports, sized by the paper's method."""
+    return size(from_arrays([[0, 0, 0], [200, 0, 0]], [[0, 1]]), Params()).design
+
+
+@pytest.fixture(scope="module")
+def star():
+    """A five-arm hub with irregular angles, airports 160 m out, sized by the paper's method."""
+    angles = np.deg2rad([0.0, 65.0, 150.0, 215.0, 290.0])
+    xyz = [[0, 0, 0]] + [[160 * math.cos(a), 160 * math.sin(a), 0] for a in angles]
+    return size(from_arrays(xyz, [[0, k] for k in range(1, 6)]), Params()).design
+
+
+def exact_travel_time(length_m: float, v: float, l: float) -> float:
+    """Time for p' = v, v' = -l (v - v_c), |v_c| = v along the track, from rest, to cover length_m."""
+    return brentq(lambda t: v * (t - (1.0 - math.exp(-l * t)) / l) - length_m, 1e-9, 1e6)
+
+
+# ----------------------------------------------------------------------------- control terms
+def test_bump_and_fillet_values():
+    sigma, dsigma = bump(np.array([0.0, 1.0, 1.5, 2.0, 3.0]), 1.0, 2.0)
+    assert np.allclose(sigma, [1.0, 1.0, 0.5, 0.0, 0.0])
+    assert np.allclose(dsigma, [0.0, 0.0, -1.5, 0.0, 0.0])
+    eps = 0.1
+    x = np.array([0.5, 1.0 - eps * (1 - 1 / math.sqrt(2)), 1.0, 1.0 + (math.sqrt(2) - 1) * eps, 2.0])
+    s, ds = smooth_min1(x, eps)
+    assert s[0] == 0.5 and ds[0] == 1.0 and s[-1] == 1.0 and ds[-1] == 0.0
+    assert np.isclose(s[1], x[1]) and np.isclose(ds[1], 1.0)  # tangent to y = x
+    assert np.isclose(s[3], 1.0) and np.isclose(ds[3], 0.0, atol=1e-6)  # tangent to y = 1
+    # the fillet's middle: circle of radius eps centred at (1 + (sqrt2 - 1) eps, 1 - eps)
+    cx, cy = 1 + (math.sqrt(2) - 1) * eps, 1 - eps
+    assert np.isclose(s[2], cy + math.sqrt(eps**2 - (1 - cx) ** 2))
+
+
+def test_barrier_matches_derivative_of_potential():
+    """push = -V'(x) (r_a - 2 r_s)**2 with V = sigma / D, checked by central differences of V."""
+    eps = 1e-6
+
+    def V(x):
+        tau = np.clip((x - 2 * R_S) / (R_A - 2 * R_S), 0, 1)
+        sigma = 2 * tau**3 - 3 * tau**2 + 1
+        D = (1 + eps) * x - 2 * R_S * np.minimum(x / (2 * R_S), 1.0)
+        return sigma / D
+
+    x = np.array([2.05, 2.3, 2.5, 2.75, 2.95])
+    h = 1e-6
+    expected = -(V(x + h) - V(x - h)) / (2 * h) * (R_A - 2 * R_S) ** 2
+    assert np.allclose(barrier_push(x, 2 * R_S, R_A), expected, rtol=1e-5)
+
+
+def test_avoidance_points_away_at_every_distance_below_r_a():
+    """The sign pitfall of flight-control.md: never an attraction, at any distance below r_a."""
+    xs = np.concatenate([np.geomspace(1e-9, 2 * R_S, 200), np.linspace(2 * R_S, R_A, 400, endpoint=False)])
+    assert np.all(barrier_push(xs, 2 * R_S, R_A) > 0)
+    assert np.all(barrier_push(np.array([R_A, R_A + 1, np.inf]), 2 * R_S, R_A) == 0)
+    direction = np.array([0.6, -0.8, 0.0])
+    for x in xs[::20]:
+        xi = np.array([[0.0, 0.0, 0.0], x * direction])
+        u = avoidance(xi, np.array([0]), np.array([1]), np.array([1.0]), np.array([1.0]), R_S, R_A)
+        assert u[0] @ direction < 0 < u[1] @ direction  # each away from the other
+        assert np.allclose(np.cross(u[0], direction), 0, atol=1e-9 * np.linalg.norm(u[0]))
+
+
+def test_higher_priority_leaves_lower_out_of_its_sum():
+    xi = np.array([[0.0, 0.0, 0.0], [2.5, 0.0, 0.0]])
+    u = avoidance(xi, np.array([0]), np.array([1]), np.array([0.0]), np.array([1.0]), R_S, R_A)
+    assert np.all(u[0] == 0) and u[1, 0] > 0
+
+
+@pytest.mark.parametrize("offset", [-0.5, 0.0, 0.2, 0.5, 1.0, 1.5, 2.0, 2.9])
+def test_curb_pushes_back_into_the_carriageway(offset):
+    """A UAV ``offset`` metres inside (negative: outside) a wall is pushed back in, for each wall."""
+    n = np.array([[0.0, -1.0, 0.0]])
+    b = np.array([[0.0, 0.0, 1.0]])
+    lo, hi, flo, fhi = 1.5, 10.5, -4.5, 4.5  # a 9 m x 9 m carriageway
+    gain = np.array([5.0])
+    centre_y, centre_z = (lo + hi) / 2, 0.0
+    for wall, normal, pos in (("lo", n, (lo + offset, centre_z)), ("hi", -n, (hi - offset, centre_z)),
+                              ("floor", b, (centre_y, flo + offset)), ("ceiling", -b, (centre_y, fhi - offset))):
+        y, z = pos
+        rel = y * n + z * b
+        u = curb_terms(rel, n, b, np.array([lo]), np.array([hi]), np.array([flo]), np.array([fhi]), gain, R_S, R_A)
+        assert (u @ normal[0])[0] > 0, wall
+        assert np.all(np.isfinite(u))
+    # the centre of a wide carriageway feels nothing
+    rel = centre_y * n
+    u = curb_terms(rel, n, b, np.array([lo]), np.array([hi]), np.array([flo]), np.array([fhi]), gain, R_S, R_A)
+    assert np.allclose(u, 0)
+
+
+# ----------------------------------------------------------------------------- kinematics
+def test_one_uav_reaches_finishing_line_at_its_speed(straight):
+    v, l = 6.0, 5.0
+    sim = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(v,), l_per_s=l, sample_hz=20))
+    m = sim.metrics
+    assert m["status"] == "pass" and m["completed"] == 1
+    # departure at the airport mouth, arrival at the other airport's mouth
+    d = straight
+    rho = math.sqrt(max(d.r_IT[0] ** 2 - d.w[0] ** 2, 0.0))
+    length = 200.0 - 2 * rho
+    expected = exact_travel_time(length, v, l)
+    dt_sub = m["dt_s"] / m["substeps"]
+    assert abs(m["mean_travel_time_s"] - expected) <= dt_sub + 1e-9
+    pos = sim.series["positions"][:, 0]
+    t = sim.series["sample_t_s"]
+    ok = np.isfinite(pos[:, 0]) & (t > 3.0) & (t < expected - 1.0)
+    speed = np.linalg.norm(np.diff(pos[ok], axis=0), axis=1) / np.diff(t[ok])
+    assert np.allclose(speed, v, rtol=1e-3)
+    assert np.allclose(pos[ok, 1], pos[ok, 1][0]) and np.allclose(pos[ok, 2], 0)  # no lateral drift
+
+
+def test_head_on_in_opposite_carriageways_never_interact(straight):
+    v, l = 7.0, 5.0
+    single = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(v,)))
+    pair = simulate(straight, SwarmSettings(uavs=2, routes=(("0", "1"), ("1", "0")), speeds_mps=(v, v), sample_hz=20))
+    assert pair.metrics["status"] == "pass"
+    assert np.allclose(pair.traffic["arrive_s"], single.traffic["arrive_s"][0])
+    pos = pair.series["positions"]
+    c = straight.r_IS[0] / 2 + straight.r_AW[0] / 2
+    both = np.all(np.isfinite(pos[:, :, 0]), axis=1)
+    assert np.allclose(pos[both, 0, 1], -c) and np.allclose(pos[both, 1, 1], c)  # each on its lane centre
+    gaps = np.linalg.norm(pos[both, 0] - pos[both, 1], axis=1)
+    assert gaps.min() >= 2 * c - 1e-6 > R_A
+
+
+def test_two_in_one_carriageway_keep_safety_radius_and_overtake():
+    """A fast UAV catches a slow one in the same carriageway: no collision, and it overtakes."""
+    design = size(from_arrays([[0, 0, 0], [600, 0, 0]], [[0, 1]]), Params()).design
+    sim = simulate(design, SwarmSettings(uavs=2, routes=(("0", "1"), ("0", "1")), speeds_mps=(5.0, 10.0),
+                                         spawn_times_s=(0.0, 2.0)))
+    m = sim.metrics
+    assert m["status"] == "pass" and m["collisions"] == 0
+    assert m["min_separation_m"] >= 2 * m["r_s_m"]
+    assert m["min_separation_m"] < R_A  # they did interact
+    arrive = sim.traffic["arrive_s"]
+    assert arrive[1] < arrive[0]  # overtaken
+
+
+def test_priority_does_not_yield():
+    """A faster UAV of higher priority catches a slower one: it flies exactly as if alone, and the
+    lower one yields (steps aside). Closing speed 2 m/s: with 5 vs 10 m/s the lower one cannot get
+    out of the way across the 1 m band and they collide (measured), so priorities need a margin."""
+    design = size(from_arrays([[0, 0, 0], [600, 0, 0]], [[0, 1]]), Params()).design
+    routes = (("0", "1"), ("0", "1"))
+    alone = simulate(design, SwarmSettings(uavs=1, routes=routes[:1], speeds_mps=(8.0,), sample_hz=20))
+    sim = simulate(design, SwarmSettings(uavs=2, routes=routes, speeds_mps=(6.0, 8.0), spawn_times_s=(0.0, 4.0),
+                                         priorities=(0, 1), sample_hz=20))
+    m = sim.metrics
+    assert m["status"] == "pass" and m["collisions"] == 0
+    fast_time = sim.traffic["arrive_s"][1] - sim.traffic["spawn_s"][1]
+    assert abs(fast_time - alone.metrics["mean_travel_time_s"]) < 1e-9
+    pos = sim.series["positions"]
+    lane = pos[np.isfinite(pos[:, 1, 1]), 1, 1]
+    assert np.allclose(lane, lane[0])  # the priority UAV never left its line
+    slow = pos[np.isfinite(pos[:, 0, 1]), 0, 1]
+    assert np.ptp(slow) > 1.0  # the other one stepped aside (by more than a metre)
+
+
+# ----------------------------------------------------------------------------- rotary island
+def test_rotary_exit_at_the_right_airway_for_every_mouth(star):
+    """For every (in, out) pair of a five-arm hub: circulate counter-clockwise, leave into the right
+    carriageway of the right airway, arrive at the right airport."""
+    net = star.network
+    routes = [(str(a), "0", str(b)) for a in range(1, 6) for b in range(1, 6) if a != b]
+    sim = simulate(star, SwarmSettings(uavs=len(routes), routes=tuple(routes), speeds_mps=(6.0,) * len(routes),
+                                       spawn_times_s=tuple(40.0 * k for k in range(len(routes))), sample_hz=20))
+    assert sim.metrics["status"] == "pass"
+    pos, modes = sim.series["positions"], sim.series["modes"]
+    builder = LegBuilder(star)
+    for k, (a, _, b) in enumerate(routes):
+        ring = np.flatnonzero(modes[:, k] == ROTARY)
+        assert len(ring) > 0
+        ang = np.unwrap(np.arctan2(pos[ring, k, 1], pos[ring, k, 0]))
+        assert np.all(np.diff(ang) > 0)  # counter-clockwise all the way
+        after = pos[ring[-1] + 1, k]
+        e, d = builder.pair_to_airway[(0, net.index[b])]
+        _, _, A, t, n, _, _ = builder.frame(e, d)
+        lateral = (after - A) @ n
+        assert (after - A) @ t > 0
+        assert star.r_IS[e] / 2 <= lateral <= star.r_IS[e] / 2 + star.r_AW[e]
+        # the sweep is the counter-clockwise angle from the entry mouth to the exit mouth
+        u_in = net.xyz[net.index[a]] / np.linalg.norm(net.xyz[net.index[a]])
+        u_out = net.xyz[net.index[b]] / np.linalg.norm(net.xyz[net.index[b]])
+        ccw = (math.atan2(u_out[1], u_out[0]) - math.atan2(u_in[1], u_in[0])) % (2 * math.pi)
+        assert abs((ang[-1] - ang[0]) - ccw) < math.radians(35)
+
+
+def test_direct_hub_mode_crosses_without_rotation(star):
+    routes = (("1", "0", "3"), ("3", "0", "1"))
+    sim = simulate(star, SwarmSettings(uavs=2, routes=routes, hub="direct"))
+    assert sim.metrics["status"] == "pass"
+    assert not np.any(sim.series["modes"] == ROTARY)
+
+
+# ----------------------------------------------------------------------------- determinism, metrics
+def test_same_seed_same_result_different_seed_different_traffic(star):
+    def run(seed):
+        return simulate(star, SwarmSettings(uavs=12, seed=seed, spawn_rate_per_s=0.5, duration_s=60))
+
+    a, b, c = run(3), run(3), run(4)
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_s", "real_time_factor")}
+    assert strip(a.metrics) == strip(b.metrics)
+    assert a.traffic["routes"] == b.traffic["routes"]
+    assert np.array_equal(a.series["positions"], b.series["positions"], equal_nan=True)
+    assert a.traffic["routes"] != c.traffic["routes"] or not np.array_equal(a.traffic["speed_max_mps"], c.traffic["speed_max_mps"])
+    assert not np.array_equal(a.traffic["depart_s"], c.traffic["depart_s"])
+
+
+def test_metrics_keys_and_json_are_clean(star):
+    sim = simulate(star, SwarmSettings(uavs=3, seed=1, duration_s=5))  # too short: routes incomplete
+    assert tuple(sim.metrics)[: len(METRIC_KEYS)] == METRIC_KEYS
+    text = json.dumps(sim.to_json(), allow_nan=False)
+    assert json.loads(text)["simulation"]["status"] == "fail"
+    assert sim.metrics["completed"] < 3
+
+
+@pytest.mark.parametrize("bad", [dict(r_s_m=1.5), dict(mode="train"), dict(hub="square"), dict(uavs=0),
+                                 dict(dt_s=-1), dict(speed_min_mps=5, speed_max_mps=2), dict(speeds_mps=(1.0,))])
+def test_bad_settings_are_refused(star, bad):
+    with pytest.raises(InputError):
+        simulate(star, SwarmSettings(**{"uavs": 2, **bad}))
+
+
+# ----------------------------------------------------------------------------- end to end on sized designs
+@pytest.mark.parametrize("hub", ["rotary", "direct"])
+@pytest.mark.parametrize("mode", ["highway", "waypoint"])
+def test_sized_network_keeps_uavs_apart_and_contained(mode, hub):
+    """A small city: hub, connection, airports; sized by the paper's method; 40 UAVs."""
+    xyz = [[0, 0, 0], [150, 0, 0], [0, 150, 0], [-150, 0, 0], [0, -150, 0], [150, 120, 0]]
+    design = size(from_arrays(xyz, [[0, 1], [0, 2], [0, 3], [0, 4], [1, 5]]), Params()).design
+    sim = simulate(design, SwarmSettings(uavs=40, seed=2, mode=mode, hub=hub))
+    m = sim.metrics
+    assert m["completed"] == 40
+    assert m["collisions"] == 0
+    assert m["containment_violations"] == 0
+    assert m["min_separation_cross_m"] is None or m["min_separation_cross_m"] > R_A
+    assert m["min_separation_m"] >= 2 * m["r_s_m"]
+    assert m["status"] == "pass"
+
+
+def test_flight_experiment_with_vertical_connectors():
+    """The flight experiment's ladder with airports below nodes 1 and 6 (vertical connectors),
+    scaled 1.7x horizontally and raised to z = 1.2 m so that the paper's sizing is feasible."""
+    xy = {1: (-1, 2.8), 2: (1.4, 2.8), 3: (-1, 0), 4: (1.4, 0), 5: (-1, -2.8), 6: (1.4, -2.8), 7: (-1, 2.8), 8: (1.4, -2.8)}
+    xyz = [[1.7 * x, 1.7 * y, 0.0 if k in (7, 8) else 1.2] for k, (x, y) in xy.items()]
+    edges = np.array([(1, 2), (1, 3), (2, 4), (3, 4), (3, 5), (4, 6), (5, 6), (1, 7), (6, 8)]) - 1
+    net = from_arrays(xyz, edges, node_ids=[str(k) for k in xy])
+    params = Params(r_a=0.4, r_AW=0.6, h_AW=0.6)
+    result = size(net, params)
+    assert result.feasible
+    routes = (("8", "6", "5", "3", "1", "7"), ("7", "1", "3", "5", "6", "8"), ("8", "6", "4", "2", "1", "7"),
+              ("7", "1", "3", "4", "6", "8"), ("8", "6", "4", "3", "1", "7"), ("7", "1", "3", "5", "6", "8"))
+    sim = simulate(result.design, SwarmSettings(uavs=6, routes=routes, speed_min_mps=0.2, speed_max_mps=0.3))
+    m = sim.metrics
+    assert m["status"] == "pass", m
+    assert m["min_separation_m"] >= 2 * m["r_s_m"]
