@@ -16,7 +16,12 @@ HUB_EDGES = [("a", "b"), ("a", "c"), ("a", "d")]
 
 
 def run(*args, cwd=None):
-    proc = subprocess.run([sys.executable, "-m", "skydesign", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    """Run the CLI in a scratch folder, so default outputs never land in the checkout."""
+    import tempfile
+
+    cwd = cwd or tempfile.mkdtemp(prefix="skydesign-cli-")
+    args = [str(Path(a).resolve()) if isinstance(a, Path) else str(a) for a in args]
+    proc = subprocess.run([sys.executable, "-m", "skydesign", *args], capture_output=True, text=True, cwd=cwd)
     return proc.returncode, proc.stdout, proc.stderr
 
 
