@@ -218,13 +218,10 @@ def _short_simulation(design):
 def _size_summary(result) -> str:
     import numpy as np
 
+    from skydesign.formats import header_lines
+
     d = result.design
-    net = d.network
-    s = net.summary()
-    lines = [
-        f"skydesign size {net.source}  (method {result.method})",
-        f"  network: {s['nodes']} nodes ({s['hubs']} hubs, {s['connections']} connections, {s['terminations']} terminations), {s['airways']} airways",
-        "  parameters: " + ", ".join(f"{k} = {v:g} m" for k, v in d.params.to_dict().items()),
+    lines = header_lines("size", d, result.method) + [
         f"  r_IS: {d.r_IS.min():.3f} to {d.r_IS.max():.3f} m; r_IT: {d.r_IT.min():.3f} to {d.r_IT.max():.3f} m",
     ]
     if result.method == "exact":

@@ -144,15 +144,20 @@ def violations_text(violations, limit: int = 20, indent: str = "  ") -> list[str
     return lines
 
 
+def header_lines(command: str, design, method: str) -> list[str]:
+    """The first lines of a text summary: command, network counts, effective parameters."""
+    net = design.network
+    s = net.summary()
+    return [
+        f"skydesign {command} {net.source}  (method {method})",
+        f"  network: {s['nodes']} nodes ({s['hubs']} hubs, {s['connections']} connections, {s['terminations']} terminations), {s['airways']} airways",
+        "  parameters: " + ", ".join(f"{k} = {v:g} m" for k, v in design.params.to_dict().items()),
+    ]
+
+
 def certificate_text(cert: Certificate, limit: int = 20) -> str:
     d = cert.design
-    net = d.network
-    s = net.summary()
-    lines = [
-        f"skydesign certify {net.source}  (method {cert.method})",
-        f"  network: {s['nodes']} nodes ({s['hubs']} hubs, {s['connections']} connections, {s['terminations']} terminations), {s['airways']} airways",
-        "  parameters: " + ", ".join(f"{k} = {v:g} m" for k, v in d.params.to_dict().items()),
-    ]
+    lines = header_lines("certify", d, cert.method)
     if cert.method != "paper":
         if cert.min_clearance_m is None:
             lines.append(f"  exact clearance: no foreign volumes within {cert.clearance_cutoff_m:g} m of each other")
