@@ -46,7 +46,8 @@
   var ctx = canvas.getContext("2d");
   var N = M.nodes, A = M.airways, nN = N.x.length, nA = A.u.length;
   var W = 0, H = 0, dpr = 1, k = 1, cx = 0, cy = 0;
-  var colourBy = "rule", showLabels = true, showUavs = true, marker = null;
+  var checkedColour = document.querySelector("input[name=colour]:checked");
+  var colourBy = checkedColour ? checkedColour.value : "rule", showLabels = true, showUavs = true, marker = null;
   var R = D.replay, simT = 0, playing = false, lastFrame = 0;
 
   // per airway: ends, unit normal (to the right of u -> v), bounding box
@@ -57,6 +58,10 @@
     var half = A.s[e] / 2 + A.a[e];
     geo.set([ax, ay, bx, by, dy / L, -dx / L, Math.min(ax, bx) - half, Math.max(ax, bx) + half], e * 8);
   }
+  // intersections drawn largest first, so that a small one inside a large one stays visible
+  var order = [];
+  for (var q = 0; q < nN; q++) order.push(q);
+  order.sort(function (a, b) { return N.r[b] - N.r[a]; });
   var hatch = (function () {
     var c = document.createElement("canvas");
     c.width = c.height = 8;
@@ -148,7 +153,8 @@
     });
     // intersections, as designed
     var labels = [];
-    for (var i = 0; i < nN; i++) {
+    for (var oi = 0; oi < nN; oi++) {
+      var i = order[oi];
       var r = N.r[i] * k, px = sx(N.x[i]), py = sy(N.y[i]);
       if (px + r < 0 || px - r > W || py + r < 0 || py - r > H) continue;
       var c = colourNode(i);
@@ -171,11 +177,18 @@
     }
     ctx.setLineDash([]);
     if (R && showUavs) drawUavs();
-    if (labels.length <= 600) {
+    if (labels.length <= 3000) {
       ctx.font = "600 11px system-ui, sans-serif"; ctx.textAlign = "center"; ctx.textBaseline = "middle";
       ctx.lineWidth = 3; ctx.strokeStyle = "rgba(255,255,255,.9)"; ctx.fillStyle = "#1d232b";
+      labels.sort(function (a, b) { return N.r[b] - N.r[a]; });
+      var boxes = [];
       labels.forEach(function (i) {
-        var px = sx(N.x[i]), py = sy(N.y[i]);
+        var px = sx(N.x[i]), py = sy(N.y[i]), w = ctx.measureText(N.id[i]).width / 2 + 3, h = 8;
+        for (var b = 0; b < boxes.length; b++) {
+          var o = boxes[b];
+          if (Math.abs(o[0] - px) < o[2] + w && Math.abs(o[1] - py) < 2 * h) return; // would overlap: skip
+        }
+        boxes.push([px, py, w]);
         ctx.strokeText(N.id[i], px, py); ctx.fillText(N.id[i], px, py);
       });
     }
@@ -313,7 +326,7 @@
   function focusOn(x, y, rad) {
     cx = x; cy = y; k = Math.min(W, H) / (2.6 * rad); marker = [x, y, rad];
     draw();
-    canvas.scrollIntoView({ behavior: "smooth", block: "center" });
+    canvas.scrollIntoView({ behavior: "smooth", block: "center", inline: "nearest" });
   }
   document.addEventListener("click", function (ev) {
     var row = ev.target.closest ? ev.target.closest("tr[data-f]") : null;
