@@ -372,3 +372,24 @@ def test_browser_certificate_report(browser, tmp_path, feasible):
         assert not outside, outside
     finally:
         page.close()
+
+
+def test_exact_sizing_report_puts_paper_and_exact_radii_side_by_side():
+    result = size(city(), Params(), method="exact")
+    html = render_sizing_html(result, now=NOW)
+    data = size_json(result)
+    assert 'id="comparison"' in html and "paper r_IT (m)" in html
+    assert float(page_keys(html).keys["max-r_IT"]) == pytest.approx(max(n["r_IT"] for n in data["nodes"]), abs=5e-4)
+    table = html[html.index('id="comparison"'):]
+    assert f"{max(n['paper_r_IT'] for n in data['nodes']):.3f}" in table[: table.index("</table>")]
+
+
+def test_report_of_a_real_simulation(feasible):
+    simulate_mod = pytest.importorskip("skydesign.simulate", reason="the simulator is not installed")
+    sim = simulate_mod.simulate(feasible.design, simulate_mod.SwarmSettings(uavs=3, seed=1))
+    html = render_sizing_html(feasible, simulation=sim, now=NOW)
+    keys = page_keys(html).keys
+    assert keys["sim-status"] == sim.metrics["status"]
+    assert int(keys["sim-completed"]) == sim.metrics["completed"]
+    assert float(keys["sim-min_separation_m"]) == pytest.approx(sim.metrics["min_separation_m"], rel=1e-3)
+    assert 'id="play"' in html and "minimum separation" in html

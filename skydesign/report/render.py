@@ -393,6 +393,11 @@ def sizing_context(result, simulation=None, now=None) -> dict:
     n_checks = cert.n_checks
     nodes = _node_table(d, d.r_IT, cert.checks, result.binding_r_IT,
                         paper_r_IT=result.paper_r_IT if result.method != "paper" else None)
+    for row in nodes:
+        if row["binding"] == "X":  # set by the exact clearance: no closed-form radius to compare with
+            row["required_r_IT"] = row["slack"] = None
+            row["ok"] = True
+    nodes.sort(key=lambda r: (math.inf if r["slack"] is None else r["slack"], r["id"]))
     airways = _airway_table(d, d.r_IS, cert.checks, result.binding_r_IS, result.max_r_AW_local)
     md = mapdata.map_data(d, result.binding_r_IT, result.binding_r_IS, result.violations)
     ctx.update(
