@@ -285,11 +285,21 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
+def _no_browser(reason: str):
+    """Skip, or fail where CI demands the browser tests (SKYDESIGN_REQUIRE_BROWSER=1)."""
+    if os.environ.get("SKYDESIGN_REQUIRE_BROWSER") == "1":
+        pytest.fail(reason + " and SKYDESIGN_REQUIRE_BROWSER=1")
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
+    try:
+        from playwright import sync_api
+    except ImportError:
+        _no_browser("playwright is not installed (pip install playwright; no 'playwright install' needed)")
     if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
-        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium, or set SKYDESIGN_CHROMIUM)")
+        _no_browser(f"no Chromium at {CHROMIUM} (apt-get install chromium, or set SKYDESIGN_CHROMIUM)")
     with sync_api.sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield b
