@@ -74,8 +74,8 @@ def barrier_push(x: np.ndarray, r_in: float, r_a: float, eps: float = 1e-6, eps_
 
 def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray, weight_j: np.ndarray,
               r_s: float, r_a: float, near_i: np.ndarray | None = None, near_j: np.ndarray | None = None,
-              r_near: float | None = None, side_i: np.ndarray | None = None,
-              side_j: np.ndarray | None = None) -> np.ndarray:
+              r_near: float | None = None, t: np.ndarray | None = None, n_right: np.ndarray | None = None,
+              side_share: float = 0.0) -> np.ndarray:
     """Avoidance velocity terms (N, 3) from candidate pairs ``(I, J)``.
 
     ``u_i = sum_j w_ij push(x_ij) (xi_i - xi_j) / x_ij``; ``weight_i`` (per pair) is the gain of
@@ -83,8 +83,11 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     ``near_i``/``near_j`` (optional) are gains of a second, shorter barrier with outer edge
     ``r_near < r_a``: a UAV with right of way keeps only that one, so it reacts later than the UAV
     that yields but still never lets the protected discs meet.
-    ``side_i``/``side_j`` (optional, per pair, (P, 3)) add ``push w side`` to the term: a sideways
-    share that lets a UAV pass one straight ahead of it instead of queueing behind it (overtaking).
+    With the UAVs' directions of travel ``t`` and right normals ``n_right`` (N, 3), each UAV also
+    steers sideways by ``side_share * push * w * cos``, to its left when the other is straight ahead
+    (``cos = 1``) and to its right when it is straight behind: right-hand traffic passes on the
+    left, and the share vanishes side by side (so no switching of sides). Without it a faster UAV
+    straight behind a slower one only queues (the push is collinear with the lane).
     Coincident filtered positions get a fixed direction (+x for ``I``) rather than a NaN.
     """
     n = len(xi)
@@ -108,9 +111,12 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     unit[x < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
     vi = ci[:, None] * unit
     vj = -cj[:, None] * unit
-    if side_i is not None:
-        vi += ci[:, None] * side_i[near]
-        vj += cj[:, None] * side_j[near]
+    if t is not None and side_share:
+        # unit points from J to I: J is ahead of I where unit . t_I < 0
+        cos_i = -np.einsum("ij,ij->i", unit, t[I])
+        cos_j = np.einsum("ij,ij->i", unit, t[J])
+        vi -= (side_share * ci * cos_i)[:, None] * n_right[I]
+        vj -= (side_share * cj * cos_j)[:, None] * n_right[J]
     for k in range(3):
         out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
     return out
@@ -134,7 +140,10 @@ def curb_terms(rel: np.ndarray, n: np.ndarray, b: np.ndarray, lat_lo: np.ndarray
     y = np.einsum("ij,ij->i", rel, n)
     z = np.einsum("ij,ij->i", rel, b)
     d = np.stack([y - lat_lo, lat_hi - y, z - b_lo, b_hi - z])
-    push = barrier_push(d, r_s, r_a) * gain_mps
+    push = np.zeros_like(d)
+    hot = d < r_a  # only walls closer than r_a push (most UAVs fly clear of every wall)
+    if np.any(hot):
+        push[hot] = barrier_push(d[hot], r_s, r_a) * np.broadcast_to(gain_mps, d.shape)[hot]
     f_n = push[0] - push[1]
     f_b = push[2] - push[3]
     if np.isfinite(rate_per_s):

@@ -134,7 +134,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     ports, port_of = np.unique(origin, return_inverse=True)
 
     sample_every = max(1, int(round(1.0 / (settings.sample_hz * dt))))
-    series_t, series_min, series_cross, series_n = [], [], [], []
+    series_t, series_min, series_cross, series_n, series_wall = [], [], [], [], []
     samp_t, samp_min, samp_modes, samp_pos = [], [], [], []
     prio = traffic.priority
     avoid_k = settings.avoid_gain * vmax
@@ -144,20 +144,28 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     step = 0
     last_report = -1.0
     while step < n_steps_max and not np.all(status == 2):
-        # ---- departures: the first ready UAV of each airport, when its point is clear
-        flying = np.flatnonzero(status == 1)
+        step_wall0 = time.perf_counter()
+        idx = np.flatnonzero(status == 1)
+        na = len(idx)
+        step_min = math.inf
+        step_cross = math.inf
+        # ---- k-d trees of the UAVs in flight (used for the lists and for the departure check)
+        tree_x = tree_p = None
+        if na:
+            p = p_all[idx].copy()
+            v = v_all[idx].copy()
+            xi0 = p + v / lrate
+            tree_x, tree_p = cKDTree(xi0), cKDTree(p)
+        # ---- departures: the first ready UAV of each airport, when its point is clear of every
+        # UAV in flight by r_a + 2 v_max dt (it joins the lists next period, standing still now)
         ready = np.flatnonzero((status == 0) & (traffic.depart_s <= t + 1e-12))
         if len(ready):
-            first = {}
-            for g in ready:
-                first.setdefault(int(port_of[g]), int(g))
-            cand = np.array(sorted(first.values()))
+            _, first = np.unique(port_of[ready], return_index=True)
+            cand = ready[first]
             pts = spawn_pt[cand]
-            if len(flying):
-                pf = p_all[flying]
-                xf = pf + v_all[flying] / lrate
-                dp, _ = cKDTree(pf).query(pts, k=1)
-                dx, _ = cKDTree(xf).query(pts, k=1)
+            if na:
+                dp, _ = tree_p.query(pts, k=1, distance_upper_bound=clear_m * 1.01)
+                dx, _ = tree_x.query(pts, k=1, distance_upper_bound=clear_m * 1.01)
                 ok = (dp > clear_m) & (dx > clear_m)
             else:
                 ok = np.ones(len(cand), dtype=bool)
@@ -165,15 +173,9 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             status[go] = 1
             p_all[go] = spawn_pt[go]
             v_all[go] = 0.0
-            t_spawn[go] = t
+            t_spawn[go] = t + dt  # it starts moving with the next period
 
-        idx = np.flatnonzero(status == 1)
-        na = len(idx)
-        step_min = math.inf
-        step_cross = math.inf
         if na:
-            p = p_all[idx].copy()
-            v = v_all[idx].copy()
             live = np.ones(na, dtype=bool)
             vm = vmax[idx]
             ak = avoid_k[idx]
@@ -183,10 +185,9 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             F = {k: getattr(legs, k)[leg].copy() for k in _FIELDS3 + _FIELDS1}
             F["C"] = centre_of_node[F["node"]]
             # neighbour lists (skin 2 v_max dt covers the whole period)
-            xi0 = p + v / lrate
             if na >= 2:
-                PX = cKDTree(xi0).query_pairs(list_r, output_type="ndarray")
-                PP = cKDTree(p).query_pairs(list_r, output_type="ndarray")
+                PX = tree_x.query_pairs(list_r, output_type="ndarray")
+                PP = tree_p.query_pairs(list_r, output_type="ndarray")
             else:
                 PX = PP = np.zeros((0, 2), dtype=np.int64)
             IX, JX = PX[:, 0], PX[:, 1]
@@ -198,6 +199,8 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             full_j = (user_j & (local[JX] <= local[IX])).astype(float)
             near_i = user_i - full_i
             near_j = user_j - full_j
+            wf_i, wf_j = ak[IX] * full_i, ak[JX] * full_j
+            wn_i, wn_j = ak[IX] * near_i, ak[JX] * near_j
             for sub in range(n_sub):
                 ring = F["kind"] == RING
                 xi = p + v / lrate
@@ -223,16 +226,12 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                 else:
                     line = T * vm[:, None]
                 u += line
-                lv = live[IX] & live[JX]
-                # overtaking: the UAV behind also steers to its left, the one ahead to its right
-                # (right-hand traffic passes on the left), in proportion to how much one is
-                # straight ahead of the other (zero side by side, so no switching of sides)
-                gap = xi[JX] - xi[IX]
-                gap /= np.maximum(np.sqrt(np.einsum("ij,ij->i", gap, gap)), NORM_FLOOR_M)[:, None]
-                side_i = (-OVERTAKE_SHARE * np.einsum("ij,ij->i", gap, T[IX]))[:, None] * Nn[IX]
-                side_j = (OVERTAKE_SHARE * np.einsum("ij,ij->i", gap, T[JX]))[:, None] * Nn[JX]
-                u += avoidance(xi, IX, JX, ak[IX] * full_i * lv, ak[JX] * full_j * lv, r_s, r_a,
-                               ak[IX] * near_i * lv, ak[JX] * near_j * lv, r_near, side_i, side_j)
+                if not live.all():
+                    lv = (live[IX] & live[JX]).astype(float)
+                    w = (wf_i * lv, wf_j * lv, wn_i * lv, wn_j * lv)
+                else:
+                    w = (wf_i, wf_j, wn_i, wn_j)
+                u += avoidance(xi, IX, JX, w[0], w[1], r_s, r_a, w[2], w[3], r_near, T, Nn, OVERTAKE_SHARE)
                 vc = sat(u, vm)
                 vc[~live] = 0.0
                 p = p + vc * dts + (v - vc) * b_zoh
@@ -281,9 +280,12 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                             F[k][keep] = getattr(legs, k)[newleg]
                         F["C"][keep] = centre_of_node[F["node"][keep]]
             # ---- containment (end of period, on p)
-            inside = volumes.in_airway(p, F["airway"]) | volumes.in_airway(p, F["airway2"]) \
-                | volumes.in_cylinder(p, F["node"]) | volumes.in_cylinder(p, F["node2"])
-            out = live & ~inside
+            out = live & ~volumes.in_airway(p, F["airway"])
+            for check, key in ((volumes.in_cylinder, "node2"), (volumes.in_cylinder, "node"),
+                               (volumes.in_airway, "airway2")):
+                if np.any(out):
+                    rows = np.flatnonzero(out)
+                    out[rows[check(p[rows], F[key][rows])]] = False
             if np.any(out):
                 ever_out[idx[out]] = True
             p_all[idx] = p
@@ -297,6 +299,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         series_min.append(step_min)
         series_cross.append(step_cross)
         series_n.append(int(np.sum(status == 1)))
+        series_wall.append(time.perf_counter() - step_wall0)
         if step % sample_every == 0:
             fl = np.flatnonzero(status == 1)
             if len(fl) >= 2:
@@ -363,6 +366,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         "min_separation_m": np.where(np.isfinite(series_min), series_min, np.nan),
         "min_separation_cross_m": np.where(np.isfinite(series_cross), series_cross, np.nan),
         "in_flight": np.asarray(series_n),
+        "step_wall_s": np.asarray(series_wall),
         "sample_t_s": np.asarray(samp_t),
         "sample_min_separation_m": np.asarray(samp_min, dtype=float),
         "modes": np.asarray(samp_modes, dtype=np.int8).reshape(S, N),

@@ -1,0 +1,109 @@
+"""Benchmark of the swarm simulator: steps per second and real-time factor at 100, 1,000 and 10,000
+UAVs, and the cost of a full control period against the bare neighbour query at the same N.
+
+    python benchmarks/bench_simulate.py            # 100, 1000, 10000 UAVs
+    python benchmarks/bench_simulate.py 1000       # chosen sizes
+    python benchmarks/bench_simulate.py --fraction 0.5   # coarser sub-steps (default 0.25)
+
+Network: a 20 x 20 grid of hubs 300 m apart, each with its own airport 100 m off the grid (400
+airports, 1160 airways), sized by the paper's method at r_a = 3 m, r_AW = h_AW = 9 m. UAVs depart
+from every airport as fast as the departure points clear (all ready at t = 0) and fly shortest
+paths at 6-10 m/s; dt = 0.05 s. Figures are measured over the control periods with at least 95 %
+of the UAVs in flight (steady state), after the departures ramp up.
+
+"bare query" = one cKDTree build + query_pairs(r_a) on the UAV positions at the end of the
+measured window; a control period builds two trees (filtered and true positions) with a skin, then
+runs its sub-steps on the pair lists.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.simulate import SwarmSettings, simulate
+from skydesign.sizing import size
+
+
+def grid_city(k: int = 20, spacing_m: float = 300.0, arm_m: float = 100.0):
+    xyz, edges = [], []
+    node = {}
+    for i in range(k):
+        for j in range(k):
+            node[i, j] = len(xyz)
+            xyz.append([i * spacing_m, j * spacing_m, 0.0])
+    for i in range(k):
+        for j in range(k):
+            if i + 1 < k:
+                edges.append([node[i, j], node[i + 1, j]])
+            if j + 1 < k:
+                edges.append([node[i, j], node[i, j + 1]])
+    for i in range(k):
+        for j in range(k):
+            a = len(xyz)
+            xyz.append([i * spacing_m + arm_m / np.sqrt(2), j * spacing_m + arm_m / np.sqrt(2), 0.0])
+            edges.append([node[i, j], a])
+    return from_arrays(xyz, edges)
+
+
+def bench(design, n: int, seed: int = 0, fraction: float = 0.25) -> dict:
+    duration = 30.0 if n <= 1000 else 45.0
+    settings = SwarmSettings(uavs=n, seed=seed, duration_s=duration, record_trajectory=True, sample_hz=0.5,
+                             substep_band_fraction=fraction)
+    res = simulate(design, settings)
+    s = res.series
+    steady = s["in_flight"] >= 0.95 * n
+    if not steady.any():
+        steady = s["in_flight"] >= 0.95 * s["in_flight"].max()
+    walls = s["step_wall_s"][steady]
+    per_step = float(np.median(walls))
+    pos = s["positions"][-1]
+    pos = pos[np.isfinite(pos[:, 0])].astype(float)
+    reps = 20
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        cKDTree(pos).query_pairs(design.params.r_a, output_type="ndarray")
+    bare = (time.perf_counter() - t0) / reps
+    m = res.metrics
+    return {
+        "uavs": n,
+        "in_flight": int(np.median(s["in_flight"][steady])),
+        "substeps": m["substeps"],
+        "steps_per_s": 1.0 / per_step,
+        "real_time_factor": settings.dt_s / per_step,
+        "bare_query_ms": bare * 1e3,
+        "step_ms": per_step * 1e3,
+        "ratio": per_step / bare,
+        "collisions": m["collisions"],
+        "min_separation_m": m["min_separation_m"],
+        "containment_violations": m["containment_violations"],
+    }
+
+
+def main(argv: list[str]) -> None:
+    fraction = 0.25
+    if "--fraction" in argv:
+        k = argv.index("--fraction")
+        fraction = float(argv[k + 1])
+        argv = argv[:k] + argv[k + 2:]
+    sizes = [int(a) for a in argv] or [100, 1000, 10000]
+    print(f"dt = 0.05 s, substep_band_fraction = {fraction}")
+    t0 = time.perf_counter()
+    design = size(grid_city(), Params()).design
+    print(f"network: {design.network.n_nodes} nodes, {design.network.n_airways} airways (sized in {time.perf_counter() - t0:.1f} s)")
+    print(f"{'UAVs':>6} {'in flight':>9} {'sub':>3} {'steps/s':>8} {'x real time':>11} {'step ms':>8} "
+          f"{'bare query ms':>13} {'step/query':>10} {'collisions':>10} {'min sep m':>9} {'contain':>7}")
+    for n in sizes:
+        r = bench(design, n, fraction=fraction)
+        print(f"{r['uavs']:>6} {r['in_flight']:>9} {r['substeps']:>3} {r['steps_per_s']:>8.1f} {r['real_time_factor']:>11.2f} "
+              f"{r['step_ms']:>8.2f} {r['bare_query_ms']:>13.2f} {r['ratio']:>10.1f} {r['collisions']:>10} "
+              f"{r['min_separation_m']:>9.3f} {r['containment_violations']:>7}", flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
