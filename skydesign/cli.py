@@ -192,7 +192,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     data = pipeline.size_json(result)
     sim = None
     if run_simulation and result.feasible and not no_report:
-        sim = _short_simulation(d)
+        sim = pipeline.short_simulation(d)
         if sim is not None:
             data["simulation"] = sim.metrics
     _emit_json(json_path, data)
@@ -202,17 +202,6 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
         write_sizing_report(report_file, result, simulation=sim)
         log.info("wrote %s", report_file)
     return EXIT_OK if result.feasible else EXIT_FAIL
-
-
-def _short_simulation(design):
-    """The end-to-end check of `size`: a short, bounded simulation (None when the simulator is absent)."""
-    try:
-        from skydesign.simulate import SwarmSettings, simulate
-    except ImportError:
-        return None
-    settings = SwarmSettings(uavs=min(40, 4 * max(1, int((design.network.kind == 0).sum()))), seed=0)
-    log.info("simulating %d UAVs through the design (--no-simulate skips this)", settings.uavs)
-    return simulate(design, settings)
 
 
 def _size_summary(result) -> str:

@@ -109,6 +109,15 @@ def write_sized(path, result: SizingResult) -> None:
     write_text_atomic(path, graphml_text(sized_graph(result)))
 
 
+def short_simulation(design: Design):
+    """The end-to-end check of ``size``: a short, bounded run (4 UAVs per airport, at most 40)."""
+    from skydesign.simulate import SwarmSettings, simulate
+
+    uavs = min(40, 4 * max(1, int((design.network.kind == 0).sum())))
+    log.info("simulating %d UAVs through the design (--no-simulate skips this)", uavs)
+    return simulate(design, SwarmSettings(uavs=uavs, seed=0))
+
+
 def default_outputs(input_path, report=None, output=None) -> tuple[Path, Path]:
     """``reports/<stem>.html`` and ``<stem>.sized.graphml`` beside the report."""
     stem = Path(input_path).name

@@ -27,6 +27,7 @@ from skydesign.certify import airway_requirements, node_requirements
 from skydesign.formats import _num, airway_rows, node_rows
 from skydesign.io import write_text_atomic
 from skydesign.network import KIND_NAMES
+from skydesign.pipeline import short_simulation
 from skydesign.propositions import RULE_TITLES
 from skydesign.report import mapdata, svg
 
@@ -559,7 +560,7 @@ def regenerate_case_reports(cases_dir="cases", reports_dir="reports", simulate: 
             continue
         net, params, _ = pipeline.load(case)
         result = pipeline.size(net, params, method=method)
-        sim = _short_simulation(result.design) if simulate and result.feasible else None
+        sim = short_simulation(result.design) if simulate and result.feasible else None
         report, _ = pipeline.default_outputs(case, Path(reports_dir) / (case.name[: -len(".graphml")] + ".html"))
         write_sizing_report(report, result, simulation=sim)
         if progress:
@@ -568,10 +569,3 @@ def regenerate_case_reports(cases_dir="cases", reports_dir="reports", simulate: 
     return out
 
 
-def _short_simulation(design):
-    try:
-        from skydesign.simulate import SwarmSettings, simulate
-    except ImportError:
-        return None
-    settings = SwarmSettings(uavs=min(40, 4 * max(1, int((design.network.kind == 0).sum()))), seed=0)
-    return simulate(design, settings)
