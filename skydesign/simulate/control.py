@@ -94,7 +94,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     out = np.zeros((n, 3))
     if len(I) == 0:
         return out
-    diff = xi[I] - xi[J]
+    diff = np.take(xi, I, axis=0) - np.take(xi, J, axis=0)
     x = np.sqrt(np.einsum("ij,ij->i", diff, diff))
     near = x < r_a
     if not np.any(near):
@@ -113,10 +113,10 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     vj = -cj[:, None] * unit
     if t is not None and side_share:
         # unit points from J to I: J is ahead of I where unit . t_I < 0
-        cos_i = -np.einsum("ij,ij->i", unit, t[I])
-        cos_j = np.einsum("ij,ij->i", unit, t[J])
-        vi -= (side_share * ci * cos_i)[:, None] * n_right[I]
-        vj -= (side_share * cj * cos_j)[:, None] * n_right[J]
+        cos_i = -np.einsum("ij,ij->i", unit, np.take(t, I, axis=0))
+        cos_j = np.einsum("ij,ij->i", unit, np.take(t, J, axis=0))
+        vi -= (side_share * ci * cos_i)[:, None] * np.take(n_right, I, axis=0)
+        vj -= (side_share * cj * cos_j)[:, None] * np.take(n_right, J, axis=0)
     for k in range(3):
         out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
     return out

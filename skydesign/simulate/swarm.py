@@ -182,7 +182,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             ck = curb_k[idx]
             pr = prio[idx]
             leg = seq[ptr[idx]]
-            F = {k: getattr(legs, k)[leg].copy() for k in _FIELDS3 + _FIELDS1}
+            F = {k: np.take(getattr(legs, k), leg, axis=0) for k in _FIELDS3 + _FIELDS1}
             F["C"] = centre_of_node[F["node"]]
             # neighbour lists (skin 2 v_max dt covers the whole period)
             if na >= 2:
@@ -241,7 +241,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                 sp = np.einsum("ij,ij->i", p - F["A"], T)
                 if len(IP):
                     lp = live[IP] & live[JP]
-                    dpp = p[IP] - p[JP]
+                    dpp = np.take(p, IP, axis=0) - np.take(p, JP, axis=0)
                     dist = np.sqrt(np.einsum("ij,ij->i", dpp, dpp))
                     dist = np.where(lp, dist, np.inf)
                     m = dist.min()
