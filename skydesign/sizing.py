@@ -24,6 +24,7 @@ from skydesign import propositions as P
 from skydesign.certify import Certificate, certify
 from skydesign.design import Design
 from skydesign.errors import InputError
+from skydesign.geometry import airway_z_range, point_segment_distance
 from skydesign.network import TERMINATION, Network
 from skydesign.params import Params
 
@@ -315,8 +316,6 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         cv, ce, _ = P.c3_pairs(trial)
         seg_a = network.xyz[edges[ce, 0], :2]
         seg_b = network.xyz[edges[ce, 1], :2]
-        from skydesign.geometry import airway_z_range, point_segment_distance
-
         d_ve = point_segment_distance(network.xyz[cv, :2], seg_a, seg_b)
         zl, zh = airway_z_range(trial)
         gap3 = np.maximum(0.0, np.maximum(z[cv] - params.h_AW / 2 - zh[ce], zl[ce] - z[cv] - params.h_AW / 2))
