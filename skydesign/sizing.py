@@ -49,6 +49,8 @@ class SizingResult:
     paper_r_IT : the paper method's radii (equal to ``design.r_IT`` for ``method="paper"``).
     max_r_AW : capacity mode: the widest uniform carriageway the geometry hosts (None otherwise).
     max_r_AW_local : capacity mode: per airway, the widest carriageway its own conditions allow.
+    capacity : the `Capacity` computed along the way (capacity mode, or the diagnosis of an
+        infeasible design); None when none was needed. `skydesign.obstacles` reads its widths.
     """
 
     design: Design
@@ -60,6 +62,7 @@ class SizingResult:
     max_r_AW: float | None = None
     max_r_AW_local: np.ndarray | None = None
     notes: tuple = field(default=())
+    capacity: "Capacity | None" = None
 
     @property
     def feasible(self) -> bool:
@@ -339,7 +342,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
 
 
 # --------------------------------------------------------------------------- diagnosis
-def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Certificate, str]:
+def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Certificate, str, "Capacity"]:
     """Add to each violation of an infeasible least design the widest r_AW that would pass there."""
     from dataclasses import replace
 
@@ -363,7 +366,7 @@ def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Cert
                 f"hosts is r_AW = {cap.max_r_AW:.4g} m (skydesign size --maximize-width)")
     else:
         note = "no design exists at any carriageway width: the violations name the airways and nodes to change"
-    return replace(cert, violations=tuple(out)), note
+    return replace(cert, violations=tuple(out)), note, cap
 
 
 # --------------------------------------------------------------------------- size
@@ -387,6 +390,7 @@ def size(
     notes = []
     max_r = None
     local = None
+    cap = None
     if maximize_width:
         if progress:
             progress("capacity: bisection over r_AW")
@@ -421,7 +425,7 @@ def size(
         bind_it = bind_exact
     cert = certify(design, "paper" if method == "paper" else "exact")
     if not cert.certified and not maximize_width:
-        cert, note = _diagnose(network, params, cert)
+        cert, note, cap = _diagnose(network, params, cert)
         notes.append(note)
     return SizingResult(
         design=design,
@@ -433,4 +437,5 @@ def size(
         max_r_AW=max_r,
         max_r_AW_local=local,
         notes=tuple(notes),
+        capacity=cap,
     )
