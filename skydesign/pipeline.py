@@ -10,6 +10,7 @@ import numpy as np
 
 from skydesign.certify import Certificate, certify
 from skydesign.design import Design, design_from_network
+from skydesign.errors import InputError
 from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows  # noqa: F401
 from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, write_text_atomic
 from skydesign.network import KIND_NAMES, Network, build_network
@@ -118,6 +119,18 @@ def short_simulation(design: Design):
     return simulate(design, SwarmSettings(uavs=uavs, seed=0))
 
 
+def simulation_design(network: Network, params: Params, size_first: bool = False, r_IT=None, r_IS=None) -> Design:
+    """The design a simulation flies: the radii stored in the file (uniform ``r_IT``/``r_IS`` filling
+    gaps), or with ``size_first`` the paper's least design (`InputError` when it is infeasible)."""
+    if not size_first:
+        return design_from_network(network, params, r_IT=r_IT, r_IS=r_IS)
+    sized = size(network, params)
+    if not sized.feasible:
+        raise InputError(f"{network.source} is infeasible with these parameters ({len(sized.violations)} violations): "
+                         "run skydesign size to see why")
+    return sized.design
+
+
 def default_outputs(input_path, report=None, output=None) -> tuple[Path, Path]:
     """``reports/<stem>.html`` and ``<stem>.sized.graphml`` beside the report."""
     stem = Path(input_path).name
@@ -130,5 +143,5 @@ def default_outputs(input_path, report=None, output=None) -> tuple[Path, Path]:
     return report_path, output_path
 
 
-__all__ = ["certify_file", "default_outputs", "load", "size", "size_json", "sized_graph", "write_sized",
+__all__ = ["certify_file", "default_outputs", "load", "simulation_design", "size", "size_json", "sized_graph", "write_sized",
            "certificate_json", "Design"]

@@ -1,0 +1,230 @@
+"""The HTML report of a sweep (issue 9): the fundamental diagram per flight mode and the separation minima.
+
+``render_sweep_html(result) -> str`` is pure; ``write_sweep_report(path, result)`` writes it atomically.
+The page is self-contained and has no script: inline CSS (the reports' stylesheet) and inline SVG
+charts; every text from the input goes through Jinja2's autoescaping or `markupsafe.escape`.
+
+Charts: throughput (flux) vs density and mean speed vs density, one colour per mode, the line
+through the mean across seeds of each traffic level, the band from the smallest to the largest
+seed, every run as a dot; the density of maximum mean flux of each mode marked by a dashed line.
+Separation minima: per level, the smallest separation over the seeds, with r_a and the collision
+distance drawn.
+"""
+
+from __future__ import annotations
+
+import math
+
+from markupsafe import Markup, escape
+
+from skydesign.io import write_text_atomic
+from skydesign.report import svg
+from skydesign.report.render import _asset, _env, _head
+from skydesign.sweep import SweepResult, columns, summarise
+
+CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'none'; base-uri 'none'; form-action 'none'"
+
+#: Runs listed in the page's table; the CSV/Parquet table has them all.
+MAX_RUN_ROWS = 5000
+
+
+def _finite(v) -> bool:
+    return v is not None and math.isfinite(float(v))
+
+
+def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), width: int = 620,
+             height: int = 330) -> str:
+    """A chart of lines with markers, min–max bands, dots and marks, as an SVG string.
+
+    ``series``: dicts with ``label``, ``colour``, ``x``, ``y`` (the line; None = gap), optional ``lo``
+    and ``hi`` (the band at each x), ``dots`` ((x, y) pairs) and ``dash`` (dashed line).
+    ``hlines``: (y, label, colour). ``marks``: dicts with ``x``, ``y``, ``label``, ``colour`` and
+    ``key`` (a vertical dashed line from the axis to the point, a ring at the point; the group gets
+    ``data-key`` and ``data-x``/``data-y`` so the marked values can be read back).
+    """
+    ml, mr, mt, mb = 62, 16, 20 + 16 * ((len(series) + 2) // 3), 42
+    pw, ph = width - ml - mr, height - mt - mb
+    xs, ys = [], []
+    for s in series:
+        xs += [x for x in s["x"] if _finite(x)]
+        ys += [y for key in ("y", "lo", "hi") for y in s.get(key, ()) if _finite(y)]
+        for x, y in s.get("dots", ()):
+            if _finite(x) and _finite(y):
+                xs.append(x)
+                ys.append(y)
+    ys += [h for h, _, _ in hlines if _finite(h)]
+    if not xs or not ys:
+        return ""
+    x0, x1 = min(0.0, min(xs)), max(xs) * 1.06
+    y0, y1 = min(0.0, min(ys)), max(ys) * 1.1
+    if x1 <= x0:
+        x1 = x0 + 1.0
+    if y1 <= y0:
+        y1 = y0 + 1.0
+
+    def sx(v):
+        return ml + (float(v) - x0) / (x1 - x0) * pw
+
+    def sy(v):
+        return mt + ph - (float(v) - y0) / (y1 - y0) * ph
+
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" class="chart" viewBox="0 0 {width} {height}" role="img" aria-label="{escape(title)}">',
+             f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="#fff" stroke="#c8cdd3"/>']
+    for v in svg.nice_ticks(y0, y1):
+        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{sy(v):.1f}" y2="{sy(v):.1f}" stroke="#eceef1"/>'
+                     f'<text x="{ml - 6}" y="{sy(v) + 4:.1f}" text-anchor="end">{svg._fmt(v)}</text>')
+    for v in svg.nice_ticks(x0, x1, 7):
+        parts.append(f'<line x1="{sx(v):.1f}" x2="{sx(v):.1f}" y1="{mt + ph}" y2="{mt + ph + 4}" stroke="#888"/>'
+                     f'<text x="{sx(v):.1f}" y="{mt + ph + 16}" text-anchor="middle">{svg._fmt(v)}</text>')
+    for s in series:
+        colour = escape(s["colour"])
+        lo, hi = s.get("lo"), s.get("hi")
+        if lo is not None and hi is not None:
+            band = [(x, a, b) for x, a, b in zip(s["x"], lo, hi) if _finite(x) and _finite(a) and _finite(b)]
+            if len(band) >= 2:
+                pts = [f"{sx(x):.1f},{sy(b):.1f}" for x, _, b in band] + [f"{sx(x):.1f},{sy(a):.1f}" for x, a, _ in reversed(band)]
+                parts.append(f'<polygon points="{" ".join(pts)}" fill="{colour}" fill-opacity="0.16" stroke="none">'
+                             f'<title>{escape(s["label"])}: smallest to largest over the seeds</title></polygon>')
+            for x, a, b in band:  # whiskers: also visible with one level
+                parts.append(f'<line x1="{sx(x):.1f}" x2="{sx(x):.1f}" y1="{sy(a):.1f}" y2="{sy(b):.1f}" stroke="{colour}" stroke-opacity="0.5"/>')
+        for x, y in s.get("dots", ()):
+            if _finite(x) and _finite(y):
+                parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="2" fill="{colour}" fill-opacity="0.45"/>')
+        path, pen = [], "M"
+        for x, y in zip(s["x"], s["y"]):
+            if not (_finite(x) and _finite(y)):
+                pen = "M"
+                continue
+            path.append(f"{pen}{sx(x):.1f},{sy(y):.1f}")
+            pen = "L"
+        dash = ' stroke-dasharray="5 3"' if s.get("dash") else ""
+        if path:
+            parts.append(f'<path d="{"".join(path)}" fill="none" stroke="{colour}" stroke-width="1.8"{dash}><title>{escape(s["label"])}</title></path>')
+        for x, y in zip(s["x"], s["y"]):
+            if _finite(x) and _finite(y):
+                parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="3.2" fill="{colour}"><title>{escape(s["label"])}: '
+                             f'{svg._fmt(x)}, {svg._fmt(y)}</title></circle>')
+    for h, label, colour in hlines:
+        if not _finite(h):
+            continue
+        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{sy(h):.1f}" y2="{sy(h):.1f}" stroke="{escape(colour)}" stroke-width="1.3" stroke-dasharray="6 4"/>'
+                     f'<text x="{ml + pw - 4}" y="{sy(h) - 5:.1f}" text-anchor="end" fill="{escape(colour)}" font-weight="600">{escape(label)}</text>')
+    for k, mk in enumerate(marks):
+        if not (_finite(mk["x"]) and _finite(mk["y"])):
+            continue
+        colour = escape(mk["colour"])
+        X, Y = sx(mk["x"]), sy(mk["y"])
+        left = X < ml + 0.55 * pw  # the label on the side with room
+        parts.append(f'<g class="mark" data-key="{escape(mk["key"])}" data-x="{float(mk["x"]):.6g}" data-y="{float(mk["y"]):.6g}">'
+                     f'<line x1="{X:.1f}" x2="{X:.1f}" y1="{mt + ph}" y2="{Y:.1f}" stroke="{colour}" stroke-width="1.3" stroke-dasharray="4 3"/>'
+                     f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="6.5" fill="none" stroke="{colour}" stroke-width="2"/>'
+                     f'<text x="{X + 9 if left else X - 9:.1f}" y="{max(Y - 9 - 13 * k, mt + 12):.1f}" text-anchor="{"start" if left else "end"}" '
+                     f'fill="{colour}" font-weight="600">{escape(mk["label"])}</text></g>')
+    parts.append(f'<text x="{ml + pw / 2}" y="{height - 6}" text-anchor="middle">{escape(xlabel)}</text>')
+    parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
+    for k, s in enumerate(series):  # legend, three per line
+        lx, ly = ml + (k % 3) * (pw / 3), 14 + 16 * (k // 3)
+        dash = ' stroke-dasharray="5 3"' if s.get("dash") else ""
+        parts.append(f'<line x1="{lx:.1f}" x2="{lx + 18:.1f}" y1="{ly - 4}" y2="{ly - 4}" stroke="{escape(s["colour"])}" stroke-width="2"{dash}/>'
+                     f'<text x="{lx + 22:.1f}" y="{ly}">{escape(s["label"])}</text>')
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def _mode_series(result: SweepResult, modes, key: str) -> list[dict]:
+    out = []
+    for k, m in enumerate(modes):
+        rows = [r for r in result.rows if r["mode"] == m.mode and r["hub"] == m.hub]
+        stat = [getattr(s, key) for s in m.levels]
+        out.append({"label": m.label, "colour": svg.MODE_COLOURS[k % len(svg.MODE_COLOURS)],
+                    "x": [s.density_per_km[0] for s in m.levels], "y": [v[0] for v in stat],
+                    "lo": [v[1] for v in stat], "hi": [v[2] for v in stat],
+                    "dots": [(r["density_per_km"], r[key]) for r in rows]})
+    return out
+
+
+def _slug(m) -> str:
+    return f"{m.mode}-{m.hub}"
+
+
+def charts(result: SweepResult, modes=None) -> dict:
+    """The three charts of the page (SVG strings marked safe)."""
+    modes = modes if modes is not None else summarise(result)
+    density = "density (UAVs airborne per km of carriageway)"
+    flux_marks, speed_marks = [], []
+    for k, m in enumerate(modes):
+        colour = svg.MODE_COLOURS[k % len(svg.MODE_COLOURS)]
+        if m.max_flux_density_per_km is None:
+            continue
+        flux_marks.append({"x": m.max_flux_density_per_km, "y": m.max_flux_per_min, "colour": colour,
+                           "key": f"max-flux-{_slug(m)}",
+                           "label": f"max flux {m.max_flux_per_min:.3g}/min at {m.max_flux_density_per_km:.3g}/km"})
+        best = next(s for s in m.levels if s.level == m.max_flux_level)
+        if best.mean_speed_mps[0] is not None:
+            speed_marks.append({"x": m.max_flux_density_per_km, "y": best.mean_speed_mps[0], "colour": colour,
+                                "key": f"max-flux-speed-{_slug(m)}", "label": f"at max flux: {best.mean_speed_mps[0]:.3g} m/s"})
+    r_a = result.design.params.r_a
+    sep_series = []
+    for k, m in enumerate(modes):
+        colour = svg.MODE_COLOURS[k % len(svg.MODE_COLOURS)]
+        levels = [s.level for s in m.levels]
+        sep_series.append({"label": f"{m.label}: any two", "colour": colour, "x": levels,
+                           "y": [s.min_separation_m for s in m.levels]})
+        if any(s.min_separation_cross_m is not None for s in m.levels):
+            sep_series.append({"label": f"{m.label}: different carriageways", "colour": colour, "dash": True, "x": levels,
+                               "y": [s.min_separation_cross_m for s in m.levels]})
+    collision = [r["collision_distance_m"] for r in result.rows if r["collision_distance_m"] is not None]
+    hlines = [(r_a, f"r_a = {r_a:g} m", "#d62839")]
+    if collision:
+        hlines.append((min(collision), f"collision distance {min(collision):.3g} m", "#7a1d24"))
+    level_name = "UAVs per run" if result.spec.level_kind == "uavs" else "departures per second (network-wide)"
+    return {
+        "flux": Markup(xy_chart(_mode_series(result, modes, "throughput_per_min"), density, "flux: throughput (UAVs / min)",
+                                "throughput vs density", marks=flux_marks)),
+        "speed": Markup(xy_chart(_mode_series(result, modes, "mean_speed_mps"), density, "mean speed (m/s)",
+                                 "mean speed vs density", marks=speed_marks)),
+        "separation": Markup(xy_chart(sep_series, f"traffic level: {level_name}", "smallest separation over the seeds (m)",
+                                      "separation minima per traffic level", hlines=hlines, width=1240, height=340)),
+    }
+
+
+def sweep_context(result: SweepResult, now=None) -> dict:
+    """Everything the page shows (plain data; the template only lays it out)."""
+    modes = summarise(result)
+    ctx = _head(result.design, result.design_source, result.status, "sweep", now)
+    n = len(result.rows)
+    passed = sum(r["status"] == "pass" for r in result.rows)
+    spec = result.spec
+    sentence = (f"{f'All {n} runs' if passed == n and n != 1 else 'The run' if passed == n else f'{n - passed} of {n} runs'} "
+                f"{'held every simulation check' if passed == n else 'failed a simulation check'}: "
+                f"{len(spec.levels)} traffic level(s) × {len(spec.seeds)} seed(s) × {len(spec.modes) * len(spec.hubs)} mode(s)")
+    best = [m for m in modes if m.max_flux_per_min is not None]
+    if best:
+        top = max(best, key=lambda m: m.max_flux_per_min)
+        dens = "" if top.max_flux_density_per_km is None else f" at {top.max_flux_density_per_km:.3g} UAVs/km"
+        sentence += f"; the highest mean flux is {top.max_flux_per_min:.3g} UAVs/min{dens} ({top.label})"
+    kinds = dict(columns())
+    ctx.update(
+        sentence=sentence + ".",
+        runs=n, passed=passed, failed=n - passed,
+        engine=result.engine, engine_detail=result.engine_detail, wall_s=result.wall_s,
+        spec=spec.to_dict(), level_kind=spec.level_kind,
+        modes=modes, charts=charts(result, modes),
+        columns=list(result.columns), numeric={c: kinds.get(c) in (int, float) for c in result.columns},
+        rows=list(result.rows[:MAX_RUN_ROWS]), max_rows=MAX_RUN_ROWS,
+        r_a=result.design.params.r_a,
+    )
+    return ctx
+
+
+def render_sweep_html(result: SweepResult, now=None) -> str:
+    """The sweep report of a `SweepResult` as one self-contained HTML page."""
+    context = dict(sweep_context(result, now), csp=CSP, css=Markup(_asset("report.css") + _asset("sweep.css")))
+    return _env().get_template("sweep.html.j2").render(**context)
+
+
+def write_sweep_report(path, result: SweepResult) -> None:
+    write_text_atomic(path, render_sweep_html(result))
+
+
+__all__ = ["charts", "render_sweep_html", "sweep_context", "write_sweep_report", "xy_chart"]
