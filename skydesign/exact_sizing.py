@@ -20,7 +20,7 @@ import shapely
 
 from skydesign import propositions as P
 from skydesign.design import Design
-from skydesign.geometry import CIRCLE_VERTICES, carriageway_rectangles
+from skydesign.geometry import strip_frames, strip_footprints
 from skydesign.network import TERMINATION
 
 #: Stop when every bracket is narrower than this (metres).
@@ -61,34 +61,23 @@ def _local_pairs(design: Design):
 
 
 def _half_strips(design: Design):
-    """Per half-edge and side, the carriageway rectangle over the half of the airway nearest the node."""
+    """Per half-edge and side (index ``2 * half_edge + side``), the frame of the carriageway over the
+    half of its airway nearest the node: start (the node), end (the middle), direction, normal, and
+    the strip's offsets from the axis."""
     net = design.network
     he = net.half_edges
-    right, left = carriageway_rectangles(design)
-    mid = (net.xyz[net.edges[:, 0], :2] + net.xyz[net.edges[:, 1], :2]) / 2
-    # clip each full rectangle to the box of its points nearer the node than the airway's middle
+    _, _, _, right = strip_frames(design)
     node_xy = net.xyz[he.node, :2]
+    mid = (net.xyz[net.edges[:, 0], :2] + net.xyz[net.edges[:, 1], :2]) / 2
     far_xy = mid[he.airway]
     t = far_xy - node_xy
-    length = np.linalg.norm(t, axis=1)
-    t = t / np.maximum(length, 1e-300)[:, None]
-    nrm = np.stack([t[:, 1], -t[:, 0]], axis=1)
-    big = (design.w[he.airway] + 1.0)[:, None]
-    box = np.stack([node_xy - t * 1e-9 - nrm * big, far_xy - nrm * big, far_xy + nrm * big,
-                    node_xy - t * 1e-9 + nrm * big, node_xy - t * 1e-9 - nrm * big], axis=1)
-    halfbox = shapely.polygons(box)
-    out = np.empty(2 * len(he.node), dtype=object)
-    out[0::2] = shapely.intersection(right[he.airway], halfbox)
-    out[1::2] = shapely.intersection(left[he.airway], halfbox)
-    return out
-
-
-def _disks(xy: np.ndarray, r: np.ndarray) -> np.ndarray:
-    k = CIRCLE_VERTICES
-    ang = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
-    ring = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    coords = xy[:, None, :] + r[:, None, None] * ring[None]
-    return shapely.polygons(np.concatenate([coords, coords[:, :1]], axis=1))
+    t = t / np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+    normal = np.repeat(right[he.airway], 2, axis=0)
+    normal[1::2] *= -1.0
+    n_in = np.repeat(design.r_IS[he.airway] / 2.0, 2)
+    n_out = n_in + np.repeat(design.r_AW[he.airway], 2)
+    twice = lambda x: np.repeat(x, 2, axis=0)  # noqa: E731
+    return twice(node_xy), twice(far_xy), twice(t), normal, n_in, n_out
 
 
 def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -113,16 +102,14 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
     pn, pa, pb = _local_pairs(design)
     if not len(pn):
         return lo, lo_rule
-    strips = _half_strips(design)
-    he = net.half_edges
-    strip_node = np.repeat(he.node, 2)
-    xy = net.xyz[:, :2]
+    start_xy, end_xy, t, normal, n_in, n_out = _half_strips(design)
+    strip_node = np.repeat(net.half_edges.node, 2)
+    no_cut = np.zeros(len(strip_node))
     active = np.unique(pn)
     r_a_needed = p.r_a + p.margin
 
     def ok(r: np.ndarray) -> np.ndarray:
-        disks = _disks(xy, r)
-        cut = shapely.difference(strips, disks[strip_node])
+        cut = strip_footprints(start_xy, end_xy, t, normal, n_in, n_out, r[strip_node], no_cut)
         d = shapely.distance(cut[pa], cut[pb])
         d = np.where(shapely.is_empty(cut[pa]) | shapely.is_empty(cut[pb]), np.inf, d)
         good = np.ones(n, dtype=bool)

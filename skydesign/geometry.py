@@ -19,6 +19,7 @@ intersection and an airway that meets it; every foreign pair must be more than `
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -115,21 +116,43 @@ def airway_z_range(design: Design) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- volumes
+#: Angular step of the chords that stand for a circular arc where a disk is cut out of a strip. The
+#: chords lie inside the disk, so the cut removes less than the disk and every distance found is ≤
+#: the true one; the shortfall is at most the sagitta r (1 - cos(ARC_STEP_RAD / 2)) = 0.03 % of r.
+ARC_STEP_RAD = 2 * np.pi / CIRCLE_VERTICES
+
+
 @dataclass(frozen=True)
 class Volumes:
     """The prisms of a design: footprints, altitude intervals, and what each one belongs to.
 
-    ``owner_airway`` is the airway of a carriageway or connector (-1 for intersections);
-    ``owner_node`` the node of an intersection (-1 otherwise); ``side`` 0/1 for the right/left
-    carriageway of the airway's orientation (-1 otherwise).
+    Carriageways come first (footprint polygons in ``strip``), then vertical connectors and
+    intersections, which are upright cylinders: a disk of ``radius`` round ``centre_xy`` (radius 0 for
+    carriageways; their ``strip`` is None). ``owner_airway`` is the airway of a carriageway or
+    connector (-1 for intersections); ``owner_node`` the node of an intersection (-1 otherwise);
+    ``side`` 0/1 for the right/left carriageway of the airway's orientation (-1 otherwise).
     """
 
-    footprint: np.ndarray
+    strip: np.ndarray
+    centre_xy: np.ndarray
+    radius: np.ndarray
     z_lo: np.ndarray
     z_hi: np.ndarray
     owner_airway: np.ndarray
     owner_node: np.ndarray
     side: np.ndarray
+
+    @property
+    def is_disk(self) -> np.ndarray:
+        return self.radius > 0
+
+    @cached_property
+    def footprint(self) -> np.ndarray:
+        """Footprint polygons of every volume (disks as circumscribed polygons), for maps and export."""
+        out = self.strip.copy()
+        disk = self.is_disk
+        out[disk] = _circle(self.centre_xy[disk], self.radius[disk], circumscribed=True)
+        return out
 
 
 def _circle(center_xy: np.ndarray, radius: np.ndarray, circumscribed: bool) -> np.ndarray:
@@ -142,18 +165,23 @@ def _circle(center_xy: np.ndarray, radius: np.ndarray, circumscribed: bool) -> n
     return shapely.polygons(coords)
 
 
+def strip_frames(design: Design) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per airway: start and end points, unit direction and right-hand unit normal (2-D)."""
+    net = design.network
+    a = net.xyz[net.edges[:, 0], :2]
+    b = net.xyz[net.edges[:, 1], :2]
+    t = b - a
+    t = t / np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+    return a, b, t, np.stack([t[:, 1], -t[:, 0]], axis=1)
+
+
 def carriageway_rectangles(design: Design) -> tuple[np.ndarray, np.ndarray]:
     """(m,) right and left carriageway rectangles of level airways (full length, before the cuts).
 
     Right/left are relative to the airway's orientation ``edges[e]``: the right carriageway carries
     the traffic from ``edges[e, 0]`` to ``edges[e, 1]`` (keep right).
     """
-    net = design.network
-    a = net.xyz[net.edges[:, 0], :2]
-    b = net.xyz[net.edges[:, 1], :2]
-    t = b - a
-    t = t / np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
-    right = np.stack([t[:, 1], -t[:, 0]], axis=1)
+    a, b, _, right = strip_frames(design)
     inner = (design.r_IS / 2.0)[:, None]
     outer = (design.r_IS / 2.0 + design.r_AW)[:, None]
     out = []
@@ -164,44 +192,140 @@ def carriageway_rectangles(design: Design) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
+def _arc_end(r: np.ndarray, n_in: np.ndarray, n_out: np.ndarray):
+    """Where a disk of radius r round an end of a strip {n_in ≤ n ≤ n_out} cuts it.
+
+    Returns the polar angles (from the airway's axis) of the arc's ends, the number of chords, whether
+    the disk reaches the strip at all, and whether the cut ends on the curb side before the end face.
+    """
+    cut = r > n_in
+    safe_r = np.where(cut, r, 1.0)
+    phi_lo = np.arcsin(np.clip(n_in / safe_r, 0.0, 1.0))
+    phi_hi = np.arcsin(np.clip(n_out / safe_r, 0.0, 1.0))
+    chords = np.where(cut, np.maximum(1, np.ceil((phi_hi - phi_lo) / ARC_STEP_RAD)), 0).astype(np.int64)
+    corner = r < n_out
+    return phi_lo, phi_hi, chords, cut, corner
+
+
+def _end_points(phi_lo, phi_hi, chords, cut, corner, r, n_in, n_out, reverse: bool):
+    """Local (s from the end face, n) points of one end of every strip, in ring order, and their counts.
+
+    Arc points run from the isolation-strip side to the curb side; the corner (0, n_out) follows when
+    the disk stops short of the curb. ``reverse`` gives them curb side first (the far end of the ring).
+    """
+    n_arc = chords + 1
+    count = n_arc + corner
+    owner = np.repeat(np.arange(len(r)), count)
+    start = np.cumsum(count) - count
+    seq = np.arange(len(owner)) - start[owner]
+    if reverse:
+        seq = count[owner] - 1 - seq
+    on_arc = seq < n_arc[owner]
+    frac = seq / np.maximum(chords[owner], 1)
+    phi = phi_lo[owner] + (phi_hi - phi_lo)[owner] * frac
+    ro = r[owner]
+    arc_cut = cut[owner]
+    s = np.where(on_arc & arc_cut, ro * np.cos(phi), 0.0)
+    n = np.where(on_arc, np.where(arc_cut, ro * np.sin(phi), n_in[owner]), n_out[owner])
+    return owner, s, n, count
+
+
+def strip_footprints(a, b, t, normal, n_in, n_out, r_a_end, r_b_end) -> np.ndarray:
+    """Polygons of strips ``{0 ≤ s ≤ L, n_in ≤ n ≤ n_out}`` minus the disks round their two ends.
+
+    Built point by point (no boolean operations): each end contributes its arc as chords of angular
+    step at most ``ARC_STEP_RAD`` (inscribed, so the cut removes less than the disk: conservative).
+    Where the two cuts meet inside the strip the footprint is computed by ``shapely.difference``
+    instead, and it is empty where they cover it.
+    """
+    k = len(a)
+    length = np.linalg.norm(b - a, axis=1)
+    ends = [_arc_end(r, n_in, n_out) for r in (r_a_end, r_b_end)]
+    reach = [np.sqrt(np.maximum(r * r - n_in * n_in, 0.0)) for r in (r_a_end, r_b_end)]
+    reach_out = [np.sqrt(np.maximum(r * r - n_out * n_out, 0.0)) for r in (r_a_end, r_b_end)]
+    empty = reach_out[0] + reach_out[1] >= length
+    meet = (reach[0] + reach[1] >= length) & ~empty
+    o0, s0, m0, c0 = _end_points(*ends[0], r_a_end, n_in, n_out, reverse=False)
+    o1, s1, m1, c1 = _end_points(*ends[1], r_b_end, n_in, n_out, reverse=True)
+    x0 = a[o0] + t[o0] * s0[:, None] + normal[o0] * m0[:, None]
+    x1 = b[o1] - t[o1] * s1[:, None] + normal[o1] * m1[:, None]
+    total = c0 + c1
+    offset = np.cumsum(total) - total
+    coords = np.empty((int(total.sum()), 2))
+    coords[offset[o0] + (np.arange(len(o0)) - (np.cumsum(c0) - c0)[o0])] = x0
+    coords[offset[o1] + c0[o1] + (np.arange(len(o1)) - (np.cumsum(c1) - c1)[o1])] = x1
+    out = shapely.polygons(shapely.linearrings(coords, indices=np.repeat(np.arange(k), total)))
+    out[empty] = shapely.Polygon()
+    if meet.any():
+        idx = np.flatnonzero(meet)
+        quad = np.stack([a[idx] + normal[idx] * n_in[idx, None], b[idx] + normal[idx] * n_in[idx, None],
+                         b[idx] + normal[idx] * n_out[idx, None], a[idx] + normal[idx] * n_out[idx, None]], axis=1)
+        holes = shapely.union(_circle(a[idx], r_a_end[idx], False), _circle(b[idx], r_b_end[idx], False))
+        out[idx] = shapely.difference(shapely.polygons(quad), holes)
+    return out
+
+
+def carriageway_footprints(design: Design) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) right and left carriageway footprints of level airways, the intersection disks cut out
+    (None for vertical connectors)."""
+    net = design.network
+    a, b, t, right = strip_frames(design)
+    level = ~net.vertical
+    n_in = design.r_IS / 2.0
+    n_out = n_in + design.r_AW
+    r_u, r_v = design.r_IT[net.edges[:, 0]], design.r_IT[net.edges[:, 1]]
+    out = []
+    for sign in (1.0, -1.0):
+        fp = np.full(net.n_airways, None, dtype=object)
+        fp[level] = strip_footprints(a[level], b[level], t[level], sign * right[level], n_in[level],
+                                     n_out[level], r_u[level], r_v[level])
+        out.append(fp)
+    return out[0], out[1]
+
+
 def volumes(design: Design) -> Volumes:
     """Every carriageway, vertical connector and intersection of a design as a prism."""
     net = design.network
-    m, n = net.n_airways, net.n_nodes
+    n = net.n_nodes
     level = np.flatnonzero(~net.vertical)
     vert = np.flatnonzero(net.vertical)
     xy = net.xyz[:, :2]
     z = net.xyz[:, 2]
-    cut = _circle(xy, design.r_IT, circumscribed=False)
-    right, left = carriageway_rectangles(design)
-    feet, zlo, zhi, owner_e, owner_v, side = [], [], [], [], [], []
-    u, v = net.edges[level, 0], net.edges[level, 1]
-    holes = shapely.union(cut[u], cut[v])
-    for s, rect in enumerate((right, left)):
-        feet.append(shapely.difference(rect[level], holes))
-        zlo.append(z[u] - design.params.h_AW / 2)
-        zhi.append(z[u] + design.params.h_AW / 2)
-        owner_e.append(level)
-        owner_v.append(np.full(len(level), -1))
-        side.append(np.full(len(level), s))
+    right, left = carriageway_footprints(design)
+    u = net.edges[level, 0]
+    half = design.params.h_AW / 2
+    strip = [right[level], left[level]]
+    centre = [np.full((2 * len(level), 2), np.nan)]
+    radius = [np.zeros(2 * len(level))]
+    zlo = [np.tile(z[u] - half, 2)]
+    zhi = [np.tile(z[u] + half, 2)]
+    owner_e = [np.tile(level, 2)]
+    owner_v = [np.full(2 * len(level), -1)]
+    side = [np.repeat([0, 1], len(level))]
     if len(vert):
         a, b = net.edges[vert, 0], net.edges[vert, 1]
         low = np.where(z[a] <= z[b], a, b)
         high = np.where(z[a] <= z[b], b, a)
-        feet.append(_circle(xy[a], design.D[vert] / 2.0, circumscribed=True))
+        strip.append(np.full(len(vert), None, dtype=object))
+        centre.append(xy[a])
+        radius.append(design.D[vert] / 2.0)
         zlo.append(z[low] + design.h_IT[low] / 2)
         zhi.append(z[high] - design.h_IT[high] / 2)
         owner_e.append(vert)
         owner_v.append(np.full(len(vert), -1))
         side.append(np.full(len(vert), -1))
-    feet.append(_circle(xy, design.r_IT, circumscribed=True))
+    strip.append(np.full(n, None, dtype=object))
+    centre.append(xy)
+    radius.append(design.r_IT.astype(float))
     zlo.append(z - design.h_IT / 2)
     zhi.append(z + design.h_IT / 2)
     owner_e.append(np.full(n, -1))
     owner_v.append(np.arange(n))
     side.append(np.full(n, -1))
     return Volumes(
-        footprint=np.concatenate(feet),
+        strip=np.concatenate(strip),
+        centre_xy=np.concatenate(centre),
+        radius=np.concatenate(radius),
         z_lo=np.concatenate(zlo),
         z_hi=np.concatenate(zhi),
         owner_airway=np.concatenate(owner_e).astype(np.int64),
@@ -221,28 +345,64 @@ class Clearances:
     within: float
 
 
-def exact_clearances(design: Design, within: float | None = None) -> Clearances:
-    """Exact distances between every foreign pair of volumes closer than ``within`` (default 2 r_a).
+def _envelopes(vol: Volumes) -> np.ndarray:
+    """(k, 4) bounding boxes of the footprints (empty footprints: NaN)."""
+    box = np.full((len(vol.radius), 4), np.nan)
+    disk = vol.is_disk
+    c, r = vol.centre_xy[disk], vol.radius[disk]
+    box[disk] = np.concatenate([c - r[:, None], c + r[:, None]], axis=1)
+    strips = ~disk
+    box[strips] = shapely.bounds(vol.strip[strips])
+    return box
 
-    Pairs come from an STRtree on the footprints (the footprint distance is a lower bound of the
-    3-D distance, so no pair closer than ``within`` is missed).
-    """
-    within = 2.0 * design.params.r_a if within is None else float(within)
-    vol = volumes(design)
-    net = design.network
-    fp = vol.footprint
-    empty = shapely.is_empty(fp) | (vol.z_hi < vol.z_lo)
-    i, j = near_pairs(fp, fp, within, same=True)
-    keep = ~empty[i] & ~empty[j]
-    i, j = i[keep], j[keep]
+
+def _foreign(vol: Volumes, net, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Pairs that must be apart: not one airway's two carriageways, not an airway and its end cylinder."""
     ea, eb = vol.owner_airway[i], vol.owner_airway[j]
     va, vb = vol.owner_node[i], vol.owner_node[j]
     same_airway = (ea >= 0) & (ea == eb)
     ends = net.edges
     touches_a = (vb >= 0) & (ea >= 0) & ((ends[np.maximum(ea, 0), 0] == vb) | (ends[np.maximum(ea, 0), 1] == vb))
     touches_b = (va >= 0) & (eb >= 0) & ((ends[np.maximum(eb, 0), 0] == va) | (ends[np.maximum(eb, 0), 1] == va))
-    foreign = ~(same_airway | touches_a | touches_b)
-    i, j = i[foreign], j[foreign]
-    d2 = shapely.distance(fp[i], fp[j])
+    return ~(same_airway | touches_a | touches_b)
+
+
+def footprint_distance(vol: Volumes, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """2-D distance between the footprints of volume pairs: exact for disks, polygons for strips."""
+    di, dj = vol.is_disk[i], vol.is_disk[j]
+    out = np.empty(len(i))
+    both = di & dj
+    gap = np.linalg.norm(vol.centre_xy[i[both]] - vol.centre_xy[j[both]], axis=1)
+    out[both] = gap - vol.radius[i[both]] - vol.radius[j[both]]
+    one = di ^ dj
+    disk = np.where(di, i, j)[one]
+    other = np.where(di, j, i)[one]
+    out[one] = shapely.distance(shapely.points(vol.centre_xy[disk]), vol.strip[other]) - vol.radius[disk]
+    none = ~(di | dj)
+    out[none] = shapely.distance(vol.strip[i[none]], vol.strip[j[none]])
+    return np.maximum(out, 0.0)
+
+
+def exact_clearances(design: Design, within: float | None = None) -> Clearances:
+    """Exact distances between every foreign pair of volumes closer than ``within`` (default 2 r_a).
+
+    Candidate pairs come from an STRtree of the footprints' bounding boxes, each grown by ``within``;
+    pairs whose vertical gap alone exceeds ``within`` are dropped before any distance is computed.
+    """
+    within = 2.0 * design.params.r_a if within is None else float(within)
+    vol = volumes(design)
+    box = _envelopes(vol)
+    empty = np.isnan(box[:, 0]) | (vol.z_hi < vol.z_lo)
+    live = np.flatnonzero(~empty)
+    tree = STRtree(shapely.box(*box[live].T))
+    grown = shapely.box(*(box[live] + np.array([-within, -within, within, within])).T)
+    qi, qj = tree.query(grown)
+    keep = qi < qj
+    i, j = live[qi[keep]], live[qj[keep]]
     gap = interval_gap(vol.z_lo[i], vol.z_hi[i], vol.z_lo[j], vol.z_hi[j])
-    return Clearances(a=i, b=j, clearance=prism_clearance(d2, gap), volumes=vol, within=within)
+    keep = (gap <= within) & _foreign(vol, design.network, i, j)
+    i, j, gap = i[keep], j[keep], gap[keep]
+    d2 = footprint_distance(vol, i, j)
+    keep = d2 <= within
+    i, j = i[keep], j[keep]
+    return Clearances(a=i, b=j, clearance=prism_clearance(d2[keep], gap[keep]), volumes=vol, within=within)

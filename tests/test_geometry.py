@@ -74,13 +74,12 @@ def test_straight_through_connection_clearance_by_hand():
 
 def test_parallel_airways_clearance_by_hand():
     # two parallel airways 50 m apart: facing curbs are 50 - 2 w apart; the end cylinders
-    # (r_IT = 12) are 50 - 24 apart, less the circumscribed polygon's excess
+    # (r_IT = 12) are exactly 50 - 24 apart (cylinders are distances to their axes, not polygons)
     params = Params()
     net = from_arrays([(0, 0), (300, 0), (0, 50), (300, 50)], [(0, 1), (2, 3)])
     d = design_from_network(net, params, r_IT=12.0, r_IS=3.1)
     assert min_clearance(d, carriageways_only=True) == pytest.approx(50 - 2 * 10.55, abs=1e-9)
-    excess = 12.0 * (1 / math.cos(math.pi / CIRCLE_VERTICES) - 1)
-    assert min_clearance(d) == pytest.approx(50 - 24 - 2 * excess, abs=1e-9)
+    assert min_clearance(d) == pytest.approx(50 - 24, abs=1e-9)
 
 
 def test_vertical_gap_between_levels():
@@ -184,3 +183,47 @@ def test_soundness_random_hubs(angles, scale, r_IS):
         assert any(v.rule == "X" for v in cert.violations)
     if scale >= 1.0:  # radii at or above the P3 bound: the paper's conditions are sound
         assert truth > params.r_a and found > params.r_a
+
+
+# --------------------------------------------------------------------------- footprints built point by point
+def _strip_minus_disks(length, n_in, n_out, r_u, r_v, shrink=1.0):
+    """Reference footprint by boolean operations on fine (4096-gon) circumscribed disks of radius shrink*r."""
+    import shapely
+
+    rect = shapely.box(0.0, n_in, length, n_out)
+    k = 4096
+    grow = shrink / math.cos(math.pi / k)
+    disks = [shapely.Point(x, 0.0).buffer(r * grow, quad_segs=k // 4) for x, r in ((0.0, r_u), (length, r_v)) if r > 0]
+    return rect.difference(shapely.union_all(disks)) if disks else rect
+
+
+@settings(max_examples=150, deadline=None)
+@given(length=st.floats(1.0, 400.0), n_in=st.floats(0.0, 5.0), width=st.floats(0.5, 12.0),
+       r_u=st.just(0.0) | st.floats(1e-3, 60.0), r_v=st.just(0.0) | st.floats(1e-3, 60.0))
+def test_strip_footprint_between_true_and_chord_shrunk_disks(length, n_in, width, r_u, r_v):
+    """The footprint covers the strip minus the true disks (so no distance is overstated) and lies
+    within the strip minus the disks shrunk by the chords' sagitta (so it is no coarser than stated)."""
+    import shapely
+
+    from skydesign.geometry import ARC_STEP_RAD, strip_footprints
+
+    n_out = n_in + width
+    one = lambda x: np.array([x], dtype=float)  # noqa: E731
+    fp = strip_footprints(np.array([[0.0, 0.0]]), np.array([[length, 0.0]]), np.array([[1.0, 0.0]]),
+                          np.array([[0.0, 1.0]]), one(n_in), one(n_out), one(r_u), one(r_v))[0]
+    assert fp.is_valid
+    outer = _strip_minus_disks(length, n_in, n_out, r_u, r_v)  # everything outside the true disks
+    inner = _strip_minus_disks(length, n_in, n_out, r_u, r_v, shrink=math.cos(ARC_STEP_RAD / 2) - 1e-9)
+    tol = 1e-7 * max(length, 1.0) ** 2
+    assert outer.difference(fp).area <= tol
+    assert fp.difference(inner).area <= tol
+    # consecutive vertices on one arc are at most ARC_STEP_RAD apart (the sagitta bound); where the two
+    # cuts meet inside the strip the footprint comes from boolean operations on CIRCLE_VERTICES-gons
+    reach = math.sqrt(max(r_u**2 - n_in**2, 0.0)) + math.sqrt(max(r_v**2 - n_in**2, 0.0))
+    for part in (shapely.get_parts(fp) if reach < length else ()):
+        xy = np.asarray(part.exterior.coords)
+        for cx, r in ((0.0, r_u), (length, r_v)):
+            polar = np.arctan2(xy[:, 1], xy[:, 0] - cx)
+            on = np.abs(np.hypot(xy[:, 0] - cx, xy[:, 1]) - r) <= 1e-9 * max(r, 1.0)
+            both = on[:-1] & on[1:]
+            assert np.all(np.abs(np.diff(polar))[both] <= ARC_STEP_RAD * (1 + 1e-9))
