@@ -102,6 +102,22 @@ def _emit_json(json_path, data) -> None:
         log.info("wrote %s", json_path)
 
 
+def _geojson_options(func):
+    """``--geojson FILE`` and ``--geojson-crs`` (issue 6): the volumes and violations for QGIS and web maps."""
+    func = click.option("--geojson-crs", "geojson_crs", type=click.Choice(["wgs84", "input"]), default="wgs84", show_default=True,
+                        help="wgs84: RFC 7946 longitude/latitude; input: the input's CRS, named in a 'crs' member (QGIS)")(func)
+    return click.option("--geojson", "geojson_path", help="also write the designed volumes and the violations as GeoJSON to FILE")(func)
+
+
+def _geojson_args(kwargs, network) -> tuple:
+    from skydesign.io import refuse_overwriting_input
+
+    path, crs = kwargs.pop("geojson_path", None), kwargs.pop("geojson_crs", "wgs84")
+    if path:
+        refuse_overwriting_input(path, network)
+    return path, crs
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="skydesign")
 def main():
@@ -119,6 +135,7 @@ def main():
 @click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")
 @click.option("--r-is", "r_IS", type=float, help="uniform r_IS (m) for airways the file gives none")
 @click.option("--report", "report_path", help="also write an HTML report to FILE")
+@_geojson_options
 @_guarded
 def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_path, crs, report_path, **kwargs):
     """Judge the geometry stored in NETWORK (exit 0 certified, 1 not certified)."""
@@ -128,6 +145,7 @@ def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_p
 
     _setup_logging(quiet or fmt != "text" and not output)
     flags = _flags(kwargs)
+    geojson_path, geojson_crs = _geojson_args(kwargs, network)
     cert = certify_file(network, method=method, crs=crs, flags=flags, config_path=config_path, r_IT=r_IT, r_IS=r_IS)
     render = {
         "text": formats.certificate_text,
@@ -142,6 +160,11 @@ def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_p
     else:
         click.echo(text, nl=False)
     _emit_json(json_path, formats.certificate_json(cert))
+    if geojson_path:
+        from skydesign.pipeline import write_certificate_geojson
+
+        write_certificate_geojson(geojson_path, cert, geojson_crs)
+        log.info("wrote %s", geojson_path)
     if report_path:
         from skydesign.report import write_certificate_report
 
@@ -164,6 +187,7 @@ def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_p
 @click.option("--no-report", is_flag=True, help="do not write the HTML report")
 @click.option("--simulate/--no-simulate", "run_simulation", default=True, show_default=True,
               help="a short end-to-end simulation in the report")
+@_geojson_options
 @_guarded
 def size(network, method, maximize_width, engine, output, report_path, no_report, run_simulation, json_path, quiet, config_path, crs, **kwargs):
     """Size NETWORK: least r_IS per airway and r_IT per intersection (exit 0 feasible, 1 infeasible)."""
@@ -172,6 +196,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
+    geojson_path, geojson_crs = _geojson_args(kwargs, network)
     net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
     report_file, output_file = pipeline.default_outputs(network, report_path, output)
     from skydesign.io import refuse_overwriting_input
@@ -189,6 +214,9 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
         click.echo("\n".join(violations_text(result.violations)) + "\n", nl=False)
     pipeline.write_sized(output_file, result)
     log.info("wrote %s", output_file)
+    if geojson_path:
+        pipeline.write_size_geojson(geojson_path, result, geojson_crs)
+        log.info("wrote %s", geojson_path)
     data = pipeline.size_json(result)
     sim = None
     if run_simulation and result.feasible and not no_report:
@@ -218,11 +246,11 @@ def _size_summary(result) -> str:
         lines.append(f"  exact radii / paper radii: median {np.median(ratio):.3f}, smallest {ratio.min():.3f}")
     if result.max_r_AW is not None:
         lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
-        if result.max_r_AW_local is not None and len(result.max_r_AW_local):
-            q50, q90 = np.quantile(result.max_r_AW_local, [0.5, 0.1])
-            lines.append(f"    on their own conditions, half of the airways could host r_AW = {q50:.4g} m, 90 % r_AW = {q90:.4g} m")
     lines.append(f"  {result.status.upper()}: {len(result.violations)} violation(s)")
     lines += [f"  note: {note}" for note in result.notes]
+    from skydesign.obstacles import city_allows, summary_lines
+
+    lines += summary_lines(city_allows(result))  # issue 6: obstacles by cause, widths most airways host
     return "\n".join(lines) + "\n"
 
 
@@ -325,6 +353,105 @@ def prepare(network, output, crs, simplify_tolerance_m, consolidate_tolerance_m,
     click.echo(prepared.summary.line())
     log.info("wrote %s", output)
     return EXIT_OK
+
+
+# --------------------------------------------------------------------------- sweep
+@main.command()
+@click.argument("network", required=False, type=click.Path(dir_okay=False))
+@_param_options
+@click.option("--spec", "spec_path", type=click.Path(dir_okay=False),
+              help="TOML sweep spec (keys network, uavs, spawn_rates_per_s, seeds, modes, hubs, duration_s, dt_s; "
+                   "top level or a [sweep] table, whose file's top level may hold the parameters); flags override it")
+@click.option("--uavs", help="traffic levels as UAVs per run, e.g. 10,20,40 (default); with --spawn-rates one count (default 40)")
+@click.option("--spawn-rates", "spawn_rates", help="traffic levels as network-wide departures per second, e.g. 0.2,0.5,1")
+@click.option("--seeds", help="seeds of the traffic, e.g. 0,1,2 or 0-4 (default 0-2)")
+@click.option("--modes", help="flight modes: highway and/or waypoint, e.g. highway,waypoint (default highway)")
+@click.option("--hubs", help="hub modes: rotary and/or direct, e.g. rotary,direct (default rotary)")
+@click.option("--duration", "duration_s", type=float, help="simulated seconds per run (default: until every route ends, bounded)")
+@click.option("--dt", "dt_s", type=float, help="control step (s); default 0.05")
+@click.option("--workers", type=int, help="local processes (default: the number of CPUs; 1 = in this process)")
+@click.option("--scheduler", help="run the same tasks on the Dask cluster of this scheduler, tcp://HOST:PORT (needs skydesign[sweep])")
+@click.option("--retries", type=int, default=2, show_default=True, help="with --scheduler: retries of a run whose worker was lost")
+@click.option("--scheduler-timeout", "scheduler_timeout_s", type=float, default=10.0, show_default=True,
+              help="with --scheduler: seconds to wait for the scheduler to answer")
+@click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")
+@click.option("--r-is", "r_IS", type=float, help="uniform r_IS (m) for airways the file gives none")
+@click.option("--size/--no-size", "size_first", default=False,
+              help="size the network (paper method) first instead of flying the geometry stored in it")
+@click.option("--output", "-o", "output", help="the table of runs: FILE.csv or FILE.parquet (default <stem>.sweep.csv beside the report)")
+@click.option("--report", "report_path", help="HTML report (default reports/<stem>.sweep.html)")
+@click.option("--no-report", is_flag=True, help="do not write the HTML report")
+@_guarded
+def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s, dt_s, workers, scheduler, retries,
+          scheduler_timeout_s, r_IT, r_IS, size_first, output, report_path, no_report, json_path, quiet, config_path, crs, **kwargs):
+    """Capacity study: simulations over traffic levels x seeds x modes, and the flux-density diagram
+    (exit 0 when every run's simulation check held, 1 otherwise)."""
+    from pathlib import Path
+
+    from skydesign import pipeline
+    from skydesign import sweep as sw
+    from skydesign.io import refuse_overwriting_input
+
+    _setup_logging(quiet)
+    flags = _flags(kwargs)
+    problems, table, config_file = [], {}, config_path
+    try:
+        if spec_path:
+            table, has_params = sw.read_spec_file(spec_path)
+            config_file = config_path or (spec_path if has_params else None)
+        given = {"network": network, "uavs": uavs, "spawn_rates_per_s": spawn_rates, "seeds": seeds, "modes": modes,
+                 "hubs": hubs, "duration_s": duration_s, "dt_s": dt_s}
+        spec = sw.spec_from_sources(given, table, source=str(spec_path or "spec"),
+                                    base_dir=Path(spec_path).parent if spec_path else None)
+    except InputError as exc:
+        problems += exc.problems
+        spec = None
+    if workers is not None and workers < 1:
+        problems.append(f"--workers {workers}: give a whole number >= 1")
+    if scheduler is not None and workers is not None:
+        problems.append("--workers sets local processes; with --scheduler the cluster's workers run the tasks: give one of them")
+    if retries < 0:
+        problems.append(f"--retries {retries}: give a whole number >= 0")
+    if not scheduler_timeout_s > 0:
+        problems.append(f"--scheduler-timeout {scheduler_timeout_s:g}: give a positive number of seconds")
+    if problems:
+        raise InputError(problems)
+    stem = Path(pipeline.default_outputs(spec.network)[0]).stem
+    report_file = Path(report_path) if report_path else Path("reports") / f"{stem}.sweep.html"
+    table_file = Path(output) if output else report_file.parent / f"{stem}.sweep.csv"
+    for path in [table_file] + ([] if no_report else [report_file]):
+        for source in filter(None, (spec.network, spec_path, config_file)):
+            refuse_overwriting_input(path, source)
+    if not no_report and table_file.resolve() == report_file.resolve():
+        raise InputError(f"the table and the report are both {table_file}: give different --output and --report files")
+    sw.check_output(table_file)
+    if not no_report:
+        sw.check_output(report_file)
+    if scheduler is not None:
+        sw._import_distributed()  # say how to install it before any work
+    net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=config_file)
+    design = pipeline.simulation_design(net, params, size_first, r_IT=r_IT if r_IT is not None else config.get("r_it"),
+                                        r_IS=r_IS if r_IS is not None else config.get("r_is"))
+    every = max(1, len(spec.tasks()) // 50)
+
+    def progress(done, total, row):
+        if done % every == 0 or done == total:
+            log.info("sweep: %d/%d runs done (last: run %d, %d UAVs, seed %d, %s/%s: %s)", done, total, row["run"],
+                     row["uavs"], row["seed"], row["mode"], row["hub"], row["status"])
+
+    result = sw.run_sweep(design, spec, workers=workers, scheduler=scheduler, retries=retries, progress=progress,
+                          timeout_s=scheduler_timeout_s,
+                          design_source="sized by the paper's method" if size_first else "radii stored in the network file")
+    sw.write_table(table_file, result)
+    log.info("wrote %s", table_file)
+    if not no_report:
+        from skydesign.report import write_sweep_report
+
+        write_sweep_report(report_file, result)
+        log.info("wrote %s", report_file)
+    click.echo(sw.summary_text(result, spec.network), nl=False)
+    _emit_json(json_path, sw.sweep_json(result))
+    return EXIT_OK if result.passed else EXIT_FAIL
 
 
 if __name__ == "__main__":  # pragma: no cover

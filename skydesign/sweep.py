@@ -59,6 +59,9 @@ FLOW_COLUMNS = (("carriageway_km", float), ("mean_in_flight", float), ("density_
                 ("mean_speed_mps", float))
 
 SPEC_KEYS = ("network", "uavs", "spawn_rates_per_s", "seeds", "modes", "hubs", "duration_s", "dt_s")
+#: The command-line flag of each spec key (for messages).
+FLAGS = {"network": "NETWORK", "uavs": "--uavs", "spawn_rates_per_s": "--spawn-rates", "seeds": "--seeds",
+         "modes": "--modes", "hubs": "--hubs", "duration_s": "--duration", "dt_s": "--dt"}
 
 
 def columns() -> tuple[tuple[str, type], ...]:
@@ -127,7 +130,8 @@ class SweepSpec:
                 return False
             bad = [v for v in value if not ok(v)]
             if bad:
-                out.append(f"sweep {name}: {', '.join(repr(v) for v in bad[:5])} {'is' if len(bad) == 1 else 'are'} not {what} ({flag})")
+                out.append(f"sweep {name}: {', '.join(repr(v) for v in bad[:5])} {'is' if len(bad) == 1 else 'are'} "
+                           f"not allowed: give {what} ({flag})")
                 return False
             twice = sorted({repr(v) for v in value if list(value).count(v) > 1})
             if twice:
@@ -147,8 +151,8 @@ class SweepSpec:
                 out.append(f"sweep uavs = {list(self.uavs)}: with spawn rates as the traffic levels give one UAV count "
                            "(flown at every rate), e.g. --uavs 60; or drop the spawn rates to make the counts the levels")
         sequence("seeds", self.seeds, "--seeds", lambda v: _is_int(v) and v >= 0, "whole numbers >= 0")
-        sequence("modes", self.modes, "--modes", lambda v: v in MODES, f"flight modes ({' or '.join(MODES)})")
-        sequence("hubs", self.hubs, "--hubs", lambda v: v in HUB_MODES, f"hub modes ({' or '.join(HUB_MODES)})")
+        sequence("modes", self.modes, "--modes", lambda v: v in MODES, f"flight modes: {' and/or '.join(MODES)}")
+        sequence("hubs", self.hubs, "--hubs", lambda v: v in HUB_MODES, f"hub modes: {' and/or '.join(HUB_MODES)}")
         if self.duration_s is not None and not (_is_number(self.duration_s) and self.duration_s > 0):
             out.append(f"sweep duration_s = {self.duration_s!r} must be a positive number of seconds (--duration)")
         if not (_is_number(self.dt_s) and self.dt_s > 0):
@@ -363,7 +367,7 @@ def run_dask(design: Design, tasks, scheduler, retries: int = 2, progress=None, 
             futures.append(fut)
             by_key[fut.key] = task
         rows: dict = {}
-        for fut in distributed.as_completed(futures):
+        for fut in distributed.as_completed(futures, loop=client.loop):
             task = by_key[fut.key]
             try:
                 rows[task.run] = fut.result()
@@ -585,7 +589,7 @@ def _parse_ints(value, name, where, problems, ranges=False):
                 out.append(int(text))
         except ValueError:
             hint = " or a range such as 0-4" if ranges else ""
-            problems.append(f"{where}: {name} {item!r} is not a whole number{hint}")
+            problems.append(f"{where} {item!r} is not a whole number{hint}")
             return None
     return tuple(out)
 
@@ -598,7 +602,7 @@ def _parse_floats(value, name, where, problems):
                 raise ValueError
             out.append(float(item))
         except (TypeError, ValueError):
-            problems.append(f"{where}: {name} {item!r} is not a number")
+            problems.append(f"{where} {item!r} is not a number")
             return None
     return tuple(out)
 
@@ -609,7 +613,7 @@ def _parse_number(value, name, where, problems):
             raise ValueError
         return float(value)
     except (TypeError, ValueError):
-        problems.append(f"{where}: {name} {value!r} is not a number of seconds")
+        problems.append(f"{where} {value!r} is not a number of seconds")
         return None
 
 
@@ -642,11 +646,12 @@ def spec_from_sources(flags: dict | None = None, table: dict | None = None, sour
     if unknown:
         problems.append(f"{source}: unknown sweep key(s) {', '.join(unknown)}; the keys are {', '.join(SPEC_KEYS)}")
     values: dict = {}
-    for origin, where in ((table, source), (flags, "flag")):
+    for origin in (table, flags):
         for key in SPEC_KEYS:
             if key not in origin:
                 continue
             raw = origin[key]
+            where = f"{source}: {key}" if origin is table else f"{FLAGS[key]}:"
             if key == "network":
                 path = str(raw)
                 if origin is table and base_dir is not None and not Path(path).is_absolute():

@@ -12,6 +12,7 @@ from skydesign.report.render import (
     write_simulation_report,
     write_sizing_report,
 )
+from skydesign.report.sweep import render_sweep_html, write_sweep_report  # issue 9
 
 __all__ = [
     "regenerate_case_reports",
@@ -21,4 +22,6 @@ __all__ = [
     "write_certificate_report",
     "write_simulation_report",
     "write_sizing_report",
+    "render_sweep_html",
+    "write_sweep_report",
 ]
