@@ -149,3 +149,10 @@ def graphml_text(graph: nx.Graph) -> str:
 
 def json_text(data) -> str:
     return json.dumps(data, indent=2, allow_nan=False) + "\n"
+
+
+def write_geojson(path: str | Path, text: str, input_path: str | Path | None = None) -> None:
+    """Write GeoJSON text (from `skydesign.geojson`) atomically; never over the input file."""
+    if input_path is not None:
+        refuse_overwriting_input(path, input_path)
+    write_text_atomic(path, text)

@@ -72,6 +72,9 @@ def size_json(result: SizingResult) -> dict:
             "r_IT_exact_over_paper": {"min": _num(ratio.min()), "median": _num(np.median(ratio)), "max": _num(ratio.max())},
         }
     out["notes"] = list(result.notes)
+    from skydesign.obstacles import city_allows
+
+    out["city_allows"] = city_allows(result).to_dict()  # issue 6: obstacles by cause, hosted widths
     return out
 
 
@@ -108,6 +111,25 @@ def _raw_node(G, node_id: str):
 def write_sized(path, result: SizingResult) -> None:
     refuse_overwriting_input(path, result.design.network.source)
     write_text_atomic(path, graphml_text(sized_graph(result)))
+
+
+def write_size_geojson(path, result: SizingResult, crs: str = "wgs84") -> None:
+    """``size --geojson``: the sized volumes, violations and their causes (`skydesign.geojson`)."""
+    from skydesign.geojson import sizing_geojson_text, warn_if_local
+    from skydesign.io import write_geojson
+
+    warn_if_local(result.design.network, crs)
+    write_geojson(path, sizing_geojson_text(result, crs), result.design.network.source)
+
+
+def write_certificate_geojson(path, cert: Certificate, crs: str = "wgs84") -> None:
+    """``certify --geojson``: the certified volumes and the violations, with their causes."""
+    from skydesign.geojson import geojson_text, warn_if_local
+    from skydesign.io import write_geojson
+    from skydesign.obstacles import certificate_allows
+
+    warn_if_local(cert.design.network, crs)
+    write_geojson(path, geojson_text(cert.design, cert, allows=certificate_allows(cert), crs=crs), cert.design.network.source)
 
 
 def short_simulation(design: Design):

@@ -1,0 +1,530 @@
+"""What a city allows: its obstacles grouped by cause, and the carriageway widths it hosts (issue 6, part 3).
+
+With the paper's parameters a real street network is often infeasible in places. A list of rule
+failures (C1, C3, P2 ...) does not tell a planner what to change, so every violation is given one
+of a few causes in plain words (`RULE_CAUSES` is the one table from rule codes to causes):
+
+======================  =====================================  ===============================
+cause                   in words                               rules
+======================  =====================================  ===============================
+``short_block``         block too short for two intersections  C1; X between the two ends of
+                                                               one airway
+``acute_fork``          fork too acute                         P3, P4; X between two airways
+                                                               that meet; and any C1, C2, C3,
+                                                               P2 that right-angle forks clear
+``too_close``           parallel streets too close             P2, C2, C3; other X
+``undersized``          intersection or strip too small        P1, C4, T, V (stored designs)
+======================  =====================================  ===============================
+
+P4 (``r_IS > r_a / sin(θ/2)``) is an angle condition at a bend, so it counts as an acute fork, not
+as a length condition. In sizing, P3 and P4 never fail for a finite angle: the least design meets
+them by growing the intersection radius and the strip. An acute fork then shows up as a C1, C2, C3
+or P2 failure further on (a huge intersection that does not fit on its block or reaches the next
+street). That is why a failure of C1, C2, C3 or P2 counts as ``acute_fork`` when it would pass if
+every fork sharper than `ACUTE_DEG` (60°) were opened to `RIGHT_ANGLE_DEG` (the least radii and
+strips recomputed with those angles at 90°, never larger than the design's). It stays
+``short_block`` or ``too_close`` when it fails even then; forks between 60° and 90° are ordinary
+junctions, not the cause. Exact violations (X) are classified by
+what the two volumes are; no such counterfactual is run for them.
+
+Widths come from the capacity computation (`skydesign.sizing.capacity`), which `size` runs in
+capacity mode and when it diagnoses an infeasible design. They are the largest uniform ``r_AW``
+the whole network hosts, and the width ``p`` of the airways host for p = 50 % and 90 %: the
+largest ``w`` such that a share ``p`` of the airways have a per-airway limit of at least ``w``.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydesign import propositions as P
+from skydesign.certify import check_label
+from skydesign.geometry import airway_z_range, interval_gap, point_segment_distance, prism_clearance
+from skydesign.network import TERMINATION
+
+#: Causes, in the order they are listed and take precedence on the map.
+CAUSES = ("acute_fork", "short_block", "too_close", "undersized")
+CAUSE_TITLES = {
+    "short_block": "block too short for two intersections",
+    "acute_fork": "fork too acute",
+    "too_close": "parallel streets too close",
+    "undersized": "intersection or strip smaller than its rule requires",
+}
+CAUSE_EXPLANATIONS = {
+    "short_block": "the street between two junctions is shorter than its two intersection cylinders with r_a between them "
+                   "(C1): merge the two junctions into one, lengthen the block, or narrow the airways",
+    "acute_fork": "two streets leave a junction at so small an angle that the intersection must be very large (P3), or a "
+                  "bend is too sharp for the isolation strip (P4); the failure would go if the fork were a right angle: "
+                  "open the fork, or merge the two streets near the junction",
+    "too_close": "two streets, two junctions, or a junction and a street that do not meet are closer than the airways' "
+                 "widths allow (P2, C2, C3, X): merge them, move one, or put one at another altitude",
+    "undersized": "a stored intersection radius or strip is smaller than its rule requires (P1, C4, T, V): re-size the "
+                  "network with skydesign size",
+}
+#: The one table from rule codes to causes (X is split by what its two volumes are; C1, C2, C3 and
+#: P2 become ``acute_fork`` where right-angle forks would clear them; see the module docstring).
+RULE_CAUSES = {
+    "C1": "short_block",
+    "P3": "acute_fork",
+    "P4": "acute_fork",
+    "P2": "too_close",
+    "C2": "too_close",
+    "C3": "too_close",
+    "X": "too_close",
+    "P1": "undersized",
+    "C4": "undersized",
+    "T": "undersized",
+    "V": "undersized",
+}
+#: Forks sharper than ACUTE_DEG count as acute; the counterfactual opens them to RIGHT_ANGLE_DEG.
+ACUTE_DEG = 60.0
+RIGHT_ANGLE_DEG = 90.0
+#: Shares of the airways for which the hosted width is reported.
+HOSTED_SHARES = (0.5, 0.9)
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Widths:
+    """Carriageway widths the network hosts (paper method), metres.
+
+    ``max_r_AW``: the largest uniform width the whole network hosts; ``hosted`` maps a share of
+    the airways (0.5, 0.9) to the largest width that share hosts; ``n_hosting_given`` airways host
+    the given ``r_AW``; ``per_airway`` the per-airway limits; a limit equal to ``cap`` means "at
+    least ``cap``" (the search stopped there).
+    """
+
+    given_r_AW: float
+    max_r_AW: float
+    hosted: dict
+    n_hosting_given: int
+    per_airway: np.ndarray
+    cap: float
+
+    @property
+    def share_hosting_given(self) -> float:
+        return self.n_hosting_given / max(len(self.per_airway), 1)
+
+
+@dataclass(frozen=True)
+class CauseGroup:
+    """The violations of one cause and the airways and junctions they are about (indices)."""
+
+    cause: str
+    rules: dict
+    n_violations: int
+    airways: np.ndarray
+    nodes: np.ndarray
+    acute_nodes: np.ndarray
+    worst_label: str
+    worst_message: str
+
+    @property
+    def title(self) -> str:
+        return CAUSE_TITLES[self.cause]
+
+
+@dataclass(frozen=True, eq=False)
+class CityAllows:
+    """What a sized network allows: its obstacles by cause and the widths it hosts.
+
+    ``causes`` holds one cause per violation of the result (same order as ``violations``);
+    ``airway_cause`` / ``node_cause`` the first cause (in `CAUSES` order) of each element that
+    fails, '' where none does; ``widths`` is None when no capacity was computed (a feasible network
+    sized at a given width). ``street_names`` per airway the names of its streets (a prepared
+    network's ``name``), ``streets`` per airway its street chain (``chain``, else the airway).
+    """
+
+    design: object
+    feasible: bool
+    violations: tuple
+    causes: tuple
+    groups: tuple
+    airway_cause: np.ndarray
+    node_cause: np.ndarray
+    widths: Widths | None
+    street_names: tuple
+    streets: tuple
+
+    def to_dict(self) -> dict:
+        """The ``city_allows`` block of the JSON result."""
+        net = self.design.network
+        out = {
+            "feasible": self.feasible,
+            "given_r_AW": _num(self.design.params.r_AW),
+            "widths": None,
+            "causes": [],
+            "rule_causes": dict(RULE_CAUSES),
+            "acute_deg": ACUTE_DEG,
+            "right_angle_deg": RIGHT_ANGLE_DEG,
+        }
+        if self.widths is not None:
+            w = self.widths
+            out["widths"] = {
+                "max_r_AW": _num(w.max_r_AW),
+                **{f"r_AW_hosted_by_{round(100 * s)}pct": _num(v) for s, v in w.hosted.items()},
+                "airways_hosting_given_r_AW": int(w.n_hosting_given),
+                "share_hosting_given_r_AW": _num(w.share_hosting_given, 4),
+                "search_cap_m": _num(w.cap),
+            }
+        angles = min_angles_deg(net)
+        for g in self.groups:
+            names = _names(self, g)
+            out["causes"].append({
+                "cause": g.cause,
+                "title": g.title,
+                "explanation": CAUSE_EXPLANATIONS[g.cause],
+                "rules": dict(g.rules),
+                "violations": g.n_violations,
+                "airways": [net.airway_ids(int(e)) for e in g.airways],
+                "nodes": [net.node_ids[int(v)] for v in g.nodes],
+                "streets": len({self.streets[e] for e in g.airways}),
+                "street_names": names,
+                "acute_junctions": [{"id": net.node_ids[int(v)], "min_angle_deg": _num(angles[v], 3)} for v in g.acute_nodes],
+                "worst": {"label": g.worst_label, "message": g.worst_message},
+            })
+        return out
+
+
+def _num(x, digits: int = 6):
+    if x is None:
+        return None
+    x = float(x)
+    return round(x, digits) if math.isfinite(x) else None
+
+
+# --------------------------------------------------------------------------- helpers
+def min_angles_deg(network) -> np.ndarray:
+    """(n,) the smallest angle (degrees) between two airways at each node (NaN with fewer than two)."""
+    pairs = network.node_pairs
+    out = np.full(network.n_nodes, np.nan)
+    if len(pairs.node):
+        np.fmin.at(out, pairs.node, np.degrees(pairs.theta))
+    return out
+
+
+def hosted_width(per_airway: np.ndarray, share: float) -> float:
+    """The largest width ``w`` such that at least ``share`` of the airways have a limit of ``w`` or more."""
+    per = np.sort(np.asarray(per_airway, dtype=float))[::-1]
+    if not len(per):
+        return float("nan")
+    k = max(1, math.ceil(share * len(per) - 1e-9))
+    return float(per[k - 1])
+
+
+def widths_of(capacity, given_r_AW: float, margin: float, max_r_AW: float | None = None) -> Widths:
+    """`Widths` from a `skydesign.sizing.Capacity` (``max_r_AW`` as `size` reports it, when known)."""
+    per = np.asarray(capacity.per_airway, dtype=float)
+    if max_r_AW is None:  # as size --maximize-width states it: the supremum less the margin
+        max_r_AW = max(0.0, capacity.max_r_AW - margin) if capacity.max_r_AW < capacity.cap else capacity.max_r_AW
+    hosting = (per > given_r_AW) | (per >= capacity.cap)
+    return Widths(
+        given_r_AW=float(given_r_AW),
+        max_r_AW=float(max_r_AW),
+        hosted={s: hosted_width(per, s) for s in HOSTED_SHARES},
+        n_hosting_given=int(hosting.sum()),
+        per_airway=per,
+        cap=float(capacity.cap),
+    )
+
+
+def airway_attribute(network, name: str) -> tuple:
+    """Per airway, the string value of edge attribute ``name`` on its first input edge ('' when absent)."""
+    G = network.graph
+    if G is None:
+        return ("",) * network.n_airways
+    multi = G.is_multigraph()
+    out = []
+    for refs in network.edge_refs:
+        ref = refs[0]
+        data = G.edges[ref] if multi else G.edges[ref[0], ref[1]]
+        value = data.get(name)
+        out.append("" if value is None else str(value))
+    return tuple(out) if len(out) == network.n_airways else ("",) * network.n_airways
+
+
+def opened_radii(design, acute_deg: float = ACUTE_DEG, open_to_deg: float = RIGHT_ANGLE_DEG) -> tuple[np.ndarray, np.ndarray]:
+    """Least strips and radii (paper method) with every fork sharper than ``acute_deg`` opened to ``open_to_deg``.
+
+    The rules of `skydesign.sizing.least_design` (P1, P4, P3, C4, T, V, margins included) with
+    ``θ`` replaced by ``open_to_deg`` where it is below ``acute_deg``; each value is capped at the
+    design's own, so only opening forks can shrink it. Returns ``(r_IS, r_IT)``.
+    """
+    net, p = design.network, design.params
+    m = net.n_airways
+    s_acute = math.sin(math.radians(acute_deg) / 2.0)
+    s_open = math.sin(math.radians(open_to_deg) / 2.0)
+
+    def opened(s):
+        return np.where(s < s_acute, np.maximum(s, s_open), s)
+
+    r_IS = np.full(m, p.r_a + p.margin)
+    node, j, k, s = P.connection_pairs(net)
+    req = P.p4_required(p.r_a, opened(s)) + p.margin
+    np.maximum.at(r_IS, j, req)
+    np.maximum.at(r_IS, k, req)
+    r_IS = np.minimum(r_IS, design.r_IS)
+    r_AW = design.r_AW
+    w = r_AW + r_IS / 2.0
+    D = np.hypot(p.h_AW, 2.0 * r_AW + r_IS)
+    r_IT = np.where(net.kind != TERMINATION, p.r_t, 0.0)
+    node, j, k, s = P.level_pairs(net)
+    np.maximum.at(r_IT, node, P.p3_required(p.r_a, w[j], w[k], D[j], D[k], opened(s)) + p.margin)
+    t_node, t_airway = P.level_ends(net)
+    sel = P.t_required_nodes(net)
+    np.maximum.at(r_IT, t_node[sel], w[t_airway[sel]])
+    v_node, v_airway, with_level = P.vertical_ends(net)
+    np.maximum.at(r_IT, v_node, P.v_required(p.r_a, D[v_airway], with_level) + np.where(with_level, p.margin, 0.0))
+    return r_IS, np.minimum(r_IT, design.r_IT)
+
+
+def _rescued(design, checks, r_IS_cf, r_IT_cf) -> set:
+    """Labels of the failed C1, C2, C3, P2 instances that pass with the opened radii and strips."""
+    net, p = design.network, design.params
+    xy, z = net.xyz[:, :2], net.xyz[:, 2]
+    D_cf = np.hypot(p.h_AW, 2.0 * design.r_AW + r_IS_cf)
+    reach_cf = np.where(net.vertical, D_cf / 2.0, design.r_AW + r_IS_cf / 2.0)
+    out = set()
+    for check in checks:
+        if check.rule not in ("C1", "C2", "C3", "P2"):
+            continue
+        bad = np.flatnonzero(~check.passed)
+        if not len(bad):
+            continue
+        if check.rule == "C1":
+            e = check.airway[bad]
+            u, v = net.edges[e, 0], net.edges[e, 1]
+            ok = ~net.vertical[e] & (net.length_m[e] > r_IT_cf[u] + r_IT_cf[v] + p.r_a)
+        elif check.rule == "C2":
+            a, b = check.node[bad], check.node2[bad]
+            d = np.linalg.norm(xy[a] - xy[b], axis=1)
+            gap = interval_gap(z[a] - design.h_IT[a] / 2, z[a] + design.h_IT[a] / 2, z[b] - design.h_IT[b] / 2, z[b] + design.h_IT[b] / 2)
+            ok = prism_clearance(d - r_IT_cf[a] - r_IT_cf[b], gap) > p.r_a
+        elif check.rule == "C3":
+            v, e = check.node[bad], check.airway[bad]
+            d = point_segment_distance(xy[v], xy[net.edges[e, 0]], xy[net.edges[e, 1]])
+            z_lo, z_hi = airway_z_range(design)
+            gap = interval_gap(z[v] - design.h_IT[v] / 2, z[v] + design.h_IT[v] / 2, z_lo[e], z_hi[e])
+            ok = prism_clearance(d - r_IT_cf[v] - reach_cf[e], gap) > p.r_a
+        else:
+            i, j = check.airway[bad], check.airway2[bad]
+            ok = check.actual[bad] > p.r_a + (D_cf[i] + D_cf[j]) / 2.0
+        out.update(check_label(check, int(q), net) for q in bad[ok])
+    return out
+
+
+def _elements(violation, net, pairs: dict) -> tuple[list, list]:
+    """Node and airway indices a violation is about (as the report map paints them)."""
+    where = violation.where or {}
+    idx = net.index
+    nodes, airways = [], []
+
+    def airway(ab):
+        if ab and len(ab) == 2 and ab[0] in idx and ab[1] in idx:
+            e = pairs.get(tuple(sorted((idx[ab[0]], idx[ab[1]]))))
+            if e is not None:
+                airways.append(e)
+
+    if where.get("node") in idx:
+        nodes.append(idx[where["node"]])
+    nodes += [idx[n] for n in where.get("nodes", ()) if n in idx]
+    airway(where.get("airway"))
+    for ab in where.get("airways", ()):
+        airway(ab)
+    for vol in where.get("volumes", ()):
+        if vol.get("intersection") in idx:
+            nodes.append(idx[vol["intersection"]])
+        for key in ("carriageway", "connector"):
+            airway(vol.get(key))
+    if violation.rule in ("P3", "C4", "T", "V") and nodes:
+        airways = []
+    elif violation.rule in ("P1", "P4") and airways:
+        nodes = []
+    return nodes, airways
+
+
+def _x_cause(violation, net, pairs) -> str:
+    """The cause of an exact-clearance failure, from what its two volumes are."""
+    vols = violation.where.get("volumes", [])
+    idx = net.index
+    inter = [v["intersection"] for v in vols if "intersection" in v]
+    ways = [v.get("carriageway") or v.get("connector") for v in vols if "intersection" not in v]
+    if len(inter) == 2:
+        a, b = idx.get(inter[0]), idx.get(inter[1])
+        return "short_block" if a is not None and b is not None and tuple(sorted((a, b))) in pairs else "too_close"
+    if len(ways) == 2 and all(ways) and set(ways[0]) & set(ways[1]):
+        return "acute_fork"
+    return "too_close"
+
+
+# --------------------------------------------------------------------------- the analysis
+_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def city_allows(result) -> CityAllows:
+    """What a `skydesign.sizing.SizingResult` says about its network (see the module docstring).
+
+    Pure and cached per result (the text summary, the JSON and the report share one analysis).
+    """
+    try:
+        return _CACHE[result]
+    except (KeyError, TypeError):
+        pass
+    out = _analyse(result.design, result.certificate.checks, result.violations, result.feasible,
+                   result.capacity, result.max_r_AW)
+    try:
+        _CACHE[result] = out
+    except TypeError:
+        pass
+    return out
+
+
+def certificate_allows(cert, paper: bool = False) -> CityAllows:
+    """The causes of a `Certificate`'s violations (``paper=True``: of the paper's conditions reported
+    beside an exact verdict). No widths: certify computes no capacity."""
+    if paper:
+        return _analyse(cert.design, cert.paper_checks, cert.paper_violations, bool(cert.paper_certified))
+    return _analyse(cert.design, cert.checks, cert.violations, cert.certified)
+
+
+def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW=None) -> CityAllows:
+    net = design.network
+    pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(net.edges)}
+    rescued = set()
+    shrank = np.zeros(net.n_nodes, dtype=bool)
+    acute_node = min_angles_deg(net) < ACUTE_DEG
+    if violations and any(c.rule in ("C1", "C2", "C3", "P2") for c in checks):
+        r_IS_cf, r_IT_cf = opened_radii(design)
+        rescued = _rescued(design, checks, r_IS_cf, r_IT_cf)
+        shrank = r_IT_cf < design.r_IT * (1.0 - 1e-12)
+    causes = []
+    acc: dict = {c: {"rules": {}, "n": 0, "airways": set(), "nodes": set(), "acute": set(), "worst": None} for c in CAUSES}
+    airway_cause = np.full(net.n_airways, "", dtype=object)
+    node_cause = np.full(net.n_nodes, "", dtype=object)
+    rank = {c: i for i, c in enumerate(CAUSES)}
+    for v in violations:
+        nodes, airways = _elements(v, net, pairs)
+        if v.label in rescued:
+            cause = "acute_fork"
+        elif v.rule == "X":
+            cause = _x_cause(v, net, pairs)
+        else:
+            cause = RULE_CAUSES.get(v.rule, "undersized")
+        causes.append(cause)
+        g = acc[cause]
+        g["rules"][v.rule] = g["rules"].get(v.rule, 0) + 1
+        g["n"] += 1
+        g["airways"].update(airways)
+        if g["worst"] is None:
+            g["worst"] = v
+        if cause == "acute_fork":
+            ends = set(nodes) | {int(x) for e in airways for x in net.edges[e]}
+            # the junctions to open: acute ones among the violation's nodes and airway ends (else,
+            # when the acute fork is farther off, the ends whose radius opening it shrinks)
+            acute = {x for x in ends if acute_node[x]} or {x for x in ends if shrank[x]} if v.label in rescued else set(nodes)
+            g["acute"].update(acute)
+            g["nodes"].update(acute)
+            marked = acute
+        else:
+            g["nodes"].update(nodes)
+            marked = nodes
+        for e in airways:
+            if not airway_cause[e] or rank[cause] < rank[airway_cause[e]]:
+                airway_cause[e] = cause
+        for x in marked:
+            if not node_cause[x] or rank[cause] < rank[node_cause[x]]:
+                node_cause[x] = cause
+    groups = []
+    for c in CAUSES:
+        g = acc[c]
+        if not g["n"]:
+            continue
+        groups.append(CauseGroup(
+            cause=c,
+            rules=dict(sorted(g["rules"].items())),
+            n_violations=g["n"],
+            airways=np.array(sorted(g["airways"]), dtype=np.int64),
+            nodes=np.array(sorted(g["nodes"]), dtype=np.int64),
+            acute_nodes=np.array(sorted(g["acute"]), dtype=np.int64),
+            worst_label=g["worst"].label,
+            worst_message=g["worst"].message,
+        ))
+    widths = None
+    if capacity is not None:
+        widths = widths_of(capacity, design.params.r_AW, design.params.margin, max_r_AW)
+    names = tuple(tuple(x for x in name.split("; ") if x) for name in airway_attribute(net, "name"))
+    chain = airway_attribute(net, "chain")
+    streets = tuple(c or f"airway:{e}" for e, c in enumerate(chain))
+    return CityAllows(
+        design=design, feasible=feasible, violations=tuple(violations), causes=tuple(causes), groups=tuple(groups),
+        airway_cause=airway_cause, node_cause=node_cause, widths=widths, street_names=names, streets=streets,
+    )
+
+
+def _names(allows: CityAllows, g: CauseGroup) -> list:
+    """The street names (``name`` of a prepared network) of a group's airways, most airways first."""
+    count: dict = {}
+    for e in g.airways:
+        for name in allows.street_names[e]:
+            count[name] = count.get(name, 0) + 1
+    return sorted(count, key=lambda name: (-count[name], name))
+
+
+# --------------------------------------------------------------------------- text
+def _m(x: float) -> str:
+    return f"{x:.3g} m"
+
+
+def widths_sentence(allows: CityAllows) -> str:
+    """One sentence on the widths the network hosts."""
+    w = allows.widths
+    given = allows.design.params.r_AW
+    if w is None:
+        return (f"the whole network hosts the given r_AW = {given:g} m (skydesign size --maximize-width finds the widest)"
+                if allows.feasible else "no capacity was computed")
+    m = len(w.per_airway)
+
+    def at_least(x):
+        return ("at least " if x >= w.cap else "") + _m(x)
+
+    whole = (f"the widest carriageway the whole network hosts is r_AW = {at_least(w.max_r_AW)}" if w.max_r_AW > 0
+             else "no carriageway width fits the whole network")
+    shares = ", ".join(f"{round(100 * s)} % of the airways host r_AW = {at_least(v)}" for s, v in w.hosted.items())
+    return (f"{whole}; {shares}; {w.n_hosting_given} of {m} airways ({100 * w.share_hosting_given:.0f} %) "
+            f"host the sized width r_AW = {given:g} m")
+
+
+def group_sentence(allows: CityAllows, g: CauseGroup, max_names: int = 3) -> str:
+    """One line per cause: counts, rules, named streets and the sharpest fork."""
+    net = allows.design.network
+    rules = ", ".join(f"{r} {n}" for r, n in g.rules.items())
+    parts = [f"{g.title}: {g.n_violations} violation(s) ({rules})"]
+    n_streets = len({allows.streets[e] for e in g.airways})
+    where = f"{len(g.airways)} airway(s)"
+    if n_streets != len(g.airways):
+        where += f" on {n_streets} street(s)"
+    if len(g.nodes):
+        where += f", {len(g.nodes)} junction(s)"
+    parts.append(where)
+    names = _names(allows, g)
+    if names:
+        parts.append(", ".join(names[:max_names]) + (f" and {len(names) - max_names} more" if len(names) > max_names else ""))
+    if len(g.acute_nodes):
+        angles = min_angles_deg(net)[g.acute_nodes]
+        if np.isfinite(angles).any():
+            k = int(np.nanargmin(angles))
+            parts.append(f"sharpest fork {angles[k]:.0f}° at node {net.node_ids[int(g.acute_nodes[k])]}")
+    return "; ".join(parts)
+
+
+def summary_lines(allows: CityAllows, indent: str = "  ") -> list[str]:
+    """The "what the city allows" block of the text summary."""
+    lines = [f"{indent}what the city allows: {widths_sentence(allows)}"]
+    for g in allows.groups:
+        lines.append(f"{indent}  {group_sentence(allows, g)}")
+        lines.append(f"{indent}    worst: {g.worst_label}")
+    return lines
