@@ -134,6 +134,8 @@ def check_label(check: Check, i: int, net, volumes=None) -> str:
         return f"C4[{_node_title(net, v)}]"
     if r == "T":
         return f"T[{_node_title(net, v)}: airway {airway_from(net, e, v)}]"
+    if r == "V" and check.quantity == "h_IT":
+        return f"V[{_node_title(net, v)}: connectors {airway_from(net, e, v)},{airway_from(net, e2, v)}]"
     if r == "V":
         return f"V[{_node_title(net, v)}: connector {airway_from(net, e, v)}]"
     if r == "X":
@@ -199,6 +201,10 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
                     "add a node at the crossing (it becomes a hub), or move one airway to another altitude")
         return (f"the centre lines of airways {a} and {b} are {_fmt(act)} m apart; Proposition 2 needs {op} {_fmt(req)} m (r_a + (D_i + D_j)/2)",
                 f"move the airways {_fmt(req - act)} m further apart, or narrow them (smaller r_AW)")
+    if r == "V" and check.quantity == "h_IT":
+        return (f"vertical connectors {airway_from(net, e, v)} (up) and {airway_from(net, e2, v)} (down) at {_node_title(net, v)} are "
+                f"h_IT = {_fmt(act)} m apart (the height of its intersection); UAVs in them must be more than r_a = {_fmt(req)} m apart",
+                f"raise h_IT at node {net.node_ids[v]} above {_fmt(req)} m")
     if r in ("P3", "C4", "T", "V"):
         where = _node_title(net, v)
         if r == "P3":

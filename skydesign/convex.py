@@ -167,7 +167,7 @@ def solve(
     r_AW_val = np.broadcast_to(np.asarray(r_AW_e.value if maximize_width else r_AW_e, dtype=float), (m,)).copy()
     design = Design(network, params if not maximize_width or per_airway else params.with_(r_AW=float(r_AW_val[0])),
                     np.asarray(r_IS.value, dtype=float), np.asarray(r_IT.value, dtype=float),
-                    np.full(n, h), r_AW_val)
+                    P.least_h_IT(network, params), r_AW_val)
     binding = _binding(network, node_req, design, pnode, pj, pk, psin, r_a, margin)
     max_r = float(r_AW_val.min()) if maximize_width else None
     return ConvexResult("feasible", design, binding, max_r, compile_s, solve_s, len(constraints))

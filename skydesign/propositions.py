@@ -219,6 +219,47 @@ def v_connector(design: Design) -> Check:
     return Check("V", "r_IT", req, design.r_IT[node], with_level, node, airway)
 
 
+def stacked_connectors(network: Network):
+    """(node, connector up, connector down) at every node with a vertical connector above and below.
+
+    The two connectors are coaxial: only the height of the node's intersection separates them.
+    When a node has several connectors on one side, the one listed is the first; the others overlap
+    it and C3 reports them.
+    """
+    he = network.half_edges
+    vert = network.vertical[he.airway]
+    dz = network.xyz[he.far, 2] - network.xyz[he.node, 2]
+    n = network.n_nodes
+    up = np.full(n, -1, dtype=np.int64)
+    down = np.full(n, -1, dtype=np.int64)
+    sel_up = np.flatnonzero(vert & (dz > 0))[::-1]  # reversed, so the first connector is kept
+    sel_down = np.flatnonzero(vert & (dz < 0))[::-1]
+    up[he.node[sel_up]] = he.airway[sel_up]
+    down[he.node[sel_down]] = he.airway[sel_down]
+    nodes = np.flatnonzero((up >= 0) & (down >= 0))
+    return nodes, up[nodes], down[nodes]
+
+
+def least_h_IT(network: Network, params) -> np.ndarray:
+    """Least intersection heights: ``h_AW``, raised to ``r_a + margin`` where V (stacked) needs it."""
+    h_IT = np.full(network.n_nodes, float(params.h_AW))
+    nodes, _, _ = stacked_connectors(network)
+    h_IT[nodes] = max(params.h_AW, params.r_a + params.margin)
+    return h_IT
+
+
+def v_stacked(design: Design) -> Check:
+    """V (stacked connectors): a connector above a node and one below it are ``h_IT_v`` apart.
+
+    ``h_IT_v > r_a`` at every node with a vertical connector going up and one going down: the two are
+    coaxial, and the upper one starts at the top of the cylinder, the lower one ends at its bottom.
+    Not in the paper (one altitude); found by the soundness benchmark (benchmarks/soundness.py).
+    """
+    nodes, up, down = stacked_connectors(design.network)
+    k = len(nodes)
+    return Check("V", "h_IT", np.full(k, design.params.r_a), design.h_IT[nodes], True, nodes, up, airway2=down)
+
+
 # --------------------------------------------------------------------------- C1
 def c1_required(design: Design, r_IT: np.ndarray, h_IT: np.ndarray) -> np.ndarray:
     """Length each airway needs for its two intersections with ``r_a`` between them."""
@@ -329,6 +370,7 @@ PAPER_CHECKS = (
     c4_turning,
     t_mouth,
     v_connector,
+    v_stacked,
 )
 
 

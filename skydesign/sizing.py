@@ -156,7 +156,7 @@ def least_design(network: Network, params: Params, r_AW=None) -> tuple[Design, n
         params=params.with_(r_AW=float(np.max(r_AW))) if np.ndim(r_AW) == 0 else params,
         r_IS=r_IS,
         r_IT=r_IT,
-        h_IT=np.full(network.n_nodes, params.h_AW),
+        h_IT=P.least_h_IT(network, params),  # h_AW, raised where V (stacked connectors) needs it
         r_AW=np.broadcast_to(np.asarray(r_AW, dtype=float), (network.n_airways,)).copy(),
     )
     return design, bind_is, bind_it
@@ -267,7 +267,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
     edges = network.edges
     cap = max(params.r_AW, float(np.median(length)) / 4.0, 1.0)
     z = network.xyz[:, 2]
-    h_IT = np.full(n, params.h_AW)
+    h_IT = P.least_h_IT(network, params)
     vertical = network.vertical
     while True:
         per_airway = np.full(m, cap)

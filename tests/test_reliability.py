@@ -1,0 +1,232 @@
+"""Reliability (issue 8): sound verdicts on adversarial random networks, numerical robustness, solver failures.
+
+The soundness oracle lives in ``benchmarks/soundness.py`` (the nightly mode runs it on thousands of cases);
+it shares no code with ``skydesign.geometry``: footprints are exact regions bounded by segments and
+circular arcs, distances are closed-form. Here hypothesis draws the networks (hubs of 3-8 airways at
+random angles, chains, grids, two levels joined by vertical connectors) and a seed for the radii near
+their bounds, and checks: certified (paper, exact or both) => every two volumes of different
+carriageways, and every foreign intersection, more than r_a apart.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import star
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import soundness as S  # noqa: E402
+
+from skydesign.certify import certify  # noqa: E402
+from skydesign.design import Design, design_from_network  # noqa: E402
+from skydesign.geometry import CIRCLE_VERTICES, exact_clearances  # noqa: E402
+from skydesign.network import from_arrays  # noqa: E402
+from skydesign.params import Params  # noqa: E402
+from skydesign.sizing import least_design, size  # noqa: E402
+
+logging.getLogger("skydesign").setLevel(logging.ERROR)  # unit-scale networks look like lon/lat
+
+FAST = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+# =========================================================================== strategies
+def _min_gap_deg(angles):
+    a = sorted(x % 360 for x in angles)
+    return min((b - a_) for a_, b in zip(a, a[1:] + [a[0] + 360]))
+
+
+hub_cases = st.builds(
+    lambda angles, lengths: S.Case(
+        "hub",
+        np.column_stack([np.vstack([[0, 0], S._polar(np.radians(angles)) * np.asarray(lengths[: len(angles)])[:, None]]),
+                         np.zeros(len(angles) + 1)]),
+        np.array([(0, i + 1) for i in range(len(angles))]),
+        {},
+    ),
+    st.lists(st.floats(0, 360), min_size=3, max_size=8).filter(lambda a: _min_gap_deg(a) > 3),
+    st.lists(st.floats(1.0, 2.0), min_size=8, max_size=8),
+)
+
+
+@st.composite
+def chain_cases(draw):
+    k = draw(st.integers(3, 7))
+    heading = draw(st.floats(0, 2 * math.pi))
+    xy = [np.zeros(2)]
+    for _ in range(k - 1):
+        xy.append(xy[-1] + S._polar(heading) * draw(st.floats(1.0, 2.0)))
+        heading += draw(st.floats(-math.radians(150), math.radians(150)))
+    xyz = np.column_stack([np.array(xy), np.zeros(k)])
+    return S.Case("chain", xyz, np.array([(i, i + 1) for i in range(k - 1)]), {})
+
+
+@st.composite
+def grid_cases(draw):
+    nx_, ny = draw(st.integers(2, 4)), draw(st.integers(2, 3))
+    jitter = np.array(draw(st.lists(st.floats(-0.15, 0.15), min_size=2 * nx_ * ny, max_size=2 * nx_ * ny))).reshape(-1, 2)
+    xy = np.array([(i, j) for i in range(nx_) for j in range(ny)], float) + jitter
+    edges = [(i * ny + j, (i + 1) * ny + j) for i in range(nx_ - 1) for j in range(ny)]
+    edges += [(i * ny + j, i * ny + j + 1) for i in range(nx_) for j in range(ny - 1)]
+    drop = draw(st.sets(st.integers(0, len(edges) - 1), max_size=max(0, len(edges) - 3)))
+    edges = [e for k, e in enumerate(edges) if k not in drop]
+    used = sorted({v for e in edges for v in e})
+    remap = {v: k for k, v in enumerate(used)}
+    return S.Case("grid", np.column_stack([xy[used], np.zeros(len(used))]), np.array([(remap[a], remap[b]) for a, b in edges]), {})
+
+
+multilevel_cases = st.one_of(hub_cases, chain_cases(), grid_cases()).map(lambda c: S.Case("multilevel", c.xyz, c.edges, {}))
+
+params_strategy = st.builds(
+    lambda r_a, aw, h, t, turn: {"r_a": r_a, "r_AW": r_a * aw, "h_AW": r_a * h, "r_t": r_a * t if turn else 0.0, "margin": r_a * 1e-4},
+    st.floats(0.3, 5.0), st.floats(0.3, 3.0), st.floats(0.4, 3.0), st.floats(0.5, 8.0), st.booleans(),
+)
+
+
+def _judge_case(case, params, seed):
+    """Size near the bounds, certify by every method, and check the oracle where one passes."""
+    rng = np.random.default_rng(seed)
+    design, case = S.random_design(rng, S.Case(case.family, case.xyz, case.edges, params))
+    r_a = design.params.r_a
+    paper = certify(design, "paper")
+    exact = certify(design, "exact")
+    both = certify(design, "both")
+    assert both.certified == exact.certified  # method both: the exact check decides
+    cl = S.oracle_for_design(design)
+    truth = cl.minimum()
+    if paper.certified or exact.certified:
+        k = int(np.argmin(cl.clearance))
+        assert truth > r_a, (
+            f"{case.family}: certified (paper={paper.certified}, exact={exact.certified}) but "
+            f"{cl.describe(k, design.network.node_ids)} <= r_a = {r_a}"
+        )
+    return design, cl
+
+
+@settings(FAST, max_examples=40)
+@given(case=hub_cases, params=params_strategy, seed=st.integers(0, 2**32 - 1))
+def test_soundness_random_hubs_3_to_8(case, params, seed):
+    _judge_case(case, params, seed)
+
+
+@settings(FAST, max_examples=25)
+@given(case=chain_cases(), params=params_strategy, seed=st.integers(0, 2**32 - 1))
+def test_soundness_random_chains(case, params, seed):
+    _judge_case(case, params, seed)
+
+
+@settings(FAST, max_examples=25)
+@given(case=grid_cases(), params=params_strategy, seed=st.integers(0, 2**32 - 1))
+def test_soundness_random_grids(case, params, seed):
+    _judge_case(case, params, seed)
+
+
+@settings(FAST, max_examples=40)
+@given(case=multilevel_cases, params=params_strategy, seed=st.integers(0, 2**32 - 1))
+def test_soundness_random_two_levels_with_connectors(case, params, seed):
+    _judge_case(case, params, seed)
+
+
+@settings(FAST, max_examples=25)
+@given(case=st.one_of(hub_cases, grid_cases(), multilevel_cases), params=params_strategy, seed=st.integers(0, 2**32 - 1))
+def test_oracle_agrees_with_the_exact_clearance(case, params, seed):
+    """The oracle and skydesign.geometry compute one distance two ways: geometry's conservative
+    polygons may fall short of the oracle's exact value by the polygons' radius error only."""
+    rng = np.random.default_rng(seed)
+    design, _ = S.random_design(rng, S.Case(case.family, case.xyz, case.edges, params))
+    within = 4.0 * design.params.r_a
+    cl = S.oracle_for_design(design, within=within)
+    oracle = min(cl.minimum(skip_same_airway=True), within)
+    g = exact_clearances(design, within=within)
+    found = min(float(g.clearance.min()) if len(g.clearance) else math.inf, within)
+    tol = 2 * float(design.r_IT.max()) * (1 / math.cos(math.pi / CIRCLE_VERTICES) - 1) + 1e-7 * within
+    assert found <= oracle + 1e-7 * within
+    assert oracle - found <= tol
+
+
+# --------------------------------------------------------------------------- the oracle by hand
+def test_oracle_by_hand_right_angle_hub():
+    # airways along +x and +y: the near carriageway corners are at (sqrt(r^2 - w^2), w) and (w, sqrt(...))
+    params = Params()
+    r, r_IS = 16.0, 3.1
+    w = params.r_AW + r_IS / 2
+    d = design_from_network(star([0, 90]), params, r_IT=r, r_IS=r_IS)
+    cl = S.oracle_for_design(d, within=100.0)
+    assert cl.minimum(carriageways_only=True, skip_same_airway=True) == pytest.approx(math.sqrt(2) * (math.sqrt(r * r - w * w) - w), abs=1e-9)
+    vol = cl.volumes
+    same = (vol.kind[cl.a] == 0) & (vol.kind[cl.b] == 0) & (vol.airway[cl.a] == vol.airway[cl.b])
+    assert cl.clearance[same] == pytest.approx(np.full(int(same.sum()), r_IS), abs=1e-12)  # one airway's two
+
+
+def test_oracle_by_hand_arcs_facing_across_a_straight_connection():
+    # carriageway ends on one side face each other across the cylinder: 2 sqrt(r^2 - w^2) at the curb
+    params = Params()
+    r_IS = 3.1
+    w = params.r_AW + r_IS / 2
+    r = w + 0.2
+    d = design_from_network(from_arrays([(-300, 0), (0, 0), (300, 0)], [(0, 1), (1, 2)]), params, r_IT=r, r_IS=r_IS)
+    cl = S.oracle_for_design(d, within=100.0)
+    assert cl.minimum(carriageways_only=True, skip_same_airway=True) == pytest.approx(2 * math.sqrt(r * r - w * w), abs=1e-9)
+
+
+def test_oracle_by_hand_levels_and_disks():
+    params = Params()
+    # two airways crossing 15 m apart vertically (h_AW = 9): 6 m; the cylinders 300 m away do not matter
+    d = design_from_network(from_arrays([(-300, 0, 0), (300, 0, 0), (0, -300, 15), (0, 300, 15)], [(0, 1), (2, 3)]), params, r_IT=12.0, r_IS=3.1)
+    assert S.oracle_for_design(d).minimum(skip_same_airway=True) == pytest.approx(6.0, abs=1e-12)
+    # parallel airways 50 m apart: curbs 50 - 2 w; cylinders at their ends 50 - 24 (exact disks)
+    d = design_from_network(from_arrays([(0, 0), (300, 0), (0, 50), (300, 50)], [(0, 1), (2, 3)]), params, r_IT=12.0, r_IS=3.1)
+    cl = S.oracle_for_design(d, within=100.0)
+    assert cl.minimum(carriageways_only=True, skip_same_airway=True) == pytest.approx(50 - 2 * 10.55, abs=1e-9)
+    assert cl.minimum(skip_same_airway=True) == pytest.approx(26.0, abs=1e-9)
+
+
+def test_oracle_sees_a_carriageway_inside_a_foreign_cylinder():
+    # a node 5 m beside the middle of an airway: its cylinder overlaps the carriageway (distance 0)
+    params = Params()
+    net = from_arrays([(0, 0), (300, 0), (150, 5), (150, 300)], [(0, 1), (2, 3)])
+    d = design_from_network(net, params, r_IT=12.0, r_IS=3.1)
+    assert S.oracle_for_design(d).minimum() == 0.0
+    assert not certify(d, "paper").certified and not certify(d, "exact").certified
+
+
+# --------------------------------------------------------------------------- regression: stacked connectors
+def _stacked(h_IT_mid=None, params=None):
+    """A level airway at z = 20, an airport 20 m below its end B and a node 20 m above B."""
+    params = params or Params(r_a=3.0, r_AW=2.0, h_AW=2.0)
+    xyz = [(0, 0, 20), (200, 0, 20), (200, 0, 0), (200, 0, 40), (0, 200, 40)]
+    net = from_arrays(xyz, [(0, 1), (1, 2), (1, 3), (3, 4)], node_ids=["A", "B", "airport", "C", "D"])
+    d, _, _ = least_design(net, params)
+    if h_IT_mid is not None:
+        h = d.h_IT.copy()
+        h[1] = h_IT_mid
+        d = Design(net, params, d.r_IS, d.r_IT, h, d.r_AW)
+    return d
+
+
+def test_regression_connectors_above_and_below_a_node_need_h_IT_over_r_a():
+    """Found by benchmarks/soundness.py: the paper method certified a node with a connector up and one
+    down 2 m apart (h_IT = h_AW = 2 < r_a = 3): P2 skips airways sharing a node, and V only looks at
+    the level airways. Now rule V checks h_IT > r_a there, and sizing raises h_IT to r_a + margin."""
+    bad = _stacked(h_IT_mid=2.0)
+    assert S.oracle_for_design(bad).minimum() == pytest.approx(2.0, abs=1e-12)  # the two connectors
+    cert = certify(bad, "paper")
+    assert not cert.certified
+    v = [x for x in cert.violations if x.rule == "V"]
+    assert [x.label for x in v] == ["V[hub B: connectors B-C,B-airport]"]
+    assert v[0].required == 3.0 and v[0].actual == 2.0 and "raise h_IT at node B above 3 m" in v[0].fix
+    assert not certify(bad, "exact").certified  # X sees it too
+    good = _stacked()  # the least design: h_IT(B) = r_a + margin
+    assert good.h_IT[1] == pytest.approx(3.001)
+    assert certify(good, "paper").certified
+    assert S.oracle_for_design(good).minimum() > 3.0
+    # (the exact method rejects this least design: the V radius leaves 1 mm, less than its polygons' error)
+    result = size(good.network, good.params)
+    assert result.feasible and result.design.h_IT[1] == pytest.approx(3.001)
