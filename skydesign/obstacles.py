@@ -7,8 +7,9 @@ of a few causes in plain words (`RULE_CAUSES` is the one table from rule codes t
 ======================  =====================================  ===============================
 cause                   in words                               rules
 ======================  =====================================  ===============================
-``short_block``         block too short for two intersections  C1; X between the two ends of
-                                                               one airway
+``short_block``         block too short for two intersections  C1; C2, C3, P2, X next to a short
+                                                               block; X between the two ends
+                                                               of one airway
 ``acute_fork``          fork too acute                         P3, P4; X between two airways
                                                                that meet; and any C1, C2, C3,
                                                                P2 that right-angle forks clear
@@ -24,7 +25,11 @@ street). That is why a failure of C1, C2, C3 or P2 counts as ``acute_fork`` when
 every fork sharper than `ACUTE_DEG` (60°) were opened to `RIGHT_ANGLE_DEG` (the least radii and
 strips recomputed with those angles at 90°, never larger than the design's). It stays
 ``short_block`` or ``too_close`` when it fails even then; forks between 60° and 90° are ordinary
-junctions, not the cause. Exact violations (X) are classified by
+junctions, not the cause. A short block also brings its junction within reach of the streets
+at the next junction: a C3 failure between a junction and a street at a neighbouring junction, a
+C2 failure between two junctions with a common neighbour, or a P2 failure between two streets that
+end at the two ends of one block counts as ``short_block`` when that block fails C1 (for X, which
+has no C1: always). Exact violations (X) are classified by
 what the two volumes are; no such counterfactual is run for them.
 
 Widths come from the capacity computation (`skydesign.sizing.capacity`), which `size` runs in
@@ -347,6 +352,42 @@ def _elements(violation, net, pairs: dict) -> tuple[list, list]:
     return nodes, airways
 
 
+def _neighbours(net) -> list:
+    """Per node, the set of nodes one airway away."""
+    out = [set() for _ in range(net.n_nodes)]
+    for u, v in net.edges:
+        out[u].add(int(v))
+        out[v].add(int(u))
+    return out
+
+
+def _along_short_block(violation, nodes, airways, net, pairs, neighbours, short: set) -> bool:
+    """True for a C2, C3, P2 or X failure that only a short block causes: the two places are next to
+    each other along the network (a junction and the far streets of its neighbour, two junctions with
+    a common neighbour, two streets that end at the two ends of one block) and a block between them
+    fails C1 (X, which has no C1: is between them)."""
+    rule = violation.rule
+    if rule not in ("C2", "C3", "P2", "X"):
+        return False
+    if rule in ("P2", "X") and len(airways) == 2 and not nodes:
+        (a, b), (c, d) = net.edges[airways[0]], net.edges[airways[1]]
+        if {int(a), int(b)} & {int(c), int(d)}:
+            return False  # two airways that meet: a fork, not a block
+        return any(pairs.get(tuple(sorted((int(x), int(y))))) in short or (rule == "X" and int(y) in neighbours[int(x)])
+                   for x in (a, b) for y in (c, d))
+    if rule == "C2" or (rule == "X" and len(nodes) == 2 and not airways):
+        if len(nodes) != 2:
+            return False
+        a, b = nodes
+        blocks = [(pairs.get(tuple(sorted((a, c)))), pairs.get(tuple(sorted((c, b))))) for c in neighbours[a] & neighbours[b]]
+        return any(e in short or f in short or rule == "X" for e, f in blocks)
+    if len(nodes) != 1 or len(airways) != 1:
+        return False
+    v, (p, q) = nodes[0], net.edges[airways[0]]
+    ends = [w for w in (int(p), int(q)) if w in neighbours[v]]
+    return any(pairs.get(tuple(sorted((v, w)))) in short or rule == "X" for w in ends)
+
+
 def _x_cause(violation, net, pairs) -> str:
     """The cause of an exact-clearance failure, from what its two volumes are."""
     vols = violation.where.get("volumes", [])
@@ -401,6 +442,9 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
         r_IS_cf, r_IT_cf = opened_radii(design)
         rescued = _rescued(design, checks, r_IS_cf, r_IT_cf)
         shrank = r_IT_cf < design.r_IT * (1.0 - 1e-12)
+    short = {pairs.get(tuple(sorted(net.index[x] for x in v.where["airway"])))
+             for v in violations if v.rule == "C1" and v.label not in rescued and "airway" in v.where}
+    neighbours = _neighbours(net)
     causes = []
     acc: dict = {c: {"rules": {}, "n": 0, "airways": set(), "nodes": set(), "acute": set(), "worst": None} for c in CAUSES}
     airway_cause = np.full(net.n_airways, "", dtype=object)
@@ -410,6 +454,8 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
         nodes, airways = _elements(v, net, pairs)
         if v.label in rescued:
             cause = "acute_fork"
+        elif _along_short_block(v, nodes, airways, net, pairs, neighbours, short):
+            cause = "short_block"
         elif v.rule == "X":
             cause = _x_cause(v, net, pairs)
         else:

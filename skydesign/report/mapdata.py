@@ -176,3 +176,77 @@ def replay_data(design, t_s, positions, modes=None, mode_names=(), max_values: i
             out["mode"] = m[keep].reshape(-1).astype(int).tolist()
             out["mode_names"] = list(mode_names)
     return out
+
+
+# --------------------------------------------------------------------------- what the city allows (issue 6)
+#: Colours of the widths an airway can host (none, up to 1/3, 2/3, under the sized width, the sized width).
+WIDTH_COLOURS = ("#c0262f", "#f08c3a", "#e9c46a", "#8ab17d", "#2a9d8f")
+UNKNOWN_WIDTH_COLOUR = "#8a8f98"
+#: Colours of the obstacle causes (`skydesign.obstacles.CAUSES`).
+CAUSE_COLOURS = {"acute_fork": "#6a3d9a", "short_block": "#1f78b4", "too_close": "#e7298a", "undersized": "#8c564b"}
+
+
+def width_bins(reference_m: float) -> list[tuple]:
+    """(lo, hi, label) of the width classes: 0, (0, r/3), [r/3, 2r/3), [2r/3, r), >= r for r = ``reference_m``."""
+    r = reference_m if reference_m > 0 else 1.0
+    a, b = r / 3.0, 2.0 * r / 3.0
+    return [
+        (0.0, 0.0, "no width (0 m)"),
+        (0.0, a, f"below {a:.3g} m"),
+        (a, b, f"{a:.3g}–{b:.3g} m"),
+        (b, r, f"{b:.3g}–{r:.3g} m"),
+        (r, math.inf, f"at least {r:.3g} m (the sized width)"),
+    ]
+
+
+def width_class(per_airway: np.ndarray, reference_m: float, cap: float = math.inf) -> np.ndarray:
+    """Index into `width_bins` of each airway's hostable width (a limit at ``cap`` means at least ``cap``)."""
+    r = reference_m if reference_m > 0 else 1.0
+    per = np.asarray(per_airway, dtype=float)
+    out = np.where(per <= 0.0, 0, np.where(per < r / 3.0, 1, np.where(per < 2.0 * r / 3.0, 2, np.where(per < r, 3, 4))))
+    return np.where((per >= cap) & (per >= r), 4, out).astype(int)
+
+
+def obstacle_map_data(design, allows) -> dict | None:
+    """What the obstacle map draws: airways by the width they can host, failing airways and
+    junctions by cause (`skydesign.obstacles.CityAllows`). Coordinates are metres with y flipped
+    (SVG's y points down). None when there is nothing to show (a feasible design, no widths)."""
+    if allows is None or (allows.widths is None and not allows.violations):
+        return None
+    net = design.network
+    x0, y0, x1, y1 = net.bounds
+    extent = max(x1 - x0, y1 - y0, 1e-9)
+    digits = max(0, 3 - int(math.floor(math.log10(extent))))
+    xy = net.xyz[:, :2]
+    level = np.flatnonzero(~net.vertical)
+    seg = np.concatenate([xy[net.edges[level, 0]], xy[net.edges[level, 1]]], axis=1) * np.array([1, -1, 1, -1])
+    seg = np.round(seg, digits)
+    reference = design.params.r_AW
+    bins = []
+    if allows.widths is not None:
+        cls = width_class(allows.widths.per_airway[level], reference, allows.widths.cap)
+        for k, (_, _, label) in enumerate(width_bins(reference)):
+            sel = cls == k
+            bins.append({"label": label, "colour": WIDTH_COLOURS[k], "count": int(sel.sum()), "segments": seg[sel].tolist()})
+    else:
+        bins.append({"label": "width not computed", "colour": UNKNOWN_WIDTH_COLOUR, "count": len(level), "segments": seg.tolist()})
+    halos, junctions = [], []
+    cause_level = allows.airway_cause[level]
+    for cause, colour in CAUSE_COLOURS.items():
+        sel = cause_level == cause
+        nodes = np.flatnonzero(allows.node_cause == cause)
+        if not sel.any() and not len(nodes):
+            continue
+        halos.append({"cause": cause, "colour": colour, "airways": int(sel.sum()), "junctions": len(nodes),
+                      "segments": seg[sel].tolist()})
+        for v in nodes:
+            junctions.append({"x": round(float(xy[v, 0]), digits), "y": round(-float(xy[v, 1]), digits),
+                              "colour": colour, "title": f"node {net.node_ids[v]}: {cause.replace('_', ' ')}"})
+    pad = 0.04 * extent
+    return {
+        "viewbox": [round(x0 - pad, digits), round(-y1 - pad, digits), round(x1 - x0 + 2 * pad, digits), round(y1 - y0 + 2 * pad, digits)],
+        "extent": extent,
+        "bins": bins,
+        "halos": halos,
+        "junctions": junctions,
+    }

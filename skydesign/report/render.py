@@ -427,8 +427,58 @@ def sizing_context(result, simulation=None, now=None) -> dict:
         simulation=simulation_context(simulation, d),
         max_rows=MAX_TABLE_ROWS,
     )
+    ctx["allows"] = allows_context(result)  # issue 6: what the city allows
     ctx["data"] = {"map": md, "replay": ctx["simulation"]["replay"] if ctx["simulation"] else None}
     return ctx
+
+
+def allows_context(result) -> dict:
+    """The "what the city allows" section of the sizing report (`skydesign.obstacles`)."""
+    from skydesign import obstacles as ob
+
+    a = ob.city_allows(result)
+    d = result.design
+    net = d.network
+    pairs = mapdata.airway_index(net)
+    angles = ob.min_angles_deg(net)
+    groups = []
+    for g in a.groups:
+        k = a.causes.index(g.cause)
+        nodes, airways = mapdata.violation_elements(a.violations[k], net, pairs)
+        names = ob._names(a, g)
+        sharpest = ""
+        if len(g.acute_nodes) and np.isfinite(angles[g.acute_nodes]).any():
+            i = int(g.acute_nodes[int(np.nanargmin(angles[g.acute_nodes]))])
+            sharpest = f"{angles[i]:.0f}° at node {net.node_ids[i]}"
+        groups.append({
+            "cause": g.cause, "title": g.title, "explanation": ob.CAUSE_EXPLANATIONS[g.cause],
+            "colour": mapdata.CAUSE_COLOURS.get(g.cause, "#888"),
+            "rules": ", ".join(f"{r} {n}" for r, n in g.rules.items()), "violations": g.n_violations,
+            "airways": len(g.airways), "streets": len({a.streets[e] for e in g.airways}), "junctions": len(g.nodes),
+            "names": ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else ""),
+            "sharpest": sharpest, "worst_label": g.worst_label, "worst_message": g.worst_message,
+            "focus": mapdata.focus_of(nodes, airways, d),
+        })
+    widths = None
+    if a.widths is not None:
+        w = a.widths
+        widths = {"max_r_AW": w.max_r_AW, "max_at_least": w.max_r_AW >= w.cap,
+                  "hosted": [{"pct": round(100 * s), "r_AW": v, "at_least": v >= w.cap} for s, v in w.hosted.items()],
+                  "n_hosting": w.n_hosting_given, "airways": len(w.per_airway), "share_pct": 100 * w.share_hosting_given,
+                  "given": d.params.r_AW}
+    md = mapdata.obstacle_map_data(d, a)
+    return {
+        "sentence": ob.widths_sentence(a)[:1].upper() + ob.widths_sentence(a)[1:] + ".",
+        "feasible": a.feasible,
+        "widths": widths,
+        "groups": groups,
+        "map": Markup(svg.obstacle_map(md)) if md else None,
+        "bins": [] if not md else [{"label": b["label"], "colour": b["colour"], "count": b["count"]} for b in md["bins"]],
+        "halos": [] if not md else [{"title": ob.CAUSE_TITLES[h["cause"]], "colour": h["colour"], "airways": h["airways"],
+                                     "junctions": h["junctions"]} for h in md["halos"]],
+        "rule_table": [{"rule": r, "title": RULE_TITLES.get(r, r), "cause": ob.CAUSE_TITLES[c]} for r, c in ob.RULE_CAUSES.items()],
+        "acute_deg": ob.ACUTE_DEG, "right_angle_deg": ob.RIGHT_ANGLE_DEG,
+    }
 
 
 def _comparison(result) -> dict:

@@ -181,3 +181,49 @@ def mode_strip(t, modes, mode_names, width=760, max_rows=400) -> str:
         lx += 30 + 7 * len(str(name))
     parts.append("</svg>")
     return "".join(parts)
+
+
+def _segments_path(segments) -> str:
+    return "".join(f"M{_fmt(a)} {_fmt(b)}L{_fmt(c)} {_fmt(d)}" for a, b, c, d in segments)
+
+
+def obstacle_map(data, max_titles: int = 5000) -> str:
+    """The "what the city allows" map from `skydesign.report.mapdata.obstacle_map_data`.
+
+    Airways are drawn in the colour of the width they can host; a halo in a cause's colour marks
+    the airways that fail, and a dot the junctions. To scale, with a scale bar; one path per class,
+    so a city of 100k airways stays a few MB.
+    """
+    if not data:
+        return ""
+    vx, vy, vw, vh = data["viewbox"]
+    extent = float(data["extent"])
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="{_fmt(vx)} {_fmt(vy)} {_fmt(vw)} {_fmt(vh)}" role="img" '
+             'aria-label="map of the widths the airways can host and of the obstacles" '
+             'style="width:100%;height:auto;max-height:680px;background:#fff;border:1px solid #d9dde2;border-radius:8px">']
+    for h in data["halos"]:
+        if h["segments"]:
+            parts.append(f'<path d="{_segments_path(h["segments"])}" fill="none" stroke="{escape(h["colour"])}" stroke-opacity="0.6" '
+                         f'stroke-width="9" stroke-linecap="round" vector-effect="non-scaling-stroke"><title>{escape(h["cause"].replace("_", " "))}</title></path>')
+    for b in data["bins"]:
+        if b["segments"]:
+            parts.append(f'<path d="{_segments_path(b["segments"])}" fill="none" stroke="{escape(b["colour"])}" stroke-width="2.5" '
+                         f'stroke-linecap="round" vector-effect="non-scaling-stroke"><title>{escape(b["label"])}</title></path>')
+    r = extent / 180.0
+    for k, j in enumerate(data["junctions"]):
+        title = f"<title>{escape(j['title'])}</title>" if k < max_titles else ""
+        parts.append(f'<circle cx="{_fmt(j["x"])}" cy="{_fmt(j["y"])}" r="{_fmt(r)}" fill="{escape(j["colour"])}" stroke="#fff" '
+                     f'stroke-width="1" vector-effect="non-scaling-stroke">{title}</circle>')
+    # scale bar, bottom left
+    target = vw / 5.0
+    p = 10 ** math.floor(math.log10(target))
+    step = max((s * p for s in (1, 2, 5, 10) if s * p <= target), default=p)
+    x, y = vx + 0.03 * vw, vy + vh - 0.04 * vh
+    font = extent / 45.0
+    label = f"{step / 1000:g} km" if step >= 1000 else f"{step:g} m"
+    parts.append(f'<path d="M{_fmt(x)} {_fmt(y - font / 2)}V{_fmt(y)}H{_fmt(x + step)}V{_fmt(y - font / 2)}" fill="none" stroke="#1d232b" '
+                 f'stroke-width="2" vector-effect="non-scaling-stroke"/>'
+                 f'<text x="{_fmt(x + step + font / 2)}" y="{_fmt(y)}" font-size="{_fmt(font)}" fill="#1d232b" '
+                 f'font-family="system-ui,sans-serif">{escape(label)}</text>')
+    parts.append("</svg>")
+    return "".join(parts)
