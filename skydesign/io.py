@@ -11,8 +11,10 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from xml.sax.saxutils import escape, quoteattr
 
 import networkx as nx
+import numpy as np
 from defusedxml import DefusedXmlException
 from defusedxml.ElementTree import fromstring as defused_fromstring
 from networkx.readwrite.graphml import GraphMLReader
@@ -142,13 +144,114 @@ def refuse_overwriting_input(output: str | Path, input_path: str | Path) -> None
         raise InputError(f"output {output} is the input file; skydesign never overwrites its input: choose -o/--output")
 
 
-def graphml_text(graph: nx.Graph) -> str:
-    """GraphML of a graph (networkx's writer, attribute types inferred)."""
-    return "\n".join(nx.generate_graphml(graph, prettyprint=True)) + "\n"
 
 
 def json_text(data) -> str:
     return json.dumps(data, indent=2, allow_nan=False) + "\n"
+
+
+# --------------------------------------------------------------------------- GraphML writing
+_GRAPHML_HEAD = (
+    "<?xml version='1.0' encoding='utf-8'?>\n"
+    '<graphml xmlns="http://graphml.graphdrawing.org/xmlns" '
+    'xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+    'xsi:schemaLocation="http://graphml.graphdrawing.org/xmlns '
+    'http://graphml.graphdrawing.org/xmlns/1.0/graphml.xsd">\n'
+)
+
+
+#: GraphML attr.type of the plain Python types, as networkx writes them.
+_XML_TYPES = {bool: "boolean", int: "long", float: "double", str: "string"}
+
+
+def _xml_type(value) -> str | None:
+    """GraphML attr.type of a value as networkx writes it (None: not a plain scalar)."""
+    kind = _XML_TYPES.get(type(value))
+    if kind is not None:
+        return kind
+    if isinstance(value, (bool, np.bool_)):
+        return "boolean"
+    if isinstance(value, (int, np.integer)):
+        return "long"
+    if isinstance(value, (float, np.floating)):
+        return "double"
+    return "string" if isinstance(value, str) else None
+
+
+def _attr(value) -> str:
+    """A quoted XML attribute value (ids are most often plain, so quote them without escaping)."""
+    s = str(value)
+    return f'"{s}"' if s.isalnum() else quoteattr(s)
+
+
+def graphml_text(graph: nx.Graph) -> str:
+    """GraphML of a graph, read back by networkx as the same graph (types as networkx writes them).
+
+    Written directly as text, several times faster than networkx's element-tree writer on a
+    city; graphs with values other than str/int/float/bool, or with attribute defaults, go through
+    networkx's writer.
+    """
+    if graph.graph.get("node_default") or graph.graph.get("edge_default"):
+        return _networkx_graphml(graph)  # attribute defaults: networkx writes them into the keys
+    keys: dict[tuple, str] = {}
+    body: list[str] = []
+
+    def add_data(attrs: dict, scope: str, indent: str) -> bool:
+        for name, value in attrs.items():
+            key = keys.get((name, scope, type(value)))
+            if key is None:
+                kind = _xml_type(value)
+                if kind is None:
+                    return False
+                key = keys[(name, scope, type(value))] = f"d{len(keys)}"
+                kinds[key] = (name, scope, kind)
+            text = escape(value) if type(value) is str else str(value)
+            body.append(f'{indent}<data key="{key}">{text}</data>')
+        return True
+
+    kinds: dict[str, tuple] = {}
+    graph_data = {k: v for k, v in graph.graph.items() if k not in ("node_default", "edge_default")}
+    if not add_data(graph_data, "graph", "    "):
+        return _networkx_graphml(graph)
+    for node, attrs in graph.nodes(data=True):
+        if not attrs:
+            body.append(f"    <node id={_attr(node)} />")
+            continue
+        body.append(f"    <node id={_attr(node)}>")
+        if not add_data(attrs, "node", "      "):
+            return _networkx_graphml(graph)
+        body.append("    </node>")
+    multi = graph.is_multigraph()
+    for edge in graph.edges(keys=True, data=True) if multi else graph.edges(data=True):
+        head = f"    <edge source={_attr(edge[0])} target={_attr(edge[1])}" + (f" id={_attr(edge[2])}" if multi else "")
+        attrs = edge[-1]
+        if not attrs:
+            body.append(head + " />")
+            continue
+        body.append(head + ">")
+        if not add_data(attrs, "edge", "      "):
+            return _networkx_graphml(graph)
+        body.append("    </edge>")
+    # one key per (name, scope, type), as networkx does; keys of the same GraphML type are merged
+    merged: dict[tuple, str] = {}
+    rename = {}
+    for key, triple in kinds.items():
+        rename[key] = merged.setdefault(triple, key)
+    key_lines = [f'  <key id="{key}" for="{scope}" attr.name={quoteattr(name)} attr.type="{kind}" />'
+                 for (name, scope, kind), key in merged.items()]
+    text = "\n".join(body)
+    if len(merged) < len(kinds):
+        for key, to in rename.items():
+            if key != to:
+                text = text.replace(f'<data key="{key}">', f'<data key="{to}">')
+    direction = "directed" if graph.is_directed() else "undirected"
+    return "".join([_GRAPHML_HEAD, "\n".join(key_lines), "\n" if key_lines else "",
+                    f'  <graph edgedefault="{direction}">\n', text, "\n" if body else "",
+                    "  </graph>\n</graphml>\n"])
+
+
+def _networkx_graphml(graph: nx.Graph) -> str:
+    return "\n".join(nx.generate_graphml(graph, prettyprint=True)) + "\n"
 
 
 def write_geojson(path: str | Path, text: str, input_path: str | Path | None = None) -> None:

@@ -83,16 +83,20 @@ def sized_graph(result: SizingResult) -> nx.Graph:
     d = result.design
     net = d.network
     G = net.graph.copy()
-    for i, node in enumerate(net.node_ids):
-        key = node if node in G.nodes else _raw_node(G, node)
-        G.nodes[key].update(r_IT=float(d.r_IT[i]), h_IT=float(d.h_IT[i]), kind=KIND_NAMES[net.kind[i]])
+    nodes = G.nodes
+    for node, r_IT, h_IT, kind in zip(net.node_ids, d.r_IT.tolist(), d.h_IT.tolist(), net.kind.tolist()):
+        key = node if node in nodes else _raw_node(G, node)
+        nodes[key].update(r_IT=r_IT, h_IT=h_IT, kind=KIND_NAMES[kind])
+    edge_data = G.edges
     multi = G.is_multigraph()
+    r_IS = d.r_IS.tolist()
+    r_AW = None if np.all(d.r_AW == d.params.r_AW) else d.r_AW.tolist()
     for e, refs in enumerate(net.edge_refs):
         for ref in refs:
-            data = G.edges[ref] if multi else G.edges[ref[0], ref[1]]
-            data["r_IS"] = float(d.r_IS[e])
-            if not np.all(d.r_AW == d.params.r_AW):
-                data["r_AW"] = float(d.r_AW[e])
+            data = edge_data[ref] if multi else edge_data[ref[0], ref[1]]
+            data["r_IS"] = r_IS[e]
+            if r_AW is not None:
+                data["r_AW"] = r_AW[e]
     for k, v in d.params.to_dict().items():
         G.graph[k] = v
     G.graph["method"] = result.method
