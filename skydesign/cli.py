@@ -449,7 +449,7 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
 
         write_sweep_report(report_file, result)
         log.info("wrote %s", report_file)
-    click.echo(sw.summary_text(result, spec.network), nl=False)
+    click.echo(sw.summary_text(result, spec.network), nl=False, err=json_path == "-")  # stdout: the JSON alone
     _emit_json(json_path, sw.sweep_json(result))
     return EXIT_OK if result.passed else EXIT_FAIL
 

@@ -120,8 +120,11 @@ class SweepSpec:
     def levels(self) -> tuple:
         return tuple(self.uavs) if self.spawn_rates_per_s is None else tuple(self.spawn_rates_per_s)
 
-    def problems(self, r_a: float | None = None) -> list[str]:
-        """Every invalid entry, each naming the key, the flag and the fix."""
+    def problems(self, r_a: float | None = None, require_network: bool = True) -> list[str]:
+        """Every invalid entry, each naming the key, the flag and the fix.
+
+        ``require_network=False``: the design is given in memory, ``network`` only names it.
+        """
         out: list[str] = []
 
         def sequence(name, value, flag, ok, what):
@@ -139,7 +142,9 @@ class SweepSpec:
                 return False
             return True
 
-        if not isinstance(self.network, (str, os.PathLike)) or not str(self.network):
+        if not require_network:
+            pass
+        elif not isinstance(self.network, (str, os.PathLike)) or not str(self.network):
             out.append("sweep network: no network given: pass NETWORK on the command line or network = \"FILE.graphml\" in the spec")
         elif not Path(self.network).is_file():
             out.append(f"sweep network: {self.network} is not a file: check the path")
@@ -172,10 +177,10 @@ class SweepSpec:
             raise InputError(problems)
         return self
 
-    def tasks(self) -> tuple["SweepTask", ...]:
-        """One task per (level, seed, mode, hub), numbered in that order."""
+    def tasks(self, name: str | None = None) -> tuple["SweepTask", ...]:
+        """One task per (level, seed, mode, hub), numbered in that order (``name``: the network column)."""
         out = []
-        name = Path(str(self.network)).name if self.network else "<memory>"
+        name = name or (Path(str(self.network)).name if self.network else "<memory>")
         for level in self.levels:
             for seed in self.seeds:
                 for mode in self.modes:
@@ -303,8 +308,14 @@ def run_local(design: Design, tasks, workers: int | None = None, progress=None) 
     workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
     rows: dict = {}
     if workers == 1:
+        logger = logging.getLogger("skydesign")
         for task in _submission_order(tasks):
-            rows[task.run] = run_task(design, task)
+            level = logger.level
+            logger.setLevel(max(level, logging.WARNING))  # as in the workers: no line per run from the simulator
+            try:
+                rows[task.run] = run_task(design, task)
+            finally:
+                logger.setLevel(level)
             if progress:
                 progress(len(rows), len(tasks), rows[task.run])
         return [rows[t.run] for t in tasks]
@@ -449,20 +460,20 @@ def run_sweep(design: Design, spec: SweepSpec, workers: int | None = None, sched
     retries : Dask retries of a task whose worker was lost.
     progress : optional ``callable(done, total, row)``.
     """
-    problems = spec.problems(design.params.r_a)
+    problems = spec.problems(design.params.r_a, require_network=False)
     if workers is not None and (not _is_int(workers) or workers < 1):
         problems.append(f"--workers {workers!r}: give a whole number >= 1")
     if not _is_int(retries) or retries < 0:
         problems.append(f"--retries {retries!r}: give a whole number >= 0")
     if problems:
         raise InputError(problems)
-    tasks = spec.tasks()
+    tasks = spec.tasks(None if spec.network else Path(design.network.source).name)
     wall0 = time.perf_counter()
     if scheduler is None:
         n = min(workers or os.cpu_count() or 1, len(tasks))
         log.info("sweep: %d runs on %d local process(es)", len(tasks), n)
         rows = run_local(design, tasks, workers, progress)
-        engine, detail = "local", f"{n} process(es)" if n > 1 else "this process"
+        engine, detail = "local", f"{n} processes" if n > 1 else "this process"
     else:
         log.info("sweep: %d runs on the Dask cluster at %s", len(tasks), scheduler)
         rows = run_dask(design, tasks, scheduler, retries, progress, timeout_s)
@@ -502,6 +513,11 @@ class ModeSummary:
     @property
     def label(self) -> str:
         return f"{self.mode}/{self.hub}"
+
+    @property
+    def at_highest_level(self) -> bool:
+        """The flux is largest at the highest traffic level tried (the capacity may lie beyond it)."""
+        return len(self.levels) > 1 and self.max_flux_level == max(s.level for s in self.levels)
 
 
 def _stats(values) -> tuple:
@@ -553,7 +569,8 @@ def summary_text(result: SweepResult, source: str) -> str:
             continue
         what = "UAVs" if result.spec.level_kind == "uavs" else "departures/s"
         dens = "n/a" if m.max_flux_density_per_km is None else f"{m.max_flux_density_per_km:.3g} UAVs/km"
-        lines.append(f"  {m.label}: max flux {m.max_flux_per_min:.3g} UAVs/min at density {dens} ({m.max_flux_level:g} {what})")
+        lines.append(f"  {m.label}: max flux {m.max_flux_per_min:.3g} UAVs/min at density {dens} ({m.max_flux_level:g} {what})"
+                     + ("; the highest level tried, so not yet saturated: try more traffic" if m.at_highest_level else ""))
     for r in result.rows:
         if r["status"] != "pass":
             lines.append(f"  fail: run {r['run']} ({r['uavs']} UAVs, seed {r['seed']}, {r['mode']}/{r['hub']}): "

@@ -203,6 +203,8 @@ def sweep_context(result: SweepResult, now=None) -> dict:
         top = max(best, key=lambda m: m.max_flux_per_min)
         dens = "" if top.max_flux_density_per_km is None else f" at {top.max_flux_density_per_km:.3g} UAVs/km"
         sentence += f"; the highest mean flux is {top.max_flux_per_min:.3g} UAVs/min{dens} ({top.label})"
+        if all(m.at_highest_level for m in best):
+            sentence += ", at the highest traffic level tried: the design is not saturated yet, try more traffic"
     kinds = dict(columns())
     ctx.update(
         sentence=sentence + ".",
