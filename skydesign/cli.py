@@ -180,8 +180,9 @@ def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_p
 @click.option("--method", type=click.Choice(["paper", "exact"]), default="paper", show_default=True,
               help="paper: Propositions 1-4 as stated; exact: least radii by exact geometry")
 @click.option("--maximize-width", is_flag=True, help="capacity mode: the largest r_AW the network can host")
-@click.option("--engine", type=click.Choice(["closed", "convex"]), default="closed", show_default=True,
-              help="closed form, or the cvxpy/Clarabel convex program (same answer; a cross-check)")
+@click.option("--engine", type=click.Choice(["closed", "convex", "auto"]), default="closed", show_default=True,
+              help="closed form, or the cvxpy/Clarabel convex program (same answer; a cross-check; a solver failure "
+                   "exits 3), or auto: the convex program, falling back to the closed form when the solver fails")
 @click.option("--output", "-o", "output", help="sized GraphML (default <stem>.sized.graphml beside the report)")
 @click.option("--report", "report_path", help="HTML report (default reports/<stem>.html)")
 @click.option("--no-report", is_flag=True, help="do not write the HTML report")

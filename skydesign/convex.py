@@ -17,6 +17,7 @@ the optimum unique).
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -28,6 +29,39 @@ from skydesign.errors import SolverFailure
 from skydesign.geometry import airway_z_range, point_segment_distance
 from skydesign.network import Network, TERMINATION
 from skydesign.params import Params
+
+
+#: What each cvxpy status other than optimal and infeasible means for the sizing program.
+STATUS_MEANING = {
+    cp.OPTIMAL_INACCURATE: "Clarabel stopped near an optimum without reaching its accuracy",
+    cp.INFEASIBLE_INACCURATE: "Clarabel found the program nearly infeasible without reaching its accuracy",
+    cp.UNBOUNDED: "the program is unbounded, which a sizing program never is",
+    cp.UNBOUNDED_INACCURATE: "the program looks unbounded, which a sizing program never is",
+    "infeasible_or_unbounded": "Clarabel could not tell infeasible from unbounded",
+    cp.USER_LIMIT: "Clarabel stopped at its iteration or time limit",
+    cp.SOLVER_ERROR: "Clarabel reported an error",
+    None: "Clarabel returned no status",
+}
+#: What a user can do instead when the solver fails (the closed form is the same least design).
+TRY_INSTEAD = ("try --engine closed (the closed form computes the same least design without a solver), "
+               "--engine auto (the convex program, falling back to the closed form), or a larger --margin")
+#: A solution whose constraints are violated by more than this (metres, times max(1, the network's
+#: extent / 1 km)) is not trusted even when the status is optimal. Clarabel's own tolerances are ~1e-8.
+RESIDUAL_TOL_M = 1e-5
+
+
+def _check_solution(constraints, variables, network: Network) -> None:
+    """Refuse an "optimal" answer with missing or non-finite values or violated constraints."""
+    for var in variables:
+        if var.value is None or not np.all(np.isfinite(var.value)):
+            raise SolverFailure(f"Clarabel returned status 'optimal' without finite values of {var.name()}; {TRY_INSTEAD}",
+                                status="no_solution")
+    extent = float(np.ptp(network.xyz, axis=0).max()) if network.n_nodes else 0.0
+    tol = RESIDUAL_TOL_M * max(1.0, extent / 1000.0)
+    worst = max((float(np.max(c.violation(), initial=0.0)) for c in constraints), default=0.0)
+    if not worst <= tol:
+        raise SolverFailure(f"Clarabel returned status 'optimal' but its answer violates a constraint by {worst:.3g} m "
+                            f"(tolerance {tol:.3g} m); {TRY_INSTEAD}", status="inaccurate_solution")
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,11 +106,15 @@ def solve(
     maximize_width: bool = False,
     per_airway: bool = False,
     solver_options: dict | None = None,
+    time_limit_s: float | None = None,
 ) -> ConvexResult:
     """Solve the sizing program; ``trial`` is a design whose neighbourhoods give the candidate pairs.
 
-    Raises `SolverFailure` for any status other than optimal or infeasible (an inaccurate status is
-    never taken as an answer).
+    Raises `SolverFailure` (with the cvxpy status in ``.status``) for a solver error and for any
+    status other than optimal or infeasible: an inaccurate status, an iteration or time limit
+    (``time_limit_s``, Clarabel's ``time_limit``) is never taken as an answer; nor is an "optimal"
+    answer with missing or non-finite values or with constraints violated by more than
+    `RESIDUAL_TOL_M` (times the network's scale).
     """
     t0 = time.perf_counter()
     m, n = network.n_airways, network.n_nodes
@@ -147,23 +185,27 @@ def solve(
     else:
         objective = cp.Minimize(size_terms)
     problem = cp.Problem(objective, constraints)
+    options = dict(solver_options or {})
+    if time_limit_s is not None:
+        options["time_limit"] = float(time_limit_s)
     try:
         data = problem.get_problem_data(cp.CLARABEL)
         compile_s = time.perf_counter() - t0
         t1 = time.perf_counter()
-        problem.solve(solver=cp.CLARABEL, **(solver_options or {}))
+        with warnings.catch_warnings():  # cvxpy warns of inaccurate solutions; the status says it
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.CLARABEL, **options)
         solve_s = time.perf_counter() - t1
-    except cp.error.SolverError as exc:
-        raise SolverFailure(f"Clarabel failed: {exc}; try a larger --margin, or --engine closed") from None
+    except (cp.error.SolverError, ArithmeticError, ValueError) as exc:
+        raise SolverFailure(f"Clarabel failed ({type(exc).__name__}: {exc}); {TRY_INSTEAD}", status=cp.SOLVER_ERROR) from None
     del data
     status = problem.status
-    if status in (cp.INFEASIBLE,):
+    if status == cp.INFEASIBLE:
         return ConvexResult("infeasible", None, None, None, compile_s, solve_s, len(constraints))
     if status != cp.OPTIMAL:
-        raise SolverFailure(
-            f"Clarabel returned status {status!r}, which is not a certificate; "
-            "try --engine closed (the closed form needs no solver) or rescale the network"
-        )
+        meaning = STATUS_MEANING.get(status, "an unknown status")
+        raise SolverFailure(f"Clarabel returned status {status!r} ({meaning}), which is not a certificate; {TRY_INSTEAD}", status=status)
+    _check_solution(constraints, (r_IS, r_IT, t) + ((r_AW,) if maximize_width else ()), network)
     r_AW_val = np.broadcast_to(np.asarray(r_AW_e.value if maximize_width else r_AW_e, dtype=float), (m,)).copy()
     design = Design(network, params if not maximize_width or per_airway else params.with_(r_AW=float(r_AW_val[0])),
                     np.asarray(r_IS.value, dtype=float), np.asarray(r_IT.value, dtype=float),

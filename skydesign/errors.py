@@ -22,4 +22,12 @@ class InputError(SkydesignError):
 
 
 class SolverFailure(SkydesignError):
-    """The convex solver did not return a trustworthy answer (exit code 3)."""
+    """The convex solver did not return a trustworthy answer (exit code 3).
+
+    ``status`` names what happened (the cvxpy status, e.g. ``optimal_inaccurate``, ``user_limit``,
+    ``solver_error``), or is None.
+    """
+
+    def __init__(self, message: str, status: str | None = None):
+        super().__init__(message)
+        self.status = status

@@ -383,7 +383,9 @@ def size(
     With ``maximize_width`` the carriageway width ``r_AW`` is the largest the geometry hosts
     (``params.r_AW`` is then ignored) and the design is the least one at that width.
     ``engine="convex"`` solves the paper method's program with cvxpy/Clarabel instead of the closed
-    form (the same answer to solver tolerance; for cross-checking).
+    form (the same answer to solver tolerance; for cross-checking); a solver failure raises
+    `SolverFailure`. ``engine="auto"`` does the same but falls back to the closed form (and says so
+    in ``notes``) when the solver fails.
     """
     if method not in SIZING_METHODS:
         raise InputError(f"--method must be paper or exact for size, not {method!r}")
@@ -402,18 +404,29 @@ def size(
         else:
             params = params.with_(r_AW=max_r)
     design, bind_is, bind_it = least_design(network, params)
-    if engine == "convex":
+    if engine in ("convex", "auto"):
         from skydesign.convex import solve
+        from skydesign.errors import SolverFailure
 
         if progress:
             progress("convex program (cvxpy + Clarabel)")
-        solved = solve(network, params, design)
-        if solved.status == "feasible":
+        try:
+            solved = solve(network, params, design)
+        except SolverFailure as exc:
+            if engine == "convex":
+                raise
+            # sound: at a fixed carriageway width the program and the closed form are one least design
+            solved = None
+            notes.append(f"the convex solver failed (status {exc.status}); engine auto used the closed-form least design "
+                         "instead, which is the same least design computed without a solver")
+        if solved is None:
+            pass
+        elif solved.status == "feasible":
             design, bind_it = solved.design, solved.binding_r_IT
         else:
             notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
     elif engine != "closed":
-        raise InputError(f"--engine must be closed or convex, not {engine!r}")
+        raise InputError(f"--engine must be closed, convex or auto, not {engine!r}")
     paper_r_IT = design.r_IT.copy()
     if method == "exact":
         from skydesign.exact_sizing import exact_radii

@@ -230,3 +230,107 @@ def test_regression_connectors_above_and_below_a_node_need_h_IT_over_r_a():
     # (the exact method rejects this least design: the V radius leaves 1 mm, less than its polygons' error)
     result = size(good.network, good.params)
     assert result.feasible and result.design.h_IT[1] == pytest.approx(3.001)
+
+
+# =========================================================================== solver failures
+import cvxpy as cp  # noqa: E402
+from click.testing import CliRunner  # noqa: E402
+from conftest import NETWORKS, write_graphml  # noqa: E402
+
+from skydesign import convex  # noqa: E402
+from skydesign.cli import main as cli_main  # noqa: E402
+from skydesign.errors import SolverFailure  # noqa: E402
+
+_real_solve = cp.Problem.solve
+
+
+def _raise_solver_error(self, *args, **kwargs):
+    raise cp.error.SolverError("Solver 'CLARABEL' failed. Try another solver.")
+
+
+def _status_after_solving(status):
+    def fake(self, *args, **kwargs):
+        out = _real_solve(self, *args, **kwargs)
+        self._status = status  # the values are there, the status says they are not to be trusted
+        return out
+
+    return fake
+
+
+def _nan_values(self, *args, **kwargs):
+    out = _real_solve(self, *args, **kwargs)
+    for var in self.variables():
+        var.save_value(np.full(var.shape, np.nan))  # bypasses the setter's validation, as a broken solver would
+    return out
+
+
+def _shrunk_values(self, *args, **kwargs):
+    out = _real_solve(self, *args, **kwargs)
+    for var in self.variables():
+        if var.name() == "r_IT":
+            var.value = var.value * 0.9  # "optimal", yet 10 % short of Proposition 3
+    return out
+
+
+FAILURES = {
+    "solver_error": _raise_solver_error,
+    "optimal_inaccurate": _status_after_solving(cp.OPTIMAL_INACCURATE),
+    "infeasible_inaccurate": _status_after_solving(cp.INFEASIBLE_INACCURATE),
+    "user_limit": _status_after_solving(cp.USER_LIMIT),
+    "unbounded": _status_after_solving(cp.UNBOUNDED),
+    "no_solution": _nan_values,
+    "inaccurate_solution": _shrunk_values,
+}
+
+
+@pytest.mark.parametrize("status", sorted(FAILURES))
+def test_solver_failure_is_a_named_status_never_feasible(monkeypatch, status):
+    net, params = NETWORKS["grid"](), Params()
+    monkeypatch.setattr(cp.Problem, "solve", FAILURES[status])
+    with pytest.raises(SolverFailure) as info:
+        size(net, params, engine="convex")
+    assert info.value.status == status
+    assert "--engine closed" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_solver_time_limit_is_reported_as_user_limit():
+    net, params = NETWORKS["grid"](), Params()
+    d, _, _ = least_design(net, params)
+    with pytest.raises(SolverFailure) as info:
+        convex.solve(net, params, d, time_limit_s=1e-9)  # a real Clarabel timeout
+    assert info.value.status == cp.USER_LIMIT and "time limit" in str(info.value)
+
+
+def test_engine_auto_falls_back_to_the_closed_form(monkeypatch):
+    net, params = NETWORKS["grid"](), Params()
+    closed = size(net, params, engine="closed")
+    monkeypatch.setattr(cp.Problem, "solve", _status_after_solving(cp.OPTIMAL_INACCURATE))
+    auto = size(net, params, engine="auto")
+    assert auto.feasible and np.array_equal(auto.design.r_IT, closed.design.r_IT)
+    assert any("engine auto used the closed-form least design" in n and "optimal_inaccurate" in n for n in auto.notes)
+    monkeypatch.setattr(cp.Problem, "solve", _real_solve)
+    solved = size(net, params, engine="auto")  # the solver works: its answer, no note
+    assert not solved.notes and np.allclose(solved.design.r_IT, closed.design.r_IT, atol=1e-6)
+
+
+def _cli(args):
+    result = CliRunner().invoke(cli_main, [str(a) for a in args])
+    return result.exit_code, result.stdout, result.stderr
+
+
+@pytest.mark.parametrize("status", ["solver_error", "optimal_inaccurate", "user_limit"])
+def test_cli_convex_solver_failure_exits_3_with_one_message(monkeypatch, tmp_path, status):
+    path = write_graphml(tmp_path / "hub.graphml", {"a": (0, 0), "b": (300, 0), "c": (0, 300), "d": (-300, 20)},
+                         [("a", "b"), ("a", "c"), ("a", "d")])
+    out = tmp_path / "hub.sized.graphml"
+    monkeypatch.setattr(cp.Problem, "solve", FAILURES[status])
+    code, stdout, stderr = _cli(["size", path, "--engine", "convex", "--no-report", "-o", out, "-q", "--json", tmp_path / "r.json"])
+    assert code == 3
+    errors = [line for line in stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and f"status {status!r}" in errors[0] or f"({'SolverError'}" in errors[0]
+    assert "--engine closed" in errors[0] and "Traceback" not in stderr
+    assert "FEASIBLE" not in stdout and not out.exists() and not (tmp_path / "r.json").exists()
+    code, stdout, stderr = _cli(["size", path, "--engine", "auto", "--no-report", "-o", out, "-q", "--json", "-"])
+    assert code == 0 and out.exists()
+    data = json.loads(stdout[stdout.index("{\n"):])
+    assert data["status"] == "feasible" and any("engine auto used the closed-form" in n for n in data["notes"])
