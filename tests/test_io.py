@@ -60,3 +60,64 @@ def test_graphml_text_falls_back_for_values_networkx_must_judge():
     H = nx.Graph(node_default={"r_IT": 1.0})
     H.add_node("a", x=math.pi)
     assert nx.parse_graphml(graphml_text(H)).nodes["a"]["x"] == math.pi
+
+
+# --------------------------------------------------------------------------- GraphML reading
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from skydesign.io import parse_graph  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent
+GRAPHML_FILES = sorted((ROOT / "fixtures").glob("*.graphml")) + sorted((ROOT.parent / "cases").glob("*.graphml")) \
+    + sorted((ROOT.parent.parent / "shared" / "data").glob("*.graphml"))
+
+
+def _same_as_networkx(text: bytes) -> None:
+    ours = parse_graph(text).graph
+    theirs = nx.parse_graphml(text, node_type=str)
+    _same(ours, theirs)
+    e1 = ours.edges(keys=True, data=True) if ours.is_multigraph() else ours.edges(data=True)
+    e2 = theirs.edges(keys=True, data=True) if theirs.is_multigraph() else theirs.edges(data=True)
+    for a, b in zip(e1, e2):
+        assert [type(v) for v in a[-1].values()] == [type(v) for v in b[-1].values()]
+
+
+@pytest.mark.parametrize("path", GRAPHML_FILES, ids=lambda p: p.name)
+def test_reader_builds_the_graph_networkx_builds(path):
+    _same_as_networkx(path.read_bytes())
+
+
+@settings(max_examples=60, deadline=None)
+@given(kind=st.sampled_from([nx.Graph, nx.DiGraph, nx.MultiGraph, nx.MultiDiGraph]),
+       nodes=st.lists(st.tuples(names, st.dictionaries(names, values, max_size=3)), min_size=1, max_size=6,
+                      unique_by=lambda t: t[0]),
+       edges=st.lists(st.tuples(st.integers(0, 5), st.integers(0, 5), st.dictionaries(names, values, max_size=2)),
+                      max_size=8),
+       edge_ids=st.booleans())
+def test_reader_matches_networkx_on_random_graphs(kind, nodes, edges, edge_ids):
+    G = kind()
+    for node, attrs in nodes:
+        G.add_node(node, **attrs)
+    ids = [n for n, _ in nodes]
+    for k, (u, v, attrs) in enumerate(edges):
+        G.add_edge(ids[u % len(ids)], ids[v % len(ids)], **attrs)
+    text = _networkx_graphml(G)
+    if edge_ids and not G.is_multigraph():  # ids on edges of a simple graph become an "id" attribute
+        text = text.replace("<edge ", '<edge id="e" ', 1)
+    _same_as_networkx(text.encode("utf-8"))
+
+
+def test_reader_leaves_yfiles_and_nested_graphs_to_networkx():
+    text = b"""<?xml version='1.0' encoding='utf-8'?>
+<graphml xmlns="http://graphml.graphdrawing.org/xmlns" xmlns:y="http://www.yworks.com/xml/graphml">
+  <key id="d0" for="node" yfiles.type="nodegraphics"/>
+  <graph edgedefault="directed">
+    <node id="a"><data key="d0"><y:ShapeNode><y:NodeLabel>A</y:NodeLabel></y:ShapeNode></data></node>
+    <node id="b"/>
+    <edge source="a" target="b"/>
+  </graph>
+</graphml>"""
+    _same_as_networkx(text)
+    assert parse_graph(text).graph.nodes["a"]["label"] == "A"
