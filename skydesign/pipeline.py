@@ -12,7 +12,7 @@ from skydesign.certify import Certificate, certify
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
 from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows  # noqa: F401
-from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, write_text_atomic
+from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, with_attributes, write_text_atomic
 from skydesign.network import KIND_NAMES, Network, build_network
 from skydesign.params import Params, read_config, resolve_params
 from skydesign.sizing import SizingResult, size
@@ -78,31 +78,32 @@ def size_json(result: SizingResult) -> dict:
     return out
 
 
-def sized_graph(result: SizingResult) -> nx.Graph:
-    """The input graph with every attribute kept, plus the design (interface.md)."""
+def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
+    """What `size` adds to the input graph: graph, per-node and per-edge attributes (interface.md).
+
+    Nodes and edges are keyed as in the input graph (edges ``(u, v)`` or ``(u, v, key)``).
+    """
     d = result.design
     net = d.network
-    G = net.graph.copy()
-    nodes = G.nodes
+    G = net.graph
+    nodes = {}
     for node, r_IT, h_IT, kind in zip(net.node_ids, d.r_IT.tolist(), d.h_IT.tolist(), net.kind.tolist()):
-        key = node if node in nodes else _raw_node(G, node)
-        nodes[key].update(r_IT=r_IT, h_IT=h_IT, kind=KIND_NAMES[kind])
-    edge_data = G.edges
-    multi = G.is_multigraph()
+        key = node if node in G else _raw_node(G, node)
+        nodes[key] = {"r_IT": r_IT, "h_IT": h_IT, "kind": KIND_NAMES[kind]}
+    edges = {}
     r_IS = d.r_IS.tolist()
     r_AW = None if np.all(d.r_AW == d.params.r_AW) else d.r_AW.tolist()
+    multi = G.is_multigraph()
     for e, refs in enumerate(net.edge_refs):
+        extra = {"r_IS": r_IS[e]} if r_AW is None else {"r_IS": r_IS[e], "r_AW": r_AW[e]}
         for ref in refs:
-            data = edge_data[ref] if multi else edge_data[ref[0], ref[1]]
-            data["r_IS"] = r_IS[e]
-            if r_AW is not None:
-                data["r_AW"] = r_AW[e]
-    for k, v in d.params.to_dict().items():
-        G.graph[k] = v
-    G.graph["method"] = result.method
-    G.graph.pop("node_default", None)
-    G.graph.pop("edge_default", None)
-    return G
+            edges[tuple(ref) if multi else (ref[0], ref[1])] = extra
+    return {**d.params.to_dict(), "method": result.method}, nodes, edges
+
+
+def sized_graph(result: SizingResult) -> nx.Graph:
+    """The input graph with every attribute kept, plus the design (interface.md)."""
+    return with_attributes(result.design.network.graph, *sized_attributes(result), drop_defaults=True)
 
 
 def _raw_node(G, node_id: str):
@@ -113,8 +114,11 @@ def _raw_node(G, node_id: str):
 
 
 def write_sized(path, result: SizingResult) -> None:
+    """The sized GraphML (`sized_graph`), written without copying the input graph."""
     refuse_overwriting_input(path, result.design.network.source)
-    write_text_atomic(path, graphml_text(sized_graph(result)))
+    graph_extra, node_extra, edge_extra = sized_attributes(result)
+    G = result.design.network.graph
+    write_text_atomic(path, graphml_text(G, graph_extra, node_extra, edge_extra, drop_defaults=True))
 
 
 def write_size_geojson(path, result: SizingResult, crs: str = "wgs84") -> None:
@@ -169,5 +173,5 @@ def default_outputs(input_path, report=None, output=None) -> tuple[Path, Path]:
     return report_path, output_path
 
 
-__all__ = ["certify_file", "default_outputs", "load", "simulation_design", "size", "size_json", "sized_graph", "write_sized",
+__all__ = ["certify_file", "default_outputs", "load", "simulation_design", "size", "size_json", "sized_attributes", "sized_graph", "write_sized",
            "certificate_json", "Design"]

@@ -121,3 +121,22 @@ def test_reader_leaves_yfiles_and_nested_graphs_to_networkx():
 </graphml>"""
     _same_as_networkx(text)
     assert parse_graph(text).graph.nodes["a"]["label"] == "A"
+
+
+@pytest.mark.parametrize("kind", [nx.Graph, nx.DiGraph, nx.MultiGraph, nx.MultiDiGraph])
+def test_graphml_text_extras_are_written_as_if_set_on_a_copy(kind):
+    from skydesign.io import with_attributes
+
+    G = kind(node_default={"q": 1})
+    G.add_edge("a", "b", w=1.0)
+    G.add_edge("c", "b")
+    edge = ("b", "a", 0) if G.is_multigraph() else ("b", "a")  # undirected: either orientation
+    if G.is_directed():
+        edge = ("a", "b", 0) if G.is_multigraph() else ("a", "b")
+    extras = ({"method": "paper"}, {"a": {"r_IT": 12.5}}, {edge: {"r_IS": 3.0}})
+    text = graphml_text(G, *extras, drop_defaults=True)
+    _same(nx.parse_graphml(text), nx.parse_graphml(_networkx_graphml(with_attributes(G, *extras, drop_defaults=True))))
+    back = nx.parse_graphml(text)
+    assert back.nodes["a"]["r_IT"] == 12.5 and back.graph["method"] == "paper"
+    assert (back.edges["a", "b", 0] if back.is_multigraph() else back.edges["a", "b"])["r_IS"] == 3.0
+    assert "r_IT" not in G.nodes["a"]  # the input graph is left as it was
