@@ -162,24 +162,39 @@ def test_two_in_one_carriageway_keep_safety_radius_and_overtake():
     assert arrive[1] < arrive[0]  # overtaken
 
 
-def test_priority_does_not_yield():
-    """A faster UAV of higher priority catches a slower one: it flies exactly as if alone, and the
-    lower one yields (steps aside). Closing speed 2 m/s: with 5 vs 10 m/s the lower one cannot get
-    out of the way across the 1 m band and they collide (measured), so priorities need a margin."""
-    design = size(from_arrays([[0, 0, 0], [600, 0, 0]], [[0, 1]]), Params()).design
+def _catch_up(design, speeds, spawn, priorities):
     routes = (("0", "1"), ("0", "1"))
-    alone = simulate(design, SwarmSettings(uavs=1, routes=routes[:1], speeds_mps=(8.0,), sample_hz=20))
-    sim = simulate(design, SwarmSettings(uavs=2, routes=routes, speeds_mps=(6.0, 8.0), spawn_times_s=(0.0, 4.0),
-                                         priorities=(0, 1), sample_hz=20))
-    m = sim.metrics
-    assert m["status"] == "pass" and m["collisions"] == 0
-    fast_time = sim.traffic["arrive_s"][1] - sim.traffic["spawn_s"][1]
-    assert abs(fast_time - alone.metrics["mean_travel_time_s"]) < 1e-9
-    pos = sim.series["positions"]
-    lane = pos[np.isfinite(pos[:, 1, 1]), 1, 1]
-    assert np.allclose(lane, lane[0])  # the priority UAV never left its line
-    slow = pos[np.isfinite(pos[:, 0, 1]), 0, 1]
-    assert np.ptp(slow) > 1.0  # the other one stepped aside (by more than a metre)
+    return simulate(design, SwarmSettings(uavs=2, routes=routes, speeds_mps=speeds, spawn_times_s=spawn,
+                                          priorities=priorities, sample_hz=20))
+
+
+def _lateral_span(sim, k):
+    y = sim.series["positions"][:, k, 1]
+    return float(np.ptp(y[np.isfinite(y)]))
+
+
+@pytest.mark.parametrize("speeds, spawn", [((6.0, 8.0), (0.0, 4.0)), ((5.0, 10.0), (0.0, 2.0))])
+def test_priority_decides_who_yields_not_whether_the_barrier_applies(speeds, spawn):
+    """A faster UAV of higher priority catches a slower one in the same carriageway.
+
+    The lower one yields (steps aside, by more than a metre); the higher one keeps only the inner
+    barrier, so it is held up less and steps aside less than the lower one and than with equal
+    priorities. At 10 vs 5 m/s (closing at 5 m/s: the slower UAV cannot get away across the band
+    alone) they collided while the higher-priority UAV left lower ones out of its sum entirely.
+    """
+    design = size(from_arrays([[0, 0, 0], [600, 0, 0]], [[0, 1]]), Params()).design
+    alone = simulate(design, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(speeds[1],)))
+    ranked = _catch_up(design, speeds, spawn, (0, 1))
+    equal = _catch_up(design, speeds, spawn, (0, 0))
+    for sim in (ranked, equal):
+        m = sim.metrics
+        assert m["status"] == "pass" and m["collisions"] == 0
+        assert m["min_separation_m"] >= 2 * m["r_s_m"]
+    delay = [s.traffic["arrive_s"][1] - s.traffic["spawn_s"][1] - alone.metrics["mean_travel_time_s"] for s in (ranked, equal)]
+    assert delay[0] < delay[1]  # priority: held up less than with equal priorities
+    assert _lateral_span(ranked, 0) > 1.0  # the lower one stepped aside
+    assert _lateral_span(ranked, 1) < _lateral_span(equal, 1)
+    assert _lateral_span(ranked, 1) < 0.6 * _lateral_span(ranked, 0)
 
 
 # ----------------------------------------------------------------------------- rotary island

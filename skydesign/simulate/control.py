@@ -21,9 +21,19 @@ NORM_FLOOR_M = 1e-9
 PUSH_CAP = 1e12
 
 
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (N, 3) arrays, evaluated as ``(a0 b0 + a1 b1) + a2 b2``.
+
+    Spelled out (not ``einsum``, whose summation order depends on numpy's build) so that the
+    compiled kernel (`skydesign.simulate.kernel`) can repeat every operation in the same order and
+    give the same numbers bit for bit.
+    """
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
 def sat(u: np.ndarray, limit: np.ndarray) -> np.ndarray:
     """Norm saturation row by row: ``u`` if ``|u| <= limit`` else ``limit u / |u|`` (keeps direction)."""
-    norm = np.sqrt(np.einsum("ij,ij->i", u, u))
+    norm = np.sqrt(dot3(u, u))
     scale = np.minimum(1.0, limit / np.maximum(norm, NORM_FLOOR_M))
     return u * scale[:, None]
 
@@ -68,7 +78,8 @@ def barrier_push(x: np.ndarray, r_in: float, r_a: float, eps: float = 1e-6, eps_
     s, ds = smooth_min1(x / r_in, eps_s)
     D = np.maximum((1.0 + eps) * x - r_in * s, 1e-300)
     dD = (1.0 + eps) - ds  # chain rule: d/dx [r_in s(x / r_in)] = s'(x / r_in)
-    push = -(dsigma * D - sigma * dD) / (D * D) * (r_a - r_in) ** 2
+    w = r_a - r_in
+    push = -(dsigma * D - sigma * dD) / (D * D) * (w * w)
     return np.minimum(push, PUSH_CAP)
 
 
@@ -95,7 +106,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     if len(I) == 0:
         return out
     diff = np.take(xi, I, axis=0) - np.take(xi, J, axis=0)
-    x = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    x = np.sqrt(dot3(diff, diff))
     near = x < r_a
     if not np.any(near):
         return out
@@ -113,8 +124,8 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     vj = -cj[:, None] * unit
     if t is not None and side_share:
         # unit points from J to I: J is ahead of I where unit . t_I < 0
-        cos_i = -np.einsum("ij,ij->i", unit, np.take(t, I, axis=0))
-        cos_j = np.einsum("ij,ij->i", unit, np.take(t, J, axis=0))
+        cos_i = -dot3(unit, np.take(t, I, axis=0))
+        cos_j = dot3(unit, np.take(t, J, axis=0))
         vi -= (side_share * ci * cos_i)[:, None] * np.take(n_right, I, axis=0)
         vj -= (side_share * cj * cos_j)[:, None] * np.take(n_right, J, axis=0)
     for k in range(3):
@@ -137,8 +148,8 @@ def curb_terms(rel: np.ndarray, n: np.ndarray, b: np.ndarray, lat_lo: np.ndarray
     pair at ``rate_per_s * |offset from the midline|`` (with ``rate_per_s * dt_sub <= 1`` no step
     can cross the midline). The cap keeps the sign, so the push still points inward.
     """
-    y = np.einsum("ij,ij->i", rel, n)
-    z = np.einsum("ij,ij->i", rel, b)
+    y = dot3(rel, n)
+    z = dot3(rel, b)
     d = np.stack([y - lat_lo, lat_hi - y, z - b_lo, b_hi - z])
     push = np.zeros_like(d)
     hot = d < r_a  # only walls closer than r_a push (most UAVs fly clear of every wall)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skydesign.design import Design
+from skydesign.simulate.control import dot3
 from skydesign.simulate.legs import EX, EZ
 
 #: Positions this close outside a volume still count as inside (floating-point slack), metres.
@@ -51,19 +52,28 @@ class Volumes:
         ok = e >= 0
         ee = np.where(ok, e, 0)
         rel = p - self.O[ee]
-        s = np.einsum("ij,ij->i", rel, self.t[ee])
-        y = np.einsum("ij,ij->i", rel, self.n[ee])
-        z = np.einsum("ij,ij->i", rel, self.b[ee])
+        s = dot3(rel, self.t[ee])
+        y = dot3(rel, self.n[ee])
+        z = dot3(rel, self.b[ee])
         tol = CONTAIN_TOL_M
         return ok & (s >= -tol) & (s <= self.length_m[ee] + tol) & (np.abs(y) <= self.half_width_m[ee] + tol) \
             & (np.abs(z) <= self.half_height_m + tol)
+
+    def outside(self, p: np.ndarray, live: np.ndarray, airway, node2, node, airway2) -> np.ndarray:
+        """Live UAVs outside their leg's airway, both cylinders and the next airway (numpy)."""
+        out = live & ~self.in_airway(p, airway)
+        for check, key in ((self.in_cylinder, node2), (self.in_cylinder, node), (self.in_airway, airway2)):
+            if np.any(out):
+                rows = np.flatnonzero(out)
+                out[rows[check(p[rows], key[rows])]] = False
+        return out
 
     def in_cylinder(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Whether each point lies in node ``v[i]``'s intersection cylinder (False where ``v < 0``)."""
         ok = v >= 0
         vv = np.where(ok, v, 0)
         rel = p - self.centre[vv]
-        r = np.hypot(rel[:, 0], rel[:, 1])
+        r = np.sqrt(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1])
         tol = CONTAIN_TOL_M
         return ok & (r <= self.r_IT[vv] + tol) & (np.abs(rel[:, 2]) <= self.half_h_IT[vv] + tol)
 

@@ -10,6 +10,32 @@ from skydesign.errors import InputError
 MODES = ("highway", "waypoint")
 HUB_MODES = ("rotary", "direct")
 
+#: Largest number of sub-steps per control period the simulator accepts: beyond it the period is
+#: far too long for the barrier band (a period of seconds at highway speeds) and the run would
+#: take ages while pretending to be a control period; shorten ``dt_s`` instead.
+MAX_SUBSTEPS = 1000
+
+
+def default_speeds(r_a: float) -> tuple[float, float]:
+    """The journal paper's 6-10 m/s at r_a = 3 m, scaled with r_a."""
+    return 2.0 * r_a, 10.0 * r_a / 3.0
+
+
+def substeps(settings: "SwarmSettings", v_max_mps: float, r_a: float, r_s: float) -> int:
+    """Sub-steps per control period so that ``2 v_max dt_sub <= fraction (r_a - 2 r_s)``."""
+    band = r_a - 2.0 * r_s
+    return max(1, math.ceil(2.0 * v_max_mps * settings.dt_s / (settings.substep_band_fraction * band)))
+
+
+def substep_problem(settings: "SwarmSettings", v_max_mps: float, r_a: float, r_s: float) -> str:
+    """The message refusing a ``dt_s`` that needs more than `MAX_SUBSTEPS` sub-steps."""
+    band = r_a - 2.0 * r_s
+    n = substeps(settings, v_max_mps, r_a, r_s)
+    dt_ok = MAX_SUBSTEPS * settings.substep_band_fraction * band / (2.0 * v_max_mps)
+    return (f"simulation setting dt_s = {settings.dt_s:g} s is too long: at {v_max_mps:g} m/s a sub-step may move a "
+            f"UAV pair at most {settings.substep_band_fraction:g} x the avoidance band ({band:g} m), which takes {n} "
+            f"sub-steps per period (at most {MAX_SUBSTEPS}); use dt_s <= {dt_ok:.3g} s (--dt)")
+
 
 @dataclass(frozen=True)
 class SwarmSettings:
@@ -129,7 +155,21 @@ class SwarmSettings:
                 f"safety radius r_s = {self.r_s_m:g} m is too large for r_a = {r_a:g} m: the avoidance acts on "
                 f"2 r_s < d < r_a, so r_s must be below {r_a / 2:g} m (default r_a / 3)"
             )
+        if r_a is not None and not out:
+            v_top = self.top_speed(r_a)
+            r_s = self.r_s_m if self.r_s_m is not None else r_a / 3.0
+            if substeps(self, v_top, r_a, r_s) > MAX_SUBSTEPS:
+                out.append(substep_problem(self, v_top, r_a, r_s))
         return out
+
+    def top_speed(self, r_a: float) -> float:
+        """The largest maximum speed a UAV can draw with these settings (m/s)."""
+        if self.speeds_mps is not None:
+            return float(max(self.speeds_mps))
+        lo, hi = default_speeds(r_a)
+        lo = self.speed_min_mps if self.speed_min_mps is not None else lo
+        hi = self.speed_max_mps if self.speed_max_mps is not None else max(hi, lo)
+        return float(max(lo, hi))
 
     def validated(self, r_a: float | None = None) -> "SwarmSettings":
         problems = self.problems(r_a)

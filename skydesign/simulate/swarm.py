@@ -1,10 +1,19 @@
 """The stepping loop: spawn, neighbour lists, control sub-steps, leg switching, metrics.
 
 One control period ``dt`` is: departures (at most one per airport, when its departure point is
-clear), one k-d tree on the filtered positions ``xi`` and one on the positions ``p`` of the UAVs in
-flight with a skin of ``2 v_max dt`` (so the lists hold every pair that can come within ``r_a``
-during the period), then ``n_sub`` sub-steps of the zero-order-hold update, each evaluating every
-term on all UAVs and pairs at once, measuring separations on ``p`` and switching legs.
+clear), then ``n_sub`` sub-steps of the zero-order-hold update (`skydesign.simulate.kernel`), each
+evaluating every term on all UAVs and pairs at once, measuring separations on ``p`` and switching
+legs; containment is checked at the end of the period.
+
+Neighbour lists are Verlet lists: two k-d trees (filtered positions ``xi`` and true positions
+``p``) give every pair within ``list_r = r_a + skin`` of the reference positions, and the lists are
+kept until some UAV could have moved ``skin / 2`` from its reference (checked before each period and,
+for long periods, every few sub-steps, with the distance it can still fly before the next check:
+``|p'| = |v| <= v_max`` and ``|xi'| = |v_c| <= v_max``). Until then a pair not listed is farther
+apart than ``list_r - skin = r_a`` in both ``xi`` and ``p``, so no avoidance term and no separation
+below ``r_a`` is missed. Departures are appended with their departure point as reference (a pair
+of them with any UAV is listed when the references are within ``list_r``, which keeps the same
+guarantee), arrivals stay in their slot, switched off, until the next build.
 """
 
 from __future__ import annotations
@@ -17,10 +26,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from skydesign.design import Design
-from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, sat
+from skydesign.errors import InputError
+from skydesign.simulate.control import dot3
+from skydesign.simulate.kernel import choose
 from skydesign.simulate.legs import ARRIVED, HIGHWAY, MODE_NAMES, RING, WAITING, WAYPOINT, LegBuilder
 from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean
-from skydesign.simulate.settings import SwarmSettings
+from skydesign.simulate.settings import MAX_SUBSTEPS, SwarmSettings, substep_problem, substeps
 from skydesign.simulate.traffic import make_traffic
 
 log = logging.getLogger("skydesign")
@@ -34,10 +45,83 @@ _FIELDS1 = ("kind", "mode", "s_end", "lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R"
             "cw", "s_lo", "s_hi", "airway", "airway2", "node", "node2")
 
 
-def substeps(settings: SwarmSettings, v_max_mps: float, r_a: float, r_s: float) -> int:
-    """Sub-steps per control period so that ``2 v_max dt_sub <= fraction (r_a - 2 r_s)``."""
-    band = r_a - 2.0 * r_s
-    return max(1, math.ceil(2.0 * v_max_mps * settings.dt_s / (settings.substep_band_fraction * band)))
+#: The lists are rebuilt before the fastest UAV can have flown this long from its reference
+#: position (skin = 2 v_max SKIN_TIME_S): at 10 m/s a 5 m skin, rebuilt every ~4 periods of 0.05 s.
+SKIN_TIME_S = 0.25
+
+
+class _Slots:
+    """The UAVs in flight between two list builds (rows = slots), their lists and trees."""
+
+    def __init__(self, legs):
+        z3 = np.zeros((0, 3))
+        self.idx = np.zeros(0, dtype=np.int64)
+        self.p, self.v, self.refx, self.refp = z3, z3.copy(), z3.copy(), z3.copy()
+        self.live = np.zeros(0, dtype=bool)
+        self.vm = self.ak = self.ck = np.zeros(0)
+        self.pr = np.zeros(0, dtype=np.int64)
+        self.F = None
+        self.n_tree = 0
+        self.tree_x = self.tree_p = None
+        self.tree_mem = np.zeros(0, dtype=np.int64)
+        self.PX = self.PP = np.zeros((0, 2), dtype=np.int64)
+
+    @classmethod
+    def empty(cls, legs) -> "_Slots":
+        return cls(legs)
+
+    _ROWS = ("idx", "p", "v", "live", "vm", "ak", "ck", "pr")
+
+    def set(self, d: dict) -> None:
+        for k in self._ROWS:
+            setattr(self, k, d[k])
+        self.F = d["F"]
+
+    def extend(self, d: dict) -> None:
+        for k in self._ROWS:
+            setattr(self, k, np.concatenate([getattr(self, k), d[k]]))
+        if self.F is None:
+            self.F = d["F"]
+        else:
+            self.F = {k: np.concatenate([self.F[k], d["F"][k]]) for k in self.F}
+
+    def write_back(self, p_all: np.ndarray, v_all: np.ndarray) -> None:
+        lv = self.live
+        if np.any(lv):
+            p_all[self.idx[lv]] = self.p[lv]
+            v_all[self.idx[lv]] = self.v[lv]
+
+    def dead_share(self) -> float:
+        return 1.0 - float(self.live.mean()) if len(self.live) else 0.0
+
+    def clear_of(self, pts: np.ndarray, clear_m: float, half_skin: float, lrate: float) -> np.ndarray:
+        """Whether each point is farther than ``clear_m`` from every live UAV's ``p`` and ``xi``.
+
+        Exact on the current positions: the trees (built on the references) give every UAV within
+        ``clear_m + skin / 2`` of the point, a superset of those within ``clear_m`` now; the UAVs
+        appended since the build are checked on a small tree of their current positions.
+        """
+        ok = np.ones(len(pts), dtype=bool)
+        tp = cKDTree(pts)
+
+        def check(pairs, slots_of, use_xi):
+            if not len(pairs):
+                return
+            rows, slots = pairs["i"], slots_of[pairs["j"]]
+            pos = self.p[slots] + self.v[slots] / lrate if use_xi else self.p[slots]
+            d = pos - pts[rows]
+            bad = self.live[slots] & (np.sqrt(np.sum(d * d, axis=1)) <= clear_m)
+            ok[rows[bad]] = False
+
+        if self.tree_p is not None:
+            for tree, use_xi in ((self.tree_p, False), (self.tree_x, True)):
+                check(tp.sparse_distance_matrix(tree, clear_m + half_skin, output_type="ndarray"), self.tree_mem, use_xi)
+        late = np.arange(self.n_tree, len(self.idx))
+        if len(late):
+            for use_xi in (False, True):
+                pos = self.p[late] + self.v[late] / lrate if use_xi else self.p[late]
+                check(tp.sparse_distance_matrix(cKDTree(pos), clear_m * 1.001 + 1e-9, output_type="ndarray"), late, use_xi)
+        return ok
 
 
 def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
@@ -100,12 +184,20 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     dt = float(settings.dt_s)
     lrate = float(settings.l_per_s)
     n_sub = substeps(settings, v_top, r_a, r_s)
+    if n_sub > MAX_SUBSTEPS:
+        raise InputError(substep_problem(settings, v_top, r_a, r_s))
     dts = dt / n_sub
     a_zoh = math.exp(-lrate * dts)
-    b_zoh = (1.0 - a_zoh) / lrate
-    skin = 2.0 * v_top * dt
-    list_r = r_a + skin
-    clear_m = r_a + skin
+    b_zoh = -math.expm1(-lrate * dts) / lrate  # (1 - a) / l without cancellation when l dt_sub is tiny
+    # Verlet lists: pairs within r_a + skin of the reference positions, rebuilt before any UAV can
+    # have moved skin / 2 from its reference (|p'| = |v| <= v_max and |xi'| = |v_c| <= v_max)
+    half_skin = v_top * SKIN_TIME_S
+    list_r = r_a + 2.0 * half_skin
+    check_every = max(1, int(0.5 * SKIN_TIME_S / dts))  # sub-steps between checks (v_max h <= skin / 4)
+    check_every = min(check_every, n_sub)
+    clear_m = r_a + 2.0 * v_top * dt
+    K = choose(N)
+    kernel = K.substep
     r_near = 2.0 * r_s + 0.5 * (r_a - 2.0 * r_s)
     waypoint = settings.mode == "waypoint"
 
@@ -139,161 +231,169 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     prio = traffic.priority
     avoid_k = settings.avoid_gain * vmax
     curb_k = settings.curb_gain * vmax
+    consts = np.array([lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, OVERTAKE_SHARE, 0.5 / dts])
+
+    # ---- the UAVs in flight ("slots"), kept from one list build to the next; arrived ones stay
+    # in their slot (live = False) until the next build, departures are appended
+    S = _Slots.empty(legs)
+    pending = np.zeros(0, dtype=np.int64)  # departed last period: they join now
+    rebuilds = 0
+
+    def gather(g):
+        leg = seq[ptr[g]]
+        F = {k: np.take(getattr(legs, k), leg, axis=0) for k in _FIELDS3 + _FIELDS1}
+        F["C"] = centre_of_node[F["node"]]
+        return dict(idx=g, p=p_all[g].copy(), v=v_all[g].copy(), live=np.ones(len(g), dtype=bool),
+                    vm=vmax[g], ak=avoid_k[g], ck=curb_k[g], pr=prio[g], F=F)
+
+    def build_lists():
+        nonlocal rebuilds
+        rebuilds += 1
+        S.refx = S.p + S.v / lrate
+        S.refp = S.p.copy()
+        mem = np.flatnonzero(S.live)
+        S.n_tree = len(S.idx)
+        if len(mem):
+            S.tree_x, S.tree_p, S.tree_mem = cKDTree(S.refx[mem]), cKDTree(S.refp[mem]), mem
+        else:
+            S.tree_x = S.tree_p = None
+            S.tree_mem = mem
+        if len(mem) >= 2:
+            S.PX = mem[S.tree_x.query_pairs(list_r, output_type="ndarray")]
+            S.PP = mem[S.tree_p.query_pairs(list_r, output_type="ndarray")]
+        else:
+            S.PX = S.PP = np.zeros((0, 2), dtype=np.int64)
+
+    def rebuild(new):
+        """Compact the slots to the live UAVs plus ``new`` (sorted by id) and build the lists."""
+        S.write_back(p_all, v_all)
+        g = np.sort(np.concatenate([S.idx[S.live], new]))
+        S.set(gather(g))
+        build_lists()
+
+    def append(new):
+        """Add just-departed UAVs (standing at their departure points) to the slots and lists.
+
+        Sound without a rebuild: the lists then hold every pair whose *reference* positions (at the
+        last build, or at departure for appended UAVs) are within ``list_r``; while every UAV stays
+        within ``skin / 2`` of its own reference, a pair not listed is farther apart than
+        ``list_r - skin = r_a``.
+        """
+        k0 = len(S.idx)
+        S.extend(gather(new))
+        pts = S.p[k0:]
+        S.refx = np.concatenate([S.refx, pts])
+        S.refp = np.concatenate([S.refp, pts])
+        newslot = np.arange(k0, k0 + len(new))
+        add_x, add_p = [S.PX], [S.PP]
+        tn = cKDTree(pts)
+        if S.tree_x is not None:
+            for tree, out in ((S.tree_x, add_x), (S.tree_p, add_p)):
+                m = tn.sparse_distance_matrix(tree, list_r, output_type="ndarray")
+                if len(m):
+                    out.append(np.column_stack([S.tree_mem[m["j"]], newslot[m["i"]]]))
+        # pairs with the UAVs appended since the build (and among the new ones): reference = departure point
+        late = np.arange(S.n_tree, k0 + len(new))
+        m = tn.sparse_distance_matrix(cKDTree(S.refp[late]), list_r, output_type="ndarray")
+        a, b = newslot[m["i"]], late[m["j"]]
+        keep = b < a  # each pair once (new vs earlier slot)
+        if np.any(keep):
+            pairs = np.column_stack([b[keep], a[keep]])
+            add_x.append(pairs)
+            add_p.append(pairs)
+        S.PX = np.concatenate(add_x) if len(add_x) > 1 else S.PX
+        S.PP = np.concatenate(add_p) if len(add_p) > 1 else S.PP
+
+    def lists_stale(horizon_s: float) -> bool:
+        """Whether some UAV could move beyond ``skin / 2`` of its reference within ``horizon_s``."""
+        return bool(K.stale(S.p, S.v, S.refx, S.refp, S.live, S.vm, lrate, half_skin, horizon_s))
+
+    def weights(local):
+        IX, JX = S.PX[:, 0], S.PX[:, 1]
+        pr, ak = S.pr, S.ak
+        # priorities decide who yields in the avoidance band (the full barrier), never whether the
+        # safety barrier applies: whoever does not yield keeps the inner barrier (up to r_near)
+        full_i = (pr[IX] <= pr[JX]) & (local[IX] <= local[JX])
+        full_j = (pr[JX] <= pr[IX]) & (local[JX] <= local[IX])
+        aki, akj = ak[IX], ak[JX]
+        return (IX, JX, aki * full_i, akj * full_j, aki * ~full_i, akj * ~full_j)
 
     t = 0.0
     step = 0
     last_report = -1.0
+    period_horizon = check_every * dts
     while step < n_steps_max and not np.all(status == 2):
         step_wall0 = time.perf_counter()
-        idx = np.flatnonzero(status == 1)
-        na = len(idx)
         step_min = math.inf
         step_cross = math.inf
-        # ---- k-d trees of the UAVs in flight (used for the lists and for the departure check)
-        tree_x = tree_p = None
-        if na:
-            p = p_all[idx].copy()
-            v = v_all[idx].copy()
-            xi0 = p + v / lrate
-            tree_x, tree_p = cKDTree(xi0), cKDTree(p)
+        # ---- last period's departures join; the lists are rebuilt when they could go stale
+        if len(S.idx) == 0 or lists_stale(period_horizon) or S.dead_share() > 0.5:
+            if len(S.idx) or len(pending):
+                rebuild(pending)
+        elif len(pending):
+            append(pending)
+        pending = np.zeros(0, dtype=np.int64)
+        na = int(S.live.sum())
         # ---- departures: the first ready UAV of each airport, when its point is clear of every
-        # UAV in flight by r_a + 2 v_max dt (it joins the lists next period, standing still now)
+        # UAV in flight by r_a + 2 v_max dt (it joins next period, standing still now)
         ready = np.flatnonzero((status == 0) & (traffic.depart_s <= t + 1e-12))
         if len(ready):
             _, first = np.unique(port_of[ready], return_index=True)
             cand = ready[first]
             pts = spawn_pt[cand]
-            if na:
-                dp, _ = tree_p.query(pts, k=1, distance_upper_bound=clear_m * 1.01)
-                dx, _ = tree_x.query(pts, k=1, distance_upper_bound=clear_m * 1.01)
-                ok = (dp > clear_m) & (dx > clear_m)
-            else:
-                ok = np.ones(len(cand), dtype=bool)
+            ok = S.clear_of(pts, clear_m, half_skin, lrate) if na else np.ones(len(cand), dtype=bool)
             go = cand[ok]
             status[go] = 1
             p_all[go] = spawn_pt[go]
             v_all[go] = 0.0
             t_spawn[go] = t + dt  # it starts moving with the next period
+            pending = go
 
         if na:
-            live = np.ones(na, dtype=bool)
-            vm = vmax[idx]
-            ak = avoid_k[idx]
-            ck = curb_k[idx]
-            pr = prio[idx]
-            leg = seq[ptr[idx]]
-            F = {k: np.take(getattr(legs, k), leg, axis=0) for k in _FIELDS3 + _FIELDS1}
-            F["C"] = centre_of_node[F["node"]]
-            # neighbour lists (skin 2 v_max dt covers the whole period)
-            if na >= 2:
-                PX = tree_x.query_pairs(list_r, output_type="ndarray")
-                PP = tree_p.query_pairs(list_r, output_type="ndarray")
-            else:
-                PX = PP = np.zeros((0, 2), dtype=np.int64)
-            IX, JX = PX[:, 0], PX[:, 1]
-            IP, JP = PP[:, 0], PP[:, 1]
-            local = right_of_way(F, p)
-            user_i = pr[IX] <= pr[JX]
-            user_j = pr[JX] <= pr[IX]
-            full_i = (user_i & (local[IX] <= local[JX])).astype(float)
-            full_j = (user_j & (local[JX] <= local[IX])).astype(float)
-            near_i = user_i - full_i
-            near_j = user_j - full_j
-            wf_i, wf_j = ak[IX] * full_i, ak[JX] * full_j
-            wn_i, wn_j = ak[IX] * near_i, ak[JX] * near_j
+            F = S.F
+            local = right_of_way(F, S.p)
+            IX, JX, wf_i, wf_j, wn_i, wn_j = weights(local)
+            fin = np.zeros(len(S.idx), dtype=bool)
             for sub in range(n_sub):
-                ring = F["kind"] == RING
-                xi = p + v / lrate
-                rel = xi - F["A"]
-                T, Nn, B = F["t"], F["n"], F["b"]
-                if np.any(ring):
-                    rr = rel[ring, :2]
-                    r = np.maximum(np.hypot(rr[:, 0], rr[:, 1]), NORM_FLOOR_M)
-                    er = rr / r[:, None]
-                    T[ring] = np.column_stack([-er[:, 1], er[:, 0], np.zeros(len(r))])
-                    Nn[ring] = np.column_stack([er, np.zeros(len(r))])
-                u = curb_terms(rel, Nn, B, F["lat_lo"], F["lat_hi"], F["b_lo"], F["b_hi"], ck, r_s, r_a, 0.5 / dts)
-                cyl = np.isfinite(F["cyl_R"])
-                if np.any(cyl):
-                    rh = xi[cyl, :2] - F["C"][cyl, :2]
-                    r = np.maximum(np.hypot(rh[:, 0], rh[:, 1]), NORM_FLOOR_M)
-                    pc = barrier_push(F["cyl_R"][cyl] - r, r_s, r_a) * ck[cyl]
-                    u[cyl, :2] -= (pc / r)[:, None] * rh
-                if waypoint:
-                    to = F["wp"] - xi
-                    dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", to, to)), NORM_FLOOR_M)
-                    line = np.where(ring[:, None], T, to / dist[:, None]) * vm[:, None]
-                else:
-                    line = T * vm[:, None]
-                u += line
-                if not live.all():
-                    lv = (live[IX] & live[JX]).astype(float)
-                    w = (wf_i * lv, wf_j * lv, wn_i * lv, wn_j * lv)
-                else:
-                    w = (wf_i, wf_j, wn_i, wn_j)
-                u += avoidance(xi, IX, JX, w[0], w[1], r_s, r_a, w[2], w[3], r_near, T, Nn, OVERTAKE_SHARE)
-                vc = sat(u, vm)
-                vc[~live] = 0.0
-                p = p + vc * dts + (v - vc) * b_zoh
-                v = vc + (v - vc) * a_zoh
-                now = t + (sub + 1) * dts
-                # ---- separation on p
-                sp = np.einsum("ij,ij->i", p - F["A"], T)
-                if len(IP):
-                    lp = live[IP] & live[JP]
-                    dpp = np.take(p, IP, axis=0) - np.take(p, JP, axis=0)
-                    dist = np.sqrt(np.einsum("ij,ij->i", dpp, dpp))
-                    dist = np.where(lp, dist, np.inf)
-                    m = dist.min()
-                    step_min = min(step_min, m)
-                    if m < 2.0 * r_s:
-                        for k in np.flatnonzero(dist < 2.0 * r_s):
-                            collided_pairs.add((int(idx[IP[k]]), int(idx[JP[k]])))
-                    in_cw = (F["cw"] >= 0) & (sp >= F["s_lo"]) & (sp <= F["s_hi"])
-                    cross = in_cw[IP] & in_cw[JP] & (F["cw"][IP] != F["cw"][JP])
-                    if np.any(cross):
-                        step_cross = min(step_cross, dist[cross].min())
-                # ---- finishing lines and ring exits
-                fin = ~ring & (sp >= F["s_end"])
-                if waypoint:
-                    fin |= ~ring & (np.einsum("ij,ij->i", xi - F["A"], T) >= F["s_end"])
-                if np.any(ring):
-                    relp = p[ring] - F["A"][ring]
-                    ahead = np.einsum("ij,ij->i", relp, F["exit_t"][ring]) > 0
-                    lat = np.einsum("ij,ij->i", relp, F["exit_n"][ring])
-                    fin[ring] = ahead & (lat >= F["exit_lo"][ring]) & (lat <= F["exit_hi"][ring])
-                fin &= live
+                if sub and sub % check_every == 0 and lists_stale(min(check_every, n_sub - sub) * dts):
+                    build_lists()  # same slots; the weights follow the new pairs
+                    IX, JX, wf_i, wf_j, wn_i, wn_j = weights(local)
+                IP, JP = S.PP[:, 0], S.PP[:, 1]
+                hit = np.zeros(len(IP), dtype=bool)
+                m, mc = kernel(S.p, S.v, S.live, F["kind"], F["A"], F["t"], F["n"], F["b"], F["lat_lo"], F["lat_hi"],
+                               F["b_lo"], F["b_hi"], F["cyl_R"], F["C"], F["wp"], F["s_end"], F["exit_t"],
+                               F["exit_n"], F["exit_lo"], F["exit_hi"], F["cw"], F["s_lo"], F["s_hi"], S.vm, S.ck,
+                               IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, consts, waypoint, fin, hit)
+                step_min = min(step_min, m)
+                step_cross = min(step_cross, mc)
+                if m < 2.0 * r_s:
+                    for k in np.flatnonzero(hit):
+                        a, b = int(S.idx[IP[k]]), int(S.idx[JP[k]])
+                        collided_pairs.add((min(a, b), max(a, b)))
                 if np.any(fin):
+                    now = t + (sub + 1) * dts
                     rows = np.flatnonzero(fin)
-                    g = idx[rows]
+                    g = S.idx[rows]
                     ptr[g] += 1
                     done = ptr[g] >= seq_start[g + 1]
                     if np.any(done):
                         gd = g[done]
                         status[gd] = 2
                         t_arrive[gd] = now
-                        live[rows[done]] = False
+                        S.live[rows[done]] = False
+                        p_all[gd] = np.nan
                     keep = rows[~done]
                     if len(keep):
-                        newleg = seq[ptr[idx[keep]]]
+                        newleg = seq[ptr[S.idx[keep]]]
                         for k in _FIELDS3 + _FIELDS1:
                             F[k][keep] = getattr(legs, k)[newleg]
                         F["C"][keep] = centre_of_node[F["node"][keep]]
             # ---- containment (end of period, on p)
-            out = live & ~volumes.in_airway(p, F["airway"])
-            for check, key in ((volumes.in_cylinder, "node2"), (volumes.in_cylinder, "node"),
-                               (volumes.in_airway, "airway2")):
-                if np.any(out):
-                    rows = np.flatnonzero(out)
-                    out[rows[check(p[rows], F[key][rows])]] = False
+            out = K.outside(volumes, S.p, S.live, F["airway"], F["node2"], F["node"], F["airway2"])
             if np.any(out):
-                ever_out[idx[out]] = True
-            p_all[idx] = p
-            v_all[idx] = v
-            p_all[idx[~live]] = np.nan
+                ever_out[S.idx[out]] = True
             min_sep = min(min_sep, step_min)
             min_cross = min(min_cross, step_cross)
-            cur_mode = F["mode"]
         t = (step + 1) * dt
         series_t.append(t)
         series_min.append(step_min)
@@ -301,6 +401,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         series_n.append(int(np.sum(status == 1)))
         series_wall.append(time.perf_counter() - step_wall0)
         if step % sample_every == 0:
+            S.write_back(p_all, v_all)
             fl = np.flatnonzero(status == 1)
             if len(fl) >= 2:
                 dd, _ = cKDTree(p_all[fl]).query(p_all[fl], k=2)
@@ -309,7 +410,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             else:
                 exact = math.nan
             modes = np.where(status == 0, WAITING, ARRIVED).astype(np.int8)
-            if na:
+            if len(fl):
                 lm = legs.mode[seq[np.minimum(ptr[fl], len(seq) - 1)]]
                 if waypoint:
                     lm = np.where(lm == HIGHWAY, WAYPOINT, lm)
@@ -350,6 +451,8 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         "r_s_m": r_s,
         "collision_distance_m": 2.0 * r_s,
         "search_radius_m": list_r,
+        "list_builds": rebuilds,
+        "kernel": K.name,
         "dt_s": dt,
         "substeps": n_sub,
         "mode": settings.mode,

@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from skydesign.errors import InputError
 from skydesign.network import TERMINATION, Network
-from skydesign.simulate.settings import SwarmSettings
+from skydesign.simulate.settings import SwarmSettings, default_speeds
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,11 +38,6 @@ class Traffic:
 def airports(network: Network) -> np.ndarray:
     """Node indices of the airports: terminations with exactly one airway."""
     return np.flatnonzero((network.kind == TERMINATION) & (network.degree == 1))
-
-
-def default_speeds(r_a: float) -> tuple[float, float]:
-    """The journal paper's 6-10 m/s at r_a = 3 m, scaled with r_a."""
-    return 2.0 * r_a, 10.0 * r_a / 3.0
 
 
 def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.random.Generator) -> Traffic:

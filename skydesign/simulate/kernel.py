@@ -1,0 +1,159 @@
+"""One control sub-step of the whole swarm, in numpy and (optionally) compiled by numba.
+
+A sub-step evaluates every term of the velocity command (flight-control.md) on all UAVs and
+candidate pairs, integrates the zero-order hold, measures separations on the true positions and
+flags the UAVs that crossed their finishing line (or reached their rotary exit). Both
+implementations take the same arrays and perform the same floating-point operations in the same
+order, so they give the same numbers bit for bit (``tests/test_simulate.py`` checks it when numba
+is installed); the numpy one, `substep_numpy`, is the reference and works everywhere.
+
+Why a compiled kernel: at 10,000 UAVs a numpy sub-step is ~100 array passes of 10,000 rows, each
+paying memory traffic and temporaries; the fused loop does one pass (about 10x less time), which
+is what the field uses for swarm simulators (numba is a PyPI wheel). It is optional: without numba
+(or with ``SKYDESIGN_SIM_KERNEL=numpy``) the numpy sub-step runs, with the same results.
+
+Arguments of both, in order: ``p, v`` (n, 3) positions and velocities (updated in place);
+``live`` (n,) bool; the leg fields of each UAV ``kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi,
+cyl_R, C, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi`` (``T`` and ``Nn`` are
+rewritten in place on rotary legs); ``vm, ck`` (n,) maximum speed and curb gain; the avoidance
+pairs ``IX, JX`` on filtered positions with their gains ``wf_i, wf_j`` (full band) and ``wn_i,
+wn_j`` (inner band up to ``r_near``); the separation pairs ``IP, JP`` on true positions;
+``consts = (l, dt_sub, a_zoh, b_zoh, r_s, r_a, r_near, side_share, midline_rate)``; ``waypoint``;
+and the outputs ``fin`` (n,) bool and ``hit`` (len(IP),) bool (pair closer than ``2 r_s``).
+They return ``(step_min, step_cross)``: the smallest separation of a live pair (and of a live pair
+in different carriageways) among the distances ``<= r_a``, ``inf`` if none.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, dot3, sat
+from skydesign.simulate.legs import RING
+
+#: Environment variable choosing the sub-step: ``auto`` (default), ``numba`` or ``numpy``.
+KERNEL_ENV = "SKYDESIGN_SIM_KERNEL"
+#: With ``auto``, the compiled kernel is used from this many UAVs on (below it, loading the
+#: compiled code costs more than it saves).
+AUTO_MIN_UAVS = 500
+
+
+def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
+                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, ck,
+                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, consts, waypoint, fin, hit):
+    """The reference sub-step (see the module docstring for the arguments)."""
+    lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, share, rate = (float(c) for c in consts)
+    ring = kind == RING
+    any_ring = bool(ring.any())
+    xi = p + v / lrate
+    rel = xi - A
+    if any_ring:
+        rr = rel[ring, :2]
+        r = np.maximum(np.sqrt(rr[:, 0] * rr[:, 0] + rr[:, 1] * rr[:, 1]), NORM_FLOOR_M)
+        er = rr / r[:, None]
+        T[ring] = np.column_stack([-er[:, 1], er[:, 0], np.zeros(len(r))])
+        Nn[ring] = np.column_stack([er, np.zeros(len(r))])
+    u = curb_terms(rel, Nn, B, lat_lo, lat_hi, b_lo, b_hi, ck, r_s, r_a, rate)
+    cyl = np.isfinite(cyl_R)
+    if np.any(cyl):
+        rh = xi[cyl, :2] - C[cyl, :2]
+        r = np.maximum(np.sqrt(rh[:, 0] * rh[:, 0] + rh[:, 1] * rh[:, 1]), NORM_FLOOR_M)
+        pc = barrier_push(cyl_R[cyl] - r, r_s, r_a) * ck[cyl]
+        u[cyl, :2] -= (pc / r)[:, None] * rh
+    if waypoint:
+        to = wp - xi
+        dist = np.maximum(np.sqrt(dot3(to, to)), NORM_FLOOR_M)
+        line = np.where(ring[:, None], T, to / dist[:, None]) * vm[:, None]
+    else:
+        line = T * vm[:, None]
+    u += line
+    if len(IX) and not live.all():
+        lv = (live[IX] & live[JX]).astype(float)
+        wf_i, wf_j, wn_i, wn_j = wf_i * lv, wf_j * lv, wn_i * lv, wn_j * lv
+    u += avoidance(xi, IX, JX, wf_i, wf_j, r_s, r_a, wn_i, wn_j, r_near, T, Nn, share)
+    vc = sat(u, vm)
+    vc[~live] = 0.0
+    p_new = p + vc * dts + (v - vc) * b_zoh
+    v[...] = vc + (v - vc) * a_zoh
+    p[...] = p_new
+    sp = dot3(p - A, T)
+    step_min = step_cross = np.inf
+    hit[...] = False
+    if len(IP):
+        lp = live[IP] & live[JP]
+        dpp = np.take(p, IP, axis=0) - np.take(p, JP, axis=0)
+        dist = np.sqrt(dot3(dpp, dpp))
+        dist = np.where(lp & (dist <= r_a), dist, np.inf)
+        step_min = float(dist.min())
+        hit[...] = dist < 2.0 * r_s
+        in_cw = (cw >= 0) & (sp >= s_lo) & (sp <= s_hi)
+        cross = in_cw[IP] & in_cw[JP] & (cw[IP] != cw[JP])
+        if np.any(cross):
+            step_cross = float(dist[cross].min())
+    f = ~ring & (sp >= s_end)
+    if waypoint:
+        f |= ~ring & (dot3(xi - A, T) >= s_end)
+    if any_ring:
+        relp = p[ring] - A[ring]
+        ahead = dot3(relp, exit_t[ring]) > 0
+        lat = dot3(relp, exit_n[ring])
+        f[ring] = ahead & (lat >= exit_lo[ring]) & (lat <= exit_hi[ring])
+    fin[...] = f & live
+    return step_min, step_cross
+
+
+def numba_available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def stale_numpy(p, v, refx, refp, live, vm, lrate, half_skin, horizon) -> bool:
+    """Whether some live UAV could leave ``half_skin`` of its reference positions within ``horizon`` s."""
+    if not np.any(live):
+        return False
+    dx = p[live] + v[live] / lrate - refx[live]
+    dp = p[live] - refp[live]
+    far = np.maximum(dot3(dx, dx), dot3(dp, dp))
+    reach = half_skin - vm[live] * horizon
+    return bool(np.any(far > np.where(reach > 0, reach * reach, -1.0)))
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """The compiled or numpy versions of the per-sub-step and per-period passes."""
+
+    name: str
+    substep: object
+    stale: object
+    outside: object  # (volumes, p, live, airway, node2, node, airway2) -> bool array
+
+
+def _outside_numpy(volumes, p, live, airway, node2, node, airway2):
+    return volumes.outside(p, live, airway, node2, node, airway2)
+
+
+def choose(n_uavs: int) -> Kernel:
+    """The passes to use: compiled (``name == "numba"``) or numpy.
+
+    ``SKYDESIGN_SIM_KERNEL=numpy`` or ``numba`` forces one (``numba`` without numba installed
+    falls back to numpy); ``auto`` (default) uses numba when installed and
+    ``n_uavs >= AUTO_MIN_UAVS``. The results are the same either way.
+    """
+    want = os.environ.get(KERNEL_ENV, "auto").strip().lower() or "auto"
+    if want == "numpy" or (want == "auto" and n_uavs < AUTO_MIN_UAVS) or not numba_available():
+        return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy)
+    from skydesign.simulate import _compiled as c
+    from skydesign.simulate.metrics import CONTAIN_TOL_M
+
+    def outside(vol, p, live, airway, node2, node, airway2):
+        return c.outside_numba(p, live, airway, node2, node, airway2, vol.O, vol.t, vol.n, vol.b, vol.length_m,
+                               vol.half_width_m, float(vol.half_height_m), vol.centre, vol.r_IT, vol.half_h_IT,
+                               CONTAIN_TOL_M)
+
+    return Kernel("numba", c.substep_numba, c.stale_numba, outside)
