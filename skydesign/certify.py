@@ -24,6 +24,12 @@ from skydesign.propositions import Check
 
 METHODS = ("paper", "exact", "both")
 
+#: Centre lines of two airways closer than this (metres) cross: the P2 message says so.
+CROSSING_TOL_M = 1e-9
+#: Airways at a node with an angle below this (degrees) leave in the same direction: the P3 message
+#: says no radius separates them (their requirement is finite only through `propositions.MIN_SIN_HALF`).
+SAME_DIRECTION_DEG = 1e-6
+
 
 @dataclass(frozen=True)
 class Violation:
@@ -196,7 +202,7 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
                 f"set r_IS of airway {net.airway_name(e)} above {_fmt(req)} m")
     if r == "P2":
         a, b = net.airway_name(e), net.airway_name(e2)
-        if act < 1e-9:
+        if act < CROSSING_TOL_M:
             return (f"airways {a} and {b} cross without a node",
                     "add a node at the crossing (it becomes a hub), or move one airway to another altitude")
         return (f"the centre lines of airways {a} and {b} are {_fmt(act)} m apart; Proposition 2 needs {op} {_fmt(req)} m (r_a + (D_i + D_j)/2)",
@@ -209,7 +215,7 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
         where = _node_title(net, v)
         if r == "P3":
             theta = math.degrees(2 * math.asin(min(1.0, float(net.node_pairs.sin_half[(net.node_pairs.node == v) & (((net.node_pairs.j == e) & (net.node_pairs.k == e2)) | ((net.node_pairs.j == e2) & (net.node_pairs.k == e)))][0]))))
-            if not math.isfinite(req) or theta < 1e-6:
+            if not math.isfinite(req) or theta < SAME_DIRECTION_DEG:
                 return (f"airways {airway_from(net, e, v)} and {airway_from(net, e2, v)} leave {where} in the same direction (θ = {theta:.2g}°): no intersection radius separates them",
                         "merge the two airways into one, or move one of their far nodes to open the angle")
             what = f"airways {airway_from(net, e, v)} and {airway_from(net, e2, v)} (θ = {theta:.1f}°) need r_IT {op} {_fmt(req)} m"

@@ -31,6 +31,10 @@ from skydesign.network import Network, TERMINATION
 from skydesign.params import Params
 
 
+#: Capacity mode: weight of the pull on the mean radius that makes the widest design unique.
+WIDTH_OBJECTIVE_PULL = 1e-7
+#: A rule binds a node when its requirement exceeds the others' by more than this, relatively.
+BINDING_RTOL = 1e-7
 #: What each cvxpy status other than optimal and infeasible means for the sizing program.
 STATUS_MEANING = {
     cp.OPTIMAL_INACCURATE: "Clarabel stopped near an optimum without reaching its accuracy",
@@ -181,7 +185,7 @@ def solve(
     constraints = [c for group in cons.values() for c in group]
     size_terms = cp.sum(r_IT) + cp.sum(r_IS)
     if maximize_width:
-        objective = cp.Maximize(cp.sum(r_AW) - 1e-7 * size_terms / max(m + n, 1))
+        objective = cp.Maximize(cp.sum(r_AW) - WIDTH_OBJECTIVE_PULL * size_terms / max(m + n, 1))
     else:
         objective = cp.Minimize(size_terms)
     problem = cp.Problem(objective, constraints)
@@ -229,7 +233,7 @@ def _binding(network, node_req, design, pnode, pj, pk, psin, r_a, margin):
         top = np.full(n, -np.inf)
         np.maximum.at(top, nodes, req)
         with np.errstate(invalid="ignore"):
-            better = np.isfinite(top) & (top > best + 1e-7 * np.maximum(1.0, np.abs(np.where(np.isfinite(top), top, 0.0))))
+            better = np.isfinite(top) & (top > best + BINDING_RTOL * np.maximum(1.0, np.abs(np.where(np.isfinite(top), top, 0.0))))
         best = np.where(better, top, best)
         rule[better] = name
     return rule

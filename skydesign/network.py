@@ -32,6 +32,16 @@ LEVEL_TOL_M = 1e-3
 #: Airways shorter than this are zero-length.
 MIN_LENGTH_M = 1e-6
 
+#: Coordinates in a local frame (no CRS) larger than this (metres) are re-centred: an origin rounded to
+#: `ORIGIN_ROUNDING_M` is subtracted (and kept in ``origin_m``), so UTM-sized numbers (1e6 m) keep
+#: sub-micrometre resolution in every difference. Projected CRSs are always re-centred.
+RECENTRE_ABOVE_M = 1e5
+ORIGIN_ROUNDING_M = 1000.0
+#: The r_IS of two directed edges of one airway agree when they differ by at most this, relatively.
+R_IS_AGREEMENT_RTOL = 1e-9
+#: CRS text longer than this is cut in messages.
+MAX_CRS_TEXT = 80
+
 #: A problem list is cut after this many entries per kind of problem, so a broken city file does
 #: not print a hundred thousand lines.
 MAX_PROBLEMS_PER_KIND = 20
@@ -244,19 +254,30 @@ def _number(value) -> float | None:
 _DEGREE_LIKE = re.compile(r"^-?\d{1,3}\.\d{5,}$")
 
 
+def _short(text, limit: int = MAX_CRS_TEXT) -> str:
+    text = repr(text)
+    return text if len(text) <= limit else text[: limit - 5] + "...'"
+
+
 def _resolve_crs(crs_text, problems: _Problems):
     try:
-        return CRS.from_user_input(crs_text)
+        crs = CRS.from_user_input(crs_text)
     except (CRSError, TypeError, ValueError):
-        problems.add("crs", f"CRS {crs_text!r} is not a CRS pyproj knows: give an EPSG code (e.g. EPSG:4326) or a PROJ string")
+        problems.add("crs", f"CRS {_short(crs_text)} is not a CRS pyproj knows: give an EPSG code (e.g. EPSG:4326) or a PROJ string")
         return None
+    if crs.is_geocentric or crs.is_vertical:
+        kind = "geocentric (Earth-centred x, y, z)" if crs.is_geocentric else "vertical (heights only)"
+        problems.add("crs", f"CRS {_short(crs_text)} is {kind}, not a CRS of map coordinates: give the projected or "
+                            "longitude/latitude CRS of x and y (e.g. a UTM zone, or EPSG:4326)")
+        return None
+    return crs
 
 
 def _to_metres(xyz: np.ndarray, crs, problems: _Problems):
     """Project x, y to a local metric frame; returns (xyz_m, origin_m, local_crs_text)."""
     if crs is None:
-        big = np.abs(xyz[:, :2]).max() > 1e5 if len(xyz) else False
-        origin = np.round(xyz.mean(axis=0) / 1000.0) * 1000.0 if big else np.zeros(3)
+        big = np.abs(xyz[:, :2]).max() > RECENTRE_ABOVE_M if len(xyz) else False
+        origin = np.round(xyz.mean(axis=0) / ORIGIN_ROUNDING_M) * ORIGIN_ROUNDING_M if big else np.zeros(3)
         origin[2] = 0.0
         return xyz - origin, origin, None
     if crs.is_geographic:
@@ -274,7 +295,7 @@ def _to_metres(xyz: np.ndarray, crs, problems: _Problems):
     except (IndexError, AttributeError):
         factor = 1.0
     metric = xyz * factor  # z is taken to be in the CRS's unit too (feet in a feet CRS)
-    origin = np.round(metric.mean(axis=0) / 1000.0) * 1000.0
+    origin = np.round(metric.mean(axis=0) / ORIGIN_ROUNDING_M) * ORIGIN_ROUNDING_M
     origin[2] = 0.0
     return metric - origin, origin, None
 
@@ -399,7 +420,7 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
     r_IS = np.full(m, np.nan)
     for e, values in enumerate(r_IS_values):
         if values:
-            if max(values) - min(values) > 1e-9 * max(values):
+            if max(values) - min(values) > R_IS_AGREEMENT_RTOL * max(values):
                 problems.add("geometry", f"airway {node_ids[edges[e, 0]]}-{node_ids[edges[e, 1]]} has different r_IS on its two directed edges ({min(values):g} and {max(values):g}): give one value")
             r_IS[e] = max(values)
     if n == 0 or m == 0:

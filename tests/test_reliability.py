@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import star
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings, target
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -101,7 +101,9 @@ def _judge_case(case, params, seed):
     assert both.certified == exact.certified  # method both: the exact check decides
     cl = S.oracle_for_design(design)
     truth = cl.minimum()
+    event(f"certified: paper={paper.certified}, exact={exact.certified}")
     if paper.certified or exact.certified:
+        target(-(truth - r_a) / r_a, label="least relative margin of a certified design")  # seek the tightest
         k = int(np.argmin(cl.clearance))
         assert truth > r_a, (
             f"{case.family}: certified (paper={paper.certified}, exact={exact.certified}) but "
@@ -110,25 +112,25 @@ def _judge_case(case, params, seed):
     return design, cl
 
 
-@settings(FAST, max_examples=40)
+@settings(FAST, max_examples=80)
 @given(case=hub_cases, params=params_strategy, seed=st.integers(0, 2**32 - 1))
 def test_soundness_random_hubs_3_to_8(case, params, seed):
     _judge_case(case, params, seed)
 
 
-@settings(FAST, max_examples=25)
+@settings(FAST, max_examples=40)
 @given(case=chain_cases(), params=params_strategy, seed=st.integers(0, 2**32 - 1))
 def test_soundness_random_chains(case, params, seed):
     _judge_case(case, params, seed)
 
 
-@settings(FAST, max_examples=25)
+@settings(FAST, max_examples=40)
 @given(case=grid_cases(), params=params_strategy, seed=st.integers(0, 2**32 - 1))
 def test_soundness_random_grids(case, params, seed):
     _judge_case(case, params, seed)
 
 
-@settings(FAST, max_examples=40)
+@settings(FAST, max_examples=100)
 @given(case=multilevel_cases, params=params_strategy, seed=st.integers(0, 2**32 - 1))
 def test_soundness_random_two_levels_with_connectors(case, params, seed):
     _judge_case(case, params, seed)
@@ -334,3 +336,164 @@ def test_cli_convex_solver_failure_exits_3_with_one_message(monkeypatch, tmp_pat
     assert code == 0 and out.exists()
     data = json.loads(stdout[stdout.index("{\n"):])
     assert data["status"] == "feasible" and any("engine auto used the closed-form" in n for n in data["notes"])
+
+
+# =========================================================================== numerical robustness
+from skydesign.formats import certificate_json  # noqa: E402
+from skydesign.io import json_text, parse_graph  # noqa: E402
+from skydesign.network import build_network  # noqa: E402
+from skydesign.pipeline import size_json  # noqa: E402
+from skydesign.propositions import MIN_SIN_HALF  # noqa: E402
+
+
+def _all_finite_json(result_or_cert) -> dict:
+    """The JSON document, written with allow_nan=False (NaN or infinity would raise), read back."""
+    data = size_json(result_or_cert) if hasattr(result_or_cert, "binding_r_IS") else certificate_json(result_or_cert)
+    return json.loads(json_text(data))
+
+
+def _finite_design(d):
+    for name in ("r_IS", "r_IT", "h_IT", "r_AW", "W", "w", "D"):
+        assert np.all(np.isfinite(getattr(d, name))), name
+
+
+@pytest.mark.parametrize("eps_deg", [1.0, 1e-3, 1e-7, 1e-12, 0.0])
+def test_near_collinear_connection_and_hub(eps_deg):
+    """θ → π: P4 tends to r_a / sin(π/2) = r_a and P3 to its straight-road value, continuously."""
+    params = Params()
+    chain = from_arrays([(-300, 0), (0, 0), polar_deg(300, eps_deg)], [(0, 1), (1, 2)])
+    result = size(chain, params)
+    _finite_design(result.design)
+    assert result.feasible
+    # P4: r_a / sin(θ/2) + margin with θ = π - ε
+    assert result.design.r_IS[0] == pytest.approx(params.r_a / math.cos(math.radians(eps_deg) / 2) + params.margin, rel=1e-12)
+    for method in ("paper", "exact", "both"):
+        data = _all_finite_json(certify(result.design, method))
+        assert data["status"] == "certified"
+    hub = star([0, 90, 180 - eps_deg])
+    res = size(hub, params)
+    _finite_design(res.design)
+    assert res.feasible and _all_finite_json(res)["status"] == "feasible"
+    straight = size(star([0, 90, 180]), params).design.r_IT[0]
+    # Lipschitz in the angle (dr/dθ of P3 at the 90° pair is below r): no jump as θ reaches π
+    assert abs(res.design.r_IT[0] - straight) <= straight * (2 * math.radians(eps_deg) + 1e-12)
+
+
+def polar_deg(length, eps_deg):
+    a = math.radians(eps_deg)
+    return (length * math.cos(a), length * math.sin(a))
+
+
+@pytest.mark.parametrize("theta_deg", [5.0, 1e-3, 1e-6, 1e-9, 0.0])
+def test_near_zero_angle_is_finite_and_named(theta_deg):
+    """θ → 0: requirements grow like 1/θ but stay finite (MIN_SIN_HALF); exactly 0 is a named problem."""
+    params = Params()
+    net = from_arrays([(0, 0), (400, 0), polar_deg(300, theta_deg), (-400, 0)], [(0, 1), (0, 2), (0, 3)])
+    result = size(net, params)
+    _finite_design(result.design)
+    data = _all_finite_json(result)
+    assert data["status"] == "infeasible"  # airways so close in angle: C1 fails along them
+    req = result.design.r_IT[0]
+    sin_half = max(math.sin(math.radians(theta_deg) / 2), MIN_SIN_HALF)
+    assert req >= (params.r_a + result.design.D[0]) / (2 * sin_half) * 0.999
+    cert = certify(result.design, "both")
+    cj = _all_finite_json(cert)
+    assert cj["status"] == "not_certified" and all(v["required"] is None or math.isfinite(v["required"]) for v in cj["violations"])
+    d = design_from_network(net, params, r_IT=30.0, r_IS=4.0)
+    paper = certify(d, "paper")
+    p3 = [v for v in paper.violations if v.rule == "P3" and "0-2" in v.label]
+    assert p3 and math.isfinite(p3[0].required)
+    if theta_deg < 1e-6:
+        assert "in the same direction" in p3[0].message
+    _all_finite_json(paper)
+
+
+def test_degenerate_zero_angle_refused_or_named_through_the_reader(tmp_path):
+    # two airways on one ray (0-1 inside 0-2): exactly θ = 0; the paper's P3 is named, the exact method fails X
+    text = ('<graphml xmlns="http://graphml.graphdrawing.org/xmlns"><key id="x" for="node" attr.name="x" attr.type="double"/>'
+            '<key id="y" for="node" attr.name="y" attr.type="double"/><graph edgedefault="undirected">'
+            '<node id="0"><data key="x">0</data><data key="y">0</data></node><node id="1"><data key="x">100</data><data key="y">0</data></node>'
+            '<node id="2"><data key="x">200</data><data key="y">0</data></node><node id="3"><data key="x">0</data><data key="y">150</data></node>'
+            '<edge source="0" target="1"/><edge source="0" target="2"/><edge source="0" target="3"/></graph></graphml>')
+    net = build_network(parse_graph(text))
+    cert = certify(design_from_network(net, Params(), r_IT=20.0, r_IS=4.0), "both")
+    data = _all_finite_json(cert)
+    assert data["status"] == "not_certified"
+    assert any("in the same direction" in v.message for v in cert.paper_violations)
+
+
+@settings(FAST, max_examples=15)
+@given(case=st.one_of(hub_cases, grid_cases(), multilevel_cases), params=params_strategy, seed=st.integers(0, 2**32 - 1),
+       log_scale=st.floats(-2.5, 3.0), offset=st.tuples(st.floats(-2e6, 2e6), st.floats(-1e7, 1e7)))
+def test_verdicts_stable_under_utm_offsets_and_scaling(case, params, seed, log_scale, offset):
+    """Translating by UTM-sized offsets and scaling geometry and parameters by 10^-2.5..10^3 changes no
+    verdict, and the radii scale exactly (relative 1e-9): no tolerance hides a unit."""
+    rng = np.random.default_rng(seed)
+    design, _ = S.random_design(rng, S.Case(case.family, case.xyz, case.edges, params))
+    net = design.network
+    s = 10.0**log_scale
+
+    def moved(scale, shift):
+        xyz = net.xyz * scale + np.array([shift[0], shift[1], 0.0])
+        n2 = from_arrays(xyz, net.edges)
+        p2 = Params(**{k: v * scale for k, v in design.params.to_dict().items()})
+        return Design(n2, p2, design.r_IS * scale, design.r_IT * scale, design.h_IT * scale, design.r_AW * scale)
+
+    for other in (moved(1.0, offset), moved(s, (0.0, 0.0)), moved(s, offset)):
+        scale = other.params.r_a / design.params.r_a
+        # UTM offsets: the network re-centres on a whole-km origin; positions agree up to that shift
+        shift = (other.network.xyz - net.xyz * scale).mean(axis=0)
+        assert np.allclose(other.network.xyz, net.xyz * scale + shift, rtol=0, atol=1e-9 * max(1.0, abs(offset[0]), abs(offset[1])))
+        assert np.abs(other.network.xyz).max() <= np.abs(net.xyz * scale).max() + 2 * max(1e5, np.ptp(net.xyz * scale))
+        for method in ("paper", "exact"):
+            a, b = certify(design, method), certify(other, method)
+            worst_a = min((abs(c.actual - c.required).min() / max(1.0, float(np.abs(c.required).max())) for c in a.checks if len(c)), default=1.0)
+            if worst_a > 1e-6:  # a verdict decided by more than rounding cannot change
+                assert a.certified == b.certified, (method, s, offset)
+        ra, rb = size(net, design.params), size(other.network, other.params)
+        assert np.allclose(rb.design.r_IT, ra.design.r_IT * scale, rtol=1e-9)
+        assert np.allclose(rb.design.r_IS, ra.design.r_IS * scale, rtol=1e-9)
+        assert all(np.isfinite(v).all() for v in (rb.design.r_IT, rb.design.r_IS))
+        _all_finite_json(rb)
+
+
+def test_utm_coordinates_from_a_file_are_recentred(tmp_path):
+    nodes = {"a": (500_000.0, 6_600_000.0), "b": (500_300.0, 6_600_000.0), "c": (500_000.0, 6_600_300.0), "d": (499_700.0, 6_600_020.0)}
+    path = write_graphml(tmp_path / "utm.graphml", nodes, [("a", "b"), ("a", "c"), ("a", "d")], graph_attrs={"crs": "EPSG:32635"})
+    from skydesign.network import read_network
+
+    net = read_network(path)
+    assert np.abs(net.xyz).max() < 1e3 and net.origin_m[0] == pytest.approx(500_000.0, abs=1e3)
+    local = star_like = from_arrays(np.array([nodes[k] for k in "abcd"]) - np.array([500_000.0, 6_600_000.0]), [(0, 1), (0, 2), (0, 3)])
+    assert size(net, Params()).design.r_IT == pytest.approx(size(local, Params()).design.r_IT, rel=1e-12)
+    assert star_like.n_airways == 3
+
+
+def test_tiny_lab_and_mixed_scale_networks():
+    # the flight experiment's scale (metres, r_a = 0.4) and a network mixing a 2 m airway with 50 km ones
+    lab = Params(r_a=0.4, r_AW=0.6, h_AW=0.6)
+    net = from_arrays([(0, 0, 1), (2.4, 0, 1), (0, 2.8, 1), (2.4, 2.8, 1), (0, 0, 0)], [(0, 1), (0, 2), (1, 3), (2, 3), (4, 0)])
+    r = size(net, lab)
+    _finite_design(r.design)
+    data = _all_finite_json(r)
+    assert data["status"] in ("feasible", "infeasible") and all(v["required"] is not None for v in data["violations"])
+    mixed = from_arrays([(0, 0), (50_000, 0), (50_002, 0), (50_002, 50_000), (-50_000, 3)], [(0, 1), (1, 2), (2, 3), (0, 4)])
+    r = size(mixed, Params())
+    _finite_design(r.design)
+    data = _all_finite_json(r)
+    assert data["status"] == "infeasible"
+    assert any(v["rule"] == "C1" and v["where"]["airway"] == ["1", "2"] for v in data["violations"])
+    cert = _all_finite_json(certify(r.design, "both"))
+    assert cert["status"] == "not_certified"
+
+
+def test_crs_that_is_not_of_map_coordinates_is_refused(tmp_path):
+    from skydesign.errors import InputError
+    from skydesign.network import read_network
+
+    nodes = {"a": (0.0, 0.0), "b": (300.0, 0.0)}
+    for crs, words in (("EPSG:4978", "geocentric"), ("EPSG:5714", "vertical"), ("x" * 5000, "is not a CRS pyproj knows")):
+        path = write_graphml(tmp_path / "c.graphml", nodes, [("a", "b")], graph_attrs={"crs": crs})
+        with pytest.raises(InputError) as info:
+            read_network(path)
+        assert words in str(info.value) and len(str(info.value)) < 400
