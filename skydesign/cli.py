@@ -372,7 +372,7 @@ def prepare(network, output, crs, simplify_tolerance_m, consolidate_tolerance_m,
 @click.option("--dt", "dt_s", type=float, help="control step (s); default 0.05")
 @click.option("--workers", type=int, help="local processes (default: the number of CPUs; 1 = in this process)")
 @click.option("--scheduler", help="run the same tasks on the Dask cluster of this scheduler, tcp://HOST:PORT (needs skydesign[sweep])")
-@click.option("--retries", type=int, default=2, show_default=True, help="with --scheduler: retries of a run whose worker was lost")
+@click.option("--retries", type=int, default=2, show_default=True, help="with --scheduler: retries of a run that raised on a worker (runs of a lost worker are rerun by the scheduler)")
 @click.option("--scheduler-timeout", "scheduler_timeout_s", type=float, default=10.0, show_default=True,
               help="with --scheduler: seconds to wait for the scheduler to answer")
 @click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")

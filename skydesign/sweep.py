@@ -353,8 +353,10 @@ def run_dask(design: Design, tasks, scheduler, retries: int = 2, progress=None, 
     """Run the tasks on a Dask distributed cluster. Rows in run order.
 
     ``scheduler`` is the scheduler's address (``tcp://HOST:PORT``) or a ``distributed.Client``. The
-    design is sent to every worker once; each task is retried up to ``retries`` times when a worker
-    is lost. The workers need skydesign installed (same version).
+    design is sent to every worker once. When a worker is lost, the scheduler reruns its tasks on
+    others (up to dask's ``distributed.scheduler.allowed-failures``); a task that raises is retried
+    ``retries`` times (e.g. a transient OSError on a worker). The workers need skydesign installed
+    (same version).
     """
     distributed = _import_distributed()
     from distributed.comm.core import CommClosedError
@@ -385,8 +387,9 @@ def run_dask(design: Design, tasks, scheduler, retries: int = 2, progress=None, 
             except SkydesignError:
                 raise
             except distributed.KilledWorker as exc:
-                raise SweepFailure(f"{task.label}: the Dask workers running it were lost more than {retries} "
-                                   f"time(s) ({exc}); raise --retries or check the workers' memory")
+                raise SweepFailure(f"{task.label}: the Dask workers running it died more often than the scheduler "
+                                   f"allows ({exc}); check the workers' memory, or raise the dask setting "
+                                   "distributed.scheduler.allowed-failures")
             except ModuleNotFoundError as exc:
                 raise SweepFailure(f"the Dask workers cannot import {exc.name or 'a module'}: install skydesign "
                                    f"on every worker ({INSTALL_HINT}, same version as here)")
@@ -457,7 +460,7 @@ def run_sweep(design: Design, spec: SweepSpec, workers: int | None = None, sched
     spec : `SweepSpec` (validated here, with the design's r_a).
     workers : local processes; None = ``os.cpu_count()``; 1 = in this process.
     scheduler : Dask scheduler address or ``distributed.Client``; None = local processes.
-    retries : Dask retries of a task whose worker was lost.
+    retries : Dask retries of a task that raised (lost workers' tasks are rerun by the scheduler).
     progress : optional ``callable(done, total, row)``.
     """
     problems = spec.problems(design.params.r_a, require_network=False)

@@ -33,6 +33,8 @@ ARM_M = 60.0  # a T: a hub with three 60 m airways to three airports, so every r
 NODES = {"h": (0, 0), "a": (ARM_M, 0), "b": (0, ARM_M), "c": (-ARM_M, 0)}
 EDGES = [("h", "a"), ("h", "b"), ("h", "c")]
 LEVELS, SEEDS, HUBS = (2, 4), (0, 1), ("rotary", "direct")
+#: No dashboard; the scheduler's small HTTP server (health checks) on a free port, not on a busy 8787.
+NO_DASHBOARD = dict(dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
 
 
 def run_cli(*args, cwd=None, env=None):
@@ -79,8 +81,8 @@ def local(design, spec):
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None,
-                                  protocol="tcp", host="127.0.0.1") as c:
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1",
+                                  **NO_DASHBOARD) as c:
         yield c
 
 
@@ -91,6 +93,28 @@ def test_dask_local_cluster_gives_the_same_table(design, spec, local, cluster):
     assert len(result.rows) == len(spec.tasks()) == len(LEVELS) * len(SEEDS) * len(HUBS)
     assert result.comparable_rows() == local.comparable_rows()
     assert all(r["wall_s"] > 0 for r in result.rows)  # measured, only left out of the comparison
+
+
+def test_a_lost_worker_changes_nothing(design, spec, local):
+    """A worker process killed mid-run: the scheduler reruns its runs elsewhere, the table is the same."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, **NO_DASHBOARD) as c, \
+            distributed.Client(c) as client:
+        killed = []
+
+        def kill_a_busy_worker(done, total, row):
+            if killed:
+                return
+            busy = {w for w, keys in client.processing().items() if keys}
+            for nanny in c.workers.values():
+                if nanny.worker_address in busy:
+                    nanny.process.process.kill()
+                    killed.append(nanny.worker_address)
+                    return
+
+        result = run_sweep(design, spec, scheduler=client, progress=kill_a_busy_worker)
+    assert killed, "no worker was busy after the first run: nothing was tested"
+    assert result.comparable_rows() == local.comparable_rows()
 
 
 def test_cli_on_the_cluster_writes_the_same_csv(t_file, local, cluster, tmp_path):
