@@ -302,7 +302,7 @@ def _submission_order(tasks) -> list:
 
 def run_local(design: Design, tasks, workers: int | None = None, progress=None) -> list[dict]:
     """Run the tasks in local processes (``workers`` = 1: in this process). Rows in run order."""
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
@@ -324,7 +324,7 @@ def run_local(design: Design, tasks, workers: int | None = None, progress=None) 
         futures = {pool.submit(_run_in_worker, t): t for t in _submission_order(tasks)}
         pending = set(futures)
         while pending:
-            done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 task = futures[fut]
                 try:

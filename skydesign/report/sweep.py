@@ -115,10 +115,13 @@ def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), 
         colour = escape(mk["colour"])
         X, Y = sx(mk["x"]), sy(mk["y"])
         left = X < ml + 0.55 * pw  # the label on the side with room
+        ty = Y - 9 - 13 * k  # stacked above the point, or below it near the top edge
+        if ty < mt + 12:
+            ty = Y + 18 + 13 * k
         parts.append(f'<g class="mark" data-key="{escape(mk["key"])}" data-x="{float(mk["x"]):.6g}" data-y="{float(mk["y"]):.6g}">'
                      f'<line x1="{X:.1f}" x2="{X:.1f}" y1="{mt + ph}" y2="{Y:.1f}" stroke="{colour}" stroke-width="1.3" stroke-dasharray="4 3"/>'
                      f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="6.5" fill="none" stroke="{colour}" stroke-width="2"/>'
-                     f'<text x="{X + 9 if left else X - 9:.1f}" y="{max(Y - 9 - 13 * k, mt + 12):.1f}" text-anchor="{"start" if left else "end"}" '
+                     f'<text x="{X + 9 if left else X - 9:.1f}" y="{ty:.1f}" text-anchor="{"start" if left else "end"}" '
                      f'fill="{colour}" font-weight="600">{escape(mk["label"])}</text></g>')
     parts.append(f'<text x="{ml + pw / 2}" y="{height - 6}" text-anchor="middle">{escape(xlabel)}</text>')
     parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
@@ -198,6 +201,11 @@ def sweep_context(result: SweepResult, now=None) -> dict:
     sentence = (f"{f'All {n} runs' if passed == n and n != 1 else 'The run' if passed == n else f'{n - passed} of {n} runs'} "
                 f"{'held every simulation check' if passed == n else 'failed a simulation check'}: "
                 f"{len(spec.levels)} traffic level(s) × {len(spec.seeds)} seed(s) × {len(spec.modes) * len(spec.hubs)} mode(s)")
+    if passed < n:
+        bad = [r for r in result.rows if r["status"] != "pass"]
+        sentence += (f" (routes left unfinished in {sum(r['completed'] < r['uavs'] for r in bad)}, collisions in "
+                     f"{sum((r['collisions'] or 0) > 0 for r in bad)}, containment violations in "
+                     f"{sum((r['containment_violations'] or 0) > 0 for r in bad)})")
     best = [m for m in modes if m.max_flux_per_min is not None]
     if best:
         top = max(best, key=lambda m: m.max_flux_per_min)
