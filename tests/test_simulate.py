@@ -295,3 +295,95 @@ def test_flight_experiment_with_vertical_connectors():
     m = sim.metrics
     assert m["status"] == "pass", m
     assert m["min_separation_m"] >= 2 * m["r_s_m"]
+
+
+# ----------------------------------------------------------------------------- stability (issue 8 part 6)
+@pytest.fixture(scope="module")
+def small_city():
+    xyz = [[0, 0, 0], [150, 0, 0], [0, 150, 0], [-150, 0, 0], [0, -150, 0], [150, 120, 0]]
+    return size(from_arrays(xyz, [[0, 1], [0, 2], [0, 3], [0, 4], [1, 5]]), Params()).design
+
+
+def _finite_pass(sim, n):
+    m = sim.metrics
+    pos = sim.series["positions"]
+    assert np.all(np.isfinite(pos[np.isfinite(pos[:, :, 0])]))
+    json.dumps(sim.to_json(), allow_nan=False)
+    assert m["status"] == "pass", m
+    assert m["completed"] == n and m["collisions"] == 0 and m["min_separation_m"] >= 2 * m["r_s_m"]
+
+
+def test_long_control_period_runs_in_substeps(small_city):
+    """dt = 0.5 s (10x the default): 40 sub-steps per period keep the band unjumped; same verdict."""
+    sim = simulate(small_city, SwarmSettings(uavs=20, seed=2, dt_s=0.5))
+    v_top = sim.traffic["speed_max_mps"].max()
+    assert sim.metrics["substeps"] == math.ceil(2 * v_top * 0.5 / (0.25 * (R_A - 2 * R_S)))
+    _finite_pass(sim, 20)
+
+
+@pytest.mark.parametrize("bad, words", [(dict(dt_s=100.0), ("dt_s = 100", "sub-steps", "--dt")),
+                                        (dict(l_per_s=1.0), ("l_per_s = 1", "lags", "l_per_s >= 3.33"))])
+def test_settings_that_cannot_run_stably_are_refused(star, bad, words):
+    settings = SwarmSettings(uavs=2, **bad)
+    problems = settings.problems(R_A)
+    assert len(problems) == 1 and all(w in problems[0] for w in words), problems
+    with pytest.raises(InputError) as info:
+        simulate(star, settings)
+    assert all(w in str(info.value) for w in words)
+
+
+def test_stiff_velocity_tracking_is_stable(small_city):
+    """l dt_sub = 125: the exact zero-order hold has no step-size limit (a forward Euler would blow up)."""
+    _finite_pass(simulate(small_city, SwarmSettings(uavs=20, seed=2, l_per_s=1e4)), 20)
+
+
+def test_dense_spawns_queue_without_collision(straight):
+    """40 UAVs ready at t = 0 at one airport: they leave one by one as the departure point clears."""
+    n = 40
+    sim = simulate(straight, SwarmSettings(uavs=n, routes=(("0", "1"),) * n, spawn_times_s=(0.0,) * n))
+    _finite_pass(sim, n)
+    spawn = np.sort(sim.traffic["spawn_s"])
+    assert np.all(np.diff(spawn) > 0)  # one at a time
+
+
+def test_coincident_uavs_get_a_defined_push_apart():
+    """Two UAVs at exactly the same point: finite, opposite, saturating pushes (no division by zero)."""
+    xi = np.array([[5.0, 1.0, 0.0], [5.0, 1.0, 0.0]])
+    with np.errstate(all="raise"):
+        u = avoidance(xi, np.array([0]), np.array([1]), np.array([2.0]), np.array([2.0]), R_S, R_A)
+    assert np.all(np.isfinite(u))
+    assert np.allclose(u[0], -u[1]) and u[0, 0] > 0 and np.allclose(u[:, 1:], 0)
+    assert np.linalg.norm(u[0]) > 1e6  # far beyond any speed: the saturated command is v_max, away
+
+
+def test_verlet_lists_do_not_change_the_flight(small_city, monkeypatch):
+    """Lists rebuilt 20x more often (tiny skin) fly the same traffic: the lists only drop pairs that
+    cannot come within r_a, so results agree up to floating-point summation order."""
+    import skydesign.simulate.swarm as swarm
+
+    base = simulate(small_city, SwarmSettings(uavs=40, seed=2, sample_hz=20))
+    monkeypatch.setattr(swarm, "SKIN_TIME_S", 0.25 / 20)
+    tight = simulate(small_city, SwarmSettings(uavs=40, seed=2, sample_hz=20))
+    assert tight.metrics["list_builds"] > 5 * base.metrics["list_builds"]
+    for key in ("status", "completed", "collisions", "containment_violations", "steps"):
+        assert base.metrics[key] == tight.metrics[key]
+    assert math.isclose(base.metrics["min_separation_m"], tight.metrics["min_separation_m"], rel_tol=1e-9)
+    a, b = base.series["positions"], tight.series["positions"]
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    assert np.nanmax(np.abs(a - b)) < 1e-6
+
+
+@pytest.mark.parametrize("mode, hub", [("highway", "rotary"), ("waypoint", "direct")])
+def test_compiled_kernel_gives_the_same_numbers(small_city, monkeypatch, mode, hub):
+    """The optional numba sub-step repeats the numpy one operation by operation: bit-identical."""
+    pytest.importorskip("numba")
+    runs = {}
+    for name in ("numpy", "numba"):
+        monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", name)
+        runs[name] = simulate(small_city, SwarmSettings(uavs=40, seed=2, mode=mode, hub=hub, sample_hz=20))
+        assert runs[name].metrics["kernel"] == name
+    a, b = runs["numpy"], runs["numba"]
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_s", "real_time_factor", "kernel")}
+    assert strip(a.metrics) == strip(b.metrics)
+    assert np.array_equal(a.series["positions"], b.series["positions"], equal_nan=True)
+    assert np.array_equal(a.traffic["arrive_s"], b.traffic["arrive_s"], equal_nan=True)

@@ -48,7 +48,8 @@ class SwarmSettings:
     duration_s : simulated time limit; None = long enough for every route (a bound computed from the
         routes, speeds and spawn schedule), the run stops early once every UAV has arrived.
     dt_s : control period; each period is split into sub-steps so that ``2 v_max dt_sub`` is at most
-        ``substep_band_fraction (r_a - 2 r_s)`` (the barrier band is never jumped).
+        ``substep_band_fraction (r_a - 2 r_s)`` (the barrier band is never jumped); refused when that
+        takes more than `MAX_SUBSTEPS` sub-steps.
     mode : ``highway`` (finishing-line attraction) or ``waypoint`` (train-like lane following).
     hub : ``rotary`` (rotary island at hubs) or ``direct`` (straight chord through hubs).
     r_s_m : safety radius; None = ``r_a / 3``. Must satisfy ``2 r_s < r_a``.
@@ -63,7 +64,9 @@ class SwarmSettings:
     priorities : explicit per-UAV priorities, overriding ``priority_levels``.
     priority_levels : priorities drawn uniformly from ``0 .. priority_levels - 1`` (1 = all equal);
         a UAV of higher priority does not yield to lower ones.
-    l_per_s : velocity-tracking rate ``l`` of the vehicle model.
+    l_per_s : velocity-tracking rate ``l`` of the vehicle model. The zero-order-hold update is the
+        exact solution of the model over a sub-step, stable for every ``l dt_sub``; refused when the
+        lag ``v_max / l`` of the vehicle behind its filtered position exceeds ``r_a``.
     avoid_gain, curb_gain : barrier gains relative to a UAV's maximum speed
         (``k = gain v_max (r_a - r_in)**2``).
     substep_band_fraction : see ``dt_s``.
@@ -160,6 +163,13 @@ class SwarmSettings:
             r_s = self.r_s_m if self.r_s_m is not None else r_a / 3.0
             if substeps(self, v_top, r_a, r_s) > MAX_SUBSTEPS:
                 out.append(substep_problem(self, v_top, r_a, r_s))
+            if v_top / self.l_per_s > r_a:
+                out.append(
+                    f"simulation setting l_per_s = {self.l_per_s:g} /s is too slow for {v_top:g} m/s: the vehicle lags "
+                    f"its filtered position (on which the control acts) by up to v_max / l = {v_top / self.l_per_s:.3g} m, "
+                    f"more than r_a = {r_a:g} m, so the avoidance band cannot keep the true positions apart "
+                    f"(measured: collisions at l = 2 /s, 10 m/s, r_a = 3 m); use l_per_s >= {v_top / r_a:.3g}"
+                )
         return out
 
     def top_speed(self, r_a: float) -> float:
