@@ -48,7 +48,6 @@ from pyproj import CRS, Transformer
 from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements
 from skydesign.errors import InputError
-from skydesign.geometry import carriageway_rectangles
 from skydesign.network import KIND_NAMES
 
 log = logging.getLogger("skydesign")
@@ -76,6 +75,110 @@ def circle_polygons(center_xy: np.ndarray, radius: np.ndarray, k: int = GEOJSON_
     coords = center_xy[:, None, :] + radius[:, None, None] * ring[None, :, :]
     coords = np.concatenate([coords, coords[:, :1]], axis=1)
     return shapely.polygons(coords)
+
+
+def circle_rings(center_xy: np.ndarray, radius: np.ndarray, k: int = GEOJSON_CIRCLE_VERTICES) -> np.ndarray:
+    """(n, k, 2) vertices of `circle_polygons` (without the closing vertex)."""
+    angles = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1) / math.cos(math.pi / k)
+    return np.asarray(center_xy, dtype=float)[:, None, :] + np.asarray(radius, dtype=float)[:, None, None] * ring[None, :, :]
+
+
+class _End:
+    """The polygon at one end of each airway, in the airway's frame (x along it, y along the right normal)."""
+
+    def __init__(self, ring, origin, t, nrm, centre_x, facing):
+        rel = ring - origin[:, None, :]
+        self.ring, self.facing, self.centre_x = ring, facing, centre_x
+        self.X = np.einsum("qkd,qd->qk", rel, t)
+        self.Y = np.einsum("qkd,qd->qk", rel, nrm)
+        self.X1, self.Y1 = np.roll(self.X, -1, axis=1), np.roll(self.Y, -1, axis=1)
+        self.W1 = np.roll(ring, -1, axis=1)
+        self.side = facing * (self.X - centre_x[:, None]) > 0.0
+
+    def crossing(self, level):
+        """Where the facing boundary crosses y = level: world point, local x, and whether it does."""
+        X, Y, X1, Y1 = self.X, self.Y, self.X1, self.Y1
+        lv = level[:, None]
+        hit = ((Y - lv) * (Y1 - lv) <= 0.0) & (Y != Y1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(hit, (lv - Y) / (Y1 - Y), 0.0)
+        xc = X + f * (X1 - X)
+        score = np.where(hit, self.facing * (xc - self.centre_x[:, None]), -np.inf)
+        j = np.argmax(score, axis=1)
+        rows = np.arange(len(X))
+        w0 = self.ring[rows, j]
+        return w0 + f[rows, j][:, None] * (self.W1[rows, j] - w0), xc[rows, j], score[rows, j] >= 0.0
+
+
+def airway_pieces(design, level, rings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Right and left carriageways and isolation strips of the level airways ``level``, each minus the
+    polygons of its two intersections (``rings``: `circle_rings` of every node).
+
+    A piece is a band ``lo <= y <= hi`` across the centre line (y along the right normal). Where both
+    end polygons hold the band's whole width (the node's true radius at least ``max(|lo|, |hi|)``,
+    so every chord across the band contains the node) the piece is the polygon between the facing
+    boundaries of the two, built from their vertices and edge crossings: no boolean operation, and
+    the same result as GEOS's difference (a test checks it). Any other airway (an invalid or crowded
+    design) falls back to GEOS: the band's rectangle minus the union of the two polygons.
+    """
+    net = design.network
+    u, v = net.edges[level, 0], net.edges[level, 1]
+    a, b = net.xyz[u, :2], net.xyz[v, :2]
+    L = net.length_m[level]
+    t = (b - a) / np.maximum(L, 1e-300)[:, None]
+    nrm = np.stack([t[:, 1], -t[:, 0]], axis=1)  # right normal, as geometry.carriageway_rectangles
+    ends = (_End(rings[u], a, t, nrm, np.zeros(len(level)), 1.0), _End(rings[v], a, t, nrm, L, -1.0))
+    half = design.r_IS[level] / 2.0
+    outer = half + design.r_AW[level]
+    cross = {name: [end.crossing(lv) for end in ends] for name, lv in (("-o", -outer), ("-h", -half), ("+h", half), ("+o", outer))}
+    bands = (("+h", "+o", half, outer), ("-o", "-h", -outer, -half), ("-h", "+h", -half, half))
+    return tuple(_band(design, u, v, a, b, nrm, rings, ends, cross[lo_key], cross[hi_key], lo, hi)
+                 for lo_key, hi_key, lo, hi in bands)
+
+
+def _band(design, u, v, a, b, nrm, rings, ends, c_lo, c_hi, lo, hi) -> np.ndarray:
+    eu, ev = ends
+    (ul, uxl, uok_l), (vl, vxl, vok_l) = c_lo
+    (uh, uxh, uok_h), (vh, vxh, vok_h) = c_hi
+    reach = np.maximum(np.abs(lo), np.abs(hi))
+    fast = ((design.r_IT[u] >= reach) & (design.r_IT[v] >= reach) & uok_l & uok_h & vok_l & vok_h
+            & (uxl < vxl) & (uxh < vxh))
+    k = rings.shape[1]
+    q = len(u)
+    uin = (eu.Y > lo[:, None]) & (eu.Y < hi[:, None]) & eu.side
+    vin = (ev.Y > lo[:, None]) & (ev.Y < hi[:, None]) & ev.side
+    rows = np.arange(q)[:, None]
+    vorder = np.argsort(np.where(vin, ev.Y, np.inf), axis=1, kind="stable")
+    uorder = np.argsort(np.where(uin, -eu.Y, np.inf), axis=1, kind="stable")
+    # ring: u at y=lo, v at y=lo, v's boundary up, v at y=hi, u at y=hi, u's boundary down, close
+    slots = np.empty((q, 2 * k + 5, 2))
+    keep = np.ones((q, 2 * k + 5), dtype=bool)
+    slots[:, 0], slots[:, 1] = ul, vl
+    slots[:, 2:2 + k] = ev.ring[rows, vorder]
+    keep[:, 2:2 + k] = np.take_along_axis(vin, vorder, axis=1)
+    slots[:, 2 + k], slots[:, 3 + k] = vh, uh
+    slots[:, 4 + k:4 + 2 * k] = eu.ring[rows, uorder]
+    keep[:, 4 + k:4 + 2 * k] = np.take_along_axis(uin, uorder, axis=1)
+    slots[:, 4 + 2 * k] = ul
+    out = np.empty(q, dtype=object)
+    if fast.any():
+        where = np.flatnonzero(fast)
+        kw = keep[where]
+        count = kw.sum(axis=1)
+        polys = shapely.polygons(shapely.linearrings(slots[where][kw], indices=np.repeat(np.arange(len(where)), count)))
+        good = shapely.is_valid(polys) & (shapely.area(polys) > 0.0)
+        out[where[good]] = polys[good]
+        fast[where[~good]] = False
+    slow = np.flatnonzero(~fast)
+    if len(slow):
+        n_lo, n_hi = nrm[slow] * lo[slow, None], nrm[slow] * hi[slow, None]
+        a_s, b_s = a[slow], b[slow]
+        rect = shapely.polygons(np.stack([a_s + n_lo, b_s + n_lo, b_s + n_hi, a_s + n_hi, a_s + n_lo], axis=1))
+        closed_u = np.concatenate([rings[u[slow]], rings[u[slow], :1]], axis=1)
+        closed_v = np.concatenate([rings[v[slow]], rings[v[slow], :1]], axis=1)
+        out[slow] = shapely.difference(rect, shapely.union(shapely.polygons(closed_u), shapely.polygons(closed_v)))
+    return out
 
 
 def strip_rectangles(design) -> np.ndarray:
@@ -132,11 +235,35 @@ def to_output(network, geoms: np.ndarray, target: CRS | None) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- properties
-def _num(x, digits: int = 6):
-    if x is None:
-        return None
-    x = float(x)
-    return round(x, digits) if math.isfinite(x) else None
+_DUMPS = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode
+
+
+class _Column:
+    """One property over a layer's features: Python values, or (``encoded``) their JSON text."""
+
+    def __init__(self, values, encoded: bool = False):
+        self.values = values
+        self.encoded = encoded
+
+    def take(self, index) -> "_Column":
+        return _Column([self.values[i] for i in index], self.encoded) if len(index) != len(self.values) else self
+
+    def encoded_values(self) -> list:
+        return self.values if self.encoded else [_DUMPS(v) for v in self.values]
+
+
+def _nums(values, digits: int = 6) -> _Column:
+    """A numeric column, rounded; NaN and infinities become null (vectorised, one JSON dump)."""
+    arr = np.round(np.asarray(values, dtype=float), digits)
+    finite = np.isfinite(arr)
+    text = json.dumps(np.where(finite, arr, 0.0).tolist())[1:-1]
+    out = np.array(text.split(", ") if text else [], dtype=object)
+    out[~finite] = "null"
+    return _Column(out.tolist(), encoded=True)
+
+
+def _bools(values) -> _Column:
+    return _Column(np.where(np.asarray(values, dtype=bool), "true", "false").tolist(), encoded=True)
 
 
 def _edge_attrs(network) -> list[dict]:
@@ -284,67 +411,70 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
 
     # ---- shapes in local metres
     inter = circle_polygons(xy, design.r_IT)
-    cuts = shapely.union(inter[u_all[level]], inter[v_all[level]])
-    right, left = carriageway_rectangles(design)
-    cw = [shapely.difference(right[level], cuts), shapely.difference(left[level], cuts)]
-    strips = shapely.difference(strip_rectangles(design)[level], cuts)
+    right, left, strips = airway_pieces(design, level, circle_rings(xy, design.r_IT))
+    cw = [right, left]
     conn = circle_polygons(xy[u_all[vert]], design.D[vert] / 2.0) if len(vert) else np.zeros(0, dtype=object)
     lines = centre_lines(net)
     points = shapely.points(xy)
 
-    geoms, props = [], []
+    layers: list = []  # (geometries, {property: column}, per-row street ids or None)
 
-    def add(layer_geoms, layer_props):
-        keep = ~shapely.is_empty(layer_geoms)
-        geoms.append(layer_geoms[keep])
-        props.extend(pr for pr, k in zip(layer_props, keep) if k)
-        return int((~keep).sum())
+    def add(name, layer_geoms, columns, extras=None):
+        keep = np.flatnonzero(~shapely.is_empty(layer_geoms))
+        cols = {"feature": _Column(['"' + name + '"'] * len(keep), encoded=True)}
+        for key, col in columns.items():
+            cols[key] = col.take(keep)
+        layers.append((layer_geoms[keep], cols, None if extras is None else [extras[i] for i in keep]))
+        return len(layer_geoms) - len(keep)
+
+    def strs(values):
+        return _Column(list(values))
 
     # intersections
     binding = binding_r_IT if binding_r_IT is not None else [None] * n
-    add(inter, [{
-        "feature": "intersection", "id": ids[i], "kind": KIND_NAMES[net.kind[i]],
-        "r_IT": _num(design.r_IT[i]), "h_IT": _num(design.h_IT[i]),
-        "z_min_m": _num(z[i] - design.h_IT[i] / 2), "z_max_m": _num(z[i] + design.h_IT[i] / 2),
-        "binding": binding[i] or None, "fails": bool(fails_node[i]), **node_attrs[i],
-    } for i in range(n)])
+    add("intersection", inter, {
+        "id": strs(ids), "kind": strs(KIND_NAMES[k] for k in net.kind),
+        "r_IT": _nums(design.r_IT), "h_IT": _nums(design.h_IT),
+        "z_min_m": _nums(z - design.h_IT / 2), "z_max_m": _nums(z + design.h_IT / 2),
+        "binding": strs(b or None for b in binding), "fails": _bools(fails_node),
+    }, node_attrs)
     # carriageways and strips
+    lu, lv = [ids[i] for i in u_all[level]], [ids[i] for i in v_all[level]]
+    level_attrs = [edge_attrs[e] for e in level]
+    common = {
+        "r_AW": _nums(design.r_AW[level]), "r_IS": _nums(design.r_IS[level]), "length_m": _nums(net.length_m[level]),
+        "z_min_m": _nums(z[u_all[level]] - p.h_AW / 2), "z_max_m": _nums(z[u_all[level]] + p.h_AW / 2),
+    }
     empty_cw = 0
     for side, polys in enumerate(cw):
-        rows = []
-        for e in level:
-            a, b = ids[u_all[e]], ids[v_all[e]]
-            rows.append({
-                "feature": "carriageway", "u": a, "v": b, "side": "right" if side == 0 else "left",
-                "from": a if side == 0 else b, "to": b if side == 0 else a,
-                "r_AW": _num(design.r_AW[e]), "r_IS": _num(design.r_IS[e]), "length_m": _num(net.length_m[e]),
-                "z_min_m": _num(z[u_all[e]] - p.h_AW / 2), "z_max_m": _num(z[u_all[e]] + p.h_AW / 2),
-                "fails": bool(fails_airway[e]), **edge_attrs[e],
-            })
-        empty_cw += add(polys, rows)
-    empty_strips = add(strips, [{
-        "feature": "isolation_strip", "u": ids[u_all[e]], "v": ids[v_all[e]], "r_IS": _num(design.r_IS[e]),
-        "length_m": _num(net.length_m[e]), "z_min_m": _num(z[u_all[e]] - p.h_AW / 2),
-        "z_max_m": _num(z[u_all[e]] + p.h_AW / 2), **edge_attrs[e],
-    } for e in level])
+        empty_cw += add("carriageway", polys, {
+            "u": strs(lu), "v": strs(lv), "side": strs(["right" if side == 0 else "left"] * len(level)),
+            "from": strs(lu if side == 0 else lv), "to": strs(lv if side == 0 else lu),
+            **common, "fails": _bools(fails_airway[level]),
+        }, level_attrs)
+    empty_strips = add("isolation_strip", strips, {
+        "u": strs(lu), "v": strs(lv), "r_IS": common["r_IS"], "length_m": common["length_m"],
+        "z_min_m": common["z_min_m"], "z_max_m": common["z_max_m"],
+    }, level_attrs)
     if len(vert):
-        zl, zh = np.minimum(z[u_all], z[v_all]), np.maximum(z[u_all], z[v_all])
-        add(conn, [{
-            "feature": "connector", "u": ids[u_all[e]], "v": ids[v_all[e]], "radius_m": _num(design.D[e] / 2),
-            "r_AW": _num(design.r_AW[e]), "r_IS": _num(design.r_IS[e]), "length_m": _num(net.length_m[e]),
-            "z_min_m": _num(zl[e]), "z_max_m": _num(zh[e]), "fails": bool(fails_airway[e]), **edge_attrs[e],
-        } for e in vert])
+        zl, zh = np.minimum(z[u_all[vert]], z[v_all[vert]]), np.maximum(z[u_all[vert]], z[v_all[vert]])
+        add("connector", conn, {
+            "u": strs(ids[i] for i in u_all[vert]), "v": strs(ids[i] for i in v_all[vert]),
+            "radius_m": _nums(design.D[vert] / 2), "r_AW": _nums(design.r_AW[vert]), "r_IS": _nums(design.r_IS[vert]),
+            "length_m": _nums(net.length_m[vert]), "z_min_m": _nums(zl), "z_max_m": _nums(zh),
+            "fails": _bools(fails_airway[vert]),
+        }, [edge_attrs[e] for e in vert])
     # centre lines
     hosted = allows.widths.per_airway if allows is not None and allows.widths is not None else None
-    cause_of = allows.airway_cause if allows is not None else None
+    cause_of = allows.airway_cause if allows is not None else [None] * m
     b_is = binding_r_IS if binding_r_IS is not None else [None] * m
-    add(lines, [{
-        "feature": "airway", "u": ids[u_all[e]], "v": ids[v_all[e]], "length_m": _num(net.length_m[e]),
-        "vertical": bool(net.vertical[e]), "r_AW": _num(design.r_AW[e]), "r_IS": _num(design.r_IS[e]),
-        "binding": b_is[e] or None, "fails": bool(fails_airway[e]),
-        "max_r_AW": None if hosted is None else _num(hosted[e]),
-        "cause": None if cause_of is None else (cause_of[e] or None), **edge_attrs[e],
-    } for e in range(m)])
+    add("airway", lines, {
+        "u": strs(ids[i] for i in u_all), "v": strs(ids[i] for i in v_all), "length_m": _nums(net.length_m),
+        "vertical": _bools(net.vertical), "r_AW": _nums(design.r_AW), "r_IS": _nums(design.r_IS),
+        "binding": strs(b or None for b in b_is), "fails": _bools(fails_airway),
+        "max_r_AW": _nums(np.full(m, np.nan) if hosted is None else hosted),
+        "cause": strs(c or None for c in cause_of),
+    }, edge_attrs)
     # violations
     all_v = violations + paper_only
     if all_v:
@@ -353,19 +483,20 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
         places = _violation_places(all_v, net, lines, points, inter, cw_by_airway, conn_by_airway)
         from skydesign.obstacles import CAUSE_TITLES
 
-        rows = []
-        for k, v in enumerate(all_v):
-            cause = causes[k]
-            short = None if v.required is None or v.actual is None else v.required - v.actual
-            rows.append({
-                "feature": "violation", "rule": v.rule, "label": v.label, "quantity": v.quantity,
-                "required": _num(v.required), "actual": _num(v.actual), "short_by": _num(short),
-                "message": v.message, "fix": v.fix, "decides": k < len(violations),
-                "cause": cause, "cause_title": CAUSE_TITLES.get(cause) if cause else None,
-            })
-        add(places, rows)
+        def num(x):
+            return np.nan if x is None else float(x)
 
-    geometry = np.concatenate(geoms) if geoms else np.zeros(0, dtype=object)
+        required = np.array([num(v.required) for v in all_v])
+        actual = np.array([num(v.actual) for v in all_v])
+        add("violation", places, {
+            "rule": strs(v.rule for v in all_v), "label": strs(v.label for v in all_v),
+            "quantity": strs(v.quantity for v in all_v), "required": _nums(required), "actual": _nums(actual),
+            "short_by": _nums(required - actual), "message": strs(v.message for v in all_v), "fix": strs(v.fix for v in all_v),
+            "decides": _bools(np.arange(len(all_v)) < len(violations)), "cause": strs(causes),
+            "cause_title": strs(CAUSE_TITLES.get(c) if c else None for c in causes),
+        })
+
+    geometry = np.concatenate([g for g, _, _ in layers])
     geometry = to_output(net, geometry, target)
     geometry = shapely.orient_polygons(geometry, exterior_cw=False)  # RFC 7946 §3.1.6: exteriors counter-clockwise
     if target is None:
@@ -388,14 +519,23 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
         "circle_vertices": GEOJSON_CIRCLE_VERTICES, "circles": "circumscribed polygons",
         "empty_carriageways": empty_cw, "empty_isolation_strips": empty_strips,
     }
-    return geometry, props, meta
+    return geometry, [(cols, extras) for _, cols, extras in layers], meta
 
 
-def _text(geometry, props, meta) -> str:
-    dumps = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode
-    head = dumps(meta)[:-1]  # without the closing brace
-    geo = shapely.to_geojson(geometry) if len(geometry) else []
-    parts = [f'{{"type":"Feature","properties":{dumps(pr)},"geometry":{g}}}' for pr, g in zip(props, geo)]
+def _text(geometry, layers, meta) -> str:
+    """The GeoJSON text: properties serialised column by column, geometry by GEOS (``to_geojson``)."""
+    head = _DUMPS(meta)[:-1]  # without the closing brace
+    geo = shapely.to_geojson(geometry).tolist() if len(geometry) else []
+    parts, start = [], 0
+    for cols, extras in layers:
+        k = len(next(iter(cols.values())).values)
+        names = list(cols)
+        template = ('{"type":"Feature","properties":{' + ",".join(f"{_DUMPS(name)}:%s" for name in names)
+                    + '%s},"geometry":%s}')
+        encoded = [cols[name].encoded_values() for name in names]
+        more = [""] * k if extras is None else ["," + _DUMPS(x)[1:-1] if x else "" for x in extras]
+        parts.extend(template % row for row in zip(*encoded, more, geo[start:start + k]))
+        start += k
     return head + ',"features":[\n' + ",\n".join(parts) + "\n]}\n"
 
 

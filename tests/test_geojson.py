@@ -248,3 +248,37 @@ def test_cli_size_and_certify_write_geojson(tmp_path):
     assert "crs" not in fc and fc["skydesign"]["status"] == "certified" and fc["skydesign"]["method"] == "both"
     res = runner.invoke(main, ["size", str(sized), "--no-report", "-q", "-o", str(tmp_path / "x.graphml"), "--geojson", str(sized)])
     assert res.exit_code == 2 and "never overwrites its input" in res.output
+
+
+@pytest.mark.parametrize("which", ["jittered grid", "three obstacles", "radii below the half-width"])
+def test_vectorised_cut_equals_the_geos_difference(which):
+    """`airway_pieces` (vertex chains, no boolean operations; GEOS where the radii do not hold the
+    band) = rectangle minus the two end polygons by GEOS."""
+    from test_obstacles import three_obstacles
+
+    from skydesign.geojson import airway_pieces, circle_polygons, circle_rings, strip_rectangles
+    from skydesign.geometry import carriageway_rectangles
+
+    if which == "jittered grid":
+        rng = np.random.default_rng(3)
+        k, step = 6, 120.0
+        xy = np.array([(i * step, j * step) for i in range(k) for j in range(k)]) + rng.uniform(-12, 12, (k * k, 2))
+        edges = [(i * k + j, i * k + j + 1) for i in range(k) for j in range(k - 1)] + \
+                [(i * k + j, (i + 1) * k + j) for i in range(k - 1) for j in range(k)]
+        net = from_arrays(xy, edges)
+    else:
+        net = three_obstacles()
+    d = size(net, Params()).design
+    if which == "radii below the half-width":  # a stored design the fast path must leave to GEOS
+        from dataclasses import replace
+
+        d = replace(d, r_IT=np.where(np.arange(net.n_nodes) % 2 == 0, 4.0, d.r_IT))
+    level = np.flatnonzero(~net.vertical)
+    polys = circle_polygons(net.xyz[:, :2], d.r_IT)
+    cuts = shapely.union(polys[net.edges[level, 0]], polys[net.edges[level, 1]])
+    right, left = carriageway_rectangles(d)
+    pieces = airway_pieces(d, level, circle_rings(net.xyz[:, :2], d.r_IT))
+    for fast, rect in zip(pieces, (right[level], left[level], strip_rectangles(d)[level])):
+        ref = shapely.difference(rect, cuts)
+        assert np.array_equal(shapely.is_empty(fast), shapely.is_empty(ref))
+        assert shapely.area(shapely.symmetric_difference(fast, ref)).max() < 1e-8
