@@ -144,7 +144,8 @@ def test_valid_file_still_reads():
 def _run(args, env=None, cwd=None):
     import os
 
-    full_env = dict(os.environ, **(env or {}))
+    full_env = {k: v for k, v in os.environ.items() if k != "SKYDESIGN_MAX_INPUT_BYTES"}  # the default cap
+    full_env.update(env or {})
     code = (
         "import resource, runpy, sys\n"
         "sys.argv = ['skydesign'] + sys.argv[1:]\n"

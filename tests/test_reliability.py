@@ -497,3 +497,25 @@ def test_crs_that_is_not_of_map_coordinates_is_refused(tmp_path):
         with pytest.raises(InputError) as info:
             read_network(path)
         assert words in str(info.value) and len(str(info.value)) < 400
+
+
+# --------------------------------------------------------------------------- known: geometry.py polygons vs margin
+def _airport_at_a_connection():
+    """Default parameters; node 0 joins one level airway (z = 30) and an airport connector below it."""
+    return from_arrays([(0, 0, 30), (400, 0, 30), (400, 300, 30), (0, 0, 0)], [(0, 1), (1, 2), (3, 0)])
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "skydesign/geometry.py: rule X approximates the connector's disk by a circumscribed 128-gon "
+    "(+0.03 % of D/2 = +3.4 mm) and the cut intersection disk by an inscribed one (-0.03 % of r_IT = "
+    "-4.3 mm); at the V bound r_IT = r_a + D/2 + margin the true clearance is r_a + 1 mm, so X reports "
+    "2.9967 < 3 and rejects the paper's least design (size says feasible, certify says not certified, "
+    "size --method exact says infeasible). Fix in geometry.py: an exact disk-to-region distance for "
+    "connectors and cut disks, or polygons whose error is below the margin."))
+def test_known_exact_check_rejects_the_paper_least_design_at_a_connector():
+    net, params = _airport_at_a_connection(), Params()
+    paper = size(net, params)
+    assert paper.feasible
+    assert S.oracle_for_design(paper.design).minimum() > params.r_a  # truly safe: 3.001 m
+    assert certify(paper.design, "exact").certified
+    assert size(net, params, method="exact").feasible
