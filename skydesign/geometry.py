@@ -79,30 +79,41 @@ def prism_clearance(d_2d: np.ndarray, gap_z: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- spatial candidates
-def near_pairs(geoms_a, geoms_b, distance: float, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Index pairs (i, j) of geometries within ``distance`` of each other, from an STRtree.
+def box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, distance: float,
+              same: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) of 2-D boxes ``[lo, hi]`` less than ``distance`` apart along each axis.
 
-    With ``same=True`` the two sets are one set and each unordered pair is given once (i < j).
+    A superset of the pairs of shapes within ``distance`` of each other (the Euclidean distance is at
+    least the per-axis one), from an STRtree of the boxes queried with boxes grown by ``distance``:
+    no distance is computed. With ``same=True`` the two sets are one and each unordered pair is given
+    once (i < j).
     """
-    tree = STRtree(geoms_b)
-    i, j = tree.query(geoms_a, predicate="dwithin", distance=float(distance))
+    tree = STRtree(shapely.box(lo_b[:, 0], lo_b[:, 1], hi_b[:, 0], hi_b[:, 1]))
+    d = float(distance)
+    i, j = tree.query(shapely.box(lo_a[:, 0] - d, lo_a[:, 1] - d, hi_a[:, 0] + d, hi_a[:, 1] + d))
     if same:
         keep = i < j
         i, j = i[keep], j[keep]
     return i.astype(np.int64), j.astype(np.int64)
 
 
-def centre_lines_2d(design: Design) -> np.ndarray:
-    """Shapely line strings of the airway centre lines' footprints (points for vertical connectors)."""
+def near_segments(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray, distance: float,
+                  same: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs (i, j) of 2-D segments ``[p0_i, p1_i]``, ``[q0_j, q1_j]`` within ``distance``, with it.
+
+    Points are segments with equal ends. Candidates from `box_pairs`, distances by
+    `segment_distance` (vectorised, no shapely geometry per pair).
+    """
+    i, j = box_pairs(np.minimum(p0, p1), np.maximum(p0, p1), np.minimum(q0, q1), np.maximum(q0, q1), distance, same)
+    d = segment_distance(p0[i], p1[i], q0[j], q1[j])
+    keep = d <= distance
+    return i[keep], j[keep], d[keep]
+
+
+def centre_line_ends_2d(design: Design) -> tuple[np.ndarray, np.ndarray]:
+    """(m, 2) start and end of every airway's centre-line footprint (equal for vertical connectors)."""
     net = design.network
-    a = net.xyz[net.edges[:, 0], :2]
-    b = net.xyz[net.edges[:, 1], :2]
-    coords = np.stack([a, b], axis=1)
-    lines = shapely.linestrings(coords)
-    vertical = net.vertical
-    if vertical.any():
-        lines[vertical] = shapely.points(a[vertical])
-    return lines
+    return net.xyz[net.edges[:, 0], :2], net.xyz[net.edges[:, 1], :2]
 
 
 def airway_z_range(design: Design) -> tuple[np.ndarray, np.ndarray]:

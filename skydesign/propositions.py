@@ -14,15 +14,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import shapely
 
 from skydesign.design import Design
 from skydesign.geometry import (
     airway_z_range,
-    centre_lines_2d,
+    centre_line_ends_2d,
     interval_gap,
-    near_pairs,
-    point_segment_distance,
+    near_segments,
     prism_clearance,
     segment_distance,
 )
@@ -282,13 +280,12 @@ def c2_pairs(design: Design):
     """Candidate intersection pairs (u, v) not joined by an airway, with their clearance."""
     net = design.network
     xy = net.xyz[:, :2]
-    pts = shapely.points(xy)
     reach = 2.0 * float(design.r_IT.max(initial=0.0)) + design.params.r_a
-    i, j = near_pairs(pts, pts, reach, same=True)
+    i, j, d_xy = near_segments(xy, xy, xy, xy, reach, same=True)
     ends = np.sort(net.edges, axis=1)
     joined = np.isin(i * net.n_nodes + j, ends[:, 0] * net.n_nodes + ends[:, 1])
-    i, j = i[~joined], j[~joined]
-    d2 = np.linalg.norm(xy[i] - xy[j], axis=1) - design.r_IT[i] - design.r_IT[j]
+    i, j, d_xy = i[~joined], j[~joined], d_xy[~joined]
+    d2 = d_xy - design.r_IT[i] - design.r_IT[j]
     z = net.xyz[:, 2]
     gap = interval_gap(z[i] - design.h_IT[i] / 2, z[i] + design.h_IT[i] / 2, z[j] - design.h_IT[j] / 2, z[j] + design.h_IT[j] / 2)
     return i, j, prism_clearance(d2, gap)
@@ -308,15 +305,12 @@ def c2_intersections(design: Design) -> Check:
 def c3_pairs(design: Design):
     """Candidate (node, foreign airway) pairs with a lower bound of their clearance."""
     net = design.network
-    lines = centre_lines_2d(design)
-    pts = shapely.points(net.xyz[:, :2])
+    a, b = centre_line_ends_2d(design)
+    xy = net.xyz[:, :2]
     reach = float(design.r_IT.max(initial=0.0)) + float(design.reach.max(initial=0.0)) + design.params.r_a
-    v, e = near_pairs(pts, lines, reach)
+    v, e, d_xy = near_segments(xy, xy, a, b, reach)
     foreign = (net.edges[e, 0] != v) & (net.edges[e, 1] != v)
-    v, e = v[foreign], e[foreign]
-    a = net.xyz[net.edges[e, 0], :2]
-    b = net.xyz[net.edges[e, 1], :2]
-    d_xy = point_segment_distance(net.xyz[v, :2], a, b)
+    v, e, d_xy = v[foreign], e[foreign], d_xy[foreign]
     z_lo, z_hi = airway_z_range(design)
     zv = net.xyz[v, 2]
     gap = interval_gap(zv - design.h_IT[v] / 2, zv + design.h_IT[v] / 2, z_lo[e], z_hi[e])
@@ -337,9 +331,9 @@ def c3_intersection_airway(design: Design) -> Check:
 def p2_pairs(design: Design):
     """Candidate airway pairs sharing no node, with the distance between their centre lines."""
     net = design.network
-    lines = centre_lines_2d(design)
+    a, b = centre_line_ends_2d(design)
     reach = design.params.r_a + float(design.D.max(initial=0.0))
-    i, j = near_pairs(lines, lines, reach, same=True)
+    i, j, _ = near_segments(a, b, a, b, reach, same=True)
     ei, ej = net.edges[i], net.edges[j]
     share = (ei[:, :1] == ej).any(axis=1) | (ei[:, 1:] == ej).any(axis=1)
     i, j = i[~share], j[~share]
