@@ -405,11 +405,9 @@ def exact_clearances(design: Design, within: float | None = None) -> Clearances:
     box = _envelopes(vol)
     empty = np.isnan(box[:, 0]) | (vol.z_hi < vol.z_lo)
     live = np.flatnonzero(~empty)
-    tree = STRtree(shapely.box(*box[live].T))
-    grown = shapely.box(*(box[live] + np.array([-within, -within, within, within])).T)
-    qi, qj = tree.query(grown)
-    keep = qi < qj
-    i, j = live[qi[keep]], live[qj[keep]]
+    lo, hi = box[live, :2], box[live, 2:]
+    qi, qj = box_pairs(lo, hi, lo, hi, within, same=True)
+    i, j = live[qi], live[qj]
     gap = interval_gap(vol.z_lo[i], vol.z_hi[i], vol.z_lo[j], vol.z_hi[j])
     keep = (gap <= within) & _foreign(vol, design.network, i, j)
     i, j, gap = i[keep], j[keep], gap[keep]
