@@ -251,6 +251,15 @@ def _number(value) -> float | None:
         return float("nan")
 
 
+def _numbers(values: list) -> tuple[np.ndarray, np.ndarray]:
+    """`_number` of every value as a float array (NaN where absent or not a number), and which are present."""
+    if all(type(v) is float for v in values):  # typed GraphML: the common case, converted at once
+        return np.array(values, dtype=float), np.ones(len(values), dtype=bool)
+    present = np.fromiter((v is not None for v in values), dtype=bool, count=len(values))
+    numbers = np.fromiter((math.nan if v is None else _number(v) for v in values), dtype=float, count=len(values))
+    return numbers, present
+
+
 _DEGREE_LIKE = re.compile(r"^-?\d{1,3}\.\d{5,}$")
 
 
@@ -338,40 +347,35 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
     node_ids = tuple(str(n) for n in keep)
     index = {n: i for i, n in enumerate(keep)}
     n = len(keep)
+    node_data = G.nodes
+    datas = [node_data[node] for node in keep]
+    declared = np.fromiter((str(node) in raw.declared for node in keep), dtype=bool, count=n)
     xyz = np.zeros((n, 3))
-    r_IT = np.full(n, np.nan)
-    h_IT = np.full(n, np.nan)
+    for axis, name in enumerate(("x", "y", "z")):
+        value, present = _numbers([d.get(name) for d in datas])
+        bad = present & ~np.isfinite(value)
+        for i in np.flatnonzero(bad):
+            problems.add("coordinates", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}, not a finite number: give {name} in the CRS's units")
+        if name != "z":
+            for i in np.flatnonzero(~present & declared):
+                problems.add("coordinates", f"node {node_ids[i]!r} has no {name} coordinate: add a numeric {name} attribute")
+        xyz[:, axis] = np.where(present & ~bad, value, default_z if name == "z" else 0.0)
+    radii = {}
+    for name in ("r_IT", "h_IT"):
+        value, present = _numbers([d.get(name) for d in datas])
+        bad = present & ~(value > 0)  # NaN and infinity fail too
+        bad |= present & ~np.isfinite(value)
+        for i in np.flatnonzero(bad):
+            problems.add("geometry", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}: it must be a positive number of metres")
+        radii[name] = np.where(present & ~bad, value, np.nan)
+    r_IT, h_IT = radii["r_IT"], radii["h_IT"]
     kind_attr: list = [None] * n
-    for i, node in enumerate(keep):
-        data = G.nodes[node]
-        for axis, name in enumerate(("x", "y", "z")):
-            value = _number(data.get(name))
-            if value is None:
-                if name == "z":
-                    value = default_z
-                elif str(node) in raw.declared:
-                    problems.add("coordinates", f"node {str(node)!r} has no {name} coordinate: add a numeric {name} attribute")
-                    value = 0.0
-                else:
-                    value = 0.0
-            elif not math.isfinite(value):
-                problems.add("coordinates", f"node {str(node)!r} has {name} = {data.get(name)!r}, not a finite number: give {name} in the CRS's units")
-                value = 0.0
-            xyz[i, axis] = value
-        for name, target in (("r_IT", r_IT), ("h_IT", h_IT)):
-            value = _number(data.get(name))
-            if value is None:
-                continue
-            if not math.isfinite(value) or value <= 0:
-                problems.add("geometry", f"node {str(node)!r} has {name} = {data.get(name)!r}: it must be a positive number of metres")
-            else:
-                target[i] = value
-        if data.get("kind") is not None:
-            k = str(data["kind"]).strip().lower()
-            if k not in KIND_NAMES:
-                problems.add("kind", f"node {str(node)!r} has kind = {data['kind']!r}: use termination, connection or hub")
-            else:
-                kind_attr[i] = k
+    for i in (i for i, d in enumerate(datas) if d.get("kind") is not None):
+        k = str(datas[i]["kind"]).strip().lower()
+        if k not in KIND_NAMES:
+            problems.add("kind", f"node {node_ids[i]!r} has kind = {datas[i]['kind']!r}: use termination, connection or hub")
+        else:
+            kind_attr[i] = k
 
     # ---- edges -> airways (reciprocal directed edges are one airway)
     multi = G.is_multigraph()
