@@ -4,6 +4,7 @@ UAVs, and the cost of a full control period against the bare neighbour query at 
     python benchmarks/bench_simulate.py            # 100, 1000, 10000 UAVs
     python benchmarks/bench_simulate.py 1000       # chosen sizes
     python benchmarks/bench_simulate.py --fraction 0.5   # coarser sub-steps (default 0.25)
+    SKYDESIGN_SIM_KERNEL=numpy python benchmarks/bench_simulate.py   # without the numba sub-step
 
 Network: a 20 x 20 grid of hubs 300 m apart, each with its own airport 100 m off the grid (400
 airports, 1160 airways), sized by the paper's method at r_a = 3 m, r_AW = h_AW = 9 m. UAVs depart
@@ -12,8 +13,10 @@ paths at 6-10 m/s; dt = 0.05 s. Figures are measured over the control periods wi
 of the UAVs in flight (steady state), after the departures ramp up.
 
 "bare query" = one cKDTree build + query_pairs(r_a) on the UAV positions at the end of the
-measured window; a control period builds two trees (filtered and true positions) with a skin, then
-runs its sub-steps on the pair lists.
+measured window; a control period runs its sub-steps on Verlet lists (two trees, filtered and true
+positions, queried at r_a + skin and rebuilt every few periods), so "step / query" is the cost of
+a whole control period against one bare neighbour query. "kernel" is the sub-step used (numba when
+installed and >= 500 UAVs, else numpy: same numbers).
 """
 
 from __future__ import annotations
@@ -82,6 +85,8 @@ def bench(design, n: int, seed: int = 0, fraction: float = 0.25) -> dict:
         "collisions": m["collisions"],
         "min_separation_m": m["min_separation_m"],
         "containment_violations": m["containment_violations"],
+        "kernel": m["kernel"],
+        "builds": m["list_builds"] / max(m["steps"], 1),
     }
 
 
@@ -97,12 +102,12 @@ def main(argv: list[str]) -> None:
     design = size(grid_city(), Params()).design
     print(f"network: {design.network.n_nodes} nodes, {design.network.n_airways} airways (sized in {time.perf_counter() - t0:.1f} s)")
     print(f"{'UAVs':>6} {'in flight':>9} {'sub':>3} {'steps/s':>8} {'x real time':>11} {'step ms':>8} "
-          f"{'bare query ms':>13} {'step/query':>10} {'collisions':>10} {'min sep m':>9} {'contain':>7}")
+          f"{'bare query ms':>13} {'step/query':>10} {'collisions':>10} {'min sep m':>9} {'contain':>7} {'kernel':>6} {'builds/step':>11}")
     for n in sizes:
         r = bench(design, n, fraction=fraction)
         print(f"{r['uavs']:>6} {r['in_flight']:>9} {r['substeps']:>3} {r['steps_per_s']:>8.1f} {r['real_time_factor']:>11.2f} "
               f"{r['step_ms']:>8.2f} {r['bare_query_ms']:>13.2f} {r['ratio']:>10.1f} {r['collisions']:>10} "
-              f"{r['min_separation_m']:>9.3f} {r['containment_violations']:>7}", flush=True)
+              f"{r['min_separation_m']:>9.3f} {r['containment_violations']:>7} {r['kernel']:>6} {r['builds']:>11.2f}", flush=True)
 
 
 if __name__ == "__main__":

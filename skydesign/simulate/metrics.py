@@ -99,7 +99,7 @@ class SimulationResult:
     metrics : the interface.md ``simulation`` keys (`METRIC_KEYS`) plus extras; never NaN or infinity
         (None where undefined).
     series : time series for plots and replay: ``t_s`` and ``min_separation_m`` per control step
-        (NaN: no pair within the search radius, i.e. every pair farther than r_a), ``in_flight``;
+        (NaN: no pair within r_a; values are exact below r_a), ``in_flight``;
         ``sample_t_s``, ``sample_min_separation_m`` (exact nearest pair at the sample times),
         ``modes`` (samples, N) int8 codes named by ``mode_names``, ``positions`` (samples, N, 3)
         float32 (NaN when not in flight; empty when trajectories are not recorded).

@@ -63,7 +63,8 @@ class SwarmSettings:
     speeds_mps : explicit per-UAV maximum speeds, overriding the range.
     priorities : explicit per-UAV priorities, overriding ``priority_levels``.
     priority_levels : priorities drawn uniformly from ``0 .. priority_levels - 1`` (1 = all equal);
-        a UAV of higher priority does not yield to lower ones.
+        a UAV of higher priority does not yield to lower ones in the avoidance band, but keeps the
+        inner safety barrier (outer edge halfway through the band) against everyone.
     l_per_s : velocity-tracking rate ``l`` of the vehicle model. The zero-order-hold update is the
         exact solution of the model over a sub-step, stable for every ``l dt_sub``; refused when the
         lag ``v_max / l`` of the vehicle behind its filtered position exceeds ``r_a``.

@@ -131,7 +131,7 @@ def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
     and the ring goes before UAVs approaching it: entering traffic yields to circulating traffic,
     which yields to leaving traffic. Without this order, UAVs entering, circulating and leaving a
     busy ring push against each other in a cycle and the ring locks (measured: a 4-arm hub at 200
-    UAVs). Unlike a UAV's own priority, right of way does not switch avoidance off: the UAV that
+    UAVs). Like a UAV's own priority, right of way does not switch avoidance off: the UAV that
     has it keeps a shorter barrier (outer edge halfway through the band), so separation is mutual
     near ``2 r_s``.
     """
@@ -158,7 +158,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         ``status`` is ``"pass"`` iff every UAV arrived within the duration, no two UAVs came closer
         than ``2 r_s`` (collisions = 0), no UAV left every airway and intersection volume
         (containment_violations = 0), and no two UAVs in different carriageways came within ``r_a``
-        (``min_separation_cross_m`` > r_a, or None when no such pair came within the search radius).
+        (``min_separation_cross_m`` > r_a, or None when no such pair came within r_a).
     """
     settings = (settings or SwarmSettings()).validated(design.params.r_a)
     wall0 = time.perf_counter()
