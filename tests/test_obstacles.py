@@ -170,7 +170,7 @@ def test_text_json_and_report_say_the_same(result):
     svg = html[html.index('<figure id="obstacle-map">'):]
     svg = svg[:svg.index("</figure>")]
     assert svg.count("<circle") == 2 + 1 + 4  # junctions marked: A, B; F; P1, P2, Q1, Q2
-    assert "parallel streets too close (2 airways, 4 junctions)" in svg
+    assert "parallel streets too close (shown on 2 airways, 4 junctions)" in svg
 
 
 def test_feasible_network_allows_the_given_width():
