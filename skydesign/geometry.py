@@ -137,14 +137,16 @@ ARC_STEP_RAD = 2 * np.pi / CIRCLE_VERTICES
 class Volumes:
     """The prisms of a design: footprints, altitude intervals, and what each one belongs to.
 
-    Carriageways come first (footprint polygons in ``strip``), then vertical connectors and
-    intersections, which are upright cylinders: a disk of ``radius`` round ``centre_xy`` (radius 0 for
-    carriageways; their ``strip`` is None). ``owner_airway`` is the airway of a carriageway or
-    connector (-1 for intersections); ``owner_node`` the node of an intersection (-1 otherwise);
-    ``side`` 0/1 for the right/left carriageway of the airway's orientation (-1 otherwise).
+    Carriageways come first (the ``strips``, rows ``0 .. len(strips) - 1``, their footprint
+    polygons in ``polygon``), then vertical connectors and intersections, which are upright
+    cylinders: a disk of ``radius`` round ``centre_xy`` (radius 0 for carriageways). ``owner_airway``
+    is the airway of a carriageway or connector (-1 for intersections); ``owner_node`` the node of an
+    intersection (-1 otherwise); ``side`` 0/1 for the right/left carriageway of the airway's
+    orientation (-1 otherwise).
     """
 
-    strip: np.ndarray
+    strips: Strips
+    polygon: np.ndarray
     centre_xy: np.ndarray
     radius: np.ndarray
     z_lo: np.ndarray
@@ -160,7 +162,7 @@ class Volumes:
     @cached_property
     def footprint(self) -> np.ndarray:
         """Footprint polygons of every volume (disks as circumscribed polygons), for maps and export."""
-        out = self.strip.copy()
+        out = self.polygon.copy()
         disk = self.is_disk
         out[disk] = _circle(self.centre_xy[disk], self.radius[disk], circumscribed=True)
         return out
@@ -241,57 +243,119 @@ def _end_points(phi_lo, phi_hi, chords, cut, corner, r, n_in, n_out, reverse: bo
     return owner, s, n, count
 
 
+@dataclass(frozen=True)
+class Strips:
+    """Strips ``{0 ≤ s ≤ L, n_in ≤ n ≤ n_out}`` minus the disks of radius ``r_start``/``r_end`` round
+    their two end points, each in its frame: ``start + s t + n normal`` ((k, 2) unit vectors)."""
+
+    start: np.ndarray
+    t: np.ndarray
+    normal: np.ndarray
+    n_in: np.ndarray
+    n_out: np.ndarray
+    length: np.ndarray
+    r_start: np.ndarray
+    r_end: np.ndarray
+
+    def reach(self, r: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """How far along the strip a disk of radius r round an end reaches at this offset."""
+        return np.sqrt(np.maximum(r * r - offset * offset, 0.0))
+
+    @cached_property
+    def empty(self) -> np.ndarray:
+        """The two disks cover the strip (its widest row, at the curb, is covered)."""
+        return self.reach(self.r_start, self.n_out) + self.reach(self.r_end, self.n_out) >= self.length
+
+    @cached_property
+    def regular(self) -> np.ndarray:
+        """The two cuts do not meet inside the strip: one region bounded by two edges, end faces, arcs."""
+        return self.reach(self.r_start, self.n_in) + self.reach(self.r_end, self.n_in) < self.length
+
+    def polygons(self) -> np.ndarray:
+        """Footprint polygons, built point by point (no boolean operations).
+
+        Each end contributes its arc as chords of angular step at most ``ARC_STEP_RAD`` (inscribed,
+        so the cut removes less than the disk: conservative). Where the two cuts meet inside the
+        strip the footprint is computed by ``shapely.difference`` instead; empty where they cover it.
+        """
+        a, t, normal, n_in, n_out = self.start, self.t, self.normal, self.n_in, self.n_out
+        b = a + t * self.length[:, None]
+        k = len(a)
+        o0, s0, m0, c0 = _end_points(*_arc_end(self.r_start, n_in, n_out), self.r_start, n_in, n_out, reverse=False)
+        o1, s1, m1, c1 = _end_points(*_arc_end(self.r_end, n_in, n_out), self.r_end, n_in, n_out, reverse=True)
+        x0 = a[o0] + t[o0] * s0[:, None] + normal[o0] * m0[:, None]
+        x1 = b[o1] - t[o1] * s1[:, None] + normal[o1] * m1[:, None]
+        total = c0 + c1
+        offset = np.cumsum(total) - total
+        coords = np.empty((int(total.sum()), 2))
+        coords[offset[o0] + (np.arange(len(o0)) - (np.cumsum(c0) - c0)[o0])] = x0
+        coords[offset[o1] + c0[o1] + (np.arange(len(o1)) - (np.cumsum(c1) - c1)[o1])] = x1
+        out = shapely.polygons(shapely.linearrings(coords, indices=np.repeat(np.arange(k), total)))
+        out[self.empty] = shapely.Polygon()
+        meet = ~self.regular & ~self.empty
+        if meet.any():
+            idx = np.flatnonzero(meet)
+            quad = np.stack([a[idx] + normal[idx] * n_in[idx, None], b[idx] + normal[idx] * n_in[idx, None],
+                             b[idx] + normal[idx] * n_out[idx, None], a[idx] + normal[idx] * n_out[idx, None]], axis=1)
+            holes = shapely.union(_circle(a[idx], self.r_start[idx], False), _circle(b[idx], self.r_end[idx], False))
+            out[idx] = shapely.difference(shapely.polygons(quad), holes)
+        return out
+
+    def point_distance(self, p: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Exact distance from points p (q, 2) to regular strips k (q,): 0 inside, else to the nearest
+        of the two edges, the two end faces and the two arcs (closed forms, no polygon)."""
+        d = p - self.start[k]
+        s = np.einsum("ij,ij->i", d, self.t[k])
+        n = np.einsum("ij,ij->i", d, self.normal[k])
+        n_in, n_out, length = self.n_in[k], self.n_out[k], self.length[k]
+        r0, r1 = self.r_start[k], self.r_end[k]
+
+        def along(s_lo, s_hi, at_n):  # edge n = at_n, s in [s_lo, s_hi]
+            return np.hypot(s - np.clip(s, s_lo, s_hi), n - at_n)
+
+        def across(at_s, n_lo):  # end face s = at_s, n in [n_lo, n_out] (absent when n_lo > n_out)
+            dist = np.hypot(s - at_s, n - np.clip(n, n_lo, n_out))
+            return np.where(n_lo <= n_out, dist, np.inf)
+
+        def arc(x, r):  # the arc of the circle of radius r round the end, inside the strip
+            lo = np.arcsin(np.clip(n_in / np.maximum(r, 1e-300), 0.0, 1.0))
+            hi = np.arcsin(np.clip(n_out / np.maximum(r, 1e-300), 0.0, 1.0))
+            psi = np.arctan2(n, x)
+            on = (psi >= lo) & (psi <= hi)
+            ends = np.minimum(np.hypot(x - r * np.cos(lo), n - r * np.sin(lo)),
+                              np.hypot(x - r * np.cos(hi), n - r * np.sin(hi)))
+            return np.where(r > n_in, np.where(on, np.abs(np.hypot(x, n) - r), ends), np.inf)
+
+        best = np.minimum.reduce([
+            along(self.reach(r0, n_in), length - self.reach(r1, n_in), n_in),
+            along(self.reach(r0, n_out), length - self.reach(r1, n_out), n_out),
+            across(0.0, np.maximum(n_in, r0)),
+            across(length, np.maximum(n_in, r1)),
+            arc(s, r0),
+            arc(length - s, r1),
+        ])
+        inside = ((s >= 0) & (s <= length) & (n >= n_in) & (n <= n_out)
+                  & (s * s + n * n >= r0 * r0) & ((length - s) ** 2 + n * n >= r1 * r1))
+        return np.where(inside, 0.0, best)
+
+
 def strip_footprints(a, b, t, normal, n_in, n_out, r_a_end, r_b_end) -> np.ndarray:
-    """Polygons of strips ``{0 ≤ s ≤ L, n_in ≤ n ≤ n_out}`` minus the disks round their two ends.
-
-    Built point by point (no boolean operations): each end contributes its arc as chords of angular
-    step at most ``ARC_STEP_RAD`` (inscribed, so the cut removes less than the disk: conservative).
-    Where the two cuts meet inside the strip the footprint is computed by ``shapely.difference``
-    instead, and it is empty where they cover it.
-    """
-    k = len(a)
-    length = np.linalg.norm(b - a, axis=1)
-    ends = [_arc_end(r, n_in, n_out) for r in (r_a_end, r_b_end)]
-    reach = [np.sqrt(np.maximum(r * r - n_in * n_in, 0.0)) for r in (r_a_end, r_b_end)]
-    reach_out = [np.sqrt(np.maximum(r * r - n_out * n_out, 0.0)) for r in (r_a_end, r_b_end)]
-    empty = reach_out[0] + reach_out[1] >= length
-    meet = (reach[0] + reach[1] >= length) & ~empty
-    o0, s0, m0, c0 = _end_points(*ends[0], r_a_end, n_in, n_out, reverse=False)
-    o1, s1, m1, c1 = _end_points(*ends[1], r_b_end, n_in, n_out, reverse=True)
-    x0 = a[o0] + t[o0] * s0[:, None] + normal[o0] * m0[:, None]
-    x1 = b[o1] - t[o1] * s1[:, None] + normal[o1] * m1[:, None]
-    total = c0 + c1
-    offset = np.cumsum(total) - total
-    coords = np.empty((int(total.sum()), 2))
-    coords[offset[o0] + (np.arange(len(o0)) - (np.cumsum(c0) - c0)[o0])] = x0
-    coords[offset[o1] + c0[o1] + (np.arange(len(o1)) - (np.cumsum(c1) - c1)[o1])] = x1
-    out = shapely.polygons(shapely.linearrings(coords, indices=np.repeat(np.arange(k), total)))
-    out[empty] = shapely.Polygon()
-    if meet.any():
-        idx = np.flatnonzero(meet)
-        quad = np.stack([a[idx] + normal[idx] * n_in[idx, None], b[idx] + normal[idx] * n_in[idx, None],
-                         b[idx] + normal[idx] * n_out[idx, None], a[idx] + normal[idx] * n_out[idx, None]], axis=1)
-        holes = shapely.union(_circle(a[idx], r_a_end[idx], False), _circle(b[idx], r_b_end[idx], False))
-        out[idx] = shapely.difference(shapely.polygons(quad), holes)
-    return out
+    """Polygons of strips from a to b (direction t, offsets along ``normal``) minus their end disks
+    (see `Strips.polygons`)."""
+    return Strips(a, t, normal, n_in, n_out, np.linalg.norm(b - a, axis=1), r_a_end, r_b_end).polygons()
 
 
-def carriageway_footprints(design: Design) -> tuple[np.ndarray, np.ndarray]:
-    """(m,) right and left carriageway footprints of level airways, the intersection disks cut out
-    (None for vertical connectors)."""
+def carriageway_strips(design: Design) -> Strips:
+    """The right then the left carriageways of the level airways (``2 * n_level`` strips), the
+    intersection disks cut out; ``carriageway_strips(d).polygons()`` are their footprints."""
     net = design.network
     a, b, t, right = strip_frames(design)
-    level = ~net.vertical
+    level = np.flatnonzero(~net.vertical)
     n_in = design.r_IS / 2.0
-    n_out = n_in + design.r_AW
-    r_u, r_v = design.r_IT[net.edges[:, 0]], design.r_IT[net.edges[:, 1]]
-    out = []
-    for sign in (1.0, -1.0):
-        fp = np.full(net.n_airways, None, dtype=object)
-        fp[level] = strip_footprints(a[level], b[level], t[level], sign * right[level], n_in[level],
-                                     n_out[level], r_u[level], r_v[level])
-        out.append(fp)
-    return out[0], out[1]
+    twice = lambda x: np.concatenate([x[level], x[level]])  # noqa: E731
+    normal = np.concatenate([right[level], -right[level]])
+    return Strips(twice(a), twice(t), normal, twice(n_in), twice(n_in + design.r_AW), twice(net.length_m),
+                  twice(design.r_IT[net.edges[:, 0]]), twice(design.r_IT[net.edges[:, 1]]))
 
 
 def volumes(design: Design) -> Volumes:
@@ -302,22 +366,23 @@ def volumes(design: Design) -> Volumes:
     vert = np.flatnonzero(net.vertical)
     xy = net.xyz[:, :2]
     z = net.xyz[:, 2]
-    right, left = carriageway_footprints(design)
+    strips = carriageway_strips(design)
+    k = len(strips.length)
     u = net.edges[level, 0]
     half = design.params.h_AW / 2
-    strip = [right[level], left[level]]
-    centre = [np.full((2 * len(level), 2), np.nan)]
-    radius = [np.zeros(2 * len(level))]
+    polygon = [strips.polygons()]
+    centre = [np.full((k, 2), np.nan)]
+    radius = [np.zeros(k)]
     zlo = [np.tile(z[u] - half, 2)]
     zhi = [np.tile(z[u] + half, 2)]
     owner_e = [np.tile(level, 2)]
-    owner_v = [np.full(2 * len(level), -1)]
+    owner_v = [np.full(k, -1)]
     side = [np.repeat([0, 1], len(level))]
     if len(vert):
         a, b = net.edges[vert, 0], net.edges[vert, 1]
         low = np.where(z[a] <= z[b], a, b)
         high = np.where(z[a] <= z[b], b, a)
-        strip.append(np.full(len(vert), None, dtype=object))
+        polygon.append(np.full(len(vert), None, dtype=object))
         centre.append(xy[a])
         radius.append(design.D[vert] / 2.0)
         zlo.append(z[low] + design.h_IT[low] / 2)
@@ -325,7 +390,7 @@ def volumes(design: Design) -> Volumes:
         owner_e.append(vert)
         owner_v.append(np.full(len(vert), -1))
         side.append(np.full(len(vert), -1))
-    strip.append(np.full(n, None, dtype=object))
+    polygon.append(np.full(n, None, dtype=object))
     centre.append(xy)
     radius.append(design.r_IT.astype(float))
     zlo.append(z - design.h_IT / 2)
@@ -334,7 +399,8 @@ def volumes(design: Design) -> Volumes:
     owner_v.append(np.arange(n))
     side.append(np.full(n, -1))
     return Volumes(
-        strip=np.concatenate(strip),
+        strips=strips,
+        polygon=np.concatenate(polygon),
         centre_xy=np.concatenate(centre),
         radius=np.concatenate(radius),
         z_lo=np.concatenate(zlo),
@@ -363,7 +429,7 @@ def _envelopes(vol: Volumes) -> np.ndarray:
     c, r = vol.centre_xy[disk], vol.radius[disk]
     box[disk] = np.concatenate([c - r[:, None], c + r[:, None]], axis=1)
     strips = ~disk
-    box[strips] = shapely.bounds(vol.strip[strips])
+    box[strips] = shapely.bounds(vol.polygon[strips])
     return box
 
 
@@ -379,18 +445,23 @@ def _foreign(vol: Volumes, net, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 
 
 def footprint_distance(vol: Volumes, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """2-D distance between the footprints of volume pairs: exact for disks, polygons for strips."""
+    """2-D distance between the footprints of volume pairs: exact where a disk is one of the two
+    (closed forms), between the chord polygons for two carriageways (never more than the truth)."""
     di, dj = vol.is_disk[i], vol.is_disk[j]
     out = np.empty(len(i))
     both = di & dj
     gap = np.linalg.norm(vol.centre_xy[i[both]] - vol.centre_xy[j[both]], axis=1)
     out[both] = gap - vol.radius[i[both]] - vol.radius[j[both]]
-    one = di ^ dj
+    one = np.flatnonzero(di ^ dj)
     disk = np.where(di, i, j)[one]
     other = np.where(di, j, i)[one]
-    out[one] = shapely.distance(shapely.points(vol.centre_xy[disk]), vol.strip[other]) - vol.radius[disk]
+    regular = vol.strips.regular[other]  # closed form; strips whose cuts meet: their polygon
+    d = np.empty(len(one))
+    d[regular] = vol.strips.point_distance(vol.centre_xy[disk[regular]], other[regular])
+    d[~regular] = shapely.distance(shapely.points(vol.centre_xy[disk[~regular]]), vol.polygon[other[~regular]])
+    out[one] = d - vol.radius[disk]
     none = ~(di | dj)
-    out[none] = shapely.distance(vol.strip[i[none]], vol.strip[j[none]])
+    out[none] = shapely.distance(vol.polygon[i[none]], vol.polygon[j[none]])
     return np.maximum(out, 0.0)
 
 

@@ -227,3 +227,26 @@ def test_strip_footprint_between_true_and_chord_shrunk_disks(length, n_in, width
             on = np.abs(np.hypot(xy[:, 0] - cx, xy[:, 1]) - r) <= 1e-9 * max(r, 1.0)
             both = on[:-1] & on[1:]
             assert np.all(np.abs(np.diff(polar))[both] <= ARC_STEP_RAD * (1 + 1e-9))
+
+
+@settings(max_examples=150, deadline=None)
+@given(length=st.floats(1.0, 400.0), n_in=st.floats(0.0, 5.0), width=st.floats(0.5, 12.0),
+       r_u=st.just(0.0) | st.floats(1e-3, 60.0), r_v=st.just(0.0) | st.floats(1e-3, 60.0),
+       px=st.floats(-80.0, 480.0), py=st.floats(-40.0, 40.0))
+def test_point_to_strip_distance_is_exact(length, n_in, width, r_u, r_v, px, py):
+    """Closed-form point-to-carriageway distance against shapely on 4096-gon cuts of the same strip."""
+    from skydesign.geometry import Strips
+
+    n_out = n_in + width
+    one = lambda x: np.array([x], dtype=float)  # noqa: E731
+    strips = Strips(np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]), one(n_in), one(n_out),
+                    one(length), one(r_u), one(r_v))
+    if not strips.regular[0]:
+        return
+    got = strips.point_distance(np.array([[px, py]]), np.array([0]))[0]
+    import shapely
+
+    point = shapely.Point(px, py)
+    fine_out = _strip_minus_disks(length, n_in, n_out, r_u, r_v)  # within the true region
+    fine_in = _strip_minus_disks(length, n_in, n_out, r_u, r_v, shrink=1 - 1e-6)  # covers it (to 1e-6 r)
+    assert fine_in.distance(point) - 1e-9 <= got <= fine_out.distance(point) + 1e-9

@@ -505,14 +505,10 @@ def _airport_at_a_connection():
     return from_arrays([(0, 0, 30), (400, 0, 30), (400, 300, 30), (0, 0, 0)], [(0, 1), (1, 2), (3, 0)])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "skydesign/geometry.py: rule X approximates the connector's disk by a circumscribed 128-gon "
-    "(+0.03 % of D/2 = +3.4 mm) and the cut intersection disk by an inscribed one (-0.03 % of r_IT = "
-    "-4.3 mm); at the V bound r_IT = r_a + D/2 + margin the true clearance is r_a + 1 mm, so X reports "
-    "2.9967 < 3 and rejects the paper's least design (size says feasible, certify says not certified, "
-    "size --method exact says infeasible). Fix in geometry.py: an exact disk-to-region distance for "
-    "connectors and cut disks, or polygons whose error is below the margin."))
-def test_known_exact_check_rejects_the_paper_least_design_at_a_connector():
+def test_regression_exact_check_accepts_the_paper_least_design_at_a_connector():
+    # was: rule X drew the connector's disk as a circumscribed 128-gon (+3.4 mm) and measured to the
+    # cut intersection disk's inscribed chords (-4.3 mm), so it reported 2.9967 < r_a at a true 3.001
+    # and rejected the paper's least design; distances to cylinders are now closed forms
     net, params = _airport_at_a_connection(), Params()
     paper = size(net, params)
     assert paper.feasible
