@@ -88,12 +88,14 @@ def box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.nda
     no distance is computed. With ``same=True`` the two sets are one and each unordered pair is given
     once (i < j).
     """
-    tree = STRtree(shapely.box(lo_b[:, 0], lo_b[:, 1], hi_b[:, 0], hi_b[:, 1]))
     d = float(distance)
-    i, j = tree.query(shapely.box(lo_a[:, 0] - d, lo_a[:, 1] - d, hi_a[:, 0] + d, hi_a[:, 1] + d))
-    if same:
+    if same:  # one set: boxes grown by d/2 each intersect exactly when grown by d and not grown do
+        boxes = shapely.box(lo_a[:, 0] - d / 2, lo_a[:, 1] - d / 2, hi_a[:, 0] + d / 2, hi_a[:, 1] + d / 2)
+        i, j = STRtree(boxes).query(boxes)
         keep = i < j
-        i, j = i[keep], j[keep]
+        return i[keep].astype(np.int64), j[keep].astype(np.int64)
+    tree = STRtree(shapely.box(lo_b[:, 0], lo_b[:, 1], hi_b[:, 0], hi_b[:, 1]))
+    i, j = tree.query(shapely.box(lo_a[:, 0] - d, lo_a[:, 1] - d, hi_a[:, 0] + d, hi_a[:, 1] + d))
     return i.astype(np.int64), j.astype(np.int64)
 
 

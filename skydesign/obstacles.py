@@ -243,10 +243,11 @@ def airway_attribute(network, name: str) -> tuple:
     if G is None:
         return ("",) * network.n_airways
     multi = G.is_multigraph()
+    adj = G.adj  # the adjacency mapping: far cheaper per edge than the G.edges view
     out = []
     for refs in network.edge_refs:
         ref = refs[0]
-        data = G.edges[ref] if multi else G.edges[ref[0], ref[1]]
+        data = adj[ref[0]][ref[1]][ref[2]] if multi else adj[ref[0]][ref[1]]
         value = data.get(name)
         out.append("" if value is None else str(value))
     return tuple(out) if len(out) == network.n_airways else ("",) * network.n_airways
@@ -434,17 +435,18 @@ def certificate_allows(cert, paper: bool = False) -> CityAllows:
 
 def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW=None) -> CityAllows:
     net = design.network
-    pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(net.edges)}
+    # per-violation lookups, built only when there is something to explain
+    pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(net.edges)} if violations else {}
     rescued = set()
     shrank = np.zeros(net.n_nodes, dtype=bool)
-    acute_node = min_angles_deg(net) < ACUTE_DEG
+    acute_node = min_angles_deg(net) < ACUTE_DEG if violations else np.zeros(net.n_nodes, dtype=bool)
     if violations and any(c.rule in ("C1", "C2", "C3", "P2") for c in checks):
         r_IS_cf, r_IT_cf = opened_radii(design)
         rescued = _rescued(design, checks, r_IS_cf, r_IT_cf)
         shrank = r_IT_cf < design.r_IT * (1.0 - 1e-12)
     short = {pairs.get(tuple(sorted(net.index[x] for x in v.where["airway"])))
              for v in violations if v.rule == "C1" and v.label not in rescued and "airway" in v.where}
-    neighbours = _neighbours(net)
+    neighbours = _neighbours(net) if violations else []
     causes = []
     acc: dict = {c: {"rules": {}, "n": 0, "airways": set(), "nodes": set(), "acute": set(), "worst": None} for c in CAUSES}
     airway_cause = np.full(net.n_airways, "", dtype=object)
