@@ -299,17 +299,20 @@ def graphml_text(graph: nx.Graph, extra_graph: dict | None = None, extra_nodes: 
     keys: dict[tuple, str] = {}
     body: list[str] = []
 
+    heads: dict[tuple, str] = {}  # (name, scope, Python type) -> the opening <data> tag
+
     def add_data(attrs: dict, scope: str, indent: str) -> bool:
         for name, value in attrs.items():
-            key = keys.get((name, scope, type(value)))
-            if key is None:
-                kind = _xml_type(value)
-                if kind is None:
+            kind = type(value)
+            head = heads.get((name, scope, kind))
+            if head is None:
+                xml_type = _xml_type(value)
+                if xml_type is None:
                     return False
-                key = keys[(name, scope, type(value))] = f"d{len(keys)}"
-                kinds[key] = (name, scope, kind)
-            text = escape(value) if type(value) is str else str(value)
-            body.append(f'{indent}<data key="{key}">{text}</data>')
+                key = keys[(name, scope, kind)] = f"d{len(keys)}"
+                kinds[key] = (name, scope, xml_type)
+                head = heads[(name, scope, kind)] = f'{indent}<data key="{key}">'
+            body.append(head + (escape(value) if kind is str else str(value)) + "</data>")
         return True
 
     kinds: dict[str, tuple] = {}
