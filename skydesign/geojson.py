@@ -36,8 +36,6 @@ Vectorised: the shapes are shapely 2 array operations and the geometry text come
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import json
 import logging
 import math
@@ -50,6 +48,7 @@ from pyproj import CRS, Transformer
 from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements
 from skydesign.errors import InputError
+from skydesign.io import gc_paused
 from skydesign.network import KIND_NAMES
 
 log = logging.getLogger("skydesign")
@@ -543,19 +542,8 @@ def _text(geometry, layers, meta) -> str:
 
 def geojson_text(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None, crs: str = "wgs84") -> str:
     """The export of a design (and its certificate's violations) as GeoJSON text (see the module docstring)."""
-    with _no_gc():  # millions of short strings: the cyclic GC would rescan the whole graph again and again
+    with gc_paused():  # millions of short strings: the cyclic GC would rescan the whole graph again and again
         return _text(*_features(design, certificate, binding_r_IT, binding_r_IS, allows, crs))
-
-
-@contextlib.contextmanager
-def _no_gc():
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
 
 
 def design_features(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None,

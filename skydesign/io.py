@@ -5,6 +5,8 @@ Only this module, the report writer and the CLI touch the disk.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import hashlib
 import json
 import os
@@ -23,6 +25,23 @@ from skydesign.errors import InputError
 
 #: Largest GraphML file read by default (bytes). A whole city of 100k airways is ~60 MB.
 MAX_INPUT_BYTES = int(os.environ.get("SKYDESIGN_MAX_INPUT_BYTES", 1 << 30))
+
+
+@contextlib.contextmanager
+def gc_paused():
+    """Pause Python's cyclic garbage collector while building many small, acyclic containers.
+
+    Reading, validating or writing a city creates millions of dicts and strings; the collector would
+    rescan them again and again as they pile up (40 % of a 100k-airway read). Nothing built here
+    forms a cycle, so pausing it frees no less memory.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 @dataclass(frozen=True)
@@ -71,6 +90,11 @@ def parse_graph(data: bytes | str, source: str = "<string>") -> RawGraph:
         raise InputError(f"{source} is empty: give a GraphML network file")
     if b"\x00" in data[:4096] and not data.startswith((b"\xff\xfe", b"\xfe\xff")):
         raise InputError(f"{source} is binary, not GraphML text: give a GraphML network file")
+    with gc_paused():
+        return _parse_graph(data, source, sha256)
+
+
+def _parse_graph(data: bytes, source: str, sha256: str) -> RawGraph:
     try:
         root = defused_fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
     except DefusedXmlException as exc:
@@ -289,6 +313,11 @@ def graphml_text(graph: nx.Graph, extra_graph: dict | None = None, extra_nodes: 
     element-tree writer on a city; graphs with values other than str/int/float/bool, or with
     attribute defaults, go through networkx's writer.
     """
+    with gc_paused():
+        return _graphml_text(graph, extra_graph, extra_nodes, extra_edges, drop_defaults)
+
+
+def _graphml_text(graph: nx.Graph, extra_graph, extra_nodes, extra_edges, drop_defaults: bool) -> str:
     def fallback() -> str:
         return _networkx_graphml(with_attributes(graph, extra_graph, extra_nodes, extra_edges, drop_defaults))
 

@@ -19,7 +19,7 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
 from skydesign.errors import InputError
-from skydesign.io import RawGraph, read_graph
+from skydesign.io import RawGraph, gc_paused, read_graph
 
 log = logging.getLogger("skydesign")
 
@@ -320,6 +320,11 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
     """
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
+    with gc_paused():
+        return _build_network(raw, crs)
+
+
+def _build_network(raw: RawGraph, crs: str | None) -> Network:
     G = raw.graph
     problems = _Problems(raw.path)
     warnings: list[str] = []
