@@ -26,22 +26,27 @@ def _same(g1: nx.Graph, g2: nx.Graph) -> None:
         assert [type(v) for v in a1.values()] == [type(v) for v in a2.values()]
 
 
-@settings(max_examples=60, deadline=None)
-@given(kind=st.sampled_from([nx.Graph, nx.DiGraph, nx.MultiGraph, nx.MultiDiGraph]),
-       nodes=st.lists(st.tuples(names, st.dictionaries(names, values, max_size=3)), min_size=1, max_size=6,
-                      unique_by=lambda t: t[0]),
-       edges=st.lists(st.tuples(st.integers(0, 5), st.integers(0, 5), st.dictionaries(names, values, max_size=2)),
-                      max_size=8),
-       graph_attrs=st.dictionaries(names.filter(lambda s: s not in ("node_default", "edge_default")), values,
-                                   max_size=3))
-def test_graphml_text_reads_back_as_networkx_writes(kind, nodes, edges, graph_attrs):
-    G = kind()
-    G.graph.update(graph_attrs)
+@st.composite
+def random_graphs(draw, graph_attrs: bool = True) -> nx.Graph:
+    """Any of the four graph types, up to 6 nodes and 8 edges, with attributes of every plain type."""
+    G = draw(st.sampled_from([nx.Graph, nx.DiGraph, nx.MultiGraph, nx.MultiDiGraph]))()
+    if graph_attrs:
+        keys = names.filter(lambda s: s not in ("node_default", "edge_default"))
+        G.graph.update(draw(st.dictionaries(keys, values, max_size=3)))
+    nodes = draw(st.lists(st.tuples(names, st.dictionaries(names, values, max_size=3)), min_size=1, max_size=6,
+                          unique_by=lambda t: t[0]))
     for node, attrs in nodes:
         G.add_node(node, **attrs)
     ids = [n for n, _ in nodes]
-    for u, v, attrs in edges:
+    for u, v, attrs in draw(st.lists(st.tuples(st.integers(0, 5), st.integers(0, 5),
+                                               st.dictionaries(names, values, max_size=2)), max_size=8)):
         G.add_edge(ids[u % len(ids)], ids[v % len(ids)], **attrs)
+    return G
+
+
+@settings(max_examples=60, deadline=None)
+@given(G=random_graphs())
+def test_graphml_text_reads_back_as_networkx_writes(G):
     _same(nx.parse_graphml(graphml_text(G)), nx.parse_graphml(_networkx_graphml(G)))
 
 
@@ -90,19 +95,8 @@ def test_reader_builds_the_graph_networkx_builds(path):
 
 
 @settings(max_examples=60, deadline=None)
-@given(kind=st.sampled_from([nx.Graph, nx.DiGraph, nx.MultiGraph, nx.MultiDiGraph]),
-       nodes=st.lists(st.tuples(names, st.dictionaries(names, values, max_size=3)), min_size=1, max_size=6,
-                      unique_by=lambda t: t[0]),
-       edges=st.lists(st.tuples(st.integers(0, 5), st.integers(0, 5), st.dictionaries(names, values, max_size=2)),
-                      max_size=8),
-       edge_ids=st.booleans())
-def test_reader_matches_networkx_on_random_graphs(kind, nodes, edges, edge_ids):
-    G = kind()
-    for node, attrs in nodes:
-        G.add_node(node, **attrs)
-    ids = [n for n, _ in nodes]
-    for k, (u, v, attrs) in enumerate(edges):
-        G.add_edge(ids[u % len(ids)], ids[v % len(ids)], **attrs)
+@given(G=random_graphs(graph_attrs=False), edge_ids=st.booleans())
+def test_reader_matches_networkx_on_random_graphs(G, edge_ids):
     text = _networkx_graphml(G)
     if edge_ids and not G.is_multigraph():  # ids on edges of a simple graph become an "id" attribute
         text = text.replace("<edge ", '<edge id="e" ', 1)
