@@ -26,7 +26,6 @@ import numpy as np
 from skydesign import propositions as P
 from skydesign.design import Design
 from skydesign.errors import SolverFailure
-from skydesign.geometry import airway_z_range, point_segment_distance
 from skydesign.network import Network, TERMINATION
 from skydesign.params import Params
 
@@ -87,20 +86,7 @@ class ConvexResult:
 
 def _candidate_pairs(design: Design):
     """P2, C2, C3 candidates at a trial design (pairs that cannot fail there are left out)."""
-    net = design.network
-    p2 = P.p2_pairs(design)
-    a, b, _ = P.c2_pairs(design)
-    z = net.xyz[:, 2]
-    h = design.params.h_AW
-    gap2 = np.maximum(0.0, np.abs(z[a] - z[b]) - h)
-    v, e, _ = P.c3_pairs(design)
-    seg_a = net.xyz[net.edges[e, 0], :2]
-    seg_b = net.xyz[net.edges[e, 1], :2]
-    d_ve = point_segment_distance(net.xyz[v, :2], seg_a, seg_b)
-    zl, zh = airway_z_range(design)
-    gap3 = np.maximum(0.0, np.maximum(z[v] - h / 2 - zh[e], zl[e] - z[v] - h / 2))
-    d_ab = np.linalg.norm(net.xyz[a, :2] - net.xyz[b, :2], axis=1)
-    return p2, (a, b, d_ab, gap2), (v, e, d_ve, gap3)
+    return P.p2_pairs(design), P.c2_candidates(design), P.c3_candidates(design)
 
 
 def solve(

@@ -24,7 +24,7 @@ from skydesign.geometry import (
     prism_clearance,
     segment_distance,
 )
-from skydesign.network import CONNECTION, HUB, KIND_NAMES, TERMINATION, Network
+from skydesign.network import CONNECTION, KIND_NAMES, TERMINATION, Network
 
 #: sin(θ/2) below this is an angle too acute for a finite requirement (θ < 2e-9 rad): reported as a
 #: named problem ("airways leave in the same direction"), never as infinity.
@@ -276,8 +276,9 @@ def c1_fit(design: Design) -> Check:
 
 
 # --------------------------------------------------------------------------- C2, C3, P2 (pairs)
-def c2_pairs(design: Design):
-    """Candidate intersection pairs (u, v) not joined by an airway, with their clearance."""
+def c2_candidates(design: Design):
+    """Intersection pairs (u, v) not joined by an airway that C2 could fail at this design's radii:
+    their centres' horizontal distance and their cylinders' vertical gap."""
     net = design.network
     xy = net.xyz[:, :2]
     reach = 2.0 * float(design.r_IT.max(initial=0.0)) + design.params.r_a
@@ -285,10 +286,15 @@ def c2_pairs(design: Design):
     ends = np.sort(net.edges, axis=1)
     joined = np.isin(i * net.n_nodes + j, ends[:, 0] * net.n_nodes + ends[:, 1])
     i, j, d_xy = i[~joined], j[~joined], d_xy[~joined]
-    d2 = d_xy - design.r_IT[i] - design.r_IT[j]
     z = net.xyz[:, 2]
     gap = interval_gap(z[i] - design.h_IT[i] / 2, z[i] + design.h_IT[i] / 2, z[j] - design.h_IT[j] / 2, z[j] + design.h_IT[j] / 2)
-    return i, j, prism_clearance(d2, gap)
+    return i, j, d_xy, gap
+
+
+def c2_pairs(design: Design):
+    """Candidate intersection pairs (u, v) not joined by an airway, with their clearance."""
+    i, j, d_xy, gap = c2_candidates(design)
+    return i, j, prism_clearance(d_xy - design.r_IT[i] - design.r_IT[j], gap)
 
 
 def c2_intersections(design: Design) -> Check:
@@ -302,8 +308,9 @@ def c2_intersections(design: Design) -> Check:
     return Check("C2", "clearance", np.full(k, design.params.r_a), clearance, True, i, _ints(k), node2=j)
 
 
-def c3_pairs(design: Design):
-    """Candidate (node, foreign airway) pairs with a lower bound of their clearance."""
+def c3_candidates(design: Design):
+    """(node, foreign airway) pairs that C3 could fail at this design's radii: the node's horizontal
+    distance to the airway's centre line and the vertical gap between cylinder and airway."""
     net = design.network
     a, b = centre_line_ends_2d(design)
     xy = net.xyz[:, :2]
@@ -314,6 +321,12 @@ def c3_pairs(design: Design):
     z_lo, z_hi = airway_z_range(design)
     zv = net.xyz[v, 2]
     gap = interval_gap(zv - design.h_IT[v] / 2, zv + design.h_IT[v] / 2, z_lo[e], z_hi[e])
+    return v, e, d_xy, gap
+
+
+def c3_pairs(design: Design):
+    """Candidate (node, foreign airway) pairs with a lower bound of their clearance."""
+    v, e, d_xy, gap = c3_candidates(design)
     return v, e, prism_clearance(d_xy - design.r_IT[v] - design.reach[e], gap)
 
 

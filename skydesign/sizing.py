@@ -24,7 +24,6 @@ from skydesign import propositions as P
 from skydesign.certify import Certificate, certify
 from skydesign.design import Design
 from skydesign.errors import InputError
-from skydesign.geometry import airway_z_range, point_segment_distance
 from skydesign.network import TERMINATION, Network
 from skydesign.params import Params
 
@@ -266,7 +265,6 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
     length = network.length_m
     edges = network.edges
     cap = max(params.r_AW, float(np.median(length)) / 4.0, 1.0)
-    z = network.xyz[:, 2]
     h_IT = P.least_h_IT(network, params)
     vertical = network.vertical
     while True:
@@ -305,9 +303,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         take(i, lim, "P2")
         take(j, lim, "P2")
         # C2 pairs of intersections
-        a, b, _ = P.c2_pairs(trial)
-        d_ab = np.linalg.norm(network.xyz[a, :2] - network.xyz[b, :2], axis=1)
-        gap = np.maximum(0.0, np.abs(z[a] - z[b]) - params.h_AW)
+        a, b, d_ab, gap = P.c2_candidates(trial)
 
         def c2_ok(r):
             return np.hypot(np.maximum(0.0, d_ab - radius.at(a, r) - radius.at(b, r)), gap) > params.r_a
@@ -316,12 +312,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         np.minimum.at(per_node, a, lim)
         np.minimum.at(per_node, b, lim)
         # C3 pairs (node, foreign airway)
-        cv, ce, _ = P.c3_pairs(trial)
-        seg_a = network.xyz[edges[ce, 0], :2]
-        seg_b = network.xyz[edges[ce, 1], :2]
-        d_ve = point_segment_distance(network.xyz[cv, :2], seg_a, seg_b)
-        zl, zh = airway_z_range(trial)
-        gap3 = np.maximum(0.0, np.maximum(z[cv] - params.h_AW / 2 - zh[ce], zl[ce] - z[cv] - params.h_AW / 2))
+        cv, ce, d_ve, gap3 = P.c3_candidates(trial)
 
         def c3_ok(r):
             reach = np.where(vertical[ce], np.hypot(params.h_AW, 2 * r + r_IS[ce]) / 2, r + r_IS[ce] / 2)
