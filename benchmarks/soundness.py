@@ -516,7 +516,6 @@ def _add_levels(rng, xyz, edges, level_gap, airport_depth):
     edges = [tuple(e) for e in edges]
     nodes = rng.permutation(n)
     up = nodes[: max(1, int(rng.integers(1, max(2, n // 2 + 1))))]
-    rest = nodes[len(up):]
     top = {}
     for i in up:  # a node above, joined by a vertical connector
         top[int(i)] = len(xyz)

@@ -13,7 +13,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 from skydesign.network import from_arrays, read_network
 from skydesign.params import resolve_params

@@ -12,14 +12,14 @@ Methods (interface.md):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from skydesign import propositions as P
 from skydesign.design import Design
 from skydesign.geometry import exact_clearances
-from skydesign.network import KIND_NAMES, TERMINATION
+from skydesign.network import KIND_NAMES
 from skydesign.propositions import Check
 
 METHODS = ("paper", "exact", "both")

@@ -13,13 +13,11 @@ import numpy as np
 from skydesign import __version__
 from skydesign.certify import (
     Certificate,
-    _where,
     airway_requirements,
     check_label,
     node_requirements,
 )
 from skydesign.network import KIND_NAMES, Network
-from skydesign.propositions import RULE_TITLES
 
 SCHEMA_VERSION = "1"
 

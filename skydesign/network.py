@@ -528,7 +528,7 @@ def from_arrays(xyz, edges, node_ids=None, r_IT=None, h_IT=None, r_IS=None, kind
     if xyz.shape[1] == 2:
         xyz = np.column_stack([xyz, np.zeros(len(xyz))])
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    n, m = len(xyz), len(edges)
+    n = len(xyz)
     ids = node_ids if node_ids is not None else [str(i) for i in range(n)]
     G = nx.Graph()
     for i, node in enumerate(ids):

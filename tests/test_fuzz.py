@@ -9,7 +9,6 @@ and an XML bomb.
 from __future__ import annotations
 
 import logging
-import resource
 import subprocess
 import sys
 import time

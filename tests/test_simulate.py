@@ -136,7 +136,7 @@ def test_one_uav_reaches_finishing_line_at_its_speed(straight):
 
 
 def test_head_on_in_opposite_carriageways_never_interact(straight):
-    v, l = 7.0, 5.0
+    v = 7.0
     single = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(v,)))
     pair = simulate(straight, SwarmSettings(uavs=2, routes=(("0", "1"), ("1", "0")), speeds_mps=(v, v), sample_hz=20))
     assert pair.metrics["status"] == "pass"

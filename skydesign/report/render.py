@@ -26,7 +26,6 @@ from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements
 from skydesign.formats import _num, airway_rows, node_rows
 from skydesign.io import write_text_atomic
-from skydesign.network import KIND_NAMES
 from skydesign.pipeline import short_simulation
 from skydesign.propositions import RULE_TITLES
 from skydesign.report import mapdata, svg
@@ -353,7 +352,7 @@ def _simulation_sentence(metrics: dict, r_a: float) -> str:
         parts.append(f"UAVs in different carriageways came {float(cross):.3f} m apart (they must stay more than r_a = {r_a:g} m apart)")
     elif "min_separation_cross_m" in metrics:
         radius = metrics.get("search_radius_m")
-        parts.append(f"UAVs in different carriageways never came within "
+        parts.append("UAVs in different carriageways never came within "
                      + (f"{float(radius):.3g} m" if radius is not None else "the search radius") + f" (r_a = {r_a:g} m)")
     if metrics.get("collisions") is not None:
         parts.append(f"{metrics['collisions']} collision(s)")

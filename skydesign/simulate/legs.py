@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.design import Design
-from skydesign.network import CONNECTION, TERMINATION
+from skydesign.network import CONNECTION
 
 STRAIGHT, RING = 0, 1
 #: Mode codes recorded per UAV and sample.

@@ -27,7 +27,6 @@ from scipy.spatial import cKDTree
 
 from skydesign.design import Design
 from skydesign.errors import InputError
-from skydesign.simulate.control import dot3
 from skydesign.simulate.kernel import choose
 from skydesign.simulate.legs import ARRIVED, HIGHWAY, MODE_NAMES, RING, WAITING, WAYPOINT, LegBuilder
 from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean
