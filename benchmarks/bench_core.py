@@ -3,8 +3,9 @@
     python benchmarks/bench_core.py [--sizes 1000 10000 100000] [--convex-max 10000]
 
 For each city (a jittered square grid of blocks, deterministic) it writes a GraphML file and prints
-the time of each stage, the ratio of each to networkx's own parse of the same file, and the peak
-RSS of ``skydesign size`` run as a separate process.
+the time of each stage, the ratio of each to networkx's own parse of the same file, and the wall
+time and peak RSS of ``skydesign size`` run as a separate process (also against a process that
+only imports networkx and parses the file).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import argparse
 import math
 import platform
-import resource
 import subprocess
 import sys
 import tempfile
@@ -49,11 +49,32 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - t
 
 
-def child_peak_rss_mb(cmd) -> tuple[float, float]:
+#: Runs ``python -m skydesign ...`` and prints the process's own peak RSS at exit: VmHWM of its memory
+#: map, which starts anew at exec (ru_maxrss does not: it would count the pages of this big parent
+#: that the forked child held before it exec'd).
+_LAUNCH = ("import atexit, runpy, sys\n"
+           "def peak():\n"
+           "    hwm = [l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')]\n"
+           "    print('peak_rss_kb', hwm[0] if hwm else 'nan', file=sys.stderr)\n"
+           "atexit.register(peak)\n"
+           "sys.argv = ['skydesign'] + sys.argv[1:]\n"
+           "runpy.run_module('skydesign', run_name='__main__')\n")
+
+
+def child_peak_rss_mb(args) -> tuple[float, float]:
+    """Wall time and peak RSS of ``skydesign ARGS`` run as a separate process."""
     t = time.perf_counter()
-    subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    done = subprocess.run([sys.executable, "-c", _LAUNCH, *args], check=False, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t
-    return wall, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    peak = [line.split()[1] for line in done.stderr.splitlines() if line.startswith("peak_rss_kb")]
+    return wall, float(peak[-1]) / 1024.0 if peak else float("nan")
+
+
+def process_wall_s(code: str) -> float:
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True)
+    return time.perf_counter() - t
 
 
 def main() -> None:
@@ -104,11 +125,14 @@ def main() -> None:
                 solved, t_cvx = timed(convex.solve, net, params, design)
                 stages.append(("convex: cvxpy compile", solved.compile_s))
                 stages.append(("convex: Clarabel solve", solved.solve_s))
-            wall, rss = child_peak_rss_mb([sys.executable, "-m", "skydesign", "size", str(path), "--no-report",
-                                           "--no-simulate", "-q", "-o", str(Path(tmp) / f"out_{n}.graphml")])
+            wall, rss = child_peak_rss_mb(["size", str(path), "--no-report", "--no-simulate", "-q",
+                                           "-o", str(Path(tmp) / f"out_{n}.graphml")])
+            t_nx_process = process_wall_s(f"import networkx; networkx.read_graphml({str(path)!r})")
+            stages.append(("networkx parse (process)", t_nx_process))
             stages.append(("skydesign size CLI (process)", wall))
             for name, t in stages:
                 print(f"{m:>8} {name:<28} {t:>9.3f} {t / t_nx:>8.2f}")
+            print(f"{m:>8} {'size CLI / nx parse process':<28} {wall / t_nx_process:>9.2f}")
             print(f"{m:>8} {'peak RSS of size CLI (MB)':<28} {rss:>9.0f}")
             rows.append((m, t_read + t_build + t_size))
     if len(rows) >= 2:
