@@ -134,3 +134,38 @@ def test_graphml_text_extras_are_written_as_if_set_on_a_copy(kind):
     assert back.nodes["a"]["r_IT"] == 12.5 and back.graph["method"] == "paper"
     assert (back.edges["a", "b", 0] if back.is_multigraph() else back.edges["a", "b"])["r_IS"] == 3.0
     assert "r_IT" not in G.nodes["a"]  # the input graph is left as it was
+
+
+# --------------------------------------------------------------------------- nothing lost
+def test_an_interrupted_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    import os
+
+    from skydesign.io import write_text_atomic
+
+    out = tmp_path / "city.sized.graphml"
+    out.write_text("the previous result\n")
+
+    def interrupted(fd):
+        raise KeyboardInterrupt  # Ctrl-C while the new text is being flushed to disk
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_text_atomic(out, "half of a new result")
+    assert out.read_text() == "the previous result\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["city.sized.graphml"]
+
+
+def test_cli_says_when_the_output_folder_cannot_be_written(tmp_path):
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("a file where the output folder should be\n")
+    net = ROOT.parent / "cases" / "city16.graphml"
+    before = net.read_bytes()
+    proc = subprocess.run([sys.executable, "-m", "skydesign", "size", str(net), "--no-report", "--no-simulate", "-q",
+                           "-o", str(blocker / "out.graphml")], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "cannot write" in proc.stderr and "choose a writable folder" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert net.read_bytes() == before
