@@ -6,10 +6,15 @@
 - city16.graphml: a 16-node city-like network in the spirit of the paper's 80-UAV simulation
   (the paper's network is not published): a central five-way hub "16" with irregular angles, a ring
   of eight hubs and connections 300 m out, and seven airports beyond it.
+- hub6x3.graphml: a hub-saturating case (built for skydesign, not from the paper): one hub "H" with six
+  300 m arms at 60 degrees, each ending in a fork "F1".."F6" that joins three airports 150 m out (at
+  -60, 0 and +60 degrees), so that 88 % of the routes (all but those between airports of one arm) cross
+  the hub and the 18 airports together can release UAVs faster than the hub can pass them.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import networkx as nx
@@ -48,8 +53,27 @@ def city16() -> nx.Graph:
     return G
 
 
+def hub6x3() -> nx.Graph:
+    G = nx.Graph(r_a=3.0, r_AW=9.0, h_AW=9.0, name="six arms of three airports round one hub (skydesign hub-saturating case)")
+    G.add_node("H", x=0.0, y=0.0)
+    arm_m, branch_m = 300.0, 150.0
+    for k in range(6):
+        theta = math.radians(60.0 * k)
+        fork = f"F{k + 1}"
+        fx, fy = arm_m * math.cos(theta), arm_m * math.sin(theta)
+        G.add_node(fork, x=round(fx, 6), y=round(fy, 6))
+        G.add_edge("H", fork)
+        for j, turn_deg in enumerate((-60.0, 0.0, 60.0)):
+            phi = theta + math.radians(turn_deg)
+            port = f"A{k + 1}{'abc'[j]}"
+            G.add_node(port, x=round(fx + branch_m * math.cos(phi), 6), y=round(fy + branch_m * math.sin(phi), 6),
+                       kind="termination")
+            G.add_edge(fork, port)
+    return G
+
+
 def main() -> None:
-    for name, build in (("flight_experiment", flight_experiment), ("city16", city16)):
+    for name, build in (("flight_experiment", flight_experiment), ("city16", city16), ("hub6x3", hub6x3)):
         path = HERE / f"{name}.graphml"
         nx.write_graphml(build(), path)
         print(f"wrote {path}")
