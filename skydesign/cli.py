@@ -276,20 +276,13 @@ def _size_summary(result) -> str:
 def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_first, report_path, json_path, quiet, config_path, crs, **kwargs):
     """Fly UAVs through a sized NETWORK (exit 0 when every simulation check held, 1 otherwise)."""
     from skydesign import pipeline
-    from skydesign.design import design_from_network
     from skydesign.simulate import SwarmSettings
     from skydesign.simulate import simulate as run_swarm
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
     net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
-    if size_first:
-        sized = pipeline.size(net, params)
-        if not sized.feasible:
-            raise InputError(f"{network} is infeasible with these parameters ({len(sized.violations)} violations): run skydesign size to see why")
-        design = sized.design
-    else:
-        design = design_from_network(net, params, r_IT=r_IT, r_IS=r_IS)
+    design = pipeline.simulation_design(net, params, size_first=size_first, r_IT=r_IT, r_IS=r_IS)
     settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub)
     last = [-1.0]
 
