@@ -202,3 +202,11 @@ def test_lonlat_warning_and_crs(tmp_path):
 def test_version():
     code, out, _ = run("--version")
     assert code == 0 and "skydesign" in out
+
+
+def test_simulate_size_first_refuses_an_infeasible_network():
+    net = Path(__file__).resolve().parent.parent / "cases" / "flight_experiment.graphml"
+    code, out, err = run("simulate", net, "--size", "--uavs", "2", "-q")
+    assert code == 2
+    assert "is infeasible with these parameters" in err and "run skydesign size to see why" in err
+    assert "Traceback" not in err
