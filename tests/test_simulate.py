@@ -14,7 +14,7 @@ from skydesign.errors import InputError
 from skydesign.network import from_arrays
 from skydesign.params import Params
 from skydesign.simulate import METRIC_KEYS, SwarmSettings, simulate
-from skydesign.simulate.control import avoidance, barrier_push, bump, curb_terms, smooth_min1
+from skydesign.simulate.control import avoidance, barrier_push, bump, curb_terms, lag_barrier, smooth_min1
 from skydesign.simulate.legs import ROTARY, LegBuilder
 from skydesign.sizing import size
 
@@ -195,6 +195,78 @@ def test_priority_decides_who_yields_not_whether_the_barrier_applies(speeds, spa
     assert _lateral_span(ranked, 0) > 1.0  # the lower one stepped aside
     assert _lateral_span(ranked, 1) < _lateral_span(equal, 1)
     assert _lateral_span(ranked, 1) < 0.6 * _lateral_span(ranked, 0)
+
+
+# ----------------------------------------------------------------------------- vehicle lag (issue 4 (c))
+def test_lag_barrier_acts_only_where_true_positions_are_closer():
+    """Zero where the true positions are at least as far apart as the filtered ones; else away, and unbounded."""
+    r_lag = 2 * R_S + 0.25 * (R_A - 2 * R_S)
+    I, J, w = np.array([0]), np.array([1]), np.array([1.0])
+    xi = np.array([[0.0, 0.0, 0.0], [2.6, 0.0, 0.0]])
+    for gap in (2.6, 2.7, 3.5):  # true positions as far or farther: nothing
+        p = np.array([[0.0, 0.0, 0.0], [0.0, gap, 0.0]])
+        assert np.all(lag_barrier(p, xi, I, J, w, w, R_S, r_lag) == 0)
+    direction = np.array([0.0, 1.0, 0.0])
+    sizes = []
+    for gap in (2.2, 2.1, 2.01, 2.0001):
+        p = np.array([[0.0, 0.0, 0.0], gap * direction])
+        u = lag_barrier(p, xi, I, J, w, w, R_S, r_lag)
+        assert u[0] @ direction < 0 < u[1] @ direction  # along p_i - p_j, each away from the other
+        sizes.append(u[1] @ direction)
+    assert np.all(np.diff(sizes) > 0) and sizes[-1] > 1e3
+
+
+def _head_on(kernel, lag_on, offset_m, speed_mps=10.0, l_per_s=3.5, time_s=3.0):
+    """Two UAVs flying head-on along one lane with no walls, ``offset_m`` apart sideways, through the
+    sub-step ``kernel``; returns the smallest true and filtered separations and the final state."""
+    from skydesign.simulate.legs import STRAIGHT
+
+    r_s, r_a, n = R_S, R_A, 2
+    dts = 0.0125  # 2 v dt_sub = 0.25 (r_a - 2 r_s), as the simulator steps 10 m/s
+    p = np.array([[-15.0, 0.0, 0.0], [15.0, offset_m, 0.0]])
+    v = np.array([[speed_mps, 0.0, 0.0], [-speed_mps, 0.0, 0.0]])
+    t = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    nr = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    z3, inf, zero = np.zeros((n, 3)), np.full(n, np.inf), np.zeros(n)
+    vm = np.full(n, speed_mps)
+    I, J = np.array([0]), np.array([1])
+    wq = vm[:1] * float(lag_on)
+    a = math.exp(-l_per_s * dts)
+    consts = np.array([l_per_s, dts, a, (1.0 - a) / l_per_s, r_s, r_a, 2 * r_s + 0.5 * (r_a - 2 * r_s), 0.5,
+                       0.5 / dts, 2 * r_s + 0.25 * (r_a - 2 * r_s)])
+    d_p = d_xi = np.inf
+    for _ in range(int(round(time_s / dts))):
+        kernel(p, v, np.ones(n, dtype=bool), np.full(n, STRAIGHT, dtype=np.int8), z3, t.copy(), nr.copy(),
+               np.tile([0.0, 0.0, 1.0], (n, 1)), -inf, inf, -inf, inf, inf, z3, z3, np.full(n, 1e9), z3, z3, zero,
+               zero, np.full(n, -1), zero, zero, vm, vm, I, J, vm[I], vm[J], zero[:1], zero[:1], I, J, wq, wq.copy(),
+               consts, False, np.zeros(n, dtype=bool), np.zeros(1, dtype=bool))
+        xi = p + v / l_per_s
+        d_p = min(d_p, float(np.linalg.norm(p[0] - p[1])))
+        d_xi = min(d_xi, float(np.linalg.norm(xi[0] - xi[1])))
+    return d_p, d_xi, p, v
+
+
+@pytest.mark.parametrize("offset_m", [0.0, 0.75, 1.0, 1.25, 1.4])
+def test_true_positions_kept_apart_when_the_vehicle_lags(offset_m):
+    """Issue 4 (c): the barrier on filtered positions holds them >= 2.75 m apart here, but the vehicles
+    lag them by v / l (10 m/s at l = 3.5 /s, an accepted setting: 2.9 m), and passing head-on at
+    1.25 m offset their true positions came to 1.93 m (below 2 r_s = 2 m) before the lag barrier;
+    on hub6x3 the same mechanism gave the sweep's collisions (1.95-1.99 m, filtered >= 2.45 m)."""
+    from skydesign.simulate.kernel import substep_numpy
+
+    d_p, d_xi, _, _ = _head_on(substep_numpy, True, offset_m)
+    assert d_xi >= 2.75  # the filtered barrier was never the problem
+    assert d_p >= 2 * R_S
+
+
+def test_lag_barrier_compiled_gives_the_same_numbers():
+    pytest.importorskip("numba")
+    from skydesign.simulate._compiled import substep_numba
+    from skydesign.simulate.kernel import substep_numpy
+
+    a = _head_on(substep_numpy, True, 1.25)
+    b = _head_on(substep_numba, True, 1.25)
+    assert a[:2] == b[:2] and np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3])
 
 
 # ----------------------------------------------------------------------------- rotary island

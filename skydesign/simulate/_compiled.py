@@ -61,7 +61,7 @@ def _barrier(x, r_in, r_a):
 @njit(cache=True)
 def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, ck,
-                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, consts, waypoint, fin, hit):
+                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
     lrate = consts[0]
     dts = consts[1]
     a_zoh = consts[2]
@@ -71,6 +71,7 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     r_near = consts[6]
     share = consts[7]
     rate = consts[8]
+    r_lag = consts[9]
     n = p.shape[0]
     xi = np.empty((n, 3))
     u = np.empty((n, 3))
@@ -184,12 +185,47 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         acc_j[j, 0] += vj0
         acc_j[j, 1] += vj1
         acc_j[j, 2] += vj2
+    # ---- `control.lag_barrier` on true positions (PP pairs, pair order, I sums then J sums)
+    acq_i = np.zeros((n, 3))
+    acq_j = np.zeros((n, 3))
+    for m in range(IP.shape[0]):
+        i = IP[m]
+        j = JP[m]
+        if not (live[i] and live[j]):
+            continue
+        c0 = p[i, 0] - p[j, 0]
+        c1 = p[i, 1] - p[j, 1]
+        c2 = p[i, 2] - p[j, 2]
+        x = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not x < r_lag:
+            continue
+        e0 = xi[i, 0] - xi[j, 0]
+        e1 = xi[i, 1] - xi[j, 1]
+        e2 = xi[i, 2] - xi[j, 2]
+        xx = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        push = _barrier(x, 2.0 * r_s, r_lag) - _barrier(xx, 2.0 * r_s, r_lag)
+        if not push > 0.0:
+            continue
+        ci = push * wq_i[m]
+        cj = push * wq_j[m]
+        if x < _FLOOR:
+            n0, n1, n2 = 1.0, 0.0, 0.0
+        else:
+            n0 = c0 / x
+            n1 = c1 / x
+            n2 = c2 / x
+        acq_i[i, 0] += ci * n0
+        acq_i[i, 1] += ci * n1
+        acq_i[i, 2] += ci * n2
+        acq_j[j, 0] += -cj * n0
+        acq_j[j, 1] += -cj * n1
+        acq_j[j, 2] += -cj * n2
     # ---- saturation, zero-order hold, finishing lines
     sp = np.empty(n)
     for i in range(n):
-        a0 = u[i, 0] + (acc_i[i, 0] + acc_j[i, 0])
-        a1 = u[i, 1] + (acc_i[i, 1] + acc_j[i, 1])
-        a2 = u[i, 2] + (acc_i[i, 2] + acc_j[i, 2])
+        a0 = (u[i, 0] + (acc_i[i, 0] + acc_j[i, 0])) + (acq_i[i, 0] + acq_j[i, 0])
+        a1 = (u[i, 1] + (acc_i[i, 1] + acc_j[i, 1])) + (acq_i[i, 1] + acq_j[i, 1])
+        a2 = (u[i, 2] + (acc_i[i, 2] + acc_j[i, 2])) + (acq_i[i, 2] + acq_j[i, 2])
         norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
         scale = min(1.0, vm[i] / max(norm, _FLOOR))
         if live[i]:

@@ -9,6 +9,10 @@ the barrier form of the note::
 with ``r_in = 2 r_s`` between UAVs and ``r_in = r_s`` at walls. ``-V'(x) >= 0`` for every ``x > 0``
 (``sigma' <= 0`` and ``D' >= eps > 0``), so the term always pushes *away*; `barrier_push` returns it
 normalised by ``(r_a - r_in)**2`` so that a gain in m/s sets its size at every scale.
+
+The barrier on ``xi`` keeps the filtered positions ``2 r_s`` apart; the vehicles lag them by
+``v / l``, so `lag_barrier` adds the same barrier on the true positions, in the innermost part of
+the band, wherever the lag brings them closer than the filtered ones.
 """
 
 from __future__ import annotations
@@ -128,6 +132,54 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
         cos_j = dot3(unit, np.take(t, J, axis=0))
         vi -= (side_share * ci * cos_i)[:, None] * np.take(n_right, I, axis=0)
         vj -= (side_share * cj * cos_j)[:, None] * np.take(n_right, J, axis=0)
+    for k in range(3):
+        out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
+    return out
+
+
+def lag_barrier(p: np.ndarray, xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray,
+                weight_j: np.ndarray, r_s: float, r_near: float) -> np.ndarray:
+    """The barrier on true positions where the vehicle lag brings them closer than the filtered ones.
+
+    The avoidance barrier acts on ``xi`` and keeps ``|xi_i - xi_j| >= 2 r_s``, but the vehicles are
+    at ``p = xi - v / l``: ``p_i - p_j = xi_i - xi_j - (v_i - v_j) / l``, up to ``2 v_max / l`` (4 m
+    at 10 m/s and ``l = 5``) closer than the filtered positions, four times the band
+    ``r_a - 2 r_s``. Measured on hub6x3: collisions at 1.95-1.99 m between UAVs whose filtered
+    positions never came within 2.45 m (relative speeds of 10-11 m/s, UAVs crossing at a rotary
+    or converging on a waypoint). The term, for pairs ``(I, J)`` listed on true positions, is::
+
+        u_i = w_ij max(0, push(|p_ij|) - push(|xi_ij|)) (p_i - p_j) / |p_ij|
+
+    with ``push`` the barrier of `barrier_push` over the inner band ``2 r_s .. r_near``. It is zero
+    where the true positions are at least as far apart as the filtered ones (the ``xi`` barrier then
+    binds), so it changes nothing in steady lanes or while closing in; it is continuous, and grows
+    without bound as ``|p_ij| -> 2 r_s`` while ``|xi_ij|`` stays above, so the true positions are
+    kept apart too. It is mutual (weights are the UAVs' gains whatever their priorities): a safety
+    barrier, not a yielding rule.
+    """
+    n = len(p)
+    out = np.zeros((n, 3))
+    if len(I) == 0:
+        return out
+    dp = np.take(p, I, axis=0) - np.take(p, J, axis=0)
+    xp = np.sqrt(dot3(dp, dp))
+    near = xp < r_near
+    if not np.any(near):
+        return out
+    dx = np.take(xi, I, axis=0) - np.take(xi, J, axis=0)
+    xx = np.sqrt(dot3(dx, dx))
+    I, J, dp, xp, xx = I[near], J[near], dp[near], xp[near], xx[near]
+    push = barrier_push(xp, 2.0 * r_s, r_near) - barrier_push(xx, 2.0 * r_s, r_near)
+    hot = push > 0.0
+    if not np.any(hot):
+        return out
+    I, J, dp, xp, push = I[hot], J[hot], dp[hot], xp[hot], push[hot]
+    ci = push * weight_i[near][hot]
+    cj = push * weight_j[near][hot]
+    unit = dp / np.maximum(xp, NORM_FLOOR_M)[:, None]
+    unit[xp < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
+    vi = ci[:, None] * unit
+    vj = -cj[:, None] * unit
     for k in range(3):
         out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
     return out

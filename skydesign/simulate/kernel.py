@@ -17,8 +17,9 @@ Arguments of both, in order: ``p, v`` (n, 3) positions and velocities (updated i
 cyl_R, C, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi`` (``T`` and ``Nn`` are
 rewritten in place on rotary legs); ``vm, ck`` (n,) maximum speed and curb gain; the avoidance
 pairs ``IX, JX`` on filtered positions with their gains ``wf_i, wf_j`` (full band) and ``wn_i,
-wn_j`` (inner band up to ``r_near``); the separation pairs ``IP, JP`` on true positions;
-``consts = (l, dt_sub, a_zoh, b_zoh, r_s, r_a, r_near, side_share, midline_rate)``; ``waypoint``;
+wn_j`` (inner band up to ``r_near``); the separation pairs ``IP, JP`` on true positions with the
+gains ``wq_i, wq_j`` of the lag barrier (`control.lag_barrier`, band up to ``r_lag``);
+``consts = (l, dt_sub, a_zoh, b_zoh, r_s, r_a, r_near, side_share, midline_rate, r_lag)``; ``waypoint``;
 and the outputs ``fin`` (n,) bool and ``hit`` (len(IP),) bool (pair closer than ``2 r_s``).
 They return ``(step_min, step_cross)``: the smallest separation of a live pair (and of a live pair
 in different carriageways) among the distances ``<= r_a``, ``inf`` if none.
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, dot3, sat
+from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, dot3, lag_barrier, sat
 from skydesign.simulate.legs import RING
 
 #: Environment variable choosing the sub-step: ``auto`` (default), ``numba`` or ``numpy``.
@@ -43,9 +44,9 @@ AUTO_MIN_UAVS = 500
 
 def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, ck,
-                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, consts, waypoint, fin, hit):
+                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
     """The reference sub-step (see the module docstring for the arguments)."""
-    lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, share, rate = (float(c) for c in consts)
+    lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, share, rate, r_lag = (float(c) for c in consts)
     ring = kind == RING
     any_ring = bool(ring.any())
     xi = p + v / lrate
@@ -74,6 +75,11 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         lv = (live[IX] & live[JX]).astype(float)
         wf_i, wf_j, wn_i, wn_j = wf_i * lv, wf_j * lv, wn_i * lv, wn_j * lv
     u += avoidance(xi, IX, JX, wf_i, wf_j, r_s, r_a, wn_i, wn_j, r_near, T, Nn, share)
+    if len(IP):
+        if not live.all():
+            lq = (live[IP] & live[JP]).astype(float)
+            wq_i, wq_j = wq_i * lq, wq_j * lq
+        u += lag_barrier(p, xi, IP, JP, wq_i, wq_j, r_s, r_lag)
     vc = sat(u, vm)
     vc[~live] = 0.0
     p_new = p + vc * dts + (v - vc) * b_zoh

@@ -39,6 +39,10 @@ log = logging.getLogger("skydesign")
 #: ahead (toward its right) of another one.
 OVERTAKE_SHARE = 0.5
 
+#: Share of the avoidance band ``r_a - 2 r_s`` (from its inner edge) in which the lag barrier on
+#: true positions acts (`skydesign.simulate.control.lag_barrier`).
+LAG_BAND_SHARE = 0.25
+
 _FIELDS3 = ("A", "t", "n", "b", "exit_t", "exit_n", "wp")
 _FIELDS1 = ("kind", "mode", "s_end", "lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R", "exit_lo", "exit_hi",
             "cw", "s_lo", "s_hi", "airway", "airway2", "node", "node2")
@@ -198,6 +202,9 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     K = choose(N)
     kernel = K.substep
     r_near = 2.0 * r_s + 0.5 * (r_a - 2.0 * r_s)
+    # the lag barrier on true positions (control.lag_barrier) acts last, in the innermost quarter of
+    # the band: a safety barrier, it leaves who yields to the priorities and right of way
+    r_lag = 2.0 * r_s + LAG_BAND_SHARE * (r_a - 2.0 * r_s)
     waypoint = settings.mode == "waypoint"
 
     # duration bound
@@ -230,7 +237,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     prio = traffic.priority
     avoid_k = settings.avoid_gain * vmax
     curb_k = settings.curb_gain * vmax
-    consts = np.array([lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, OVERTAKE_SHARE, 0.5 / dts])
+    consts = np.array([lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, OVERTAKE_SHARE, 0.5 / dts, r_lag])
 
     # ---- the UAVs in flight ("slots"), kept from one list build to the next; arrived ones stay
     # in their slot (live = False) until the next build, departures are appended
@@ -315,7 +322,9 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         full_i = (pr[IX] <= pr[JX]) & (local[IX] <= local[JX])
         full_j = (pr[JX] <= pr[IX]) & (local[JX] <= local[IX])
         aki, akj = ak[IX], ak[JX]
-        return (IX, JX, aki * full_i, akj * full_j, aki * ~full_i, akj * ~full_j)
+        # the barrier on true positions (pairs of PP): mutual, whatever the priorities
+        wq_i, wq_j = ak[S.PP[:, 0]], ak[S.PP[:, 1]]
+        return (IX, JX, aki * full_i, akj * full_j, aki * ~full_i, akj * ~full_j, wq_i, wq_j)
 
     t = 0.0
     step = 0
@@ -351,18 +360,18 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         if na:
             F = S.F
             local = right_of_way(F, S.p)
-            IX, JX, wf_i, wf_j, wn_i, wn_j = weights(local)
+            IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j = weights(local)
             fin = np.zeros(len(S.idx), dtype=bool)
             for sub in range(n_sub):
                 if sub and sub % check_every == 0 and lists_stale(min(check_every, n_sub - sub) * dts):
                     build_lists()  # same slots; the weights follow the new pairs
-                    IX, JX, wf_i, wf_j, wn_i, wn_j = weights(local)
+                    IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j = weights(local)
                 IP, JP = S.PP[:, 0], S.PP[:, 1]
                 hit = np.zeros(len(IP), dtype=bool)
                 m, mc = kernel(S.p, S.v, S.live, F["kind"], F["A"], F["t"], F["n"], F["b"], F["lat_lo"], F["lat_hi"],
                                F["b_lo"], F["b_hi"], F["cyl_R"], F["C"], F["wp"], F["s_end"], F["exit_t"],
                                F["exit_n"], F["exit_lo"], F["exit_hi"], F["cw"], F["s_lo"], F["s_hi"], S.vm, S.ck,
-                               IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, consts, waypoint, fin, hit)
+                               IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit)
                 step_min = min(step_min, m)
                 step_cross = min(step_cross, mc)
                 if m < 2.0 * r_s:
