@@ -238,7 +238,7 @@ def _head_on(kernel, lag_on, offset_m, speed_mps=10.0, l_per_s=3.5, time_s=3.0):
     for _ in range(int(round(time_s / dts))):
         kernel(p, v, np.ones(n, dtype=bool), np.full(n, STRAIGHT, dtype=np.int8), z3, t.copy(), nr.copy(),
                np.tile([0.0, 0.0, 1.0], (n, 1)), -inf, inf, -inf, inf, inf, z3, z3, np.full(n, 1e9), z3, z3, zero,
-               zero, np.full(n, -1), zero, zero, vm, vm, I, J, vm[I], vm[J], zero[:1], zero[:1], I, J, wq, wq.copy(),
+               zero, np.full(n, -1), zero, zero, vm, vm, vm, I, J, vm[I], vm[J], zero[:1], zero[:1], I, J, wq, wq.copy(),
                consts, False, np.zeros(n, dtype=bool), np.zeros(1, dtype=bool))
         xi = p + v / l_per_s
         d_p = min(d_p, float(np.linalg.norm(p[0] - p[1])))
@@ -267,6 +267,36 @@ def test_lag_barrier_compiled_gives_the_same_numbers():
     a = _head_on(substep_numpy, True, 1.25)
     b = _head_on(substep_numba, True, 1.25)
     assert a[:2] == b[:2] and np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3])
+
+
+# ----------------------------------------------------------------------------- give way (issue 4 (b))
+def test_a_uav_that_gives_way_does_not_press_on():
+    """Issue 4 (b): a ring UAV yielding to a leaving UAV straight ahead kept pushing into it (pinned at
+    the outer wall, it then blocked that UAV, and the ring locked). Its line term now fades to zero at
+    2 r_s straight ahead; abeam, behind, beyond r_a, or when it has the right of way, it is untouched."""
+    from skydesign.simulate.swarm import give_way
+
+    t = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    ring, A = np.zeros(2, dtype=bool), np.zeros((2, 3))
+    I, J, live = np.array([0]), np.array([1]), np.ones(2, dtype=bool)
+    local = np.array([1, 2])  # UAV 0 (ring) yields to UAV 1 (leaving)
+
+    def g(other_xy):
+        xi = np.array([[0.0, 0.0, 0.0], [*other_xy, 0.0]])
+        return give_way(xi, t, ring, A, local, I, J, live, R_S, R_A)
+
+    assert np.allclose(g((2 * R_S, 0.0)), [0.0, 1.0])  # straight ahead at 2 r_s: stops pressing
+    assert np.allclose(g((R_A, 0.0)), [1.0, 1.0]) and np.allclose(g((R_A + 1, 0.0)), [1.0, 1.0])
+    assert np.allclose(g((0.0, 2.2)), [1.0, 1.0])  # abeam
+    assert np.allclose(g((-2.2, 0.0)), [1.0, 1.0])  # behind
+    ahead = [g((x, 0.0))[0] for x in np.linspace(2 * R_S, R_A, 11)]
+    assert np.all(np.diff(ahead) > 0)  # fades smoothly with the distance
+    oblique = g((2.2 * math.cos(0.5), 2.2 * math.sin(0.5)))[0]
+    assert g((2.2, 0.0))[0] < oblique < 1.0  # and with the angle
+    # on a ring, the direction of travel is the tangent at xi (counter-clockwise about A)
+    xi = np.array([[20.0, 0.0, 0.0], [20.0, 2.2, 0.0]])
+    gr = give_way(xi, np.zeros((2, 3)), np.array([True, False]), A, local, I, J, live, R_S, R_A)
+    assert gr[0] < 0.5 and gr[1] == 1.0
 
 
 # ----------------------------------------------------------------------------- rotary island

@@ -60,7 +60,7 @@ def _barrier(x, r_in, r_a):
 
 @njit(cache=True)
 def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
-                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, ck,
+                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
                   IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
     lrate = consts[0]
     dts = consts[1]
@@ -130,12 +130,12 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             t1 = wp[i, 1] - xi[i, 1]
             t2 = wp[i, 2] - xi[i, 2]
             dist = max(math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), _FLOOR)
-            u[i, 0] += t0 / dist * vm[i]
-            u[i, 1] += t1 / dist * vm[i]
-            u[i, 2] += t2 / dist * vm[i]
+            u[i, 0] += t0 / dist * vl[i]
+            u[i, 1] += t1 / dist * vl[i]
+            u[i, 2] += t2 / dist * vl[i]
         else:
             for k in range(3):
-                u[i, k] += T[i, k] * vm[i]
+                u[i, k] += T[i, k] * vl[i]
     # ---- avoidance between UAVs (pair order, I sums then J sums)
     acc_i = np.zeros((n, 3))
     acc_j = np.zeros((n, 3))

@@ -15,7 +15,8 @@ is what the field uses for swarm simulators (numba is a PyPI wheel). It is optio
 Arguments of both, in order: ``p, v`` (n, 3) positions and velocities (updated in place);
 ``live`` (n,) bool; the leg fields of each UAV ``kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi,
 cyl_R, C, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi`` (``T`` and ``Nn`` are
-rewritten in place on rotary legs); ``vm, ck`` (n,) maximum speed and curb gain; the avoidance
+rewritten in place on rotary legs); ``vm, vl, ck`` (n,) maximum speed, speed of the line term (``vm`` times the give-way factor of
+`swarm.give_way`) and curb gain; the avoidance
 pairs ``IX, JX`` on filtered positions with their gains ``wf_i, wf_j`` (full band) and ``wn_i,
 wn_j`` (inner band up to ``r_near``); the separation pairs ``IP, JP`` on true positions with the
 gains ``wq_i, wq_j`` of the lag barrier (`control.lag_barrier`, band up to ``r_lag``);
@@ -43,7 +44,7 @@ AUTO_MIN_UAVS = 500
 
 
 def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
-                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, ck,
+                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
                   IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
     """The reference sub-step (see the module docstring for the arguments)."""
     lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, share, rate, r_lag = (float(c) for c in consts)
@@ -67,9 +68,9 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     if waypoint:
         to = wp - xi
         dist = np.maximum(np.sqrt(dot3(to, to)), NORM_FLOOR_M)
-        line = np.where(ring[:, None], T, to / dist[:, None]) * vm[:, None]
+        line = np.where(ring[:, None], T, to / dist[:, None]) * vl[:, None]
     else:
-        line = T * vm[:, None]
+        line = T * vl[:, None]
     u += line
     if len(IX) and not live.all():
         lv = (live[IX] & live[JX]).astype(float)

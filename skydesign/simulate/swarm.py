@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 
 from skydesign.design import Design
 from skydesign.errors import InputError
+from skydesign.simulate.control import NORM_FLOOR_M, bump
 from skydesign.simulate.kernel import choose
 from skydesign.simulate.legs import ARRIVED, HIGHWAY, MODE_NAMES, RING, WAITING, WAYPOINT, LegBuilder
 from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean
@@ -142,6 +143,47 @@ def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
     leaving = (F["cw"] >= 0) & (sp < F["s_lo"])
     local = np.where(F["kind"] == RING, 1, np.where(leaving, 2, 0))
     return local
+
+
+def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, local: np.ndarray, I: np.ndarray,
+             J: np.ndarray, live: np.ndarray, r_s: float, r_a: float) -> np.ndarray:
+    """The factor (n,) on each UAV's line term: a UAV that gives way does not press on.
+
+    A UAV that yields under the local right of way (`right_of_way`) to a UAV *ahead* of it (along its
+    own direction of travel ``t``) within the avoidance band fades its line term by
+    ``1 - sigma(x; 2 r_s, r_a) max(0, cos)`` (``x = |xi_i - xi_j|``, ``cos`` the angle between ``t``
+    and the direction to the other UAV: zero at ``2 r_s`` straight ahead, one at ``r_a`` or abeam;
+    continuous), the smallest over such pairs; the avoidance and curb terms are unchanged. Without it, a ring UAV
+    that yields to a leaving UAV but whose own exit lies across the leaving lane kept pushing along
+    the ring into it; pinned between that UAV and the outer wall (which it cannot yield through),
+    it stopped the leaving UAV behind it, and that one the ring: the rotary lock of issue 4 (b)
+    (measured on hub6x3 at 1,200-2,400 UAVs: the head of the stopped leaving queue 2.3 m behind
+    two ring UAVs at 1.5 m from the wall). Fading, the yielding UAV is pushed back by the barrier
+    and opens the way. The order (entering < ring < leaving) has no cycle, so neither does this.
+    """
+    g = np.ones(len(xi))
+    if len(I) == 0:
+        return g
+    if np.any(ring):  # the ring tangent at xi (the legs' t of a ring is set by the sub-step)
+        rr = xi[ring, :2] - A[ring, :2]
+        r = np.maximum(np.sqrt(rr[:, 0] * rr[:, 0] + rr[:, 1] * rr[:, 1]), NORM_FLOOR_M)
+        t = t.copy()
+        t[ring] = np.column_stack([-rr[:, 1] / r, rr[:, 0] / r, np.zeros(len(r))])
+    lv = live[I] & live[J]
+    d = np.take(xi, J, axis=0) - np.take(xi, I, axis=0)
+    x = np.sqrt(np.einsum("ij,ij->i", d, d))
+    band = lv & (x < r_a)
+    if not np.any(band):
+        return g
+    sigma = bump(x, 2.0 * r_s, r_a)[0]
+    xs = np.maximum(x, NORM_FLOOR_M)
+    ahead_i = np.maximum(np.einsum("ij,ij->i", d, np.take(t, I, axis=0)) / xs, 0.0)  # cos, J ahead of I
+    ahead_j = np.maximum(-np.einsum("ij,ij->i", d, np.take(t, J, axis=0)) / xs, 0.0)
+    i_gives = band & (local[I] < local[J])
+    j_gives = band & (local[J] < local[I])
+    np.minimum.at(g, I[i_gives], 1.0 - (sigma * ahead_i)[i_gives])
+    np.minimum.at(g, J[j_gives], 1.0 - (sigma * ahead_j)[j_gives])
+    return g
 
 
 def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.random.Generator | None = None,
@@ -361,6 +403,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             F = S.F
             local = right_of_way(F, S.p)
             IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j = weights(local)
+            vl = S.vm * give_way(S.p + S.v / lrate, F["t"], F["kind"] == RING, F["A"], local, IX, JX, S.live, r_s, r_a)
             fin = np.zeros(len(S.idx), dtype=bool)
             for sub in range(n_sub):
                 if sub and sub % check_every == 0 and lists_stale(min(check_every, n_sub - sub) * dts):
@@ -370,7 +413,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                 hit = np.zeros(len(IP), dtype=bool)
                 m, mc = kernel(S.p, S.v, S.live, F["kind"], F["A"], F["t"], F["n"], F["b"], F["lat_lo"], F["lat_hi"],
                                F["b_lo"], F["b_hi"], F["cyl_R"], F["C"], F["wp"], F["s_end"], F["exit_t"],
-                               F["exit_n"], F["exit_lo"], F["exit_hi"], F["cw"], F["s_lo"], F["s_hi"], S.vm, S.ck,
+                               F["exit_n"], F["exit_lo"], F["exit_hi"], F["cw"], F["s_lo"], F["s_hi"], S.vm, vl, S.ck,
                                IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit)
                 step_min = min(step_min, m)
                 step_cross = min(step_cross, mc)
