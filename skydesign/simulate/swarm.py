@@ -162,8 +162,10 @@ def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, loc
     and opens the way. The order (entering < ring < leaving) has no cycle, so neither does this.
     """
     g = np.ones(len(xi))
-    if len(I) == 0:
+    differ = local[I] != local[J]  # only a pair with a right of way between them can give way
+    if not np.any(differ):
         return g
+    I, J = I[differ], J[differ]
     if np.any(ring):  # the ring tangent at xi (the legs' t of a ring is set by the sub-step)
         rr = xi[ring, :2] - A[ring, :2]
         r = np.maximum(np.sqrt(rr[:, 0] * rr[:, 0] + rr[:, 1] * rr[:, 1]), NORM_FLOOR_M)
