@@ -87,6 +87,21 @@ def barrier_push(x: np.ndarray, r_in: float, r_a: float, eps: float = 1e-6, eps_
     return np.minimum(push, PUSH_CAP)
 
 
+def _unit(diff: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Unit vectors of pair differences (length x); coincident points get +x rather than a NaN."""
+    unit = diff / np.maximum(x, NORM_FLOOR_M)[:, None]
+    unit[x < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
+    return unit
+
+
+def _sum_pairs(I: np.ndarray, J: np.ndarray, vi: np.ndarray, vj: np.ndarray, n: int) -> np.ndarray:
+    """(n, 3) per-UAV sums of the pair terms vi (on I) and vj (on J), I sums then J sums."""
+    out = np.zeros((n, 3))
+    for k in range(3):
+        out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
+    return out
+
+
 def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray, weight_j: np.ndarray,
               r_s: float, r_a: float, near_i: np.ndarray | None = None, near_j: np.ndarray | None = None,
               r_near: float | None = None, t: np.ndarray | None = None, n_right: np.ndarray | None = None,
@@ -122,8 +137,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
         push2 = barrier_push(x, 2.0 * r_s, r_near)
         ci = ci + push2 * near_i[near]
         cj = cj + push2 * near_j[near]
-    unit = diff / np.maximum(x, NORM_FLOOR_M)[:, None]
-    unit[x < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
+    unit = _unit(diff, x)
     vi = ci[:, None] * unit
     vj = -cj[:, None] * unit
     if t is not None and side_share:
@@ -132,9 +146,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
         cos_j = dot3(unit, np.take(t, J, axis=0))
         vi -= (side_share * ci * cos_i)[:, None] * np.take(n_right, I, axis=0)
         vj -= (side_share * cj * cos_j)[:, None] * np.take(n_right, J, axis=0)
-    for k in range(3):
-        out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
-    return out
+    return _sum_pairs(I, J, vi, vj, n)
 
 
 def lag_barrier(p: np.ndarray, xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray,
@@ -176,13 +188,8 @@ def lag_barrier(p: np.ndarray, xi: np.ndarray, I: np.ndarray, J: np.ndarray, wei
     I, J, dp, xp, push = I[hot], J[hot], dp[hot], xp[hot], push[hot]
     ci = push * weight_i[near][hot]
     cj = push * weight_j[near][hot]
-    unit = dp / np.maximum(xp, NORM_FLOOR_M)[:, None]
-    unit[xp < NORM_FLOOR_M] = (1.0, 0.0, 0.0)
-    vi = ci[:, None] * unit
-    vj = -cj[:, None] * unit
-    for k in range(3):
-        out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
-    return out
+    unit = _unit(dp, xp)
+    return _sum_pairs(I, J, ci[:, None] * unit, -cj[:, None] * unit, n)
 
 
 def curb_terms(rel: np.ndarray, n: np.ndarray, b: np.ndarray, lat_lo: np.ndarray, lat_hi: np.ndarray,
