@@ -289,6 +289,9 @@ def _init_worker(design: Design) -> None:
     global _WORKER_DESIGN
     _WORKER_DESIGN = design
     logging.getLogger("skydesign").setLevel(logging.WARNING)  # one summary line per run would flood stderr
+    from skydesign.simulate.kernel import use_one_thread
+
+    use_one_thread()  # the processes are the parallelism
 
 
 def _run_in_worker(task: SweepTask) -> dict:

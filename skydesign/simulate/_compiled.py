@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from skydesign.simulate.control import NORM_FLOOR_M, PUSH_CAP
 
@@ -58,7 +58,7 @@ def _barrier(x, r_in, r_a):
     return min(push, _CAP)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
                   IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
@@ -75,8 +75,8 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     n = p.shape[0]
     xi = np.empty((n, 3))
     u = np.empty((n, 3))
-    # ---- per-UAV terms: rotary frame, curbs, cylinder wall, line
-    for i in range(n):
+    # ---- per-UAV terms: rotary frame, curbs, cylinder wall, line (each UAV on its own: parallel)
+    for i in prange(n):
         for k in range(3):
             xi[i, k] = p[i, k] + v[i, k] / lrate
         r0 = xi[i, 0] - A[i, 0]
@@ -222,7 +222,7 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         acq_j[j, 2] += -cj * n2
     # ---- saturation, zero-order hold, finishing lines
     sp = np.empty(n)
-    for i in range(n):
+    for i in prange(n):  # each UAV on its own: parallel
         a0 = (u[i, 0] + (acc_i[i, 0] + acc_j[i, 0])) + (acq_i[i, 0] + acq_j[i, 0])
         a1 = (u[i, 1] + (acc_i[i, 1] + acc_j[i, 1])) + (acq_i[i, 1] + acq_j[i, 1])
         a2 = (u[i, 2] + (acc_i[i, 2] + acc_j[i, 2])) + (acq_i[i, 2] + acq_j[i, 2])
@@ -334,12 +334,12 @@ def _in_cylinder(p, i, k, centre, r_IT, half_h_IT, tol):
     return r <= r_IT[k] + tol and abs(r2) <= half_h_IT[k] + tol
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def outside_numba(p, live, airway, node2, node, airway2, O, t, n, b, length, half_w, half_h, centre, r_IT,
                   half_h_IT, tol):
     """`metrics.Volumes.outside`, one pass."""
     out = np.zeros(p.shape[0], dtype=np.bool_)
-    for i in range(p.shape[0]):
+    for i in prange(p.shape[0]):  # each UAV on its own: parallel
         if not live[i]:
             continue
         if _in_airway(p, i, airway[i], O, t, n, b, length, half_w, half_h, tol):

@@ -112,6 +112,15 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     return step_min, step_cross
 
 
+def use_one_thread() -> None:
+    """Run the compiled sub-step on one thread: for pools of processes, which are the parallelism
+    (the per-UAV loops run in parallel otherwise; the numbers are the same either way)."""
+    if numba_available():
+        import numba
+
+        numba.set_num_threads(1)
+
+
 def numba_available() -> bool:
     try:
         import numba  # noqa: F401
