@@ -136,10 +136,12 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         else:
             for k in range(3):
                 u[i, k] += T[i, k] * vl[i]
-    # ---- avoidance between UAVs (pair order, I sums then J sums)
-    acc_i = np.zeros((n, 3))
-    acc_j = np.zeros((n, 3))
-    for m in range(IX.shape[0]):
+    # ---- avoidance between UAVs: each pair's terms in parallel, then summed in pair order (I sums,
+    # then J sums), serially, so the sums are those of the numpy reference bit for bit
+    nx_ = IX.shape[0]
+    cx = np.empty((nx_, 6))
+    okx = np.zeros(nx_, dtype=np.bool_)
+    for m in prange(nx_):
         i = IX[m]
         j = JX[m]
         if not (live[i] and live[j]):
@@ -179,16 +181,30 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             vj0 -= sj * Nn[j, 0]
             vj1 -= sj * Nn[j, 1]
             vj2 -= sj * Nn[j, 2]
-        acc_i[i, 0] += vi0
-        acc_i[i, 1] += vi1
-        acc_i[i, 2] += vi2
-        acc_j[j, 0] += vj0
-        acc_j[j, 1] += vj1
-        acc_j[j, 2] += vj2
-    # ---- `control.lag_barrier` on true positions (PP pairs, pair order, I sums then J sums)
-    acq_i = np.zeros((n, 3))
-    acq_j = np.zeros((n, 3))
-    for m in range(IP.shape[0]):
+        cx[m, 0] = vi0
+        cx[m, 1] = vi1
+        cx[m, 2] = vi2
+        cx[m, 3] = vj0
+        cx[m, 4] = vj1
+        cx[m, 5] = vj2
+        okx[m] = True
+    acc_i = np.zeros((n, 3))
+    acc_j = np.zeros((n, 3))
+    for m in range(nx_):
+        if okx[m]:
+            i = IX[m]
+            j = JX[m]
+            acc_i[i, 0] += cx[m, 0]
+            acc_i[i, 1] += cx[m, 1]
+            acc_i[i, 2] += cx[m, 2]
+            acc_j[j, 0] += cx[m, 3]
+            acc_j[j, 1] += cx[m, 4]
+            acc_j[j, 2] += cx[m, 5]
+    # ---- `control.lag_barrier` on true positions (PP pairs): in parallel, then summed in pair order
+    np_ = IP.shape[0]
+    cq = np.empty((np_, 6))
+    okq = np.zeros(np_, dtype=np.bool_)
+    for m in prange(np_):
         i = IP[m]
         j = JP[m]
         if not (live[i] and live[j]):
@@ -214,12 +230,25 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             n0 = c0 / x
             n1 = c1 / x
             n2 = c2 / x
-        acq_i[i, 0] += ci * n0
-        acq_i[i, 1] += ci * n1
-        acq_i[i, 2] += ci * n2
-        acq_j[j, 0] += -cj * n0
-        acq_j[j, 1] += -cj * n1
-        acq_j[j, 2] += -cj * n2
+        cq[m, 0] = ci * n0
+        cq[m, 1] = ci * n1
+        cq[m, 2] = ci * n2
+        cq[m, 3] = -cj * n0
+        cq[m, 4] = -cj * n1
+        cq[m, 5] = -cj * n2
+        okq[m] = True
+    acq_i = np.zeros((n, 3))
+    acq_j = np.zeros((n, 3))
+    for m in range(np_):
+        if okq[m]:
+            i = IP[m]
+            j = JP[m]
+            acq_i[i, 0] += cq[m, 0]
+            acq_i[i, 1] += cq[m, 1]
+            acq_i[i, 2] += cq[m, 2]
+            acq_j[j, 0] += cq[m, 3]
+            acq_j[j, 1] += cq[m, 4]
+            acq_j[j, 2] += cq[m, 5]
     # ---- saturation, zero-order hold, finishing lines
     sp = np.empty(n)
     for i in prange(n):  # each UAV on its own: parallel
