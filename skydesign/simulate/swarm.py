@@ -538,7 +538,8 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         "spawn_s": t_spawn,
         "arrive_s": t_arrive,
     }
-    log.info("simulate: %d UAVs, %d arrived, min separation %s m, %d collisions, %d containment violations, "
-             "%d steps x %d sub-steps in %.2f s", N, completed, metrics["min_separation_m"], collisions, violations,
-             step, n_sub, wall)
+    sep = metrics["min_separation_m"]
+    log.info("simulate: %d UAVs, %d arrived, min separation %s, %d collisions, %d containment violations, "
+             "%d steps x %d sub-steps in %.2f s", N, completed, "n/a" if sep is None else f"{sep:.3f} m", collisions,
+             violations, step, n_sub, wall)
     return SimulationResult(metrics=metrics, series=series, traffic=traffic_out, settings=settings.to_dict())
