@@ -87,9 +87,12 @@ def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
     net = d.network
     G = net.graph
     nodes = {}
+    raw = None  # the graph's own node keys by their string ids, for graphs whose keys are not strings
     for node, r_IT, h_IT, kind in zip(net.node_ids, d.r_IT.tolist(), d.h_IT.tolist(), net.kind.tolist()):
-        key = node if node in G else _raw_node(G, node)
-        nodes[key] = {"r_IT": r_IT, "h_IT": h_IT, "kind": KIND_NAMES[kind]}
+        if node not in G:
+            raw = raw if raw is not None else {str(n): n for n in G.nodes}
+            node = raw[node]
+        nodes[node] = {"r_IT": r_IT, "h_IT": h_IT, "kind": KIND_NAMES[kind]}
     edges = {}
     r_IS = d.r_IS.tolist()
     r_AW = None if np.all(d.r_AW == d.params.r_AW) else d.r_AW.tolist()
@@ -104,13 +107,6 @@ def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
 def sized_graph(result: SizingResult) -> nx.Graph:
     """The input graph with every attribute kept, plus the design (interface.md)."""
     return with_attributes(result.design.network.graph, *sized_attributes(result), drop_defaults=True)
-
-
-def _raw_node(G, node_id: str):
-    for n in G.nodes:
-        if str(n) == node_id:
-            return n
-    raise KeyError(node_id)
 
 
 def write_sized(path, result: SizingResult) -> None:

@@ -169,3 +169,21 @@ def test_cli_says_when_the_output_folder_cannot_be_written(tmp_path):
     assert "cannot write" in proc.stderr and "choose a writable folder" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert net.read_bytes() == before
+
+
+def test_sized_graph_keeps_the_keys_of_a_graph_built_in_memory():
+    from skydesign.network import build_network
+    from skydesign.params import Params
+    from skydesign.pipeline import sized_graph
+    from skydesign.sizing import size
+
+    G = nx.Graph()
+    for k, (x, y) in enumerate([(0, 0), (300, 0), (0, 300), (-300, 20)]):
+        G.add_node(k, x=float(x), y=float(y))  # integer keys, as networkx generators make them
+    G.add_edges_from([(0, 1), (0, 2), (0, 3)])
+    result = size(build_network(G), Params())
+    H = sized_graph(result)
+    assert sorted(H.nodes) == [0, 1, 2, 3]
+    ids = result.design.network.node_ids
+    assert [H.nodes[int(i)]["r_IT"] for i in ids] == result.design.r_IT.tolist()
+    assert "r_IT" not in G.nodes[0]  # the input graph is left as it was
