@@ -15,12 +15,14 @@ The result never exceeds the paper's radius and is then certified by the full ex
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import shapely
 
 from skydesign import propositions as P
 from skydesign.design import Design
-from skydesign.geometry import strip_frames, strip_footprints
+from skydesign.geometry import Strips, strip_frames
 from skydesign.network import TERMINATION
 
 #: Stop when every bracket is narrower than this (metres).
@@ -60,24 +62,24 @@ def _local_pairs(design: Design):
     return np.concatenate(nodes), np.concatenate(a_idx), np.concatenate(b_idx)
 
 
-def _half_strips(design: Design):
-    """Per half-edge and side (index ``2 * half_edge + side``), the frame of the carriageway over the
-    half of its airway nearest the node: start (the node), end (the middle), direction, normal, and
-    the strip's offsets from the axis."""
+def _half_strips(design: Design) -> Strips:
+    """Per half-edge and side (index ``2 * half_edge + side``), the carriageway over the half of its
+    airway nearest the node, from the node to the middle; no disk cut out yet (radii 0)."""
     net = design.network
     he = net.half_edges
     _, _, _, right = strip_frames(design)
     node_xy = net.xyz[he.node, :2]
     mid = (net.xyz[net.edges[:, 0], :2] + net.xyz[net.edges[:, 1], :2]) / 2
-    far_xy = mid[he.airway]
-    t = far_xy - node_xy
-    t = t / np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+    t = mid[he.airway] - node_xy
+    half_length = np.linalg.norm(t, axis=1)
+    t = t / np.maximum(half_length, 1e-300)[:, None]
     normal = np.repeat(right[he.airway], 2, axis=0)
     normal[1::2] *= -1.0
     n_in = np.repeat(design.r_IS[he.airway] / 2.0, 2)
     n_out = n_in + np.repeat(design.r_AW[he.airway], 2)
     twice = lambda x: np.repeat(x, 2, axis=0)  # noqa: E731
-    return twice(node_xy), twice(far_xy), twice(t), normal, n_in, n_out
+    zero = np.zeros(2 * len(he.node))
+    return Strips(twice(node_xy), twice(t), normal, n_in, n_out, twice(half_length), zero, zero)
 
 
 def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -102,14 +104,13 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
     pn, pa, pb = _local_pairs(design)
     if not len(pn):
         return lo, lo_rule
-    start_xy, end_xy, t, normal, n_in, n_out = _half_strips(design)
+    halves = _half_strips(design)
     strip_node = np.repeat(net.half_edges.node, 2)
-    no_cut = np.zeros(len(strip_node))
     active = np.unique(pn)
     r_a_needed = p.r_a + p.margin
 
     def ok(r: np.ndarray) -> np.ndarray:
-        cut = strip_footprints(start_xy, end_xy, t, normal, n_in, n_out, r[strip_node], no_cut)
+        cut = replace(halves, r_start=r[strip_node]).polygons()  # the node's disk cut out
         d = shapely.distance(cut[pa], cut[pb])
         d = np.where(shapely.is_empty(cut[pa]) | shapely.is_empty(cut[pb]), np.inf, d)
         good = np.ones(n, dtype=bool)

@@ -341,12 +341,6 @@ class Strips:
         return np.where(inside, 0.0, best)
 
 
-def strip_footprints(a, b, t, normal, n_in, n_out, r_a_end, r_b_end) -> np.ndarray:
-    """Polygons of strips from a to b (direction t, offsets along ``normal``) minus their end disks
-    (see `Strips.polygons`)."""
-    return Strips(a, t, normal, n_in, n_out, np.linalg.norm(b - a, axis=1), r_a_end, r_b_end).polygons()
-
-
 def carriageway_strips(design: Design) -> Strips:
     """The right then the left carriageways of the level airways (``2 * n_level`` strips), the
     intersection disks cut out; ``carriageway_strips(d).polygons()`` are their footprints."""

@@ -205,12 +205,12 @@ def test_strip_footprint_between_true_and_chord_shrunk_disks(length, n_in, width
     within the strip minus the disks shrunk by the chords' sagitta (so it is no coarser than stated)."""
     import shapely
 
-    from skydesign.geometry import ARC_STEP_RAD, strip_footprints
+    from skydesign.geometry import ARC_STEP_RAD, Strips
 
     n_out = n_in + width
     one = lambda x: np.array([x], dtype=float)  # noqa: E731
-    fp = strip_footprints(np.array([[0.0, 0.0]]), np.array([[length, 0.0]]), np.array([[1.0, 0.0]]),
-                          np.array([[0.0, 1.0]]), one(n_in), one(n_out), one(r_u), one(r_v))[0]
+    fp = Strips(np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]), one(n_in), one(n_out),
+                one(length), one(r_u), one(r_v)).polygons()[0]
     assert fp.is_valid
     outer = _strip_minus_disks(length, n_in, n_out, r_u, r_v)  # everything outside the true disks
     inner = _strip_minus_disks(length, n_in, n_out, r_u, r_v, shrink=math.cos(ARC_STEP_RAD / 2) - 1e-9)
