@@ -316,28 +316,42 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_
 # --------------------------------------------------------------------------- prepare
 @main.command()
 @click.argument("network", type=click.Path(dir_okay=False))
+@_param_options
 @click.option("--output", "-o", "output", help="airway network GraphML (default <stem>.airways.graphml beside the input)")
-@click.option("--crs", help="CRS of x/y when the file carries none, e.g. EPSG:4326")
-@click.option("--simplify-tolerance", "simplify_tolerance_m", type=float, default=2.0, show_default=True,
-              help="Douglas-Peucker tolerance (m) when bent streets become chains of straight airways")
-@click.option("--consolidate-tolerance", "consolidate_tolerance_m", type=float, default=10.0, show_default=True,
-              help="junction nodes closer than this (m) become one intersection")
-@click.option("--min-stub", "min_stub_m", type=float, default=20.0, show_default=True,
-              help="dead-end chains shorter than this (m) are clipped")
-@click.option("--quiet", "-q", is_flag=True, help="no progress on stderr")
+@click.option("--simplify-tolerance", "simplify_tolerance_m", type=float,
+              help="Douglas-Peucker tolerance (m) when bent streets become chains of straight airways; default r_a")
+@click.option("--consolidate-tolerance", "consolidate_tolerance_m", type=float,
+              help="junction nodes closer than this (m) become one intersection; default the least intersection "
+                   "radius the parameters allow (16.65 m at the paper's values)")
+@click.option("--merge-tolerance", "merge_tolerance_m", type=float,
+              help="streets between the same two intersections, and the carriageways of one street, closer than this (m) "
+                   "become one airway; default r_a + D, the P2 distance (25.85 m)")
+@click.option("--min-stub", "min_stub_m", type=float,
+              help="dead-end chains shorter than this (m) are clipped; default the shortest dead end that holds its "
+                   "two intersections (30.15 m)")
+@click.option("--min-airway", "min_airway_m", type=float,
+              help="no airway shorter than this (m) is made at a bend; default two least intersections plus r_a (36.3 m)")
 @_guarded
-def prepare(network, output, crs, simplify_tolerance_m, consolidate_tolerance_m, min_stub_m, quiet):
-    """Turn a street network (OSMnx / BlueSky GraphML) into straight airways that size and certify read."""
+def prepare(network, output, json_path, quiet, config_path, crs, simplify_tolerance_m, consolidate_tolerance_m,
+            merge_tolerance_m, min_stub_m, min_airway_m, **kwargs):
+    """Turn a street network (OSMnx / BlueSky GraphML) into straight airways that size and certify read.
+
+    The default tolerances come from the design parameters (--r-a, --r-aw, --h-aw, --r-t, --config).
+    """
     from pathlib import Path
 
     from skydesign.io import read_graph
+    from skydesign.params import read_config, resolve_params
     from skydesign.prepare import prepare as prepare_streets
     from skydesign.prepare import write_prepared
 
     _setup_logging(quiet)
+    config = read_config(config_path) if config_path else {}
+    params = resolve_params(_flags(kwargs), config, None, config_source=str(config_path or "config"))
     raw = read_graph(network)
-    prepared = prepare_streets(raw, crs=crs, simplify_tolerance_m=simplify_tolerance_m,
-                               consolidate_tolerance_m=consolidate_tolerance_m, min_stub_m=min_stub_m)
+    prepared = prepare_streets(raw, crs=crs if crs is not None else config.get("crs"), params=params,
+                               simplify_tolerance_m=simplify_tolerance_m, consolidate_tolerance_m=consolidate_tolerance_m,
+                               merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
     for warning in prepared.warnings:
         log.warning("%s", warning)
     if output is None:
@@ -346,6 +360,8 @@ def prepare(network, output, crs, simplify_tolerance_m, consolidate_tolerance_m,
     write_prepared(output, prepared)
     click.echo(prepared.summary.line())
     log.info("wrote %s", output)
+    _emit_json(json_path, {"command": "prepare", "input": str(network), "output": str(output), "parameters": params.to_dict(),
+                           "summary": prepared.summary.as_dict(), "warnings": list(prepared.warnings)})
     return EXIT_OK
 
 

@@ -1,30 +1,46 @@
-"""From a street graph to a network of straight airways (issue 6, parts 1, 2 and 5).
+"""From a street graph to a network of straight airways.
 
 A street network saved by OSMnx (``ox.save_graphml``) or used by BlueSky's urban plugins is not yet
 a sky-highway network: streets bend (a WKT ``geometry`` on the edge), a two-way street is two
-directed edges, two streets may join the same two junctions, one road junction is often a cluster
-of OSM nodes a few metres apart, and short stubs hang off the junctions. `prepare` turns such a
-graph into the model of ``geometry.md`` §1: an undirected graph of straight, level airways that
-`skydesign.network.build_network` accepts, with the original ids kept as attributes so that
-results map back to streets.
+directed edges, a boulevard is two one-way carriageways a few metres apart, two streets may join
+the same two junctions, one road junction is often a cluster of OSM nodes a few metres apart, and
+short stubs hang off the junctions. `prepare` turns such a graph into an undirected graph of
+straight, level airways that `skydesign.network.build_network` accepts, with the original ids and
+street names kept as attributes so that results map back to streets.
 
-The steps, in order (each a single-purpose function; `prepare` chains them and logs one line):
+The steps, in order (each a single-purpose public function; `prepare` chains them and logs one
+line):
 
-1. read: node positions (``x``/``y``, or ``lon``/``lat``) and edge centre lines (WKT or shapely
-   ``geometry``, else the straight segment) from typed or all-text attributes of a Graph,
-   DiGraph, MultiGraph or MultiDiGraph; project them to metres (a local transverse Mercator for
-   lon/lat, the CRS's unit for projected CRSs, e.g. US survey feet, exactly as
-   `~skydesign.network.build_network` does); geometry ends are snapped onto their nodes;
-2. consolidate: junction nodes closer than ``consolidate_tolerance_m`` become one intersection
-   at the centroid of the union of their buffers (as osmnx ``consolidate_intersections``);
-   edges are rewired to it; street geometry inside the junction area is dropped;
-3. drop self-loops (streets that now start and end at one intersection);
-4. simplify every centre line (Douglas–Peucker, ``simplify_tolerance_m``, on projected
-   coordinates) and merge the edges between the same two intersections whose centre lines are
-   within ``merge_tolerance_m`` of each other (Hausdorff distance): reciprocal directed edges
-   become one chain; parallel streets farther apart stay distinct chains;
-5. clip dead-end branches shorter than ``min_stub_m``;
-6. split each chain at its remaining bends: straight airways joined by connection nodes.
+1. `read_streets`: node positions (``x``/``y``, or ``lon``/``lat``) and edge centre lines (WKT or
+   shapely ``geometry``, else the straight segment) from typed or all-text attributes of a Graph,
+   DiGraph, MultiGraph or MultiDiGraph, projected to metres (a local transverse Mercator for
+   lon/lat, the CRS's unit for projected CRSs, e.g. US survey feet); geometry ends are snapped
+   onto their nodes;
+2. `dual_carriageway_links` and `consolidate_labels`: junction nodes closer than
+   ``consolidate_tolerance_m``, and the ends of the two one-way carriageways of one street, become
+   one intersection at the centroid of the union of their buffers (as osmnx
+   ``consolidate_intersections``); `rewire` moves the streets onto it and drops the street
+   geometry inside the junction area;
+3. self-loops (streets that now start and end at one intersection) are dropped;
+4. every centre line is simplified (Douglas–Peucker, ``simplify_tolerance_m``) and
+   `merge_parallel` merges the edges between the same two intersections whose centre lines are
+   within ``merge_tolerance_m`` of each other (Hausdorff distance);
+5. `clip_stubs` clips dead-end branches shorter than ``min_stub_m``;
+6. `prune_bends`: each chain is split at its remaining bends, but never into an airway shorter
+   than ``min_airway_m`` (a bend next to a shorter piece is removed, the one that moves the line
+   least first);
+7. `merge_close_points`: a bend closer than ``consolidate_tolerance_m`` to a node of another
+   chain becomes one node with it (coincident bends would be 0° forks);
+   `snap_points_to_airways`: a node that close to the middle of a foreign airway becomes a node
+   of it (the far end of one carriageway beside the other); `contract_short_airways`: the two
+   ends of an airway shorter than ``min_airway_m`` between two non-terminal nodes become one
+   intersection; the airways all this makes twice are one (`merge_duplicate_airways`);
+8. `airway_graph`: short ids in a stable order (``n1``, ``n2`` ... west to east, ``a1`` ...),
+   the street-graph ids (``source_nodes``, ``source_edges``, ``osmid``) and names as attributes.
+
+The default tolerances come from the design parameters (`default_tolerances`): an airway shorter
+than two least intersections with ``r_a`` between them can never hold both (rule C1), whatever the
+rest of the design, so prepare makes none from bends, and clips dead ends that short.
 
 Every length is recomputed from the projected geometry; an input ``length`` is never used.
 All nodes are put at one altitude (no ``z`` is written; a graph ``altitude`` attribute is kept).
@@ -33,6 +49,8 @@ All nodes are put at one altitude (no ``z`` is written; a graph ``altitude`` att
 from __future__ import annotations
 
 import ast
+import heapq
+import itertools
 import json
 import logging
 import math
@@ -50,28 +68,134 @@ from scipy.sparse.csgraph import connected_components
 
 from skydesign import __version__
 from skydesign.errors import InputError
-from skydesign.io import RawGraph, graphml_text, refuse_overwriting_input, write_text_atomic
+from skydesign.io import (
+    RawGraph,
+    graphml_text,
+    refuse_overwriting_input,
+    write_text_atomic,
+)
+from skydesign.params import Params
+from skydesign.propositions import p3_required
 
 log = logging.getLogger("skydesign")
 
-#: Default Douglas–Peucker tolerance, metres: a bend is straightened where the street stays within
-#: this of the chord. Small against an airway's half-width (r_AW + r_IS/2 ~ 10 m, paper's values).
-SIMPLIFY_TOLERANCE_M = 2.0
-#: Default junction consolidation distance, metres: junction nodes closer than this are one
-#: intersection (an intersection cylinder of the paper's sizes is ~20 m in radius).
-CONSOLIDATE_TOLERANCE_M = 10.0
-#: Default stub length, metres: the chains within this of a dead end are clipped (twice the
-#: consolidation distance, so a stub is what consolidation did not already absorb).
-MIN_STUB_M = 20.0
 #: Two points closer than this are one point (matches ``network.MIN_LENGTH_M``).
 SAME_POINT_M = 1e-6
 #: Geometry ends farther than this from their nodes are reported (they are snapped either way).
 SNAP_WARN_M = 1.0
+#: Rounds of snapping nodes onto airways and contracting short airways, at most (each may make work
+#: for the other; real cities settle in two).
+MERGE_ROUNDS = 4
+#: Graph attributes prepare writes: where the network came from and the settings that made it.
+PROVENANCE_ATTRS = ("prepared_by", "prepared_from", "prepared_sha256", "simplify_tolerance_m",
+                    "consolidate_tolerance_m", "merge_tolerance_m", "min_stub_m", "min_airway_m",
+                    "prepared_r_a", "prepared_r_AW", "prepared_h_AW", "prepared_r_t")
 
 #: Node attributes not copied to the prepared graph: positions (rewritten), and values that
 #: describe the street graph and would be stale or contradictory for the airway network.
 _NODE_ATTRS_DROPPED = frozenset({"x", "y", "z", "lon", "lat", "street_count", "kind", "r_IT", "h_IT"})
 _GRAPH_ATTRS_DROPPED = frozenset({"node_default", "edge_default"})
+
+
+# --------------------------------------------------------------------------- tolerances
+@dataclass(frozen=True)
+class Tolerances:
+    """The distances, metres, that decide what prepare merges, straightens and clips.
+
+    Attributes
+    ----------
+    simplify_m : Douglas–Peucker tolerance: a bend is kept only where the street leaves the chord
+        by more than this.
+    consolidate_m : junction nodes closer than this are one intersection; a bend closer than this
+        to a node of another street merges with it.
+    merge_m : two edges between the same two intersections whose centre lines are within this
+        Hausdorff distance are one airway; the two carriageways of one street within it are one.
+    min_stub_m : dead-end branches shorter than this are clipped.
+    min_airway_m : no airway shorter than this is made by splitting a street at its bends.
+    """
+
+    simplify_m: float
+    consolidate_m: float
+    merge_m: float
+    min_stub_m: float
+    min_airway_m: float
+
+    def problems(self) -> list[str]:
+        return [
+            f"{name} = {value!r}: give a number of metres >= 0"
+            for name, value in asdict(self).items()
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0)
+        ]
+
+
+@dataclass(frozen=True)
+class LeastLengths:
+    """Lengths every design with the given parameters needs, metres (paper method, least strips).
+
+    Attributes
+    ----------
+    r_IT_m : the least intersection radius at a connection of a straight street (θ = π), from
+        Proposition 3 with the least strip ``r_IS = r_a`` (P1, P4 at θ = π), and C4 (``r_t``):
+        ``max(sqrt(w**2 + (A / 2)**2), r_t)``, ``w = r_AW + r_a / 2``, ``A = r_a + D``,
+        ``D = sqrt(h_AW**2 + (2 r_AW + r_a)**2)``; every other angle needs more.
+    airway_m : the shortest airway that can hold its two intersections, ``2 r_IT_m + r_a`` (C1).
+    stub_m : the shortest dead end that can hold a junction's intersection and the termination's
+        (``r_IT >= w``, rule T), ``r_IT_m + w + r_a`` (C1).
+    apart_m : two airways whose centre lines are closer than ``r_a + D`` fail P2.
+    """
+
+    r_IT_m: float
+    airway_m: float
+    stub_m: float
+    apart_m: float
+
+
+def least_lengths(params: Params) -> LeastLengths:
+    """The `LeastLengths` of ``params`` (the margins of strict inequalities left out)."""
+    r_a = float(params.r_a)
+    w = params.r_AW + r_a / 2.0
+    D = math.hypot(params.h_AW, 2.0 * params.r_AW + r_a)
+    r_IT = max(float(p3_required(r_a, w, w, D, D, 1.0)), float(params.r_t))
+    return LeastLengths(r_IT_m=r_IT, airway_m=2.0 * r_IT + r_a, stub_m=r_IT + w + r_a, apart_m=r_a + D)
+
+
+def default_tolerances(params: Params | None = None) -> Tolerances:
+    """Tolerances derived from the design parameters (the paper's when ``params`` is None).
+
+    ``simplify_m = r_a`` (a street straightened by less than the UAVs' separation distance);
+    ``consolidate_m`` = the least intersection radius (a junction within it lies inside the other's
+    cylinder); ``merge_m = r_a + D`` (two streets between one pair of junctions closer than this
+    cannot be two airways, P2); ``min_stub_m`` and ``min_airway_m`` the shortest dead end and
+    airway that can hold their intersections (`least_lengths`). At the paper's values
+    (``r_a = 3``, ``r_AW = h_AW = 9``): 3, 16.65, 25.85, 30.15 and 36.3 m.
+    """
+    least = least_lengths(params or Params())
+    return Tolerances(simplify_m=float((params or Params()).r_a), consolidate_m=least.r_IT_m, merge_m=least.apart_m,
+                      min_stub_m=least.stub_m, min_airway_m=least.airway_m)
+
+
+def resolve_tolerances(params: Params | None = None, **given) -> Tolerances:
+    """`default_tolerances` with the values given (not None) put in; every bad value reported at once.
+
+    Keywords are the `Tolerances` fields with ``_tolerance`` spelt out as `prepare` takes them:
+    ``simplify_tolerance_m``, ``consolidate_tolerance_m``, ``merge_tolerance_m``, ``min_stub_m``,
+    ``min_airway_m``.
+    """
+    d = default_tolerances(params)
+    names = {"simplify_tolerance_m": "simplify_m", "consolidate_tolerance_m": "consolidate_m",
+             "merge_tolerance_m": "merge_m", "min_stub_m": "min_stub_m", "min_airway_m": "min_airway_m"}
+    values = {field: getattr(d, field) for field in names.values()}
+    bad = []
+    for key, value in given.items():
+        if value is None:
+            continue
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0):
+            bad.append(f"{key} = {value!r}: give a number of metres >= 0")
+            continue
+        values[names[key]] = float(value)
+    if bad:
+        raise InputError(bad)
+    return Tolerances(**values)
 
 
 # --------------------------------------------------------------------------- results
@@ -85,9 +209,12 @@ class PrepareSummary:
     bent_edges : input edges whose geometry has interior vertices.
     vertices_simplified : interior geometry vertices of the chains removed by Douglas–Peucker or
         because they lay inside a consolidated junction area.
-    bends_split : connection nodes inserted at the bends that remain (each splits a chain).
+    bends_pruned : bends removed because an airway next to them would be shorter than
+        ``min_airway_m``.
+    bends_split : connection nodes made at the bends that remain (each splits a chain).
     clusters_consolidated : intersections made from two or more junction nodes.
     nodes_consolidated : junction nodes merged away (members minus clusters).
+    dual_carriageways : pairs of one-way carriageways of one street whose ends were linked.
     self_loops_dropped : edges whose two ends fell into one intersection (or were one node).
     reciprocal_merged : directed edges merged into their opposite twin (a two-way street).
     parallel_merged : further edges between the same two intersections merged into another one
@@ -95,32 +222,45 @@ class PrepareSummary:
     parallel_kept : extra chains kept between two intersections already joined by a chain.
     stubs_clipped : chains removed as parts of dead-end branches shorter than ``min_stub_m``.
     stub_length_clipped_m : their total length.
+    points_merged : bends merged into a close node of another chain (nodes merged away).
+    points_snapped : nodes made nodes of a foreign airway they lay beside (`snap_points_to_airways`).
+    short_airways_contracted : nodes merged away by `contract_short_airways`.
+    airways_merged : airways that point merging made twice (dropped, their streets kept on the other).
     output_nodes, output_airways : size of the prepared network.
     min_airway_length_m, total_airway_length_m : its shortest airway and the sum of all.
-    elapsed_s : wall time of `prepare`.
+    max_offset_m : the farthest any street centre line lies from its airways (Hausdorff distance
+        of each chain to the street it came from, after consolidation).
     """
 
     input_nodes: int
     input_edges: int
     bent_edges: int
     vertices_simplified: int
+    bends_pruned: int
     bends_split: int
     clusters_consolidated: int
     nodes_consolidated: int
+    dual_carriageways: int
     self_loops_dropped: int
     reciprocal_merged: int
     parallel_merged: int
     parallel_kept: int
     stubs_clipped: int
     stub_length_clipped_m: float
+    points_merged: int
+    points_snapped: int
+    short_airways_contracted: int
+    airways_merged: int
     output_nodes: int
     output_airways: int
     min_airway_length_m: float
     total_airway_length_m: float
+    max_offset_m: float
     simplify_tolerance_m: float
     consolidate_tolerance_m: float
     merge_tolerance_m: float
     min_stub_m: float
+    min_airway_m: float
     crs: str | None
     elapsed_s: float
 
@@ -131,9 +271,12 @@ class PrepareSummary:
         """One log line with the counts."""
         return (
             f"prepared {self.input_nodes} nodes / {self.input_edges} edges -> {self.output_nodes} nodes / "
-            f"{self.output_airways} airways: {self.bends_split} bends split, {self.nodes_consolidated} nodes "
-            f"consolidated into {self.clusters_consolidated} intersections, {self.reciprocal_merged} reciprocal and "
-            f"{self.parallel_merged} parallel edges merged ({self.parallel_kept} parallel kept), "
+            f"{self.output_airways} airways: {self.bends_split} bends split ({self.bends_pruned} pruned under "
+            f"{self.min_airway_m:.3g} m), {self.nodes_consolidated} nodes consolidated into "
+            f"{self.clusters_consolidated} intersections ({self.dual_carriageways} dual carriageways), "
+            f"{self.reciprocal_merged} reciprocal and {self.parallel_merged} parallel edges merged "
+            f"({self.parallel_kept} parallel kept), {self.points_merged} close points merged, "
+            f"{self.points_snapped} snapped onto airways, {self.short_airways_contracted} short airways contracted, "
             f"{self.stubs_clipped} stubs clipped, {self.self_loops_dropped} self-loops dropped "
             f"in {self.elapsed_s:.2f} s"
         )
@@ -145,12 +288,13 @@ class PreparedNetwork:
 
     Attributes
     ----------
-    graph : undirected ``nx.Graph``; node attributes ``x``, ``y`` in the input CRS, ``role``
-        (``junction`` or ``bend``), ``source_nodes`` (JSON list of the street-graph node ids an
-        intersection stands for); edge attributes ``source_edges`` (JSON list of ``[u, v, key]``
-        or ``[u, v]`` of the street edges the airway lies on), ``chain`` (id of the street chain
-        it is a piece of), ``name``, ``osmid``, ``highway``, ``oneway`` (``oneway_from``),
-        ``length_m``; graph attribute ``crs`` kept, ``prepared_*`` and tolerance attributes added.
+    graph : undirected ``nx.Graph``; nodes ``n1``, ``n2`` ... with attributes ``x``, ``y`` in the
+        input CRS, ``role`` (``junction`` or ``bend``), ``source_nodes`` (JSON list of the
+        street-graph node ids an intersection stands for), ``streets`` (the names of the streets
+        that meet there); airways with ``id`` (``a1``, ``a2`` ...), ``source_edges`` (JSON list of
+        ``[u, v, key]`` or ``[u, v]`` of the street edges the airway lies on), ``chain`` (the
+        street chain it is a piece of), ``name``, ``osmid``, ``highway``, ``oneway``
+        (``oneway_from``), ``length_m``; graph attribute ``crs`` kept, `PROVENANCE_ATTRS` added.
     summary : counts of what was done.
     warnings : sentences about the input the user may want to know.
     source, sha256 : the input file, when read from one.
@@ -187,7 +331,7 @@ class _Frame:
 
 
 @dataclass(frozen=True, eq=False)
-class _Streets:
+class Streets:
     """The street graph as arrays: nodes, and each input edge's centre line from ``u`` to ``v``."""
 
     node_ids: tuple
@@ -288,7 +432,7 @@ def _looks_like_degrees(xy_in: np.ndarray) -> bool:
     return bool(in_range and np.all(span < 2.0) and np.any(np.abs(finite.mean(axis=0)) > 2.0))
 
 
-def _read_streets(raw: RawGraph, crs: str | None) -> _Streets:
+def read_streets(raw: RawGraph, crs: str | None) -> Streets:
     """Nodes and oriented edge centre lines of a street graph, in metres; every problem at once."""
     G = raw.graph
     problems: list[str] = []
@@ -352,7 +496,7 @@ def _read_streets(raw: RawGraph, crs: str | None) -> _Streets:
     v = np.asarray(v_list, dtype=np.int64)
     xy_m = frame.to_m(xy_in) if len(xy_in) else xy_in
     lines_m = _edge_lines(raw.path, xy_m, u, v, refs, wkt, geoms, frame, warnings)
-    return _Streets(
+    return Streets(
         node_ids=node_ids,
         node_attrs=tuple(dict(d) for _, d in G.nodes(data=True)),
         xy_in=xy_in,
@@ -434,7 +578,53 @@ def _edge_lines(source, xy_m, u, v, refs, wkt, geoms, frame, warnings) -> np.nda
 
 
 # --------------------------------------------------------------------------- step 2: consolidate
-def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance_m: float) -> np.ndarray:
+def dual_carriageway_links(st: Streets, tolerance_m: float) -> np.ndarray:
+    """Pairs of nodes to join: the facing ends of the two one-way carriageways of one street.
+
+    Two one-way edges are the carriageways of one street when they share a ``name``, run in
+    opposite directions (undirected input: either), their centre lines are within ``tolerance_m``
+    of each other (Hausdorff distance), and each end of one lies within ``tolerance_m`` of an end
+    of the other. One-way means ``oneway`` is true, or, in a directed graph, no edge runs back.
+    Candidates come from an STRtree ``dwithin`` query, never from all pairs.
+
+    Returns
+    -------
+    (k, 2) node indices, each pair one intersection to be.
+    """
+    m = len(st.u)
+    if m == 0 or tolerance_m <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    both_ways = set(zip(st.u.tolist(), st.v.tolist()))
+    names = [frozenset(str(x) for x in _as_list(d.get("name")) if x is not None and str(x).strip()) for d in st.edge_attrs]
+    one = np.array([
+        bool(names[e]) and (_truthy(st.edge_attrs[e].get("oneway")) or (st.directed and (int(st.v[e]), int(st.u[e])) not in both_ways))
+        for e in range(m)
+    ], dtype=bool)
+    cand = np.flatnonzero(one & (st.u != st.v))
+    if len(cand) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    i, j = shapely.STRtree(st.lines_m[cand]).query(st.lines_m[cand], predicate="dwithin", distance=tolerance_m)
+    sel = i < j
+    i, j = cand[i[sel]], cand[j[sel]]
+    same_name = np.array([bool(names[p] & names[q]) for p, q in zip(i, j)], dtype=bool)
+    i, j = i[same_name], j[same_name]
+    if not len(i):
+        return np.zeros((0, 2), dtype=np.int64)
+    xy = st.xy_m
+    d_same = np.maximum(np.linalg.norm(xy[st.u[i]] - xy[st.u[j]], axis=1), np.linalg.norm(xy[st.v[i]] - xy[st.v[j]], axis=1))
+    d_opp = np.maximum(np.linalg.norm(xy[st.u[i]] - xy[st.v[j]], axis=1), np.linalg.norm(xy[st.v[i]] - xy[st.u[j]], axis=1))
+    opposite = d_opp <= d_same if not st.directed else np.ones(len(i), dtype=bool)
+    d_ends = np.where(opposite, d_opp, d_same)
+    ok = (d_ends <= tolerance_m) & (shapely.hausdorff_distance(st.lines_m[i], st.lines_m[j]) <= tolerance_m)
+    i, j, opposite = i[ok], j[ok], opposite[ok]
+    far_j_u = np.where(opposite, st.v[j], st.u[j])
+    far_j_v = np.where(opposite, st.u[j], st.v[j])
+    pairs = np.concatenate([np.column_stack([st.u[i], far_j_u]), np.column_stack([st.v[i], far_j_v])])
+    return pairs[pairs[:, 0] != pairs[:, 1]]
+
+
+def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance_m: float,
+                       links: np.ndarray | None = None) -> np.ndarray:
     """Cluster label of each node: junctions closer than ``tolerance_m`` form one intersection.
 
     Nodes within ``tolerance_m`` of each other are joined (single linkage, pairs from an STRtree
@@ -447,6 +637,7 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
     xy_m : (n, 2) node positions, metres.
     u, v : (m,) node indices of the street edges.
     tolerance_m : consolidation distance, metres (0 merges only coincident nodes).
+    links : (k, 2) node pairs joined whatever their distance (`dual_carriageway_links`).
 
     Returns
     -------
@@ -464,14 +655,16 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
     # coincident nodes are one point whether or not a street joins them
     same = np.linalg.norm(xy_m[i] - xy_m[j], axis=1) <= SAME_POINT_M
     coincident = coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(n, n))
-    _, labels = connected_components(streets + coincident, directed=False)
+    links = np.zeros((0, 2), dtype=np.int64) if links is None else np.asarray(links, dtype=np.int64).reshape(-1, 2)
+    linked = coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(n, n))
+    _, labels = connected_components(streets + coincident + linked, directed=False)
     _, first = np.unique(labels, return_index=True)
     relabel = np.empty(len(first), dtype=np.int64)
     relabel[np.argsort(first)] = np.arange(len(first))
     return relabel[labels]
 
 
-def _cluster_geometry(xy_m: np.ndarray, labels: np.ndarray, tolerance_m: float):
+def cluster_geometry(xy_m: np.ndarray, labels: np.ndarray, tolerance_m: float):
     """Centre (metres), junction area (polygon; None for single nodes) and size of each cluster.
 
     The centre of a cluster of two or more nodes is the centroid of the union of the nodes'
@@ -498,7 +691,7 @@ def _cluster_geometry(xy_m: np.ndarray, labels: np.ndarray, tolerance_m: float):
     return centre, areas, size
 
 
-def _rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray, areas: np.ndarray):
+def rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray, areas: np.ndarray):
     """Move each line's ends to its intersections' centres, dropping the interior vertices that
     lie inside a consolidated junction area next to that end.
 
@@ -506,7 +699,7 @@ def _rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarra
     """
     out = lines_m.copy()  # an end at a single node is already on it: only cluster ends move
     dropped = np.zeros(len(lines_m), dtype=np.int64)
-    moved = np.flatnonzero((areas[a] != None) | (areas[b] != None))  # noqa: E711 (object array)
+    moved = np.flatnonzero((areas[a] != None) | (areas[b] != None))
     for e in moved:
         c = shapely.get_coordinates(lines_m[e])[1:-1]
         n0 = len(c)
@@ -600,14 +793,251 @@ def clip_stubs(a: np.ndarray, b: np.ndarray, length_m: np.ndarray, min_stub_m: f
         keep[removed] = False
 
 
+# --------------------------------------------------------------------------- step 6: bends
+def prune_bends(coords_m: np.ndarray, min_length_m: float) -> np.ndarray:
+    """The vertices of one chain kept as airway ends: no piece shorter than ``min_length_m``.
+
+    While a piece between two kept vertices is shorter than ``min_length_m`` and one of its ends is
+    an interior vertex (a bend), the bend whose removal moves the line least (its distance to the
+    chord of its two neighbours) is removed. The chain's two ends are never removed, so a chain
+    shorter than ``min_length_m`` becomes one airway.
+
+    Parameters
+    ----------
+    coords_m : (k, 2) vertices of the chain, metres, its ends first and last.
+    min_length_m : shortest airway made at a bend, metres (0: keep every bend).
+
+    Returns
+    -------
+    (k', 2) the vertices kept.
+    """
+    c = np.asarray(coords_m, dtype=float)
+    while len(c) > 2:
+        seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
+        s = int(np.argmin(seg))
+        if seg[s] >= min_length_m:
+            break
+        cands = [i for i in (s, s + 1) if 0 < i < len(c) - 1]
+        c = np.delete(c, min(cands, key=lambda i: _offset_of(c, i)), axis=0)
+    return c
+
+
+def _offset_of(c: np.ndarray, i: int) -> float:
+    """Distance from vertex ``i`` to the segment joining its two neighbours."""
+    p, q, x = c[i - 1], c[i + 1], c[i]
+    d = q - p
+    t = np.clip(np.dot(x - p, d) / max(float(np.dot(d, d)), SAME_POINT_M**2), 0.0, 1.0)
+    return float(np.linalg.norm(x - (p + t * d)))
+
+
+# --------------------------------------------------------------------------- step 7: close points
+def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """Label of each node: a bend within ``tolerance_m`` of another node becomes one node with it.
+
+    Two bends at one place (two streets that share their first metres) would be two airways at
+    0°; a bend within an intersection's reach of a junction or of another street's bend is part of
+    that intersection. Junction pairs are left to `consolidate_labels` (which keeps junctions apart
+    unless a street joins them). Single linkage over STRtree ``dwithin`` pairs.
+
+    Returns
+    -------
+    (n,) labels 0 .. k-1 in order of each group's first node.
+    """
+    n = len(xy_m)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    points = shapely.points(xy_m)
+    i, j = shapely.STRtree(points).query(points, predicate="dwithin", distance=max(tolerance_m, SAME_POINT_M))
+    sel = (i != j) & (is_bend[i] | is_bend[j])
+    _, labels = connected_components(coo_matrix((np.ones(int(sel.sum())), (i[sel], j[sel])), shape=(n, n)), directed=False)
+    _, first = np.unique(labels, return_index=True)
+    relabel = np.empty(len(first), dtype=np.int64)
+    relabel[np.argsort(first)] = np.arange(len(first))
+    return relabel[labels]
+
+
+def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nodes within ``tolerance_m`` of the middle of a foreign airway, to be made a node of it.
+
+    A node that close to an airway it does not end lies inside that airway's intersection zone
+    (C3 fails for every design): typically the far end of one carriageway a few metres beside the
+    other, which leaves a fork of a fraction of a degree. The node is kept where it is and the
+    airway is split there. Only the middle of an airway counts (both ends farther than
+    ``tolerance_m`` from the node's projection); pairs from an STRtree ``dwithin`` query.
+
+    Returns
+    -------
+    (node, airway, t): each node's nearest foreign airway and the position of its projection along
+    it (0 at ``edges[airway, 0]``, 1 at the other end); one row per node at most.
+    """
+    empty = np.zeros(0, dtype=np.int64)
+    if not len(edges) or tolerance_m <= 0:
+        return empty, empty, np.zeros(0)
+    segs = shapely.linestrings(np.stack([xy_m[edges[:, 0]], xy_m[edges[:, 1]]], axis=1))
+    node, airway = shapely.STRtree(segs).query(shapely.points(xy_m), predicate="dwithin", distance=tolerance_m)
+    foreign = (edges[airway, 0] != node) & (edges[airway, 1] != node)
+    node, airway = node[foreign], airway[foreign]
+    p, q = xy_m[edges[airway, 0]], xy_m[edges[airway, 1]]
+    d = q - p
+    length = np.linalg.norm(d, axis=1)
+    t = np.einsum("ij,ij->i", xy_m[node] - p, d) / np.maximum(length, SAME_POINT_M) ** 2
+    middle = (t * length > tolerance_m) & ((1 - t) * length > tolerance_m)
+    node, airway, t = node[middle], airway[middle], t[middle]
+    dist = np.linalg.norm(xy_m[node] - (p[middle] + t[:, None] * d[middle]), axis=1)
+    order = np.lexsort((dist, node))
+    first = np.r_[True, node[order][1:] != node[order][:-1]] if len(order) else np.zeros(0, dtype=bool)
+    pick = order[first]
+    return node[pick], airway[pick], t[pick]
+
+
+def contract_short_airways(xy_m: np.ndarray, edges: np.ndarray, min_length_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge the two ends of every airway shorter than ``min_length_m`` between two non-terminal nodes.
+
+    Such an airway can never hold its two intersections (C1: each is at least the least radius of a
+    straight connection, `least_lengths`), so its ends are one intersection. Shortest first; the
+    merged node is at the centroid of the nodes it stands for and the airways at it are measured
+    again, so a street of short blocks shrinks block by block, not into one point. An airway with a
+    dead end (a node of one airway) is left to `clip_stubs`.
+
+    Parameters
+    ----------
+    xy_m : (n, 2) node positions, metres.
+    edges : (m, 2) node indices of the airways.
+    min_length_m : shortest airway kept between two non-terminal nodes, metres (0: none merged).
+
+    Returns
+    -------
+    (labels, xy_m): (n,) group of each node, 0 .. k-1 in order of first node; (k, 2) group positions.
+    """
+    n = len(xy_m)
+    parent = np.arange(n)
+    pos = np.array(xy_m, dtype=float).reshape(n, 2)
+    weight = np.ones(n)
+    adj: list[set] = [set() for _ in range(n)]
+    for p, q in edges:
+        if p != q:
+            adj[p].add(int(q))
+            adj[q].add(int(p))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = int(parent[x])
+        return x
+
+    def length(p: int, q: int) -> float:
+        return float(np.hypot(*(pos[p] - pos[q])))
+
+    heap = [(length(int(p), int(q)), int(p), int(q)) for p, q in edges if p != q and min_length_m > 0]
+    heap = [h for h in heap if h[0] < min_length_m]
+    heapq.heapify(heap)
+    while heap:
+        d, p, q = heapq.heappop(heap)
+        p, q = find(p), find(q)
+        if p == q or q not in adj[p]:
+            continue
+        if abs(length(p, q) - d) > 1e-9:
+            heapq.heappush(heap, (length(p, q), p, q))
+            continue
+        if d >= min_length_m or len(adj[p]) < 2 or len(adj[q]) < 2:
+            continue
+        pos[p] = (weight[p] * pos[p] + weight[q] * pos[q]) / (weight[p] + weight[q])
+        weight[p] += weight[q]
+        parent[q] = p
+        for w in adj[q]:
+            adj[w].discard(q)
+            if w != p:
+                adj[w].add(p)
+                adj[p].add(w)
+        adj[p].discard(q)
+        adj[q] = set()
+        for w in adj[p]:
+            if length(p, w) < min_length_m:
+                heapq.heappush(heap, (length(p, w), p, w))
+    roots = np.array([find(i) for i in range(n)], dtype=np.int64)
+    _, first, labels = np.unique(roots, return_index=True, return_inverse=True)
+    relabel = np.empty(len(first), dtype=np.int64)
+    relabel[np.argsort(first)] = np.arange(len(first))
+    labels = relabel[labels.ravel()]
+    out = np.zeros((len(first), 2))
+    out[labels] = pos[roots]
+    return labels, out
+
+
+def merge_duplicate_airways(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One airway per pair of nodes; self-loops dropped.
+
+    Parameters
+    ----------
+    edges : (m, 2) node labels of each airway piece.
+
+    Returns
+    -------
+    (unique, of): ``unique`` (k, 2) node pairs, smaller label first, sorted; ``of`` (m,) the row
+    of ``unique`` each piece became, -1 for a self-loop.
+    """
+    lo, hi = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
+    of = np.full(len(edges), -1, dtype=np.int64)
+    live = np.flatnonzero(lo != hi)
+    if not len(live):
+        return np.zeros((0, 2), dtype=np.int64), of
+    unique, inverse = np.unique(np.column_stack([lo[live], hi[live]]), axis=0, return_inverse=True)
+    of[live] = inverse.ravel()
+    return unique, of
+
+
+# --------------------------------------------------------------------------- the chains
+@dataclass(frozen=True, eq=False)
+class Chains:
+    """The street chains kept after steps 1-5: one per future run of airways between two intersections.
+
+    Attributes
+    ----------
+    lines_m : (c,) simplified centre lines, metres, from intersection ``a`` to ``b``.
+    street_m : (c,) the street centre line each came from (after consolidation, before simplifying).
+    a, b : (c,) intersection labels of the ends, ``a < b``.
+    members : per chain, the input edge indices it stands for.
+    forward : per chain, for each member, whether the street edge runs from ``a`` to ``b``.
+    """
+
+    lines_m: np.ndarray
+    street_m: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    members: tuple
+    forward: tuple
+
+
+@dataclass(frozen=True, eq=False)
+class Pieces:
+    """Airway pieces of the chains after steps 6-7: nodes (metres) and airways with their chains.
+
+    ``node_xy_m`` (k, 2), ``node_xy_in`` (k, 2) input coordinates, ``is_bend`` (k,),
+    ``node_sources`` per node the street-graph node ids, ``node_attrs`` per node the attributes
+    copied from its single input node; ``edges`` (m, 2) node indices, ``chains_of`` per airway the
+    chain indices it lies on; ``chain_nodes`` per chain its node sequence.
+    """
+
+    node_xy_m: np.ndarray
+    node_xy_in: np.ndarray
+    is_bend: np.ndarray
+    node_sources: tuple
+    node_attrs: tuple
+    edges: np.ndarray
+    chains_of: tuple
+    chain_nodes: tuple
+
+
 # --------------------------------------------------------------------------- orchestrator
 def prepare(
     raw: RawGraph | nx.Graph,
     crs: str | None = None,
-    simplify_tolerance_m: float = SIMPLIFY_TOLERANCE_M,
-    consolidate_tolerance_m: float = CONSOLIDATE_TOLERANCE_M,
-    min_stub_m: float = MIN_STUB_M,
+    simplify_tolerance_m: float | None = None,
+    consolidate_tolerance_m: float | None = None,
+    min_stub_m: float | None = None,
     merge_tolerance_m: float | None = None,
+    min_airway_m: float | None = None,
+    params: Params | None = None,
 ) -> PreparedNetwork:
     """Turn a street graph into a network of straight, level airways.
 
@@ -617,14 +1047,9 @@ def prepare(
         MultiGraph or MultiDiGraph; attributes typed or all text, as OSMnx writes them).
     crs : CRS of the node coordinates; wins over the graph's ``crs`` attribute. Neither: metres in
         a local frame (but ``lon``/``lat`` node attributes without ``x``/``y`` are EPSG:4326).
-    simplify_tolerance_m : Douglas–Peucker tolerance on projected coordinates, metres: a bend is
-        kept only where the street leaves the straight chord by more than this.
-    consolidate_tolerance_m : junction nodes closer than this, metres, become one intersection at
-        the centroid of the union of their ``consolidate_tolerance_m / 2`` buffers.
-    min_stub_m : dead-end branches shorter than this, metres, are clipped.
-    merge_tolerance_m : edges between the same two intersections whose simplified centre lines are
-        within this Hausdorff distance, metres, are one chain (default ``consolidate_tolerance_m``:
-        two carriageways of one street closer than a junction's extent are one sky street).
+    simplify_tolerance_m, consolidate_tolerance_m, merge_tolerance_m, min_stub_m, min_airway_m :
+        the `Tolerances`, metres; each one not given comes from ``params`` (`default_tolerances`).
+    params : the design parameters the defaults are derived from (default: the paper's).
 
     Returns
     -------
@@ -639,105 +1064,32 @@ def prepare(
         tolerances.
     """
     t0 = time.perf_counter()
-    bad = [
-        f"{name} = {value!r}: give a number of metres >= 0"
-        for name, value in (
-            ("simplify_tolerance_m", simplify_tolerance_m),
-            ("consolidate_tolerance_m", consolidate_tolerance_m),
-            ("min_stub_m", min_stub_m),
-            ("merge_tolerance_m", merge_tolerance_m),
-        )
-        if value is not None
-        and not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0)
-    ]
-    if bad:
-        raise InputError(bad)
-    merge_tol = float(consolidate_tolerance_m if merge_tolerance_m is None else merge_tolerance_m)
+    params = (params or Params()).validated()
+    tol = resolve_tolerances(params, simplify_tolerance_m=simplify_tolerance_m, consolidate_tolerance_m=consolidate_tolerance_m,
+                             merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
-    st = _read_streets(raw, crs)
+    st = read_streets(raw, crs)
     warnings = list(st.warnings)
-    n_in, m_in = len(st.node_ids), len(st.u)
-    bent_edges = int(np.count_nonzero(shapely.get_num_coordinates(st.lines_m) > 2)) if m_in else 0
-
-    # 2. consolidate junctions
-    labels = consolidate_labels(st.xy_m, st.u, st.v, consolidate_tolerance_m)
-    centre, areas, size = _cluster_geometry(st.xy_m, labels, consolidate_tolerance_m)
-    a, b = labels[st.u], labels[st.v]
-
-    # 3. self-loops
-    loop = a == b
-    if m_in:
-        long_loops = np.flatnonzero(loop & (shapely.length(st.lines_m) > 2 * max(consolidate_tolerance_m, simplify_tolerance_m, 1.0)))
-        if len(long_loops):
-            shown = ", ".join(_edge_name(st.refs[e]) for e in long_loops[:5])
-            warnings.append(f"{raw.path}: {len(long_loops)} street loop(s) that start and end at one intersection were dropped: {shown}")
-    keep = np.flatnonzero(~loop)
-    lines, dropped_inside = _rewire(st.lines_m[keep], a[keep], b[keep], centre, areas)
-    a, b = a[keep], b[keep]
-
-    # 4. orient a < b, simplify, merge
-    flip = a > b
-    if flip.any():
-        lines[flip] = shapely.reverse(lines[flip])
-    forward = ~flip  # the input edge runs from a to b
-    a, b = np.minimum(a, b), np.maximum(a, b)
-    before = shapely.get_num_coordinates(lines)
-    lines = shapely.simplify(lines, simplify_tolerance_m, preserve_topology=False)
-    lines = shapely.remove_repeated_points(lines, SAME_POINT_M)
-    rep = merge_parallel(lines, a, b, merge_tol)
-    chains = np.unique(rep)
-    # counted on the chains kept (a two-way street's twin would count every vertex twice)
-    vertices_simplified = int((dropped_inside + before - shapely.get_num_coordinates(lines))[chains].sum())
-    fwd_count = np.bincount(rep, weights=forward, minlength=len(rep))[chains]
-    all_count = np.bincount(rep, minlength=len(rep))[chains]
-    # within a chain, edges of opposite directions pair up as reciprocal twins; the rest are parallel
-    recip = np.minimum(fwd_count, all_count - fwd_count).astype(int) if st.directed else np.zeros(len(chains), dtype=int)
-    pair_key = a[chains] * (len(centre) + 1) + b[chains]
-
-    # 5. clip stubs
-    length_m = shapely.length(lines[chains]) if len(chains) else np.zeros(0)
-    kept = clip_stubs(a[chains], b[chains], length_m, min_stub_m)
-
-    # 6. split chains into airways and build the graph
-    members_of = [[] for _ in range(len(centre))]
-    for i, lab in enumerate(labels):
-        members_of[lab].append(i)
-    groups = [[] for _ in range(len(rep))]
-    for e, r in enumerate(rep):
-        groups[r].append(e)
-    graph, bends, airway_m = _build_graph(st, members_of, centre, lines, a, b, forward, keep, chains[kept], groups)
-    graph.graph.update(
-        prepared_by=f"skydesign {__version__} prepare",
-        prepared_from=raw.path,
-        prepared_sha256=raw.sha256,
-        simplify_tolerance_m=float(simplify_tolerance_m),
-        consolidate_tolerance_m=float(consolidate_tolerance_m),
-        merge_tolerance_m=merge_tol,
-        min_stub_m=float(min_stub_m),
-    )
+    counts: dict = {}
+    chains, labels, centre = _street_chains(st, tol, counts, warnings, raw.path)
+    pieces = _pieces(st, chains, labels, centre, tol, counts)
+    graph, airway_m = airway_graph(st, chains, pieces)
+    graph.graph.update(_provenance(raw, tol, params))
     summary = PrepareSummary(
-        input_nodes=n_in,
-        input_edges=m_in,
-        bent_edges=bent_edges,
-        vertices_simplified=vertices_simplified,
-        bends_split=bends,
-        clusters_consolidated=int(np.count_nonzero(size > 1)),
-        nodes_consolidated=int((size[size > 1] - 1).sum()),
-        self_loops_dropped=int(np.count_nonzero(loop)),
-        reciprocal_merged=int(recip.sum()),
-        parallel_merged=int((all_count - 1 - recip).sum()),
-        parallel_kept=int(len(pair_key) - len(np.unique(pair_key))),
-        stubs_clipped=int(np.count_nonzero(~kept)),
-        stub_length_clipped_m=float(length_m[~kept].sum()),
+        input_nodes=len(st.node_ids),
+        input_edges=len(st.u),
+        **counts,
         output_nodes=graph.number_of_nodes(),
         output_airways=graph.number_of_edges(),
-        min_airway_length_m=float(min(airway_m)) if airway_m else 0.0,
-        total_airway_length_m=float(sum(airway_m)),
-        simplify_tolerance_m=float(simplify_tolerance_m),
-        consolidate_tolerance_m=float(consolidate_tolerance_m),
-        merge_tolerance_m=merge_tol,
-        min_stub_m=float(min_stub_m),
+        min_airway_length_m=float(airway_m.min()) if len(airway_m) else 0.0,
+        total_airway_length_m=float(airway_m.sum()),
+        max_offset_m=_max_offset(chains, pieces),
+        simplify_tolerance_m=tol.simplify_m,
+        consolidate_tolerance_m=tol.consolidate_m,
+        merge_tolerance_m=tol.merge_m,
+        min_stub_m=tol.min_stub_m,
+        min_airway_m=tol.min_airway_m,
         crs=st.frame.crs_text,
         elapsed_s=time.perf_counter() - t0,
     )
@@ -749,88 +1101,343 @@ def prepare(
     return PreparedNetwork(graph=graph, summary=summary, warnings=tuple(warnings), source=raw.path, sha256=raw.sha256)
 
 
-def _build_graph(st, members_of, centre, lines, a, b, forward, keep, chains, groups):
-    """The nx.Graph of straight airways; returns (graph, number of bend nodes, airway lengths)."""
+def _provenance(raw: RawGraph, tol: Tolerances, params: Params) -> dict:
+    """The graph attributes that record where a prepared network came from and how it was made."""
+    return {
+        "prepared_by": f"skydesign {__version__} prepare",
+        "prepared_from": raw.path,
+        "prepared_sha256": raw.sha256,
+        "simplify_tolerance_m": tol.simplify_m,
+        "consolidate_tolerance_m": tol.consolidate_m,
+        "merge_tolerance_m": tol.merge_m,
+        "min_stub_m": tol.min_stub_m,
+        "min_airway_m": tol.min_airway_m,
+        "prepared_r_a": float(params.r_a),
+        "prepared_r_AW": float(params.r_AW),
+        "prepared_h_AW": float(params.h_AW),
+        "prepared_r_t": float(params.r_t),
+    }
+
+
+def _street_chains(st: Streets, tol: Tolerances, counts: dict, warnings: list, source: str):
+    """Steps 2-5: consolidate, drop self-loops, simplify, merge parallel edges, clip stubs."""
+    m_in = len(st.u)
+    counts["bent_edges"] = int(np.count_nonzero(shapely.get_num_coordinates(st.lines_m) > 2)) if m_in else 0
+    links = dual_carriageway_links(st, tol.merge_m)
+    labels = consolidate_labels(st.xy_m, st.u, st.v, tol.consolidate_m, links)
+    centre, areas, size = cluster_geometry(st.xy_m, labels, tol.consolidate_m)
+    counts.update(clusters_consolidated=int(np.count_nonzero(size > 1)), nodes_consolidated=int((size[size > 1] - 1).sum()),
+                  dual_carriageways=len(links) // 2)
+    a, b = labels[st.u], labels[st.v]
+    loop = a == b
+    counts["self_loops_dropped"] = int(np.count_nonzero(loop))
+    if m_in:
+        long_loops = np.flatnonzero(loop & (shapely.length(st.lines_m) > 2 * max(tol.consolidate_m, tol.simplify_m, 1.0)))
+        if len(long_loops):
+            shown = ", ".join(_edge_name(st.refs[e]) for e in long_loops[:5])
+            warnings.append(f"{source}: {len(long_loops)} street loop(s) that start and end at one intersection were dropped: {shown}")
+    keep = np.flatnonzero(~loop)
+    lines, dropped_inside = rewire(st.lines_m[keep], a[keep], b[keep], centre, areas)
+    a, b = a[keep], b[keep]
+    flip = a > b
+    if flip.any():
+        lines[flip] = shapely.reverse(lines[flip])
+    forward = ~flip  # the input edge runs from a to b
+    a, b = np.minimum(a, b), np.maximum(a, b)
+    street = lines.copy()
+    before = shapely.get_num_coordinates(lines)
+    lines = shapely.remove_repeated_points(shapely.simplify(lines, tol.simplify_m, preserve_topology=False), SAME_POINT_M)
+    rep = merge_parallel(lines, a, b, tol.merge_m)
+    reps = np.unique(rep)
+    # counted on the chains kept (a two-way street's twin would count every vertex twice)
+    counts["vertices_simplified"] = int((dropped_inside + before - shapely.get_num_coordinates(lines))[reps].sum())
+    fwd_count = np.bincount(rep, weights=forward, minlength=len(rep))[reps]
+    all_count = np.bincount(rep, minlength=len(rep))[reps]
+    # within a chain, edges of opposite directions pair up as reciprocal twins; the rest are parallel
+    recip = np.minimum(fwd_count, all_count - fwd_count).astype(int) if st.directed else np.zeros(len(reps), dtype=int)
+    pair_key = a[reps] * (len(centre) + 1) + b[reps]
+    counts.update(reciprocal_merged=int(recip.sum()), parallel_merged=int((all_count - 1 - recip).sum()),
+                  parallel_kept=int(len(pair_key) - len(np.unique(pair_key))))
+    length_m = shapely.length(lines[reps]) if len(reps) else np.zeros(0)
+    kept = clip_stubs(a[reps], b[reps], length_m, tol.min_stub_m)
+    counts.update(stubs_clipped=int(np.count_nonzero(~kept)), stub_length_clipped_m=float(length_m[~kept].sum()))
+    reps = reps[kept]
+    order = np.argsort(rep, kind="stable")
+    bounds = np.searchsorted(rep[order], reps), np.searchsorted(rep[order], reps, side="right")
+    members = tuple(order[lo:hi] for lo, hi in zip(*bounds))
+    chains = Chains(lines_m=lines[reps], street_m=street[reps], a=a[reps], b=b[reps],
+                    members=tuple(keep[g] for g in members), forward=tuple(forward[g] for g in members))
+    return chains, labels, centre
+
+
+def _pieces(st: Streets, chains: Chains, labels: np.ndarray, centre: np.ndarray, tol: Tolerances, counts: dict) -> Pieces:
+    """Steps 6-7: split the chains at their bends (pruned), then merge close points and twice-made airways."""
+    used = np.unique(np.concatenate([chains.a, chains.b])) if len(chains.a) else np.zeros(0, dtype=np.int64)
+    where = np.full(len(centre), -1, dtype=np.int64)
+    where[used] = np.arange(len(used))
+    members_of = [[] for _ in range(len(centre))]
+    for i, lab in enumerate(labels):
+        members_of[lab].append(i)
+    xy_m = [centre[used]]
+    sources = [[st.node_ids[i] for i in members_of[c]] for c in used]
+    attrs = [dict(st.node_attrs[members_of[c][0]]) if len(members_of[c]) == 1 else {} for c in used]
+    n = len(used)
+    seqs, pruned = [], 0
+    for line, ca, cb in zip(chains.lines_m, chains.a, chains.b):
+        coords = shapely.get_coordinates(line)
+        kept = prune_bends(coords, tol.min_airway_m)
+        pruned += len(coords) - len(kept)
+        inner = kept[1:-1]
+        xy_m.append(inner)
+        seqs.append([int(where[ca]), *range(n, n + len(inner)), int(where[cb])])
+        n += len(inner)
+    xy_m = np.concatenate(xy_m) if xy_m else np.zeros((0, 2))
+    is_bend = np.arange(n) >= len(used)
+    sources += [[] for _ in range(n - len(used))]
+    attrs += [{} for _ in range(n - len(used))]
+    counts.update(bends_pruned=pruned, bends_split=int(np.count_nonzero(is_bend)))
+    # single junctions keep their exact input coordinates
+    xy_in = st.frame.from_m(xy_m) if n else np.zeros((0, 2))
+    for row, c in enumerate(used):
+        if len(members_of[c]) == 1:
+            xy_in[row] = st.xy_in[members_of[c][0]]
+    return _merged_pieces(_Nodes(xy_m, xy_in, is_bend, tuple(sources), tuple(attrs)), seqs, st, tol, counts)
+
+
+@dataclass(frozen=True, eq=False)
+class _Nodes:
+    """Airway nodes while they are merged: metres, input coordinates, bend flag, street ids, attributes."""
+
+    xy_m: np.ndarray
+    xy_in: np.ndarray
+    is_bend: np.ndarray
+    sources: tuple
+    attrs: tuple
+
+
+def _regroup(nodes: _Nodes, group: np.ndarray, frame, xy_m: np.ndarray | None = None) -> _Nodes:
+    """The nodes of each group made one: at ``xy_m`` (per group) if given, else at the mean of the
+    group's junctions (of its bends if it has none); a group of one keeps its node as it is."""
+    k = int(group.max()) + 1 if len(group) else 0
+    size = np.bincount(group, minlength=k)
+    junctions = np.bincount(group, weights=~nodes.is_bend, minlength=k)
+    if xy_m is None:
+        weight = np.where(junctions[group] > 0, (~nodes.is_bend).astype(float), 1.0)
+        total = np.bincount(group, weights=weight, minlength=k)
+        xy_m = np.column_stack([np.bincount(group, weights=weight * nodes.xy_m[:, d], minlength=k) for d in (0, 1)]) / total[:, None]
+    xy_m = np.array(xy_m, dtype=float).reshape(k, 2)
+    xy_in = frame.from_m(xy_m) if k else np.zeros((0, 2))
+    lone = np.flatnonzero(size[group] == 1)
+    xy_in[group[lone]] = nodes.xy_in[lone]
+    xy_m[group[lone]] = nodes.xy_m[lone]
+    sources: list[list] = [[] for _ in range(k)]
+    attrs: list[dict] = [{} for _ in range(k)]
+    for i, g in enumerate(group):
+        sources[g].extend(nodes.sources[i])
+        if size[g] == 1:
+            attrs[g] = nodes.attrs[i]
+    return _Nodes(xy_m=xy_m, xy_in=xy_in, is_bend=(junctions == 0) & (size == 1), sources=tuple(sources), attrs=tuple(attrs))
+
+
+def _merged_pieces(nodes: _Nodes, seqs: list, st: Streets, tol: Tolerances, counts: dict) -> Pieces:
+    """Step 7 on the split chains: close points merged, nodes beside airways snapped onto them,
+    too-short airways contracted; each airway made twice kept once."""
+    group = merge_close_points(nodes.xy_m, nodes.is_bend, tol.consolidate_m)
+    counts["points_merged"] = len(group) - (int(group.max()) + 1 if len(group) else 0)
+    nodes = _regroup(nodes, group, st.frame)
+    seqs = [_dedup_runs([int(group[s]) for s in seq]) for seq in seqs]
+    counts.update(points_snapped=0, short_airways_contracted=0)
+    for _ in range(MERGE_ROUNDS):  # a contraction can put a node beside another airway, and so on
+        seqs, snapped = _snap_chains(nodes.xy_m, seqs, tol.consolidate_m)
+        group, xy_m = contract_short_airways(nodes.xy_m, _unique_pieces(seqs), tol.min_airway_m)
+        counts["points_snapped"] += snapped
+        counts["short_airways_contracted"] += len(group) - len(xy_m)
+        nodes = _regroup(nodes, group, st.frame, xy_m)
+        seqs = [_dedup_runs([int(group[s]) for s in seq]) for seq in seqs]
+        if not snapped and len(group) == len(xy_m):
+            break
+    pieces = [(p, q, c) for c, seq in enumerate(seqs) for p, q in itertools.pairwise(seq)]
+    edges = np.array([(p, q) for p, q, _ in pieces], dtype=np.int64).reshape(-1, 2)
+    unique, of = merge_duplicate_airways(edges)
+    # contraction can leave a dead end shorter than a stub: clipped as in step 5
+    short_end = clip_stubs(unique[:, 0], unique[:, 1], np.linalg.norm(nodes.xy_m[unique[:, 0]] - nodes.xy_m[unique[:, 1]], axis=1),
+                           tol.min_stub_m)
+    counts["stubs_clipped"] += int(np.count_nonzero(~short_end))
+    row_of = np.where(short_end, np.cumsum(short_end) - 1, -1)
+    of = np.where(of >= 0, row_of[np.maximum(of, 0)], -1)
+    unique = unique[short_end]
+    chains_of: list[list] = [[] for _ in range(len(unique))]
+    for (_, _, c), row in zip(pieces, of):
+        if row >= 0 and c not in chains_of[row]:
+            chains_of[row].append(c)
+    counts["airways_merged"] = int(np.count_nonzero(of >= 0) - len(unique) - _repeats_within_chain(pieces, of))
+    used = np.zeros(len(nodes.xy_m), dtype=bool)
+    used[unique.ravel()] = True
+    remap = np.cumsum(used) - 1
+    kept = np.flatnonzero(used)
+    return Pieces(
+        node_xy_m=nodes.xy_m[used], node_xy_in=nodes.xy_in[used], is_bend=nodes.is_bend[used],
+        node_sources=tuple(nodes.sources[g] for g in kept), node_attrs=tuple(nodes.attrs[g] for g in kept),
+        edges=remap[unique], chains_of=tuple(chains_of),
+        chain_nodes=tuple([int(remap[s]) for s in seq if used[s]] for seq in seqs),
+    )
+
+
+def _unique_pieces(seqs: list) -> np.ndarray:
+    """(m, 2) the distinct node pairs, smaller first, of consecutive nodes of the chains."""
+    pairs = [(p, q) for seq in seqs for p, q in itertools.pairwise(seq) if p != q]
+    if not pairs:
+        return np.zeros((0, 2), dtype=np.int64)
+    return np.unique(np.sort(np.array(pairs, dtype=np.int64), axis=1), axis=0)
+
+
+def _dedup_runs(seq: list) -> list:
+    """A node sequence without consecutive repeats (pieces that point merging made self-loops)."""
+    return [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
+
+
+def _snap_chains(xy_m: np.ndarray, seqs: list, tolerance_m: float) -> tuple[list, int]:
+    """Insert into the chains' node sequences the nodes `snap_points_to_airways` finds beside them.
+
+    Returns the new sequences and the number of nodes snapped.
+    """
+    pieces = [(p, q) for seq in seqs for p, q in itertools.pairwise(seq)]
+    if not pieces:
+        return seqs, 0
+    edges = np.unique(np.sort(np.array(pieces, dtype=np.int64), axis=1), axis=0)
+    node, airway, t = snap_points_to_airways(xy_m, edges, tolerance_m)
+    if not len(node):
+        return seqs, 0
+    inserted: dict = {}
+    for n_, e, tt in sorted(zip(node.tolist(), airway.tolist(), t.tolist()), key=lambda r: r[2]):
+        inserted.setdefault(tuple(edges[e]), []).append(n_)
+    out = []
+    for seq in seqs:
+        new = [seq[0]]
+        for p, q in itertools.pairwise(seq):
+            if (p, q) in inserted:
+                new += inserted[(p, q)]
+            elif (q, p) in inserted:
+                new += inserted[(q, p)][::-1]
+            new.append(q)
+        out.append(_dedup_runs(new))
+    return out, len(node)
+
+
+def _repeats_within_chain(pieces, of) -> int:
+    """Airway pieces that repeat an earlier piece of the same chain (a chain folding back on a merged point)."""
+    seen, n = set(), 0
+    for (_, _, c), row in zip(pieces, of):
+        if row >= 0:
+            n += (row, c) in seen
+            seen.add((row, c))
+    return n
+
+
+def _max_offset(chains: Chains, pieces: Pieces) -> float:
+    """The farthest a street centre line lies from the airways made of it (Hausdorff), metres."""
+    if not len(chains.street_m):
+        return 0.0
+    made = np.array([shapely.linestrings(pieces.node_xy_m[s]) if len(s) > 1 else shapely.points(pieces.node_xy_m[s[0]])
+                     for s in pieces.chain_nodes if len(s)], dtype=object)
+    streets = chains.street_m[[len(s) > 0 for s in pieces.chain_nodes]]
+    return float(np.max(shapely.hausdorff_distance(streets, made))) if len(made) else 0.0
+
+
+# --------------------------------------------------------------------------- step 8: the graph
+def stable_order(xy_m: np.ndarray) -> np.ndarray:
+    """Rank of each point west to east (then south to north), positions rounded to the millimetre."""
+    r = np.round(np.asarray(xy_m, dtype=float), 3)
+    order = np.lexsort((np.arange(len(r)), r[:, 1], r[:, 0]))
+    rank = np.empty(len(r), dtype=np.int64)
+    rank[order] = np.arange(len(r))
+    return rank
+
+
+def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph, np.ndarray]:
+    """The nx.Graph of straight airways with short ids (``n1`` ..., ``a1`` ...) and street attributes.
+
+    Returns the graph and the airway lengths, metres.
+    """
     G = nx.Graph()
     G.graph.update(st.graph_attrs)
     if st.frame.crs_text is not None:
         G.graph["crs"] = st.frame.crs_text
-    # intersection ids: the node's own id, or its members' ids joined by '+' (primed if that is
-    # already the id of another input node)
-    taken = set(st.node_ids)
-    ids = []
-    for m in members_of:
-        nid = st.node_ids[m[0]]
-        if len(m) > 1:
-            nid = "+".join(sorted(st.node_ids[i] for i in m))
-            while nid in taken:
-                nid += "'"
-            taken.add(nid)
-        ids.append(nid)
-    used = np.zeros(len(centre), dtype=bool)
-    used[a[chains]] = True
-    used[b[chains]] = True
-    used_idx = np.flatnonzero(used)
-    xy_out = st.frame.from_m(centre[used_idx]) if len(used_idx) else np.zeros((0, 2))
-    for row, c in enumerate(used_idx):
-        members = members_of[c]
-        attrs = {}
-        if len(members) == 1:  # a single node keeps its exact input coordinates and attributes
-            x, y = st.xy_in[members[0]]
-            attrs.update({k: str(v) for k, v in st.node_attrs[members[0]].items() if k not in _NODE_ATTRS_DROPPED and v is not None})
-        else:
-            x, y = xy_out[row]
-        attrs.update(x=float(x), y=float(y), role="junction", source_nodes=json.dumps([st.node_ids[i] for i in members]))
-        G.add_node(ids[c], **attrs)
+    rank = stable_order(pieces.node_xy_m)
+    ids = [f"n{r + 1}" for r in rank]
+    edges = np.sort(rank[pieces.edges], axis=1) if len(pieces.edges) else pieces.edges
+    order = np.lexsort((edges[:, 1], edges[:, 0])) if len(edges) else np.zeros(0, dtype=np.int64)
+    chain_attrs = [_chain_attrs(st, chains, c, ids, pieces) for c in range(len(chains.a))]
+    street_names: list[set] = [set() for _ in range(len(ids))]
+    for row, (p, q) in enumerate(pieces.edges):
+        for c in pieces.chains_of[row]:
+            for name in chain_attrs[c].get("_names", ()):
+                street_names[p].add(str(name))
+                street_names[q].add(str(name))
+    degree = np.bincount(pieces.edges.ravel(), minlength=len(ids))
+    bend_streets: dict = {}
+    for c, seq in enumerate(pieces.chain_nodes):
+        for i in seq[1:-1]:
+            bend_streets.setdefault(i, json.dumps(chain_attrs[c]["source_edges"], default=str))
+    for i in np.argsort(rank, kind="stable"):
+        attrs = {k: str(v) for k, v in pieces.node_attrs[i].items() if k not in _NODE_ATTRS_DROPPED and v is not None}
+        x, y = pieces.node_xy_in[i]
+        attrs.update(x=float(x), y=float(y), role="bend" if pieces.is_bend[i] and degree[i] == 2 else "junction",
+                     source_nodes=json.dumps(pieces.node_sources[i], default=str))
+        if street_names[i]:
+            attrs["streets"] = "; ".join(sorted(street_names[i]))
+        if attrs["role"] == "bend" and i in bend_streets:
+            attrs["source_edges"] = bend_streets[i]
+        G.add_node(ids[i], **attrs)
+    length_m = np.linalg.norm(pieces.node_xy_m[pieces.edges[:, 0]] - pieces.node_xy_m[pieces.edges[:, 1]], axis=1) \
+        if len(pieces.edges) else np.zeros(0)
+    for k, row in enumerate(order):
+        p, q = pieces.edges[row]
+        attrs = _airway_attrs([chain_attrs[c] for c in pieces.chains_of[row]])
+        G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **attrs, length_m=float(length_m[row]))
+    return G, length_m
 
-    bends = 0
-    airway_m: list[float] = []
-    pair_count: dict = {}
-    for e in chains:
-        members = groups[e]
-        src = [int(keep[i]) for i in members]  # input edge indices
-        ca, cb = ids[a[e]], ids[b[e]]
-        k = pair_count.get((ca, cb), 0)
-        pair_count[(ca, cb)] = k + 1
-        chain_id = f"{ca}~{cb}" + (f"/{k}" if k else "")
-        names, osmids, highways = [], [], []
-        for i in src:
-            d = st.edge_attrs[i]
-            for target, attr in ((names, "name"), (osmids, "osmid"), (highways, "highway")):
-                for item in _as_list(d.get(attr)):
-                    if item is not None and item not in target:
-                        target.append(item)
-        directions = {bool(forward[i]) for i in members}
-        oneway = len(directions) == 1 if st.directed else any(_truthy(st.edge_attrs[i].get("oneway")) for i in src)
-        edge_attrs = {
-            "source_edges": json.dumps([list(st.refs[i]) for i in src], default=str),
-            "chain": chain_id,
-            "oneway": bool(oneway),
-        }
-        if oneway and st.directed:
-            edge_attrs["oneway_from"] = ca if True in directions else cb
-        if names:
-            edge_attrs["name"] = "; ".join(map(str, names))
-        if osmids:
-            edge_attrs["osmid"] = json.dumps(osmids, default=str)
-        if highways:
-            edge_attrs["highway"] = "; ".join(map(str, highways))
-        coords_m = shapely.get_coordinates(lines[e])
-        seq = [ca]
-        if len(coords_m) > 2:
-            for j, (x, y) in enumerate(st.frame.from_m(coords_m[1:-1]), start=1):
-                nid = f"{chain_id}#{j}"
-                while nid in G:  # an input node already has this id (never in OSMnx files)
-                    nid += "'"
-                G.add_node(nid, x=float(x), y=float(y), role="bend", source_nodes="[]", source_edges=edge_attrs["source_edges"])
-                seq.append(nid)
-            bends += len(coords_m) - 2
-        seq.append(cb)
-        seg_m = np.linalg.norm(np.diff(coords_m, axis=0), axis=1)
-        for j in range(len(seq) - 1):
-            G.add_edge(seq[j], seq[j + 1], **edge_attrs, length_m=float(seg_m[j]))
-        airway_m.extend(seg_m.tolist())
-    return G, bends, airway_m
+
+def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces) -> dict:
+    """Street attributes of chain ``c``: its source edges, ids, names, classes and direction."""
+    src = chains.members[c]
+    names, osmids, highways = [], [], []
+    for i in src:
+        d = st.edge_attrs[i]
+        for target, attr in ((names, "name"), (osmids, "osmid"), (highways, "highway")):
+            for item in _as_list(d.get(attr)):
+                if item is not None and item not in target:
+                    target.append(item)
+    directions = {bool(f) for f in chains.forward[c]}
+    oneway = len(directions) == 1 if st.directed else any(_truthy(st.edge_attrs[i].get("oneway")) for i in src)
+    seq = pieces.chain_nodes[c]
+    ends = (ids[seq[0]], ids[seq[-1]]) if seq else ("", "")
+    out = {"source_edges": [list(st.refs[i]) for i in src], "chain": f"{ends[0]}~{ends[1]}", "oneway": bool(oneway),
+           "_names": names, "_osmids": osmids, "_highways": highways}
+    if oneway and st.directed:
+        out["oneway_from"] = ends[0] if True in directions else ends[1]
+    return out
+
+
+def _airway_attrs(chain_attrs: list) -> dict:
+    """Edge attributes of one airway from the attributes of the chains it lies on (usually one)."""
+    first = chain_attrs[0]
+    merged: dict = {"source_edges": [], "_names": [], "_osmids": [], "_highways": []}
+    for ca in chain_attrs:
+        for key, values in merged.items():
+            values += [x for x in ca[key] if x not in values]
+    out = {"source_edges": json.dumps(merged["source_edges"], default=str),
+           "chain": "; ".join(dict.fromkeys(ca["chain"] for ca in chain_attrs)),
+           "oneway": bool(first["oneway"]) and len(chain_attrs) == 1}
+    if out["oneway"] and "oneway_from" in first:
+        out["oneway_from"] = first["oneway_from"]
+    if merged["_names"]:
+        out["name"] = "; ".join(map(str, merged["_names"]))
+    if merged["_osmids"]:
+        out["osmid"] = json.dumps(merged["_osmids"], default=str)
+    if merged["_highways"]:
+        out["highway"] = "; ".join(map(str, merged["_highways"]))
+    return out
 
 
 def write_prepared(path: str | Path, prepared: PreparedNetwork) -> None:

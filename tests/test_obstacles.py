@@ -219,7 +219,7 @@ def test_helsinki_summary_and_geojson_agree_with_the_violations(helsinki_result)
     r = helsinki_result
     allows = city_allows(r)
     net = r.design.network
-    assert not r.feasible and len(r.violations) > 1000
+    assert not r.feasible and len(r.violations) > 100  # hundreds, of all three causes
     assert sum(g.n_violations for g in allows.groups) == len(r.violations)
     assert {g.cause for g in allows.groups} == {"acute_fork", "short_block", "too_close"}
     assert allows.widths.max_r_AW == 0.0  # no width fits the whole centre (cases/README.md)

@@ -21,14 +21,22 @@ from pyproj import Geod
 from skydesign.errors import InputError
 from skydesign.io import read_graph
 from skydesign.network import build_network
+from skydesign.params import Params
 from skydesign.prepare import (
     clip_stubs,
     consolidate_labels,
+    contract_short_airways,
+    default_tolerances,
+    least_lengths,
+    merge_close_points,
     merge_parallel,
     parse_value,
     prepare,
+    prune_bends,
+    snap_points_to_airways,
     write_prepared,
 )
+from skydesign.sizing import size
 
 FIXTURES = Path(__file__).parent / "fixtures"
 HELSINKI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "helsinki_center_drive.graphml"
@@ -50,8 +58,16 @@ def geod_m(G, a, b) -> float:
     return GEOD.inv(x1, y1, x2, y2)[2]
 
 
-def only_bend(G, chain: str) -> str:
-    bends = [n for n in G if n.startswith(chain + "#")]
+def node_of(G, *sources: str) -> str:
+    """The prepared node that stands for exactly the street-graph nodes ``sources``."""
+    found = [n for n, d in G.nodes(data=True) if sorted(json.loads(d["source_nodes"])) == sorted(sources)]
+    assert len(found) == 1, (sources, found)
+    return found[0]
+
+
+def only_bend(G, a: str, b: str) -> str:
+    """The one bend node between the prepared nodes ``a`` and ``b``."""
+    bends = [n for n, d in G.nodes(data=True) if d["role"] == "bend" and set(G[n]) == {a, b}]
     assert len(bends) == 1, bends
     return bends[0]
 
@@ -86,13 +102,14 @@ def test_projected_utm_bend_becomes_two_airways_of_the_two_legs():
     prepared = prepare(fixture("osmnx_utm"))
     G = prepared.graph
     assert G.graph["crs"].startswith("+proj=utm +zone=35")
-    bend = only_bend(G, "1~2")
+    J, P, Q = node_of(G, "1"), node_of(G, "2"), node_of(G, "3")
+    bend = only_bend(G, J, P)
     assert (G.nodes[bend]["x"], G.nodes[bend]["y"]) == (385120.0, 6672000.0)
     lengths = airway_lengths(prepared)
-    assert lengths[frozenset(("1", bend))] == pytest.approx(120.0, abs=1e-9)
-    assert lengths[frozenset((bend, "2"))] == pytest.approx(80.0, abs=1e-9)
+    assert lengths[frozenset((J, bend))] == pytest.approx(120.0, abs=1e-9)
+    assert lengths[frozenset((bend, P))] == pytest.approx(80.0, abs=1e-9)
     # the wiggly arm stays within 0.5 m of its chord: one straight airway of 200 m, 3 vertices gone
-    assert lengths[frozenset(("1", "3"))] == pytest.approx(200.0, abs=1e-9)
+    assert lengths[frozenset((J, Q))] == pytest.approx(200.0, abs=1e-9)
     assert prepared.summary.vertices_simplified == 3
     assert prepared.summary.bends_split == 1
     assert prepared.summary.reciprocal_merged == 3
@@ -103,13 +120,14 @@ def test_projected_utm_bend_becomes_two_airways_of_the_two_legs():
 def test_lonlat_bend_lengths_are_geodesic_distances_and_the_bend_is_square():
     prepared = prepare(fixture("osmnx_lonlat"))
     G = prepared.graph
-    bend = only_bend(G, "101~102")
+    A, B, C = node_of(G, "101"), node_of(G, "102"), node_of(G, "103")
+    bend = only_bend(G, A, B)
     assert (G.nodes[bend]["x"], G.nodes[bend]["y"]) == pytest.approx((24.942, 60.17), abs=1e-12)
     lengths = airway_lengths(prepared)
-    for a, b in (("101", bend), (bend, "102"), ("101", "103"), ("102", "103")):
+    for a, b in ((A, bend), (bend, B), (A, C), (B, C)):
         assert lengths[frozenset((a, b))] == pytest.approx(geod_m(G, a, b), rel=1e-6)
     # the input `length` (999) is not used
-    assert lengths[frozenset(("101", bend))] + lengths[frozenset((bend, "102"))] == pytest.approx(222.44, abs=0.05)
+    assert lengths[frozenset((A, bend))] + lengths[frozenset((bend, B))] == pytest.approx(222.44, abs=0.05)
     net = build_network(prepared.graph)
     i = net.index[bend]
     pair = np.flatnonzero(net.node_pairs.node == i)
@@ -121,13 +139,14 @@ def test_bluesky_digraph_text_lonlat_and_geometry_stored_backwards():
     G = prepared.graph
     s = prepared.summary
     assert (s.reciprocal_merged, s.bends_split, s.parallel_kept) == (1, 1, 0)
-    bend = only_bend(G, "N1~N2")
+    N1, N2, N3 = node_of(G, "N1"), node_of(G, "N2"), node_of(G, "N3")
+    bend = only_bend(G, N1, N2)
     assert G.nodes[bend]["y"] == pytest.approx(round(52.0100 - 60 / 111_250, 7), abs=1e-9)  # WKT has 7 decimals
     lengths = airway_lengths(prepared)
-    for a, b in (("N1", bend), (bend, "N2"), ("N2", "N3"), ("N3", "N1")):
+    for a, b in ((N1, bend), (bend, N2), (N2, N3), (N3, N1)):
         assert lengths[frozenset((a, b))] == pytest.approx(geod_m(G, a, b), rel=1e-6)
-    assert json.loads(G.edges["N1", bend]["source_edges"]) == [["N1", "N2"], ["N2", "N1"]]
-    assert G.edges["N2", "N3"]["oneway"] is True and G.edges["N2", "N3"]["oneway_from"] == "N2"
+    assert json.loads(G.edges[N1, bend]["source_edges"]) == [["N1", "N2"], ["N2", "N1"]]
+    assert G.edges[N2, N3]["oneway"] is True and G.edges[N2, N3]["oneway_from"] == N2
 
 
 # --------------------------------------------------------------------------- parallel edges
@@ -135,15 +154,22 @@ def test_parallel_edges_merge_within_tolerance_and_stay_distinct_beyond():
     prepared = prepare(fixture("osmnx_lonlat"))
     G = prepared.graph
     s = prepared.summary
-    # B->C key 2 runs 1 m beside key 0: merged; key 1 detours 40 m north: its own chain with a bend
+    # B->C key 2 runs 1 m beside key 0: merged; key 1 detours 40 m north (more than the default
+    # merge tolerance r_a + D = 25.85 m): its own chain with a bend
     assert (s.reciprocal_merged, s.parallel_merged, s.parallel_kept) == (1, 1, 1)
-    assert json.loads(G.edges["102", "103"]["source_edges"]) == [["102", "103", 0], ["102", "103", 2]]
-    detour = only_bend(G, "102~103/1")
-    assert json.loads(G.edges["102", detour]["source_edges"]) == [["102", "103", 1]]
-    assert json.loads(G.edges["102", detour]["osmid"]) == [5005, 5006]
-    # centre lines are compared after simplification: with 2 m, key 2's 1 m offset is straightened
+    B, C = node_of(G, "102"), node_of(G, "103")
+    assert json.loads(G.edges[B, C]["source_edges"]) == [["102", "103", 0], ["102", "103", 2]]
+    detour = only_bend(G, B, C)
+    assert json.loads(G.edges[B, detour]["source_edges"]) == [["102", "103", 1]]
+    assert json.loads(G.edges[B, detour]["osmid"]) == [5005, 5006]
+    # with a merge tolerance above 40 m the detour is one airway with the straight street
+    wide = prepare(fixture("osmnx_lonlat"), merge_tolerance_m=45.0)
+    assert (wide.summary.parallel_merged, wide.summary.parallel_kept, wide.summary.bends_split) == (2, 0, 1)
+    # centre lines are compared after simplification: with 3 m, key 2's 1 m offset is straightened
     # away whatever the merge tolerance; with both at 0.5 m it stays a chain of its own
-    tight = prepare(fixture("osmnx_lonlat"), simplify_tolerance_m=0.5, merge_tolerance_m=0.5)
+    # (and no bend pruning or point merging, which would take key 2's bends 1.1 m from B and C)
+    tight = prepare(fixture("osmnx_lonlat"), simplify_tolerance_m=0.5, merge_tolerance_m=0.5, consolidate_tolerance_m=0.5,
+                    min_airway_m=0.0)
     assert (tight.summary.parallel_merged, tight.summary.parallel_kept, tight.summary.bends_split) == (0, 2, 4)
     assert build_network(tight.graph).n_airways == 6 + 3  # three distinct chains B-C, no duplicate airway
 
@@ -159,38 +185,42 @@ def test_merge_parallel_compares_only_edges_of_one_pair():
 
 # --------------------------------------------------------------------------- consolidation, stubs, loops
 def test_three_node_cluster_becomes_one_node_at_its_centroid():
-    prepared = prepare(fixture("typed_local"))
+    # the fixture's distances are set round 10 m / 20 m tolerances (with the default 16.65 m, the
+    # 15 m stub's end would be consolidated into E1 instead of clipped)
+    prepared = prepare(fixture("typed_local"), consolidate_tolerance_m=10.0, min_stub_m=20.0)
     G = prepared.graph
-    assert "T1+T2+T3" in G
-    node = G.nodes["T1+T2+T3"]
+    T = node_of(G, "T1", "T2", "T3")
+    node = G.nodes[T]
     # equilateral triangle centred at (500, 500): the centroid of the union of the three buffers is
     # the triangle's centre up to the buffers' polygon approximation
     assert (node["x"], node["y"]) == pytest.approx((500.0, 500.0), abs=1e-3)
     assert json.loads(node["source_nodes"]) == ["T1", "T2", "T3"]
     r_m = 6.0 / math.sqrt(3.0)
     for end in ("E1", "E2", "E3"):
-        assert G.edges["T1+T2+T3", end]["length_m"] == pytest.approx(150.0 + r_m, abs=1e-3)
+        assert G.edges[T, node_of(G, end)]["length_m"] == pytest.approx(150.0 + r_m, abs=1e-3)
     s = prepared.summary
     assert (s.clusters_consolidated, s.nodes_consolidated) == (1, 2)
     assert s.self_loops_dropped == 4  # the three ring streets inside the cluster and the loop road at E2
     assert any("E2-E2" in w for w in prepared.warnings)
     assert (s.stubs_clipped, s.stub_length_clipped_m) == (1, pytest.approx(15.0))
-    assert "S1" not in G and G.degree("E1") == 1
+    assert all(json.loads(d["source_nodes"]) != ["S1"] for _, d in G.nodes(data=True)) and G.degree(node_of(G, "E1")) == 1
 
 
 def test_feet_crs_tolerances_are_metres():
-    prepared = prepare(fixture("feet"))
+    prepared = prepare(fixture("feet"), consolidate_tolerance_m=10.0, min_stub_m=20.0)
     G = prepared.graph
     s = prepared.summary
     # H and H2 are 20 ft = 6.1 m apart: one intersection (not if 10 were read as feet)
-    assert "H+H2" in G and (G.nodes["H+H2"]["x"], G.nodes["H+H2"]["y"]) == pytest.approx((988000.0, 210010.0), abs=1e-6)
+    H = node_of(G, "H", "H2")
+    assert (G.nodes[H]["x"], G.nodes[H]["y"]) == pytest.approx((988000.0, 210010.0), abs=1e-6)
     # the 50 ft = 15.2 m dead end E-S is a stub under 20 m (not if 20 were read as feet)
-    assert "S" not in G and (s.stubs_clipped, s.stub_length_clipped_m) == (1, pytest.approx(50 * FT_US_M))
-    bend = only_bend(G, "H+H2~E")
+    assert (s.stubs_clipped, s.stub_length_clipped_m) == (1, pytest.approx(50 * FT_US_M))
+    E, W = node_of(G, "E"), node_of(G, "W")
+    bend = only_bend(G, H, E)
     lengths = airway_lengths(prepared)
-    assert lengths[frozenset(("H+H2", bend))] == pytest.approx(math.hypot(1000, 10) * FT_US_M, rel=1e-12)
-    assert lengths[frozenset((bend, "E"))] == pytest.approx(500 * FT_US_M, rel=1e-12)
-    assert lengths[frozenset(("H+H2", "W"))] == pytest.approx(math.hypot(1200, 10) * FT_US_M, rel=1e-12)
+    assert lengths[frozenset((H, bend))] == pytest.approx(math.hypot(1000, 10) * FT_US_M, rel=1e-12)
+    assert lengths[frozenset((bend, E))] == pytest.approx(500 * FT_US_M, rel=1e-12)
+    assert lengths[frozenset((H, W))] == pytest.approx(math.hypot(1200, 10) * FT_US_M, rel=1e-12)
     net = build_network(prepared.graph)
     assert net.length_m.sum() == pytest.approx(s.total_airway_length_m, rel=1e-9)
 
@@ -216,6 +246,133 @@ def test_clip_stubs_removes_only_what_lies_within_the_stub_length_of_a_dead_end(
     assert keep.tolist() == [True, False, False, True, True, False, False]
 
 
+# --------------------------------------------------------------------------- tolerances from the parameters
+def test_least_lengths_are_the_closed_form_and_what_the_sizer_gives_a_straight_connection():
+    # by hand at the paper's values: w = 9 + 3/2, D = sqrt(9^2 + 21^2), A = 3 + D
+    w, D = 10.5, math.sqrt(81 + 441)
+    r_IT = math.sqrt(w**2 + ((3 + D) / 2) ** 2)
+    least = least_lengths(Params())
+    assert least.r_IT_m == pytest.approx(r_IT, rel=1e-12) and least.r_IT_m == pytest.approx(16.651, abs=1e-3)
+    assert (least.airway_m, least.stub_m, least.apart_m) == pytest.approx((2 * r_IT + 3, r_IT + w + 3, 3 + D), rel=1e-12)
+    # second method: the sizer's least radius at the middle of a straight street is that (margin 0:
+    # the sizer's strict inequalities as equalities, r_IS = r_a)
+    G = nx.Graph()
+    for i, x in enumerate((0.0, 100.0, 200.0)):
+        G.add_node(i, x=x, y=0.0)
+    G.add_edges_from([(0, 1), (1, 2)])
+    sized = size(build_network(G), Params(margin=0.0))
+    assert sized.design.r_IT[1] == pytest.approx(least.r_IT_m, rel=1e-12)
+    # and a block between two such connections shorter than airway_m fails C1; longer passes
+    for length_m, feasible in ((least.airway_m - 0.01, False), (least.airway_m + 0.01, True)):
+        H = nx.Graph()
+        for i, (x, y) in enumerate(((0, -100), (0, 0), (length_m, 0), (length_m, -100))):
+            H.add_node(i, x=float(x), y=float(y))
+        H.add_node(4, x=-100.0, y=0.0)
+        H.add_node(5, x=length_m + 100.0, y=0.0)
+        H.add_edges_from([(4, 1), (1, 2), (2, 5)])
+        assert size(build_network(H), Params()).feasible is feasible
+
+
+def test_default_tolerances_follow_the_parameters():
+    d = default_tolerances()
+    assert (d.simplify_m, d.consolidate_m, d.merge_m, d.min_stub_m, d.min_airway_m) == pytest.approx(
+        (3.0, 16.651, 25.847, 30.151, 36.302), abs=1e-3)
+    narrow = default_tolerances(Params(r_a=1.0, r_AW=2.0, h_AW=2.0))
+    # w = 2.5, D = sqrt(4 + 25), r_IT = sqrt(w^2 + ((1 + D)/2)^2)
+    r_IT = math.sqrt(2.5**2 + ((1 + math.sqrt(29)) / 2) ** 2)
+    assert (narrow.simplify_m, narrow.consolidate_m, narrow.min_airway_m) == pytest.approx((1.0, r_IT, 2 * r_IT + 1), rel=1e-12)
+    assert default_tolerances(Params(r_t=40.0)).consolidate_m == 40.0  # C4: no connection radius below r_t
+    prepared = prepare(fixture("osmnx_utm"), params=Params(r_a=1.0, r_AW=2.0, h_AW=2.0), min_stub_m=5.0)
+    s = prepared.summary
+    assert (s.simplify_tolerance_m, s.consolidate_tolerance_m, s.min_stub_m) == pytest.approx((1.0, r_IT, 5.0))
+    assert prepared.graph.graph["prepared_r_AW"] == 2.0 and prepared.graph.graph["min_stub_m"] == 5.0
+    with pytest.raises(InputError, match="min_airway_m"):
+        prepare(fixture("osmnx_utm"), min_airway_m=float("nan"))
+
+
+# --------------------------------------------------------------------------- what prepare must not make
+def test_dual_carriageway_becomes_one_airway_between_two_intersections():
+    prepared = prepare(fixture("dual"))
+    G, s = prepared.graph, prepared.summary
+    # the ends of the carriageways (20 m apart) are linked, W1+W2 and E1+E2 at the midpoints
+    W, E = node_of(G, "W1", "W2"), node_of(G, "E1", "E2")
+    assert (G.nodes[W]["x"], G.nodes[W]["y"]) == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert (G.nodes[E]["x"], G.nodes[E]["y"]) == pytest.approx((300.0, 0.0), abs=1e-9)
+    assert s.dual_carriageways == 1 and (s.output_nodes, s.output_airways) == (6, 5)
+    boulevard = G.edges[W, E]
+    assert boulevard["name"] == "Bulevardi" and boulevard["oneway"] is False
+    assert boulevard["length_m"] == pytest.approx(300.0, abs=1e-9)
+    assert json.loads(boulevard["source_edges"]) == [["W1", "E1"], ["E2", "W2"]]  # read as a DiGraph (no parallel edges)
+    # the 20 m links between the carriageways are inside the intersections now; the four arms 210 m
+    assert s.self_loops_dropped == 4
+    assert sorted(d["length_m"] for _, _, d in G.edges(data=True))[:4] == pytest.approx([210.0] * 4)
+    # with a merge tolerance under 20 m the ends are not linked, but the 20 m links are airways too
+    # short for two intersections: contracted, so the carriageways end at one pair of nodes again
+    linked_later = prepare(fixture("dual"), merge_tolerance_m=15.0)
+    s2 = linked_later.summary
+    assert (s2.dual_carriageways, s2.short_airways_contracted, s2.output_nodes, s2.output_airways) == (0, 2, 6, 5)
+    # and with neither, they stay two airways 20 m apart
+    apart = prepare(fixture("dual"), merge_tolerance_m=15.0, min_airway_m=0.0)
+    assert (apart.summary.dual_carriageways, apart.summary.output_nodes, apart.summary.output_airways) == (0, 8, 8)
+
+
+def test_coincident_bends_of_two_streets_become_one_node_not_a_zero_degree_fork():
+    prepared = prepare(fixture("fork"))
+    G = prepared.graph
+    J = node_of(G, "J")
+    fork = next(n for n in G[J] if G.nodes[n]["role"] == "junction" and json.loads(G.nodes[n]["source_nodes"]) == [])
+    # the two bends (50, 0) and (50, 0.4) are one node at their mean; J-fork is one airway of both streets
+    assert (G.nodes[fork]["x"], G.nodes[fork]["y"]) == pytest.approx((50.0, 0.2), abs=1e-12)
+    assert G.edges[J, fork]["name"] == "Ylä; Ala" and G.edges[J, fork]["length_m"] == pytest.approx(math.hypot(50, 0.2))
+    assert G.edges[fork, node_of(G, "P")]["length_m"] == pytest.approx(math.hypot(150, 99.8), rel=1e-12)
+    assert (prepared.summary.points_merged, prepared.summary.output_nodes, prepared.summary.output_airways) == (1, 5, 4)
+    net = build_network(G)
+    fork_deg = math.degrees(math.atan2(99.8, 150) + math.atan2(100.2, 150))
+    assert np.degrees(net.node_pairs.theta).min() == pytest.approx(fork_deg, abs=1e-9)  # 67.4 degrees
+    # without merging, the two first airways leave J 0.46 degrees apart
+    raw = build_network(prepare(fixture("fork"), consolidate_tolerance_m=0.1).graph)
+    assert np.degrees(raw.node_pairs.theta).min() == pytest.approx(math.degrees(math.atan2(0.4, 50)), abs=1e-9)
+
+
+def test_a_bend_never_makes_an_airway_too_short_for_two_intersections():
+    prepared = prepare(fixture("short_bend"))
+    G, s = prepared.graph, prepared.summary
+    # the 10 m chamfer (100, 0) -> (108, 6): removing (100, 0) moves the line 5.547 m (its distance to
+    # the chord (0, 0) -> (108, 6)), removing (108, 6) 7.526 m, so (100, 0) goes
+    A, B = node_of(G, "A"), node_of(G, "B")
+    bend = only_bend(G, A, B)
+    assert (G.nodes[bend]["x"], G.nodes[bend]["y"]) == (108.0, 6.0)
+    assert sorted(airway_lengths(prepared).values()) == pytest.approx([100.0, math.hypot(108, 6)])
+    assert (s.bends_pruned, s.bends_split) == (1, 1)
+    assert s.max_offset_m == pytest.approx(600 / math.hypot(108, 6), rel=1e-9)
+    every = prepare(fixture("short_bend"), min_airway_m=0.0, consolidate_tolerance_m=0.0)  # (else the 10 m apart bends merge)
+    assert sorted(airway_lengths(every).values()) == pytest.approx([10.0, 100.0, 100.0])
+
+
+def test_prune_bends_contract_snap_and_merge_points_by_hand():
+    c = np.array([[0, 0], [100, 0], [108, 6], [108, 106]], dtype=float)
+    assert prune_bends(c, 36.3).tolist() == [[0, 0], [108, 6], [108, 106]]
+    assert prune_bends(c, 0.0).tolist() == c.tolist()
+    assert prune_bends(np.array([[0, 0], [10, 5], [20, 0]], dtype=float), 36.3).tolist() == [[0, 0], [20, 0]]
+    # a street of four hubs 30 m apart, each with an arm 100 m north: shortest first, so 0-1 merge at
+    # x = 15, then 15 -> 60 is 45 m (kept) and 2-3 merge at 75; the arms' ends are dead ends
+    xy = np.array([[0, 0], [30, 0], [60, 0], [90, 0], [0, 100], [30, 100], [60, 100], [90, 100]], dtype=float)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [0, 4], [1, 5], [2, 6], [3, 7]])
+    labels, pos = contract_short_airways(xy, edges, 36.3)
+    assert labels.tolist() == [0, 0, 1, 1, 2, 3, 4, 5]
+    assert pos[:2].tolist() == [[15.0, 0.0], [75.0, 0.0]]
+    # a 20 m dead end is not contracted (it is a stub's business)
+    labels, _ = contract_short_airways(np.array([[0, 0], [20, 0], [0, 100], [-100, 0]], float), np.array([[0, 1], [0, 2], [0, 3]]), 36.3)
+    assert labels.tolist() == [0, 1, 2, 3]
+    # a node 5 m beside the middle of a foreign airway is snapped onto it; one near the airway's end is not
+    xy = np.array([[0, 0], [100, 0], [50, 5], [3, 2], [50, 40]], dtype=float)
+    node, airway, t = snap_points_to_airways(xy, np.array([[0, 1], [2, 4]]), 10.0)
+    assert (node.tolist(), airway.tolist(), t.tolist()) == ([2], [0], [0.5])
+    # two junctions 1 m apart stay apart (consolidation decides those); a bend 1 m off a junction merges
+    assert merge_close_points(np.array([[0, 0], [1, 0]], float), np.array([False, False]), 5.0).tolist() == [0, 1]
+    assert merge_close_points(np.array([[0, 0], [1, 0]], float), np.array([False, True]), 5.0).tolist() == [0, 0]
+
+
 # --------------------------------------------------------------------------- readers
 def test_parse_value_reads_osmnx_text():
     assert parse_value("[30568275, 36729015]") == [30568275, 36729015]
@@ -233,9 +390,11 @@ def test_in_memory_typed_osmnx_graph_with_shapely_geometry_and_lonlat_nodes():
     G.add_edge(1, 2, 0, osmid=[1, 2], geometry=shapely.LineString([(24.94, 60.17), (24.945, 60.17), (24.945, 60.172)]))
     prepared = prepare(G)
     assert prepared.summary.crs == "EPSG:4326" and any("lon/lat" in w for w in prepared.warnings)
-    bend = only_bend(prepared.graph, "1~2")
-    assert prepared.graph.edges["1", bend]["length_m"] == pytest.approx(GEOD.inv(24.94, 60.17, 24.945, 60.17)[2], rel=1e-6)
-    assert json.loads(prepared.graph.edges["1", bend]["osmid"]) == [1, 2]
+    H = prepared.graph
+    one = node_of(H, "1")
+    bend = only_bend(H, one, node_of(H, "2"))
+    assert H.edges[one, bend]["length_m"] == pytest.approx(GEOD.inv(24.94, 60.17, 24.945, 60.17)[2], rel=1e-6)
+    assert json.loads(H.edges[one, bend]["osmid"]) == [1, 2]
     build_network(prepared.graph)
 
 
@@ -260,23 +419,31 @@ def test_every_input_problem_is_reported_at_once():
         prepare(G, simplify_tolerance_m=-1)
 
 
-def test_ids_never_collide_and_node_z_is_flattened_with_a_warning():
+def test_ids_are_short_ordered_west_to_east_and_keep_the_street_ids_and_node_z_is_flattened():
     G = nx.Graph()
-    G.add_node("a", x=0.0, y=0.0, z=5.0)
-    G.add_node("b", x=3.0, y=0.0, z=0.0)  # within 10 m of a: the intersection "a+b"
-    G.add_node("a+b", x=200.0, y=0.0, z=0.0)  # an input node already called so
-    G.add_node("a+b'~a+b#1", x=100.0, y=300.0)  # ... and one called as the bend of a+b'~a+b
-    G.add_node("c", x=100.0, y=400.0)
-    G.add_edge("a", "a+b", geometry="LINESTRING (0 0, 100 50, 200 0)")
-    G.add_edge("a+b'~a+b#1", "c")
+    G.add_node("n2", x=-300.0, y=0.0, z=5.0)  # an input node already called like an output node
+    G.add_node("a", x=0.0, y=0.0, z=0.0)
+    G.add_node("b", x=3.0, y=0.0, z=0.0)  # within the consolidation tolerance of a: one intersection
+    G.add_node("c", x=200.0, y=0.0, z=0.0)
+    G.add_node("d", x=100.0, y=400.0)
+    G.add_edge("n2", "a", name="Länsikatu")
     G.add_edge("a", "b")
+    G.add_edge("b", "c", name="Itäkatu", geometry="LINESTRING (3 0, 100 50, 200 0)")
+    G.add_edge("c", "d", name="Pohjoiskatu")
     prepared = prepare(G)
     H = prepared.graph
-    assert {"a+b", "a+b'", "a+b'~a+b#1", "a+b'~a+b#1'"} == set(H) - {"c"}
-    assert H.nodes["a+b'~a+b#1'"]["role"] == "bend" and H.nodes["a+b'~a+b#1"]["y"] == 300.0
+    # west to east: the input's n2 at x = -300, a+b at 1.5, the bend at 100 (south of d), d, c at 200
+    assert sorted(H) == ["n1", "n2", "n3", "n4", "n5"]
+    assert [json.loads(H.nodes[n]["source_nodes"]) for n in ("n1", "n2", "n3", "n4", "n5")] == [["n2"], ["a", "b"], [], ["d"], ["c"]]
+    assert H.nodes["n3"]["role"] == "bend" and (H.nodes["n3"]["x"], H.nodes["n3"]["y"]) == (100.0, 50.0)
+    assert H.nodes["n5"]["streets"] == "Itäkatu; Pohjoiskatu"
+    ids = {d["id"]: (u, v) for u, v, d in H.edges(data=True)}
+    assert ids == {"a1": ("n1", "n2"), "a2": ("n2", "n3"), "a3": ("n3", "n5"), "a4": ("n4", "n5")}
+    assert H.edges["n1", "n2"]["name"] == "Länsikatu" and json.loads(H.edges["n4", "n5"]["source_edges"]) == [["c", "d"]]
+    assert list(prepare(G).graph.edges(data="id")) == list(H.edges(data="id"))  # the same input, the same ids
     assert any("altitude" in w for w in prepared.warnings)
     net = build_network(H)
-    assert net.n_airways == 3 and np.all(net.xyz[:, 2] == 0.0)
+    assert net.n_airways == 4 and np.all(net.xyz[:, 2] == 0.0)
 
 
 def test_no_crs_degree_like_values_warn():
@@ -300,7 +467,11 @@ def test_write_prepared_round_trips_and_never_overwrites_its_input(tmp_path):
     assert (net.n_nodes, net.n_airways) == (5, 6)
     assert back.graph.graph["crs"] == "epsg:4326"
     assert back.graph.graph["prepared_sha256"] == prepared.sha256
-    assert json.loads(back.graph.edges["101", "103"]["source_edges"]) == [["101", "103", 0]]
+    ends = node_of(back.graph, "101"), node_of(back.graph, "103")
+    assert json.loads(back.graph.edges[ends]["source_edges"]) == [["101", "103", 0]]
+    # the settings that made it are recorded for size's advice
+    assert back.graph.graph["consolidate_tolerance_m"] == pytest.approx(prepared.summary.consolidate_tolerance_m)
+    assert back.graph.graph["prepared_r_AW"] == 9.0
     with pytest.raises(InputError, match="never overwrites"):
         write_prepared(src, prepared)
 
@@ -321,38 +492,34 @@ def test_helsinki_prepares_into_a_valid_airway_network(helsinki):
     prepared = prepare(helsinki)
     s = prepared.summary
     net = build_network(prepared.graph)  # no duplicate, zero-length or sloped airway
-    # Measured with the defaults (simplify 2 m, consolidate 10 m, stubs 20 m), and checked by reading
-    # the output: 152 nodes / 291 directed edges. 14 junction nodes fold into 11 intersections (one
-    # of 6 nodes) and the 18 edges inside them drop as self-loops. 74 reciprocal merges: the 77
-    # two-way pairs less those that became self-loops, plus the two one-way carriageways of
-    # Pitkäsilta, which now join the same two intersections 1371624190+1371624191 and
-    # 1371624233+1371624234. 1 parallel merge: two one-way edges (Mannerheimintie, Bulevardi) from
-    # two nodes of the cluster 246630384+434149261 to 913255820. 3 parallel chains kept: the file's
-    # own pairs (Arkadiankatu beside Mannerheimintie, 256669737->1371750104; Saariniemenkatu beside
-    # Paasivuorenkatu, 1371624299->1371624312), whose centre lines are more than 10 m apart, and one
-    # pair made by consolidation. 127 bends remain after simplification. 8 chains (13 directed
-    # edges) are clipped as stubs under 20 m: street ends cut by the extract's boundary.
     assert (s.input_nodes, s.input_edges) == (152, 291)
-    assert (s.clusters_consolidated, s.nodes_consolidated, s.self_loops_dropped) == (11, 14, 18)
-    assert (s.reciprocal_merged, s.parallel_merged, s.parallel_kept) == (74, 1, 3)
-    assert (s.bends_split, s.stubs_clipped) == (127, 8)
-    assert (net.n_nodes, net.n_airways) == (257, 317)
-    assert (s.output_nodes, s.output_airways) == (257, 317)
-    assert net.summary()["connections"] == 127 + sum(1 for n, d in prepared.graph.nodes(data=True) if d["role"] == "junction" and prepared.graph.degree(n) == 2)
-    # every airway's length is the geodesic distance between its written lon/lat ends
+    assert (net.n_nodes, net.n_airways) == (s.output_nodes, s.output_airways)
     G = prepared.graph
+    # prepare makes no failure of its own: no two nodes within 0.5 m (a 0-degree fork) ...
+    xy = net.xyz[:, :2]
+    i, j = shapely.STRtree(shapely.points(xy)).query(shapely.points(xy), predicate="dwithin", distance=0.5)
+    assert np.all(i == j)
+    # ... and no airway between two non-terminal nodes shorter than two least intersections plus r_a,
+    # no dead end shorter than a stub that holds its two intersections
+    least = least_lengths(Params())
+    inner = (net.degree[net.edges[:, 0]] > 1) & (net.degree[net.edges[:, 1]] > 1)
+    assert net.length_m[inner].min() >= least.airway_m
+    assert net.length_m.min() >= least.stub_m
+    # every airway's length is the geodesic distance between its written lon/lat ends
     geod = np.array([geod_m(G, *net.airway_ids(e)) for e in range(net.n_airways)])
     np.testing.assert_allclose(net.length_m, geod, rtol=2e-5)
     assert net.length_m.min() == pytest.approx(s.min_airway_length_m, rel=1e-6)
-    # every street edge is accounted for: on an airway, inside an intersection, or a clipped stub
-    on_airways = {tuple(r) for _, _, d in G.edges(data=True) for r in json.loads(d["source_edges"])}
-    assert len(on_airways) == 291 - 18 - 13
+    # every street edge on an airway is one of the city's, each on one airway's list at most once
+    on_airways = [tuple(r) for _, _, d in G.edges(data=True) for r in json.loads(d["source_edges"])]
+    assert set(on_airways) <= {(str(u), str(v), k) for u, v, k in helsinki.graph.edges(keys=True)}
     # the airways lie on the streets: every bend node is a vertex of its street's geometry
     for n, d in G.nodes(data=True):
         if d["role"] == "bend":
             u, v, k = json.loads(d["source_edges"])[0]
             street = shapely.from_wkt(helsinki.graph.edges[u, v, k]["geometry"])
             assert shapely.distance(street, shapely.Point(d["x"], d["y"])) < 1e-9
+    # the names of the streets are kept: Mannerheimintie runs through the centre
+    assert any("Mannerheimintie" in d.get("name", "") for _, _, d in G.edges(data=True))
 
 
 def test_helsinki_prepare_is_fast_and_written_file_builds(helsinki, tmp_path):
@@ -361,5 +528,26 @@ def test_helsinki_prepare_is_fast_and_written_file_builds(helsinki, tmp_path):
     out = tmp_path / "helsinki.prepared.graphml"
     write_prepared(out, prepared)
     net = build_network(read_graph(out))
-    assert (net.n_nodes, net.n_airways) == (257, 317)
+    assert (net.n_nodes, net.n_airways) == (prepared.summary.output_nodes, prepared.summary.output_airways)
     assert net.crs == "epsg:4326"
+
+
+# --------------------------------------------------------------------------- command line
+def test_cli_prepare_derives_its_tolerances_from_the_parameter_flags_and_writes_json(tmp_path):
+    from click.testing import CliRunner
+
+    from skydesign.cli import main
+
+    out, js = tmp_path / "utm.airways.graphml", tmp_path / "prepare.json"
+    src = str(FIXTURES / "streets_osmnx_utm.graphml")
+    done = CliRunner().invoke(main, ["prepare", src, "-o", str(out), "--r-aw", "4", "--min-stub", "10", "--json", str(js), "-q"])
+    assert done.exit_code == 0, done.output
+    data = json.loads(js.read_text())
+    w, D = 4 + 1.5, math.hypot(9, 8 + 3)  # r_AW = 4, r_a = 3, h_AW = 9
+    r_IT = math.hypot(w, (3 + D) / 2)
+    assert data["summary"]["consolidate_tolerance_m"] == pytest.approx(r_IT, rel=1e-9)
+    assert (data["summary"]["min_stub_m"], data["parameters"]["r_AW"]) == (10.0, 4.0)
+    assert read_graph(out).graph.graph["min_airway_m"] == pytest.approx(2 * r_IT + 3, rel=1e-9)
+    bad = CliRunner().invoke(main, ["prepare", src, "-o", str(tmp_path / "x.graphml"), "--min-airway", "-1"])
+    assert bad.exit_code == 2 and "min_airway_m = -1.0" in bad.output
+    assert not (tmp_path / "x.graphml").exists()

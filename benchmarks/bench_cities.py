@@ -1,0 +1,135 @@
+"""prepare + size on real street graphs: times, verdicts and peak memory (figures, not timed tests).
+
+    python benchmarks/bench_cities.py [CITY.graphml ...] [--timeout 600] [--memory-gb 4]
+
+Without files it runs the 20 city centres of ``../shared/data/cities20`` and Helsinki
+(``../shared/data/helsinki_center_drive.graphml``), beside the checkout. Each city runs
+``skydesign prepare`` and then ``skydesign size --no-report --no-simulate --json`` as separate
+processes, each under an address-space cap (``--memory-gb``) and a timeout, so one bad city cannot
+hang the run or the machine; a city that hits either is reported as such and the next one runs.
+Printed per city: street nodes / edges, prepared nodes / airways, prepare and size wall time,
+the size status, the number of violations, and the larger peak RSS of the two processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import networkx as nx
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+
+
+def default_cities(shared: Path = SHARED) -> list[Path]:
+    """The 20 city centres of ``shared/cities20`` and Helsinki, those that exist."""
+    files = sorted((shared / "cities20").glob("*.graphml"))
+    helsinki = shared / "helsinki_center_drive.graphml"
+    return files + ([helsinki] if helsinki.exists() else [])
+
+
+def run_capped(cmd: list[str], timeout_s: float, memory_bytes: int) -> dict:
+    """Run ``cmd`` under RLIMIT_AS = ``memory_bytes``: its wall time, exit code, peak RSS and stderr.
+
+    ``code`` is None when the process was killed at ``timeout_s``. The peak RSS is the process's
+    own (``os.wait4``), not the maximum over every child this script ran.
+    """
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        # this script starts no threads, so preexec_fn is safe here
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=cap, cwd=ROOT,  # noqa: PLW1509
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        killed = False
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.perf_counter() - t0 > timeout_s and not killed:
+                proc.kill()
+                killed = True
+            time.sleep(0.02)
+        wall_s = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        stderr = err.read().decode(errors="replace")
+    return {"code": None if killed else proc.returncode, "wall_s": wall_s, "peak_rss_mb": usage.ru_maxrss / 1024,
+            "stderr": stderr}
+
+
+def city_row(path: Path, work: Path, timeout_s: float, memory_bytes: int) -> dict:
+    G = nx.read_graphml(path)
+    row = {"city": path.stem, "street_nodes": G.number_of_nodes(), "street_edges": G.number_of_edges()}
+    prepared = work / f"{path.stem}.airways.graphml"
+    py = [sys.executable, "-m", "skydesign"]
+    prep = run_capped(py + ["prepare", str(path), "-o", str(prepared), "--quiet"], timeout_s, memory_bytes)
+    row.update(prepare_s=prep["wall_s"], peak_rss_mb=prep["peak_rss_mb"])
+    if prep["code"] != 0:
+        row.update(status="prepare timeout" if prep["code"] is None else f"prepare exit {prep['code']}")
+        return row
+    P = nx.read_graphml(prepared)
+    row.update(nodes=P.number_of_nodes(), airways=P.number_of_edges())
+    out = work / f"{path.stem}.json"
+    size = run_capped(py + ["size", str(prepared), "--no-report", "--no-simulate", "--quiet", "--json", str(out),
+                          "-o", str(work / f"{path.stem}.sized.graphml")], timeout_s, memory_bytes)
+    row.update(size_s=size["wall_s"], peak_rss_mb=max(row["peak_rss_mb"], size["peak_rss_mb"]))
+    if size["code"] is None:
+        row["status"] = "size timeout"
+    elif size["code"] in (0, 1) and out.exists():
+        data = json.loads(out.read_text())
+        row["status"] = data.get("status", "?")
+        row["violations"] = data.get("violations_total", len(data.get("violations", [])))
+    else:
+        row["status"] = f"size exit {size['code']}: {size['stderr'].strip().splitlines()[-1:] or ''}"
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    head = "| city | streets nodes/edges | prepared nodes/airways | prepare s | size s | status | violations | peak RSS MB |"
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['city']} | {r['street_nodes']}/{r['street_edges']} | {r.get('nodes', '-')}/{r.get('airways', '-')} | "
+            f"{r['prepare_s']:.2f} | {r['size_s']:.2f} | {r['status']} | {r.get('violations', '-')} | {r['peak_rss_mb']:.0f} |"
+            if "size_s" in r else
+            f"| {r['city']} | {r['street_nodes']}/{r['street_edges']} | - | {r['prepare_s']:.2f} | - | {r['status']} | - | "
+            f"{r['peak_rss_mb']:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("cities", nargs="*", type=Path)
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds per command (default 600)")
+    ap.add_argument("--shared", type=Path, default=SHARED, help=f"folder of the default cities (default {SHARED})")
+    ap.add_argument("--memory-gb", type=float, default=4.0, help="address-space cap per command, GB (default 4)")
+    args = ap.parse_args(argv)
+    cities = args.cities or default_cities(args.shared)
+    if not cities:
+        print(f"no cities: give GraphML files, or --shared DIR holding cities20/ (looked in {args.shared})", file=sys.stderr)
+        return 2
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for path in cities:
+            rows.append(city_row(path, Path(tmp), args.timeout, int(args.memory_gb * 2**30)))
+            r = rows[-1]
+            print(f"{r['city']}: {r['status']}, prepare {r['prepare_s']:.2f} s, size {r.get('size_s', float('nan')):.2f} s",
+                  file=sys.stderr, flush=True)
+    print(f"{len(rows)} cities on {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}")
+    print(table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
