@@ -75,7 +75,8 @@ def _param_options(func):
         click.option("--h-aw", "h_AW", type=float, help="airway height h_AW (m); default 9"),
         click.option("--r-t", "r_t", type=float, help="smallest turning radius r_t (m); default 0"),
         click.option("--margin", type=float, help="a strict inequality x > b is sized as x >= b + margin (m); default 0.001"),
-        click.option("--config", "config_path", type=click.Path(dir_okay=False), help="TOML file with parameters"),
+        click.option("--config", "config_path", type=click.Path(dir_okay=False), help="TOML file with parameters (default: the project's skydesign.toml, or [tool.skydesign] "
+                     "in pyproject.toml, found from the working directory upward)"),
         click.option("--crs", help="CRS of x/y when the file carries none, e.g. EPSG:4326"),
         click.option("--json", "json_path", help="write the JSON result to FILE ('-' = stdout)"),
         click.option("--quiet", "-q", is_flag=True, help="no progress on stderr"),
@@ -125,52 +126,134 @@ def main():
 
 
 # --------------------------------------------------------------------------- certify
+def _found_config(config_path):
+    """``--config FILE``, else the project's config file found from the working directory upward."""
+    from skydesign.params import find_config
+
+    return config_path if config_path else find_config()
+
+
 @main.command()
-@click.argument("network", type=click.Path(dir_okay=False))
+@click.argument("networks", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @_param_options
 @click.option("--method", type=click.Choice(["paper", "exact", "both"]), default="both", show_default=True,
               help="paper: Propositions 1-4 and C1-C4; exact: exact clearance between the volumes; both: exact decides, paper reported")
-@click.option("--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]), default="text", show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["text", "json", "junit", "github", "sarif", "markdown"]), default="text",
+              show_default=True, help="sarif: SARIF 2.1.0 for code scanning; markdown: a table per network (a CI job summary)")
 @click.option("--output", "-o", "output", help="write the --format output to FILE instead of stdout")
 @click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")
 @click.option("--r-is", "r_IS", type=float, help="uniform r_IS (m) for airways the file gives none")
-@click.option("--report", "report_path", help="also write an HTML report to FILE")
+@click.option("--report", "report_path", help="also write an HTML report to FILE (one network)")
+@click.option("--report-dir", "report_dir", help="also write one HTML report per network into DIR (<name>.html)")
+@click.option("--sarif", "sarif_path", help="also write SARIF 2.1.0 to FILE")
+@click.option("--step-summary", "summary_path", help="also append the Markdown summary to FILE, e.g. $GITHUB_STEP_SUMMARY")
 @_geojson_options
 @_guarded
-def certify(network, method, fmt, output, r_IT, r_IS, json_path, quiet, config_path, crs, report_path, **kwargs):
-    """Judge the geometry stored in NETWORK (exit 0 certified, 1 not certified)."""
+def certify(networks, method, fmt, output, r_IT, r_IS, json_path, quiet, config_path, crs, report_path, report_dir,
+            sarif_path, summary_path, **kwargs):
+    """Judge the geometry stored in each NETWORK (exit 0 all certified, 1 one not certified, 2 one unreadable:
+    the worst over the files). Parameters come from the flags, --config or the project's skydesign.toml /
+    [tool.skydesign] in pyproject.toml (searched from the working directory upward), then the file."""
     from skydesign import formats
-    from skydesign.io import write_text_atomic
-    from skydesign.pipeline import certify_file
 
     _setup_logging(quiet or fmt != "text" and not output)
     flags = _flags(kwargs)
-    geojson_path, geojson_crs = _geojson_args(kwargs, network)
-    cert = certify_file(network, method=method, crs=crs, flags=flags, config_path=config_path, r_IT=r_IT, r_IS=r_IS)
+    config_path = _found_config(config_path)
+    if config_path:
+        log.info("config: %s", config_path)
+    several = len(networks) > 1
+    if several and (report_path or kwargs.get("geojson_path")):
+        raise InputError("--report and --geojson write one network: with several networks give --report-dir DIR "
+                         "(and run certify per file for GeoJSON)")
+    geojson_path, geojson_crs = _geojson_args(kwargs, networks[0])
+    outcomes = [_certify_one(path, several, method=method, crs=crs, flags=flags, config_path=config_path, r_IT=r_IT, r_IS=r_IS)
+                for path in networks]
+    _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary_path, several)
+    cert = outcomes[0].certificate
+    if geojson_path and cert is not None:
+        from skydesign.pipeline import write_certificate_geojson
+
+        write_certificate_geojson(geojson_path, cert, geojson_crs)
+        log.info("wrote %s", geojson_path)
+    if report_path and cert is not None:
+        from skydesign.report import write_certificate_report
+
+        write_certificate_report(report_path, cert)
+        log.info("wrote %s", report_path)
+    if report_dir:
+        _write_report_dir(report_dir, outcomes)
+    return formats.worst_exit_code(outcomes)
+
+
+def _certify_one(path, several: bool, **options):
+    """One file's `Outcome`; with one file an error propagates as it always did (exit 2 or 3)."""
+    from skydesign.formats import Outcome
+    from skydesign.pipeline import certify_file
+
+    try:
+        return Outcome(path, certify_file(path, **options))
+    except InputError as exc:
+        if not several:
+            raise
+        return Outcome(path, problems=tuple(exc.problems))
+    except SkydesignError as exc:
+        if not several:
+            raise
+        return Outcome(path, problems=(f"internal error: {exc}",), error_status="internal_error")
+
+
+def _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary_path, several) -> None:
+    from pathlib import Path
+
+    from skydesign import formats
+    from skydesign.io import json_text, write_text_atomic
+
+    def sarif() -> str:
+        texts = {o.path: Path(o.path).read_text(encoding="utf-8", errors="replace") for o in outcomes if o.certificate}
+        return json_text(formats.outcomes_sarif(outcomes, texts))
+
+    cert = outcomes[0].certificate
     render = {
-        "text": formats.certificate_text,
-        "json": lambda c: __import__("skydesign.io", fromlist=["json_text"]).json_text(formats.certificate_json(c)),
-        "junit": formats.junit_xml,
-        "github": formats.github_annotations,
-    }[fmt]
-    text = render(cert)
+        "text": (lambda: formats.outcomes_text(outcomes)) if several else (lambda: formats.certificate_text(cert)),
+        "json": lambda: json_text(formats.outcomes_json(outcomes) if several else formats.certificate_json(cert)),
+        "junit": lambda: formats.outcomes_junit(outcomes),
+        "github": lambda: formats.outcomes_github(outcomes),
+        "sarif": sarif,
+        "markdown": lambda: formats.outcomes_markdown(outcomes),
+    }
+    text = render[fmt]()
     if output:
         write_text_atomic(output, text)
         log.info("wrote %s", output)
     else:
         click.echo(text, nl=False)
-    _emit_json(json_path, formats.certificate_json(cert))
-    if geojson_path:
-        from skydesign.pipeline import write_certificate_geojson
+    if json_path:
+        _emit_json(json_path, formats.outcomes_json(outcomes) if several else formats.certificate_json(cert))
+    if sarif_path:
+        write_text_atomic(sarif_path, text if fmt == "sarif" else sarif())
+        log.info("wrote %s", sarif_path)
+    if summary_path:
+        with open(summary_path, "a", encoding="utf-8") as summary:
+            summary.write(formats.outcomes_markdown(outcomes))
+        log.info("appended the summary to %s", summary_path)
 
-        write_certificate_geojson(geojson_path, cert, geojson_crs)
-        log.info("wrote %s", geojson_path)
-    if report_path:
-        from skydesign.report import write_certificate_report
 
-        write_certificate_report(report_path, cert)
-        log.info("wrote %s", report_path)
-    return EXIT_OK if cert.certified else EXIT_FAIL
+def _write_report_dir(report_dir, outcomes) -> None:
+    """One HTML report per certified-or-not network, named after its file (``a/b/net.graphml`` -> ``net.html``;
+    two files of one name get their folders in the name)."""
+    from pathlib import Path
+
+    from skydesign.report import write_certificate_report
+
+    folder = Path(report_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    checked = [o for o in outcomes if o.certificate is not None]
+    stems = [Path(o.path).stem for o in checked]
+    for o, stem in zip(checked, stems):
+        name = stem if stems.count(stem) == 1 else "__".join(Path(o.path).with_suffix("").parts).lstrip("_.")
+        target = folder / f"{name}.html"
+        write_certificate_report(target, o.certificate)
+        log.info("wrote %s", target)
 
 
 # --------------------------------------------------------------------------- size
@@ -198,7 +281,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     _setup_logging(quiet)
     flags = _flags(kwargs)
     geojson_path, geojson_crs = _geojson_args(kwargs, network)
-    net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
+    net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=_found_config(config_path))
     report_file, output_file = pipeline.default_outputs(network, report_path, output)
     from skydesign.io import refuse_overwriting_input
 
@@ -281,7 +364,7 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
-    net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
+    net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=_found_config(config_path))
     design = pipeline.simulation_design(net, params, size_first=size_first, r_IT=r_IT, r_IS=r_IS)
     settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub)
     last = [-1.0]
@@ -439,7 +522,7 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
         sw.check_output(report_file)
     if scheduler is not None:
         sw._import_distributed()  # say how to install it before any work
-    net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=config_file)
+    net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=_found_config(config_file))
     design = pipeline.simulation_design(net, params, size_first, r_IT=r_IT if r_IT is not None else config.get("r_it"),
                                         r_IS=r_IS if r_IS is not None else config.get("r_is"))
     every = max(1, len(spec.tasks()) // 50)

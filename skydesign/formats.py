@@ -1,4 +1,5 @@
-"""Result documents: the JSON result of interface.md, a text summary, JUnit XML and GitHub annotations.
+"""Result documents: the JSON result, a text summary, JUnit XML, GitHub annotations, SARIF 2.1.0 and a
+Markdown summary (the last four also for several files at once, as pre-commit and CI pass them).
 
 Pure functions from results to strings; the CLI writes them.
 """
@@ -6,7 +7,12 @@ Pure functions from results to strings; the CLI writes them.
 from __future__ import annotations
 
 import math
-from xml.sax.saxutils import escape, quoteattr
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from urllib.parse import quote
+from xml.sax.saxutils import escape, quoteattr, unescape
 
 import numpy as np
 
@@ -18,6 +24,7 @@ from skydesign.certify import (
     node_requirements,
 )
 from skydesign.network import KIND_NAMES, Network
+from skydesign.propositions import RULE_DESCRIPTIONS, RULE_TITLES
 
 SCHEMA_VERSION = "1"
 
@@ -174,6 +181,11 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
 # --------------------------------------------------------------------------- CI formats
 def junit_xml(cert: Certificate) -> str:
     """One testcase per check instance (unique names), failures with required vs actual."""
+    return "\n".join(['<?xml version="1.0" encoding="utf-8"?>', "<testsuites>", *_junit_suite(cert), "</testsuites>"]) + "\n"
+
+
+def _junit_suite(cert: Certificate) -> list[str]:
+    """The lines of one ``<testsuite>`` element: a testcase per check instance."""
     net = cert.design.network
     vol = None
     failures = {v.label: v for v in cert.violations}
@@ -192,21 +204,298 @@ def junit_xml(cert: Certificate) -> str:
                         f"{escape(f'required {v.required} m, actual {v.actual} m. fix: {v.fix}')}</failure>")
             cases.append(f'    <testcase classname={quoteattr("skydesign." + check.rule)} name={quoteattr(label)}>{body}</testcase>')
     name = f"skydesign certify {net.source} ({cert.method})"
-    head = (f'<?xml version="1.0" encoding="utf-8"?>\n<testsuites>\n  <testsuite name={quoteattr(name)} '
-            f'tests="{len(cases)}" failures="{len(cert.violations)}" errors="0">')
-    return "\n".join([head, *cases, "  </testsuite>", "</testsuites>"]) + "\n"
+    head = f'  <testsuite name={quoteattr(name)} tests="{len(cases)}" failures="{len(cert.violations)}" errors="0">'
+    return [head, *cases, "  </testsuite>"]
+
+
+def _gh_escape(text: str) -> str:
+    return text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
 
 
 def github_annotations(cert: Certificate) -> str:
     """GitHub Actions ``::error`` lines, worst first, then a ``::notice`` with the verdict."""
     path = cert.design.network.source
-
-    def esc(text: str) -> str:
-        return text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
-
+    esc = _gh_escape
     lines = [
         f"::error file={esc(path)},title={esc(v.label)}::{esc(v.message + '. fix: ' + v.fix)}"
         for v in cert.violations
     ]
     lines.append(f"::notice file={esc(path)},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {len(cert.violations)} failed")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- several files (pre-commit, CI)
+EXIT_CODES = {"certified": 0, "not_certified": 1, "input_error": 2, "internal_error": 3}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What ``certify`` made of one network file: its certificate, or the problems that stopped it.
+
+    ``status`` is ``certified``, ``not_certified``, ``input_error`` (exit 2) or ``internal_error`` (exit 3).
+    """
+
+    path: str
+    certificate: Certificate | None = None
+    problems: tuple = ()
+    error_status: str = "input_error"
+
+    @property
+    def status(self) -> str:
+        return self.error_status if self.certificate is None else self.certificate.status
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.status]
+
+
+def worst_exit_code(outcomes) -> int:
+    """The exit code of several files: the worst of theirs (0 < 1 < 2 < 3)."""
+    return max((o.exit_code for o in outcomes), default=0)
+
+
+def failed_count(cert: Certificate) -> int:
+    """Failed checks that decide, counting those a bounded violation list leaves out."""
+    total = getattr(cert, "violations_total", None)
+    return len(cert.violations) if total is None else int(total)
+
+
+def _clearance(cert: Certificate) -> str:
+    """The least exact clearance, or the distance within which no foreign volumes are."""
+    if cert.min_clearance_m is None:
+        return f"over {cert.clearance_cutoff_m:g} m"
+    return f"{cert.min_clearance_m:.3f} m"
+
+
+def outcome_line(outcome: Outcome) -> str:
+    """One line per file: ``net.graphml: NOT CERTIFIED (13 checks, 2 failed)``."""
+    cert = outcome.certificate
+    if cert is None:
+        more = f" (and {len(outcome.problems) - 1} more problems)" if len(outcome.problems) > 1 else ""
+        return f"{outcome.path}: ERROR: {outcome.problems[0]}{more}"
+    verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
+    clearance = "" if cert.method == "paper" else f", exact clearance {_clearance(cert)}"
+    return f"{outcome.path}: {verdict} ({cert.n_checks} checks, {failed_count(cert)} failed{clearance}, method {cert.method})"
+
+
+def outcomes_text(outcomes, limit: int = 5) -> str:
+    """The text output of ``certify`` on several files: a line per file, its worst violations, a total."""
+    lines = []
+    for o in outcomes:
+        lines.append(outcome_line(o))
+        if o.certificate is None:
+            lines += [f"  error: {p}" for p in o.problems[1:]]
+        else:
+            lines += violations_text(o.certificate.violations, limit)
+    counts = {s: sum(o.status == s for o in outcomes) for s in EXIT_CODES}
+    errors = counts["input_error"] + counts["internal_error"]
+    lines.append(f"skydesign certify: {len(outcomes)} networks: {counts['certified']} certified, "
+                 f"{counts['not_certified']} not certified, {errors} not checked (errors)")
+    return "\n".join(lines) + "\n"
+
+
+def outcomes_json(outcomes) -> dict:
+    """The JSON result of several files: each file's certificate result (or its errors) under ``files``."""
+    worst = worst_exit_code(outcomes)
+    files = [certificate_json(o.certificate) if o.certificate is not None
+             else {"input": {"path": o.path}, "status": o.status, "errors": list(o.problems)} for o in outcomes]
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "tool": {"name": "skydesign", "version": __version__},
+        "status": {v: k for k, v in EXIT_CODES.items()}[worst] if outcomes else "certified",
+        "exit_code": worst,
+        "files": files,
+    }
+
+
+def outcomes_junit(outcomes) -> str:
+    """JUnit XML with one testsuite per file; a file that could not be checked is one ``<error>``."""
+    suites = []
+    for o in outcomes:
+        if o.certificate is not None:
+            suites += _junit_suite(o.certificate)
+            continue
+        text = escape("\n".join(o.problems))
+        suites += [f'  <testsuite name={quoteattr(f"skydesign certify {o.path}")} tests="1" failures="0" errors="1">',
+                   f'    <testcase classname="skydesign.input" name={quoteattr(o.path)}>'
+                   f'<error message={quoteattr(o.problems[0])} type={quoteattr(o.status)}>{text}</error></testcase>',
+                   "  </testsuite>"]
+    return "\n".join(['<?xml version="1.0" encoding="utf-8"?>', "<testsuites>", *suites, "</testsuites>"]) + "\n"
+
+
+def outcomes_github(outcomes) -> str:
+    """GitHub annotations of several files; a file that could not be checked is one ``::error``."""
+    parts = []
+    for o in outcomes:
+        if o.certificate is not None:
+            parts.append(github_annotations(o.certificate))
+        else:
+            parts += [f"::error file={_gh_escape(o.path)},title=skydesign certify::{_gh_escape(p)}\n" for p in o.problems]
+    return "".join(parts)
+
+
+# --------------------------------------------------------------------------- SARIF 2.1.0
+SARIF_SCHEMA_URI = "https://json.schemastore.org/sarif-2.1.0.json"
+_GRAPHML_ELEMENT = re.compile(r"<(node|edge)\b[^>]*>")
+_XML_ATTRIBUTE = re.compile(r"""\b(id|source|target)\s*=\s*(?:"([^"]*)"|'([^']*)')""")
+
+
+def graphml_lines(text: str) -> dict:
+    """Line numbers (1-based) of the GraphML elements: ``("node", id)`` and ``("edge", source, target)``."""
+    out: dict = {}
+    line, last = 1, 0
+    for match in _GRAPHML_ELEMENT.finditer(text):
+        attrs = {m.group(1): unescape(m.group(2) if m.group(2) is not None else m.group(3), {"&quot;": '"', "&apos;": "'"})
+                 for m in _XML_ATTRIBUTE.finditer(match.group(0))}
+        line, last = line + text.count("\n", last, match.start()), match.start()
+        if match.group(1) == "node" and "id" in attrs:
+            out.setdefault(("node", attrs["id"]), line)
+        elif "source" in attrs and "target" in attrs:
+            out.setdefault(("edge", attrs["source"], attrs["target"]), line)
+            out.setdefault(("edge", attrs["target"], attrs["source"]), line)
+    return out
+
+
+def _places(where: dict) -> list[tuple[str, tuple]]:
+    """The nodes and airways a violation's ``where`` names: ``("node", (id,))``, ``("airway", (u, v))``."""
+    out = []
+
+    def add(key, value):
+        if key in ("node", "intersection"):
+            out.append(("node", (value,)))
+        elif key in ("airway", "connector", "carriageway"):
+            out.append(("airway", tuple(value)))
+        elif key == "nodes":
+            out.extend(("node", (n,)) for n in value)
+        elif key == "airways":
+            out.extend(("airway", tuple(a)) for a in value)
+        elif key == "volumes":
+            for volume in value:
+                for k, v in volume.items():
+                    add(k, v)
+
+    for key, value in where.items():
+        add(key, value)
+    return list(dict.fromkeys(out))
+
+
+def _sarif_rule(rule: str) -> dict:
+    title = RULE_TITLES.get(rule, rule)
+    words = re.sub(r"[^A-Za-z0-9 ]", " ", title.split(":", 1)[-1]).split()
+    description = RULE_DESCRIPTIONS.get(rule, title)
+    return {
+        "id": rule,
+        "name": "".join(w[:1].upper() + w[1:] for w in words) or rule,
+        "shortDescription": {"text": title},
+        "fullDescription": {"text": description},
+        "help": {"text": description},
+        "defaultConfiguration": {"level": "error"},
+    }
+
+
+def _artifact_uri(path: str) -> dict:
+    p = Path(path)
+    if p.is_absolute():
+        return {"uri": p.as_uri()}
+    return {"uri": quote(p.as_posix()), "uriBaseId": "SRCROOT"}
+
+
+def _sarif_result(v, rule_index: dict, artifact: dict, index: int, lines: dict, decides: bool) -> dict:
+    places = _places(v.where)
+    logical = [{"name": "-".join(ids), "kind": "element", "fullyQualifiedName": f"{kind} {'-'.join(ids)}"} for kind, ids in places]
+    physical: dict = {"artifactLocation": {**artifact, "index": index}}
+    line = next((lines[(("node",) if kind == "node" else ("edge",)) + ids] for kind, ids in places
+                 if (("node",) if kind == "node" else ("edge",)) + ids in lines), None)
+    if line is not None:
+        physical["region"] = {"startLine": line}
+    text = f"{v.label}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
+    if not decides:
+        text = "the paper's condition fails (sufficient, not necessary; the exact check decides): " + text
+    location = {"physicalLocation": physical}
+    if logical:
+        location["logicalLocations"] = logical
+    return {
+        "ruleId": v.rule,
+        "ruleIndex": rule_index[v.rule],
+        "level": "error" if decides else "note",
+        "message": {"text": text},
+        "locations": [location],
+        "partialFingerprints": {"skydesignLabel/v1": f"{artifact['uri']}:{v.label}"},
+        "properties": {"label": v.label, "quantity": v.quantity, "required_m": _num(v.required),
+                       "actual_m": _num(v.actual), "fix": v.fix},
+    }
+
+
+def outcomes_sarif(outcomes, texts: dict | None = None, root: str | None = None) -> dict:
+    """A SARIF 2.1.0 log: one run, one result per violation, located in its file and at its node or airway.
+
+    Parameters
+    ----------
+    outcomes : the `Outcome` of each file.
+    texts : each file's GraphML text by path, to give the line of the node or edge a result is about.
+    root : the directory relative paths are relative to (``SRCROOT``; default the working directory).
+    """
+    texts = texts or {}
+    rules = list(RULE_TITLES)
+    for o in outcomes:
+        if o.certificate is not None:
+            rules += [v.rule for v in (*o.certificate.violations, *o.certificate.paper_violations) if v.rule not in rules]
+    rule_index = {r: i for i, r in enumerate(rules)}
+    artifacts, results, notifications = [], [], []
+    for index, o in enumerate(outcomes):
+        artifact = _artifact_uri(o.path)
+        artifacts.append({"location": artifact} if o.certificate is None else
+                         {"location": artifact, "hashes": {"sha-256": o.certificate.design.network.sha256}})
+        if o.certificate is None:
+            notifications += [{"level": "error", "message": {"text": f"{o.path}: {p}"},
+                               "locations": [{"physicalLocation": {"artifactLocation": {**artifact, "index": index}}}]}
+                              for p in o.problems]
+            continue
+        lines = graphml_lines(texts[o.path]) if o.path in texts else {}
+        results += [_sarif_result(v, rule_index, artifact, index, lines, True) for v in o.certificate.violations]
+        results += [_sarif_result(v, rule_index, artifact, index, lines, False) for v in o.certificate.paper_violations]
+    worst = worst_exit_code(outcomes)
+    run = {
+        "tool": {"driver": {"name": "skydesign", "version": __version__, "semanticVersion": __version__,
+                            "rules": [_sarif_rule(r) for r in rules]}},
+        "originalUriBaseIds": {"SRCROOT": {"uri": Path(root or os.getcwd()).as_uri() + "/"}},
+        "invocations": [{"executionSuccessful": worst < 2, "exitCode": worst, "toolExecutionNotifications": notifications}],
+        "artifacts": artifacts,
+        "results": results,
+    }
+    return {"$schema": SARIF_SCHEMA_URI, "version": "2.1.0", "runs": [run]}
+
+
+# --------------------------------------------------------------------------- Markdown (a CI job summary)
+def _md(text) -> str:
+    return str(text).replace("\\", "\\\\").replace("|", "\\|").replace("\r", " ").replace("\n", " ")
+
+
+def _md_metres(x) -> str:
+    return "—" if x is None or not math.isfinite(float(x)) else f"{float(x):.3f}"
+
+
+def outcomes_markdown(outcomes, limit: int = 5) -> str:
+    """A Markdown summary: per file a table of its verdict and checks, and a table of its worst violations."""
+    certified = sum(o.status == "certified" for o in outcomes)
+    lines = [f"## skydesign certify: {certified} of {len(outcomes)} networks certified", ""]
+    for o in outcomes:
+        cert = o.certificate
+        mark = {"certified": "✅", "not_certified": "❌"}.get(o.status, "⚠️")
+        lines += [f"### {mark} {_md(o.path)}", ""]
+        if cert is None:
+            lines += ["| verdict | problem |", "|---|---|"] + [f"| {o.status.replace('_', ' ')} | {_md(p)} |" for p in o.problems] + [""]
+            continue
+        clearance = "—" if cert.method == "paper" else _clearance(cert)
+        paper = {None: "—", True: "hold", False: f"fail ({len(cert.paper_violations)})"}[cert.paper_certified]
+        lines += ["| verdict | method | checks | failed | least exact clearance | r_a | paper's conditions |",
+                  "|---|---|---|---|---|---|---|",
+                  f"| {cert.status.replace('_', ' ')} | {cert.method} | {cert.n_checks} | {failed_count(cert)} | {clearance} "
+                  f"| {cert.design.params.r_a:g} m | {paper} |", ""]
+        if cert.violations:
+            shown = cert.violations[:limit]
+            lines += [f"Worst violations ({len(shown)} of {failed_count(cert)}):", "",
+                      "| rule | where | required (m) | actual (m) | fix |", "|---|---|---|---|---|"]
+            lines += [f"| {_md(v.rule)} | {_md(v.label)} | {_md_metres(v.required)} | {_md_metres(v.actual)} | {_md(v.fix)} |"
+                      for v in shown] + [""]
     return "\n".join(lines) + "\n"

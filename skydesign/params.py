@@ -90,9 +90,48 @@ def read_config(path: str | Path) -> dict:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"config file {path} is not valid TOML: {exc}")
+    if path.name == "pyproject.toml":
+        table = data.get("tool", {}).get("skydesign") if isinstance(data.get("tool"), dict) else None
+        if not isinstance(table, dict):
+            raise InputError(f"config file {path} has no [tool.skydesign] table: put the parameters there")
+        return table
     if isinstance(data.get("skydesign"), dict):
         data = data["skydesign"]
     return data
+
+
+def find_config(start: str | Path | None = None) -> Path | None:
+    """The config file of a project, found as ruff and mypy find theirs.
+
+    From ``start`` (default the working directory) up to the root, the first folder holding a
+    ``skydesign.toml``, or a ``pyproject.toml`` with a ``[tool.skydesign]`` table, gives the file; ``None``
+    when there is none. ``--config FILE`` replaces the search.
+    """
+    here = Path(start if start is not None else Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        own = folder / "skydesign.toml"
+        if own.is_file():
+            return own
+        pyproject = folder / "pyproject.toml"
+        if pyproject.is_file() and "skydesign" in _pyproject_tools(pyproject):
+            return pyproject
+    return None
+
+
+def _pyproject_tools(path: Path) -> dict:
+    """The ``[tool]`` tables of a pyproject.toml that mentions skydesign ({} for any other)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return {}
+    if "skydesign" not in text:
+        return {}
+    try:
+        tool = tomllib.loads(text).get("tool", {})
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path} (searched for a [tool.skydesign] table) cannot be read as TOML: {exc}; "
+                         "fix it or give --config FILE")
+    return tool if isinstance(tool, dict) else {}
 
 
 def resolve_params(

@@ -44,6 +44,32 @@ RULE_TITLES = {
     "X": "X: exact clearance between the volumes",
 }
 
+#: What each rule requires and how to satisfy it, in a sentence or two (the help text of SARIF rules).
+RULE_DESCRIPTIONS = {
+    "P1": "The isolation strip between the two carriageways of an airway must be wider than the separation: "
+          "r_IS > r_a. Widen r_IS.",
+    "P2": "Two airways that share no node must be apart: the distance between their centre lines exceeds "
+          "r_a + (D_i + D_j)/2, D = sqrt(h_AW^2 + W^2) the diagonal of an airway. Move the airways apart or narrow them.",
+    "P3": "Two airways meeting at an intersection are apart outside its cylinder: r_IT > sqrt(w^2 + (A / (2 sin(θ/2)))^2), w = max(w_j, w_k), "
+          "A = r_a + (D_j + D_k)/2. Enlarge r_IT, most of all where the angle θ between the airways is acute.",
+    "P4": "At a connection (two airways) the chords through the intersection are r_IS sin(θ/2) apart: "
+          "r_IS > r_a / sin(θ/2). Widen r_IS of both airways or straighten the bend.",
+    "C1": "An airway must be longer than the two intersections at its ends plus the separation: "
+          "l > r_IT_u + r_IT_v + r_a (vertical connectors: l > (h_IT_u + h_IT_v)/2 + r_a). Lengthen the airway "
+          "or shrink its end intersections.",
+    "C2": "Two intersections not joined by an airway must be more than r_a apart, cylinder to cylinder. "
+          "Move them apart or shrink them.",
+    "C3": "An intersection must be more than r_a from every airway it does not serve. Move the airway or shrink the intersection.",
+    "C4": "UAVs must be able to turn inside every connection and hub: r_IT >= r_t. Enlarge r_IT.",
+    "T": "The intersection must hold the mouth of each airway ending in it where Proposition 3 does not already: "
+         "r_IT >= W/2. Enlarge r_IT.",
+    "V": "A vertical connector (an airport below or above a node) must fit its intersection and clear the level "
+         "airways: r_IT > r_a + D/2 where level airways meet, r_IT >= D/2 elsewhere, and h_IT > r_a between a "
+         "connector above and one below. Enlarge r_IT or h_IT.",
+    "X": "Exact clearance: every two foreign volumes (carriageways outside the intersections, connectors, "
+         "intersection cylinders) are more than r_a apart, vertical gaps counted. Enlarge the radii or move the airways.",
+}
+
 
 @dataclass(frozen=True)
 class Check:
