@@ -448,6 +448,39 @@ def prepare(network, output, json_path, quiet, config_path, crs, simplify_tolera
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- design
+@main.command()
+@click.argument("network", type=click.Path(dir_okay=False))
+@_param_options
+@click.option("--method", type=click.Choice(["paper", "exact"]), default="paper", show_default=True,
+              help="sizing of the final design: paper (Propositions 1-4) or exact (least radii by exact geometry)")
+@click.option("--vertiports", "vertiports_path", type=click.Path(dir_okay=False),
+              help="places the design must connect: GeoJSON points (WGS 84) or CSV lon,lat / x,y / node")
+@click.option("--corridor", "corridor_m", type=float, default=15.0, show_default=True,
+              help="farthest an airway's centre line, outside its cylinders, may be from every street (m)")
+@click.option("--coverage-radius", "coverage_radius_m", type=float, default=150.0, show_default=True,
+              help="a street junction within this (m, horizontally) of the design is covered")
+@click.option("--maximize-width", is_flag=True, help="the widest r_AW whose design still reaches --coverage-floor")
+@click.option("--coverage-floor", type=float, default=0.8, show_default=True, help="with --maximize-width: least coverage (0-1)")
+@click.option("--selection", type=click.Choice(["greedy", "milp"]), default="greedy", show_default=True,
+              help="which streets to keep: the greedy heuristic or the integer program (HiGHS)")
+@click.option("--output", "-o", "output", help="sized GraphML (default <stem>.design.graphml beside the report)")
+@click.option("--report", "report_path", help="HTML report (default reports/<stem>.design.html)")
+@click.option("--no-report", is_flag=True, help="do not write the HTML report")
+@_guarded
+def design(network, method, vertiports_path, corridor_m, coverage_radius_m, maximize_width, coverage_floor, selection,
+           output, report_path, no_report, json_path, quiet, config_path, crs, **kwargs):
+    """Design a certified sky-highway network over the street graph NETWORK (exit 0 certified, 1 none found)."""
+    from skydesign.plan.output import run_design
+
+    _setup_logging(quiet)
+    return run_design(network, flags=_flags(kwargs), config_path=config_path, crs=crs, method=method,
+                      vertiports_path=vertiports_path, corridor_m=corridor_m, coverage_radius_m=coverage_radius_m,
+                      maximize_width=maximize_width, coverage_floor=coverage_floor, selection=selection,
+                      output=output, report_path=report_path, no_report=no_report, json_path=json_path,
+                      echo=click.echo, emit_json=_emit_json)
+
+
 # --------------------------------------------------------------------------- sweep
 @main.command()
 @click.argument("network", required=False, type=click.Path(dir_okay=False))

@@ -1,0 +1,84 @@
+"""Benchmark of ``skydesign design`` on real city centres: one row per city.
+
+    python benchmarks/bench_design.py [--data DIR] [--helsinki FILE] [--selection greedy|milp] [--compare-milp N]
+
+For each street graph: coverage (share of street junctions within 150 m of the design), r_AW, airways,
+km, detour (median / worst route length on the design over the streets), rounds, wall time of
+`skydesign.plan.design.design_network` (read, design, size, certify), and whether the design is
+certified by the paper's and the exact checks. ``--compare-milp N`` also designs the N smallest cities
+with the integer program and prints the coverage gap of the greedy heuristic to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import logging
+import statistics
+import time
+from pathlib import Path
+
+from skydesign.params import Params
+from skydesign.plan.design import DesignSettings, NoDesignFound, design_network
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"  # ../shared/data beside the checkout
+
+
+def run(path: str, params: Params, settings: DesignSettings) -> dict:
+    t0 = time.perf_counter()
+    try:
+        r = design_network(path, params, settings)
+    except NoDesignFound as exc:
+        return {"city": Path(path).stem, "error": str(exc), "time_s": time.perf_counter() - t0}
+    s = r.summary()
+    return {"city": Path(path).stem, "coverage": s["coverage"], "r_AW": params.r_AW, "airways": s["airways"],
+            "km": s["airway_km"], "detour_median": s["detour"]["median"], "detour_worst": s["detour"]["worst"],
+            "rounds": s["rounds"], "time_s": time.perf_counter() - t0, "certified": r.certified,
+            "connected": s["connected"], "corridor_max_m": s["corridor_max_m"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(DATA / "cities20"))
+    ap.add_argument("--helsinki", default=str(DATA / "helsinki_center_drive.graphml"))
+    ap.add_argument("--selection", default="greedy", choices=["greedy", "milp"])
+    ap.add_argument("--compare-milp", type=int, default=0, help="also run the integer program on the N smallest cities")
+    args = ap.parse_args(argv)
+    logging.getLogger("skydesign").setLevel(logging.ERROR)
+    files = sorted(glob.glob(str(Path(args.data) / "*.graphml")))
+    if args.helsinki and Path(args.helsinki).exists():
+        files.append(args.helsinki)
+    params = Params(r_a=3.0, r_AW=9.0, h_AW=9.0)
+    settings = DesignSettings(selection=args.selection)
+    print("| city | coverage | r_AW (m) | airways | km | detour median / worst | corridor max (m) | rounds | time (s) | certified |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for f in files:
+        row = run(f, params, settings)
+        rows.append(row)
+        if "error" in row:
+            print(f"| {row['city']} | no design: {row['error']} | | | | | | | {row['time_s']:.1f} | no |", flush=True)
+            continue
+        print(f"| {row['city']} | {100 * row['coverage']:.1f} % | {row['r_AW']:g} | {row['airways']} | {row['km']:.2f} | "
+              f"{row['detour_median']:.2f} / {row['detour_worst']:.2f} | {row['corridor_max_m']:.1f} | {row['rounds']} | "
+              f"{row['time_s']:.1f} | {'yes' if row['certified'] and row['connected'] else 'NO'} |", flush=True)
+    ok = [r for r in rows if "error" not in r]
+    cov = [r["coverage"] for r in ok]
+    print(f"\n{len(ok)}/{len(rows)} designed and certified; coverage median {100 * statistics.median(cov):.1f} %, "
+          f"least {100 * min(cov):.1f} %; time median {statistics.median(r['time_s'] for r in rows):.1f} s, "
+          f"most {max(r['time_s'] for r in rows):.1f} s")
+    if args.compare_milp:
+        small = sorted(ok, key=lambda r: r["airways"])[: args.compare_milp]
+        print("\n| city | greedy coverage | integer program coverage | gap (points) |")
+        print("|---|---|---|---|")
+        for r in small:
+            f = next(x for x in files if Path(x).stem == r["city"])
+            m = run(f, params, DesignSettings(selection="milp", milp_time_s=20.0))
+            mc = m.get("coverage")
+            print(f"| {r['city']} | {100 * r['coverage']:.1f} % | "
+                  + (f"{100 * mc:.1f} % | {100 * (mc - r['coverage']):+.1f} |" if mc is not None else "no design | |"), flush=True)
+    return 0 if len(ok) == len(rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,593 @@
+"""From a street graph to a sized, certified sky-highway network (``skydesign design``).
+
+The orchestrator: streets -> candidate chains (`candidates`) -> static conflicts (`conflicts`) ->
+loop { select (`select`) -> build -> least design -> the failures become conflicts } until the least
+design passes the paper's checks; then the design is written as a graph, read back, sized by
+`skydesign.sizing.size` and certified by `skydesign.certify.certify` (paper and exact); a failure
+there is learned the same way and the loop goes on. No design leaves this module uncertified.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import networkx as nx
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+
+from skydesign import __version__
+from skydesign.certify import Certificate, certify
+from skydesign.errors import InputError, SkydesignError
+from skydesign.network import Network, build_network
+from skydesign.params import Params
+from skydesign.plan import conflicts as CF
+from skydesign.plan.candidates import Candidates, candidates
+from skydesign.plan.select import Problem, Selection, greedy, milp_select
+from skydesign.plan.streets import HIGHWAY_RANK, Streets, read_streets
+from skydesign.sizing import SizingResult, least_design, size
+
+log = logging.getLogger("skydesign")
+
+CORRIDOR_M = 15.0
+COVERAGE_RADIUS_M = 150.0
+#: Largest number of select -> check rounds before the design is given up as not found.
+MAX_ROUNDS = 400
+#: Spacing of the points at which the finished airways are measured against the streets, metres.
+MEASURE_STEP_M = 0.25
+#: Nodes between which detours are measured when no vertiports are given.
+DETOUR_NODES = 16
+#: Carriageway widths of the trade-off curve, as multiples of the design's r_AW (capped by the corridor).
+TRADEOFF_FACTORS = (0.5, 0.75, 1.25, 1.5)
+#: Resolution of the widest-width search, metres.
+WIDTH_RESOLUTION_M = 0.25
+
+
+class NoDesignFound(SkydesignError):
+    """No certified design with an airway exists for these streets and parameters (exit 1)."""
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """What the design is asked for.
+
+    Attributes
+    ----------
+    corridor_m : farthest an airway's centre line (outside its cylinders) may be from every street.
+    coverage_radius_m : a junction within this, horizontally, of the design is covered.
+    method : sizing of the final design, ``paper`` or ``exact`` (as `skydesign.sizing.size`).
+    selection : ``greedy`` or ``milp``.
+    milp_time_s : time limit of one integer program.
+    """
+
+    corridor_m: float = CORRIDOR_M
+    coverage_radius_m: float = COVERAGE_RADIUS_M
+    method: str = "paper"
+    selection: str = "greedy"
+    milp_time_s: float = 20.0
+
+    def problems(self, params: Params) -> list[str]:
+        out = []
+        for name in ("corridor_m", "coverage_radius_m", "milp_time_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                out.append(f"{name} = {value!r}: give a positive number")
+        if not out and self.corridor_m < params.r_AW:
+            out.append(f"the corridor ({self.corridor_m:g} m) is narrower than the carriageway (r_AW = {params.r_AW:g} m): "
+                       "widen it (--corridor) or narrow the carriageway (--r-aw)")
+        if self.method not in ("paper", "exact"):
+            out.append(f"--method must be paper or exact, not {self.method!r}")
+        if self.selection not in ("greedy", "milp"):
+            out.append(f"--selection must be greedy or milp, not {self.selection!r}")
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class DesignResult:
+    """A designed network and what it took.
+
+    ``sizing`` is the final `SizingResult` (its design is the one written); ``certificate`` its
+    certification by both methods; ``graph`` the networkx graph written as the sized GraphML.
+    """
+
+    streets: Streets
+    candidates: Candidates
+    built: CF.Built
+    selection: Selection
+    sizing: SizingResult
+    certificate: Certificate
+    graph: nx.Graph
+    params: Params
+    settings: DesignSettings
+    vertiports: tuple
+    covered: np.ndarray
+    junctions: np.ndarray
+    corridor_per_airway_m: np.ndarray
+    detours: np.ndarray
+    rounds: int
+    elapsed_s: float
+    levers: dict = field(default_factory=dict)
+    tradeoff: tuple = ()
+
+    @property
+    def certified(self) -> bool:
+        return bool(self.certificate.certified and self.certificate.paper_certified)
+
+    @property
+    def coverage(self) -> float:
+        return float(self.covered.mean()) if len(self.covered) else 1.0
+
+    @property
+    def airway_km(self) -> float:
+        return float(self.sizing.design.network.length_m.sum() / 1000.0)
+
+    def summary(self) -> dict:
+        """The JSON ``design`` block."""
+        net = self.sizing.design.network
+        det = self.detours
+        return {
+            "coverage": _r(self.coverage),
+            "junctions": len(self.covered),
+            "junctions_covered": int(self.covered.sum()),
+            "coverage_radius_m": self.settings.coverage_radius_m,
+            "corridor_m": self.settings.corridor_m,
+            "corridor_max_m": _r(float(self.corridor_per_airway_m.max(initial=0.0))),
+            "airway_km": _r(self.airway_km),
+            "airways": int(net.n_airways),
+            "intersections": int(net.n_nodes),
+            "r_AW": self.params.r_AW,
+            "vertiports": len(self.vertiports),
+            "vertiports_connected": len(self.vertiports),
+            "connected": bool(nx.is_connected(self.graph)) if self.graph.number_of_nodes() else False,
+            "detour": {"pairs": len(det), "median": _r(float(np.median(det))) if len(det) else None,
+                       "worst": _r(float(det.max())) if len(det) else None},
+            "selection": self.selection.method,
+            "rounds": self.rounds,
+            "elapsed_s": _r(self.elapsed_s),
+            **self.levers,
+            "tradeoff": [dict(t) for t in self.tradeoff],
+        }
+
+
+def _r(x, digits: int = 4):
+    return None if x is None or not math.isfinite(x) else round(float(x), digits)
+
+
+# --------------------------------------------------------------------------- vertiports on streets
+def place_vertiports(streets: Streets, vertiports, corridor_m: float) -> tuple[Streets, list]:
+    """Put each vertiport on its nearest street (a node there, the street split); `InputError` for a
+    vertiport farther than the corridor from every street, or vertiports in different street components."""
+    if not vertiports:
+        return streets, []
+    xy = [p for p in streets.xy]
+    edges = streets.edges.tolist()
+    rank, names = list(streets.rank), list(streets.names)
+    src = list(streets.source_nodes)
+    nodes, problems = [], []
+    for vp in vertiports:
+        p = np.asarray(vp.xy, dtype=float)
+        lines = shapely.linestrings(np.stack([np.asarray(xy)[np.asarray(edges)[:, 0]], np.asarray(xy)[np.asarray(edges)[:, 1]]], axis=1))
+        e = int(shapely.STRtree(lines).nearest(shapely.Point(p)))
+        d = float(shapely.distance(shapely.Point(p), lines[e]))
+        if d > corridor_m:
+            problems.append(f"vertiport {vp.name!r} is {d:.1f} m from the nearest street, farther than the corridor "
+                            f"({corridor_m:g} m): move it onto a street or widen --corridor")
+            continue
+        a, b = edges[e]
+        t = float(shapely.line_locate_point(lines[e], shapely.Point(p)))
+        q = np.asarray(shapely.get_coordinates(shapely.line_interpolate_point(lines[e], t))[0])
+        near = [n for n in (a, b) if np.hypot(*(np.asarray(xy[n]) - q)) < 1.0]
+        if near:
+            nodes.append(near[0])
+            continue
+        xy.append(q)
+        src.append(())
+        k = len(xy) - 1
+        edges[e] = [a, k]
+        edges.append([k, b])
+        rank.append(rank[e])
+        names.append(names[e])
+        nodes.append(k)
+    if problems:
+        raise InputError(problems)
+    junction = np.zeros(len(xy), dtype=bool)
+    junction[: len(streets.junction)] = streets.junction
+    out = Streets(streets.network, np.asarray(xy), np.asarray(edges, dtype=np.int64), np.asarray(rank), tuple(names), junction, tuple(src))
+    G = out.graph
+    comp = {n: i for i, cc in enumerate(nx.connected_components(G)) for n in cc}
+    if len({comp[n] for n in nodes}) > 1:
+        groups: dict = {}
+        for vp, n in zip(vertiports, nodes):
+            groups.setdefault(comp[n], []).append(vp.name)
+        raise InputError("the vertiports lie in different components of the street graph, which no design can join: "
+                         + "; ".join(", ".join(g) for g in groups.values()))
+    return out, nodes
+
+
+# --------------------------------------------------------------------------- model pieces
+def coverage_matrix(junction_xy: np.ndarray, polylines, radius_m: float):
+    """(c, J) sparse 0/1: polyline c passes within ``radius_m`` of junction j."""
+    if not len(polylines) or not len(junction_xy):
+        return coo_matrix((len(polylines), len(junction_xy))).tocsr()
+    lines = np.array([shapely.LineString(p) for p in polylines], dtype=object)
+    j, c = shapely.STRtree(lines).query(shapely.points(junction_xy), predicate="dwithin", distance=radius_m)
+    return coo_matrix((np.ones(len(c)), (c, j)), shape=(len(polylines), len(junction_xy))).tocsr()
+
+
+def covered_mask(junction_xy: np.ndarray, network: Network, radius_m: float) -> np.ndarray:
+    """Junctions within ``radius_m`` horizontally of an airway centre line or intersection."""
+    if not len(junction_xy):
+        return np.zeros(0, dtype=bool)
+    xy = network.xyz[:, :2]
+    geoms = list(shapely.linestrings(np.stack([xy[network.edges[:, 0]], xy[network.edges[:, 1]]], axis=1))) + list(shapely.points(xy))
+    j, _ = shapely.STRtree(geoms).query(shapely.points(junction_xy), predicate="dwithin", distance=radius_m)
+    out = np.zeros(len(junction_xy), dtype=bool)
+    out[j] = True
+    return out
+
+
+def corridor_per_airway(design, streets: Streets, step_m: float = MEASURE_STEP_M) -> np.ndarray:
+    """Farthest point of each airway's centre line, outside its two cylinders, from every street, metres."""
+    net = design.network
+    out = np.zeros(net.n_airways)
+    for e, (u, v) in enumerate(net.edges.tolist()):
+        p, q = net.xyz[u, :2], net.xyz[v, :2]
+        L = float(net.length_m[e])
+        a, b = float(design.r_IT[u]), L - float(design.r_IT[v])
+        if b <= a:
+            continue
+        t = np.linspace(a, b, max(2, int(math.ceil((b - a) / step_m)) + 1)) / L
+        out[e] = float(streets.distance_m(p[None, :] + t[:, None] * (q - p)[None, :]).max())
+    return out
+
+
+# --------------------------------------------------------------------------- the loop
+def _select(problem: Problem, settings: DesignSettings) -> Selection:
+    if settings.selection == "milp":
+        return milp_select(problem, settings.milp_time_s)
+    return greedy(problem)
+
+
+def _round_trip(built: CF.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports):
+    """The built network as the output graph, read back, sized and certified."""
+    G = output_graph(built, cands, streets, params, settings, vertiports)
+    net = build_network(G)
+    sized = size(net, params, method=settings.method)
+    cert = certify(sized.design, "both")
+    return G, net, sized, cert
+
+
+def _learn_from_final(built: CF.Built, sized: SizingResult) -> list:
+    """Failures of the read-back design, as conflicts on the built network's chains."""
+    net = sized.design.network
+    pos = {nid: i for i, nid in enumerate(built.network.node_ids)}
+    node_map = np.array([pos[n] for n in net.node_ids])
+    key = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(built.network.edges.tolist())}
+    edge_map = [key[(min(node_map[a], node_map[b]), max(node_map[a], node_map[b]))] for a, b in net.edges.tolist()]
+    chains_of = tuple(built.airway_chains[edge_map[e]] for e in range(net.n_airways))
+    shadow = replace(built, network=net, airway_chains=chains_of)
+    return CF.learned_conflicts(shadow, sized.design, exact=True)
+
+
+def design_network(source, params: Params | None = None, settings: DesignSettings | None = None, vertiports=(),
+                   crs: str | None = None, streets: Streets | None = None, progress=None, tradeoff: bool = False) -> DesignResult:
+    """Design a sky-highway network over a street graph (module docstring).
+
+    Parameters
+    ----------
+    source : a street GraphML path, a `RawGraph` or a networkx graph (ignored when ``streets`` is given).
+    params : r_a, r_AW, h_AW, r_t, margin (default the paper's).
+    settings : corridor, coverage radius, sizing method, selection method.
+    vertiports : `Vertiport` records (street frame) the design must serve.
+    crs : CRS of the street graph's x/y when it carries none.
+    streets : an already read street base (`read_streets`), to design it again at other parameters.
+    tradeoff : also design at the widths `TRADEOFF_FACTORS` times ``r_AW`` (the trade-off curve).
+
+    Returns
+    -------
+    DesignResult
+        Certified by the paper's and the exact checks (`DesignResult.certified`).
+
+    Raises
+    ------
+    InputError
+        Bad input: no street in the corridor, a vertiport off the streets or in another component,
+        a corridor narrower than the carriageway.
+    NoDesignFound
+        No certified design was found.
+    """
+    t0 = time.perf_counter()
+    params = (params or Params()).validated()
+    settings = settings or DesignSettings()
+    bad = settings.problems(params)
+    if bad:
+        raise InputError(bad)
+    say = progress or (lambda msg: None)
+    base = streets if streets is not None else read_streets(source, crs)
+    base, vp_nodes = place_vertiports(base, list(vertiports), settings.corridor_m)
+    cands = candidates(base, params, settings.corridor_m, vp_nodes)
+    cands = _name_vertiports(cands, vertiports, vp_nodes)
+    if cands.n_chains == 0:
+        raise InputError(f"no street is left in the corridor: every street between two intersections is too short "
+                         f"for two cylinders at r_AW = {params.r_AW:g} m (streets are merged within "
+                         f"{cands.merge_radius_m:.1f} m); narrow the carriageway (--r-aw) or give a larger area")
+    say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
+    banned, static = CF.static_conflicts(cands, params)
+    junction_xy = base.xy[base.junction]
+    cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m)
+    forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
+    learned: dict = {}
+    problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
+    rounds = 0
+    final = None
+    while rounds < MAX_ROUNDS:
+        rounds += 1
+        problem = replace(problem, conflicts=tuple(static) + tuple(learned.values()))
+        sel = _select(problem, settings)
+        if not sel.chains:
+            break
+        built = CF.build(cands, sel.chains, params, settings.corridor_m)
+        least, _, _ = least_design(built.network, params)
+        new = [c for c in CF.learned_conflicts(built, least) if c.chains not in learned]
+        if not new:
+            G, _, sized, cert = _round_trip(built, cands, base, params, settings, vertiports)
+            if cert.certified and cert.paper_certified:
+                final = (sel, built, G, sized, cert)
+                break
+            new = [c for c in _learn_from_final(built, sized) if c.chains not in learned]
+            if not new:  # nothing to learn from: give up the chain of lowest weight among the selected
+                worst = min(sel.chains, key=lambda c: (cands.weight[c], cands.length_m[c]))
+                new = [CF.Conflict((worst,), "X")]
+        for c in new:
+            learned[c.chains] = c
+    if final is None:
+        raise NoDesignFound(f"no certified design was found in {rounds} rounds ({len(learned)} conflicts learned): "
+                         "try a smaller --r-aw or a wider --corridor")
+    sel, built, G, sized, cert = final
+    say(f"design certified after {rounds} rounds: {sized.design.network.n_airways} airways")
+    covered = covered_mask(junction_xy, built.network, settings.coverage_radius_m)
+    corridor = corridor_per_airway(_in_street_frame(built, sized), base)
+    detours = detour_ratios(built, base, cands, vp_nodes)
+    result = DesignResult(
+        streets=base, candidates=cands, built=built, selection=sel, sizing=sized, certificate=cert, graph=G,
+        params=params, settings=settings, vertiports=tuple(vertiports), covered=covered, junctions=junction_xy,
+        corridor_per_airway_m=corridor, detours=detours, rounds=rounds, elapsed_s=time.perf_counter() - t0,
+    )
+    result = replace(result, levers=levers(result, banned, problem))
+    if tradeoff:
+        result = replace(result, tradeoff=tradeoff_curve(base, params, settings, vertiports, result))
+    log.info("designed %s: coverage %.1f %% of %d junctions, %d airways, %.2f km, corridor max %.1f m, %d rounds, %.1f s",
+             getattr(base.network, "source", "streets"), 100 * result.coverage, len(covered), sized.design.network.n_airways,
+             result.airway_km, float(corridor.max(initial=0.0)), rounds, result.elapsed_s)
+    return result
+
+
+def _name_vertiports(cands: Candidates, vertiports, vp_nodes) -> Candidates:
+    if not vertiports:
+        return cands
+    names = list(cands.vertiport)
+    where = {int(s): k for k, s in enumerate(cands.node_street)}
+    for vp, n in zip(vertiports, vp_nodes):
+        k = where.get(int(n))
+        if k is not None:
+            names[k] = vp.name if not names[k] else names[k] + "; " + vp.name
+    return replace(cands, vertiport=tuple(names))
+
+
+def _in_street_frame(built: CF.Built, sized: SizingResult):
+    """The final radii on the built network (street frame, same node order by id)."""
+    r = dict(zip(sized.design.network.node_ids, sized.design.r_IT.tolist()))
+    r_IT = np.array([r[n] for n in built.network.node_ids])
+
+    @dataclass(frozen=True)
+    class _Frame:
+        network: Network
+        r_IT: np.ndarray
+
+    return _Frame(built.network, r_IT)
+
+
+# --------------------------------------------------------------------------- detours
+def detour_ratios(built: CF.Built, streets: Streets, cands: Candidates, vp_nodes) -> np.ndarray:
+    """Route length on the design over route length on the streets, between vertiport pairs (or,
+    without vertiports, between up to `DETOUR_NODES` intersections of the design spread over it)."""
+    net = built.network
+    D = nx.Graph()
+    for e, (u, v) in enumerate(net.edges.tolist()):
+        D.add_edge(u, v, length=float(net.length_m[e]))
+    street_of = {}
+    for i, k in enumerate(built.node_cand.tolist()):
+        if k >= 0:
+            street_of[i] = int(cands.node_street[k])
+    if vp_nodes:
+        want = {int(s) for s in vp_nodes}
+        picks = [i for i, s in street_of.items() if s in want]
+    else:
+        picks = _spread([i for i in street_of if net.degree[i] != 2] or list(street_of), net.xyz[:, :2], DETOUR_NODES)
+    S = streets.graph
+    out = []
+    for a_i, a in enumerate(picks):
+        d_design = nx.single_source_dijkstra_path_length(D, a, weight="length")
+        d_street = nx.single_source_dijkstra_path_length(S, street_of[a], weight="length")
+        for b in picks[a_i + 1:]:
+            ds, dd = d_street.get(street_of[b]), d_design.get(b)
+            if ds and dd is not None and ds > 0:
+                out.append(dd / ds)
+    return np.asarray(out)
+
+
+def _spread(nodes: list, xy: np.ndarray, k: int) -> list:
+    """Up to ``k`` nodes spread out (farthest-point order from the first)."""
+    if len(nodes) <= k:
+        return nodes
+    pts = xy[nodes]
+    chosen = [0]
+    dist = np.linalg.norm(pts - pts[0], axis=1)
+    while len(chosen) < k:
+        i = int(np.argmax(dist))
+        chosen.append(i)
+        dist = np.minimum(dist, np.linalg.norm(pts - pts[i], axis=1))
+    return [nodes[i] for i in chosen]
+
+
+# --------------------------------------------------------------------------- output graph
+def _street_id(streets: Streets, node: int) -> str:
+    src = streets.source_nodes[node] if node < len(streets.source_nodes) else ()
+    if src:
+        return "+".join(str(s) for s in src)
+    if node < streets.network.n_nodes:
+        return str(streets.network.node_ids[node])
+    return f"v{node}"
+
+
+def output_graph(built: CF.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports) -> nx.Graph:
+    """The design as a graph in the input's coordinates, with where each element came from."""
+    net = built.network
+    xy_in = streets.to_input(net.xyz[:, :2]) if net.n_nodes else np.zeros((0, 2))
+    G = nx.Graph()
+    if streets.network.crs is not None:
+        G.graph["crs"] = streets.network.crs
+    G.graph.update(designed_by=f"skydesign {__version__} design", corridor_m=float(settings.corridor_m),
+                   coverage_radius_m=float(settings.coverage_radius_m))
+    for i, nid in enumerate(net.node_ids):
+        k = int(built.node_cand[i])
+        attrs = {"x": float(xy_in[i, 0]), "y": float(xy_in[i, 1])}
+        if k >= 0:
+            attrs["role"] = "intersection"
+            attrs["street_node"] = _street_id(streets, int(cands.node_street[k]))
+            if len(cands.members[k]) > 1:
+                attrs["merged_junctions"] = json.dumps([_street_id(streets, m) for m in cands.members[k]])
+            if cands.vertiport[k]:
+                attrs["vertiport"] = cands.vertiport[k]
+        else:
+            attrs["role"] = "bend"
+        G.add_node(nid, **attrs)
+    for e, (u, v) in enumerate(net.edges.tolist()):
+        chains = built.airway_chains[e]
+        names = list(dict.fromkeys(n for c in chains for n in cands.name[c].split("; ") if n))
+        rank = min(int(cands.rank[c]) for c in chains)
+        attrs = {"chains": json.dumps([int(c) for c in chains]), "length_m": float(net.length_m[e])}
+        if names:
+            attrs["name"] = "; ".join(names)
+        if rank < len(HIGHWAY_RANK):
+            attrs["highway_class"] = HIGHWAY_RANK[rank][0]
+        G.add_edge(net.node_ids[u], net.node_ids[v], **attrs)
+    return G
+
+
+# --------------------------------------------------------------------------- what was done
+def levers(result: DesignResult, banned: dict, problem: Problem) -> dict:
+    """What was kept, merged, straightened, dropped and raised, with causes and street names."""
+    cands = result.candidates
+    sel = set(result.selection.chains)
+    streets = result.streets
+
+    def label(c):
+        return cands.name[c] or f"unnamed street {_street_id(streets, cands.street_nodes[c][0])}-{_street_id(streets, cands.street_nodes[c][-1])}"
+
+    dropped: dict = {}
+    for seq, name, why in cands.dropped:
+        dropped.setdefault(why, []).append(name or f"unnamed street {_street_id(streets, seq[0])}-{_street_id(streets, seq[-1])}")
+    reasons = result.selection.reasons
+    for c in range(cands.n_chains):
+        if c in sel:
+            continue
+        b = reasons.get(c)
+        if c in banned:
+            why = CF.RULE_CAUSE.get(banned[c], banned[c]) + " (on its own)"
+        elif b is None:
+            why = "not needed for coverage or not reachable without a conflict"
+        else:
+            others = [label(o) for o in b.chains if o != c]
+            why = CF.RULE_CAUSE.get(b.rule, b.rule) + (f" with {', '.join(others[:2])}" if others else "")
+        dropped.setdefault(why, []).append(label(c))
+    merged = [{"intersection": _street_id(streets, int(cands.node_street[k])),
+               "junctions": [_street_id(streets, m) for m in cands.members[k]]}
+              for k in range(cands.n_nodes) if len(cands.members[k]) > 1]
+    straightened = [{"street": label(c), "street_vertices": len(cands.raw[c]), "airway_vertices": len(cands.vertices[c])}
+                    for c in sorted(sel) if len(cands.raw[c]) > len(cands.vertices[c])]
+    return {
+        "kept": [label(c) for c in sorted(sel)],
+        "merged": merged,
+        "straightened": straightened,
+        "straightened_through": [_street_id(streets, int(cands.node_street[v])) for v in result.built.straightened_through],
+        "dropped": [{"cause": k, "streets": v, "count": len(v)} for k, v in sorted(dropped.items(), key=lambda kv: -len(kv[1]))],
+        "raised": [],
+        "merge_radius_m": _r(cands.merge_radius_m),
+    }
+
+
+# --------------------------------------------------------------------------- width
+def _point(result: DesignResult | None, r_AW: float) -> dict:
+    if result is None:
+        return {"r_AW": r_AW, "coverage": 0.0, "airways": 0, "airway_km": 0.0, "certified": False}
+    return {"r_AW": r_AW, "coverage": _r(result.coverage), "airways": int(result.sizing.design.network.n_airways),
+            "airway_km": _r(result.airway_km), "certified": result.certified}
+
+
+def _try(streets, params, settings, vertiports, r_AW):
+    try:
+        return design_network(None, params.with_(r_AW=r_AW), settings, vertiports, streets=streets)
+    except NoDesignFound:
+        return None
+
+
+def tradeoff_curve(streets: Streets, params: Params, settings: DesignSettings, vertiports, at: DesignResult) -> tuple:
+    """Coverage against r_AW: the design at `TRADEOFF_FACTORS` times ``r_AW`` and the given one."""
+    points = {params.r_AW: _point(at, params.r_AW)}
+    for f in TRADEOFF_FACTORS:
+        r = round(min(params.r_AW * f, settings.corridor_m), 3)
+        if r not in points and r > 0:
+            points[r] = _point(_try(streets, params, settings, vertiports, r), r)
+    return tuple(points[r] for r in sorted(points))
+
+
+def widest_design(streets: Streets, params: Params, settings: DesignSettings, vertiports, coverage_floor: float,
+                  progress=None) -> DesignResult:
+    """The design at the widest r_AW (to `WIDTH_RESOLUTION_M`, at most the corridor) whose coverage
+    reaches ``coverage_floor``: steps of 1.5x from the given r_AW, then bisection. The widths tried
+    are the trade-off curve."""
+    say = progress or (lambda msg: None)
+    tried: dict = {}
+
+    def ok(r):
+        res = _try(streets, params, settings, vertiports, r)
+        tried[r] = res
+        say(f"r_AW = {r:.2f} m: " + ("no design" if res is None else f"coverage {100 * res.coverage:.1f} %"))
+        return res is not None and res.coverage >= coverage_floor
+
+    cap = settings.corridor_m
+    r = min(params.r_AW, cap)
+    if ok(r):
+        lo, hi = r, None
+        while hi is None and lo < cap:
+            nxt = min(lo * 1.5, cap)
+            if ok(nxt):
+                lo = nxt
+            else:
+                hi = nxt
+        hi = cap if hi is None else hi
+    else:
+        lo, hi = None, r
+        while lo is None and hi > WIDTH_RESOLUTION_M:
+            nxt = hi / 1.5
+            if ok(nxt):
+                lo = nxt
+            else:
+                hi = nxt
+        if lo is None:
+            raise NoDesignFound(f"no carriageway width down to {hi:.2f} m gives a design covering "
+                                f"{100 * coverage_floor:.0f} % of the junctions")
+    while hi - lo > WIDTH_RESOLUTION_M:
+        mid = (lo + hi) / 2.0
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    best = tried[lo]
+    curve = tuple(_point(tried[k], round(k, 3)) for k in sorted(tried))
+    return replace(best, tradeoff=curve, levers={**best.levers, "coverage_floor": coverage_floor, "max_r_AW": _r(lo)})

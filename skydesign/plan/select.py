@@ -1,0 +1,309 @@
+"""Which chains to keep: maximum coverage, one connected network, no conflict set complete.
+
+Two methods on the same model (`Problem`):
+
+- `greedy`: the network grows from a seed (the first vertiport, or the best chain): first the
+  shortest conflict-free paths to the other vertiports, then, among the chains that touch it and
+  complete no conflict, the one of largest ``(1 + new junctions covered) * class weight``, until none is left;
+- `milp`: the integer program, solved by HiGHS (`scipy.optimize.milp`):
+
+      max  sum_j y_j + eps sum_c weight_c x_c
+      y_j <= sum_{c covers j} x_c                   (junction j covered)
+      sum_{c in S} x_c <= |S| - 1                   (every conflict set S)
+      z_v >= x_c (c at v),  z_v <= sum_{c at v} x_c (node v in the network); z_v = 1 at vertiports
+      one root: sum_v r_v = 1, r_v <= z_v; single-commodity flow from the root: every node of the
+      network takes one unit, flow only on kept chains (f <= N x_c): the network is connected.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix, csr_matrix
+
+from skydesign.plan.conflicts import Conflict
+
+#: Seeds the greedy selection grows a network from (the best chains by score); the best network is kept.
+GREEDY_STARTS = 6
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """The selection model.
+
+    Attributes
+    ----------
+    n_nodes : number of candidate intersections.
+    ends : (c, 2) intersections at the ends of each chain.
+    weight : (c,) class weight of each chain.
+    length_m : (c,) length of each chain.
+    cover : (c, J) sparse 0/1: chain c covers junction j.
+    forced : intersections that must be in the network (vertiports).
+    banned : chains that cannot be kept (chain -> rule).
+    conflicts : conflict sets.
+    """
+
+    n_nodes: int
+    ends: np.ndarray
+    weight: np.ndarray
+    length_m: np.ndarray
+    cover: csr_matrix
+    forced: tuple = ()
+    banned: dict = field(default_factory=dict)
+    conflicts: tuple = ()
+
+    @property
+    def n_chains(self) -> int:
+        return len(self.ends)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Kept chains and, for the others, the rule that kept each out (when one did)."""
+
+    chains: tuple
+    reasons: dict
+    method: str
+    covered: int
+    bound: float | None = None
+    status: str = ""
+
+
+def covered_count(problem: Problem, chains) -> int:
+    """Junctions covered by the chains."""
+    if not len(chains) or problem.cover.shape[1] == 0:
+        return 0
+    return int((np.asarray(problem.cover[list(chains)].sum(axis=0)).ravel() > 0).sum())
+
+
+# --------------------------------------------------------------------------- greedy
+class _State:
+    def __init__(self, problem: Problem):
+        self.p = problem
+        self.sel: set = set()
+        self.in_node = np.zeros(problem.n_nodes, dtype=bool)
+        self.covered = np.zeros(problem.cover.shape[1], dtype=bool)
+        self.conf_of = [[] for _ in range(problem.n_chains)]
+        for k, s in enumerate(problem.conflicts):
+            for c in s.chains:
+                self.conf_of[c].append(k)
+        self.count = np.zeros(len(problem.conflicts), dtype=np.int64)
+        self.size = np.array([len(s.chains) for s in problem.conflicts], dtype=np.int64)
+        self.at = [[] for _ in range(problem.n_nodes)]
+        for c, (a, b) in enumerate(problem.ends.tolist()):
+            self.at[a].append(c)
+            if b != a:
+                self.at[b].append(c)
+
+    def blocker(self, c: int):
+        """The conflict set that keeping ``c`` would complete, or None."""
+        if c in self.p.banned:
+            return Conflict((c,), self.p.banned[c])
+        for k in self.conf_of[c]:
+            if self.count[k] == self.size[k] - 1:
+                return self.p.conflicts[k]
+        return None
+
+    def gain(self, c: int) -> int:
+        row = self.p.cover[c]
+        return int((~self.covered[row.indices]).sum())
+
+    def score(self, c: int) -> float:
+        return (1.0 + self.gain(c)) * float(self.p.weight[c])
+
+    def add(self, c: int) -> None:
+        self.sel.add(c)
+        for k in self.conf_of[c]:
+            self.count[k] += 1
+        self.in_node[self.p.ends[c]] = True
+        self.covered[self.p.cover[c].indices] = True
+
+
+def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
+    """The greedy selection (module docstring), from each of the ``starts`` best seeds; the one
+    covering most junctions is kept (ties: the first seed)."""
+    if problem.n_chains == 0:
+        return Selection((), {}, "greedy", 0)
+    st = _State(problem)
+    if problem.forced:
+        return _grow(problem, None)
+    seeds = sorted((c for c in range(problem.n_chains) if st.blocker(c) is None),
+                   key=lambda c: (-st.score(c), -problem.length_m[c], c))
+    if not seeds:
+        return Selection((), {c: Conflict((c,), problem.banned.get(c, "")) for c in range(problem.n_chains)}, "greedy", 0)
+    best = None
+    for seed in seeds[:starts]:
+        sel = _grow(problem, seed)
+        if best is None or sel.covered > best.covered:
+            best = sel
+    return best
+
+
+def _grow(problem: Problem, seed: int | None) -> Selection:
+    """Grow one network from ``seed`` (a chain), or from the vertiports when ``seed`` is None."""
+    st = _State(problem)
+    reasons: dict = {}
+    if seed is None:
+        st.in_node[problem.forced[0]] = True
+        for f in problem.forced[1:]:
+            _connect(st, int(f), reasons)
+    else:
+        st.add(seed)
+    heap = [(-st.score(c), c) for v in np.flatnonzero(st.in_node) for c in st.at[v] if c not in st.sel]
+    heapq.heapify(heap)
+    queued = {c for _, c in heap}
+    while heap:
+        _, c = heapq.heappop(heap)
+        if c in st.sel:
+            continue
+        s = st.score(c)
+        if heap and s < -heap[0][0] - 1e-12:
+            heapq.heappush(heap, (-s, c))
+            continue
+        b = st.blocker(c)
+        if b is not None:
+            reasons[c] = b
+            continue
+        reasons.pop(c, None)
+        new_nodes = [v for v in problem.ends[c] if not st.in_node[v]]
+        st.add(c)
+        for v in new_nodes:
+            for d in st.at[v]:
+                if d not in st.sel and d not in queued:
+                    queued.add(d)
+                    heapq.heappush(heap, (-st.score(d), d))
+    for c in range(problem.n_chains):
+        if c not in st.sel and c not in reasons:
+            reasons[c] = None  # not reachable from the network without a conflict
+    return Selection(tuple(sorted(st.sel)), reasons, "greedy", int(st.covered.sum()))
+
+
+def _connect(st: _State, target: int, reasons: dict, attempts: int = 20) -> bool:
+    """Add the shortest path of addable chains from the network to ``target``."""
+    skip: set = set()
+    for _ in range(attempts):
+        if st.in_node[target]:
+            return True
+        path = _shortest(st, target, skip)
+        if path is None:
+            return False
+        for c in path:
+            b = st.blocker(c)
+            if b is not None:
+                skip.add(c)
+                reasons[c] = b
+                break
+            st.add(c)
+    return bool(st.in_node[target])
+
+
+def _shortest(st: _State, target: int, skip: set):
+    p = st.p
+    dist = {int(v): 0.0 for v in np.flatnonzero(st.in_node)}
+    prev: dict = {}
+    heap = [(0.0, v) for v in dist]
+    heapq.heapify(heap)
+    while heap:
+        d, v = heapq.heappop(heap)
+        if v == target:
+            break
+        if d > dist.get(v, math.inf):
+            continue
+        for c in st.at[v]:
+            if c in st.sel or c in skip or st.blocker(c) is not None:
+                continue
+            a, b = (int(x) for x in p.ends[c])
+            u = b if a == v else a
+            nd = d + float(p.length_m[c])
+            if nd < dist.get(u, math.inf):
+                dist[u] = nd
+                prev[u] = (v, c)
+                heapq.heappush(heap, (nd, u))
+    if target not in dist:
+        return None
+    path = []
+    v = target
+    while v in prev:
+        v, c = prev[v]
+        path.append(c)
+    return path[::-1]
+
+
+# --------------------------------------------------------------------------- integer program
+def milp_select(problem: Problem, time_limit_s: float = 20.0, eps: float | None = None) -> Selection:
+    """The integer program (module docstring), by HiGHS; a time limit keeps the best found."""
+    C, V, J = problem.n_chains, problem.n_nodes, problem.cover.shape[1]
+    if C == 0:
+        return Selection((), {}, "milp", 0, status="empty")
+    eps = 1.0 / (2.0 * (float(problem.weight.sum()) + 1.0)) if eps is None else eps
+    # variable blocks: x (C), y (J), z (V), r (V), g (V, root supply), f+ (C), f- (C)
+    ox, oy, oz, orr, og, ofp, ofm = 0, C, C + J, C + J + V, C + J + 2 * V, C + J + 3 * V, 2 * C + J + 3 * V
+    n = 3 * C + J + 3 * V
+    N = float(V)
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    r = 0
+
+    def row(entries, lb, ub):
+        nonlocal r
+        for cidx, val in entries:
+            rows.append(r)
+            cols.append(cidx)
+            vals.append(val)
+        lo.append(lb)
+        hi.append(ub)
+        r += 1
+
+    cover = problem.cover.tocsc()
+    for j in range(J):  # y_j - sum x_c <= 0
+        cs = cover.indices[cover.indptr[j]:cover.indptr[j + 1]]
+        row([(oy + j, 1.0)] + [(ox + int(c), -1.0) for c in cs], -np.inf, 0.0)
+    for s in problem.conflicts:
+        row([(ox + c, 1.0) for c in s.chains], -np.inf, len(s.chains) - 1)
+    at = [[] for _ in range(V)]
+    for c, (a, b) in enumerate(problem.ends.tolist()):
+        at[a].append(c)
+        at[b].append(c)
+        for v in (a, b):
+            row([(oz + v, 1.0), (ox + c, -1.0)], 0.0, np.inf)
+        row([(ofp + c, 1.0), (ox + c, -N)], -np.inf, 0.0)
+        row([(ofm + c, 1.0), (ox + c, -N)], -np.inf, 0.0)
+    for v in range(V):
+        row([(oz + v, 1.0)] + [(ox + c, -1.0) for c in at[v]], -np.inf, 0.0)
+        row([(orr + v, 1.0), (oz + v, -1.0)], -np.inf, 0.0)
+        row([(og + v, 1.0), (orr + v, -N)], -np.inf, 0.0)
+        # flow balance: inflow + g - outflow = z   (f+ runs ends[0] -> ends[1])
+        entries = [(og + v, 1.0), (oz + v, -1.0)]
+        for c in at[v]:
+            a, b = (int(x) for x in problem.ends[c])
+            entries += [(ofp + c, 1.0 if b == v else -1.0), (ofm + c, 1.0 if a == v else -1.0)]
+        row(entries, 0.0, 0.0)
+    row([(orr + v, 1.0) for v in range(V)], 1.0, 1.0)
+    A = coo_matrix((vals, (rows, cols)), shape=(r, n)).tocsr()
+    lb = np.zeros(n)
+    ub = np.ones(n)
+    ub[og:og + V] = N
+    ub[ofp:] = N
+    for c in problem.banned:
+        ub[ox + c] = 0.0
+    for v in problem.forced:
+        lb[oz + int(v)] = 1.0
+    integrality = np.zeros(n)
+    integrality[ox:ox + C] = 1
+    integrality[oz:oz + V] = 1
+    integrality[orr:orr + V] = 1
+    cost = np.zeros(n)
+    cost[oy:oy + J] = -1.0
+    cost[ox:ox + C] = -eps * problem.weight
+    res = milp(cost, constraints=LinearConstraint(A, lo, hi), integrality=integrality, bounds=Bounds(lb, ub),
+               options={"time_limit": float(time_limit_s), "disp": False})
+    if res.x is None:
+        return Selection((), {}, "milp", 0, status=str(res.message))
+    chains = tuple(int(c) for c in np.flatnonzero(res.x[ox:ox + C] > 0.5))
+    bound = getattr(res, "mip_dual_bound", None)
+    bound = None if bound is None or not np.isfinite(bound) else float(-bound)
+    return Selection(chains, {}, "milp", covered_count(problem, chains), bound=bound,
+                     status="optimal" if res.status == 0 else str(res.message))

@@ -1,0 +1,236 @@
+"""skydesign design: from streets to a certified network (tiny hand-built street graphs).
+
+Every design is judged by the independent soundness oracle (benchmarks/soundness.py), its airways are
+measured against the streets with shapely, its coverage recounted with shapely, and bad input exits 2.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import pytest
+import shapely
+from scipy.sparse import csr_matrix
+
+from skydesign.errors import InputError
+from skydesign.params import Params
+from skydesign.plan.conflicts import Conflict
+from skydesign.plan.design import DesignSettings, design_network
+from skydesign.plan.select import Problem, greedy, milp_select
+from skydesign.plan.streets import Vertiport
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import soundness as S
+
+PAPER = Params(r_a=3.0, r_AW=9.0, h_AW=9.0)
+
+
+def grid_streets(nx_=4, ny=4, block_m=200.0, origin=(0.0, 0.0), prefix="", wiggle_m=0.0) -> nx.Graph:
+    """A grid of straight streets (local metres); with ``wiggle_m`` every horizontal block gets a bend
+    of that offset at its middle (a winding street)."""
+    G = nx.Graph()
+    for i in range(nx_):
+        for j in range(ny):
+            G.add_node(f"{prefix}{i}_{j}", x=origin[0] + i * block_m, y=origin[1] + j * block_m)
+    for i in range(nx_):
+        for j in range(ny):
+            if i + 1 < nx_:
+                a, b = f"{prefix}{i}_{j}", f"{prefix}{i + 1}_{j}"
+                if wiggle_m:
+                    mid = f"{prefix}m{i}_{j}"
+                    G.add_node(mid, x=origin[0] + (i + 0.5) * block_m, y=origin[1] + j * block_m + wiggle_m)
+                    G.add_edge(a, mid, highway="primary", name=f"Row {j}")
+                    G.add_edge(mid, b, highway="primary", name=f"Row {j}")
+                else:
+                    G.add_edge(a, b, highway="primary", name=f"Row {j}")
+            if j + 1 < ny:
+                G.add_edge(f"{prefix}{i}_{j}", f"{prefix}{i}_{j + 1}", highway="residential", name=f"Column {i}")
+    return G
+
+
+def street_lines(G: nx.Graph):
+    return shapely.union_all([shapely.LineString([(G.nodes[u]["x"], G.nodes[u]["y"]), (G.nodes[v]["x"], G.nodes[v]["y"])])
+                              for u, v in G.edges])
+
+
+def junction_xy(G: nx.Graph) -> np.ndarray:
+    return np.array([(G.nodes[n]["x"], G.nodes[n]["y"]) for n in G.nodes if G.degree(n) != 2])
+
+
+def check_design(result, G_streets, corridor_m=15.0, radius_m=150.0):
+    """The checks every design must pass, each computed independently of skydesign.plan."""
+    d = result.sizing.design
+    assert result.certified
+    # the oracle: every two foreign volumes more than r_a apart
+    assert S.oracle_for_design(d).minimum() > d.params.r_a
+    out = result.graph
+    assert nx.is_connected(out)
+    # airways over streets: centre line outside the two cylinders within the corridor
+    streets = street_lines(G_streets)
+    r_IT = dict(zip(d.network.node_ids, d.r_IT.tolist()))
+    worst = 0.0
+    for u, v in out.edges:
+        line = shapely.LineString([(out.nodes[u]["x"], out.nodes[u]["y"]), (out.nodes[v]["x"], out.nodes[v]["y"])])
+        disks = shapely.union(shapely.Point(line.coords[0]).buffer(r_IT[u], 256), shapely.Point(line.coords[1]).buffer(r_IT[v], 256))
+        outside = shapely.segmentize(shapely.difference(line, disks), 0.05)
+        pts = shapely.get_coordinates(outside)
+        if len(pts):
+            worst = max(worst, float(shapely.distance(shapely.points(pts), streets).max()))
+    assert worst <= corridor_m
+    assert result.summary()["corridor_max_m"] == pytest.approx(worst, abs=0.3)
+    # coverage: junctions within the radius of the design's centre lines
+    design_lines = shapely.union_all([shapely.LineString([(out.nodes[u]["x"], out.nodes[u]["y"]), (out.nodes[v]["x"], out.nodes[v]["y"])])
+                                      for u, v in out.edges])
+    J = junction_xy(G_streets)
+    share = float((shapely.distance(shapely.points(J), design_lines) <= radius_m).mean())
+    assert result.coverage == pytest.approx(share, abs=1e-12)
+    return worst
+
+
+def test_grid_design_is_certified_over_the_streets_and_covers_every_junction():
+    G = grid_streets()
+    result = design_network(G, PAPER)
+    check_design(result, G)
+    assert result.coverage == 1.0  # every junction of a 200 m grid is on a street a design can keep
+    assert result.summary()["connected"]
+
+
+def test_winding_street_is_straightened_within_the_corridor():
+    G = grid_streets(3, 3, 300.0, wiggle_m=8.0)  # bends 8 m off the chord: one straight airway per block
+    result = design_network(G, PAPER)
+    worst = check_design(result, G)
+    assert 7.0 < worst <= 15.0  # the straightened airway runs up to the bend's offset from the street
+    assert result.summary()["straightened"]
+    bends = {(d["x"], d["y"]) for _, d in result.graph.nodes(data=True) if d["role"] == "bend"}
+    assert bends == {(0.0, 0.0), (600.0, 0.0), (0.0, 600.0), (600.0, 600.0)}  # the grid's corners, not the wiggles
+    # with a corridor narrower than the bend's offset, the bends stay
+    narrow = design_network(G, PAPER.with_(r_AW=4.0), DesignSettings(corridor_m=5.0))
+    check_design(narrow, G, corridor_m=5.0)
+    assert any(d["role"] == "bend" for _, d in narrow.graph.nodes(data=True))
+
+
+def test_of_two_parallel_streets_too_close_the_main_one_is_kept():
+    G = nx.Graph()
+    for n, (x, y) in {"a": (0, 0), "b": (600, 0), "c": (0, 20), "d": (600, 20), "n": (0, 320), "s": (0, -300),
+                      "n2": (600, 320), "s2": (600, -300)}.items():
+        G.add_node(n, x=float(x), y=float(y))
+    G.add_edge("a", "b", highway="primary", name="Main")
+    G.add_edge("c", "d", highway="residential", name="Back")
+    for u, v in (("s", "a"), ("a", "c"), ("c", "n"), ("s2", "b"), ("b", "d"), ("d", "n2")):
+        G.add_edge(u, v, highway="secondary", name="Cross")
+    result = design_network(G, PAPER)
+    check_design(result, G)
+    names = {d.get("name") for _, _, d in result.graph.edges(data=True)}
+    assert "Main" in names and "Back" not in names
+
+
+def test_vertiports_are_intersections_of_one_connected_design():
+    G = grid_streets(3, 3, 250.0)
+    vps = [Vertiport("north-west", (0.0, 500.0)), Vertiport("mid-block", (125.0, 5.0)), Vertiport("east", (500.0, 250.0))]
+    result = design_network(G, PAPER, vertiports=vps)
+    check_design(result, G)
+    served = {d["vertiport"] for _, d in result.graph.nodes(data=True) if "vertiport" in d}
+    assert served == {"north-west", "mid-block", "east"}
+    assert result.summary()["detour"]["pairs"] == 3
+
+
+def _write(G, path):
+    nx.write_graphml(G, path)
+    return path
+
+
+def _run(*args):
+    cwd = tempfile.mkdtemp(prefix="skydesign-design-")
+    proc = subprocess.run([sys.executable, "-m", "skydesign", *map(str, args)], check=False, capture_output=True, text=True, cwd=cwd)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_cli_design_then_certify_round_trip(tmp_path):
+    streets = _write(grid_streets(3, 3, 250.0), tmp_path / "streets.graphml")
+    out, js = tmp_path / "d.graphml", tmp_path / "d.json"
+    code, stdout, err = _run("design", streets, "-o", out, "--json", js, "--no-report", "-q")
+    assert code == 0, err
+    data = json.loads(js.read_text())
+    block = data["design"]
+    for key in ("coverage", "corridor_max_m", "airway_km", "vertiports_connected", "detour", "kept", "merged",
+                "straightened", "dropped", "raised"):
+        assert key in block
+    assert data["status"] == "certified"
+    code, stdout, err = _run("certify", out, "--method", "both", "-q")
+    assert code == 0, stdout + err
+
+
+@pytest.mark.parametrize("case, message", [
+    ("far", "farther than the corridor"),
+    ("components", "different components"),
+    ("narrow", "narrower than the carriageway"),
+    ("short", "no street is left"),
+])
+def test_cli_bad_input_exits_2(tmp_path, case, message):
+    G = grid_streets(3, 3, 250.0)
+    args = []
+    if case == "far":
+        (tmp_path / "v.csv").write_text("name,x,y\nfield,125,100\n")
+        args = ["--vertiports", tmp_path / "v.csv"]
+    elif case == "components":
+        G = nx.union(G, grid_streets(3, 3, 250.0, origin=(5000.0, 0.0), prefix="B"))
+        (tmp_path / "v.csv").write_text("name,node\nwest,0_0\neast,B0_0\n")
+        args = ["--vertiports", tmp_path / "v.csv"]
+    elif case == "narrow":
+        args = ["--corridor", "5"]
+    elif case == "short":
+        G = grid_streets(3, 3, 12.0)
+    streets = _write(G, tmp_path / "streets.graphml")
+    code, stdout, err = _run("design", streets, "-o", tmp_path / "d.graphml", "--no-report", *args)
+    assert code == 2, stdout + err
+    assert message in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "d.graphml").exists()
+
+
+def test_api_bad_vertiport_names_it():
+    G = grid_streets(3, 3, 250.0)
+    with pytest.raises(InputError, match="'field' is 100.0 m"):
+        design_network(G, PAPER, vertiports=[Vertiport("field", (125.0, 100.0))])
+
+
+# --------------------------------------------------------------------------- the integer program
+def _problem(conflicts, banned=None):
+    """Chains 0: 0-1 covers {0, 1}; 1: 1-2 covers {2}; 2: 1-3 covers {3, 4, 5}; 3: 0-3 covers {5};
+    4: 4-5 covers {6, 7, 8, 9}; 5: 3-4 covers nothing."""
+    covers = [[0, 1], [2], [3, 4, 5], [5], [6, 7, 8, 9], []]
+    rows = [c for c, js in enumerate(covers) for _ in js]
+    cols = [j for js in covers for j in js]
+    cover = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(6, 10))
+    ends = np.array([[0, 1], [1, 2], [1, 3], [0, 3], [4, 5], [3, 4]])
+    return Problem(6, ends, np.ones(6), np.full(6, 100.0), cover, (), dict(banned or {}), tuple(conflicts))
+
+
+def test_milp_optimum_by_hand_conflicts_and_connectivity():
+    # chains 1 and 2 conflict, and so do 4 and 5: chain 4 (4 junctions) is reachable only through 5.
+    # Connected choices: {0, 2, 3, 5} covers {0, 1, 3, 4, 5} = 5; {4} covers 4; {0, 1, 3, 5} covers 4.
+    # Without connectivity {0, 2, 3, 4} would cover 9.
+    p = _problem([Conflict((1, 2), "P2"), Conflict((4, 5), "P2")])
+    sel = milp_select(p, time_limit_s=10)
+    assert sel.covered == 5
+    assert {0, 2, 3} <= set(sel.chains) and not {1, 4} & set(sel.chains)
+
+
+def test_milp_and_greedy_agree_without_conflicts_and_respect_bans():
+    p = _problem([], banned={5: "C1"})  # no way to chain 4: the best connected network is 0-3 with 0, 1, 2, 3
+    for sel in (milp_select(p, time_limit_s=10), greedy(p)):
+        assert sel.covered == 6
+        assert set(sel.chains) == {0, 1, 2, 3}
+
+
+def test_milp_selection_gives_a_certified_design():
+    G = grid_streets(3, 3, 250.0)
+    result = design_network(G, PAPER, DesignSettings(selection="milp", milp_time_s=10))
+    check_design(result, G)
+    assert result.coverage == 1.0
