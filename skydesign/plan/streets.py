@@ -128,7 +128,8 @@ def read_streets(source, crs: str | None = None) -> Streets:
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
     prepared = prepare(raw, crs=crs, simplify_tolerance_m=STREET_TOLERANCE_M,
-                       consolidate_tolerance_m=STREET_TOLERANCE_M, min_stub_m=0.0, **_fine_options())
+                       consolidate_tolerance_m=STREET_TOLERANCE_M, min_stub_m=0.0,
+                       merge_tolerance_m=STREET_TOLERANCE_M, min_airway_m=0.0)
     G = prepared.graph
     if G.number_of_edges() == 0:
         raise InputError(f"{raw.path}: the street graph has no street (no edge between two distinct places)")
@@ -261,10 +262,3 @@ def _input_to_frame(p, net):
     x, y = fwd.transform(p[:, 0], p[:, 1])
     return np.column_stack([x, y]) - np.asarray(net.origin_m[:2])
 
-
-def _fine_options() -> dict:
-    """prepare's further tolerances at their finest (parallel streets kept apart, no airway length floor)."""
-    import inspect
-
-    names = inspect.signature(prepare).parameters
-    return {k: v for k, v in (("merge_tolerance_m", STREET_TOLERANCE_M), ("min_airway_m", 0.0)) if k in names}
