@@ -295,7 +295,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     summary = _size_summary(result)
     click.echo(summary, nl=False)
     if result.violations:
-        click.echo("\n".join(violations_text(result.violations)) + "\n", nl=False)
+        click.echo("\n".join(violations_text(result.violations, network=result.design.network)) + "\n", nl=False)
     pipeline.write_sized(output_file, result)
     log.info("wrote %s", output_file)
     if geojson_path:

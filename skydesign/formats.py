@@ -24,6 +24,7 @@ from skydesign.certify import (
     node_requirements,
 )
 from skydesign.network import KIND_NAMES, Network
+from skydesign.places import places
 from skydesign.propositions import RULE_DESCRIPTIONS, RULE_TITLES
 
 SCHEMA_VERSION = "1"
@@ -109,7 +110,7 @@ def certificate_json(cert: Certificate) -> dict:
     out = base_json(net, d.params, cert.method, cert.status)
     out["nodes"] = node_rows(net, d.r_IT, table_checks)
     out["airways"] = airway_rows(net, d.r_IS, table_checks)
-    out["violations"] = [v.to_dict() for v in cert.violations]
+    out["violations"] = violation_dicts(cert.violations, net)
     out["checks"] = {
         "count": cert.n_checks,
         "failed": len(cert.violations),
@@ -122,9 +123,17 @@ def certificate_json(cert: Certificate) -> dict:
             "status": "certified" if cert.paper_certified else "not_certified",
             "checks": {"count": sum(len(c) for c in cert.paper_checks), "failed": len(cert.paper_violations),
                        "by_rule": _counts_by_rule(cert.paper_checks)},
-            "violations": [v.to_dict() for v in cert.paper_violations],
+            "violations": violation_dicts(cert.paper_violations, net),
         }
     return out
+
+
+def violation_dicts(violations, network) -> list[dict]:
+    """The JSON form of violations: `Violation.to_dict` and ``place``, the street names (or '')."""
+    if not violations:
+        return []
+    where = places(network)
+    return [{**v.to_dict(), "place": where.of(v.where)} for v in violations]
 
 
 def _counts_by_rule(checks) -> dict:
@@ -137,11 +146,15 @@ def _counts_by_rule(checks) -> dict:
 
 
 # --------------------------------------------------------------------------- text
-def violations_text(violations, limit: int = 20, indent: str = "  ") -> list[str]:
+def violations_text(violations, limit: int = 20, indent: str = "  ", network=None) -> list[str]:
+    """The first ``limit`` violations, one line each with its place in street names when
+    ``network`` has them (`skydesign.places`), and the fix."""
     lines = []
+    where = places(network) if network is not None and violations else None
     for v in violations[:limit]:
         short = "" if v.required is None or v.actual is None else f" (short by {v.required - v.actual:.3g} m)"
-        lines.append(f"{indent}{v.label}: {v.message}{short}")
+        place = where.of(v.where) if where is not None else ""
+        lines.append(f"{indent}{v.label}{f' ({place})' if place else ''}: {v.message}{short}")
         if v.fix:
             lines.append(f"{indent}  fix: {v.fix}")
     if len(violations) > limit:
@@ -170,11 +183,11 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
             lines.append(f"  exact clearance: {cert.min_clearance_m:.3f} m at the closest foreign pair (r_a = {d.params.r_a:g} m)")
     verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
     lines.append(f"  {verdict}: {cert.n_checks} checks, {len(cert.violations)} failed")
-    lines += violations_text(cert.violations, limit)
+    lines += violations_text(cert.violations, limit, network=d.network)
     if cert.method == "both":
         word = "hold" if cert.paper_certified else f"fail in {len(cert.paper_violations)} places"
         lines.append(f"  the paper's conditions (Propositions 1-4, C1-C4, T, V) {word}; they are sufficient, not necessary, and do not decide")
-        lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ")
+        lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ", network=d.network)
     return "\n".join(lines) + "\n"
 
 
@@ -286,7 +299,7 @@ def outcomes_text(outcomes, limit: int = 5) -> str:
         if o.certificate is None:
             lines += [f"  error: {p}" for p in o.problems[1:]]
         else:
-            lines += violations_text(o.certificate.violations, limit)
+            lines += violations_text(o.certificate.violations, limit, network=o.certificate.design.network)
     counts = {s: sum(o.status == s for o in outcomes) for s in EXIT_CODES}
     errors = counts["input_error"] + counts["internal_error"]
     lines.append(f"skydesign certify: {len(outcomes)} networks: {counts['certified']} certified, "

@@ -177,6 +177,8 @@ class CityAllows:
                 "search_cap_m": _num(w.cap),
             }
         angles = min_angles_deg(net)
+        advice = prepare_advice(self)
+        out["prepared"] = prepared_settings(net) is not None
         for g in self.groups:
             names = _names(self, g)
             out["causes"].append({
@@ -191,6 +193,7 @@ class CityAllows:
                 "street_names": names,
                 "acute_junctions": [{"id": net.node_ids[int(v)], "min_angle_deg": _num(angles[v], 3)} for v in g.acute_nodes],
                 "worst": {"label": g.worst_label, "message": g.worst_message},
+                "prepare_advice": [a.to_dict() for a in advice if a.cause == g.cause],
             })
         return out
 
@@ -522,6 +525,154 @@ def _names(allows: CityAllows, g: CauseGroup) -> list:
     return sorted(count, key=lambda name: (-count[name], name))
 
 
+# --------------------------------------------------------------------------- what prepare could change
+#: A prepare setting is suggested for the failing elements it would change at up to this many
+#: times its current value (a larger one would remake the whole network, not these places).
+ADVICE_FACTOR = 2.0
+#: Graph attributes of a prepared network read here (written by `skydesign.prepare`).
+PREPARE_SETTINGS = {"--min-airway": "min_airway_m", "--min-stub": "min_stub_m", "--consolidate-tolerance": "consolidate_tolerance_m"}
+PREPARE_ACTIONS = {
+    "--min-airway": "merges the two ends of {n} of these {k} blocks into one intersection",
+    "--min-stub": "clips {n} of these {k} dead ends",
+    "--consolidate-tolerance": "makes {n} of these {k} junctions or bends a node of the street beside them",
+}
+
+
+@dataclass(frozen=True)
+class PrepareAdvice:
+    """A `skydesign prepare` setting that changes some of a cause's failing places.
+
+    ``flag`` and ``value_m`` (the setting to re-run prepare with), ``now_m`` (the value the network
+    was prepared with), ``n`` elements it changes of the ``k`` failing ones of that kind.
+    """
+
+    cause: str
+    flag: str
+    value_m: float
+    now_m: float
+    n: int
+    k: int
+
+    def sentence(self) -> str:
+        what = PREPARE_ACTIONS[self.flag].format(n=self.n, k=self.k)
+        return f"skydesign prepare {self.flag} {self.value_m:g} (now {self.now_m:.3g} m) {what}"
+
+    def to_dict(self) -> dict:
+        return {"flag": self.flag, "value_m": self.value_m, "now_m": _num(self.now_m), "changes": self.n, "of": self.k,
+                "text": self.sentence()}
+
+
+def prepared_settings(network) -> dict | None:
+    """The prepare settings a network records (`PREPARE_SETTINGS` values by flag), None if it was not prepared."""
+    attrs = network.graph_attrs or {}
+    if "prepared_by" not in attrs:
+        return None
+    out = {}
+    for flag, key in PREPARE_SETTINGS.items():
+        try:
+            out[flag] = float(attrs[key])
+        except (KeyError, TypeError, ValueError):
+            continue
+    return out
+
+
+def _needs(allows: CityAllows, g: CauseGroup) -> dict:
+    """Per prepare flag, the setting each failing element of group ``g`` needs to be changed by prepare."""
+    net = allows.design.network
+    xy = net.xyz[:, :2]
+    deg = net.degree
+    pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(net.edges)}
+    needs: dict = {flag: {} for flag in PREPARE_SETTINGS}
+    for v, cause in zip(allows.violations, allows.causes):
+        if cause != g.cause:
+            continue
+        nodes, airways = _elements(v, net, pairs)
+        if v.rule == "C1" and airways:
+            e = airways[0]
+            a, b = net.edges[e]
+            flag = "--min-airway" if deg[a] > 1 and deg[b] > 1 else "--min-stub"
+            needs[flag][("airway", e)] = float(net.length_m[e])
+        elif v.rule in ("C3", "P2", "C2"):
+            for key, d in _snaps(v.rule, nodes, airways, net, xy):
+                needs["--consolidate-tolerance"][key] = d
+    for x in g.acute_nodes:
+        for key, d in _fork_snaps(int(x), net, xy):
+            needs["--consolidate-tolerance"][key] = d
+    return needs
+
+
+def _snaps(rule, nodes, airways, net, xy) -> list:
+    """(element, distance) of the nodes prepare would snap onto an airway, or merge with a bend, at a
+    consolidation tolerance just above the distance (`skydesign.prepare.snap_points_to_airways`)."""
+    if rule == "C2" and len(nodes) == 2:
+        bend = net.graph is not None and any(net.graph.nodes.get(net.node_ids[x], {}).get("role") == "bend" for x in nodes)
+        return [(("nodes", tuple(sorted(nodes))), float(np.linalg.norm(xy[nodes[0]] - xy[nodes[1]])))] if bend else []
+    cands = []
+    if rule == "C3" and len(nodes) == 1 and len(airways) == 1:
+        cands = [(nodes[0], airways[0])]
+    elif rule == "P2" and len(airways) == 2:
+        i, j = airways
+        cands = [(int(x), j) for x in net.edges[i]] + [(int(x), i) for x in net.edges[j]]
+    out = []
+    for node, e in cands:
+        d, t = _to_segment(xy[node], xy[net.edges[e, 0]], xy[net.edges[e, 1]])
+        L = float(net.length_m[e])
+        tol = math.floor(d) + 1.0
+        if t * L > tol and (1 - t) * L > tol:
+            out.append((("node", node), d))
+    return out[:1] if rule == "P2" else out
+
+
+def _fork_snaps(v: int, net, xy) -> list:
+    """At an acute junction, the far end of the shorter airway of its sharpest pair, if prepare would
+    snap it onto the longer one (that fork then becomes one airway and a junction farther on)."""
+    pairs = net.node_pairs
+    at = np.flatnonzero(pairs.node == v)
+    if not len(at):
+        return []
+    q = at[np.argmin(pairs.theta[at])]
+    j, k = int(pairs.j[q]), int(pairs.k[q])
+    short, long_ = (j, k) if net.length_m[j] <= net.length_m[k] else (k, j)
+    far = int(net.edges[short, 1] if net.edges[short, 0] == v else net.edges[short, 0])
+    return _snaps("C3", [far], [long_], net, xy)
+
+
+def _to_segment(p, a, b) -> tuple[float, float]:
+    """Distance from ``p`` to the segment ``[a, b]`` and the position ``t`` of its projection."""
+    d = b - a
+    t = float(np.clip(np.dot(p - a, d) / max(float(np.dot(d, d)), 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * d))), t
+
+
+def prepare_advice(allows: CityAllows) -> tuple:
+    """`PrepareAdvice` per cause and flag, for a network that records its prepare settings.
+
+    For each cause, the failing elements a larger setting would change: blocks shorter than
+    ``--min-airway`` between two non-terminal nodes are contracted (C1); dead ends shorter than
+    ``--min-stub`` are clipped (C1); a node closer than ``--consolidate-tolerance`` to the middle of a
+    foreign airway is made a node of it (C3, P2, the far end of the shorter airway of an acute
+    fork), a bend that close to another node merges with it (C2). The value suggested is the least
+    whole metre above what the elements need, counting only those needing at most `ADVICE_FACTOR`
+    times the current setting. Empty for a network that was not prepared.
+    """
+    settings = prepared_settings(allows.design.network)
+    if not settings:
+        return ()
+    out = []
+    for g in allows.groups:
+        for flag, needed in _needs(allows, g).items():
+            if flag not in settings or not needed:
+                continue
+            now = settings[flag]
+            within = [d for d in needed.values() if d >= now and d <= ADVICE_FACTOR * max(now, 1.0)]
+            within += [d for d in needed.values() if d < now]  # (changed since prepare: say so too)
+            if not within:
+                continue
+            value = math.floor(max(within)) + 1.0
+            out.append(PrepareAdvice(cause=g.cause, flag=flag, value_m=value, now_m=now, n=len(within), k=len(needed)))
+    return tuple(out)
+
+
 # --------------------------------------------------------------------------- text
 def _m(x: float) -> str:
     return f"{x:.3g} m"
@@ -570,9 +721,20 @@ def group_sentence(allows: CityAllows, g: CauseGroup, max_names: int = 3) -> str
 
 
 def summary_lines(allows: CityAllows, indent: str = "  ") -> list[str]:
-    """The "what the city allows" block of the text summary."""
+    """The "what the city allows" block of the text summary (with `prepare_advice` where it applies)."""
     lines = [f"{indent}what the city allows: {widths_sentence(allows)}"]
+    advice = prepare_advice(allows)
+    places = _places(allows)
     for g in allows.groups:
         lines.append(f"{indent}  {group_sentence(allows, g)}")
-        lines.append(f"{indent}    worst: {g.worst_label}")
+        worst = next(v for v in allows.violations if v.label == g.worst_label)
+        place = places.of(worst.where)
+        lines.append(f"{indent}    worst: {g.worst_label}" + (f" ({place})" if place else ""))
+        lines += [f"{indent}    prepare: {a.sentence()}" for a in advice if a.cause == g.cause]
     return lines
+
+
+def _places(allows: CityAllows):
+    from skydesign.places import places
+
+    return places(allows.design.network)

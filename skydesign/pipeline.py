@@ -11,7 +11,7 @@ import numpy as np
 from skydesign.certify import Certificate, certify
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
-from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows  # noqa: F401
+from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
 from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, with_attributes, write_text_atomic
 from skydesign.network import KIND_NAMES, Network, build_network
 from skydesign.params import Params, read_config, resolve_params
@@ -62,7 +62,7 @@ def size_json(result: SizingResult) -> dict:
     if result.max_r_AW_local is not None:
         for row, lim in zip(out["airways"], result.max_r_AW_local):
             row["max_r_AW"] = _num(lim)
-    out["violations"] = [v.to_dict() for v in result.violations]
+    out["violations"] = violation_dicts(result.violations, net)
     if result.max_r_AW is not None:
         out["max_r_AW"] = _num(result.max_r_AW)
     if result.method == "exact":

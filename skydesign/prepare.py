@@ -699,7 +699,8 @@ def rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray
     """
     out = lines_m.copy()  # an end at a single node is already on it: only cluster ends move
     dropped = np.zeros(len(lines_m), dtype=np.int64)
-    moved = np.flatnonzero((areas[a] != None) | (areas[b] != None))
+    has_area = np.array([x is not None for x in areas], dtype=bool)
+    moved = np.flatnonzero(has_area[a] | has_area[b])
     for e in moved:
         c = shapely.get_coordinates(lines_m[e])[1:-1]
         n0 = len(c)
