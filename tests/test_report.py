@@ -403,3 +403,162 @@ def test_report_of_a_real_simulation(feasible):
     assert int(keys["sim-completed"]) == sim.metrics["completed"]
     assert float(keys["sim-min_separation_m"]) == pytest.approx(sim.metrics["min_separation_m"], rel=1e-3)
     assert 'id="play"' in html and "minimum separation" in html
+
+
+# --------------------------------------------------------------------------- reports that scale (issue 14)
+LONG = "Mannerheimintie-between-Kaivokatu-and-Postikatu-" * 2  # an id with no place to break
+
+
+@pytest.fixture(scope="module")
+def crowded():
+    """An 8 x 8 grid of 40 m blocks, too short for two intersections: well over a page of violations."""
+    net = city(k=8, spacing_m=40.0, stub_m=30.0, first_id=LONG + "0")
+    result = size(net, Params())
+    assert not result.feasible and len(result.violations) > 100
+    return result
+
+
+def visible_rows(page, table: str) -> int:
+    return page.evaluate(f"() => Array.from(document.querySelectorAll('#{table} tbody tr')).filter(r => !r.hidden).length")
+
+
+def test_browser_long_tables_show_one_page_at_a_time(browser, tmp_path, crowded):
+    path = tmp_path / "crowded.html"
+    write_sizing_report(path, crowded)
+    n = len(crowded.violations)
+    context = browser.new_context(java_script_enabled=False, viewport={"width": 1280, "height": 900})
+    plain = context.new_page()
+    plain.goto(path.resolve().as_uri())
+    unpaged_px = plain.evaluate("document.getElementById('violations-table').offsetHeight")
+    context.close()
+    page, errors, outside = open_report(browser, path)
+    try:
+        assert visible_rows(page, "violations-table") == 25 and page.locator("#violations-table tbody tr").count() == n
+        pager = page.locator("#violations .pager")
+        assert pager.locator(".info").inner_text() == f"rows 1–25 of {n} · page 1 of {-(-n // 25)}"
+        first_rows = page.locator("#violations-table tbody tr:not([hidden])").first.inner_text()
+        pager.locator("button[title='next page']").click()
+        assert page.locator("#violations-table tbody tr:not([hidden]) td").first.inner_text() == "26"
+        # a filter finds the rows holding a text, on every page
+        label = crowded.violations[-1].label
+        place = label[label.index("[") + 1:-1]
+        pager.locator("input[type=search]").fill(place)
+        matching = [v for v in crowded.violations if place in f"{v.label} {v.message} {v.fix}"]
+        assert visible_rows(page, "violations-table") == min(25, len(matching)) >= 1
+        pager.locator("input[type=search]").fill("")
+        page.locator("#violations-table thead th", has_text="short by").click()  # sorting goes back to page 1
+        assert visible_rows(page, "violations-table") == 25
+        assert page.locator("#violations-table tbody tr:not([hidden])").first.inner_text() != first_rows
+        paged_px = page.evaluate("document.getElementById('violations-table').offsetHeight")
+        assert paged_px < unpaged_px / 3, (paged_px, unpaged_px)  # 25 of over 100 rows
+        assert not errors, errors
+        assert not outside, outside
+    finally:
+        page.close()
+
+
+@pytest.mark.parametrize("width", [1280, 1024])
+def test_browser_every_table_fits_the_page(browser, tmp_path, crowded, width):
+    path = tmp_path / "crowded.html"
+    write_sizing_report(path, crowded)
+    page = browser.new_page(viewport={"width": width, "height": 900})
+    try:
+        page.goto(path.resolve().as_uri())
+        page.locator("#airways-section summary").click()
+        assert LONG in page.locator("#causes-table").inner_text() or LONG in page.locator("#violations-table").inner_text()
+        wide = page.evaluate("""() => Array.from(document.querySelectorAll('table')).filter(t =>
+            t.parentElement.scrollWidth > t.parentElement.clientWidth + 1 ||
+            t.getBoundingClientRect().right > document.documentElement.clientWidth + 1).map(t => t.id)""")
+        assert wide == []
+        assert page.evaluate("document.documentElement.scrollWidth") <= width
+    finally:
+        page.close()
+
+
+def test_browser_a_violation_opens_a_view_with_its_context(browser, tmp_path, crowded):
+    path = tmp_path / "crowded.html"
+    write_sizing_report(path, crowded)
+    page, errors, _ = open_report(browser, path)
+    try:
+        rows = page.locator("#violations-table tbody tr")
+        rows.nth(0).click()
+        page.wait_for_timeout(200)
+        panel = page.locator("#focus-panel")
+        worst = crowded.violations[0]
+        assert panel.is_visible() and panel.locator("h3").inner_text() == worst.label[worst.label.index("[") + 1:-1]
+        assert worst.fix in panel.inner_text() and worst.message in panel.inner_text()
+        assert f"row 1 of {len(crowded.violations)}" in panel.inner_text()
+        x, y, rad = map(float, rows.nth(0).get_attribute("data-f").split(","))
+        cx, cy, k = map(float, page.locator("#map").get_attribute("data-view").split(","))
+        box = page.locator("#map").bounding_box()
+        assert (cx, cy) == (pytest.approx(x, abs=1e-3), pytest.approx(y, abs=1e-3))
+        # the place fills a third of the view: its neighbours are in sight around it
+        assert 2 * rad * k == pytest.approx(min(box["width"], box["height"]) / 1.7, rel=1e-3)
+        panel.locator("button.next").click()
+        second = crowded.violations[1].label
+        assert panel.locator("h3").inner_text() == second[second.index("[") + 1:-1]
+        assert "current" in (rows.nth(1).get_attribute("class") or "")
+        page.keyboard.press("Escape")
+        assert not panel.is_visible()
+        assert not errors, errors
+    finally:
+        page.close()
+
+
+def test_map_fits_the_network_not_its_largest_circle():
+    from dataclasses import replace
+
+    from skydesign.report import mapdata
+
+    result = size(city(k=4), Params())
+    r_IT = result.design.r_IT.copy()
+    r_IT[3] = 1e7  # one absurd radius (a degenerate fork)
+    design = replace(result.design, r_IT=r_IT)
+    x0, y0, x1, y1 = design.network.bounds
+    b = mapdata.map_data(design, result.binding_r_IT, result.binding_r_IS, [])["bounds"]
+    extent = max(x1 - x0, y1 - y0)
+    assert b[0] >= x0 - 0.25 * extent - 1e-6 and b[2] <= x1 + 0.25 * extent + 1e-6
+    assert b[1] >= y0 - 0.25 * extent - 1e-6 and b[3] <= y1 + 0.25 * extent + 1e-6
+    assert b[0] < x0 and b[3] > y1  # still room round the edge nodes
+
+
+def test_report_shows_the_total_of_a_bounded_violation_list(crowded):
+    cert = certify(crowded.design, "paper")
+    listed = len(cert.violations)
+    object.__setattr__(cert, "violations_total", listed + 1000)  # a result that lists the worst, counts the rest
+    keys = page_keys(render_certificate_html(cert, now=NOW)).keys
+    assert keys["violations"] == str(listed + 1000) and keys["violations-listed"] == str(listed)
+    assert f"of {listed + 1000} are shown" in keys["violations-table-truncated"]
+
+
+def test_chart_labels_are_placed_apart():
+    from skydesign.report import svg
+
+    rng = np.random.default_rng(3)
+    items = [(300 + rng.normal(0, 6), 150 + rng.normal(0, 6), f"max flux {k}: 31.5/min at 138/km") for k in range(6)]
+    spots = svg.place_labels(items, (60, 20, 600, 300))
+    boxes = [svg.label_box(x, y, text, anchor) for (x, y, anchor), (_, _, text) in zip(spots, items)]
+    assert all(not svg._overlap(a, b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    assert all(b[0] >= 60 and b[2] <= 600 and b[1] >= 20 and b[3] <= 300 for b in boxes)
+
+
+def test_browser_chart_labels_do_not_overlap_when_rendered(browser):
+    from markupsafe import escape
+
+    from skydesign.report.sweep import xy_chart
+
+    series = [{"label": f"mode {k}", "colour": "#3b7dd8", "x": [10, 50, 100, 138], "y": [5, 20, 30, 31 + k / 10]} for k in range(4)]
+    marks = [{"x": 138, "y": 31 + k / 10, "label": f"max flux {31 + k / 10:.3g}/min at 138/km", "colour": "#8a5cc2",
+              "key": f"m{k}"} for k in range(4)]
+    chart = xy_chart(series, "density", "flux", "flux vs density", hlines=[(31.2, "r_a = 31.2", "#d62839")], marks=marks)
+    page = browser.new_page(viewport={"width": 700, "height": 400})
+    try:
+        page.set_content(f"<html><body style='margin:0'><div style='width:620px'>{chart}</div></body></html>")
+        rects = page.evaluate("""() => Array.from(document.querySelectorAll('svg text')).filter(t => /max flux|r_a/.test(t.textContent))
+            .map(t => { const r = t.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; })""")
+        assert len(rects) == 5
+        overlaps = [(a, b) for i, a in enumerate(rects) for b in rects[i + 1:]
+                    if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]]
+        assert overlaps == [], escape(str(overlaps))
+    finally:
+        page.close()

@@ -99,8 +99,27 @@ def focus_of(nodes: list, airways: list, design) -> tuple[float, float, float] |
     pts = np.asarray(pts)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     centre = (lo + hi) / 2
-    r = max(float(np.max(hi - lo)) / 2 + max(rad), 4 * design.params.r_a)
+    span = float(np.max(hi - lo)) / 2
+    finite = [x for x in rad if math.isfinite(x)]
+    # the elements' own radii frame them, up to a bound: a degenerate radius must not zoom out to a city
+    reach = min(max(finite, default=0.0), max(2 * span, 20 * design.params.r_a))
+    r = max(span + reach, 4 * design.params.r_a)
     return float(centre[0]), float(centre[1]), r
+
+
+def network_pad(design) -> float:
+    """The margin (m) the map's "fit" leaves round the nodes: room for most intersections, never more than a
+    quarter of the network's extent, so that one huge radius does not shrink the network to a dot."""
+    net = design.network
+    if not net.n_nodes:
+        return 0.0
+    x0, y0, x1, y1 = net.bounds
+    extent = max(x1 - x0, y1 - y0)
+    finite = design.r_IT[np.isfinite(design.r_IT)]
+    typical = float(np.quantile(finite, 0.9)) if finite.size else 0.0
+    width = float(np.max(design.w)) if net.n_airways else 0.0
+    room = typical + width
+    return room if extent <= 0 else min(room, 0.25 * extent)
 
 
 def map_data(design, node_binding, airway_binding, violations) -> dict:
@@ -118,7 +137,7 @@ def map_data(design, node_binding, airway_binding, violations) -> dict:
     code = {r: i for i, r in enumerate(rules)}
     xy = net.xyz[:, :2]
     x0, y0, x1, y1 = net.bounds
-    pad = float(np.max(design.r_IT)) if net.n_nodes else 0.0
+    pad = network_pad(design)
     return {
         "bounds": _round([x0 - pad, y0 - pad, x1 + pad, y1 + pad], digits),
         "r_a": float(design.params.r_a),

@@ -166,9 +166,15 @@ def _violation_rows(violations, design) -> list[dict]:
         out.append({
             "rule": v.rule, "label": v.label, "place": _place(v.label), "required": v.required,
             "actual": v.actual, "short": short, "quantity": v.quantity, "message": v.message, "fix": v.fix,
-            "focus": focus,
+            "focus": focus, "el_nodes": nodes, "el_airways": airways,
         })
     return out
+
+
+def violations_total(result, violations) -> int:
+    """How many violations there are: ``violations_total`` where the result bounds its list, else the list's length."""
+    total = getattr(result, "violations_total", None)
+    return len(violations) if total is None else max(int(total), len(violations))
 
 
 def _node_table(design, r_IT, checks, binding, paper_r_IT=None) -> list[dict]:
@@ -405,7 +411,8 @@ def sizing_context(result, simulation=None, now=None) -> dict:
         sentence=_sizing_sentence(result, n_checks),
         counts=_counts(d),
         n_checks=n_checks,
-        n_violations=len(result.violations),
+        n_violations=violations_total(result, result.violations),
+        n_listed=len(result.violations),
         largest=_largest(d),
         max_r_AW=result.max_r_AW,
         min_clearance=cert.min_clearance_m,
@@ -456,7 +463,7 @@ def allows_context(result) -> dict:
             "airways": len(g.airways), "streets": len({a.streets[e] for e in g.airways}), "junctions": len(g.nodes),
             "names": ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else ""),
             "sharpest": sharpest, "worst_label": g.worst_label, "worst_message": g.worst_message,
-            "focus": mapdata.focus_of(nodes, airways, d),
+            "focus": mapdata.focus_of(nodes, airways, d), "el_nodes": nodes, "el_airways": airways,
         })
     widths = None
     if a.widths is not None:
@@ -534,7 +541,8 @@ def certificate_context(cert, now=None) -> dict:
         sentence=_certificate_sentence(cert),
         counts=_counts(d),
         n_checks=cert.n_checks,
-        n_violations=len(cert.violations),
+        n_violations=violations_total(cert, cert.violations),
+        n_listed=len(cert.violations),
         largest=_largest(d),
         max_r_AW=None,
         min_clearance=cert.min_clearance_m,

@@ -44,6 +44,52 @@ def nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
     return out
 
 
+#: Width and height (SVG units) of a character of the charts' 11-unit bold label font, on the wide side.
+LABEL_CHAR_W, LABEL_H = 6.7, 13.0
+
+
+def label_box(x: float, y: float, text: str, anchor: str = "start") -> tuple[float, float, float, float]:
+    """The box (x0, y0, x1, y1) a label of the charts' font covers, with its baseline at ``y``."""
+    w = LABEL_CHAR_W * len(text) + 2
+    x0 = x if anchor == "start" else x - w if anchor == "end" else x - w / 2
+    return (x0, y - LABEL_H + 3, x0 + w, y + 3)
+
+
+def _overlap(a, b) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def place_labels(items, area, taken=()) -> list[tuple[float, float, str]]:
+    """Positions for labels next to their points that overlap neither each other nor ``taken`` boxes.
+
+    ``items``: (x, y, text) of each point, in SVG units; ``area``: the (x0, y0, x1, y1) the labels must stay
+    in. Each label goes to the nearest free slot beside its point (right or left, above or below, stepping
+    away one line at a time); when none is free, to the slot that overlaps least. Returns (x, y, anchor)
+    per item: the text's anchor point and ``text-anchor``.
+    """
+    placed = list(taken)
+    out = []
+    for x, y, text in items:
+        slots = []
+        for step in range(12):
+            for dy in ((-9 - LABEL_H * step), (18 + LABEL_H * step)):
+                for dx, anchor in ((9, "start"), (-9, "end")):
+                    slots.append((abs(dy) + 0.5 * (anchor == "end"), x + dx, y + dy, anchor))
+        best, best_cost = None, math.inf
+        for _, tx, ty, anchor in sorted(slots):
+            box = label_box(tx, ty, text, anchor)
+            outside = box[0] < area[0] or box[1] < area[1] or box[2] > area[2] or box[3] > area[3]
+            cost = sum(_overlap(box, other) for other in placed) + 100 * outside
+            if cost < best_cost:
+                best, best_cost = (tx, ty, anchor, box), cost
+            if cost == 0:
+                break
+        tx, ty, anchor, box = best
+        placed.append(box)
+        out.append((tx, ty, anchor))
+    return out
+
+
 def _fmt(v: float) -> str:
     return f"{v:.6g}"
 

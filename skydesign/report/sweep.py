@@ -104,25 +104,30 @@ def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), 
             if _finite(x) and _finite(y):
                 parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="3.2" fill="{colour}"><title>{escape(s["label"])}: '
                              f'{svg._fmt(x)}, {svg._fmt(y)}</title></circle>')
+    taken = []  # label boxes and mark rings placed so far: no label may cover them
     for h, label, colour in hlines:
         if not _finite(h):
             continue
-        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{sy(h):.1f}" y2="{sy(h):.1f}" stroke="{escape(colour)}" stroke-width="1.3" stroke-dasharray="6 4"/>'
-                     f'<text x="{ml + pw - 4}" y="{sy(h) - 5:.1f}" text-anchor="end" fill="{escape(colour)}" font-weight="600">{escape(label)}</text>')
-    for k, mk in enumerate(marks):
-        if not (_finite(mk["x"]) and _finite(mk["y"])):
-            continue
+        y = sy(h)
+        spots = ((ml + pw - 4, y - 5, "end"), (ml + 4, y - 5, "start"), (ml + pw - 4, y + 14, "end"), (ml + 4, y + 14, "start"))
+        tx, ty, anchor = next((p for p in spots if not any(svg._overlap(svg.label_box(*p[:2], label, p[2]), b) for b in taken)),
+                              spots[0])
+        taken.append(svg.label_box(tx, ty, label, anchor))
+        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{y:.1f}" y2="{y:.1f}" stroke="{escape(colour)}" stroke-width="1.3" stroke-dasharray="6 4"/>'
+                     f'<text x="{tx:.1f}" y="{ty:.1f}" text-anchor="{anchor}" fill="{escape(colour)}" font-weight="600">{escape(label)}</text>')
+    shown = [mk for mk in marks if _finite(mk["x"]) and _finite(mk["y"])]
+    rings = [(sx(mk["x"]) - 8, sy(mk["y"]) - 8, sx(mk["x"]) + 8, sy(mk["y"]) + 8) for mk in shown]
+    spots = svg.place_labels([(sx(mk["x"]), sy(mk["y"]), mk["label"]) for mk in shown], (ml, mt, ml + pw, mt + ph), taken + rings)
+    for mk, (tx, ty, anchor) in zip(shown, spots):
         colour = escape(mk["colour"])
         X, Y = sx(mk["x"]), sy(mk["y"])
-        left = X < ml + 0.55 * pw  # the label on the side with room
-        ty = Y - 9 - 13 * k  # stacked above the point, or below it near the top edge
-        if ty < mt + 12:
-            ty = Y + 18 + 13 * k
+        near = abs(ty - Y) <= 18 + 1e-9
+        leader = "" if near else (f'<line x1="{X:.1f}" y1="{Y + (6.5 if ty > Y else -6.5):.1f}" x2="{tx:.1f}" '
+                                  f'y2="{ty - 4:.1f}" stroke="{colour}" stroke-width="0.8"/>')
         parts.append(f'<g class="mark" data-key="{escape(mk["key"])}" data-x="{float(mk["x"]):.6g}" data-y="{float(mk["y"]):.6g}">'
                      f'<line x1="{X:.1f}" x2="{X:.1f}" y1="{mt + ph}" y2="{Y:.1f}" stroke="{colour}" stroke-width="1.3" stroke-dasharray="4 3"/>'
-                     f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="6.5" fill="none" stroke="{colour}" stroke-width="2"/>'
-                     f'<text x="{X + 9 if left else X - 9:.1f}" y="{ty:.1f}" text-anchor="{"start" if left else "end"}" '
-                     f'fill="{colour}" font-weight="600">{escape(mk["label"])}</text></g>')
+                     f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="6.5" fill="none" stroke="{colour}" stroke-width="2"/>{leader}'
+                     f'<text x="{tx:.1f}" y="{ty:.1f}" text-anchor="{anchor}" fill="{colour}" font-weight="600">{escape(mk["label"])}</text></g>')
     parts.append(f'<text x="{ml + pw / 2}" y="{height - 6}" text-anchor="middle">{escape(xlabel)}</text>')
     parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
     for k, s in enumerate(series):  # legend, three per line

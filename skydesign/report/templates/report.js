@@ -33,11 +33,76 @@
         var frag = document.createDocumentFragment();
         keyed.forEach(function (k) { frag.appendChild(k[2]); });
         body.appendChild(frag);
+        if (table.skdPager) table.skdPager.reset();
       }
       th.addEventListener("click", sort);
       th.addEventListener("keydown", function (e) { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); sort(); } });
     });
   });
+
+  // ------------------------------------------------------------------ long tables: one page at a time
+  // Every row is in the page (without JavaScript all show); the pager hides all but one page of the rows
+  // that match the filter, so a city's tables stay a screen or two tall.
+  function makePager(table) {
+    var body = table.tBodies[0], size = parseInt(table.getAttribute("data-page") || "50", 10), page = 0, query = "", shown = [];
+    if (!body || body.rows.length <= size) return;
+    var bar = document.createElement("div");
+    bar.className = "pager";
+    function button(text, title) {
+      var b = document.createElement("button");
+      b.type = "button"; b.textContent = text; b.title = title;
+      bar.appendChild(b);
+      return b;
+    }
+    var filter = document.createElement("input");
+    filter.type = "search"; filter.placeholder = "filter rows"; filter.setAttribute("aria-label", "filter the rows of this table");
+    bar.appendChild(filter);
+    var first = button("«", "first page"), prev = button("‹", "previous page");
+    var info = document.createElement("span");
+    info.className = "info";
+    bar.appendChild(info);
+    var next = button("›", "next page"), last = button("»", "last page");
+    var per = document.createElement("select");
+    per.setAttribute("aria-label", "rows per page");
+    [size, 100, 500].filter(function (n, i, a) { return a.indexOf(n) === i; }).forEach(function (n) {
+      var o = document.createElement("option");
+      o.value = String(n); o.textContent = n + " per page";
+      per.appendChild(o);
+    });
+    bar.appendChild(per);
+    var wrap = table.closest(".tablewrap") || table;
+    wrap.parentNode.insertBefore(bar, wrap);
+    function pages() { return Math.max(1, Math.ceil(shown.length / size)); }
+    function show() {
+      var rows = body.rows, q = query;
+      shown = [];
+      for (var i = 0; i < rows.length; i++) {
+        if (!q || rows[i].textContent.toLowerCase().indexOf(q) >= 0) shown.push(rows[i]);
+        rows[i].hidden = true;
+      }
+      page = Math.min(page, pages() - 1);
+      var a = page * size, b = Math.min(shown.length, a + size);
+      for (var j = a; j < b; j++) shown[j].hidden = false;
+      info.textContent = (shown.length ? "rows " + (a + 1) + "–" + b + " of " + shown.length : "no rows") +
+        (q ? " matching (" + rows.length + " in all)" : "") + " · page " + (page + 1) + " of " + pages();
+      first.disabled = prev.disabled = page === 0;
+      next.disabled = last.disabled = page >= pages() - 1;
+    }
+    function go(p) { page = Math.max(0, Math.min(p, pages() - 1)); show(); }
+    first.addEventListener("click", function () { go(0); });
+    prev.addEventListener("click", function () { go(page - 1); });
+    next.addEventListener("click", function () { go(page + 1); });
+    last.addEventListener("click", function () { go(pages() - 1); });
+    per.addEventListener("change", function () { size = parseInt(per.value, 10); go(0); });
+    filter.addEventListener("input", function () { query = filter.value.trim().toLowerCase(); page = 0; show(); });
+    table.skdPager = {
+      reset: function () { go(0); },
+      reveal: function (row) { var i = shown.indexOf(row); if (i >= 0) go(Math.floor(i / size)); },
+      rows: function () { return shown; }
+    };
+    show();
+  }
+  Array.prototype.forEach.call(document.querySelectorAll("table.sortable"), makePager);
 
   // ------------------------------------------------------------------ map
   var M = D.map;
@@ -49,6 +114,7 @@
   var checkedColour = document.querySelector("input[name=colour]:checked");
   var colourBy = checkedColour ? checkedColour.value : "rule", showLabels = true, showUavs = true, marker = null;
   var R = D.replay, simT = 0, playing = false, lastFrame = 0;
+  var hiNodes = [], hiAirways = [];  // the elements of the violation in view, outlined on the map
 
   // per airway: ends, unit normal (to the right of u -> v), bounding box
   var geo = new Float64Array(nA * 8);
@@ -192,12 +258,29 @@
         ctx.strokeText(N.id[i], px, py); ctx.fillText(N.id[i], px, py);
       });
     }
+    drawHighlight();
+    canvas.setAttribute("data-view", [cx, cy, k].join(","));  // the view (centre in m, px per m), for tests and tools
     if (marker) {
       ctx.setLineDash([6, 4]); ctx.strokeStyle = "#d62839"; ctx.lineWidth = 2;
       ctx.beginPath(); ctx.arc(sx(marker[0]), sy(marker[1]), Math.max(marker[2] * k, 8), 0, 2 * Math.PI); ctx.stroke();
       ctx.setLineDash([]);
     }
     scaleBar();
+  }
+
+  function drawHighlight() {
+    ctx.strokeStyle = "#1d232b"; ctx.lineWidth = 3;
+    hiAirways.forEach(function (e) {
+      var g = e * 8, ax = sx(geo[g]), ay = sy(geo[g + 1]), bx = sx(geo[g + 2]), by = sy(geo[g + 3]);
+      var so = Math.max((A.s[e] / 2 + A.a[e]) * k, 3), nx = geo[g + 4], ny = -geo[g + 5];
+      ctx.beginPath();
+      ctx.moveTo(ax + nx * so, ay + ny * so); ctx.lineTo(bx + nx * so, by + ny * so);
+      ctx.lineTo(bx - nx * so, by - ny * so); ctx.lineTo(ax - nx * so, ay - ny * so); ctx.closePath();
+      ctx.stroke();
+    });
+    hiNodes.forEach(function (i) {
+      ctx.beginPath(); ctx.arc(sx(N.x[i]), sy(N.y[i]), Math.max(N.r[i] * k, 5) + 2, 0, 2 * Math.PI); ctx.stroke();
+    });
   }
 
   function scaleBar() {
@@ -299,7 +382,7 @@
   }, { passive: false });
   document.getElementById("zoom-in").addEventListener("click", function () { zoomAt(1.6, W / 2, H / 2); });
   document.getElementById("zoom-out").addEventListener("click", function () { zoomAt(1 / 1.6, W / 2, H / 2); });
-  document.getElementById("zoom-fit").addEventListener("click", function () { fit(); marker = null; draw(); });
+  document.getElementById("zoom-fit").addEventListener("click", function () { fit(); marker = null; hiNodes = []; hiAirways = []; draw(); });
   var sl = document.getElementById("show-labels");
   sl.addEventListener("change", function () { showLabels = sl.checked; draw(); });
   Array.prototype.forEach.call(document.querySelectorAll("input[name=colour]"), function (radio) {
@@ -324,15 +407,78 @@
     tip.style.left = Math.min(px + 14, W - 200) + "px"; tip.style.top = (py + 14) + "px";
   }
   function focusOn(x, y, rad) {
-    cx = x; cy = y; k = Math.min(W, H) / (2.6 * rad); marker = [x, y, rad];
+    // the place fills the middle third of the view: its neighbours stay in sight
+    cx = x; cy = y; k = Math.min(W, H) / (3.4 * rad); marker = [x, y, rad];
     draw();
     canvas.scrollIntoView({ behavior: "smooth", block: "center", inline: "nearest" });
+  }
+
+  // a clicked row: the map at its place, its elements outlined, the row's values beside it
+  var panel = document.getElementById("focus-panel"), current = null;
+  function rowsOf(row) {
+    var table = row.closest("table");
+    return table && table.skdPager ? table.skdPager.rows() : Array.prototype.filter.call(row.parentNode.rows, function (r) { return !r.hidden; });
+  }
+  function fillPanel(row) {
+    var table = row.closest("table"), heads = table.tHead ? table.tHead.rows[0].cells : [];
+    var title = panel.querySelector("h3"), list = panel.querySelector("dl");
+    var place = row.querySelector("td.place");
+    title.textContent = (place || row.cells[0]).textContent.trim();
+    list.textContent = "";
+    Array.prototype.forEach.call(row.cells, function (cell, i) {
+      var name = heads[i] ? heads[i].textContent.replace(/[▲▼]/g, "").trim() : "";
+      var text = cell.textContent.trim();
+      if (!name || name === "#" || cell === place || !text) return;
+      var dt = document.createElement("dt"), dd = document.createElement("dd");
+      dt.textContent = name; dd.textContent = text;
+      list.appendChild(dt); list.appendChild(dd);
+    });
+    var rows = rowsOf(row), at = rows.indexOf(row);
+    panel.querySelector(".where").textContent = (at >= 0 ? "row " + (at + 1) + " of " + rows.length + " · " : "") +
+      (table.id || "table").replace(/-table$/, "").replace(/-/g, " ");
+    panel.querySelector(".prev").disabled = at <= 0;
+    panel.querySelector(".next").disabled = at < 0 || at >= rows.length - 1;
+    panel.hidden = false;
+  }
+  function select(row, scroll) {
+    if (current) current.classList.remove("current");
+    current = row;
+    row.classList.add("current");
+    var table = row.closest("table");
+    if (table && table.skdPager) table.skdPager.reveal(row);
+    var el = (row.getAttribute("data-el") || "|").split("|");
+    hiNodes = el[0] ? el[0].split(" ").map(Number) : [];
+    hiAirways = el[1] ? el[1].split(" ").map(Number) : [];
+    if (panel) fillPanel(row);
+    var f = row.getAttribute("data-f").split(",").map(parseFloat);
+    if (scroll) focusOn(f[0], f[1], f[2]);
+    else { cx = f[0]; cy = f[1]; k = Math.min(W, H) / (3.4 * f[2]); marker = f; draw(); }
+  }
+  function closePanel() {
+    if (panel) panel.hidden = true;
+    if (current) current.classList.remove("current");
+    current = null; hiNodes = []; hiAirways = []; marker = null;
+    draw();
+  }
+  if (panel) {
+    panel.querySelector(".close").addEventListener("click", closePanel);
+    panel.querySelector(".prev").addEventListener("click", function () {
+      var rows = rowsOf(current), at = rows.indexOf(current);
+      if (at > 0) select(rows[at - 1], false);
+    });
+    panel.querySelector(".next").addEventListener("click", function () {
+      var rows = rowsOf(current), at = rows.indexOf(current);
+      if (at >= 0 && at < rows.length - 1) select(rows[at + 1], false);
+    });
+    panel.querySelector(".back").addEventListener("click", function () {
+      if (current) current.scrollIntoView({ behavior: "smooth", block: "center" });
+    });
+    document.addEventListener("keydown", function (ev) { if (ev.key === "Escape" && !panel.hidden) closePanel(); });
   }
   document.addEventListener("click", function (ev) {
     var row = ev.target.closest ? ev.target.closest("tr[data-f]") : null;
     if (!row) return;
-    var f = row.getAttribute("data-f").split(",").map(parseFloat);
-    focusOn(f[0], f[1], f[2]);
+    select(row, true);
   });
   if (window.ResizeObserver) new ResizeObserver(resize).observe(canvas); else window.addEventListener("resize", resize);
   resize();
