@@ -6,16 +6,21 @@ simulation check failed; 2 usage error or invalid input; 3 internal error.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
+import signal
 import sys
 import traceback
+import warnings
 
 import click
 
 from skydesign import __version__
 from skydesign.errors import InputError, SkydesignError, SolverFailure
+from skydesign.params import uniform_radii
+from skydesign.terminal import shown, shown_lines
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
@@ -25,7 +30,7 @@ log = logging.getLogger("skydesign")
 class _StderrHandler(logging.Handler):
     def emit(self, record):
         prefix = "warning: " if record.levelno >= logging.WARNING else ""
-        click.echo(prefix + record.getMessage(), err=True)
+        click.echo(prefix + shown(record.getMessage()), err=True)
 
 
 def _setup_logging(quiet: bool) -> None:
@@ -34,30 +39,65 @@ def _setup_logging(quiet: bool) -> None:
     log.propagate = False
 
 
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP: unwinds the stack like Ctrl-C, so a half-written output is removed."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate(signum, frame):
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _termination_unwinds():
+    """SIGTERM and SIGHUP raise `Terminated` while a command runs (the handlers before are restored)."""
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            previous[sig] = signal.signal(sig, _terminate)
+        except (ValueError, OSError):  # not the main thread (an embedding application): leave them
+            pass
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def _guarded(func):
     """Run a command; InputError -> 2, SolverFailure and unexpected errors -> 3, never a traceback."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
-            code = func(*args, **kwargs)
+            with _termination_unwinds(), _quiet_library_warnings():
+                code = func(*args, **kwargs)
         except InputError as exc:
             for problem in exc.problems:
-                click.echo(f"error: {problem}", err=True)
+                click.echo(f"error: {shown(problem)}", err=True)
             sys.exit(EXIT_INPUT)
         except SolverFailure as exc:
-            click.echo(f"error: solver failure: {exc}", err=True)
+            click.echo(f"error: solver failure: {shown(exc)}", err=True)
             sys.exit(EXIT_INTERNAL)
         except SkydesignError as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {shown(exc)}", err=True)
             sys.exit(EXIT_INTERNAL)
         except KeyboardInterrupt:
             click.echo("interrupted: no output was left half-written", err=True)
             sys.exit(130)
+        except Terminated as exc:
+            click.echo(f"terminated by signal {exc.signum}: no output was left half-written", err=True)
+            sys.exit(128 + exc.signum)
+        except BrokenPipeError:  # stdout closed early where it is not written through _out
+            _stdout_to_devnull()
+            sys.exit(128 + signal.SIGPIPE)
         except click.exceptions.Exit:
             raise
         except Exception as exc:  # an internal error: say so, keep the traceback for --debug
-            click.echo(f"internal error: {type(exc).__name__}: {exc}", err=True)
+            click.echo(f"internal error: {type(exc).__name__}: {shown(exc)}", err=True)
             if os.environ.get("SKYDESIGN_DEBUG"):
                 traceback.print_exc()
             else:
@@ -66,6 +106,57 @@ def _guarded(func):
         sys.exit(code)
 
     return wrapper
+
+
+@contextlib.contextmanager
+def _quiet_library_warnings():
+    """numpy, shapely and networkx warnings are not for the user of the command line (every problem
+    skydesign finds is an error or a warning of its own); SKYDESIGN_DEBUG=1 shows them."""
+    with warnings.catch_warnings():
+        if not os.environ.get("SKYDESIGN_DEBUG"):
+            warnings.simplefilter("ignore")
+        yield
+
+
+def _quiet_dask_logs() -> None:
+    """dask's own log lines (tracebacks of a lost scheduler) are not the user's: skydesign says what
+    failed in one message; SKYDESIGN_DEBUG=1 keeps them."""
+    if not os.environ.get("SKYDESIGN_DEBUG"):
+        names = [n for n in logging.root.manager.loggerDict if n == "distributed" or n.startswith("distributed.")]
+        for name in ["distributed", *names]:
+            dask_log = logging.getLogger(name)
+            dask_log.handlers[:] = [logging.NullHandler()]
+            dask_log.propagate = False
+
+
+def _stdout_to_devnull() -> None:
+    """The reader of stdout has gone (``| head``): send the rest nowhere, quietly."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def _out(text: str, err: bool = False) -> None:
+    """Text for the terminal; a closed pipe (``| head``) ends the text, not the command."""
+    try:
+        click.echo(text, nl=False, err=err)
+    except BrokenPipeError:
+        _stdout_to_devnull()
+
+
+def _check_outputs(outputs, inputs) -> None:
+    from skydesign.io import check_outputs
+
+    check_outputs(outputs, inputs)
+
+
+def _refuse_two_documents(json_path, fmt=None, output=None) -> None:
+    if json_path == "-" and fmt not in (None, "text") and not output:
+        raise InputError(f"--format {fmt} and --json - would both go to stdout, two documents in one stream: "
+                         f"give -o FILE for the {fmt} output, or --json FILE")
 
 
 def _param_options(func):
@@ -97,7 +188,7 @@ def _emit_json(json_path, data) -> None:
         return
     text = json_text(data)
     if json_path == "-":
-        click.echo(text, nl=False)
+        _out(text)
     else:
         write_text_atomic(json_path, text)
         log.info("wrote %s", json_path)
@@ -166,6 +257,9 @@ def certify(networks, method, fmt, output, r_IT, r_IS, json_path, quiet, config_
         raise InputError("--report and --geojson write one network: with several networks give --report-dir DIR "
                          "(and run certify per file for GeoJSON)")
     geojson_path, geojson_crs = _geojson_args(kwargs, networks[0])
+    _refuse_two_documents(json_path, fmt, output)
+    _check_outputs([("-o/--output", output), ("--json", json_path), ("--geojson", geojson_path), ("--report", report_path),
+                    ("--sarif", sarif_path), ("--step-summary", summary_path)], [*networks, config_path])
     outcomes = [_certify_one(path, several, method=method, crs=crs, flags=flags, config_path=config_path, r_IT=r_IT, r_IS=r_IS)
                 for path in networks]
     _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary_path, several)
@@ -225,8 +319,10 @@ def _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary
     if output:
         write_text_atomic(output, text)
         log.info("wrote %s", output)
-    else:
-        click.echo(text, nl=False)
+    elif json_path != "-":
+        _out(text)
+    elif log.isEnabledFor(logging.INFO):
+        _out(text, err=True)  # stdout holds the JSON document alone
     if json_path:
         _emit_json(json_path, formats.outcomes_json(outcomes) if several else formats.certificate_json(cert))
     if sarif_path:
@@ -281,21 +377,19 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     _setup_logging(quiet)
     flags = _flags(kwargs)
     geojson_path, geojson_crs = _geojson_args(kwargs, network)
-    net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=_found_config(config_path))
-    report_file, output_file = pipeline.default_outputs(network, report_path, output)
-    from skydesign.io import refuse_overwriting_input
-
-    refuse_overwriting_input(output_file, network)
-    if not no_report:
-        refuse_overwriting_input(report_file, network)
+    config_path = _found_config(config_path)
+    variant = "capacity" if maximize_width else "exact" if method == "exact" else None
+    report_file, output_file = pipeline.default_outputs(network, report_path, output, variant=variant)
+    _check_outputs([("-o/--output", output_file), ("--report", None if no_report else report_file), ("--json", json_path),
+                    ("--geojson", geojson_path)], [network, config_path])
+    net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
     result = pipeline.size(net, params, method=method, maximize_width=maximize_width, engine=engine,
                            progress=lambda msg: log.info("%s", msg))
     d = result.design
-    log.info("%s: %s (method %s)", network, result.status.upper(), method)
-    summary = _size_summary(result)
-    click.echo(summary, nl=False)
-    if result.violations:
-        click.echo("\n".join(violations_text(result.violations, network=result.design.network)) + "\n", nl=False)
+    log.info("sized %s: %s (method %s)", network, result.status.upper(), method)
+    if json_path != "-" or not quiet:
+        _out(_size_summary(result) + shown_lines(violations_text(result.violations, network=result.design.network)),
+             err=json_path == "-")
     pipeline.write_sized(output_file, result)
     log.info("wrote %s", output_file)
     if geojson_path:
@@ -335,7 +429,7 @@ def _size_summary(result) -> str:
     from skydesign.obstacles import city_allows, summary_lines
 
     lines += summary_lines(city_allows(result))  # issue 6: obstacles by cause, widths most airways host
-    return "\n".join(lines) + "\n"
+    return shown_lines(lines)
 
 
 # --------------------------------------------------------------------------- simulate
@@ -364,7 +458,10 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
-    net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=_found_config(config_path))
+    config_path = _found_config(config_path)
+    _check_outputs([("--report", report_path), ("--json", json_path)], [network, config_path])
+    net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
+    r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_path)
     design = pipeline.simulation_design(net, params, size_first=size_first, r_IT=r_IT, r_IS=r_IS)
     settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub)
     last = [-1.0]
@@ -380,11 +477,13 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_
     def metres(x):
         return "n/a" if x is None else f"{x:.3f} m"
 
-    click.echo(
+    line = (
         f"skydesign simulate {network}: {m['status'].upper()}: {m['completed']}/{m['uavs']} routes completed, "
         f"min separation {metres(m['min_separation_m'])} (between carriageways {metres(m['min_separation_cross_m'])}, "
         f"r_a = {params.r_a:g} m), {m['collisions']} collisions, {m['containment_violations']} containment violations, "
-        f"{m['duration_s']:.1f} s simulated in {m['wall_s']:.1f} s\n", nl=False)
+        f"{m['duration_s']:.1f} s simulated in {m['wall_s']:.1f} s")
+    if json_path != "-" or not quiet:
+        _out(shown_lines([line]), err=json_path == "-")  # stdout holds the JSON document alone
     data = pipeline.base_json(net, design.params, "simulate", m["status"])
     data["simulation"] = m
     _emit_json(json_path, data)
@@ -429,19 +528,17 @@ def prepare(network, output, json_path, quiet, config_path, crs, simplify_tolera
     from skydesign.prepare import write_prepared
 
     _setup_logging(quiet)
+    if output is None:
+        path = Path(network)
+        output = path.with_name(path.name.rsplit(".", 1)[0] + ".airways.graphml")
+    _check_outputs([("-o/--output", output), ("--json", json_path)], [network, config_path])
     config = read_config(config_path) if config_path else {}
     params = resolve_params(_flags(kwargs), config, None, config_source=str(config_path or "config"))
     raw = read_graph(network)
     prepared = prepare_streets(raw, crs=crs if crs is not None else config.get("crs"), params=params,
                                simplify_tolerance_m=simplify_tolerance_m, consolidate_tolerance_m=consolidate_tolerance_m,
                                merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
-    for warning in prepared.warnings:
-        log.warning("%s", warning)
-    if output is None:
-        path = Path(network)
-        output = path.with_name(path.name.rsplit(".", 1)[0] + ".airways.graphml")
-    write_prepared(output, prepared)
-    click.echo(prepared.summary.line())
+    write_prepared(output, prepared)  # prepare() has logged its warnings and its summary line, once each
     log.info("wrote %s", output)
     _emit_json(json_path, {"command": "prepare", "input": str(network), "output": str(output), "parameters": params.to_dict(),
                            "summary": prepared.summary.as_dict(), "warnings": list(prepared.warnings)})
@@ -516,7 +613,6 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
 
     from skydesign import pipeline
     from skydesign import sweep as sw
-    from skydesign.io import refuse_overwriting_input
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
@@ -534,6 +630,8 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
         spec = None
     if workers is not None and workers < 1:
         problems.append(f"--workers {workers}: give a whole number >= 1")
+    if scheduler is not None:
+        problems += sw.scheduler_problems(scheduler)
     if scheduler is not None and workers is not None:
         problems.append("--workers sets local processes; with --scheduler the cluster's workers run the tasks: give one of them")
     if retries < 0:
@@ -542,22 +640,19 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
         problems.append(f"--scheduler-timeout {scheduler_timeout_s:g}: give a positive number of seconds")
     if problems:
         raise InputError(problems)
-    stem = Path(pipeline.default_outputs(spec.network)[0]).stem
-    report_file = Path(report_path) if report_path else Path("reports") / f"{stem}.sweep.html"
-    table_file = Path(output) if output else report_file.parent / f"{stem}.sweep.csv"
-    for path in [table_file] + ([] if no_report else [report_file]):
-        for source in filter(None, (spec.network, spec_path, config_file)):
-            refuse_overwriting_input(path, source)
-    if not no_report and table_file.resolve() == report_file.resolve():
-        raise InputError(f"the table and the report are both {table_file}: give different --output and --report files")
+    config_file = _found_config(config_file)
+    table_file, report_file = sw.default_outputs(spec.network, output, report_path)
+    _check_outputs([("-o/--output", table_file), ("--report", None if no_report else report_file), ("--json", json_path)],
+                   [spec.network, spec_path, config_file])
     sw.check_output(table_file)
     if not no_report:
         sw.check_output(report_file)
     if scheduler is not None:
         sw._import_distributed()  # say how to install it before any work
-    net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=_found_config(config_file))
-    design = pipeline.simulation_design(net, params, size_first, r_IT=r_IT if r_IT is not None else config.get("r_it"),
-                                        r_IS=r_IS if r_IS is not None else config.get("r_is"))
+        _quiet_dask_logs()
+    net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=config_file)
+    r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_file)
+    design = pipeline.simulation_design(net, params, size_first, r_IT=r_IT, r_IS=r_IS)
     every = max(1, len(spec.tasks()) // 50)
 
     def progress(done, total, row):
@@ -575,7 +670,8 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
 
         write_sweep_report(report_file, result)
         log.info("wrote %s", report_file)
-    click.echo(sw.summary_text(result, spec.network), nl=False, err=json_path == "-")  # stdout: the JSON alone
+    if json_path != "-" or not quiet:
+        _out(sw.summary_text(result, spec.network), err=json_path == "-")  # stdout: the JSON alone
     _emit_json(json_path, sw.sweep_json(result))
     return EXIT_OK if result.passed else EXIT_FAIL
 

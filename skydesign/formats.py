@@ -26,6 +26,7 @@ from skydesign.certify import (
 from skydesign.network import KIND_NAMES, Network
 from skydesign.places import places
 from skydesign.propositions import RULE_DESCRIPTIONS, RULE_TITLES
+from skydesign.terminal import github_data, github_property, plain_path, shown, shown_lines
 
 SCHEMA_VERSION = "1"
 
@@ -41,7 +42,7 @@ def _num(x, digits: int = 6):
 
 def input_block(network: Network) -> dict:
     return {
-        "path": network.source,
+        "path": plain_path(network.source),
         "sha256": network.sha256,
         "crs": network.crs,
         "nodes": network.n_nodes,
@@ -188,7 +189,7 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
         word = "hold" if cert.paper_certified else f"fail in {len(cert.paper_violations)} places"
         lines.append(f"  the paper's conditions (Propositions 1-4, C1-C4, T, V) {word}; they are sufficient, not necessary, and do not decide")
         lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ", network=d.network)
-    return "\n".join(lines) + "\n"
+    return shown_lines(lines)
 
 
 # --------------------------------------------------------------------------- CI formats
@@ -213,27 +214,26 @@ def _junit_suite(cert: Certificate) -> list[str]:
             body = ""
             if label in failures:
                 v = failures[label]
-                body = (f"<failure message={quoteattr(v.message)} type={quoteattr(v.rule)}>"
-                        f"{escape(f'required {v.required} m, actual {v.actual} m. fix: {v.fix}')}</failure>")
-            cases.append(f'    <testcase classname={quoteattr("skydesign." + check.rule)} name={quoteattr(label)}>{body}</testcase>')
-    name = f"skydesign certify {net.source} ({cert.method})"
+                body = (f"<failure message={quoteattr(shown(v.message))} type={quoteattr(v.rule)}>"
+                        f"{escape(shown(f'required {v.required} m, actual {v.actual} m. fix: {v.fix}'))}</failure>")
+            cases.append(f'    <testcase classname={quoteattr("skydesign." + check.rule)} name={quoteattr(shown(label))}>{body}</testcase>')
+    name = shown(f"skydesign certify {net.source} ({cert.method})")
     head = f'  <testsuite name={quoteattr(name)} tests="{len(cases)}" failures="{len(cert.violations)}" errors="0">'
     return [head, *cases, "  </testsuite>"]
 
 
-def _gh_escape(text: str) -> str:
-    return text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
-
-
 def github_annotations(cert: Certificate) -> str:
-    """GitHub Actions ``::error`` lines, worst first, then a ``::notice`` with the verdict."""
-    path = cert.design.network.source
-    esc = _gh_escape
+    """GitHub Actions ``::error`` lines, worst first, then a ``::notice`` with the verdict.
+
+    Escaped as GitHub's toolkit escapes (`skydesign.terminal.github_property`, `github_data`), so
+    no id or file name can end a property, start another command or hide the ones after it.
+    """
+    path = github_property(cert.design.network.source)
     lines = [
-        f"::error file={esc(path)},title={esc(v.label)}::{esc(v.message + '. fix: ' + v.fix)}"
+        f"::error file={path},title={github_property(v.label)}::{github_data(v.message + '. fix: ' + v.fix)}"
         for v in cert.violations
     ]
-    lines.append(f"::notice file={esc(path)},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {len(cert.violations)} failed")
+    lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {len(cert.violations)} failed")
     return "\n".join(lines) + "\n"
 
 
@@ -304,14 +304,14 @@ def outcomes_text(outcomes, limit: int = 5) -> str:
     errors = counts["input_error"] + counts["internal_error"]
     lines.append(f"skydesign certify: {len(outcomes)} networks: {counts['certified']} certified, "
                  f"{counts['not_certified']} not certified, {errors} not checked (errors)")
-    return "\n".join(lines) + "\n"
+    return shown_lines(lines)
 
 
 def outcomes_json(outcomes) -> dict:
     """The JSON result of several files: each file's certificate result (or its errors) under ``files``."""
     worst = worst_exit_code(outcomes)
     files = [certificate_json(o.certificate) if o.certificate is not None
-             else {"input": {"path": o.path}, "status": o.status, "errors": list(o.problems)} for o in outcomes]
+             else {"input": {"path": plain_path(o.path)}, "status": o.status, "errors": list(o.problems)} for o in outcomes]
     return {
         "schema_version": SCHEMA_VERSION,
         "tool": {"name": "skydesign", "version": __version__},
@@ -328,10 +328,10 @@ def outcomes_junit(outcomes) -> str:
         if o.certificate is not None:
             suites += _junit_suite(o.certificate)
             continue
-        text = escape("\n".join(o.problems))
-        suites += [f'  <testsuite name={quoteattr(f"skydesign certify {o.path}")} tests="1" failures="0" errors="1">',
-                   f'    <testcase classname="skydesign.input" name={quoteattr(o.path)}>'
-                   f'<error message={quoteattr(o.problems[0])} type={quoteattr(o.status)}>{text}</error></testcase>',
+        text = escape("\n".join(shown(p) for p in o.problems))
+        suites += [f'  <testsuite name={quoteattr(shown(f"skydesign certify {o.path}"))} tests="1" failures="0" errors="1">',
+                   f'    <testcase classname="skydesign.input" name={quoteattr(shown(o.path))}>'
+                   f'<error message={quoteattr(shown(o.problems[0]))} type={quoteattr(o.status)}>{text}</error></testcase>',
                    "  </testsuite>"]
     return "\n".join(['<?xml version="1.0" encoding="utf-8"?>', "<testsuites>", *suites, "</testsuites>"]) + "\n"
 
@@ -343,7 +343,7 @@ def outcomes_github(outcomes) -> str:
         if o.certificate is not None:
             parts.append(github_annotations(o.certificate))
         else:
-            parts += [f"::error file={_gh_escape(o.path)},title=skydesign certify::{_gh_escape(p)}\n" for p in o.problems]
+            parts += [f"::error file={github_property(o.path)},title=skydesign certify::{github_data(p)}\n" for p in o.problems]
     return "".join(parts)
 
 
@@ -481,7 +481,7 @@ def outcomes_sarif(outcomes, texts: dict | None = None, root: str | None = None)
 
 # --------------------------------------------------------------------------- Markdown (a CI job summary)
 def _md(text) -> str:
-    return str(text).replace("\\", "\\\\").replace("|", "\\|").replace("\r", " ").replace("\n", " ")
+    return shown(text).replace("\\", "\\\\").replace("|", "\\|").replace("\r", " ").replace("\n", " ")
 
 
 def _md_metres(x) -> str:

@@ -90,6 +90,8 @@ def read_config(path: str | Path) -> dict:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"config file {path} is not valid TOML: {exc}")
+    except RecursionError:
+        raise InputError(f"config file {path} nests arrays or tables too deeply to read; a config is a flat table of numbers")
     if path.name == "pyproject.toml":
         table = data.get("tool", {}).get("skydesign") if isinstance(data.get("tool"), dict) else None
         if not isinstance(table, dict):
@@ -128,8 +130,9 @@ def _pyproject_tools(path: Path) -> dict:
         return {}
     try:
         tool = tomllib.loads(text).get("tool", {})
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path} (searched for a [tool.skydesign] table) cannot be read as TOML: {exc}; "
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        reason = exc if isinstance(exc, tomllib.TOMLDecodeError) else "it nests arrays or tables too deeply"
+        raise InputError(f"{path} (searched for a [tool.skydesign] table) cannot be read as TOML: {reason}; "
                          "fix it or give --config FILE")
     return tool if isinstance(tool, dict) else {}
 
@@ -167,3 +170,37 @@ def resolve_params(
     if problems:
         raise InputError(problems)
     return params
+
+
+def uniform_radii(r_IT=None, r_IS=None, config: dict | None = None, config_source=None) -> tuple:
+    """The uniform ``r_IT`` and ``r_IS`` (m) that fill what a network file lacks: flag > config.
+
+    Each is None (not given) or a finite number, ``r_IT > 0`` and ``r_IS >= 0``; `InputError`
+    names every bad value and where it came from.
+    """
+    config = config or {}
+    problems: list[str] = []
+    out = []
+    for name, key, flag, value, least in (("r_IT", "r_it", "--r-it", r_IT, "> 0"), ("r_IS", "r_is", "--r-is", r_IS, ">= 0")):
+        where = flag
+        if value is None and config.get(key) is not None:
+            value, where = config[key], f"{config_source or 'config'}: {key}"
+        if value is None:
+            out.append(None)
+            continue
+        number = None if isinstance(value, bool) else _number_or_none(value)
+        if number is None or not math.isfinite(number):
+            problems.append(f"{where} = {value!r}: {name} must be a finite number of metres")
+        elif number < 0 or (least == "> 0" and number == 0):
+            problems.append(f"{where} = {number:g}: {name} must be {least} m")
+        out.append(number)
+    if problems:
+        raise InputError(problems)
+    return tuple(out)
+
+
+def _number_or_none(value):
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None

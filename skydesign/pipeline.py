@@ -14,7 +14,7 @@ from skydesign.errors import InputError
 from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
 from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, with_attributes, write_text_atomic
 from skydesign.network import KIND_NAMES, Network, build_network
-from skydesign.params import Params, read_config, resolve_params
+from skydesign.params import Params, read_config, resolve_params, uniform_radii
 from skydesign.sizing import SizingResult, size
 
 log = logging.getLogger("skydesign")
@@ -40,8 +40,8 @@ def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[N
 
 def certify_file(path, method="both", crs=None, flags=None, config_path=None, r_IT=None, r_IS=None) -> Certificate:
     network, params, config = load(path, crs, flags, config_path)
-    design = design_from_network(network, params, r_IT=r_IT if r_IT is not None else config.get("r_it"),
-                                 r_IS=r_IS if r_IS is not None else config.get("r_is"))
+    r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_path)
+    design = design_from_network(network, params, r_IT=r_IT, r_IS=r_IS)
     return certify(design, method)
 
 
@@ -157,14 +157,28 @@ def simulation_design(network: Network, params: Params, size_first: bool = False
     return sized.design
 
 
-def default_outputs(input_path, report=None, output=None) -> tuple[Path, Path]:
-    """``reports/<stem>.html`` and ``<stem>.sized.graphml`` beside the report."""
-    stem = Path(input_path).name
+def _stem(name: str) -> str:
     for suffix in (".graphml", ".xml", ".gml"):
-        if stem.lower().endswith(suffix):
-            stem = stem[: -len(suffix)]
-            break
-    report_path = Path(report) if report else Path("reports") / f"{stem}.html"
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def default_outputs(input_path, report=None, output=None, variant: str | None = None) -> tuple[Path, Path]:
+    """The report and the sized GraphML of ``size``, named by what they hold.
+
+    Defaults ``reports/<stem>.html`` and ``<stem>.sized.graphml`` beside the report; a ``variant``
+    (``capacity``, ``exact``) joins the stem, so designs of different kinds never replace each
+    other. Given only ``-o X.sized.graphml``, the report is ``X.html`` beside it.
+    """
+    stem = _stem(Path(input_path).name) + (f".{variant}" if variant else "")
+    if report:
+        report_path = Path(report)
+    elif output:
+        name = _stem(Path(output).name)
+        report_path = Path(output).with_name((name[: -len(".sized")] if name.endswith(".sized") else name) + ".html")
+    else:
+        report_path = Path("reports") / f"{stem}.html"
     output_path = Path(output) if output else report_path.parent / f"{stem}.sized.graphml"
     return report_path, output_path
 

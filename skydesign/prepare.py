@@ -76,6 +76,7 @@ from skydesign.io import (
 )
 from skydesign.params import Params
 from skydesign.propositions import p3_required
+from skydesign.simplify import simplify_lines
 
 log = logging.getLogger("skydesign")
 
@@ -432,6 +433,16 @@ def _looks_like_degrees(xy_in: np.ndarray) -> bool:
     return bool(in_range and np.all(span < 2.0) and np.any(np.abs(finite.mean(axis=0)) > 2.0))
 
 
+def _nothing_left(source: str, st, edges_in: int) -> str:
+    """Why ``prepare`` has no airway to write, and what to try."""
+    if st.frame.crs_text is None and _looks_like_degrees(st.xy_in):
+        hint = ("x and y look like longitude/latitude but the file has no crs, so they were read as metres "
+                "and every junction is within the consolidation tolerance of the others: pass --crs EPSG:4326")
+    else:
+        hint = "check the file's crs and the tolerances (--consolidate-tolerance, --min-stub)"
+    return f"{source}: nothing is left after preparing its {edges_in} edge(s): no airway to write; {hint}"
+
+
 def read_streets(raw: RawGraph, crs: str | None) -> Streets:
     """Nodes and oriented edge centre lines of a street graph, in metres; every problem at once."""
     G = raw.graph
@@ -553,6 +564,7 @@ def _edge_lines(source, xy_m, u, v, refs, wkt, geoms, frame, warnings) -> np.nda
     if len(bent):
         coords, which = shapely.get_coordinates(np.array([geoms[e] for e in bent], dtype=object), return_index=True)
         coords = frame.to_m(coords)
+        _refuse_non_finite_vertices(source, coords, which, [refs[e] for e in bent])
         first = np.searchsorted(which, np.arange(len(bent)), side="left")
         last = np.searchsorted(which, np.arange(len(bent)), side="right") - 1
         pu, pv = xy_m[u[bent]], xy_m[v[bent]]
@@ -575,6 +587,16 @@ def _edge_lines(source, xy_m, u, v, refs, wkt, geoms, frame, warnings) -> np.nda
         bent_lines[flip] = shapely.reverse(bent_lines[flip])
         lines[bent] = bent_lines
     return lines
+
+
+def _refuse_non_finite_vertices(source, coords_m: np.ndarray, which: np.ndarray, refs) -> None:
+    """A geometry vertex that is NaN or infinite (or projects to no point) is an error, never dropped."""
+    bad = np.unique(which[~np.isfinite(coords_m).all(axis=1)])
+    if len(bad):
+        more = [f"{source}: and {len(bad) - 10} more such edges"] if len(bad) > 10 else []
+        raise InputError([f"{source}: edge {_edge_name(refs[k])} has a geometry vertex that is not a finite point "
+                          "(NaN or infinity in the WKT, or off the CRS's area): fix the vertex or remove the geometry"
+                          for k in bad[:10]] + more)
 
 
 # --------------------------------------------------------------------------- step 2: consolidate
@@ -1095,7 +1117,7 @@ def prepare(
         elapsed_s=time.perf_counter() - t0,
     )
     if graph.number_of_edges() == 0:
-        warnings.append(f"{raw.path}: nothing is left after preparing: the network has no airways")
+        raise InputError(_nothing_left(raw.path, st, len(st.u)))
     log.info(summary.line())
     for w in warnings:
         log.warning(w)
@@ -1147,7 +1169,7 @@ def _street_chains(st: Streets, tol: Tolerances, counts: dict, warnings: list, s
     a, b = np.minimum(a, b), np.maximum(a, b)
     street = lines.copy()
     before = shapely.get_num_coordinates(lines)
-    lines = shapely.remove_repeated_points(shapely.simplify(lines, tol.simplify_m, preserve_topology=False), SAME_POINT_M)
+    lines = shapely.remove_repeated_points(simplify_lines(lines, tol.simplify_m), SAME_POINT_M)  # GEOS recursion bounded
     rep = merge_parallel(lines, a, b, tol.merge_m)
     reps = np.unique(rep)
     # counted on the chains kept (a two-way street's twin would count every vertex twice)

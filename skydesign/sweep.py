@@ -289,6 +289,12 @@ def _init_worker(design: Design) -> None:
     global _WORKER_DESIGN
     _WORKER_DESIGN = design
     logging.getLogger("skydesign").setLevel(logging.WARNING)  # one summary line per run would flood stderr
+    import signal
+    import warnings
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the CLI's handler is for the main process only
+    if not os.environ.get("SKYDESIGN_DEBUG"):
+        warnings.simplefilter("ignore")  # as in the CLI: numpy/shapely warnings are not for the user
     from skydesign.simulate.kernel import use_one_thread
 
     use_one_thread()  # the processes are the parallelism
@@ -344,6 +350,30 @@ def run_local(design: Design, tasks, workers: int | None = None, progress=None) 
     return [rows[t.run] for t in tasks]
 
 
+def scheduler_problems(address: str) -> list[str]:
+    """What is wrong with a scheduler address (``tcp://HOST[:PORT]``), before dask is asked to connect."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        return [f"--scheduler {address!r} is not an address: give the Dask scheduler's tcp://HOST:PORT"]
+    if scheme == "tls":
+        return [f"--scheduler {address!r}: TLS needs the cluster's certificates, which skydesign does not configure; "
+                "give tcp://HOST:PORT on a trusted network (or through an SSH tunnel)"]
+    if scheme != "tcp":
+        return [f"--scheduler {address!r}: the {scheme}:// protocol is not one skydesign can reach a cluster by; "
+                "give tcp://HOST:PORT"]
+    host, port = rest, "8786"
+    if rest.startswith("["):  # [IPv6]:PORT
+        host, _, tail = rest[1:].partition("]")
+        port = tail[1:] if tail.startswith(":") else port if not tail else "?"
+    elif ":" in rest:
+        host, port = rest.rsplit(":", 1)
+    if not host or "/" in host or "/" in port:
+        return [f"--scheduler {address!r} names no host: give tcp://HOST:PORT"]
+    if not (port.isdigit() and 0 < int(port) < 65536):
+        return [f"--scheduler {address!r}: the port must be a number from 1 to 65535, e.g. tcp://{host}:8786"]
+    return []
+
+
 def _import_distributed():
     try:
         import distributed
@@ -362,6 +392,8 @@ def run_dask(design: Design, tasks, scheduler, retries: int = 2, progress=None, 
     (same version).
     """
     distributed = _import_distributed()
+    from concurrent.futures import CancelledError
+
     from distributed.comm.core import CommClosedError
 
     own = not isinstance(scheduler, distributed.Client)
@@ -398,6 +430,10 @@ def run_dask(design: Design, tasks, scheduler, retries: int = 2, progress=None, 
                                    f"on every worker ({INSTALL_HINT}, same version as here)")
             except (OSError, CommClosedError, TimeoutError) as exc:
                 raise SweepFailure(f"lost the Dask cluster during {task.label}: {exc}")
+            except CancelledError:  # the client lost its scheduler and cancelled every future
+                raise SweepFailure(f"lost the Dask scheduler at {scheduler} during {task.label} ({len(rows)} of "
+                                   f"{len(tasks)} runs done, no table written): check that the scheduler is running, "
+                                   "and rerun the sweep")
             if progress:
                 progress(len(rows), len(tasks), rows[task.run])
         return [rows[t.run] for t in tasks]
@@ -471,6 +507,8 @@ def run_sweep(design: Design, spec: SweepSpec, workers: int | None = None, sched
         problems.append(f"--workers {workers!r}: give a whole number >= 1")
     if not _is_int(retries) or retries < 0:
         problems.append(f"--retries {retries!r}: give a whole number >= 0")
+    if isinstance(scheduler, str):
+        problems += scheduler_problems(scheduler)
     if problems:
         raise InputError(problems)
     tasks = spec.tasks(None if spec.network else Path(design.network.source).name)
@@ -739,6 +777,28 @@ def is_parquet(path) -> bool:
     return str(path).lower().endswith(".parquet")
 
 
+def default_outputs(network, output=None, report=None) -> tuple[Path, Path]:
+    """The table and the report of a sweep, named by what they hold.
+
+    Defaults ``reports/<stem>.sweep.csv`` and ``reports/<stem>.sweep.html``; given only ``-o FILE``,
+    the report is FILE's name with ``.html``, beside it (a second study never replaces the first's
+    report); given only ``--report``, the table is ``<stem>.sweep.csv`` beside the report.
+    """
+    stem = Path(network).name
+    for suffix in (".graphml", ".xml", ".gml"):
+        if stem.lower().endswith(suffix):
+            stem = stem[: -len(suffix)]
+            break
+    if report:
+        report_file = Path(report)
+    elif output:
+        report_file = Path(output).with_suffix(".html")
+    else:
+        report_file = Path("reports") / f"{stem}.sweep.html"
+    table_file = Path(output) if output else report_file.parent / f"{stem}.sweep.csv"
+    return table_file, report_file
+
+
 def check_output(path) -> None:
     """Before a long sweep: the table's format is available and its folder writable."""
     import tempfile
@@ -792,5 +852,5 @@ def sweep_json(result: SweepResult) -> dict:
 
 __all__ = ["INSTALL_HINT", "SPEC_COLUMNS", "WALL_COLUMNS", "LevelSummary", "ModeSummary", "SweepFailure",
            "SweepResult", "SweepSpec", "SweepTask", "check_output", "columns", "flow_measures", "read_spec_file",
-           "run_dask", "run_local", "run_sweep", "run_task", "spec_from_sources", "summarise", "summary_text",
-           "sweep_json", "table_arrow", "table_csv", "task_row", "write_table"]
+           "run_dask", "run_local", "run_sweep", "scheduler_problems", "run_task", "spec_from_sources", "summarise", "summary_text",
+           "default_outputs", "sweep_json", "table_arrow", "table_csv", "task_row", "write_table"]

@@ -451,8 +451,8 @@ def test_no_crs_degree_like_values_warn():
     G.add_node("a", x=24.9401234, y=60.1701234)
     G.add_node("b", x=24.9501234, y=60.1701234)
     G.add_edge("a", "b")
-    prepared = prepare(G)
-    assert any("--crs EPSG:4326" in w for w in prepared.warnings)
+    with pytest.raises(InputError, match="nothing is left.*look like longitude/latitude.*--crs EPSG:4326"):
+        prepare(G)  # read as metres, the 0.01-degree street is shorter than any tolerance: no airway is left
 
 
 # --------------------------------------------------------------------------- writing
