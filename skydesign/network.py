@@ -356,9 +356,11 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
     datas = [node_data[node] for node in keep]
     declared = np.fromiter((str(node) in raw.declared for node in keep), dtype=bool, count=n)
     xyz = np.zeros((n, 3))
+    placed = np.ones(n, dtype=bool)  # x and y given and finite: a missing or bad one is its own problem
     for axis, name in enumerate(("x", "y", "z")):
         value, present = _numbers([d.get(name) for d in datas])
         bad = present & ~np.isfinite(value)
+        placed &= (present & ~bad) if name != "z" else True
         for i in np.flatnonzero(bad):
             problems.add("coordinates", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}, not a finite number: give {name} in the CRS's units")
         if name != "z":
@@ -465,7 +467,7 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
         delta = xyz_m[edges[:, 1]] - xyz_m[edges[:, 0]]
         length = np.linalg.norm(delta, axis=1)
         horizontal = np.hypot(delta[:, 0], delta[:, 1])
-        for e in np.flatnonzero(length < MIN_LENGTH_M):
+        for e in np.flatnonzero((length < MIN_LENGTH_M) & placed[edges[:, 0]] & placed[edges[:, 1]]):
             a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
             problems.add("zero-length", f"airway {a}-{b} has zero length (both nodes at the same position): merge the two nodes or move one")
         sloped = (np.abs(delta[:, 2]) > LEVEL_TOL_M) & (horizontal > LEVEL_TOL_M) & (length >= MIN_LENGTH_M)

@@ -18,7 +18,6 @@ from test_cli import HUB, HUB_EDGES
 from skydesign import io
 from skydesign.cli import main
 from skydesign.errors import InputError
-from skydesign.simplify import MAX_RUN_VERTICES, simplify_lines
 
 
 def cli(*args):
@@ -206,6 +205,8 @@ def zigzag(n: int, amplitude_m: float = 3.0, step_m: float = 0.5) -> np.ndarray:
 
 
 def test_simplify_equals_shapely_on_short_lines_and_stays_within_tolerance_on_long_ones():
+    from skydesign.simplify import MAX_RUN_VERTICES, simplify_lines
+
     rng = np.random.default_rng(0)
     short = [shapely.linestrings(np.cumsum(rng.normal(size=(k, 2)) * 5, axis=0)) for k in (2, 3, 50, MAX_RUN_VERTICES)]
     expected = shapely.simplify(np.array(short, dtype=object), 2.0, preserve_topology=False)
