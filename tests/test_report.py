@@ -529,6 +529,10 @@ def test_report_shows_the_total_of_a_bounded_violation_list(crowded):
     keys = page_keys(render_certificate_html(cert, now=NOW)).keys
     assert keys["violations"] == str(listed + 1000) and keys["violations-listed"] == str(listed)
     assert f"of {listed + 1000} are shown" in keys["violations-table-truncated"]
+    sized = size(crowded.design.network, Params())
+    object.__setattr__(sized.certificate, "violations_total", len(sized.violations) + 7)
+    keys = page_keys(render_sizing_html(sized, now=NOW)).keys
+    assert keys["violations"] == str(len(sized.violations) + 7) and keys["violations-listed"] == str(len(sized.violations))
 
 
 def test_chart_labels_are_placed_apart():

@@ -172,8 +172,11 @@ def _violation_rows(violations, design) -> list[dict]:
 
 
 def violations_total(result, violations) -> int:
-    """How many violations there are: ``violations_total`` where the result bounds its list, else the list's length."""
+    """How many violations there are: ``violations_total`` where the result (or a sizing result's certificate)
+    bounds its list, else the list's length."""
     total = getattr(result, "violations_total", None)
+    if total is None:
+        total = getattr(getattr(result, "certificate", None), "violations_total", None)
     return len(violations) if total is None else max(int(total), len(violations))
 
 

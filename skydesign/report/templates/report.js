@@ -423,15 +423,24 @@
     var table = row.closest("table"), heads = table.tHead ? table.tHead.rows[0].cells : [];
     var title = panel.querySelector("h3"), list = panel.querySelector("dl");
     var place = row.querySelector("td.place");
-    title.textContent = (place || row.cells[0]).textContent.trim();
-    list.textContent = "";
-    Array.prototype.forEach.call(row.cells, function (cell, i) {
-      var name = heads[i] ? heads[i].textContent.replace(/[▲▼]/g, "").trim() : "";
-      var text = cell.textContent.trim();
-      if (!name || name === "#" || cell === place || !text) return;
+    function parts(cell) {  // a cell's own text and the note under it (span.sub)
+      var sub = cell.querySelector(".sub"), all = cell.textContent;
+      return sub ? [all.replace(sub.textContent, "").trim(), sub.textContent.trim()] : [all.trim(), ""];
+    }
+    function item(name, text) {
       var dt = document.createElement("dt"), dd = document.createElement("dd");
       dt.textContent = name; dd.textContent = text;
       list.appendChild(dt); list.appendChild(dd);
+    }
+    var head = parts(place || row.cells[0]);
+    title.textContent = head[0];
+    list.textContent = "";
+    if (head[1]) item("what failed", head[1]);
+    Array.prototype.forEach.call(row.cells, function (cell, i) {
+      var name = heads[i] ? heads[i].textContent.replace(/[▲▼]/g, "").trim() : "";
+      var text = parts(cell);
+      if (!name || name === "#" || cell === place || !text[0]) return;
+      item(name, text[1] ? text[0] + " — " + text[1] : text[0]);
     });
     var rows = rowsOf(row), at = rows.indexOf(row);
     panel.querySelector(".where").textContent = (at >= 0 ? "row " + (at + 1) + " of " + rows.length + " · " : "") +
