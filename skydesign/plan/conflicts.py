@@ -95,10 +95,11 @@ def side_by_side(cands: Candidates) -> tuple[Network, np.ndarray, np.ndarray, np
     return net, np.asarray(a_chain, dtype=np.int64)[order], np.asarray(n_chain, dtype=np.int64), np.asarray(n_cand, dtype=np.int64)
 
 
-def build(cands: Candidates, selected, params: Params, corridor_m: float) -> Built:
+def build(cands: Candidates, selected, params: Params, corridor_m: float, cache: dict | None = None) -> Built:
     """The selected chains as one network, straightened through the intersections where exactly two
     of them meet (and no vertiport is): such a node is a connection, and the two streets through it are
-    re-straightened as one polyline (`straighten`), so it disappears where the corridor allows."""
+    re-straightened as one polyline (`straighten`), so it disappears where the corridor allows.
+    ``cache`` (a dict kept between calls) holds the straightened runs already computed."""
     selected = sorted(set(int(c) for c in selected))
     deg = np.zeros(cands.n_nodes, dtype=np.int64)
     at: dict = {}
@@ -125,7 +126,13 @@ def build(cands: Candidates, selected, params: Params, corridor_m: float) -> Bui
     removed = []
     for run, nodes in runs:
         polyline, piece_vertices = _run_polyline(cands, run, nodes)
-        keep = straighten(polyline, params, corridor_m) if len(run) > 1 else None
+        key = (tuple(run), tuple(nodes))
+        if cache is not None and key in cache:
+            keep = cache[key]
+        else:
+            keep = straighten(polyline, params, corridor_m) if len(run) > 1 else None
+            if cache is not None:
+                cache[key] = keep
         verts = polyline[keep] if keep is not None else piece_vertices
         if len(run) > 1 and keep is not None:
             removed.extend(nodes[1:-1])

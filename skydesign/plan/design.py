@@ -324,13 +324,14 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
     problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
     rounds = 0
     final = None
+    runs_cache: dict = {}
     while rounds < MAX_ROUNDS:
         rounds += 1
         problem = replace(problem, conflicts=tuple(static) + tuple(learned.values()))
         sel = _select(problem, settings)
         if not sel.chains:
             break
-        built = CF.build(cands, sel.chains, params, settings.corridor_m)
+        built = CF.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
         least, _, _ = least_design(built.network, params)
         new = [c for c in CF.learned_conflicts(built, least) if c.chains not in learned]
         if not new:

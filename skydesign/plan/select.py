@@ -20,6 +20,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
@@ -59,6 +60,12 @@ class Problem:
     @property
     def n_chains(self) -> int:
         return len(self.ends)
+
+    @cached_property
+    def rows(self) -> list:
+        """Per chain, the junctions it covers (index arrays)."""
+        c = self.cover.tocsr()
+        return [c.indices[c.indptr[i]:c.indptr[i + 1]] for i in range(self.n_chains)]
 
 
 @dataclass(frozen=True)
@@ -109,8 +116,7 @@ class _State:
         return None
 
     def gain(self, c: int) -> int:
-        row = self.p.cover[c]
-        return int((~self.covered[row.indices]).sum())
+        return int(np.count_nonzero(~self.covered[self.p.rows[c]]))
 
     def score(self, c: int) -> float:
         return (1.0 + self.gain(c)) * float(self.p.weight[c])
@@ -120,7 +126,7 @@ class _State:
         for k in self.conf_of[c]:
             self.count[k] += 1
         self.in_node[self.p.ends[c]] = True
-        self.covered[self.p.cover[c].indices] = True
+        self.covered[self.p.rows[c]] = True
 
 
 def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
