@@ -20,6 +20,7 @@ from pathlib import Path
 
 from skydesign.params import Params
 from skydesign.plan.design import DesignSettings, NoDesignFound, design_network
+from skydesign.plan.select import milp_select
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"  # ../shared/data beside the checkout
 
@@ -37,12 +38,32 @@ def run(path: str, params: Params, settings: DesignSettings) -> dict:
             "connected": s["connected"], "corridor_max_m": s["corridor_max_m"]}
 
 
+def compare_milp(files, ok, params, n, time_limit_s) -> None:
+    """Greedy against the integer program on one model: the conflicts (static and learned) of the
+    greedy design's last round. The program's optimum is the most junctions any connected selection
+    respecting them covers, so ``optimum - greedy`` is the heuristic's gap on that model. Then the
+    design driven by the program itself (its own learned conflicts), certified like every design."""
+    print("\n| city | chains | greedy (model) | integer program optimum (model) | status | gap (points) | design by the program (certified) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in sorted(ok, key=lambda r: r["airways"])[:n]:
+        f = next(x for x in files if Path(x).stem == r["city"])
+        res = design_network(f, params)
+        J = res.problem.cover.shape[1]
+        opt = milp_select(res.problem, time_limit_s)
+        g = res.selection.covered / J
+        o = opt.covered / J
+        m = run(f, params, DesignSettings(selection="milp", milp_time_s=time_limit_s / 3))
+        mc = f"{100 * m['coverage']:.1f} %" if "coverage" in m else "none found"
+        print(f"| {r['city']} | {res.problem.n_chains} | {100 * g:.1f} % | {100 * o:.1f} % | {opt.status} | {100 * (o - g):+.1f} | {mc} |", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(DATA / "cities20"))
     ap.add_argument("--helsinki", default=str(DATA / "helsinki_center_drive.graphml"))
     ap.add_argument("--selection", default="greedy", choices=["greedy", "milp"])
     ap.add_argument("--compare-milp", type=int, default=0, help="also run the integer program on the N smallest cities")
+    ap.add_argument("--milp-time", type=float, default=60.0, help="time limit of one integer program (s)")
     args = ap.parse_args(argv)
     logging.getLogger("skydesign").setLevel(logging.ERROR)
     files = sorted(glob.glob(str(Path(args.data) / "*.graphml")))
@@ -68,15 +89,7 @@ def main(argv=None) -> int:
           f"least {100 * min(cov):.1f} %; time median {statistics.median(r['time_s'] for r in rows):.1f} s, "
           f"most {max(r['time_s'] for r in rows):.1f} s")
     if args.compare_milp:
-        small = sorted(ok, key=lambda r: r["airways"])[: args.compare_milp]
-        print("\n| city | greedy coverage | integer program coverage | gap (points) |")
-        print("|---|---|---|---|")
-        for r in small:
-            f = next(x for x in files if Path(x).stem == r["city"])
-            m = run(f, params, DesignSettings(selection="milp", milp_time_s=20.0))
-            mc = m.get("coverage")
-            print(f"| {r['city']} | {100 * r['coverage']:.1f} % | "
-                  + (f"{100 * mc:.1f} % | {100 * (mc - r['coverage']):+.1f} |" if mc is not None else "no design | |"), flush=True)
+        compare_milp(files, ok, params, args.compare_milp, args.milp_time)
     return 0 if len(ok) == len(rows) else 1
 
 

@@ -234,3 +234,52 @@ def test_milp_selection_gives_a_certified_design():
     result = design_network(G, PAPER, DesignSettings(selection="milp", milp_time_s=10))
     check_design(result, G)
     assert result.coverage == 1.0
+
+
+def test_widest_design_reaches_the_floor_and_the_next_width_does_not():
+    from skydesign.plan.design import WIDTH_RESOLUTION_M, widest_design
+    from skydesign.plan.streets import read_streets
+
+    G = grid_streets(3, 3, 250.0)
+    streets = read_streets(G)
+    settings = DesignSettings(corridor_m=15.0)
+    result = widest_design(streets, PAPER, settings, [], coverage_floor=1.0)
+    check_design(result, G)
+    widest = result.params.r_AW
+    assert result.summary()["max_r_AW"] == pytest.approx(widest, abs=1e-3)
+    assert widest >= PAPER.r_AW  # the 9 m design covers every junction (test above), so the widest is no narrower
+    above = [p for p in result.tradeoff if widest < p["r_AW"] <= widest + WIDTH_RESOLUTION_M + 1e-9]
+    assert widest == pytest.approx(settings.corridor_m) or any(p["coverage"] < 1.0 for p in above)
+
+
+def test_cli_vertiports_from_geojson_in_lon_lat(tmp_path):
+    lat0, lon0 = 60.17, 24.94
+    m_per_deg_lat, m_per_deg_lon = 111_132.0, 111_320.0 * np.cos(np.radians(lat0))
+    G = grid_streets(3, 3, 250.0)
+    for n, d in G.nodes(data=True):
+        d["x"], d["y"] = lon0 + d["x"] / m_per_deg_lon, lat0 + d["y"] / m_per_deg_lat
+    G.graph["crs"] = "EPSG:4326"
+    streets = _write(G, tmp_path / "streets.graphml")
+    feats = [{"type": "Feature", "properties": {"name": name},
+              "geometry": {"type": "Point", "coordinates": [lon0 + x / m_per_deg_lon, lat0 + y / m_per_deg_lat]}}
+             for name, (x, y) in {"pad A": (0.0, 0.0), "pad B": (500.0, 376.0)}.items()]
+    vp = tmp_path / "vp.geojson"
+    vp.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    out, js = tmp_path / "d.graphml", tmp_path / "d.json"
+    code, stdout, err = _run("design", streets, "--vertiports", vp, "-o", out, "--json", js, "--no-report", "-q")
+    assert code == 0, err
+    D = nx.read_graphml(out)
+    assert sorted(d["vertiport"] for _, d in D.nodes(data=True) if "vertiport" in d) == ["pad A", "pad B"]
+    assert nx.is_connected(D)
+    assert json.loads(js.read_text())["design"]["vertiports_connected"] == 2
+    code, stdout, err = _run("certify", out, "-q")
+    assert code == 0, stdout + err
+
+
+def test_vertiports_too_close_for_two_intersections_are_no_design_naming_one():
+    from skydesign.plan.design import NoDesignFound
+
+    G = grid_streets(3, 3, 250.0)
+    # 8 m apart on one street: two intersections need 2 w + r_a = 24 m between centres (C2) at the least
+    with pytest.raises(NoDesignFound, match="b could not be joined"):
+        design_network(G, PAPER, vertiports=[Vertiport("a", (100.0, 0.0)), Vertiport("b", (108.0, 0.0))])

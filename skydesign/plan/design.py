@@ -91,7 +91,8 @@ class DesignResult:
     """A designed network and what it took.
 
     ``sizing`` is the final `SizingResult` (its design is the one written); ``certificate`` its
-    certification by both methods; ``graph`` the networkx graph written as the sized GraphML.
+    certification by both methods; ``graph`` the networkx graph written as the sized GraphML;
+    ``problem`` the selection model of the last round (static and learned conflicts).
     """
 
     streets: Streets
@@ -112,6 +113,7 @@ class DesignResult:
     elapsed_s: float
     levers: dict = field(default_factory=dict)
     tradeoff: tuple = ()
+    problem: Problem | None = None
 
     @property
     def certified(self) -> bool:
@@ -120,6 +122,12 @@ class DesignResult:
     @property
     def coverage(self) -> float:
         return float(self.covered.mean()) if len(self.covered) else 1.0
+
+    @property
+    def vertiports_connected(self) -> int:
+        """Vertiports that are intersections of the (connected) design."""
+        names = {n for _, d in self.graph.nodes(data=True) for n in str(d.get("vertiport", "")).split("; ") if n}
+        return sum(1 for vp in self.vertiports if vp.name in names)
 
     @property
     def airway_km(self) -> float:
@@ -141,7 +149,7 @@ class DesignResult:
             "intersections": int(net.n_nodes),
             "r_AW": self.params.r_AW,
             "vertiports": len(self.vertiports),
-            "vertiports_connected": len(self.vertiports),
+            "vertiports_connected": self.vertiports_connected,
             "connected": bool(nx.is_connected(self.graph)) if self.graph.number_of_nodes() else False,
             "detour": {"pairs": len(det), "median": _r(float(np.median(det))) if len(det) else None,
                        "worst": _r(float(det.max())) if len(det) else None},
@@ -349,6 +357,12 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
         raise NoDesignFound(f"no certified design was found in {rounds} rounds ({len(learned)} conflicts learned): "
                          "try a smaller --r-aw or a wider --corridor")
     sel, built, G, sized, cert = final
+    served = {n for _, d in G.nodes(data=True) for n in str(d.get("vertiport", "")).split("; ") if n}
+    missing = [vp.name for vp in vertiports if vp.name not in served]
+    if missing:
+        raise NoDesignFound(f"no certified design connects every vertiport: {', '.join(missing)} could not be joined "
+                            "to the others without a conflict (too close to another vertiport or on streets that cannot "
+                            "carry an airway); move them or narrow the carriageway")
     say(f"design certified after {rounds} rounds: {sized.design.network.n_airways} airways")
     covered = covered_mask(junction_xy, built.network, settings.coverage_radius_m)
     corridor = corridor_per_airway(_in_street_frame(built, sized), base)
@@ -357,6 +371,7 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
         streets=base, candidates=cands, built=built, selection=sel, sizing=sized, certificate=cert, graph=G,
         params=params, settings=settings, vertiports=tuple(vertiports), covered=covered, junctions=junction_xy,
         corridor_per_airway_m=corridor, detours=detours, rounds=rounds, elapsed_s=time.perf_counter() - t0,
+        problem=problem,
     )
     result = replace(result, levers=levers(result, banned, problem))
     if tradeoff:
