@@ -283,3 +283,24 @@ def test_vertiports_too_close_for_two_intersections_are_no_design_naming_one():
     # 8 m apart on one street: two intersections need 2 w + r_a = 24 m between centres (C2) at the least
     with pytest.raises(NoDesignFound, match="b could not be joined"):
         design_network(G, PAPER, vertiports=[Vertiport("a", (100.0, 0.0)), Vertiport("b", (108.0, 0.0))])
+
+
+def test_report_draws_streets_design_coverage_and_what_was_dropped():
+    from skydesign.report.design import render_design_html
+
+    G = nx.Graph()
+    for n, (x, y) in {"a": (0, 0), "b": (600, 0), "c": (0, 20), "d": (600, 20), "n": (0, 320), "s": (0, -300),
+                      "n2": (600, 320), "s2": (600, -300)}.items():
+        G.add_node(n, x=float(x), y=float(y))
+    G.add_edge("a", "b", highway="primary", name="Main")
+    G.add_edge("c", "d", highway="residential", name="Back")
+    for u, v in (("s", "a"), ("a", "c"), ("c", "n"), ("s2", "b"), ("b", "d"), ("d", "n2")):
+        G.add_edge(u, v, highway="secondary", name="Cross")
+    result = design_network(G, PAPER, tradeoff=True)
+    page = render_design_html(result)
+    J = len(result.junctions)
+    assert page.count('r="2.2" fill="#1f7a3f"') == int(result.covered.sum())
+    assert page.count('r="2.2" fill="#b42318"') == J - int(result.covered.sum())
+    assert "Back" in page.split("<b>Dropped</b>")[1]
+    assert "coverage against carriageway width" in page
+    assert len(result.tradeoff) == 5 and [p["r_AW"] for p in result.tradeoff] == sorted(p["r_AW"] for p in result.tradeoff)

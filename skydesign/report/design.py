@@ -103,7 +103,7 @@ def render_design_html(result, now=None) -> str:
         ("coverage", f"{100 * s['coverage']:.1f} % of {s['junctions']} street junctions within {s['coverage_radius_m']:g} m"),
         ("carriageway r_AW", f"{result.params.r_AW:g} m (r_a = {result.params.r_a:g} m, h_AW = {result.params.h_AW:g} m)"),
         ("airways", f"{s['airways']} ({s['airway_km']:.2f} km)"),
-        ("intersections", f"{s['intersections']} (junctions merged within {s['merge_radius_m']} m of street)"),
+        ("intersections", f"{s['intersections']} (junctions closer than {s['merge_radius_m']:.1f} m along the streets merged)"),
         ("corridor", f"farthest {s['corridor_max_m']:.2f} m from a street (allowed {s['corridor_m']:g} m)"),
         ("vertiports connected", f"{s['vertiports_connected']} of {s['vertiports']}"),
         ("detour (design / streets)", f"median {_fmt(s['detour']['median'])}, worst {_fmt(s['detour']['worst'])} "
@@ -131,7 +131,7 @@ def render_design_html(result, now=None) -> str:
     parts.append("<h2>What was done</h2>")
     parts.append(f"<p><b>Kept</b> {len(s['kept'])} streets: {_e(', '.join(sorted(set(k for k in s['kept'])))[:3000])}</p>")
     parts.append(f"<p><b>Merged</b> {len(s['merged'])} junction clusters into one intersection each (junctions closer "
-                 f"along the streets than {s['merge_radius_m']} m = 2 r_IT(90°) + r_a, where two intersections do not fit).</p>")
+                 f"along the streets than {s['merge_radius_m']:.1f} m = 2 r_IT(90°) + r_a, where two intersections do not fit).</p>")
     parts.append(f"<p><b>Straightened</b> {len(s['straightened'])} streets into fewer straight airways within the corridor; "
                  f"{len(s['straightened_through'])} intersections where only two kept streets met were straightened through.</p>")
     parts.append("<p><b>Raised</b>: none (every airway is at one level).</p>")
