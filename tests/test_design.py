@@ -162,6 +162,9 @@ def test_cli_design_then_certify_round_trip(tmp_path):
                 "straightened", "dropped", "raised"):
         assert key in block
     assert data["status"] == "certified"
+    offsets = [row["street_offset_m"] for row in data["airways"]]
+    assert len(offsets) == block["airways"] and max(offsets) <= 15.0
+    assert max(offsets) == pytest.approx(block["corridor_max_m"], abs=1e-3)
     code, stdout, err = _run("certify", out, "--method", "both", "-q")
     assert code == 0, stdout + err
 

@@ -21,6 +21,10 @@ def design_json(result: DesignResult, input_path: str | None = None, sha256: str
     data["input"] = {"path": input_path or streets.source, "sha256": sha256 or streets.sha256, "crs": streets.crs,
                      "street_nodes": int(streets.n_nodes), "street_pieces": int(streets.n_airways)}
     data["design"] = result.summary()
+    net = result.built.network
+    offset = {frozenset(net.airway_ids(e)): float(result.corridor_per_airway_m[e]) for e in range(net.n_airways)}
+    for row in data["airways"]:
+        row["street_offset_m"] = round(offset.get(frozenset((row["u"], row["v"])), 0.0), 3)
     return data
 
 
