@@ -1,14 +1,18 @@
 """prepare + size on real street graphs: times, verdicts and peak memory (figures, not timed tests).
 
-    python benchmarks/bench_cities.py [CITY.graphml ...] [--timeout 600] [--memory-gb 4]
+    python benchmarks/bench_cities.py [CITY.graphml ...] [--timeout 600] [--memory-gb 4] [--follow-advice]
 
 Without files it runs the 20 city centres of ``../shared/data/cities20`` and Helsinki
 (``../shared/data/helsinki_center_drive.graphml``), beside the checkout. Each city runs
 ``skydesign prepare`` and then ``skydesign size --no-report --no-simulate --json`` as separate
 processes, each under an address-space cap (``--memory-gb``) and a timeout, so one bad city cannot
 hang the run or the machine; a city that hits either is reported as such and the next one runs.
-Printed per city: street nodes / edges, prepared nodes / airways, prepare and size wall time,
-the size status, the number of violations, and the larger peak RSS of the two processes.
+Printed per city: street nodes / edges, prepared nodes / airways, prepare and size wall time
+(each a whole process: interpreter start and imports included; prepare's own time in brackets),
+the size status, the number of violations, and the larger peak RSS of the two processes. With
+``--follow-advice``, each city is prepared again with the prepare settings size's "what the city
+allows" advises (each flag at the largest value advised) and sized: a second table gives the
+violations before and after.
 """
 
 from __future__ import annotations
@@ -67,16 +71,43 @@ def run_capped(cmd: list[str], timeout_s: float, memory_bytes: int) -> dict:
             "stderr": stderr}
 
 
-def city_row(path: Path, work: Path, timeout_s: float, memory_bytes: int) -> dict:
+def advised(size_json: dict) -> list[str]:
+    """The prepare flags size's advice names, each at the largest value it advises."""
+    best: dict = {}
+    for cause in (size_json.get("city_allows") or {}).get("causes", []):
+        for a in cause.get("prepare_advice", []):
+            best[a["flag"]] = max(best.get(a["flag"], 0.0), a["value_m"])
+    return [x for flag, value in sorted(best.items()) for x in (flag, f"{value:g}")]
+
+
+def follow_advice(path: Path, work: Path, flags: list[str], timeout_s: float, memory_bytes: int) -> dict:
+    """Prepare again with ``flags`` and size: the violations left."""
+    prepared = work / f"{path.stem}.advised.graphml"
+    out = work / f"{path.stem}.advised.json"
+    py = [sys.executable, "-m", "skydesign"]
+    prep = run_capped(py + ["prepare", str(path), "-o", str(prepared), "--quiet", *flags], timeout_s, memory_bytes)
+    if prep["code"] != 0:
+        return {"advised": " ".join(flags), "after": "prepare failed"}
+    size = run_capped(py + ["size", str(prepared), "--no-report", "--no-simulate", "--quiet", "--json", str(out),
+                            "-o", str(work / f"{path.stem}.advised.sized.graphml")], timeout_s, memory_bytes)
+    if size["code"] not in (0, 1) or not out.exists():
+        return {"advised": " ".join(flags), "after": "size failed"}
+    data = json.loads(out.read_text())
+    return {"advised": " ".join(flags), "after": data.get("violations_total", len(data.get("violations", [])))}
+
+
+def city_row(path: Path, work: Path, timeout_s: float, memory_bytes: int, advice: bool = False) -> dict:
     G = nx.read_graphml(path)
     row = {"city": path.stem, "street_nodes": G.number_of_nodes(), "street_edges": G.number_of_edges()}
     prepared = work / f"{path.stem}.airways.graphml"
     py = [sys.executable, "-m", "skydesign"]
-    prep = run_capped(py + ["prepare", str(path), "-o", str(prepared), "--quiet"], timeout_s, memory_bytes)
+    summary = work / f"{path.stem}.prepare.json"
+    prep = run_capped(py + ["prepare", str(path), "-o", str(prepared), "--quiet", "--json", str(summary)], timeout_s, memory_bytes)
     row.update(prepare_s=prep["wall_s"], peak_rss_mb=prep["peak_rss_mb"])
     if prep["code"] != 0:
         row.update(status="prepare timeout" if prep["code"] is None else f"prepare exit {prep['code']}")
         return row
+    row["prepare_core_s"] = json.loads(summary.read_text())["summary"]["elapsed_s"]
     P = nx.read_graphml(prepared)
     row.update(nodes=P.number_of_nodes(), airways=P.number_of_edges())
     out = work / f"{path.stem}.json"
@@ -89,22 +120,33 @@ def city_row(path: Path, work: Path, timeout_s: float, memory_bytes: int) -> dic
         data = json.loads(out.read_text())
         row["status"] = data.get("status", "?")
         row["violations"] = data.get("violations_total", len(data.get("violations", [])))
+        flags = advised(data)
+        if advice and flags:
+            row.update(follow_advice(path, work, flags, timeout_s, memory_bytes))
     else:
         row["status"] = f"size exit {size['code']}: {size['stderr'].strip().splitlines()[-1:] or ''}"
     return row
 
 
 def table(rows: list[dict]) -> str:
-    head = "| city | streets nodes/edges | prepared nodes/airways | prepare s | size s | status | violations | peak RSS MB |"
+    """The rows as a Markdown table ('-' where a step did not run)."""
+    head = ("| city | streets nodes/edges | prepared nodes/airways | prepare s (in process) | size s | status | violations "
+            "| peak RSS MB |")
     lines = [head, "|---|---|---|---|---|---|---|---|"]
+
+    def num(r, key, fmt="{:.2f}"):
+        return fmt.format(r[key]) if key in r else "-"
+
     for r in rows:
         lines.append(
             f"| {r['city']} | {r['street_nodes']}/{r['street_edges']} | {r.get('nodes', '-')}/{r.get('airways', '-')} | "
-            f"{r['prepare_s']:.2f} | {r['size_s']:.2f} | {r['status']} | {r.get('violations', '-')} | {r['peak_rss_mb']:.0f} |"
-            if "size_s" in r else
-            f"| {r['city']} | {r['street_nodes']}/{r['street_edges']} | - | {r['prepare_s']:.2f} | - | {r['status']} | - | "
-            f"{r['peak_rss_mb']:.0f} |"
+            f"{num(r, 'prepare_s')} ({num(r, 'prepare_core_s')}) | {num(r, 'size_s')} | {r['status']} | "
+            f"{r.get('violations', '-')} | {num(r, 'peak_rss_mb', '{:.0f}')} |"
         )
+    advice = [r for r in rows if "advised" in r]
+    if advice:
+        lines += ["", "| city | violations | prepare again with (size's advice) | violations then |", "|---|---|---|---|"]
+        lines += [f"| {r['city']} | {r['violations']} | `{r['advised']}` | {r['after']} |" for r in advice]
     return "\n".join(lines)
 
 
@@ -113,6 +155,8 @@ def main(argv=None) -> int:
     ap.add_argument("cities", nargs="*", type=Path)
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per command (default 600)")
     ap.add_argument("--shared", type=Path, default=SHARED, help=f"folder of the default cities (default {SHARED})")
+    ap.add_argument("--follow-advice", action="store_true",
+                    help="also prepare each city again with the settings size advises, and size it (a second table)")
     ap.add_argument("--memory-gb", type=float, default=4.0, help="address-space cap per command, GB (default 4)")
     args = ap.parse_args(argv)
     cities = args.cities or default_cities(args.shared)
@@ -122,7 +166,7 @@ def main(argv=None) -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for path in cities:
-            rows.append(city_row(path, Path(tmp), args.timeout, int(args.memory_gb * 2**30)))
+            rows.append(city_row(path, Path(tmp), args.timeout, int(args.memory_gb * 2**30), args.follow_advice))
             r = rows[-1]
             print(f"{r['city']}: {r['status']}, prepare {r['prepare_s']:.2f} s, size {r.get('size_s', float('nan')):.2f} s",
                   file=sys.stderr, flush=True)
