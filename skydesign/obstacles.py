@@ -664,8 +664,8 @@ def prepare_advice(allows: CityAllows) -> tuple:
             if flag not in settings or not needed:
                 continue
             now = settings[flag]
-            within = [d for d in needed.values() if d >= now and d <= ADVICE_FACTOR * max(now, 1.0)]
-            within += [d for d in needed.values() if d < now]  # (changed since prepare: say so too)
+            # (an element needing less than the current value is one prepare could not change at it)
+            within = [d for d in needed.values() if now <= d <= ADVICE_FACTOR * max(now, 1.0)]
             if not within:
                 continue
             value = math.floor(max(within)) + 1.0
