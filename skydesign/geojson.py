@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from pyproj import CRS, Transformer
+from pyproj import CRS
 
 from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements
@@ -225,12 +225,7 @@ def to_output(network, geoms: np.ndarray, target: CRS | None) -> np.ndarray:
     if not len(geoms):
         return geoms
     xy = shapely.get_coordinates(geoms)
-    out = network.to_input_crs(xy)
-    if target is not None:
-        source = CRS.from_user_input(network.crs)
-        if source != target:
-            x, y = Transformer.from_crs(source, target, always_xy=True).transform(out[:, 0], out[:, 1])
-            out = np.column_stack([x, y])
+    out = network.to_input_crs(xy) if target is None else network.frame.to_crs(xy, target)
     decimals = DEGREE_DECIMALS if target is not None and target.is_geographic else LINEAR_DECIMALS
     return shapely.set_coordinates(geoms, np.round(out, decimals))
 

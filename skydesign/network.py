@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import logging
 import math
-import re
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import networkx as nx
 import numpy as np
-from pyproj import CRS, Transformer
-from pyproj.exceptions import CRSError
-
+from skydesign import crs as frames
+from skydesign.crs import LocalFrame
 from skydesign.errors import InputError
 from skydesign.io import RawGraph, gc_paused, read_graph
 
@@ -32,15 +30,8 @@ LEVEL_TOL_M = 1e-3
 #: Airways shorter than this are zero-length.
 MIN_LENGTH_M = 1e-6
 
-#: Coordinates in a local frame (no CRS) larger than this (metres) are re-centred: an origin rounded to
-#: `ORIGIN_ROUNDING_M` is subtracted (and kept in ``origin_m``), so UTM-sized numbers (1e6 m) keep
-#: sub-micrometre resolution in every difference. Projected CRSs are always re-centred.
-RECENTRE_ABOVE_M = 1e5
-ORIGIN_ROUNDING_M = 1000.0
 #: The r_IS of two directed edges of one airway agree when they differ by at most this, relatively.
 R_IS_AGREEMENT_RTOL = 1e-9
-#: CRS text longer than this is cut in messages.
-MAX_CRS_TEXT = 80
 
 #: A problem list is cut after this many entries per kind of problem, so a broken city file does
 #: not print a hundred thousand lines.
@@ -54,13 +45,13 @@ class Network:
     Attributes
     ----------
     node_ids : node ids exactly as in the file.
-    xyz : (n, 3) positions in metres in a local frame (input CRS projected, minus ``origin_m``).
+    xyz : (n, 3) positions in ground metres in the network's local frame (`skydesign.crs`).
     edges : (m, 2) node indices of each airway, in the orientation first met in the file.
     kind : (n,) node kind codes, indices into `KIND_NAMES`.
     r_IT, h_IT : (n,) stored intersection radius and height (NaN where the file has none).
     r_IS : (m,) stored isolation-strip width per airway (NaN where the file has none).
     crs : the CRS of the input coordinates (None: metres in a local frame).
-    origin_m : the metric position subtracted from every node (keeps numbers small).
+    frame : the local ground frame: input coordinates <-> ``xyz``, and its error bound.
     graph : the raw graph as read, for writing results with every input attribute kept.
     edge_refs : per airway, the raw edges it stands for (``(u, v)`` or ``(u, v, key)``).
     """
@@ -73,15 +64,13 @@ class Network:
     h_IT: np.ndarray
     r_IS: np.ndarray
     crs: str | None = None
-    origin_m: tuple = (0.0, 0.0, 0.0)
+    frame: LocalFrame = field(default_factory=LocalFrame)
     graph: nx.Graph | None = None
     edge_refs: tuple = ()
     source: str = "<memory>"
     sha256: str = ""
     graph_attrs: dict = field(default_factory=dict)
     warnings: tuple = ()
-    local_crs: str | None = None
-    unit_m: float = 1.0
 
     # ----------------------------------------------------------------- sizes and lookups
     @property
@@ -175,14 +164,14 @@ class Network:
         hi = self.xyz[:, :2].max(axis=0)
         return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
+    @property
+    def origin_m(self) -> tuple:
+        """The metric position subtracted from every node of a linear frame (keeps numbers small)."""
+        return (*self.frame.origin_m, 0.0)
+
     def to_input_crs(self, xy: np.ndarray) -> np.ndarray:
         """Local metric x, y back to the input's coordinates (for GeoJSON and maps)."""
-        xy = np.asarray(xy, dtype=float) + np.asarray(self.origin_m[:2])
-        if self.local_crs is None or self.crs is None:
-            return xy / self.unit_m
-        back = Transformer.from_crs(self.local_crs, CRS.from_user_input(self.crs), always_xy=True)
-        x, y = back.transform(xy[..., 0], xy[..., 1])
-        return np.stack([x, y], axis=-1)
+        return self.frame.from_m(xy)
 
     def summary(self) -> dict:
         counts = np.bincount(self.kind, minlength=3)
@@ -260,53 +249,17 @@ def _numbers(values: list) -> tuple[np.ndarray, np.ndarray]:
     return numbers, present
 
 
-_DEGREE_LIKE = re.compile(r"^-?\d{1,3}\.\d{5,}$")
-
-
-def _short(text, limit: int = MAX_CRS_TEXT) -> str:
-    text = repr(text)
-    return text if len(text) <= limit else text[: limit - 5] + "...'"
-
-
-def _resolve_crs(crs_text, problems: _Problems):
+def _to_frame(crs_text, xyz: np.ndarray, problems: _Problems, lonlat: bool) -> tuple[LocalFrame | None, np.ndarray]:
+    """The local ground frame and the positions in it (metres); (None, input) after a problem."""
     try:
-        crs = CRS.from_user_input(crs_text)
-    except (CRSError, TypeError, ValueError):
-        problems.add("crs", f"CRS {_short(crs_text)} is not a CRS pyproj knows: give an EPSG code (e.g. EPSG:4326) or a PROJ string")
-        return None
-    if crs.is_geocentric or crs.is_vertical:
-        kind = "geocentric (Earth-centred x, y, z)" if crs.is_geocentric else "vertical (heights only)"
-        problems.add("crs", f"CRS {_short(crs_text)} is {kind}, not a CRS of map coordinates: give the projected or "
-                            "longitude/latitude CRS of x and y (e.g. a UTM zone, or EPSG:4326)")
-        return None
-    return crs
-
-
-def _to_metres(xyz: np.ndarray, crs, problems: _Problems):
-    """Project x, y to a local metric frame; returns (xyz_m, origin_m, local_crs_text)."""
-    if crs is None:
-        big = np.abs(xyz[:, :2]).max() > RECENTRE_ABOVE_M if len(xyz) else False
-        origin = np.round(xyz.mean(axis=0) / ORIGIN_ROUNDING_M) * ORIGIN_ROUNDING_M if big else np.zeros(3)
-        origin[2] = 0.0
-        return xyz - origin, origin, None
-    if crs.is_geographic:
-        lon0, lat0 = (float(v) for v in np.nanmean(xyz[:, :2], axis=0))
-        if not (np.all(np.abs(xyz[:, 1]) <= 90) and np.all(np.abs(xyz[:, 0]) <= 360)):
-            problems.add("crs", f"coordinates are outside longitude/latitude ranges but the CRS {crs.to_string()} is geographic: check the crs attribute or --crs")
-            return xyz, np.zeros(3), None
-        local = f"+proj=tmerc +lat_0={lat0:.7f} +lon_0={lon0:.7f} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
-        fwd = Transformer.from_crs(crs, CRS.from_user_input(local), always_xy=True)
-        x, y = fwd.transform(xyz[:, 0], xyz[:, 1])
-        out = np.column_stack([x, y, xyz[:, 2]])
-        return out, np.zeros(3), local
-    try:
-        factor = float(crs.axis_info[0].unit_conversion_factor or 1.0)
-    except (IndexError, AttributeError):
-        factor = 1.0
-    metric = xyz * factor  # z is taken to be in the CRS's unit too (feet in a feet CRS)
-    origin = np.round(metric.mean(axis=0) / ORIGIN_ROUNDING_M) * ORIGIN_ROUNDING_M
-    origin[2] = 0.0
-    return metric - origin, origin, None
+        frame = frames.local_frame(crs_text, xyz[:, :2], lonlat=lonlat)
+        z_m = xyz[:, 2] * frame.z_unit_m
+        frames.refuse_far_heights(z_m)
+    except InputError as err:
+        for message in err.problems:
+            problems.add("crs", message)
+        return None, xyz
+    return frame, np.column_stack([frame.to_m(xyz[:, :2]), z_m])
 
 
 def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
@@ -357,7 +310,8 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
     declared = np.fromiter((str(node) in raw.declared for node in keep), dtype=bool, count=n)
     xyz = np.zeros((n, 3))
     placed = np.ones(n, dtype=bool)  # x and y given and finite: a missing or bad one is its own problem
-    for axis, name in enumerate(("x", "y", "z")):
+    x_name, y_name = frames.coordinate_names(datas)
+    for axis, name in enumerate((x_name, y_name, "z")):
         value, present = _numbers([d.get(name) for d in datas])
         bad = present & ~np.isfinite(value)
         placed &= (present & ~bad) if name != "z" else True
@@ -366,7 +320,7 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
         if name != "z":
             for i in np.flatnonzero(~present & declared):
                 problems.add("coordinates", f"node {node_ids[i]!r} has no {name} coordinate: add a numeric {name} attribute")
-        xyz[:, axis] = np.where(present & ~bad, value, default_z if name == "z" else 0.0)
+        xyz[:, axis] = np.where(present & ~bad, value, default_z if name == "z" else np.nan)
     radii = {}
     for name in ("r_IT", "h_IT"):
         value, present = _numbers([d.get(name) for d in datas])
@@ -443,27 +397,18 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
     if crs is not None and crs_text is not None and str(crs).lower() != str(crs_text).lower():
         warnings.append(f"{raw.path}: --crs {crs} overrides the file's crs {crs_text}")
     crs_text = crs if crs is not None else crs_text
-    crs_obj = _resolve_crs(crs_text, problems) if crs_text is not None else None
-    if crs_obj is None and crs_text is None and n:
-        looks_like_degrees = (
-            np.all(np.abs(xyz[:, 0]) <= 180) and np.all(np.abs(xyz[:, 1]) <= 90)
-            and any(_DEGREE_LIKE.match(str(G.nodes[node].get("x", ""))) for node in keep[:50])
+    if crs_text is None and x_name == "lon":
+        crs_text = "EPSG:4326"
+        warnings.append(f"{raw.path}: nodes carry lon/lat and no crs: read as EPSG:4326")
+    if crs_text is None and frames.looks_like_lonlat(xyz[:, :2]):
+        warnings.append(
+            f"{raw.path}: the file has no crs, so x and y are read as metres, but they look like "
+            "longitude/latitude; if they are, pass --crs EPSG:4326"
         )
-        if looks_like_degrees:
-            warnings.append(
-                f"{raw.path}: the file has no crs, so x and y are read as metres, but they look like "
-                "longitude/latitude; if they are, pass --crs EPSG:4326"
-            )
-    xyz_m, origin, local_crs = _to_metres(xyz, crs_obj, problems)
-    unit_m = 1.0
-    if crs_obj is not None and not crs_obj.is_geographic:
-        try:
-            unit_m = float(crs_obj.axis_info[0].unit_conversion_factor or 1.0)
-        except (IndexError, AttributeError):
-            unit_m = 1.0
+    frame, xyz_m = _to_frame(crs_text, xyz, problems, lonlat=x_name == "lon")
 
     # ---- airway shape checks
-    if m:
+    if m and frame is not None:
         delta = xyz_m[edges[:, 1]] - xyz_m[edges[:, 0]]
         length = np.linalg.norm(delta, axis=1)
         horizontal = np.hypot(delta[:, 0], delta[:, 1])
@@ -506,16 +451,14 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
         r_IT=r_IT,
         h_IT=h_IT,
         r_IS=r_IS,
-        crs=None if crs_obj is None else str(crs_text),
-        origin_m=tuple(float(v) for v in origin),
+        crs=None if crs_text is None else str(crs_text),
+        frame=frame,
         graph=G,
         edge_refs=tuple(tuple(r) for r in refs),
         source=raw.path,
         sha256=raw.sha256,
         graph_attrs=graph_attrs,
         warnings=tuple(warnings),
-        local_crs=local_crs,
-        unit_m=unit_m,
     )
 
 

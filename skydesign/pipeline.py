@@ -9,6 +9,7 @@ import networkx as nx
 import numpy as np
 
 from skydesign.certify import Certificate, certify
+from skydesign.crs import check_margin
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
 from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
@@ -23,6 +24,8 @@ log = logging.getLogger("skydesign")
 def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[Network, Params, dict]:
     """Read and validate a network and resolve its parameters (flag > config > graph > default).
 
+    Refuses (`InputError`) a network whose local frame's error exceeds the margin (`check_margin`).
+
     Returns the network, the parameters, and the config table (for other keys it may hold).
     """
     config = read_config(config_path) if config_path else {}
@@ -30,6 +33,10 @@ def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[N
     crs = crs if crs is not None else config.get("crs")
     network = build_network(raw, crs=crs)
     params = resolve_params(flags, config, network.graph_attrs, config_source=str(config_path or "config"))
+    try:
+        check_margin(network.frame, params.margin)
+    except InputError as err:
+        raise InputError([f"{network.source}: {p}" for p in err.problems]) from None
     log.info(
         "read %s: %d nodes, %d airways; parameters %s",
         network.source, network.n_nodes, network.n_airways,

@@ -13,9 +13,9 @@ line):
 
 1. `read_streets`: node positions (``x``/``y``, or ``lon``/``lat``) and edge centre lines (WKT or
    shapely ``geometry``, else the straight segment) from typed or all-text attributes of a Graph,
-   DiGraph, MultiGraph or MultiDiGraph, projected to metres (a local transverse Mercator for
-   lon/lat, the CRS's unit for projected CRSs, e.g. US survey feet); geometry ends are snapped
-   onto their nodes;
+   DiGraph, MultiGraph or MultiDiGraph, projected to ground metres in the local frame of
+   `skydesign.crs` (as `~skydesign.network.build_network` does); geometry ends are snapped onto
+   their nodes;
 2. `dual_carriageway_links` and `consolidate_labels`: junction nodes closer than
    ``consolidate_tolerance_m``, and the ends of the two one-way carriageways of one street, become
    one intersection at the centroid of the union of their buffers (as osmnx
@@ -61,12 +61,12 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 import shapely
-from pyproj import CRS, Transformer
-from pyproj.exceptions import CRSError
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from skydesign import __version__
+from skydesign import crs as frames
+from skydesign.crs import LocalFrame
 from skydesign.errors import InputError
 from skydesign.io import (
     RawGraph,
@@ -310,28 +310,6 @@ class PreparedNetwork:
 
 # --------------------------------------------------------------------------- step 1: read
 @dataclass(frozen=True, eq=False)
-class _Frame:
-    """Input coordinates <-> metres in a local frame."""
-
-    crs_text: str | None
-    unit_m: float = 1.0
-    forward: Transformer | None = None
-    inverse: Transformer | None = None
-
-    def to_m(self, xy: np.ndarray) -> np.ndarray:
-        if self.forward is None:
-            return xy * self.unit_m
-        x, y = self.forward.transform(xy[:, 0], xy[:, 1])
-        return np.column_stack([x, y])
-
-    def from_m(self, xy_m: np.ndarray) -> np.ndarray:
-        if self.inverse is None:
-            return xy_m / self.unit_m
-        x, y = self.inverse.transform(xy_m[:, 0], xy_m[:, 1])
-        return np.column_stack([x, y])
-
-
-@dataclass(frozen=True, eq=False)
 class Streets:
     """The street graph as arrays: nodes, and each input edge's centre line from ``u`` to ``v``."""
 
@@ -345,7 +323,7 @@ class Streets:
     refs: tuple  # (m,) [u, v, key] or [u, v]
     edge_attrs: tuple
     directed: bool
-    frame: _Frame
+    frame: LocalFrame
     graph_attrs: dict
     warnings: tuple
 
@@ -394,48 +372,9 @@ def _number(value) -> float:
         return math.nan
 
 
-def _frame(crs_text, xy_in: np.ndarray, problems: list) -> _Frame:
-    """The metric frame of the input: a local transverse Mercator for lon/lat (as build_network)."""
-    if crs_text is None:
-        return _Frame(None)
-    try:
-        crs = CRS.from_user_input(crs_text)
-    except (CRSError, TypeError, ValueError):
-        problems.append(f"CRS {crs_text!r} is not a CRS pyproj knows: give an EPSG code (e.g. EPSG:4326) or a PROJ string")
-        return _Frame(None)
-    if crs.is_geographic:
-        finite = xy_in[np.isfinite(xy_in).all(axis=1)]
-        if len(finite) and not (np.all(np.abs(finite[:, 1]) <= 90) and np.all(np.abs(finite[:, 0]) <= 360)):
-            problems.append(f"coordinates are outside longitude/latitude ranges but the CRS {crs_text} is geographic: check the crs attribute or --crs")
-            return _Frame(str(crs_text))
-        lon0, lat0 = (float(c) for c in (finite.mean(axis=0) if len(finite) else (0.0, 0.0)))
-        local = CRS.from_user_input(
-            f"+proj=tmerc +lat_0={lat0:.7f} +lon_0={lon0:.7f} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
-        )
-        return _Frame(
-            str(crs_text),
-            forward=Transformer.from_crs(crs, local, always_xy=True),
-            inverse=Transformer.from_crs(local, crs, always_xy=True),
-        )
-    try:
-        unit_m = float(crs.axis_info[0].unit_conversion_factor or 1.0)
-    except (IndexError, AttributeError):
-        unit_m = 1.0
-    return _Frame(str(crs_text), unit_m=unit_m)
-
-
-def _looks_like_degrees(xy_in: np.ndarray) -> bool:
-    finite = xy_in[np.isfinite(xy_in).all(axis=1)]
-    if not len(finite):
-        return False
-    in_range = np.all(np.abs(finite[:, 0]) <= 180) and np.all(np.abs(finite[:, 1]) <= 90)
-    span = finite.max(axis=0) - finite.min(axis=0)
-    return bool(in_range and np.all(span < 2.0) and np.any(np.abs(finite.mean(axis=0)) > 2.0))
-
-
 def _nothing_left(source: str, st, edges_in: int) -> str:
     """Why ``prepare`` has no airway to write, and what to try."""
-    if st.frame.crs_text is None and _looks_like_degrees(st.xy_in):
+    if st.frame.crs is None and frames.looks_like_lonlat(st.xy_in):
         hint = ("x and y look like longitude/latitude but the file has no crs, so they were read as metres "
                 "and every junction is within the consolidation tolerance of the others: pass --crs EPSG:4326")
     else:
@@ -453,17 +392,14 @@ def read_streets(raw: RawGraph, crs: str | None) -> Streets:
     node_ids = tuple(str(n) for n in G.nodes)
     index = {n: i for i, n in enumerate(G.nodes)}
     xy_in = np.full((len(node_ids), 2), np.nan)
-    used_lonlat = False
+    x_name, y_name = frames.coordinate_names(d for _, d in G.nodes(data=True))
     for i, (node, data) in enumerate(G.nodes(data=True)):
         if str(node) not in raw.declared:
             problems.append(f"an edge refers to node {str(node)!r}, which is not declared: add <node id=\"{node}\"> with x and y, or remove the edge")
             continue
-        x, y = _number(data.get("x")), _number(data.get("y"))
-        if data.get("x") is None and data.get("y") is None and data.get("lon") is not None:
-            x, y = _number(data.get("lon")), _number(data.get("lat"))
-            used_lonlat = True
+        x, y = _number(data.get(x_name)), _number(data.get(y_name))
         if not (math.isfinite(x) and math.isfinite(y)):
-            problems.append(f"node {str(node)!r} has x = {data.get('x')!r}, y = {data.get('y')!r}: give both as numbers in the CRS's units")
+            problems.append(f"node {str(node)!r} has {x_name} = {data.get(x_name)!r}, {y_name} = {data.get(y_name)!r}: give both as numbers in the CRS's units")
         xy_in[i] = (x, y)
 
     z = np.array([_number(d.get("z")) for _, d in G.nodes(data=True)])
@@ -475,15 +411,19 @@ def read_streets(raw: RawGraph, crs: str | None) -> Streets:
     crs_text = crs if crs is not None else graph_attrs.get("crs")
     if crs is not None and graph_attrs.get("crs") is not None and str(crs).lower() != str(graph_attrs["crs"]).lower():
         warnings.append(f"{raw.path}: --crs {crs} overrides the file's crs {graph_attrs['crs']}")
-    if crs_text is None and used_lonlat:
+    if crs_text is None and x_name == "lon":
         crs_text = "EPSG:4326"
         warnings.append(f"{raw.path}: nodes carry lon/lat and no crs: read as EPSG:4326")
-    if crs_text is None and _looks_like_degrees(xy_in):
+    if crs_text is None and frames.looks_like_lonlat(xy_in):
         warnings.append(
             f"{raw.path}: the file has no crs, so x and y are read as metres, but they look like "
             "longitude/latitude; if they are, pass --crs EPSG:4326"
         )
-    frame = _frame(crs_text, xy_in, problems)
+    try:
+        frame = frames.local_frame(crs_text, xy_in, lonlat=x_name == "lon")
+    except InputError as err:
+        problems.extend(err.problems)
+        frame = LocalFrame()
 
     multi = G.is_multigraph()
     edge_iter = G.edges(keys=True, data=True) if multi else ((p, q, None, d) for p, q, d in G.edges(data=True))
@@ -1113,7 +1053,7 @@ def prepare(
         merge_tolerance_m=tol.merge_m,
         min_stub_m=tol.min_stub_m,
         min_airway_m=tol.min_airway_m,
-        crs=st.frame.crs_text,
+        crs=st.frame.crs,
         elapsed_s=time.perf_counter() - t0,
     )
     if graph.number_of_edges() == 0:
@@ -1384,8 +1324,8 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
     """
     G = nx.Graph()
     G.graph.update(st.graph_attrs)
-    if st.frame.crs_text is not None:
-        G.graph["crs"] = st.frame.crs_text
+    if st.frame.crs is not None:
+        G.graph["crs"] = st.frame.crs
     rank = stable_order(pieces.node_xy_m)
     ids = [f"n{r + 1}" for r in rank]
     edges = np.sort(rank[pieces.edges], axis=1) if len(pieces.edges) else pieces.edges

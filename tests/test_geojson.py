@@ -6,6 +6,10 @@ parameters it is feasible, and by hand: r_IS = r_a + margin = 3.001 on every air
 connections), r_IT(H) = sqrt(w² + (A / (2 sin 45°))²) + margin (Proposition 3 at the right angle),
 r_IT = w at the terminations (rule T), with w = r_AW + r_IS/2 and A = r_a + sqrt(h_AW² + (2 r_AW + r_IS)²).
 
+The hand values are ground values: UTM x/y are positions, so each airway's length is its geodesic
+length (pyproj.Geod, 300.07 m: UTM's scale is 0.99976 there) and the angle at H the angle between the
+geodesic azimuths (90° to 2.4e-5°); areas written in UTM are ground areas times UTM's areal scale.
+
 Areas against closed forms: a carriageway is the strip ``r_IS/2 <= y <= r_IS/2 + r_AW`` along the
 airway minus the two intersection polygons. Those are regular 32-gons circumscribed about the
 circles, so they contain the disk of radius ``R`` and lie in the disk of radius ``R / cos(π/32)``:
@@ -25,7 +29,7 @@ import numpy as np
 import pytest
 import shapely
 from click.testing import CliRunner
-from pyproj import Transformer
+from pyproj import Geod, Proj, Transformer
 
 from skydesign.certify import certify
 from skydesign.geojson import GEOJSON_CIRCLE_VERTICES, design_features, geojson_text, sizing_features
@@ -42,7 +46,22 @@ R_A, R_AW, H_AW, MARGIN = 3.0, 9.0, 9.0, 0.001
 R_IS = R_A + MARGIN
 W = R_AW + R_IS / 2
 A = R_A + math.hypot(H_AW, 2 * R_AW + R_IS)
-R_HUB = math.hypot(W, A / (2 * math.sin(math.pi / 4))) + MARGIN
+TO_LONLAT = Transformer.from_crs("EPSG:32635", "EPSG:4326", always_xy=True)
+LONLAT_UTM = {n: TO_LONLAT.transform(*xy) for n, xy in NODES_UTM.items()}
+GEOD = Geod(ellps="WGS84")
+
+
+def geodesic(a: str, b: str) -> tuple[float, float]:
+    """Azimuth (degrees) and length (m) of the geodesic from node a to node b of the UTM fixture."""
+    az, _, dist = GEOD.inv(*LONLAT_UTM[a], *LONLAT_UTM[b])
+    return az, dist
+
+
+def p3_radius(theta: float) -> float:
+    return math.hypot(W, A / (2 * math.sin(theta / 2))) + MARGIN
+
+
+R_HUB = max(p3_radius(math.radians(abs(geodesic("H", t)[0] - geodesic("H", "T3")[0]))) for t in ("T1", "T2"))
 R_END = W
 
 
@@ -91,18 +110,22 @@ def test_intersection_area_is_the_circumscribed_polygon(utm_input):
     for f in by_feature(utm_input)["intersection"]:
         poly = shapely.geometry.shape(f["geometry"])
         R = f["properties"]["r_IT"]
+        areal_scale = Proj("EPSG:32635").get_factors(*LONLAT_UTM[f["properties"]["id"]]).areal_scale
         assert len(poly.exterior.coords) == K + 1
-        assert poly.area == pytest.approx(K * R * R * math.tan(math.pi / K), abs=poly.length * 5e-4)
+        assert poly.area / areal_scale == pytest.approx(K * R * R * math.tan(math.pi / K), abs=poly.length * 5e-4)
         assert poly.exterior.is_ccw  # RFC 7946 §3.1.6
 
 
-def test_carriageway_and_strip_areas_against_closed_forms(utm_input):
+def test_carriageway_and_strip_areas_against_closed_forms(utm_result, utm_input):
     kinds = by_feature(utm_input)
-    L = 300.0
+    frame = utm_result.design.network.frame
     grow = 1 / math.cos(math.pi / K)
     for f in kinds["carriageway"] + kinds["isolation_strip"]:
         p = f["properties"]
-        assert p["length_m"] == pytest.approx(L)
+        L = geodesic(p["u"], p["v"])[1]
+        assert L * (1 - frame.scale_error) - 1e-6 <= p["length_m"] <= L + 1e-6  # never longer than on the ground
+        mid = np.mean([LONLAT_UTM[p["u"]], LONLAT_UTM[p["v"]]], axis=0)
+        areal_scale = Proj("EPSG:32635").get_factors(*mid).areal_scale  # UTM area per ground area
         radii = [R_HUB if n == "H" else R_END for n in (p["u"], p["v"])]
         if p["feature"] == "carriageway":
             lo, hi, full, twice = R_IS / 2, R_IS / 2 + R_AW, R_AW * L, 1
@@ -112,7 +135,8 @@ def test_carriageway_and_strip_areas_against_closed_forms(utm_input):
         smallest = full - twice * sum(strip_cut(R * grow, lo, hi) for R in radii)
         poly = shapely.geometry.shape(f["geometry"])
         slack = poly.length * 5e-4
-        assert smallest - slack <= poly.area <= largest + slack, (p, poly.area, smallest, largest)
+        area = poly.area / areal_scale
+        assert smallest - slack <= area <= largest + slack, (p, area, smallest, largest)
         assert largest - smallest < 0.01 * full  # the bracket is tight: the test can fail
 
 

@@ -16,7 +16,7 @@ import networkx as nx
 import numpy as np
 import pytest
 import shapely
-from pyproj import Geod
+from pyproj import CRS, Geod, Transformer
 
 from skydesign.errors import InputError
 from skydesign.io import read_graph
@@ -65,6 +65,20 @@ def node_of(G, *sources: str) -> str:
     return found[0]
 
 
+def ground_m(crs_text: str, a, b) -> float:
+    """Geodesic length (m) between two points given in a projected CRS (pyproj only)."""
+    crs = CRS.from_user_input(crs_text)
+    to_lonlat = Transformer.from_crs(crs, crs.geodetic_crs, always_xy=True)
+    (x1, y1), (x2, y2) = to_lonlat.transform(*a), to_lonlat.transform(*b)
+    return crs.get_geod().inv(x1, y1, x2, y2)[2]
+
+
+#: Lengths on the local frame are short of the ground's by at most its scale error (about 1e-8 at
+#: these fixtures' sizes, see skydesign.crs).
+GROUND_RTOL = 1e-7
+UTM35 = "+proj=utm +zone=35 +ellps=WGS84 +datum=WGS84 +units=m +no_defs +type=crs"
+
+
 def only_bend(G, a: str, b: str) -> str:
     """The one bend node between the prepared nodes ``a`` and ``b``."""
     bends = [n for n, d in G.nodes(data=True) if d["role"] == "bend" and set(G[n]) == {a, b}]
@@ -104,12 +118,16 @@ def test_projected_utm_bend_becomes_two_airways_of_the_two_legs():
     assert G.graph["crs"].startswith("+proj=utm +zone=35")
     J, P, Q = node_of(G, "1"), node_of(G, "2"), node_of(G, "3")
     bend = only_bend(G, J, P)
-    assert (G.nodes[bend]["x"], G.nodes[bend]["y"]) == (385120.0, 6672000.0)
+    # the bend is the input vertex, back from the ground frame to within its round trip (nanometres)
+    assert (G.nodes[bend]["x"], G.nodes[bend]["y"]) == pytest.approx((385120.0, 6672000.0), abs=1e-6)
+    # lengths are ground lengths: 120, 80 and 200 UTM metres are 120.03, 80.02 and 200.05 m there
+    x0, y0 = 385000.0, 6672000.0
     lengths = airway_lengths(prepared)
-    assert lengths[frozenset((J, bend))] == pytest.approx(120.0, abs=1e-9)
-    assert lengths[frozenset((bend, P))] == pytest.approx(80.0, abs=1e-9)
+    assert lengths[frozenset((J, bend))] == pytest.approx(ground_m(UTM35, (x0, y0), (x0 + 120, y0)), rel=GROUND_RTOL)
+    assert lengths[frozenset((bend, P))] == pytest.approx(ground_m(UTM35, (x0 + 120, y0), (x0 + 120, y0 + 80)), rel=GROUND_RTOL)
+    assert lengths[frozenset((J, bend))] > 120.02
     # the wiggly arm stays within 0.5 m of its chord: one straight airway of 200 m, 3 vertices gone
-    assert lengths[frozenset((J, Q))] == pytest.approx(200.0, abs=1e-9)
+    assert lengths[frozenset((J, Q))] == pytest.approx(ground_m(UTM35, (x0, y0), (x0 - 200, y0)), rel=GROUND_RTOL)
     assert prepared.summary.vertices_simplified == 3
     assert prepared.summary.bends_split == 1
     assert prepared.summary.reciprocal_merged == 3
@@ -214,13 +232,16 @@ def test_feet_crs_tolerances_are_metres():
     H = node_of(G, "H", "H2")
     assert (G.nodes[H]["x"], G.nodes[H]["y"]) == pytest.approx((988000.0, 210010.0), abs=1e-6)
     # the 50 ft = 15.2 m dead end E-S is a stub under 20 m (not if 20 were read as feet)
-    assert (s.stubs_clipped, s.stub_length_clipped_m) == (1, pytest.approx(50 * FT_US_M))
+    x0, y0 = 988000.0, 210000.0
+    stub_m = ground_m("EPSG:2263", (x0 + 1000, y0 + 500), (x0 + 1050, y0 + 500))
+    assert stub_m == pytest.approx(50 * FT_US_M, rel=1e-5)  # the state plane's scale is 0.99999 here
+    assert (s.stubs_clipped, s.stub_length_clipped_m) == (1, pytest.approx(stub_m, rel=GROUND_RTOL))
     E, W = node_of(G, "E"), node_of(G, "W")
     bend = only_bend(G, H, E)
     lengths = airway_lengths(prepared)
-    assert lengths[frozenset((H, bend))] == pytest.approx(math.hypot(1000, 10) * FT_US_M, rel=1e-12)
-    assert lengths[frozenset((bend, E))] == pytest.approx(500 * FT_US_M, rel=1e-12)
-    assert lengths[frozenset((H, W))] == pytest.approx(math.hypot(1200, 10) * FT_US_M, rel=1e-12)
+    assert lengths[frozenset((H, bend))] == pytest.approx(ground_m("EPSG:2263", (x0, y0 + 10), (x0 + 1000, y0)), rel=GROUND_RTOL)
+    assert lengths[frozenset((bend, E))] == pytest.approx(ground_m("EPSG:2263", (x0 + 1000, y0), (x0 + 1000, y0 + 500)), rel=GROUND_RTOL)
+    assert lengths[frozenset((H, W))] == pytest.approx(ground_m("EPSG:2263", (x0, y0 + 10), (x0 - 1200, y0 + 20)), rel=GROUND_RTOL)
     net = build_network(prepared.graph)
     assert net.length_m.sum() == pytest.approx(s.total_airway_length_m, rel=1e-9)
 

@@ -457,14 +457,16 @@ def test_verdicts_stable_under_utm_offsets_and_scaling(case, params, seed, log_s
         _all_finite_json(rb)
 
 
-def test_utm_coordinates_from_a_file_are_recentred(tmp_path):
+def test_utm_coordinates_from_a_file_are_recentred_ground_metres(tmp_path):
     nodes = {"a": (500_000.0, 6_600_000.0), "b": (500_300.0, 6_600_000.0), "c": (500_000.0, 6_600_300.0), "d": (499_700.0, 6_600_020.0)}
     path = write_graphml(tmp_path / "utm.graphml", nodes, [("a", "b"), ("a", "c"), ("a", "d")], graph_attrs={"crs": "EPSG:32635"})
     from skydesign.network import read_network
 
     net = read_network(path)
-    assert np.abs(net.xyz).max() < 1e3 and net.origin_m[0] == pytest.approx(500_000.0, abs=1e3)
+    assert np.abs(net.xyz).max() < 1e3  # the local frame is centred on the data
     local = star_like = from_arrays(np.array([nodes[k] for k in "abcd"]) - np.array([500_000.0, 6_600_000.0]), [(0, 1), (0, 2), (0, 3)])
+    # on UTM's central meridian its scale is 0.9996: a UTM metre there is 1/0.9996 m on the ground
+    assert net.length_m == pytest.approx(local.length_m / 0.9996, rel=1e-7)
     assert size(net, Params()).design.r_IT == pytest.approx(size(local, Params()).design.r_IT, rel=1e-12)
     assert star_like.n_airways == 3
 
