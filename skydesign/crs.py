@@ -131,6 +131,18 @@ class LocalFrame:
             x, y = Transformer.from_crs(self._source.geodetic_crs, target, always_xy=True).transform(lon, lat)
         return np.stack([x, y], axis=-1)
 
+    def from_crs(self, xy, source) -> np.ndarray:
+        """Coordinates (n, 2) in the CRS ``source`` (e.g. WGS 84 lon/lat) -> frame metres."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        source = CRS.from_user_input(source)
+        if self.tm is None:
+            if self._source is not None and source != self._source:
+                xy = np.column_stack(Transformer.from_crs(source, self._source, always_xy=True).transform(xy[:, 0], xy[:, 1]))
+            return self.to_m(xy)
+        lon, lat = Transformer.from_crs(source, self._source.geodetic_crs, always_xy=True).transform(xy[:, 0], xy[:, 1])
+        x, y = self._tm.transform(lon, lat)
+        return np.column_stack([x, y]) * self.k0
+
     def _lonlat(self, xy_m: np.ndarray) -> tuple:
         return self._tm.transform(xy_m[..., 0] / self.k0, xy_m[..., 1] / self.k0, direction=TransformDirection.INVERSE)
 

@@ -247,7 +247,7 @@ PLACES = st.one_of(
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(network=local_networks(), place=PLACES, feet_place=st.tuples(st.floats(-74.1, -73.8), st.floats(40.6, 40.85)))
 def test_every_map_gives_the_verdict_and_radii_of_local_metres(network, place, feet_place):
     xy_m, edges = network

@@ -316,17 +316,19 @@ def test_dual_carriageway_becomes_one_airway_between_two_intersections():
     prepared = prepare(fixture("dual"))
     G, s = prepared.graph, prepared.summary
     # the ends of the carriageways (20 m apart) are linked, W1+W2 and E1+E2 at the midpoints
+    # (the midpoints are taken on the ground: 0.6 um from the file's at 500 km from EPSG:3067's meridian)
     W, E = node_of(G, "W1", "W2"), node_of(G, "E1", "E2")
-    assert (G.nodes[W]["x"], G.nodes[W]["y"]) == pytest.approx((0.0, 0.0), abs=1e-9)
-    assert (G.nodes[E]["x"], G.nodes[E]["y"]) == pytest.approx((300.0, 0.0), abs=1e-9)
+    assert (G.nodes[W]["x"], G.nodes[W]["y"]) == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert (G.nodes[E]["x"], G.nodes[E]["y"]) == pytest.approx((300.0, 0.0), abs=1e-6)
     assert s.dual_carriageways == 1 and (s.output_nodes, s.output_airways) == (6, 5)
     boulevard = G.edges[W, E]
     assert boulevard["name"] == "Bulevardi" and boulevard["oneway"] is False
-    assert boulevard["length_m"] == pytest.approx(300.0, abs=1e-9)
+    assert boulevard["length_m"] == pytest.approx(ground_m("epsg:3067", (0, 0), (300, 0)), rel=GROUND_RTOL)
     assert json.loads(boulevard["source_edges"]) == [["W1", "E1"], ["E2", "W2"]]  # read as a DiGraph (no parallel edges)
     # the 20 m links between the carriageways are inside the intersections now; the four arms 210 m
     assert s.self_loops_dropped == 4
-    assert sorted(d["length_m"] for _, _, d in G.edges(data=True))[:4] == pytest.approx([210.0] * 4)
+    arms = sorted(ground_m("epsg:3067", (x, 0), (x, y)) for x in (0, 300) for y in (210, -210))
+    assert sorted(d["length_m"] for _, _, d in G.edges(data=True))[:4] == pytest.approx(arms, rel=GROUND_RTOL)
     # with a merge tolerance under 20 m the ends are not linked, but the 20 m links are airways too
     # short for two intersections: contracted, so the carriageways end at one pair of nodes again
     linked_later = prepare(fixture("dual"), merge_tolerance_m=15.0)

@@ -17,7 +17,6 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 import shapely
-from pyproj import CRS, Transformer
 
 from skydesign.errors import InputError
 from skydesign.io import RawGraph, read_graph
@@ -105,11 +104,7 @@ class Streets:
         if net.crs is None:
             raise InputError("vertiports are given in longitude/latitude but the street file has no CRS: "
                              "give them as x,y in the file's units or as node ids, or give the file a crs")
-        target = CRS.from_user_input(net.local_crs) if net.local_crs else CRS.from_user_input(net.crs)
-        fwd = Transformer.from_crs(CRS.from_epsg(4326), target, always_xy=True)
-        x, y = fwd.transform(lonlat[:, 0], lonlat[:, 1])
-        xy = np.column_stack([x, y]) * (1.0 if net.local_crs else net.unit_m)
-        return xy - np.asarray(net.origin_m[:2])
+        return net.frame.from_crs(lonlat, "EPSG:4326")
 
     def to_input(self, xy: np.ndarray) -> np.ndarray:
         """Metres of this frame back to the input's coordinates."""
@@ -250,15 +245,8 @@ def _csv_vertiports(path, text, streets):
         if kind == "ll":
             p = streets.from_lonlat(p)
         elif kind == "xy":
-            net = streets.network
-            p = p * net.unit_m - np.asarray(net.origin_m[:2]) if net.local_crs is None else _input_to_frame(p, net)
+            p = streets.network.frame.to_m(p)
         out.append(Vertiport(name, (float(p[0, 0]), float(p[0, 1]))))
     return out
 
-
-def _input_to_frame(p, net):
-    """Input coordinates of a lon/lat street file to the local frame, metres."""
-    fwd = Transformer.from_crs(CRS.from_user_input(net.crs), CRS.from_user_input(net.local_crs), always_xy=True)
-    x, y = fwd.transform(p[:, 0], p[:, 1])
-    return np.column_stack([x, y]) - np.asarray(net.origin_m[:2])
 
