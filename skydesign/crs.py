@@ -146,13 +146,6 @@ class LocalFrame:
     def _lonlat(self, xy_m: np.ndarray) -> tuple:
         return self._tm.transform(xy_m[..., 0] / self.k0, xy_m[..., 1] / self.k0, direction=TransformDirection.INVERSE)
 
-    def describe(self) -> str:
-        """One line for logs and reports."""
-        if self.tm is None:
-            return "local metres" if self.crs is None else f"{self.crs} (linear, {self.unit_m:g} m per unit)"
-        return (f"{self.tm.split('+step ')[-1].strip()} scaled by k0 = {self.k0:.12f}; "
-                f"distances short of the ground's by at most {self.error_m:.2g} m")
-
 
 def _short(text, limit: int = MAX_CRS_TEXT) -> str:
     text = repr(text)
@@ -218,6 +211,9 @@ def local_frame(crs_text, xy, lonlat: bool = False) -> LocalFrame:
     if crs is None or not (crs.is_geographic or crs.is_projected):
         return _linear_frame(crs, finite, crs_text)
     text = str(crs_text)
+    if crs.geodetic_crs is None:
+        raise InputError(f"the CRS {_short(text)} has no geodetic datum, so its x/y cannot be placed on the ground: "
+                         "give a CRS with one (an EPSG code), or no crs for metres in a local frame")
     if crs.is_geographic:
         if len(finite) and not (np.all(np.abs(finite[:, 1]) <= 90) and np.all(np.abs(finite[:, 0]) <= 360)):
             raise InputError(f"coordinates are outside longitude/latitude ranges but the CRS {_short(text)} is geographic: check the crs attribute or --crs")
