@@ -258,8 +258,10 @@ def certify(networks, method, fmt, output, r_IT, r_IS, json_path, quiet, config_
                          "(and run certify per file for GeoJSON)")
     geojson_path, geojson_crs = _geojson_args(kwargs, networks[0])
     _refuse_two_documents(json_path, fmt, output)
+    reports = _report_dir_targets(report_dir, networks)
     _check_outputs([("-o/--output", output), ("--json", json_path), ("--geojson", geojson_path), ("--report", report_path),
-                    ("--sarif", sarif_path), ("--step-summary", summary_path)], [*networks, config_path])
+                    ("--sarif", sarif_path), ("--step-summary", summary_path)]
+                   + [("--report-dir", target) for target in reports.values()], [*networks, config_path])
     outcomes = [_certify_one(path, several, method=method, crs=crs, flags=flags, config_path=config_path, r_IT=r_IT, r_IS=r_IS)
                 for path in networks]
     _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary_path, several)
@@ -274,8 +276,7 @@ def certify(networks, method, fmt, output, r_IT, r_IS, json_path, quiet, config_
 
         write_certificate_report(report_path, cert)
         log.info("wrote %s", report_path)
-    if report_dir:
-        _write_report_dir(report_dir, outcomes)
+    _write_report_dir(reports, outcomes)
     return formats.worst_exit_code(outcomes)
 
 
@@ -334,22 +335,27 @@ def _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary
         log.info("appended the summary to %s", summary_path)
 
 
-def _write_report_dir(report_dir, outcomes) -> None:
-    """One HTML report per certified-or-not network, named after its file (``a/b/net.graphml`` -> ``net.html``;
-    two files of one name get their folders in the name)."""
+def _report_dir_targets(report_dir, networks) -> dict:
+    """``--report-dir DIR``: the report of each network, ``DIR/<name>.html`` (two files of one name get their
+    folders in the name: ``a/b/net.graphml`` -> ``a__b__net.html``). The folder is made here."""
     from pathlib import Path
 
-    from skydesign.report import write_certificate_report
-
+    if not report_dir:
+        return {}
     folder = Path(report_dir)
     folder.mkdir(parents=True, exist_ok=True)
-    checked = [o for o in outcomes if o.certificate is not None]
-    stems = [Path(o.path).stem for o in checked]
-    for o, stem in zip(checked, stems):
-        name = stem if stems.count(stem) == 1 else "__".join(Path(o.path).with_suffix("").parts).lstrip("_.")
-        target = folder / f"{name}.html"
-        write_certificate_report(target, o.certificate)
-        log.info("wrote %s", target)
+    stems = [Path(p).stem for p in networks]
+    return {p: folder / f"{stem if stems.count(stem) == 1 else '__'.join(Path(p).with_suffix('').parts).lstrip('_.')}.html"
+            for p, stem in zip(networks, stems)}
+
+
+def _write_report_dir(reports: dict, outcomes) -> None:
+    from skydesign.report import write_certificate_report
+
+    for o in outcomes:
+        if o.path in reports and o.certificate is not None:
+            write_certificate_report(reports[o.path], o.certificate)
+            log.info("wrote %s", reports[o.path])
 
 
 # --------------------------------------------------------------------------- size

@@ -99,6 +99,10 @@ def test_report_dir_holds_one_report_per_file(nets):
     code, _, err = run("certify", "good.graphml", "bad.graphml", "sub/good.graphml", "--report-dir", "out", cwd=nets)
     assert code == 1, err
     assert sorted(p.name for p in (nets / "out").iterdir()) == ["bad.html", "good.html", "sub__good.html"]
+    shutil.copy(nets / "good.graphml", nets / "net.html")  # a network whose report would land on it
+    before = (nets / "net.html").read_bytes()
+    code, _, err = run("certify", "net.html", "bad.graphml", "--report-dir", ".", cwd=nets)
+    assert code == 2 and "is the input file" in err and (nets / "net.html").read_bytes() == before
 
 
 # --------------------------------------------------------------------------- config file search
