@@ -349,19 +349,22 @@ def outcomes_github(outcomes) -> str:
 
 # --------------------------------------------------------------------------- SARIF 2.1.0
 SARIF_SCHEMA_URI = "https://json.schemastore.org/sarif-2.1.0.json"
-_GRAPHML_ELEMENT = re.compile(r"<(node|edge)\b[^>]*>")
+_GRAPHML_ELEMENT = re.compile(r"<(graph|node|edge)\b[^>]*>")
 _XML_ATTRIBUTE = re.compile(r"""\b(id|source|target)\s*=\s*(?:"([^"]*)"|'([^']*)')""")
 
 
 def graphml_lines(text: str) -> dict:
-    """Line numbers (1-based) of the GraphML elements: ``("node", id)`` and ``("edge", source, target)``."""
+    """Line numbers (1-based) of the GraphML elements: ``("graph",)``, ``("node", id)`` and
+    ``("edge", source, target)`` (both orders)."""
     out: dict = {}
     line, last = 1, 0
     for match in _GRAPHML_ELEMENT.finditer(text):
         attrs = {m.group(1): unescape(m.group(2) if m.group(2) is not None else m.group(3), {"&quot;": '"', "&apos;": "'"})
                  for m in _XML_ATTRIBUTE.finditer(match.group(0))}
         line, last = line + text.count("\n", last, match.start()), match.start()
-        if match.group(1) == "node" and "id" in attrs:
+        if match.group(1) == "graph":
+            out.setdefault(("graph",), line)
+        elif match.group(1) == "node" and "id" in attrs:
             out.setdefault(("node", attrs["id"]), line)
         elif "source" in attrs and "target" in attrs:
             out.setdefault(("edge", attrs["source"], attrs["target"]), line)
@@ -419,8 +422,8 @@ def _sarif_result(v, rule_index: dict, artifact: dict, index: int, lines: dict, 
     physical: dict = {"artifactLocation": {**artifact, "index": index}}
     line = next((lines[(("node",) if kind == "node" else ("edge",)) + ids] for kind, ids in places
                  if (("node",) if kind == "node" else ("edge",)) + ids in lines), None)
-    if line is not None:
-        physical["region"] = {"startLine": line}
+    # GitHub code scanning places a result by its line: the element's, else the graph's, else the first
+    physical["region"] = {"startLine": line if line is not None else lines.get(("graph",), 1)}
     text = f"{v.label}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
     if not decides:
         text = "the paper's condition fails (sufficient, not necessary; the exact check decides): " + text

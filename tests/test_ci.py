@@ -152,6 +152,7 @@ def test_sarif_is_valid_and_has_one_result_per_violation(nets):
         assert rule["id"] == result["ruleId"] and rule["help"]["text"] and rule["shortDescription"]["text"]
         location = result["locations"][0]
         assert location["physicalLocation"]["artifactLocation"]["uri"] == "bad.graphml"
+        assert location["physicalLocation"]["region"]["startLine"] >= 1  # GitHub code scanning needs a line
     p3 = next(r for r in notes if r["ruleId"] == "P3")
     assert [loc["name"] for loc in p3["locations"][0]["logicalLocations"]][:1] == ["h"]
     hub_line = next(i for i, line in enumerate((nets / "bad.graphml").read_text().splitlines(), 1) if '<node id="h"' in line)
