@@ -1,6 +1,7 @@
 """prepare + size on real street graphs: times, verdicts and peak memory (figures, not timed tests).
 
     python benchmarks/bench_cities.py [CITY.graphml ...] [--timeout 600] [--memory-gb 4] [--follow-advice]
+    python benchmarks/bench_cities.py --grid 20 50 100       # synthetic bent-street grids instead
 
 Without files it runs the 20 city centres of ``../shared/data/cities20`` and Helsinki
 (``../shared/data/helsinki_center_drive.graphml``), beside the checkout. Each city runs
@@ -28,6 +29,7 @@ import time
 from pathlib import Path
 
 import networkx as nx
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -38,6 +40,26 @@ def default_cities(shared: Path = SHARED) -> list[Path]:
     files = sorted((shared / "cities20").glob("*.graphml"))
     helsinki = shared / "helsinki_center_drive.graphml"
     return files + ([helsinki] if helsinki.exists() else [])
+
+
+def bent_grid(k: int, block_m: float = 80.0, seed: int = 0) -> nx.MultiDiGraph:
+    """A synthetic street graph: a k x k grid of two-way streets (``block_m`` blocks, junctions
+    jittered by up to 8 m), every street bent by three vertices up to 4 m off its chord; metres."""
+    rng = np.random.default_rng(seed)
+    G = nx.MultiDiGraph(crs="EPSG:3067")
+    xy = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), axis=-1).reshape(-1, 2) * block_m
+    xy = xy + rng.uniform(-8, 8, xy.shape)
+    for n, (x, y) in enumerate(xy):
+        G.add_node(n, x=float(x), y=float(y))
+    for a in range(k * k):
+        i, j = divmod(a, k)
+        ends = ([(a + k, f"street {j}")] if i + 1 < k else []) + ([(a + 1, f"avenue {i}")] if j + 1 < k else [])
+        for b, name in ends:
+            mids = xy[a] + np.outer((0.3, 0.45, 0.7), xy[b] - xy[a]) + rng.uniform(-4, 4, (3, 2))
+            wkt = "LINESTRING (" + ", ".join(f"{x:.3f} {y:.3f}" for x, y in [xy[a], *mids, xy[b]]) + ")"
+            G.add_edge(a, b, geometry=wkt, name=name)
+            G.add_edge(b, a, geometry=wkt, name=name)
+    return G
 
 
 def run_capped(cmd: list[str], timeout_s: float, memory_bytes: int) -> dict:
@@ -155,16 +177,22 @@ def main(argv=None) -> int:
     ap.add_argument("cities", nargs="*", type=Path)
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per command (default 600)")
     ap.add_argument("--shared", type=Path, default=SHARED, help=f"folder of the default cities (default {SHARED})")
+    ap.add_argument("--grid", type=int, nargs="*", default=[], metavar="K",
+                    help="also synthetic K x K grids of bent two-way streets (2 K (K - 1) streets, 4 K (K - 1) directed edges)")
     ap.add_argument("--follow-advice", action="store_true",
                     help="also prepare each city again with the settings size advises, and size it (a second table)")
     ap.add_argument("--memory-gb", type=float, default=4.0, help="address-space cap per command, GB (default 4)")
     args = ap.parse_args(argv)
-    cities = args.cities or default_cities(args.shared)
-    if not cities:
+    cities = args.cities or ([] if args.grid else default_cities(args.shared))
+    if not cities and not args.grid:
         print(f"no cities: give GraphML files, or --shared DIR holding cities20/ (looked in {args.shared})", file=sys.stderr)
         return 2
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        for k in args.grid:
+            path = Path(tmp) / f"grid{k}x{k}.graphml"
+            nx.write_graphml(bent_grid(k), path)
+            cities = [*cities, path]
         for path in cities:
             rows.append(city_row(path, Path(tmp), args.timeout, int(args.memory_gb * 2**30), args.follow_advice))
             r = rows[-1]

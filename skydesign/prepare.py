@@ -775,22 +775,25 @@ def prune_bends(coords_m: np.ndarray, min_length_m: float) -> np.ndarray:
     (k', 2) the vertices kept.
     """
     c = np.asarray(coords_m, dtype=float)
-    while len(c) > 2:
-        seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
-        s = int(np.argmin(seg))
+    if len(c) <= 2 or np.linalg.norm(np.diff(c, axis=0), axis=1).min() >= min_length_m:
+        return c
+    pts = [(float(x), float(y)) for x, y in c]  # short lists: plain floats beat numpy per step
+    while len(pts) > 2:
+        seg = [math.dist(p, q) for p, q in itertools.pairwise(pts)]
+        s = min(range(len(seg)), key=seg.__getitem__)
         if seg[s] >= min_length_m:
             break
-        cands = [i for i in (s, s + 1) if 0 < i < len(c) - 1]
-        c = np.delete(c, min(cands, key=lambda i: _offset_of(c, i)), axis=0)
-    return c
+        cands = [i for i in (s, s + 1) if 0 < i < len(pts) - 1]
+        del pts[min(cands, key=lambda i: _offset_of(pts[i - 1], pts[i], pts[i + 1]))]
+    return np.array(pts)
 
 
-def _offset_of(c: np.ndarray, i: int) -> float:
-    """Distance from vertex ``i`` to the segment joining its two neighbours."""
-    p, q, x = c[i - 1], c[i + 1], c[i]
-    d = q - p
-    t = np.clip(np.dot(x - p, d) / max(float(np.dot(d, d)), SAME_POINT_M**2), 0.0, 1.0)
-    return float(np.linalg.norm(x - (p + t * d)))
+def _offset_of(p: tuple, x: tuple, q: tuple) -> float:
+    """Distance from ``x`` to the segment ``[p, q]``."""
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    t = ((x[0] - p[0]) * dx + (x[1] - p[1]) * dy) / max(dx * dx + dy * dy, SAME_POINT_M**2)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(x[0] - p[0] - t * dx, x[1] - p[1] - t * dy)
 
 
 # --------------------------------------------------------------------------- step 7: close points
