@@ -12,8 +12,13 @@ Every distance a check uses is measured in one plane, the *local frame* of the n
   (``sqrt(ρν) >= b > b²/a`` everywhere). ``k0 = 1 / cosh(x_edge / R)``, with ``x_edge`` the
   farthest node from the central meridian plus `FRAME_BUFFER_M`, so that ``k0 <= k <= 1``
   over the network: a distance in the frame is never longer than on the ground, and shorter by at
-  most ``scale_error · d``, ``scale_error = 1 - k0``. `check_margin` refuses a network whose
-  ``scale_error · span`` exceeds the sizing margin.
+  most ``scale_error · d``, ``scale_error = 1 - k0``. Shorter distances are on the safe side: a
+  clearance found in the frame is one the ground has. The one place where the frame errs the other
+  way is a disk cut out of an airway (the intersection's), drawn with its ground radius where the
+  ground disk's image is ``k`` times smaller: a check can miss a strip of width at most
+  ``scale_error · r_IT``. Rule X adds that to ``r_a`` (`LocalFrame.slack_m`), and `check_margin`
+  refuses a network where it could exceed the sizing margin for any radius a design can have
+  (``r_IT`` is shorter than the longest airway, or C1 fails).
 - A file without a CRS is metres in a local frame already; large values (UTM-sized) are
   re-centred on a rounded origin so that differences keep sub-micrometre resolution. An
   engineering (local) CRS is the same, in its unit.
@@ -87,6 +92,11 @@ class LocalFrame:
     def error_m(self) -> float:
         """Largest amount by which a distance in the frame is short of the ground distance."""
         return self.scale_error * self.span_m
+
+    def slack_m(self, radius_m: float) -> float:
+        """Width of the strip a disk of ground radius ``radius_m``, drawn in the frame, may cover
+        beyond the ground disk's image: ``scale_error · radius_m`` (0 in a linear frame)."""
+        return self.scale_error * float(radius_m)
 
     @cached_property
     def _to_lonlat(self) -> Transformer:
@@ -310,16 +320,18 @@ def refuse_far_heights(z_m: np.ndarray) -> None:
                          "no airway flies there; check the z values and their unit")
 
 
-def check_margin(frame: LocalFrame, margin_m: float) -> None:
-    """Refuse a network whose frame error exceeds what the sizing margin absorbs.
+def check_margin(frame: LocalFrame, margin_m: float, longest_m: float) -> None:
+    """Refuse a network whose frame could err past what the sizing margin absorbs.
 
-    Every distance in the frame is short of the ground's by at most ``frame.error_m``
-    (``scale_error · span``); a strict ``x > b`` sized as ``x >= b + margin`` stays true on the
-    ground only when that error is at most the margin.
+    Distances in the frame are never longer than on the ground. A disk cut out of an airway may
+    cover a strip of width up to ``frame.slack_m(r_IT)`` beyond its ground image, and any design
+    that passes C1 has ``r_IT`` shorter than the longest airway ``longest_m``: a design sized with
+    ``x >= b + margin`` keeps ``x > b`` on the ground when ``frame.slack_m(longest_m) <= margin``.
     """
-    if frame.error_m > margin_m:
+    slack_m = frame.slack_m(longest_m)
+    if slack_m > margin_m:
         raise InputError(
-            f"the network spans {frame.span_m / 1000:.3g} km; the local frame's scale error reaches {frame.error_m:.2g} m, "
-            f"more than the margin {margin_m:g} m: split the network or raise --margin (to at least {frame.error_m:.2g})"
+            f"the network spans {frame.span_m / 1000:.3g} km; over that extent the local frame's scale error "
+            f"({frame.scale_error:.2g}) on an intersection as large as the longest airway ({longest_m:.4g} m) reaches "
+            f"{slack_m:.2g} m, more than the margin {margin_m:g} m: split the network or raise --margin (to at least {slack_m:.2g})"
         )
-

@@ -34,7 +34,7 @@ def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[N
     network = build_network(raw, crs=crs)
     params = resolve_params(flags, config, network.graph_attrs, config_source=str(config_path or "config"))
     try:
-        check_margin(network.frame, params.margin)
+        check_margin(network.frame, params.margin, float(network.length_m.max(initial=0.0)))
     except InputError as err:
         raise InputError([f"{network.source}: {p}" for p in err.problems]) from None
     log.info(

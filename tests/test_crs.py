@@ -142,20 +142,31 @@ def test_lat_lon_only_nodes_are_read_by_size_and_certify(tmp_path):
         build_network(G)
 
 
-def test_a_network_wider_than_the_margin_allows_is_refused_with_the_reason(tmp_path):
-    # two crosses 20 km apart east-west: the frame's scale error over 20.6 km is 3.3 cm
+def _two_crosses(tmp_path, apart_m: float):
     nodes = []
     edges = []
-    for dx in (0.0, 20_000.0):
+    for dx in (0.0, apart_m):
         hub = GEOD.fwd(10.0, 45.0, 90.0, dx)[:2]
         nodes.append(hub)
         for az in (0.0, 90.0, 180.0, 270.0):
             nodes.append(GEOD.fwd(*hub, az, 300.0)[:2])
             edges.append((nodes.index(hub), len(nodes) - 1))
-    path = _write(tmp_path / "wide.graphml", nodes, edges, crs="EPSG:4326")
+    return _write(tmp_path / f"wide{apart_m:.0f}.graphml", nodes, edges, crs="EPSG:4326")
+
+
+def test_a_network_wider_than_the_margin_allows_is_refused_with_the_reason(tmp_path):
+    # two crosses 200 km apart east-west: the frame's scale error 1 - 1/cosh(101.3 km / R) = 1.27e-4 on
+    # an intersection as large as the longest airway (300 m) is 3.8 cm, more than the 1 mm margin
+    path = _two_crosses(tmp_path, 200_000.0)
     code, _, err = _size(path)
-    assert code == 2 and "spans 20.6 km" in err and "more than the margin 0.001 m" in err and "--margin" in err
+    assert code == 2 and "spans 201 km" in err and "reaches 0.038 m" in err and "more than the margin 0.001 m" in err and "--margin" in err
     assert _size(path, "--margin", "0.05")[0] == 0
+
+
+def test_a_city_20_km_wide_is_not_refused(tmp_path):
+    # 20 km apart: 1 - 1/cosh(11.3 km / R) = 1.6e-6, times 300 m = 0.5 mm, within the 1 mm margin
+    path = _two_crosses(tmp_path, 20_000.0)
+    assert _size(path)[0] == 0
 
 
 # --------------------------------------------------------------------------- the frame's bound
