@@ -280,10 +280,15 @@ def paper_checks(design: Design) -> tuple:
 
 
 def x_check(design: Design):
-    """Rule X: every foreign volume pair closer than 2 r_a, with its exact clearance."""
+    """Rule X: every foreign volume pair closer than 2 r_a, with its exact clearance.
+
+    ``clearance > r_a + frame.slack_m(max r_IT)``: in a map frame, the disks cut out of the airways
+    may cover a strip that wide beyond the ground's (`skydesign.crs.LocalFrame.slack_m`; 0 in metres).
+    """
     cl = exact_clearances(design)
     k = len(cl.a)
-    check = Check("X", "clearance", np.full(k, design.params.r_a), cl.clearance, True, cl.a, np.full(k, -1), node2=cl.b)
+    required = design.params.r_a + design.network.frame.slack_m(design.r_IT.max(initial=0.0))
+    check = Check("X", "clearance", np.full(k, required), cl.clearance, True, cl.a, np.full(k, -1), node2=cl.b)
     return check, cl
 
 

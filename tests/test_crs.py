@@ -283,3 +283,24 @@ def test_every_map_gives_the_verdict_and_radii_of_local_metres(network, place, f
         assert np.abs(got.design.r_IS - ref.design.r_IS).max() <= params.margin, target
         same = Design(mapped, params, ref.design.r_IS, ref.design.r_IT, ref.design.h_IT, ref.design.r_AW)
         assert certify(same, "exact").certified == certify(ref.design, "exact").certified, target
+
+
+def test_rule_x_adds_the_frame_slack_of_the_largest_cut_disk_to_r_a():
+    # a cross whose hub is too small: X fails; in a frame with scale error 1e-3 the requirement is
+    # r_a + 1e-3 * max r_IT, by hand
+    from dataclasses import replace as _replace
+
+    from skydesign.certify import x_check
+    from skydesign.crs import LocalFrame
+    from skydesign.design import Design
+
+    net = from_arrays([(0, 0), (300, 0), (0, 300), (-300, 0), (0, -300)], [(0, 1), (0, 2), (0, 3), (0, 4)])
+    params = Params()
+    r_IT = np.array([12.0, 15.0, 15.0, 15.0, 15.0])
+    r_IS = np.full(4, 3.5)
+    h_IT = np.full(5, params.h_AW)
+    flat, _ = x_check(Design(net, params, r_IS, r_IT, h_IT, params.r_AW))
+    mapped = _replace(net, frame=LocalFrame(crs="EPSG:4326", scale_error=1e-3))
+    check, _ = x_check(Design(mapped, params, r_IS, r_IT, h_IT, params.r_AW))
+    assert len(check) and np.all(flat.required == params.r_a)
+    assert np.all(check.required == pytest.approx(params.r_a + 1e-3 * 15.0, abs=1e-12))
