@@ -29,8 +29,8 @@ FLIGHT_SPEEDS = dict(speed_min_mps=0.2, speed_max_mps=0.3)
 FLIGHT_SCALE = 1.7
 FLIGHT_Z = 1.2
 
-KEYS = ("status", "completed", "duration_s", "min_separation_m", "min_separation_cross_m", "collisions",
-        "containment_violations", "throughput_per_min", "mean_travel_time_s", "wall_s")
+KEYS = ("status", "completed", "duration_s", "min_separation_m", "min_separation_cross_m", "min_separation_opposite_m",
+        "collisions", "containment_violations", "lane_violations", "throughput_per_min", "mean_travel_time_s", "wall_s")
 
 
 def fmt(value) -> str:

@@ -447,16 +447,22 @@ def _size_summary(result) -> str:
 @click.option("--duration", "duration_s", type=float, help="simulated seconds (default: until every route ends, bounded)")
 @click.option("--dt", "dt_s", type=float, default=0.05, show_default=True, help="control step (s); sub-steps keep the barrier stable")
 @click.option("--mode", type=click.Choice(["highway", "waypoint"]), default="highway", show_default=True,
-              help="highway: finishing lines; waypoint: train-like lane following (baseline)")
-@click.option("--hub", type=click.Choice(["rotary", "direct"]), default="rotary", show_default=True,
-              help="rotary island through hubs, or direct highway mode (baseline)")
+              help="highway: finishing lines; waypoint: waypoints along the lane, each captured within r_a, in order (baseline)")
+@click.option("--hub", type=click.Choice(["rotary", "rotary-paper", "direct"]), default="rotary", show_default=True,
+              help="rotary island with skydesign's right of way; the paper's rotary island (no right of way); "
+                   "or direct chords through hubs (baseline)")
+@click.option("--rotation", type=click.Choice(["cw", "ccw"]), default="cw", show_default=True,
+              help="rotary islands turn clockwise with left-hand traffic (the paper's) or counter-clockwise, keep right")
+@click.option("--high-priority-share", "high_priority_share", type=float, default=0.0, show_default=True,
+              help="share of UAVs with high priority (they do not yield to the others in the avoidance band)")
 @click.option("--r-it", "r_IT", type=float, help="uniform r_IT (m) for nodes the file gives none")
 @click.option("--r-is", "r_IS", type=float, help="uniform r_IS (m) for airways the file gives none")
 @click.option("--size/--no-size", "size_first", default=False,
               help="size the network (paper method) first instead of flying the geometry stored in it")
 @click.option("--report", "report_path", help="write an HTML report of the run to FILE")
 @_guarded
-def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_first, report_path, json_path, quiet, config_path, crs, **kwargs):
+def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, rotation, high_priority_share, r_IT, r_IS, size_first,
+             report_path, json_path, quiet, config_path, crs, **kwargs):
     """Fly UAVs through a sized NETWORK (exit 0 when every simulation check held, 1 otherwise)."""
     from skydesign import pipeline
     from skydesign.simulate import SwarmSettings
@@ -469,7 +475,15 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_
     net, params, config = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
     r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_path)
     design = pipeline.simulation_design(net, params, size_first=size_first, r_IT=r_IT, r_IS=r_IS)
-    settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub)
+    settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub,
+                             rotation=rotation, high_priority_share=high_priority_share)
+    from skydesign.certify import certify
+    from skydesign.report.render import design_method, uncertified_note
+
+    method = "paper" if size_first else design_method(design)
+    cert = certify(design, method)
+    if not cert.certified:
+        log.warning("simulate: %s", uncertified_note(cert))
     last = [-1.0]
 
     def progress(fraction, message=""):
@@ -486,12 +500,15 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, r_IT, r_IS, size_
     line = (
         f"skydesign simulate {network}: {m['status'].upper()}: {m['completed']}/{m['uavs']} routes completed, "
         f"min separation {metres(m['min_separation_m'])} (between carriageways {metres(m['min_separation_cross_m'])}, "
-        f"r_a = {params.r_a:g} m), {m['collisions']} collisions, {m['containment_violations']} containment violations, "
-        f"{m['duration_s']:.1f} s simulated in {m['wall_s']:.1f} s")
+        f"r_a = {params.r_a:g} m), {m['collisions']} collisions (closer than 2 r_s = {m['collision_distance_m']:.3g} m), "
+        f"{m['containment_violations']} containment and {m['lane_violations']} lane violations, "
+        f"{m['duration_s']:.1f} s simulated in {m['wall_s']:.1f} s"
+        + ("" if cert.certified else f"; over an UNCERTIFIED geometry ({len(cert.violations)} violations, {method} check)"))
     if json_path != "-" or not quiet:
         _out(shown_lines([line]), err=json_path == "-")  # stdout holds the JSON document alone
     data = pipeline.base_json(net, design.params, "simulate", m["status"])
     data["simulation"] = m
+    data["geometry"] = {"method": method, "certified": cert.certified, "violations": len(cert.violations)}
     _emit_json(json_path, data)
     if report_path:
         from skydesign.report import write_simulation_report
@@ -589,13 +606,16 @@ def design(network, method, vertiports_path, corridor_m, coverage_radius_m, maxi
 @click.argument("network", required=False, type=click.Path(dir_okay=False))
 @_param_options
 @click.option("--spec", "spec_path", type=click.Path(dir_okay=False),
-              help="TOML sweep spec (keys network, uavs, spawn_rates_per_s, seeds, modes, hubs, duration_s, dt_s; "
+              help="TOML sweep spec (keys network, uavs, spawn_rates_per_s, seeds, modes, hubs, duration_s, dt_s, rotation, "
+                   "high_priority_share; "
                    "top level or a [sweep] table, whose file's top level may hold the parameters); flags override it")
 @click.option("--uavs", help="traffic levels as UAVs per run, e.g. 10,20,40 (default); with --spawn-rates one count (default 40)")
 @click.option("--spawn-rates", "spawn_rates", help="traffic levels as network-wide departures per second, e.g. 0.2,0.5,1")
 @click.option("--seeds", help="seeds of the traffic, e.g. 0,1,2 or 0-4 (default 0-2)")
 @click.option("--modes", help="flight modes: highway and/or waypoint, e.g. highway,waypoint (default highway)")
-@click.option("--hubs", help="hub modes: rotary and/or direct, e.g. rotary,direct (default rotary)")
+@click.option("--hubs", help="hub modes: rotary, rotary-paper and/or direct, e.g. rotary,direct (default rotary)")
+@click.option("--rotation", help="cw (default, the paper's: clockwise, keep left) or ccw (counter-clockwise, keep right)")
+@click.option("--high-priority-share", "high_priority_share", help="share of UAVs with high priority, e.g. 0.1 (default 0)")
 @click.option("--duration", "duration_s", type=float, help="simulated seconds per run (default: until every route ends, bounded)")
 @click.option("--dt", "dt_s", type=float, help="control step (s); default 0.05")
 @click.option("--workers", type=int, help="local processes (default: the number of CPUs; 1 = in this process)")
@@ -611,7 +631,8 @@ def design(network, method, vertiports_path, corridor_m, coverage_radius_m, maxi
 @click.option("--report", "report_path", help="HTML report (default reports/<stem>.sweep.html)")
 @click.option("--no-report", is_flag=True, help="do not write the HTML report")
 @_guarded
-def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s, dt_s, workers, scheduler, retries,
+def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, high_priority_share, duration_s, dt_s,
+          workers, scheduler, retries,
           scheduler_timeout_s, r_IT, r_IS, size_first, output, report_path, no_report, json_path, quiet, config_path, crs, **kwargs):
     """Capacity study: simulations over traffic levels x seeds x modes, and the flux-density diagram
     (exit 0 when every run's simulation check held, 1 otherwise)."""
@@ -628,7 +649,8 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, duration_s,
             table, has_params = sw.read_spec_file(spec_path)
             config_file = config_path or (spec_path if has_params else None)
         given = {"network": network, "uavs": uavs, "spawn_rates_per_s": spawn_rates, "seeds": seeds, "modes": modes,
-                 "hubs": hubs, "duration_s": duration_s, "dt_s": dt_s}
+                 "hubs": hubs, "duration_s": duration_s, "dt_s": dt_s, "rotation": rotation,
+                 "high_priority_share": high_priority_share}
         spec = sw.spec_from_sources(given, table, source=str(spec_path or "spec"),
                                     base_dir=Path(spec_path).parent if spec_path else None)
     except InputError as exc:

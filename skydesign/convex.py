@@ -140,8 +140,8 @@ def solve(
         node_req.append(("P3", pnode, None))
     turning = np.flatnonzero(network.kind != TERMINATION)
     if len(turning) and params.r_t > 0:
-        add("C4", r_IT[turning] >= params.r_t)
-        node_req.append(("C4", turning, np.full(len(turning), params.r_t)))
+        add("C4", r_IT[turning] >= params.r_t + margin)
+        node_req.append(("C4", turning, np.full(len(turning), params.r_t + margin)))
     tnode, tair = P.level_ends(network)
     sel = P.t_required_nodes(network)
     tnode, tair = tnode[sel], tair[sel]

@@ -92,7 +92,7 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
     node, airway = P.level_ends(net)
     np.maximum.at(lo, node, design.w[airway])
     turning = net.kind != TERMINATION
-    c4 = np.where(turning, p.r_t, 0.0)
+    c4 = np.where(turning, p.r_t + p.margin, 0.0)
     lo_rule[c4 > lo] = "C4"
     lo = np.maximum(lo, c4)
     vnode, vair, vlevel = P.vertical_ends(net)

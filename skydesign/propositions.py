@@ -38,7 +38,7 @@ RULE_TITLES = {
     "C1": "C1: both intersections fit along the airway",
     "C2": "C2: intersections apart",
     "C3": "C3: intersection apart from foreign airways",
-    "C4": "C4: intersection radius at least the turning radius",
+    "C4": "C4 (the r_t term of Proposition 3): intersection radius above the turning radius",
     "T": "T: the intersection holds the airway mouth",
     "V": "V: vertical connector clear of the level airways",
     "X": "X: exact clearance between the volumes",
@@ -185,10 +185,14 @@ def p3_intersection(design: Design) -> Check:
 
 # --------------------------------------------------------------------------- C4, T, V
 def c4_turning(design: Design) -> Check:
-    """C4: UAVs can turn inside every connection and hub: ``r_IT_v >= r_t``."""
+    """C4: UAVs can turn inside every connection and hub: ``r_IT_v > r_t``.
+
+    This is the ``r_t`` term of the paper's Proposition 3, ``r_IT > max(..., r_t)``, strict as P3 is;
+    kept as its own rule so that a failure names the turning radius.
+    """
     nodes = np.flatnonzero(design.network.kind != TERMINATION)
     k = len(nodes)
-    return Check("C4", "r_IT", np.full(k, design.params.r_t), design.r_IT[nodes], False, nodes, _ints(k))
+    return Check("C4", "r_IT", np.full(k, design.params.r_t), design.r_IT[nodes], True, nodes, _ints(k))
 
 
 def level_ends(network: Network):

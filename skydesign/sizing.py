@@ -4,7 +4,7 @@ With ``r_a, r_AW, h_AW, r_t`` fixed every requirement grows with the strip width
 componentwise-least design (geometry.md §4):
 
 1. ``r_IS_e = max(r_a, r_a / sin(θ/2) at each connection end) + margin`` (P1, P4);
-2. ``r_IT_v = max(P3 bound + margin, r_t, w_e, V bound (+ margin))`` (P3, C4, T, V);
+2. ``r_IT_v = max(P3 bound + margin, r_t + margin, w_e, V bound (+ margin))`` (P3, C4, T, V);
 3. ``h_IT_v = h_AW``.
 
 C1–C3 and P2 then only test that least design: if it fails them, no design with these parameters
@@ -132,7 +132,7 @@ def node_radii(network: Network, params: Params, r_IS: np.ndarray, r_AW) -> tupl
     binding = np.full(n, "", dtype=object)
     terms = [
         ("P3", rules.p3_node, P.p3_required(params.r_a, w[rules.p3_j], w[rules.p3_k], D[rules.p3_j], D[rules.p3_k], rules.p3_sin) + params.margin),
-        ("C4", np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t)),
+        ("C4", np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t + params.margin)),
         ("T", rules.t_node, w[rules.t_airway]),
         ("V", rules.v_node, P.v_required(params.r_a, D[rules.v_airway], rules.v_with_level) + np.where(rules.v_with_level, params.margin, 0.0)),
     ]
@@ -197,7 +197,7 @@ class _RadiusAt:
 
     def at(self, nodes: np.ndarray, r_AW: np.ndarray) -> np.ndarray:
         p, r_IS = self.p, self.r_IS
-        out = np.where(self.c4[nodes], p.r_t, 0.0)
+        out = np.where(self.c4[nodes], p.r_t + p.margin, 0.0)
         (s3, (j, k, sin)), (st, (ta,)), (sv, (va, vl)) = self.groups
         q, i = _expand(s3, nodes)
         r = r_AW[q]

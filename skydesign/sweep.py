@@ -48,20 +48,25 @@ WALL_COLUMNS = ("wall_s", "real_time_factor")
 #: The spec columns of the table (what the run was asked to do).
 SPEC_COLUMNS = (("run", int), ("network", str), ("level_kind", str), ("level", float), ("uavs", int),
                 ("spawn_rate_per_s", float), ("seed", int), ("mode", str), ("hub", str),
-                ("max_duration_s", float), ("dt_s", float))
+                ("max_duration_s", float), ("dt_s", float), ("rotation", str), ("high_priority_share", float))
 #: Types of the interface.md simulation keys and the simulator's extras kept in the table.
 _METRIC_TYPES = {"status": str, "uavs": int, "completed": int, "duration_s": float, "min_separation_m": float,
                  "min_separation_cross_m": float, "collisions": int, "containment_violations": int,
                  "throughput_per_min": float, "mean_travel_time_s": float, "steps": int, "wall_s": float}
-EXTRA_METRICS = (("mean_wait_s", float), ("collision_distance_m", float), ("r_a_m", float), ("real_time_factor", float))
+EXTRA_METRICS = (("mean_wait_s", float), ("collision_distance_m", float), ("r_a_m", float), ("real_time_factor", float),
+                 ("lane_violations", int), ("lane_excursion_max_m", float), ("min_separation_opposite_m", float),
+                 ("high_priority_uavs", int), ("mean_travel_time_high_priority_s", float),
+                 ("mean_travel_time_other_s", float))
 #: The fundamental-diagram measures (see the module docstring).
 FLOW_COLUMNS = (("carriageway_km", float), ("mean_in_flight", float), ("density_per_km", float),
                 ("mean_speed_mps", float))
 
-SPEC_KEYS = ("network", "uavs", "spawn_rates_per_s", "seeds", "modes", "hubs", "duration_s", "dt_s")
+SPEC_KEYS = ("network", "uavs", "spawn_rates_per_s", "seeds", "modes", "hubs", "duration_s", "dt_s", "rotation",
+             "high_priority_share")
 #: The command-line flag of each spec key (for messages).
 FLAGS = {"network": "NETWORK", "uavs": "--uavs", "spawn_rates_per_s": "--spawn-rates", "seeds": "--seeds",
-         "modes": "--modes", "hubs": "--hubs", "duration_s": "--duration", "dt_s": "--dt"}
+         "modes": "--modes", "hubs": "--hubs", "duration_s": "--duration", "dt_s": "--dt", "rotation": "--rotation",
+         "high_priority_share": "--high-priority-share"}
 
 
 def columns() -> tuple[tuple[str, type], ...]:
@@ -97,9 +102,11 @@ class SweepSpec:
     seeds : seeds of the traffic; one ``numpy.random.default_rng(seed)`` per run, so the flight
         modes of one (level, seed) fly the same routes, departures and speeds.
     modes : ``highway`` and/or ``waypoint``.
-    hubs : ``rotary`` and/or ``direct``.
+    hubs : ``rotary``, ``rotary-paper`` and/or ``direct``.
     duration_s : simulated time per run; None = until every route ends (bounded by the simulator).
     dt_s : control step of the simulator.
+    rotation : ``cw`` (the paper's, keep left) or ``ccw`` (keep right), for every run.
+    high_priority_share : share of UAVs drawn with high priority (0 = all equal), for every run.
     """
 
     network: str = ""
@@ -110,6 +117,8 @@ class SweepSpec:
     hubs: tuple = ("rotary",)
     duration_s: float | None = None
     dt_s: float = 0.05
+    rotation: str = "cw"
+    high_priority_share: float = 0.0
 
     @property
     def level_kind(self) -> str:
@@ -191,7 +200,8 @@ class SweepSpec:
                             uavs=int(level) if rate is None else int(self.uavs[0]), spawn_rate_per_s=rate,
                             seed=int(seed), mode=str(mode), hub=str(hub),
                             max_duration_s=None if self.duration_s is None else float(self.duration_s),
-                            dt_s=float(self.dt_s)))
+                            dt_s=float(self.dt_s), rotation=str(self.rotation),
+                            high_priority_share=float(self.high_priority_share)))
         return tuple(out)
 
     def to_dict(self) -> dict:
@@ -215,6 +225,8 @@ class SweepTask:
     hub: str
     max_duration_s: float | None
     dt_s: float
+    rotation: str = "cw"
+    high_priority_share: float = 0.0
 
     @property
     def label(self) -> str:
@@ -225,6 +237,7 @@ class SweepTask:
         """The simulator's settings of this run (no trajectory kept: a sweep needs the metrics)."""
         return SwarmSettings(uavs=self.uavs, seed=self.seed, duration_s=self.max_duration_s, dt_s=self.dt_s,
                              mode=self.mode, hub=self.hub, spawn_rate_per_s=self.spawn_rate_per_s,
+                             rotation=self.rotation, high_priority_share=self.high_priority_share,
                              record_trajectory=False)
 
 
@@ -619,8 +632,21 @@ def summary_text(result: SweepResult, source: str) -> str:
         if r["status"] != "pass":
             lines.append(f"  fail: run {r['run']} ({r['uavs']} UAVs, seed {r['seed']}, {r['mode']}/{r['hub']}): "
                          f"{r['completed']}/{r['uavs']} completed, {r['collisions']} collisions, "
-                         f"{r['containment_violations']} containment violations")
+                         f"{r['containment_violations']} containment and {r.get('lane_violations') or 0} lane violations"
+                         + _below_r_a(r))
     return "\n".join(lines) + "\n"
+
+
+def _below_r_a(row: dict) -> str:
+    """``, ... below r_a`` for a run whose cross-carriageway or opposite-direction clearance failed."""
+    r_a = row.get("r_a_m")
+    out = ""
+    for key, what in (("min_separation_cross_m", "between carriageways"),
+                      ("min_separation_opposite_m", "opposite directions in intersections")):
+        value = row.get(key)
+        if value is not None and r_a is not None and value <= r_a:
+            out += f", {value:.3f} m {what} (r_a = {r_a:g} m)"
+    return out
 
 
 # --------------------------------------------------------------------------- building a spec from flags and TOML
@@ -728,6 +754,8 @@ def spec_from_sources(flags: dict | None = None, table: dict | None = None, sour
                     values[key] = parsed
             elif key in ("modes", "hubs"):
                 values[key] = tuple(str(v) for v in _split(raw))
+            elif key == "rotation":
+                values[key] = str(raw)
             else:
                 parsed = _parse_number(raw, key, where, problems)
                 if parsed is not None:

@@ -210,3 +210,22 @@ def test_simulate_size_first_refuses_an_infeasible_network():
     assert code == 2
     assert "is infeasible with these parameters" in err and "run skydesign size to see why" in err
     assert "Traceback" not in err
+
+
+def test_simulate_reads_the_method_from_the_file_and_flags_an_uncertified_geometry(tmp_path):
+    """Issue 16: the flight over a file sized with --method exact is judged by the exact check (the
+    file's graph attribute), and a flight over radii that do not certify says so (stdout, stderr, JSON)."""
+    net = write_graphml(tmp_path / "hub.graphml", HUB, HUB_EDGES)
+    sized = tmp_path / "hub.sized.graphml"
+    code, _, err = run("size", net, "--method", "exact", "-o", sized, "--no-report", "-q")
+    assert code == 0, err
+    code, out, err = run("simulate", sized, "--uavs", "2", "--json", "-")
+    data = json.loads(out)
+    assert data["geometry"] == {"method": "exact", "certified": True, "violations": 0}
+    assert "UNCERTIFIED" not in err and "uncertified" not in err
+    code, out, err = run("simulate", net, "--r-it", "12", "--r-is", "3.1", "--uavs", "2", "--json", "-")
+    data = json.loads(out)  # the summary line goes to stderr when stdout holds the JSON
+    assert data["geometry"]["certified"] is False and data["geometry"]["violations"] > 0
+    assert "over an UNCERTIFIED geometry" in err
+    assert "The flight is over an uncertified geometry" in err
+    assert "closer than 2 r_s = 2 m" in err

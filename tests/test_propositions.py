@@ -112,6 +112,22 @@ def test_c4_turning_radius():
     assert list(check.node) == [0] and not check.passed[0]
 
 
+def test_c4_is_the_strict_r_t_term_of_p3():
+    """The paper's P3 is r_IT > max(..., r_t): r_IT equal to r_t fails, and sizing with a binding r_t
+    gives r_t + margin, which certifies."""
+    from skydesign.certify import certify
+    from skydesign.sizing import size
+
+    params = Params(r_t=60.0)
+    assert not P.c4_turning(_design(star([0, 90, 180]), params, r_IT=60.0)).passed[0]
+    assert P.c4_turning(_design(star([0, 90, 180]), params, r_IT=60.0 + params.margin)).passed[0]
+    assert "r_t term of Proposition 3" in P.RULE_TITLES["C4"]
+    result = size(star([0, 90, 180], length=400.0), params)
+    assert result.feasible
+    assert result.design.r_IT[0] == pytest.approx(60.0 + params.margin, abs=1e-12)
+    assert certify(result.design, "paper").certified
+
+
 def test_t_mouth_at_terminations(params):
     d = _design(from_arrays([(0, 0), (100, 0)], [(0, 1)]), params, r_IT=10.0, r_IS=3.1)
     check = P.t_mouth(d)

@@ -135,16 +135,20 @@ def test_one_uav_reaches_finishing_line_at_its_speed(straight):
     assert np.allclose(pos[ok, 1], pos[ok, 1][0]) and np.allclose(pos[ok, 2], 0)  # no lateral drift
 
 
-def test_head_on_in_opposite_carriageways_never_interact(straight):
+@pytest.mark.parametrize("rotation, side", [("cw", 1.0), ("ccw", -1.0)])
+def test_head_on_in_opposite_carriageways_never_interact(straight, rotation, side):
+    """Each UAV on its lane centre: left of its direction with the paper's clockwise rotation, right
+    with counter-clockwise (the default became clockwise with issue 16)."""
     v = 7.0
-    single = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(v,)))
-    pair = simulate(straight, SwarmSettings(uavs=2, routes=(("0", "1"), ("1", "0")), speeds_mps=(v, v), sample_hz=20))
+    single = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(v,), rotation=rotation))
+    pair = simulate(straight, SwarmSettings(uavs=2, routes=(("0", "1"), ("1", "0")), speeds_mps=(v, v), sample_hz=20,
+                                            rotation=rotation))
     assert pair.metrics["status"] == "pass"
     assert np.allclose(pair.traffic["arrive_s"], single.traffic["arrive_s"][0])
     pos = pair.series["positions"]
     c = straight.r_IS[0] / 2 + straight.r_AW[0] / 2
     both = np.all(np.isfinite(pos[:, :, 0]), axis=1)
-    assert np.allclose(pos[both, 0, 1], -c) and np.allclose(pos[both, 1, 1], c)  # each on its lane centre
+    assert np.allclose(pos[both, 0, 1], side * c) and np.allclose(pos[both, 1, 1], -side * c)  # each on its lane centre
     gaps = np.linalg.norm(pos[both, 0] - pos[both, 1], axis=1)
     assert gaps.min() >= 2 * c - 1e-6 > R_A
 
@@ -233,7 +237,7 @@ def _head_on(kernel, lag_on, offset_m, speed_mps=10.0, l_per_s=3.5, time_s=3.0):
     wq = vm[:1] * float(lag_on)
     a = math.exp(-l_per_s * dts)
     consts = np.array([l_per_s, dts, a, (1.0 - a) / l_per_s, r_s, r_a, 2 * r_s + 0.5 * (r_a - 2 * r_s), 0.5,
-                       0.5 / dts, 2 * r_s + 0.25 * (r_a - 2 * r_s)])
+                       0.5 / dts, 2 * r_s + 0.25 * (r_a - 2 * r_s), r_a, 1.0])
     d_p = d_xi = np.inf
     for _ in range(int(round(time_s / dts))):
         kernel(p, v, np.ones(n, dtype=bool), np.full(n, STRAIGHT, dtype=np.int8), z3, t.copy(), nr.copy(),
@@ -300,31 +304,35 @@ def test_a_uav_that_gives_way_does_not_press_on():
 
 
 # ----------------------------------------------------------------------------- rotary island
-def test_rotary_exit_at_the_right_airway_for_every_mouth(star):
-    """For every (in, out) pair of a five-arm hub: circulate counter-clockwise, leave into the right
-    carriageway of the right airway, arrive at the right airport."""
+@pytest.mark.parametrize("rotation", ["cw", "ccw"])
+def test_rotary_exit_at_the_right_airway_for_every_mouth(star, rotation):
+    """For every (in, out) pair of a five-arm hub: circulate in the rotation's sense, leave into the
+    right carriageway (keep left clockwise, right counter-clockwise) of the right airway, arrive at
+    the right airport. (Clockwise is the default since issue 16: the paper's sense.)"""
     net = star.network
     routes = [(str(a), "0", str(b)) for a in range(1, 6) for b in range(1, 6) if a != b]
     sim = simulate(star, SwarmSettings(uavs=len(routes), routes=tuple(routes), speeds_mps=(6.0,) * len(routes),
-                                       spawn_times_s=tuple(40.0 * k for k in range(len(routes))), sample_hz=20))
+                                       spawn_times_s=tuple(40.0 * k for k in range(len(routes))), sample_hz=20,
+                                       rotation=rotation))
     assert sim.metrics["status"] == "pass"
     pos, modes = sim.series["positions"], sim.series["modes"]
-    builder = LegBuilder(star)
+    builder = LegBuilder(star, rotation=rotation)
+    sense = 1.0 if rotation == "ccw" else -1.0
     for k, (a, _, b) in enumerate(routes):
         ring = np.flatnonzero(modes[:, k] == ROTARY)
         assert len(ring) > 0
-        ang = np.unwrap(np.arctan2(pos[ring, k, 1], pos[ring, k, 0]))
-        assert np.all(np.diff(ang) > 0)  # counter-clockwise all the way
+        ang = sense * np.unwrap(np.arctan2(pos[ring, k, 1], pos[ring, k, 0]))
+        assert np.all(np.diff(ang) > 0)  # in the rotation's sense all the way
         after = pos[ring[-1] + 1, k]
         e, d = builder.pair_to_airway[(0, net.index[b])]
         _, _, A, t, n, _, _ = builder.frame(e, d)
         lateral = (after - A) @ n
         assert (after - A) @ t > 0
         assert star.r_IS[e] / 2 <= lateral <= star.r_IS[e] / 2 + star.r_AW[e]
-        # the sweep is the counter-clockwise angle from the entry mouth to the exit mouth
+        # the sweep is the angle in the rotation's sense from the entry mouth to the exit mouth
         u_in = net.xyz[net.index[a]] / np.linalg.norm(net.xyz[net.index[a]])
         u_out = net.xyz[net.index[b]] / np.linalg.norm(net.xyz[net.index[b]])
-        ccw = (math.atan2(u_out[1], u_out[0]) - math.atan2(u_in[1], u_in[0])) % (2 * math.pi)
+        ccw = sense * (math.atan2(u_out[1], u_out[0]) - math.atan2(u_in[1], u_in[0])) % (2 * math.pi)
         assert abs((ang[-1] - ang[0]) - ccw) < math.radians(35)
 
 
@@ -489,3 +497,131 @@ def test_compiled_kernel_gives_the_same_numbers(small_city, monkeypatch, mode, h
     assert strip(a.metrics) == strip(b.metrics)
     assert np.array_equal(a.series["positions"], b.series["positions"], equal_nan=True)
     assert np.array_equal(a.traffic["arrive_s"], b.traffic["arrive_s"], equal_nan=True)
+
+
+# ----------------------------------------------------------------------------- issue 16: metrics that can fail
+def _leg_fields(builder, legs_idx):
+    legs = builder.table()
+    F = {k: getattr(legs, k)[legs_idx] for k in ("kind", "A", "t", "n", "b", "lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R",
+                                                 "cw", "cw_in", "cw_out", "node", "s_lo", "s_hi", "opposed")}
+    F["prev"] = np.full(len(legs_idx), -1)
+    return F, legs
+
+
+@pytest.mark.parametrize("rotation, side", [("cw", 1.0), ("ccw", -1.0)])
+def test_lane_check_refuses_the_isolation_strip_and_the_opposite_carriageway(straight, rotation, side):
+    """The volume test accepts a UAV anywhere in its airway's cuboid; the lane test only in its own
+    carriageway: lateral offset r_IS/2 .. r_IS/2 + r_AW on the keep side (left clockwise)."""
+    from skydesign.simulate.metrics import Volumes
+
+    builder = LegBuilder(straight, rotation=rotation)
+    leg = builder.airway_leg(0, 0, "term")  # 0 -> 1, along +x
+    half, width = straight.r_IS[0] / 2, straight.r_AW[0]
+    y = np.array([half + width / 2, half + 1e-6, half / 2, -(half + width / 2), half + width + 0.5])
+    p = np.column_stack([np.full(5, 100.0), side * y, np.zeros(5)])
+    F, legs = _leg_fields(builder, np.full(5, leg))
+    vol = Volumes.of(straight)
+    live = np.ones(5, dtype=bool)
+    off, depth = vol.out_of_lane(p, live, F, legs, builder.hand)
+    assert off.tolist() == [False, False, True, True, True]
+    assert depth == pytest.approx(half + width / 2 + half)  # the opposite lane centre: r_IS/2 + r_AW/2 past the curb
+    inside = ~vol.outside(p, live, F["cw"] * 0, np.full(5, -1), np.full(5, -1), np.full(5, -1))
+    assert inside.tolist() == [True, True, True, True, False]  # the cuboid holds the strip and the other lane
+
+
+def _connection(theta_deg, arm_m=150.0):
+    t = math.radians(theta_deg)
+    xyz = [[arm_m, 0, 0], [0, 0, 0], [arm_m * math.cos(t), arm_m * math.sin(t), 0]]
+    return from_arrays(xyz, [[0, 1], [1, 2]])
+
+
+def test_opposite_clearance_sees_a_connection_that_breaks_proposition_4():
+    """At a 60 degree connection P4 needs r_IS > r_a / sin 30 = 6 m; with r_IS = 3.001 m (P1 only) the
+    two chords are r_IS sin 30 = 1.5 m apart, and UAVs on 2 m wide lanes pass about
+    (r_IS + r_AW) sin 30 = 2.5 m apart (4 m with P4's strip). Two UAVs meeting there: the
+    opposite-direction clearance sees it (below r_a, fail) where the cross-carriageway check, blind
+    inside cylinders, does not."""
+    from dataclasses import replace
+
+    routes = (("0", "1", "2"), ("2", "1", "0"))
+    settings = SwarmSettings(uavs=2, routes=routes, speeds_mps=(7.0, 7.0))
+    good = size(_connection(60.0), Params(r_AW=2.0)).design
+    assert good.r_IS.min() > 6.0
+    ok = simulate(good, settings).metrics
+    assert ok["collisions"] == 0 and ok["completed"] == 2
+    assert ok["min_separation_opposite_m"] is None or ok["min_separation_opposite_m"] > R_A
+    bad = replace(good, r_IS=np.full(2, 3.001))
+    m = simulate(bad, settings).metrics
+    assert m["min_separation_opposite_m"] is not None and m["min_separation_opposite_m"] < R_A
+    assert m["min_separation_cross_m"] is None
+    assert m["status"] == "fail"
+
+
+def test_mirrored_network_with_the_other_rotation_flies_mirrored(star):
+    """Clockwise with left-hand traffic is the mirror image of counter-clockwise with right-hand
+    traffic: the star mirrored in x = 0 and flown ccw gives the cw trajectories mirrored (to rounding:
+    the neighbour pairs come in another order) and the same metrics."""
+    net = star.network
+    mirrored = size(from_arrays(net.xyz * [-1.0, 1.0, 1.0], net.edges, node_ids=list(net.node_ids)), Params()).design
+    routes = (("1", "0", "3"), ("3", "0", "1"), ("2", "0", "4"), ("4", "0", "5"), ("5", "0", "2"))
+    common = {"uavs": 5, "routes": routes, "speeds_mps": (6.0, 7.0, 8.0, 9.0, 10.0), "sample_hz": 10}
+    a = simulate(star, SwarmSettings(rotation="cw", **common))
+    b = simulate(mirrored, SwarmSettings(rotation="ccw", **common))
+    pa, pb = a.series["positions"], b.series["positions"] * np.array([-1.0, 1.0, 1.0], dtype=np.float32)
+    assert pa.shape == pb.shape
+    assert np.allclose(pa, pb, atol=1e-4, equal_nan=True)
+    for key in ("status", "completed", "collisions", "containment_violations", "lane_violations"):
+        assert a.metrics[key] == b.metrics[key]
+    assert a.metrics["min_separation_m"] == pytest.approx(b.metrics["min_separation_m"], abs=1e-6)
+    assert a.metrics["mean_travel_time_s"] == pytest.approx(b.metrics["mean_travel_time_s"], abs=1e-6)
+
+
+def test_waypoints_along_the_lane_are_captured_in_order(straight):
+    """Waypoint mode: the lane centre carries a waypoint every 10 r_a (from the mouth to the finishing
+    line); a UAV reaches each one within r_a, in order, and only then heads for the next."""
+    builder = LegBuilder(straight, rotation="cw", waypoint_spacing_m=10 * R_A)
+    legs_idx = builder.route_legs(np.array([0, 1]))
+    legs = builder.table()
+    wp = legs.wp[legs_idx]
+    first = builder.airway_leg(0, 0, "term")
+    span = legs.s_end[first] - legs.s_lo[first]
+    assert len(legs_idx) == round(span / (10 * R_A))
+    assert np.allclose(np.diff(wp[:, 0]), span / len(legs_idx))
+    c = straight.r_IS[0] / 2 + straight.r_AW[0] / 2
+    assert np.allclose(wp[:, 1], c)  # on the lane centre, keep left
+    sim = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(8.0,), mode="waypoint",
+                                           sample_hz=20))
+    assert sim.metrics["status"] == "pass"
+    pos = sim.series["positions"][:, 0]
+    pos = pos[np.isfinite(pos[:, 0])]
+    d = np.linalg.norm(pos[:, None, :] - wp[None, :, :], axis=2)
+    closest = d.argmin(axis=0)
+    assert np.all(d.min(axis=0) <= R_A + 8.0 / 20)  # within r_a (plus one sample's flight)
+    assert np.all(np.diff(closest) > 0)  # in order
+
+
+def test_high_priority_share_draws_two_classes_and_keeps_the_traffic(star):
+    base = simulate(star, SwarmSettings(uavs=30, seed=4, spawn_rate_per_s=1.0))
+    prio = simulate(star, SwarmSettings(uavs=30, seed=4, spawn_rate_per_s=1.0, high_priority_share=0.1))
+    assert base.traffic["routes"] == prio.traffic["routes"]
+    assert np.array_equal(base.traffic["speed_max_mps"], prio.traffic["speed_max_mps"])
+    high = prio.traffic["priority"] == 1
+    assert set(np.unique(prio.traffic["priority"])) <= {0, 1} and 0 < high.sum() < 30
+    m = prio.metrics
+    travel = prio.traffic["arrive_s"] - prio.traffic["spawn_s"]
+    assert m["high_priority_uavs"] == int(high.sum())
+    assert m["mean_travel_time_high_priority_s"] == pytest.approx(np.nanmean(travel[high]))
+    assert m["mean_travel_time_other_s"] == pytest.approx(np.nanmean(travel[~high]))
+
+
+def test_paper_rotary_flies_the_ring_without_right_of_way(star, monkeypatch):
+    """``rotary-paper`` flies the same ring as ``rotary`` but never asks the local right of way."""
+    from skydesign.simulate import swarm
+
+    calls = []
+    monkeypatch.setattr(swarm, "right_of_way", lambda F, p: calls.append(1) or np.zeros(len(p), dtype=np.int64))
+    routes = (("1", "0", "3"),)
+    sim = simulate(star, SwarmSettings(uavs=1, routes=routes, hub="rotary-paper"))
+    assert sim.metrics["status"] == "pass" and np.any(sim.series["modes"] == ROTARY) and not calls
+    simulate(star, SwarmSettings(uavs=1, routes=routes, hub="rotary"))
+    assert calls

@@ -323,8 +323,12 @@ def simulation_context(sim, design) -> dict | None:
     labels = {
         "status": "verdict", "uavs": "UAVs", "completed": "completed their route", "duration_s": "simulated time (s)",
         "min_separation_m": "min separation, any two UAVs (m)",
-        "min_separation_cross_m": "min separation, different carriageways (m)", "collisions": "collisions (closer than r_a)",
-        "containment_violations": "containment violations", "throughput_per_min": "throughput (UAVs / min)",
+        "min_separation_cross_m": "min separation, different carriageways (m; the geometry guarantees more than r_a)",
+        "collisions": "collisions (two UAVs closer than 2 r_s)",
+        "containment_violations": "containment violations (outside every volume)",
+        "lane_violations": "lane violations (outside its own carriageway or chord)",
+        "min_separation_opposite_m": "min separation, opposite directions inside intersections (m; more than r_a)",
+        "throughput_per_min": "throughput (UAVs / min)",
         "mean_travel_time_s": "mean travel time (s)", "steps": "steps", "wall_s": "wall time (s)",
     }
     for key, value in metrics.items():
@@ -356,9 +360,11 @@ def _simulation_sentence(metrics: dict, r_a: float) -> str:
     if sep is not None:
         coll = metrics.get("collision_distance_m")
         parts.append(f"the closest two UAVs came {float(sep):.3f} m apart"
-                     + (f" (a collision is closer than {float(coll):g} m)" if coll is not None else ""))
+                     + (f" (a collision is two UAVs closer than 2 r_s = {float(coll):g} m, the distance the controller "
+                        "keeps inside one carriageway)" if coll is not None else ""))
     if cross is not None:
-        parts.append(f"UAVs in different carriageways came {float(cross):.3f} m apart (they must stay more than r_a = {r_a:g} m apart)")
+        parts.append(f"UAVs in different carriageways came {float(cross):.3f} m apart (the geometry guarantees more "
+                     f"than r_a = {r_a:g} m between carriageways)")
     elif "min_separation_cross_m" in metrics:
         radius = metrics.get("search_radius_m")
         parts.append("UAVs in different carriageways never came within "
@@ -367,6 +373,12 @@ def _simulation_sentence(metrics: dict, r_a: float) -> str:
         parts.append(f"{metrics['collisions']} collision(s)")
     if metrics.get("containment_violations") is not None:
         parts.append(f"{metrics['containment_violations']} containment violation(s)")
+    if metrics.get("lane_violations") is not None:
+        parts.append(f"{metrics['lane_violations']} UAV(s) left their own carriageway or chord")
+    opposite = metrics.get("min_separation_opposite_m")
+    if opposite is not None:
+        parts.append(f"opposite directions inside intersections came {float(opposite):.3f} m apart (more than "
+                     f"r_a = {r_a:g} m required)")
     if metrics.get("throughput_per_min") is not None:
         parts.append(f"throughput {float(metrics['throughput_per_min']):.3g} UAVs/min")
     return head + (": " + "; ".join(parts) if parts else "") + "."
@@ -583,15 +595,31 @@ def write_certificate_report(path, cert) -> None:
 def simulation_report_context(design, sim_result, now=None) -> dict:
     from skydesign.certify import certify
 
-    cert = certify(design, "paper")
+    method = design_method(design)
+    cert = certify(design, method)
     sim = simulation_context(sim_result, design)
     status = (sim or {}).get("metrics", {}).get("status", "pass" if sim and sim["ok"] else "fail")
     ctx = certificate_context(cert, now)
-    ctx.update(_head(design, "paper", status, "simulation", now))
-    ctx.update(kind="simulation", simulation=sim,
-               sentence=sim["sentence"] if sim else "No simulation result.")
+    ctx.update(_head(design, method, status, "simulation", now))
+    sentence = sim["sentence"] if sim else "No simulation result."
+    if not cert.certified:
+        sentence = uncertified_note(cert) + " " + sentence
+    ctx.update(kind="simulation", simulation=sim, sentence=sentence)
     ctx["data"] = {"map": ctx["data"]["map"], "replay": sim["replay"] if sim else None}
     return ctx
+
+
+def design_method(design) -> str:
+    """The method a design file was sized with (graph attribute ``method``), else ``both``."""
+    method = str(design.network.graph_attrs.get("method", "")).strip().lower()
+    return method if method in ("paper", "exact") else "both"
+
+
+def uncertified_note(cert) -> str:
+    """The warning that a simulation flew over a geometry that does not certify."""
+    return (f"The flight is over an uncertified geometry ({len(cert.violations)} violation(s) by the {cert.method} "
+            "check): the separation between carriageways is not guaranteed there, and the simulation verdict "
+            "covers only the traffic that was flown.")
 
 
 def render_simulation_html(design, sim_result, now=None) -> str:

@@ -72,6 +72,8 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     share = consts[7]
     rate = consts[8]
     r_lag = consts[9]
+    r_cap = consts[10]
+    hand = consts[11]
     n = p.shape[0]
     xi = np.empty((n, 3))
     u = np.empty((n, 3))
@@ -87,8 +89,8 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             r = max(math.sqrt(r0 * r0 + r1 * r1), _FLOOR)
             e0 = r0 / r
             e1 = r1 / r
-            T[i, 0] = -e1
-            T[i, 1] = e0
+            T[i, 0] = -e1 * hand
+            T[i, 1] = e0 * hand
             T[i, 2] = 0.0
             Nn[i, 0] = e0
             Nn[i, 1] = e1
@@ -282,13 +284,13 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             ahead = q0 * exit_t[i, 0] + q1 * exit_t[i, 1] + q2 * exit_t[i, 2] > 0
             lat = q0 * exit_n[i, 0] + q1 * exit_n[i, 1] + q2 * exit_n[i, 2]
             f = ahead and lat >= exit_lo[i] and lat <= exit_hi[i]
+        elif waypoint:
+            e0 = p0 - wp[i, 0]
+            e1 = p1 - wp[i, 1]
+            e2 = p2 - wp[i, 2]
+            f = e0 * e0 + e1 * e1 + e2 * e2 <= r_cap * r_cap
         else:
             f = sp[i] >= s_end[i]
-            if waypoint and not f:
-                e0 = xi[i, 0] - A[i, 0]
-                e1 = xi[i, 1] - A[i, 1]
-                e2 = xi[i, 2] - A[i, 2]
-                f = e0 * T[i, 0] + e1 * T[i, 1] + e2 * T[i, 2] >= s_end[i]
         fin[i] = f and live[i]
     # ---- separations on true positions
     step_min = np.inf

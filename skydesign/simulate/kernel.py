@@ -20,7 +20,9 @@ rewritten in place on rotary legs); ``vm, vl, ck`` (n,) maximum speed, speed of 
 pairs ``IX, JX`` on filtered positions with their gains ``wf_i, wf_j`` (full band) and ``wn_i,
 wn_j`` (inner band up to ``r_near``); the separation pairs ``IP, JP`` on true positions with the
 gains ``wq_i, wq_j`` of the lag barrier (`control.lag_barrier`, band up to ``r_lag``);
-``consts = (l, dt_sub, a_zoh, b_zoh, r_s, r_a, r_near, side_share, midline_rate, r_lag)``; ``waypoint``;
+``consts = (l, dt_sub, a_zoh, b_zoh, r_s, r_a, r_near, side_share, midline_rate, r_lag, r_capture, hand)``
+(``r_capture``: a waypoint is reached within it; ``hand``: +1 rings turn counter-clockwise, -1
+clockwise); ``waypoint``;
 and the outputs ``fin`` (n,) bool and ``hit`` (len(IP),) bool (pair closer than ``2 r_s``).
 They return ``(step_min, step_cross)``: the smallest separation of a live pair (and of a live pair
 in different carriageways) among the distances ``<= r_a``, ``inf`` if none.
@@ -47,7 +49,7 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
                   IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
     """The reference sub-step (see the module docstring for the arguments)."""
-    lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, share, rate, r_lag = (float(c) for c in consts)
+    lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, share, rate, r_lag, r_cap, hand = (float(c) for c in consts)
     ring = kind == RING
     any_ring = bool(ring.any())
     xi = p + v / lrate
@@ -56,7 +58,7 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         rr = rel[ring, :2]
         r = np.maximum(np.sqrt(rr[:, 0] * rr[:, 0] + rr[:, 1] * rr[:, 1]), NORM_FLOOR_M)
         er = rr / r[:, None]
-        T[ring] = np.column_stack([-er[:, 1], er[:, 0], np.zeros(len(r))])
+        T[ring] = np.column_stack([-er[:, 1] * hand, er[:, 0] * hand, np.zeros(len(r))])
         Nn[ring] = np.column_stack([er, np.zeros(len(r))])
     u = curb_terms(rel, Nn, B, lat_lo, lat_hi, b_lo, b_hi, ck, r_s, r_a, rate)
     cyl = np.isfinite(cyl_R)
@@ -100,9 +102,11 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         cross = in_cw[IP] & in_cw[JP] & (cw[IP] != cw[JP])
         if np.any(cross):
             step_cross = float(dist[cross].min())
-    f = ~ring & (sp >= s_end)
-    if waypoint:
-        f |= ~ring & (dot3(xi - A, T) >= s_end)
+    if waypoint:  # a waypoint is reached when the UAV is within r_capture of it
+        dw = p - wp
+        f = ~ring & (dot3(dw, dw) <= r_cap * r_cap)
+    else:  # a finishing line is reached when the UAV crosses it
+        f = ~ring & (sp >= s_end)
     if any_ring:
         relp = p[ring] - A[ring]
         ahead = dot3(relp, exit_t[ring]) > 0

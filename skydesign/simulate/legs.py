@@ -2,8 +2,10 @@
 
 A route (node sequence) becomes a sequence of legs:
 
-* an **airway leg** per airway: the carriageway of the direction of travel (right of the direction,
-  lateral offsets ``[r_IS/2, r_IS/2 + r_AW]``, height ``h_AW``), ending at its finishing line;
+* an **airway leg** per airway: the carriageway of the direction of travel (on the keep side of the
+  direction: left with clockwise rotation, right with counter-clockwise; lateral offsets
+  ``[r_IS/2, r_IS/2 + r_AW]``, height ``h_AW``), ending at its finishing line; in waypoint mode, a
+  chain of legs on that carriageway, one per waypoint along the lane centre;
 * a **transit leg** per node passed, by the kind of node and the hub mode:
 
   - *strip chord* (connections, and hubs in ``direct`` mode): the straight chord joining the ends of
@@ -11,15 +13,20 @@ A route (node sequence) becomes a sequence of legs:
     parallel line through the outer carriageway edges (cut so that it stays in the cylinder);
   - *ring* (hubs in ``rotary`` mode): the annulus between an island of radius ``r_in`` (the largest
     carriageway-centre offset ``r_IS/2 + r_AW/2`` of the hub's airways) and the cylinder, travelled
-    counter-clockwise; it is left when the UAV is at the mouth of its next carriageway (ahead of
-    the node along that airway, lateral offset between ``r_IS/2`` and the carriageway centre);
+    in the rotation's sense; it is left when the UAV is at the mouth of its next carriageway (ahead
+    of the node along that airway, lateral offset between ``r_IS/2`` and the carriageway centre);
   - *merge chord* (any transit involving a vertical connector): a straight chord from the end of the
-    inbound carriageway to the start of the outbound one, kept in the cylinder by its wall.
+    inbound carriageway to the start of the outbound one, kept in the cylinder by its wall. It has
+    no curbs and may cross the node's other transits: no condition of the paper or of skydesign
+    separates the transits of such a node from each other (only from other volumes).
 
 Straight legs are described by a frame (origin ``A``, direction ``t``, right normal ``n``, third axis
 ``b``), the finishing line ``s_end`` along ``t``, and walls on ``n`` and ``b``; rings by their centre,
 radii and exit test. Vertical connectors carry their carriageways on either side of the x axis
-through the connector (up traffic at +x, down traffic at -x).
+through the connector (up traffic at +x, down traffic at -x, counter-clockwise; mirrored clockwise).
+Each leg also names the carriageways it comes from and goes to (``cw_in``, ``cw_out``; ``cw = 2 e +
+d`` for airway ``e`` travelled in direction ``d``) and whether the geometry separates it from the
+opposite direction (``opposed``: airway legs, and chords at connections by Proposition 4).
 """
 
 from __future__ import annotations
@@ -68,16 +75,23 @@ class LegTable:
     airway2: np.ndarray
     node: np.ndarray
     node2: np.ndarray
+    cw_in: np.ndarray
+    cw_out: np.ndarray
+    opposed: np.ndarray
     label: tuple
 
 
 class LegBuilder:
     """Builds legs on demand (shared between UAVs) and turns routes into leg sequences."""
 
-    def __init__(self, design: Design, hub_mode: str = "rotary"):
+    def __init__(self, design: Design, hub_mode: str = "rotary", rotation: str = "cw",
+                 waypoint_spacing_m: float | None = None):
         self.design = design
         self.net = design.network
         self.hub_mode = hub_mode
+        #: +1: counter-clockwise rings, carriageways right of the direction; -1: clockwise, left
+        self.hand = 1.0 if rotation == "ccw" else -1.0
+        self.waypoint_spacing_m = waypoint_spacing_m
         self.r_a = design.params.r_a
         self.rows: list[dict] = []
         self.keys: dict = {}
@@ -97,13 +111,17 @@ class LegBuilder:
         length = float(np.linalg.norm(vec))
         t = vec / max(length, 1e-12)
         if net.vertical[e]:
-            n = EX if d == 0 else -EX
+            n = self.hand * (EX if d == 0 else -EX)
             b = np.cross(t, n)
         else:
-            n = np.cross(t, EZ)
-            n = n / max(np.linalg.norm(n), 1e-12)
+            n = self.keep_normal(t)
             b = EZ
         return a, z, A, t, n, b, length
+
+    def keep_normal(self, t: np.ndarray) -> np.ndarray:
+        """The horizontal unit normal to ``t`` on the keep side (right counter-clockwise, left clockwise)."""
+        n = np.cross(t, EZ)
+        return self.hand * n / max(np.linalg.norm(n), 1e-12)
 
     def centre_offset(self, e: int) -> float:
         d = self.design
@@ -139,13 +157,17 @@ class LegBuilder:
         if key in self.keys:
             return self.keys[key]
         idx = len(self.rows)
-        defaults = dict(exit_t=np.zeros(3), exit_n=np.zeros(3), exit_lo=0.0, exit_hi=0.0)
+        defaults = dict(exit_t=np.zeros(3), exit_n=np.zeros(3), exit_lo=0.0, exit_hi=0.0, cw_in=row["cw"],
+                        cw_out=row["cw"], opposed=row["cw"] >= 0)
         self.rows.append({**defaults, **row})
         self.keys[key] = idx
         return idx
 
-    def airway_leg(self, e: int, d: int, end: str) -> int:
-        key = ("aw", e, d, end)
+    def airway_leg(self, e: int, d: int, end: str, waypoint: int = 0, waypoints: int = 1) -> int:
+        """The leg on airway ``e`` (direction ``d``) ending at ``end`` (``term``, ``strip`` or ``wall``
+        transit); with ``waypoints > 1``, the part of it ending at waypoint ``waypoint`` of
+        ``0 .. waypoints - 1``, equally spaced along the lane centre from the mouth to the end."""
+        key = ("aw", e, d, end, waypoint, waypoints)
         if key in self.keys:
             return self.keys[key]
         des = self.design
@@ -160,6 +182,7 @@ class LegBuilder:
             s_end = length
         else:
             s_end = length - self.inner(z, e)
+        s_end = s_lo + (s_end - s_lo) * (waypoint + 1) / waypoints if waypoint + 1 < waypoints else s_end
         c = self.centre_offset(e)
         row = dict(kind=STRAIGHT, mode=HIGHWAY, A=A, t=t, n=n, b=b, s_end=s_end,
                    lat_lo=des.r_IS[e] / 2.0, lat_hi=des.r_IS[e] / 2.0 + des.r_AW[e],
@@ -181,7 +204,7 @@ class LegBuilder:
         _, _, _, t_out, n_out, _, _ = self.frame(e2, d2)
         name = net.node_ids[node]
         common = dict(exit_t=np.zeros(3), exit_n=np.zeros(3), exit_lo=0.0, exit_hi=0.0, cw=-1, s_lo=0.0, s_hi=0.0,
-                      airway=e1, airway2=e2, node=node, node2=-1)
+                      airway=e1, airway2=e2, node=node, node2=-1, cw_in=2 * e1 + d1, cw_out=2 * e2 + d2, opposed=False)
         if kind == "ring":
             incident = net.half_edges.airway[net.half_edges.start[node]:net.half_edges.start[node + 1]]
             level = [int(e) for e in incident if not net.vertical[e]]
@@ -200,12 +223,12 @@ class LegBuilder:
             chord = P_out - P_in
             s_end = float(np.linalg.norm(chord))
             t = chord / s_end if s_end > 1e-12 else t_out
-            n = np.cross(t, EZ)
-            n = n / max(np.linalg.norm(n), 1e-12)
+            n = self.keep_normal(t)
             lat_hi = min(float((Q_in - P_in) @ n), float((Q_out - P_in) @ n), float((o - P_in) @ n) + R)
             row = dict(kind=STRAIGHT, mode=TRANSIT, A=P_in, t=t, n=n, b=EZ, s_end=s_end, lat_lo=0.0, lat_hi=lat_hi,
                        b_lo=-des.params.h_AW / 2.0, b_hi=des.params.h_AW / 2.0, cyl_R=np.inf,
                        wp=P_in + s_end * t + lat_hi / 2.0 * n, label=f"chord {name}", **common)
+            row["opposed"] = net.kind[node] == CONNECTION  # Proposition 4 separates the two chords
             return self._add(key, row)
         # merge chord (vertical connector involved)
         if net.vertical[e1]:
@@ -219,8 +242,7 @@ class LegBuilder:
         chord = B - A
         s_end = float(np.linalg.norm(chord))
         t = chord / s_end if s_end > 1e-12 else EX
-        n = np.cross(t, EZ)
-        n = n / max(np.linalg.norm(n), 1e-12)
+        n = self.keep_normal(t)
         row = dict(kind=STRAIGHT, mode=TRANSIT, A=A, t=t, n=n, b=EZ, s_end=s_end, lat_lo=-np.inf, lat_hi=np.inf,
                    b_lo=-des.h_IT[node] / 2.0, b_hi=des.h_IT[node] / 2.0, cyl_R=R, wp=B,
                    label=f"merge {name}", **common)
@@ -232,14 +254,24 @@ class LegBuilder:
         legs = []
         for k, (e, d) in enumerate(steps):
             if k + 1 == len(steps):
-                legs.append(self.airway_leg(e, d, "term"))
+                legs.append(-1)  # the last carriageway, to the airport: below
                 break
             e2, d2 = steps[k + 1]
             node = int(route[k + 1])
             kind = self.transit_kind(node, e, e2)
-            legs.append(self.airway_leg(e, d, "strip" if kind == "strip" else "wall"))
+            legs.extend(self.lane(e, d, "strip" if kind == "strip" else "wall"))
             legs.append(self.transit_leg(node, e, d, e2, d2))
+        legs[-1:] = self.lane(*steps[-1], "term")
         return legs
+
+    def lane(self, e: int, d: int, end: str) -> list[int]:
+        """The legs of one carriageway: one, or one per waypoint in waypoint mode."""
+        if self.waypoint_spacing_m is None:
+            return [self.airway_leg(e, d, end)]
+        first = self.airway_leg(e, d, end)
+        row = self.rows[first]
+        m = max(1, round((row["s_end"] - row["s_lo"]) / self.waypoint_spacing_m))
+        return [self.airway_leg(e, d, end, k, m) for k in range(m)]
 
     def spawn_point(self, leg: int) -> np.ndarray:
         """Departure point of a route's first leg: the carriageway centre at the airport's mouth."""
@@ -258,5 +290,6 @@ class LegBuilder:
             exit_lo=col("exit_lo"), exit_hi=col("exit_hi"), wp=col("wp").reshape(-1, 3),
             cw=col("cw", np.int64), s_lo=col("s_lo"), s_hi=col("s_hi"),
             airway=col("airway", np.int64), airway2=col("airway2", np.int64),
-            node=col("node", np.int64), node2=col("node2", np.int64), label=tuple(r["label"] for r in rows),
+            node=col("node", np.int64), node2=col("node2", np.int64), cw_in=col("cw_in", np.int64),
+            cw_out=col("cw_out", np.int64), opposed=col("opposed", bool), label=tuple(r["label"] for r in rows),
         )

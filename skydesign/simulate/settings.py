@@ -8,7 +8,13 @@ from dataclasses import dataclass, fields
 from skydesign.errors import InputError
 
 MODES = ("highway", "waypoint")
-HUB_MODES = ("rotary", "direct")
+#: ``rotary``: skydesign's rotary island (local right of way: entering < ring < leaving, and the
+#: give-way rule); ``rotary-paper``: the paper's rotary island, the same ring with neither;
+#: ``direct``: straight chords through hubs.
+HUB_MODES = ("rotary", "rotary-paper", "direct")
+#: Sense of rotation at rotary islands and the keep-side that goes with it: clockwise with
+#: left-hand traffic (the paper's demonstrations), or counter-clockwise with right-hand traffic.
+ROTATIONS = ("cw", "ccw")
 
 #: Largest number of sub-steps per control period the simulator accepts: beyond it the period is
 #: far too long for the barrier band (a period of seconds at highway speeds) and the run would
@@ -50,8 +56,18 @@ class SwarmSettings:
     dt_s : control period; each period is split into sub-steps so that ``2 v_max dt_sub`` is at most
         ``substep_band_fraction (r_a - 2 r_s)`` (the barrier band is never jumped); refused when that
         takes more than `MAX_SUBSTEPS` sub-steps.
-    mode : ``highway`` (finishing-line attraction) or ``waypoint`` (train-like lane following).
-    hub : ``rotary`` (rotary island at hubs) or ``direct`` (straight chord through hubs).
+    mode : ``highway`` (finishing-line attraction) or ``waypoint`` (the paper's waypoint flight: the
+        lane centre carries a waypoint every ``waypoint_spacing_m``, each one reached when the UAV is
+        within ``waypoint_capture_m`` of it, followed in order, "like trains on a railway").
+    hub : ``rotary`` (skydesign's rotary island, with its local right of way), ``rotary-paper``
+        (the paper's rotary island: the same ring without right of way) or ``direct`` (straight
+        chord through hubs).
+    rotation : ``cw`` (default, the paper's: rings turn clockwise and carriageways keep left) or
+        ``ccw`` (counter-clockwise, keep right). The two are mirror images: a network mirrored in a
+        vertical plane and flown with the other rotation gives the mirrored trajectories.
+    waypoint_spacing_m : distance between the waypoints along a lane; None = ``10 r_a``.
+    waypoint_capture_m : a waypoint counts as reached within this distance of the true position;
+        None = ``r_a``.
     r_s_m : safety radius; None = ``r_a / 3``. Must satisfy ``2 r_s < r_a``.
     speed_min_mps, speed_max_mps : per-UAV maximum speed drawn uniformly from this range; None =
         ``2 r_a`` and ``10 r_a / 3`` per second (the journal paper's 6-10 m/s at ``r_a = 3 m``).
@@ -65,6 +81,8 @@ class SwarmSettings:
     priority_levels : priorities drawn uniformly from ``0 .. priority_levels - 1`` (1 = all equal);
         a UAV of higher priority does not yield to lower ones in the avoidance band, but keeps the
         inner safety barrier (outer edge halfway through the band) against everyone.
+    high_priority_share : when > 0, each UAV has priority 1 with this probability and 0 otherwise
+        (instead of ``priority_levels``).
     l_per_s : velocity-tracking rate ``l`` of the vehicle model. The zero-order-hold update is the
         exact solution of the model over a sub-step, stable for every ``l dt_sub``; refused when the
         lag ``v_max / l`` of the vehicle behind its filtered position exceeds ``r_a``.
@@ -81,6 +99,9 @@ class SwarmSettings:
     dt_s: float = 0.05
     mode: str = "highway"
     hub: str = "rotary"
+    rotation: str = "cw"
+    waypoint_spacing_m: float | None = None
+    waypoint_capture_m: float | None = None
     r_s_m: float | None = None
     speed_min_mps: float | None = None
     speed_max_mps: float | None = None
@@ -90,6 +111,7 @@ class SwarmSettings:
     speeds_mps: tuple | None = None
     priorities: tuple | None = None
     priority_levels: int = 1
+    high_priority_share: float = 0.0
     l_per_s: float = 5.0
     avoid_gain: float = 1.0
     curb_gain: float = 1.0
@@ -116,7 +138,14 @@ class SwarmSettings:
         if self.mode not in MODES:
             out.append(f"simulation setting mode = {self.mode!r}: use highway or waypoint (--mode)")
         if self.hub not in HUB_MODES:
-            out.append(f"simulation setting hub = {self.hub!r}: use rotary or direct (--hub)")
+            out.append(f"simulation setting hub = {self.hub!r}: use {', '.join(HUB_MODES)} (--hub)")
+        if self.rotation not in ROTATIONS:
+            out.append(f"simulation setting rotation = {self.rotation!r}: use cw or ccw (--rotation)")
+        positive("waypoint_spacing_m", self.waypoint_spacing_m, allow_none=True)
+        positive("waypoint_capture_m", self.waypoint_capture_m, allow_none=True)
+        share = self.high_priority_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+            out.append(f"simulation setting high_priority_share = {share!r} must be a number in [0, 1]")
         positive("r_s_m", self.r_s_m, allow_none=True)
         positive("speed_min_mps", self.speed_min_mps, allow_none=True)
         positive("speed_max_mps", self.speed_max_mps, allow_none=True)

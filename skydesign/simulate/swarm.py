@@ -30,7 +30,7 @@ from skydesign.errors import InputError
 from skydesign.simulate.control import NORM_FLOOR_M, bump
 from skydesign.simulate.kernel import choose
 from skydesign.simulate.legs import ARRIVED, HIGHWAY, MODE_NAMES, RING, WAITING, WAYPOINT, LegBuilder
-from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean
+from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean, opposite_separation
 from skydesign.simulate.settings import MAX_SUBSTEPS, SwarmSettings, substep_problem, substeps
 from skydesign.simulate.traffic import make_traffic
 
@@ -46,7 +46,7 @@ LAG_BAND_SHARE = 0.25
 
 _FIELDS3 = ("A", "t", "n", "b", "exit_t", "exit_n", "wp")
 _FIELDS1 = ("kind", "mode", "s_end", "lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R", "exit_lo", "exit_hi",
-            "cw", "s_lo", "s_hi", "airway", "airway2", "node", "node2")
+            "cw", "s_lo", "s_hi", "airway", "airway2", "node", "node2", "cw_in", "cw_out", "opposed")
 
 
 #: The lists are rebuilt before the fastest UAV can have flown this long from its reference
@@ -146,7 +146,7 @@ def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
 
 
 def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, local: np.ndarray, I: np.ndarray,
-             J: np.ndarray, live: np.ndarray, r_s: float, r_a: float) -> np.ndarray:
+             J: np.ndarray, live: np.ndarray, r_s: float, r_a: float, hand: float = 1.0) -> np.ndarray:
     """The factor (n,) on each UAV's line term: a UAV that gives way does not press on.
 
     A UAV that yields under the local right of way (`right_of_way`) to a UAV *ahead* of it (along its
@@ -160,6 +160,7 @@ def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, loc
     (measured on hub6x3 at 1,200-2,400 UAVs: the head of the stopped leaving queue 2.3 m behind
     two ring UAVs at 1.5 m from the wall). Fading, the yielding UAV is pushed back by the barrier
     and opens the way. The order (entering < ring < leaving) has no cycle, so neither does this.
+    ``hand``: +1 rings turn counter-clockwise, -1 clockwise.
     """
     g = np.ones(len(xi))
     differ = local[I] != local[J]  # only a pair with a right of way between them can give way
@@ -170,7 +171,7 @@ def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, loc
         rr = xi[ring, :2] - A[ring, :2]
         r = np.maximum(np.sqrt(rr[:, 0] * rr[:, 0] + rr[:, 1] * rr[:, 1]), NORM_FLOOR_M)
         t = t.copy()
-        t[ring] = np.column_stack([-rr[:, 1] / r, rr[:, 0] / r, np.zeros(len(r))])
+        t[ring] = np.column_stack([-hand * rr[:, 1] / r, hand * rr[:, 0] / r, np.zeros(len(r))])
     lv = live[I] & live[J]
     d = np.take(xi, J, axis=0) - np.take(xi, I, axis=0)
     x = np.sqrt(np.einsum("ij,ij->i", d, d))
@@ -204,8 +205,11 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     SimulationResult
         ``status`` is ``"pass"`` iff every UAV arrived within the duration, no two UAVs came closer
         than ``2 r_s`` (collisions = 0), no UAV left every airway and intersection volume
-        (containment_violations = 0), and no two UAVs in different carriageways came within ``r_a``
-        (``min_separation_cross_m`` > r_a, or None when no such pair came within r_a).
+        (containment_violations = 0), no UAV left its own lane (lane_violations = 0, see
+        `skydesign.simulate.metrics`), no two UAVs in different carriageways came within ``r_a``
+        (``min_separation_cross_m`` > r_a, or None when no such pair came within r_a), and no two
+        UAVs of opposite directions came within ``r_a`` inside an intersection
+        (``min_separation_opposite_m``, likewise).
     """
     settings = (settings or SwarmSettings()).validated(design.params.r_a)
     wall0 = time.perf_counter()
@@ -215,7 +219,12 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     rng = rng if rng is not None else np.random.default_rng(settings.seed)
     traffic = make_traffic(design.network, settings, r_a, rng)
     N = traffic.n
-    builder = LegBuilder(design, settings.hub)
+    waypoint = settings.mode == "waypoint"
+    spacing = (settings.waypoint_spacing_m or 10.0 * r_a) if waypoint else None
+    r_capture = float(settings.waypoint_capture_m or r_a)
+    builder = LegBuilder(design, settings.hub, settings.rotation, spacing)
+    hand = builder.hand
+    paper_rotary = settings.hub == "rotary-paper"  # the paper's rotary island: no local right of way
     seqs = [builder.route_legs(r) for r in traffic.routes]
     legs = builder.table()
     seq_start = np.zeros(N + 1, dtype=np.int64)
@@ -249,7 +258,6 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     # the lag barrier on true positions (control.lag_barrier) acts last, in the innermost quarter of
     # the band: a safety barrier, it leaves who yields to the priorities and right of way
     r_lag = 2.0 * r_s + LAG_BAND_SHARE * (r_a - 2.0 * r_s)
-    waypoint = settings.mode == "waypoint"
 
     # duration bound
     route_len = np.array([design.network.length_m[[builder.pair_to_airway[(int(u), int(v))][0]
@@ -270,6 +278,9 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     t_spawn = np.full(N, np.nan)
     t_arrive = np.full(N, np.nan)
     ever_out = np.zeros(N, dtype=bool)
+    ever_off_lane = np.zeros(N, dtype=bool)
+    min_opposite = math.inf
+    lane_depth = 0.0
     collided_pairs: set = set()
     min_sep = math.inf
     min_cross = math.inf
@@ -281,7 +292,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     prio = traffic.priority
     avoid_k = settings.avoid_gain * vmax
     curb_k = settings.curb_gain * vmax
-    consts = np.array([lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, OVERTAKE_SHARE, 0.5 / dts, r_lag])
+    consts = np.array([lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, OVERTAKE_SHARE, 0.5 / dts, r_lag, r_capture, hand])
 
     # ---- the UAVs in flight ("slots"), kept from one list build to the next; arrived ones stay
     # in their slot (live = False) until the next build, departures are appended
@@ -293,6 +304,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         leg = seq[ptr[g]]
         F = {k: np.take(getattr(legs, k), leg, axis=0) for k in _FIELDS3 + _FIELDS1}
         F["C"] = centre_of_node[F["node"]]
+        F["prev"] = np.where(ptr[g] > seq_start[g], seq[np.maximum(ptr[g] - 1, 0)], -1)
         return dict(idx=g, p=p_all[g].copy(), v=v_all[g].copy(), live=np.ones(len(g), dtype=bool),
                     vm=vmax[g], ak=avoid_k[g], ck=curb_k[g], pr=prio[g], F=F)
 
@@ -403,9 +415,10 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
 
         if na:
             F = S.F
-            local = right_of_way(F, S.p)
+            local = np.zeros(len(S.idx), dtype=np.int64) if paper_rotary else right_of_way(F, S.p)
             IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j = weights(local)
-            vl = S.vm * give_way(S.p + S.v / lrate, F["t"], F["kind"] == RING, F["A"], local, IX, JX, S.live, r_s, r_a)
+            vl = S.vm * give_way(S.p + S.v / lrate, F["t"], F["kind"] == RING, F["A"], local, IX, JX, S.live, r_s, r_a,
+                                 hand)
             fin = np.zeros(len(S.idx), dtype=bool)
             for sub in range(n_sub):
                 if sub and sub % check_every == 0 and lists_stale(min(check_every, n_sub - sub) * dts):
@@ -441,10 +454,16 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
                         for k in _FIELDS3 + _FIELDS1:
                             F[k][keep] = getattr(legs, k)[newleg]
                         F["C"][keep] = centre_of_node[F["node"][keep]]
+                        F["prev"][keep] = seq[ptr[S.idx[keep]] - 1]
             # ---- containment (end of period, on p)
             out = K.outside(volumes, S.p, S.live, F["airway"], F["node2"], F["node"], F["airway2"])
             if np.any(out):
                 ever_out[S.idx[out]] = True
+            off, depth = volumes.out_of_lane(S.p, S.live, F, legs, hand)
+            if np.any(off):
+                ever_off_lane[S.idx[off]] = True
+                lane_depth = max(lane_depth, depth)
+            min_opposite = min(min_opposite, opposite_separation(S.p, S.live, F, S.PP[:, 0], S.PP[:, 1], r_a))
             min_sep = min(min_sep, step_min)
             min_cross = min(min_cross, step_cross)
         t = (step + 1) * dt
@@ -485,7 +504,10 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     sim_time = t
     travel = t_arrive - t_spawn
     cross_ok = (not math.isfinite(min_cross)) or min_cross > r_a
-    ok = completed == N and collisions == 0 and violations == 0 and cross_ok
+    opposite_ok = (not math.isfinite(min_opposite)) or min_opposite > r_a
+    off_lane = int(ever_off_lane.sum())
+    ok = completed == N and collisions == 0 and violations == 0 and cross_ok and off_lane == 0 and opposite_ok
+    high = prio > 0
     metrics = {
         "status": "pass" if ok else "fail",
         "uavs": N,
@@ -500,6 +522,12 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         "steps": step,
         "wall_s": clean(wall),
         # extras
+        "lane_violations": off_lane,
+        "lane_excursion_max_m": lane_depth,
+        "min_separation_opposite_m": clean(min_opposite),
+        "mean_travel_time_high_priority_s": clean(np.nanmean(travel[high])) if np.any(high & (status == 2)) else None,
+        "mean_travel_time_other_s": clean(np.nanmean(travel[~high])) if np.any(~high & (status == 2)) else None,
+        "high_priority_uavs": int(high.sum()),
         "r_a_m": r_a,
         "r_s_m": r_s,
         "collision_distance_m": 2.0 * r_s,
@@ -510,6 +538,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         "substeps": n_sub,
         "mode": settings.mode,
         "hub": settings.hub,
+        "rotation": settings.rotation,
         "seed": settings.seed,
         "duration_limit_s": duration,
         "mean_wait_s": clean(np.nanmean(t_spawn - traffic.depart_s)) if np.any(np.isfinite(t_spawn)) else None,

@@ -89,6 +89,8 @@ def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.
     hi = settings.speed_max_mps if settings.speed_max_mps is not None else max(hi, lo)
     speed = rng.uniform(lo, hi, size=n) if hi > lo else np.full(n, float(lo))
     priority = rng.integers(0, settings.priority_levels, size=n)
+    if settings.high_priority_share > 0:
+        priority = (rng.random(n) < settings.high_priority_share).astype(np.int64)
     if settings.speeds_mps is not None:
         speed = np.asarray(settings.speeds_mps, dtype=float)
     if settings.priorities is not None:
