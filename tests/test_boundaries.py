@@ -183,12 +183,13 @@ def test_c3_intersection_apart_from_a_foreign_airway():
 
 
 # =========================================================================== C4, T
-def test_c4_turning_radius_is_at_least_r_t():
-    # r_t = 25 at a T hub whose P3 bound is 21.2: r_IT >= 25 (equality passes)
+def test_c4_turning_radius_is_above_r_t():
+    # r_t = 25 at a T hub whose P3 bound is 21.2: r_IT > 25, strict (the r_t term of the paper's P3,
+    # r_IT > max(..., r_t); issue 16 made it strict, equality now fails)
     p = Params(r_t=25.0)
     net = star([0, 90, 180])
     assert_boundary(lambda r: design(net, [r, 12.0, 12.0, 12.0], 3.1, params=p), 25.0,
-                    {"paper": {"C4"}, "exact": {"C4"}}, strict=False)
+                    {"paper": {"C4"}, "exact": {"C4"}}, strict=True)
 
 
 def test_t_termination_holds_the_mouth():
@@ -281,10 +282,10 @@ def test_sizing_right_angle_connection_sits_at_p4_and_p3_plus_margin():
     assert r.design.r_IT[1] == pytest.approx(p3 + P.margin, rel=1e-12, abs=0)
 
 
-def test_sizing_turning_radius_sits_at_r_t():
+def test_sizing_turning_radius_sits_at_r_t_plus_margin():
     p = Params(r_t=40.0)
     r = size(star([0, 90, 180]), p)
-    assert r.design.r_IT[0] == 40.0 and r.binding_r_IT[0] == "C4"
+    assert r.design.r_IT[0] == 40.0 + p.margin and r.binding_r_IT[0] == "C4"
 
 
 def test_sizing_airport_below_sits_at_v_plus_margin():
@@ -322,9 +323,9 @@ def test_exact_sizing_straight_connection():
     np.testing.assert_allclose(r.design.r_IT[[0, 2]], w, rtol=1e-12, atol=0)  # T at the terminations
 
 
-def test_exact_sizing_turning_radius_sits_at_r_t():
+def test_exact_sizing_turning_radius_sits_at_r_t_plus_margin():
     r = size(star([0, 90, 180]), PM.with_(r_t=40.0), method="exact")
-    assert r.design.r_IT[0] == 40.0 and r.binding_r_IT[0] == "C4"
+    assert r.design.r_IT[0] == 40.0 + PM.margin and r.binding_r_IT[0] == "C4"
 
 
 def test_exact_sizing_right_angle_hub():
@@ -401,11 +402,11 @@ def _largest(ok, hi: float) -> float:
 
 
 def test_capacity_turning_radius_c1_limit():
-    # r_t = 100 beats P3 at the middle of a straight road: C1 on a block: r_t + w + r_a < l
+    # r_t = 100 beats P3 at the middle of a straight road: C1 on a block: r_t + margin + w + r_a < l
     p = Params(r_t=100.0)
     length = 150.0
     net = from_arrays([(0, 0), (length, 0), (2 * length, 0)], [(0, 1), (1, 2)])
-    expected = length - p.r_t - p.r_a - (p.r_a + p.margin) / 2
+    expected = length - (p.r_t + p.margin) - p.r_a - (p.r_a + p.margin) / 2
     assert _p3_radius(math.pi, expected) < p.r_t
     assert capacity(net, p).max_r_AW == pytest.approx(expected, rel=1e-8)
 
