@@ -57,6 +57,32 @@ def compare_milp(files, ok, params, n, time_limit_s) -> None:
         print(f"| {r['city']} | {res.problem.n_chains} | {100 * g:.1f} % | {100 * o:.1f} % | {opt.status} | {100 * (o - g):+.1f} | {mc} |", flush=True)
 
 
+#: (r_AW, corridor, coverage radius) of ``--variants``, metres.
+VARIANTS = ((3.0, 15.0, 150.0), (6.0, 10.0, 100.0), (12.0, 15.0, 150.0), (15.0, 15.0, 300.0), (9.0, 30.0, 150.0))
+
+
+def variants(files) -> int:
+    """Every city at every variant: one line each, then how many were designed and certified."""
+    from skydesign.plan.streets import read_streets
+
+    good = total = 0
+    for f in files:
+        streets = read_streets(f)
+        for r_AW, corridor, radius in VARIANTS:
+            total += 1
+            t0 = time.perf_counter()
+            try:
+                r = design_network(None, Params(r_AW=r_AW), DesignSettings(corridor_m=corridor, coverage_radius_m=radius), streets=streets)
+            except NoDesignFound as exc:
+                print(f"{Path(f).stem} r_AW={r_AW:g} corridor={corridor:g} radius={radius:g}: no design ({exc})", flush=True)
+                continue
+            good += bool(r.certified)
+            print(f"{Path(f).stem} r_AW={r_AW:g} corridor={corridor:g} radius={radius:g}: coverage {100 * r.coverage:.1f} %, "
+                  f"{r.sizing.design.network.n_airways} airways, certified {r.certified}, {time.perf_counter() - t0:.1f} s", flush=True)
+    print(f"\n{good}/{total} designed and certified")
+    return 0 if good == total else 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(DATA / "cities20"))
@@ -64,12 +90,16 @@ def main(argv=None) -> int:
     ap.add_argument("--selection", default="greedy", choices=["greedy", "milp"])
     ap.add_argument("--compare-milp", type=int, default=0, help="also run the integer program on the N smallest cities")
     ap.add_argument("--milp-time", type=float, default=60.0, help="time limit of one integer program (s)")
+    ap.add_argument("--variants", action="store_true",
+                    help="instead: design every city at the VARIANTS (r_AW, corridor, coverage radius) and count the certified")
     args = ap.parse_args(argv)
     logging.getLogger("skydesign").setLevel(logging.ERROR)
     files = sorted(glob.glob(str(Path(args.data) / "*.graphml")))
     if args.helsinki and Path(args.helsinki).exists():
         files.append(args.helsinki)
     params = Params(r_a=3.0, r_AW=9.0, h_AW=9.0)
+    if args.variants:
+        return variants(files)
     settings = DesignSettings(selection=args.selection)
     print("| city | coverage | r_AW (m) | airways | km | detour median / worst | corridor max (m) | rounds | time (s) | certified |")
     print("|---|---|---|---|---|---|---|---|---|---|")
