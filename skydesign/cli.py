@@ -594,11 +594,18 @@ def design(network, method, vertiports_path, corridor_m, coverage_radius_m, maxi
     from skydesign.plan.output import run_design
 
     _setup_logging(quiet)
+    _check_outputs([("-o/--output", output), ("--report", None if no_report else report_path), ("--json", json_path)],
+                   [network, config_path, vertiports_path])
+
+    def echo(text="", nl=True):  # the text summary: stderr when stdout holds the JSON document (none with -q)
+        if json_path != "-" or not quiet:
+            _out(str(text) + ("\n" if nl else ""), err=json_path == "-")
+
     return run_design(network, flags=_flags(kwargs), config_path=config_path, crs=crs, method=method,
                       vertiports_path=vertiports_path, corridor_m=corridor_m, coverage_radius_m=coverage_radius_m,
                       maximize_width=maximize_width, coverage_floor=coverage_floor, selection=selection,
                       output=output, report_path=report_path, no_report=no_report, json_path=json_path,
-                      echo=click.echo, emit_json=_emit_json)
+                      echo=echo, emit_json=_emit_json)
 
 
 # --------------------------------------------------------------------------- sweep

@@ -324,3 +324,23 @@ def test_a_file_name_that_is_not_utf8_is_no_internal_error(tmp_path, sized):
     assert "caf\\xe9.graphml" in ET.fromstring((tmp_path / "j.xml").read_text()).find("testsuite").get("name")
     proc = subprocess.run([os.fsencode(sys.executable), b"-m", b"skydesign", b"certify", net], capture_output=True)
     assert proc.returncode == 0 and b"caf\\xe9.graphml" in proc.stdout, proc.stderr
+
+
+def test_design_json_to_stdout_alone_and_never_over_its_inputs(tmp_path):
+    import networkx as nx
+
+    G = nx.Graph()
+    for i in range(3):
+        for j in range(3):
+            G.add_node(f"{i}_{j}", x=250.0 * i, y=250.0 * j)
+    G.add_edges_from((f"{i}_{j}", f"{i + 1}_{j}") for i in range(2) for j in range(3))
+    G.add_edges_from((f"{i}_{j}", f"{i}_{j + 1}") for i in range(3) for j in range(2))
+    streets = tmp_path / "streets.graphml"
+    nx.write_graphml(G, streets)
+    before = streets.read_bytes()
+    code, _, err = run("design", streets, "-q", "--no-report", "-o", tmp_path / "d.graphml", "--json", streets)
+    assert code == 2 and "is the input file" in err and streets.read_bytes() == before
+    assert not (tmp_path / "d.graphml").exists()
+    code, out, err = run("design", streets, "--no-report", "-o", tmp_path / "d.graphml", "--json", "-")
+    assert code == 0, err
+    assert json.loads(out)["status"] == "certified"
