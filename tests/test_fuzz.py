@@ -145,13 +145,16 @@ def _run(args, env=None, cwd=None):
 
     full_env = {k: v for k, v in os.environ.items() if k != "SKYDESIGN_MAX_INPUT_BYTES"}  # the default cap
     full_env.update(env or {})
+    # the peak resident set of this process's own memory (VmHWM, reset at exec); ru_maxrss would also
+    # count the pages of the pytest process it was forked from
     code = (
-        "import resource, runpy, sys\n"
+        "import runpy, sys\n"
         "sys.argv = ['skydesign'] + sys.argv[1:]\n"
         "try:\n"
         "    runpy.run_module('skydesign', run_name='__main__')\n"
         "finally:\n"
-        "    print('maxrss_kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
+        "    hwm = [l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM:')]\n"
+        "    print('maxrss_kb', hwm[0], file=sys.stderr)\n"
     )
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, env=full_env, cwd=cwd)
