@@ -43,6 +43,63 @@ def grid_city(n_airways: int, spacing_m: float = 120.0, seed: int = 0) -> nx.Gra
     return G
 
 
+def street_city(n_airways: int, spacing_m: float = 90.0, seed: int = 0) -> nx.Graph:
+    """An infeasible street-like city of about ``n_airways`` airways: a jittered grid where 5 % of the
+    blocks are split 6-12 m from a junction (short blocks) and 3 % of the junctions get an extra street
+    leaving at 0.1°-20° (log-uniform, about 40 % of them under 1°) from one of their streets (acute forks)."""
+    k = max(3, round(math.sqrt(n_airways / 2.2)))
+    rng = np.random.default_rng(seed)
+    G = grid_city(2 * k * (k - 1), spacing_m, seed)
+    pos = {v: np.array([d["x"], d["y"]]) for v, d in G.nodes(data=True)}
+    extra = 0
+    for u, v in list(G.edges()):
+        if rng.random() < 0.05:
+            a, b = pos[u], pos[v]
+            t = rng.uniform(6.0, 12.0) / np.linalg.norm(b - a)
+            x = f"s{extra}"
+            extra += 1
+            p = a + t * (b - a)
+            G.add_node(x, x=float(p[0]), y=float(p[1]))
+            G.remove_edge(u, v)
+            G.add_edge(u, x)
+            G.add_edge(x, v)
+            pos[x] = p
+    nodes = [v for v in G.nodes if not str(v).startswith("s")]
+    for v in rng.choice(nodes, size=max(1, int(0.03 * len(nodes))), replace=False):
+        w = next(iter(G.adj[v]))
+        d = pos[w] - pos[v]
+        angle = math.atan2(d[1], d[0]) + math.radians(10 ** rng.uniform(-1.0, math.log10(20.0))) * rng.choice([-1, 1])
+        length = rng.uniform(40.0, 80.0)
+        x = f"f{extra}"
+        extra += 1
+        G.add_node(x, x=float(pos[v][0] + length * math.cos(angle)), y=float(pos[v][1] + length * math.sin(angle)))
+        G.add_edge(v, x)
+    return G
+
+
+def hub_star(degree: int, seed: int = 0) -> nx.Graph:
+    """One hub with ``degree`` airways at uniformly random headings, 300-600 m long, to airports."""
+    rng = np.random.default_rng(seed)
+    G = nx.Graph()
+    G.add_node("h", x=0.0, y=0.0)
+    angle = rng.uniform(0.0, 2 * math.pi, degree)
+    length = rng.uniform(300.0, 600.0, degree)
+    for i in range(degree):
+        G.add_node(str(i), x=float(length[i] * math.cos(angle[i])), y=float(length[i] * math.sin(angle[i])))
+        G.add_edge("h", str(i))
+    return G
+
+
+def coincident_star(n: int) -> nx.Graph:
+    """``n`` coincident airways: all leave one hub along the same ray (0° apart), ending 0.5 m apart."""
+    G = nx.Graph()
+    G.add_node("h", x=0.0, y=0.0)
+    for i in range(n):
+        G.add_node(str(i), x=100.0 + 0.5 * i, y=0.0)
+        G.add_edge("h", str(i))
+    return G
+
+
 def timed(fn, *args, **kwargs):
     t = time.perf_counter()
     out = fn(*args, **kwargs)

@@ -29,6 +29,10 @@ CROSSING_TOL_M = 1e-9
 #: Airways at a node with an angle below this (degrees) leave in the same direction: the P3 message
 #: says no radius separates them (their requirement is finite only through `propositions.MIN_SIN_HALF`).
 SAME_DIRECTION_DEG = 1e-6
+#: At most this many violations of one rule are listed per node, airway or volume (the worst ones) ...
+MAX_PER_ELEMENT = 3
+#: ... and at most this many of one rule in all; every failure is counted (``n_failed``).
+MAX_PER_RULE = 1000
 
 
 @dataclass(frozen=True)
@@ -67,8 +71,10 @@ class Violation:
 class Certificate:
     """The verdict on a design.
 
-    ``violations`` are the failures of the checks that decide (worst first); with method ``both``
-    the paper's failures are in ``paper_violations`` and do not decide.
+    ``violations`` are the failures of the checks that decide (worst first), at most
+    `MAX_PER_ELEMENT` per element and `MAX_PER_RULE` per rule; ``n_failed`` counts every failed
+    instance (the verdict). With method ``both`` the paper's failures are in ``paper_violations``
+    (``paper_n_failed`` in all) and do not decide.
     """
 
     design: Design
@@ -79,10 +85,28 @@ class Certificate:
     paper_violations: tuple = ()
     min_clearance_m: float | None = None
     clearance_cutoff_m: float | None = None
+    n_failed: int | None = None
+    paper_n_failed: int | None = None
+
+    def __post_init__(self):
+        if self.n_failed is None:
+            object.__setattr__(self, "n_failed", failed_count(self.checks))
+        if self.paper_n_failed is None:
+            object.__setattr__(self, "paper_n_failed", failed_count(self.paper_checks))
 
     @property
     def certified(self) -> bool:
-        return not self.violations
+        return self.n_failed == 0 and not self.violations
+
+    @property
+    def violations_total(self) -> int:
+        """Every failed instance of the checks that decide (``n_failed``)."""
+        return self.n_failed
+
+    @property
+    def violations_truncated(self) -> int:
+        """Failed instances not listed in ``violations``."""
+        return max(0, self.n_failed - len(self.violations))
 
     @property
     def status(self) -> str:
@@ -96,7 +120,12 @@ class Certificate:
     def paper_certified(self) -> bool | None:
         if not self.paper_checks:
             return None
-        return not self.paper_violations
+        return self.paper_n_failed == 0 and not self.paper_violations
+
+
+def failed_count(checks) -> int:
+    """Failed instances of all the checks."""
+    return int(sum(int((~c.passed).sum()) for c in checks))
 
 
 # --------------------------------------------------------------------------- labels and messages
@@ -214,11 +243,18 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
     if r in ("P3", "C4", "T", "V"):
         where = _node_title(net, v)
         if r == "P3":
-            theta = math.degrees(2 * math.asin(min(1.0, float(net.node_pairs.sin_half[(net.node_pairs.node == v) & (((net.node_pairs.j == e) & (net.node_pairs.k == e2)) | ((net.node_pairs.j == e2) & (net.node_pairs.k == e)))][0]))))
+            theta = math.degrees(pair_angle(net, v, e, e2))
+            shorter = float(min(net.length_m[e], net.length_m[e2]))
+            a, b = airway_from(net, e, v), airway_from(net, e2, v)
             if not math.isfinite(req) or theta < SAME_DIRECTION_DEG:
-                return (f"airways {airway_from(net, e, v)} and {airway_from(net, e2, v)} leave {where} in the same direction (θ = {theta:.2g}°): no intersection radius separates them",
+                return ((f"airways {a} and {b} leave {where} in the same direction (θ = {theta:.2g}°): they overlap; "
+                         "no intersection radius separates them"),
                         "merge the two airways into one, or move one of their far nodes to open the angle")
-            what = f"airways {airway_from(net, e, v)} and {airway_from(net, e2, v)} (θ = {theta:.1f}°) need r_IT {op} {_fmt(req)} m"
+            if P.p3_degenerate(req, shorter):
+                return ((f"airways {a} and {b} leave {where} at {theta:.2g}°: they overlap (Proposition 3 needs r_IT {op} "
+                         f"{_fmt(req)} m, past the end of the shorter airway, {_fmt(shorter)} m long: no intersection separates them)"),
+                        "merge them or move one (open the angle between them)")
+            what = f"airways {a} and {b} (θ = {theta:.1f}°) need r_IT {op} {_fmt(req)} m"
         elif r == "C4":
             what = f"UAVs turning at {where} need r_IT {op} r_t = {_fmt(req)} m"
         elif r == "T":
@@ -252,12 +288,42 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
     return (f"{r} failed: {_fmt(act)} vs {_fmt(req)}", "")
 
 
+def pair_angle(net, node: int, e: int, e2: int) -> float:
+    """The angle θ (rad) at ``node`` between airways ``e`` and ``e2``: 2 asin(‖u_e − u_e2‖ / 2)."""
+    def unit(a):
+        u, w = net.edges[a]
+        vec = net.xyz[w if u == node else u] - net.xyz[node]
+        return vec / max(float(np.linalg.norm(vec)), 1e-300)
+
+    return 2.0 * math.asin(min(1.0, float(np.linalg.norm(unit(e) - unit(e2))) / 2.0))
+
+
+def reported(check: Check, per_element: int = MAX_PER_ELEMENT, per_rule: int = MAX_PER_RULE) -> np.ndarray:
+    """Indices of the failed instances to list, worst (largest shortfall) first: at most ``per_element``
+    for each node, airway or volume they name (in each of their columns), ``per_rule`` in all."""
+    bad = np.flatnonzero(~check.passed)
+    short = np.nan_to_num(check.shortfall[bad], nan=np.inf)
+    order = bad[np.argsort(-short, kind="stable")]
+    keep = np.ones(len(order), dtype=bool)
+    for col in (check.node, check.node2, check.airway, check.airway2):
+        key = col[order]
+        if (key < 0).all():
+            continue
+        by = np.argsort(key, kind="stable")  # stable: worst first within each element
+        sk = key[by]
+        first = np.searchsorted(sk, sk, side="left")
+        rank = np.empty(len(order), dtype=np.int64)
+        rank[by] = np.arange(len(order)) - first
+        keep &= (key < 0) | (rank < per_element)
+    return order[keep][:per_rule]
+
+
 def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
-    """Every failed instance of the checks, worst (largest shortfall) first."""
+    """The failed instances of the checks to list (`reported`), worst (largest shortfall) first."""
     out = []
     net = design.network
     for check in checks:
-        for i in np.flatnonzero(~check.passed):
+        for i in reported(check):
             what, fix = _message(check, i, design, volumes)
             out.append(Violation(
                 rule=check.rule,

@@ -394,7 +394,8 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     d = result.design
     log.info("sized %s: %s (method %s)", network, result.status.upper(), method)
     if json_path != "-" or not quiet:
-        _out(_size_summary(result) + shown_lines(violations_text(result.violations, network=result.design.network)),
+        _out(_size_summary(result) + shown_lines(violations_text(result.violations, network=result.design.network,
+                                                                  total=result.certificate.n_failed)),
              err=json_path == "-")
     pipeline.write_sized(output_file, result)
     log.info("wrote %s", output_file)
@@ -430,7 +431,7 @@ def _size_summary(result) -> str:
         lines.append(f"  exact radii / paper radii: median {np.median(ratio):.3f}, smallest {ratio.min():.3f}")
     if result.max_r_AW is not None:
         lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
-    lines.append(f"  {result.status.upper()}: {len(result.violations)} violation(s)")
+    lines.append(f"  {result.status.upper()}: {result.certificate.n_failed} violation(s)")
     lines += [f"  note: {note}" for note in result.notes]
     from skydesign.obstacles import city_allows, summary_lines
 

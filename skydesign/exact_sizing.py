@@ -15,8 +15,6 @@ The result never exceeds the paper's radius and is then certified by the full ex
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import shapely
 
@@ -27,39 +25,28 @@ from skydesign.network import TERMINATION
 
 #: Stop when every bracket is narrower than this (metres).
 EXACT_RADIUS_TOL_M = 1e-5
+#: ... or when the clearance at the upper end exceeds r_a + margin by less than this (metres).
+GAP_TOL_M = 1e-7
 
 
 def _local_pairs(design: Design):
-    """(node, strip a, strip b) for every pair of carriageways of different level airways at a node.
+    """(node, strip a, strip b) for the pairs of carriageways of two level airways at a node that
+    `propositions.level_pairs` lists (every pair up to `propositions.ALL_PAIRS_DEGREE` airways, the
+    angular neighbours at larger hubs: a pair missed here is still judged by the full exact check).
 
-    Strips are indexed ``2 * half_edge + side`` over the level half-edges.
+    Strips are indexed ``2 * half_edge + side`` over the half-edges.
     """
     net = design.network
     he = net.half_edges
-    level = ~net.vertical[he.airway]
-    nodes, a_idx, b_idx = [], [], []
-    deg = np.bincount(he.node[level], minlength=net.n_nodes)
-    # level half-edges grouped by node
-    hl = np.flatnonzero(level)
-    order = np.argsort(he.node[hl], kind="stable")
-    hl = hl[order]
-    start = np.zeros(net.n_nodes + 1, dtype=np.int64)
-    np.cumsum(deg, out=start[1:])
-    for d in np.unique(deg[deg >= 2]):
-        at = np.flatnonzero(deg == d)
-        ia, ib = np.triu_indices(2 * d, k=1)
-        differ = ia // 2 != ib // 2
-        ia, ib = ia[differ], ib[differ]
-        base = start[at][:, None]
-        ha = hl[(base + ia // 2)]
-        hb = hl[(base + ib // 2)]
-        nodes.append(np.repeat(at, len(ia)))
-        a_idx.append((2 * ha + ia % 2).ravel())
-        b_idx.append((2 * hb + ib % 2).ravel())
-    if not nodes:
-        empty = np.zeros(0, dtype=np.int64)
-        return empty, empty, empty
-    return np.concatenate(nodes), np.concatenate(a_idx), np.concatenate(b_idx)
+    node, j, k, _ = P.level_pairs(net)
+    m = net.n_airways
+    key = he.node.astype(np.int64) * m + he.airway
+    order = np.argsort(key, kind="stable")
+    ha = order[np.searchsorted(key[order], node * m + j)]
+    hb = order[np.searchsorted(key[order], node * m + k)]
+    side_a = np.array([0, 0, 1, 1])
+    side_b = np.array([0, 1, 0, 1])
+    return (np.repeat(node, 4), (2 * ha[:, None] + side_a).ravel(), (2 * hb[:, None] + side_b).ravel())
 
 
 def _half_strips(design: Design) -> Strips:
@@ -106,28 +93,62 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
         return lo, lo_rule
     halves = _half_strips(design)
     strip_node = np.repeat(net.half_edges.node, 2)
-    active = np.unique(pn)
     r_a_needed = p.r_a + p.margin
 
-    def ok(r: np.ndarray) -> np.ndarray:
-        cut = replace(halves, r_start=r[strip_node]).polygons()  # the node's disk cut out
-        d = shapely.distance(cut[pa], cut[pb])
-        d = np.where(shapely.is_empty(cut[pa]) | shapely.is_empty(cut[pb]), np.inf, d)
-        good = np.ones(n, dtype=bool)
-        bad = d < r_a_needed
-        good[pn[bad]] = False
-        return good
+    def gap(r: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+        """Per node: the least clearance of its carriageway pairs at radius r, less r_a + margin
+        (+inf where a strip is covered); computed for ``nodes`` only (NaN elsewhere)."""
+        want = np.zeros(n, dtype=bool)
+        want[nodes] = True
+        sub = np.flatnonzero(want[strip_node])
+        where = np.full(len(strip_node), -1)
+        where[sub] = np.arange(len(sub))
+        part = Strips(*(getattr(halves, f)[sub] for f in ("start", "t", "normal", "n_in", "n_out", "length")),
+                      r[strip_node[sub]], halves.r_end[sub])
+        cut = part.polygons()  # the node's disk cut out
+        live = want[pn]
+        a, b = cut[where[pa[live]]], cut[where[pb[live]]]
+        d = np.where(shapely.is_empty(a) | shapely.is_empty(b), np.inf, shapely.distance(a, b))
+        out = np.full(n, np.nan)
+        out[nodes] = np.inf
+        np.fmin.at(out, pn[live], d - r_a_needed)
+        return out
 
-    lo_ok = ok(lo)
-    low, high = lo.copy(), hi.copy()
+    nodes = np.unique(pn)
+    g_lo = gap(lo, nodes)
     todo = np.zeros(n, dtype=bool)
-    todo[active] = True
-    todo &= ~lo_ok
-    while todo.any() and np.max((high - low)[todo]) > EXACT_RADIUS_TOL_M:
-        mid = np.where(todo, (low + high) / 2, high)
-        good = ok(mid)
-        high = np.where(todo & good, mid, high)
-        low = np.where(todo & ~good, mid, low)
-    r = np.where(todo, high, lo)
-    rule = np.where(todo, "X", lo_rule).astype(object)
-    return r, rule
+    todo[nodes[g_lo[nodes] < 0]] = True
+    low, high = lo.copy(), hi.copy()
+    g_low = np.where(todo, g_lo, 0.0)
+    g_high = np.zeros(n)
+    g_high[todo] = gap(hi, np.flatnonzero(todo))[todo]
+    _illinois(gap, low, high, g_low, g_high, todo & (g_high >= 0))
+    return np.where(todo, high, lo), np.where(todo, "X", lo_rule).astype(object)
+
+
+def _illinois(gap, low, high, g_low, g_high, active: np.ndarray, max_steps: int = 100) -> None:
+    """Shrink every active bracket [low, high] (gap < 0 at low, >= 0 at high) in place to the least
+    radius with gap >= 0, within `EXACT_RADIUS_TOL_M`: regula falsi with the Illinois rule (the kept
+    end's gap halved when one end stays twice), a bisection step every third step and where the gap is
+    infinite. ``high`` always has gap >= 0 (the radius returned is never below the least one)."""
+    last = np.zeros(len(low), dtype=np.int8)  # +1: high moved last, -1: low moved last
+    f_low, f_high = g_low.copy(), g_high.copy()  # the gaps as regula falsi weighs them
+    for step in range(max_steps):
+        act = np.flatnonzero(active & (high - low > EXACT_RADIUS_TOL_M) & (g_high > GAP_TOL_M))
+        if not len(act):
+            return
+        lo_, hi_, fl, fh = low[act], high[act], f_low[act], f_high[act]
+        mid = (lo_ + hi_) / 2
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            falsi = hi_ - fh * (hi_ - lo_) / (fh - fl)
+        use = np.isfinite(falsi) & np.isfinite(fh) & (step % 3 != 2)
+        c = np.where(use, np.clip(falsi, lo_ + 1e-3 * EXACT_RADIUS_TOL_M, hi_ - 1e-3 * EXACT_RADIUS_TOL_M), mid)
+        r = high.copy()
+        r[act] = c
+        gc = gap(r, act)[act]
+        good = gc >= 0
+        up, down = act[good], act[~good]
+        f_low[up[last[up] == 1]] /= 2
+        f_high[down[last[down] == -1]] /= 2
+        high[up], g_high[up], f_high[up], last[up] = c[good], gc[good], gc[good], 1
+        low[down], g_low[down], f_low[down], last[down] = c[~good], gc[~good], gc[~good], -1

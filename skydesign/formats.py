@@ -18,14 +18,17 @@ import numpy as np
 
 from skydesign import __version__
 from skydesign.certify import (
+    MAX_PER_ELEMENT,
+    MAX_PER_RULE,
     Certificate,
     airway_requirements,
     check_label,
     node_requirements,
+    reported,
 )
 from skydesign.network import KIND_NAMES, Network
 from skydesign.places import places
-from skydesign.propositions import RULE_DESCRIPTIONS, RULE_TITLES
+from skydesign.propositions import RULE_DESCRIPTIONS, RULE_TITLES, min_angles
 from skydesign.terminal import github_data, github_property, plain_path, shown, shown_lines
 
 SCHEMA_VERSION = "1"
@@ -55,10 +58,7 @@ def node_rows(network: Network, r_IT, checks, binding=None) -> list[dict]:
     required, rule = node_requirements(checks, network.n_nodes)
     if binding is not None:
         rule = binding
-    pairs = network.node_pairs
-    smallest = np.full(network.n_nodes, np.nan)
-    if len(pairs.node):
-        np.fmin.at(smallest, pairs.node, pairs.theta)
+    smallest = min_angles(network)
     rows = []
     for i, node in enumerate(network.node_ids):
         rows.append({
@@ -112,9 +112,11 @@ def certificate_json(cert: Certificate) -> dict:
     out["nodes"] = node_rows(net, d.r_IT, table_checks)
     out["airways"] = airway_rows(net, d.r_IS, table_checks)
     out["violations"] = violation_dicts(cert.violations, net)
+    out["violations_total"] = cert.n_failed
+    out["violations_truncated"] = cert.violations_truncated
     out["checks"] = {
         "count": cert.n_checks,
-        "failed": len(cert.violations),
+        "failed": cert.n_failed,
         "by_rule": _counts_by_rule(cert.checks),
     }
     if cert.method != "paper":
@@ -122,9 +124,11 @@ def certificate_json(cert: Certificate) -> dict:
     if cert.method == "both":
         out["paper"] = {
             "status": "certified" if cert.paper_certified else "not_certified",
-            "checks": {"count": sum(len(c) for c in cert.paper_checks), "failed": len(cert.paper_violations),
+            "checks": {"count": sum(len(c) for c in cert.paper_checks), "failed": cert.paper_n_failed,
                        "by_rule": _counts_by_rule(cert.paper_checks)},
             "violations": violation_dicts(cert.paper_violations, net),
+            "violations_total": cert.paper_n_failed,
+            "violations_truncated": max(0, cert.paper_n_failed - len(cert.paper_violations)),
         }
     return out
 
@@ -147,9 +151,10 @@ def _counts_by_rule(checks) -> dict:
 
 
 # --------------------------------------------------------------------------- text
-def violations_text(violations, limit: int = 20, indent: str = "  ", network=None) -> list[str]:
+def violations_text(violations, limit: int = 20, indent: str = "  ", network=None, total: int | None = None) -> list[str]:
     """The first ``limit`` violations, one line each with its place in street names when
-    ``network`` has them (`skydesign.places`), and the fix."""
+    ``network`` has them (`skydesign.places`), and the fix; then how many more there are
+    (``total``: every failure, listed or not)."""
     lines = []
     where = places(network) if network is not None and violations else None
     for v in violations[:limit]:
@@ -158,8 +163,12 @@ def violations_text(violations, limit: int = 20, indent: str = "  ", network=Non
         lines.append(f"{indent}{v.label}{f' ({place})' if place else ''}: {v.message}{short}")
         if v.fix:
             lines.append(f"{indent}  fix: {v.fix}")
+    total = len(violations) if total is None else max(total, len(violations))
     if len(violations) > limit:
-        lines.append(f"{indent}... and {len(violations) - limit} more (see --json or the report)")
+        lines.append(f"{indent}... and {len(violations) - limit} more listed (see --json or the report)")
+    if total > len(violations):
+        lines.append(f"{indent}{total - len(violations)} more failures are counted, not listed "
+                     f"(at most {MAX_PER_ELEMENT} per rule and element, {MAX_PER_RULE} per rule, the worst first)")
     return lines
 
 
@@ -183,42 +192,70 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
         else:
             lines.append(f"  exact clearance: {cert.min_clearance_m:.3f} m at the closest foreign pair (r_a = {d.params.r_a:g} m)")
     verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
-    lines.append(f"  {verdict}: {cert.n_checks} checks, {len(cert.violations)} failed")
-    lines += violations_text(cert.violations, limit, network=d.network)
+    lines.append(f"  {verdict}: {cert.n_checks} checks, {cert.n_failed} failed")
+    lines += violations_text(cert.violations, limit, network=d.network, total=cert.n_failed)
     if cert.method == "both":
-        word = "hold" if cert.paper_certified else f"fail in {len(cert.paper_violations)} places"
+        word = "hold" if cert.paper_certified else f"fail in {cert.paper_n_failed} places"
         lines.append(f"  the paper's conditions (Propositions 1-4, C1-C4, T, V) {word}; they are sufficient, not necessary, and do not decide")
-        lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ", network=d.network)
+        lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ", network=d.network,
+                                 total=cert.paper_n_failed)
     return shown_lines(lines)
 
 
 # --------------------------------------------------------------------------- CI formats
+#: A rule with at most this many instances gets one JUnit testcase per instance; a larger one gets its
+#: listed failures, one testcase for the instances that pass and one for the failures not listed.
+JUNIT_CASES_PER_RULE = 2000
+
+
 def junit_xml(cert: Certificate) -> str:
-    """One testcase per check instance (unique names), failures with required vs actual."""
+    """JUnit XML: testcases with unique names, failures with required vs actual (bounded per rule)."""
     return "\n".join(['<?xml version="1.0" encoding="utf-8"?>', "<testsuites>", *_junit_suite(cert), "</testsuites>"]) + "\n"
 
 
 def _junit_suite(cert: Certificate) -> list[str]:
-    """The lines of one ``<testsuite>`` element: a testcase per check instance."""
+    """The lines of one ``<testsuite>`` element: a testcase per check instance, or for a rule with more
+    than `JUNIT_CASES_PER_RULE` instances its listed failures and two counting testcases."""
     net = cert.design.network
     vol = None
     failures = {v.label: v for v in cert.violations}
     cases = []
+    n_failures = 0
+
+    def case(rule, label, v=None, text=None):
+        body = ""
+        if v is not None:
+            body = (f"<failure message={quoteattr(shown(v.message))} type={quoteattr(v.rule)}>"
+                    f"{escape(shown(f'required {v.required} m, actual {v.actual} m. fix: {v.fix}'))}</failure>")
+        elif text is not None:
+            body = f"<failure message={quoteattr(text)} type={quoteattr(rule)}>{escape(text)}</failure>"
+        cases.append(f'    <testcase classname={quoteattr("skydesign." + rule)} name={quoteattr(shown(label))}>{body}</testcase>')
+
     for check in cert.checks:
-        if check.rule == "X":
+        if check.rule == "X" and vol is None:
             from skydesign.geometry import volumes
 
             vol = volumes(cert.design)
-        for i in range(len(check)):
-            label = check_label(check, i, net, vol)
-            body = ""
-            if label in failures:
-                v = failures[label]
-                body = (f"<failure message={quoteattr(shown(v.message))} type={quoteattr(v.rule)}>"
-                        f"{escape(shown(f'required {v.required} m, actual {v.actual} m. fix: {v.fix}'))}</failure>")
-            cases.append(f'    <testcase classname={quoteattr("skydesign." + check.rule)} name={quoteattr(shown(label))}>{body}</testcase>')
+        if len(check) <= JUNIT_CASES_PER_RULE:
+            for i in range(len(check)):
+                label = check_label(check, i, net, vol)
+                v = failures.get(label)
+                n_failures += v is not None
+                case(check.rule, label, v)
+            continue
+        listed = reported(check)
+        for i in listed:
+            label = check_label(check, int(i), net, vol)
+            n_failures += label in failures
+            case(check.rule, label, failures.get(label))
+        bad = int((~check.passed).sum())
+        case(check.rule, f"{check.rule}[{len(check) - bad} instances that pass]")
+        if bad > len(listed):
+            n_failures += 1
+            case(check.rule, f"{check.rule}[{bad - len(listed)} failures not listed]",
+                 text=f"{bad - len(listed)} more instances of {check.rule} fail; the worst are listed")
     name = shown(f"skydesign certify {net.source} ({cert.method})")
-    head = f'  <testsuite name={quoteattr(name)} tests="{len(cases)}" failures="{len(cert.violations)}" errors="0">'
+    head = f'  <testsuite name={quoteattr(name)} tests="{len(cases)}" failures="{n_failures}" errors="0">'
     return [head, *cases, "  </testsuite>"]
 
 
@@ -233,7 +270,8 @@ def github_annotations(cert: Certificate) -> str:
         f"::error file={path},title={github_property(v.label)}::{github_data(v.message + '. fix: ' + v.fix)}"
         for v in cert.violations
     ]
-    lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {len(cert.violations)} failed")
+    more = f" ({cert.violations_truncated} not annotated: the worst are)" if cert.violations_truncated else ""
+    lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {cert.n_failed} failed{more}")
     return "\n".join(lines) + "\n"
 
 
@@ -503,7 +541,7 @@ def outcomes_markdown(outcomes, limit: int = 5) -> str:
             lines += ["| verdict | problem |", "|---|---|"] + [f"| {o.status.replace('_', ' ')} | {_md(p)} |" for p in o.problems] + [""]
             continue
         clearance = "—" if cert.method == "paper" else _clearance(cert)
-        paper = {None: "—", True: "hold", False: f"fail ({len(cert.paper_violations)})"}[cert.paper_certified]
+        paper = {None: "—", True: "hold", False: f"fail ({cert.paper_n_failed})"}[cert.paper_certified]
         lines += ["| verdict | method | checks | failed | least exact clearance | r_a | paper's conditions |",
                   "|---|---|---|---|---|---|---|",
                   f"| {cert.status.replace('_', ' ')} | {cert.method} | {cert.n_checks} | {failed_count(cert)} | {clearance} "

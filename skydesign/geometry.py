@@ -99,17 +99,25 @@ def box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.nda
     return i.astype(np.int64), j.astype(np.int64)
 
 
-def near_segments(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray, distance: float,
-                  same: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pairs (i, j) of 2-D segments ``[p0_i, p1_i]``, ``[q0_j, q1_j]`` within ``distance``, with it.
+def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray,
+                    grow_b: np.ndarray, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) of 2-D boxes ``[lo_a - grow_a, hi_a + grow_a]``, ``[lo_b - grow_b, hi_b + grow_b]``
+    that intersect (each box grown by its own margin: the per-axis gap of the boxes is at most
+    ``grow_a_i + grow_b_j``). With ``same=True`` the two sets are one and each pair is given once (i < j).
 
-    Points are segments with equal ends. Candidates from `box_pairs`, distances by
-    `segment_distance` (vectorised, no shapely geometry per pair).
+    Each element reaches only as far as it needs (its own radius), so one large radius does not make
+    every query large: the candidates grow with the pairs that are near, not with the largest radius.
     """
-    i, j = box_pairs(np.minimum(p0, p1), np.maximum(p0, p1), np.minimum(q0, q1), np.maximum(q0, q1), distance, same)
-    d = segment_distance(p0[i], p1[i], q0[j], q1[j])
-    keep = d <= distance
-    return i[keep], j[keep], d[keep]
+    ga = np.asarray(grow_a, dtype=float)[:, None]
+    boxes_a = shapely.box(*(lo_a - ga).T, *(hi_a + ga).T)
+    if same:
+        i, j = STRtree(boxes_a).query(boxes_a)
+        keep = i < j
+        return i[keep].astype(np.int64), j[keep].astype(np.int64)
+    gb = np.asarray(grow_b, dtype=float)[:, None]
+    tree = STRtree(shapely.box(*(lo_b - gb).T, *(hi_b + gb).T))
+    i, j = tree.query(boxes_a)
+    return i.astype(np.int64), j.astype(np.int64)
 
 
 def centre_line_ends_2d(design: Design) -> tuple[np.ndarray, np.ndarray]:

@@ -208,11 +208,7 @@ def _num(x, digits: int = 6):
 # --------------------------------------------------------------------------- helpers
 def min_angles_deg(network) -> np.ndarray:
     """(n,) the smallest angle (degrees) between two airways at each node (NaN with fewer than two)."""
-    pairs = network.node_pairs
-    out = np.full(network.n_nodes, np.nan)
-    if len(pairs.node):
-        np.fmin.at(out, pairs.node, np.degrees(pairs.theta))
-    return out
+    return np.degrees(P.min_angles(network))
 
 
 def hosted_width(per_airway: np.ndarray, share: float) -> float:

@@ -70,6 +70,8 @@ def size_json(result: SizingResult) -> dict:
         for row, lim in zip(out["airways"], result.max_r_AW_local):
             row["max_r_AW"] = _num(lim)
     out["violations"] = violation_dicts(result.violations, net)
+    out["violations_total"] = cert.n_failed
+    out["violations_truncated"] = cert.violations_truncated
     if result.max_r_AW is not None:
         out["max_r_AW"] = _num(result.max_r_AW)
     if result.method == "exact":

@@ -11,6 +11,7 @@ Angles: ``θ_jk`` is the angle at node ``v`` between airways ``j`` and ``k``; ``
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,8 +20,9 @@ from skydesign.design import Design
 from skydesign.geometry import (
     airway_z_range,
     centre_line_ends_2d,
+    grown_box_pairs,
     interval_gap,
-    near_segments,
+    point_segment_distance,
     prism_clearance,
     segment_distance,
 )
@@ -29,6 +31,12 @@ from skydesign.network import CONNECTION, KIND_NAMES, TERMINATION, Network
 #: sin(θ/2) below this is an angle too acute for a finite requirement (θ < 2e-9 rad): reported as a
 #: named problem ("airways leave in the same direction"), never as infinity.
 MIN_SIN_HALF = 1e-9
+
+#: Nodes with at most this many airways have every pair of their airways listed (`angle_pairs`).
+ALL_PAIRS_DEGREE = 24
+#: At larger hubs each level airway is paired with this many angular neighbours on each side (sorted
+#: by azimuth): the pairs that hold the node's largest P3 requirement (see `p3_pairs`).
+NEIGHBOURS_PER_SIDE = 4
 
 RULE_TITLES = {
     "P1": "Proposition 1: isolation strip wider than r_a",
@@ -114,6 +122,127 @@ def _ints(k: int, value=-1) -> np.ndarray:
     return np.full(k, value, dtype=np.int64)
 
 
+# --------------------------------------------------------------------------- pairs of airways at a node
+@dataclass(frozen=True)
+class AnglePairs:
+    """Pairs of airways ``j, k`` meeting at ``node`` with ``sin_half`` = sin(θ_jk / 2) and ``theta`` (rad).
+
+    Every pair at nodes of degree up to `ALL_PAIRS_DEGREE`; at larger hubs the level airways' pairs
+    with their `NEIGHBOURS_PER_SIDE` angular neighbours on each side (and every pair with a vertical
+    connector). ``unlisted_sin_half`` per node: a lower bound of sin(θ/2) over the level pairs not
+    listed (2.0 where every pair is listed).
+    """
+
+    node: np.ndarray
+    j: np.ndarray
+    k: np.ndarray
+    sin_half: np.ndarray
+    theta: np.ndarray
+    unlisted_sin_half: np.ndarray
+
+
+_PAIRS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _triu_pairs(start: np.ndarray, count: np.ndarray, nodes: np.ndarray):
+    """Every pair of positions ``start[v] + (a, b)``, a < b < count[v], for the given nodes."""
+    out_n, out_a, out_b = [], [], []
+    for d in np.unique(count[nodes]):
+        if d < 2:
+            continue
+        at = nodes[count[nodes] == d]
+        ia, ib = np.triu_indices(int(d), k=1)
+        base = start[at][:, None]
+        out_n.append(np.repeat(at, len(ia)))
+        out_a.append((base + ia).ravel())
+        out_b.append((base + ib).ravel())
+    if not out_n:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e, e
+    return np.concatenate(out_n), np.concatenate(out_a), np.concatenate(out_b)
+
+
+def angle_pairs(network: Network) -> AnglePairs:
+    """The pairs of airways at each node that the angle conditions need (cached per network).
+
+    At a hub of degree d > `ALL_PAIRS_DEGREE` the level airways are sorted by azimuth and each is
+    paired with its next `NEIGHBOURS_PER_SIDE` = K: O(K d) pairs instead of d (d - 1) / 2. A pair not
+    listed is at least K + 1 angular gaps apart on both sides, so its angle is at least the smallest
+    arc spanned by K + 1 consecutive gaps (``unlisted_sin_half``).
+    """
+    try:
+        return _PAIRS[network]
+    except (KeyError, TypeError):
+        pass
+    he = network.half_edges
+    n = network.n_nodes
+    deg = np.diff(he.start)
+    small = np.flatnonzero((deg >= 2) & (deg <= ALL_PAIRS_DEGREE))
+    sn, sa, sb = _triu_pairs(he.start, deg, small)
+    parts = [(sn, sa, sb)]
+    unlisted = np.full(n, 2.0)
+    big = deg > ALL_PAIRS_DEGREE
+    if big.any():
+        vert = network.vertical[he.airway]
+        # level half-edges at big nodes, sorted by (node, azimuth)
+        sel = np.flatnonzero(big[he.node] & ~vert)
+        az = np.arctan2(he.unit[sel, 1], he.unit[sel, 0])
+        sel = sel[np.lexsort((az, he.node[sel]))]
+        az = np.arctan2(he.unit[sel, 1], he.unit[sel, 0])
+        node = he.node[sel]
+        count = np.bincount(node, minlength=n)
+        start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(count, out=start[1:])
+        pos = np.arange(len(sel)) - start[node]
+        d = count[node]
+        for o in range(1, NEIGHBOURS_PER_SIDE + 1):
+            keep = (o < d) & ((2 * o < d) | ((2 * o == d) & (pos < o)))
+            other = start[node] + (pos + o) % np.maximum(d, 1)
+            parts.append((node[keep], sel[keep], sel[other[keep]]))
+        k1 = NEIGHBOURS_PER_SIDE + 1
+        wide = 2 * NEIGHBOURS_PER_SIDE < d  # nodes with unlisted level pairs
+        if wide.any():
+            nxt = start[node] + (pos + k1) % np.maximum(d, 1)
+            span = az[nxt] - az + np.where(pos + k1 >= d, 2 * np.pi, 0.0)  # K + 1 gaps, counter-clockwise
+            lo = np.full(n, np.inf)
+            np.minimum.at(lo, node[wide], span[wide])
+            has = np.isfinite(lo)
+            unlisted[has] = np.sin(np.minimum(lo[has], np.pi) / 2.0)
+        # every pair with a vertical connector at a big node
+        vsel = np.flatnonzero(big[he.node] & vert)
+        if len(vsel):
+            vnode = he.node[vsel]
+            rep = deg[vnode]
+            a = np.repeat(vsel, rep)
+            b = np.concatenate([np.arange(he.start[v], he.start[v + 1]) for v in vnode])
+            keep = (a != b) & (~vert[b] | (a < b))
+            parts.append((he.node[a[keep]], a[keep], b[keep]))
+    node = np.concatenate([p[0] for p in parts]).astype(np.int64)
+    a = np.concatenate([p[1] for p in parts]).astype(np.int64)
+    b = np.concatenate([p[2] for p in parts]).astype(np.int64)
+    sin_half = np.linalg.norm(he.unit[a] - he.unit[b], axis=1) / 2.0
+    theta = 2.0 * np.arcsin(np.clip(sin_half, 0.0, 1.0))
+    out = AnglePairs(node=node, j=he.airway[a], k=he.airway[b], sin_half=sin_half, theta=theta,
+                     unlisted_sin_half=unlisted)
+    try:
+        _PAIRS[network] = out
+    except TypeError:
+        pass
+    return out
+
+
+def min_angles(network: Network) -> np.ndarray:
+    """(n,) the smallest angle (rad) between two airways at each node (NaN with fewer than two).
+
+    From `angle_pairs`: at a big hub the smallest angle is between two angular neighbours.
+    """
+    pairs = angle_pairs(network)
+    out = np.full(network.n_nodes, np.nan)
+    if len(pairs.node):
+        np.fmin.at(out, pairs.node, pairs.theta)
+    return out
+
+
 # --------------------------------------------------------------------------- P1
 def p1_isolation_strip(design: Design) -> Check:
     """Proposition 1: UAVs in the two carriageways of one airway never meet.
@@ -127,7 +256,7 @@ def p1_isolation_strip(design: Design) -> Check:
 # --------------------------------------------------------------------------- P4
 def connection_pairs(network: Network):
     """(node, airway j, airway k, sin(θ/2)) of every connection joining two level airways."""
-    pairs = network.node_pairs
+    pairs = angle_pairs(network)
     at = network.kind[pairs.node] == CONNECTION
     level = ~network.vertical[pairs.j] & ~network.vertical[pairs.k]
     sel = np.flatnonzero(at & level)
@@ -155,11 +284,52 @@ def p4_connection(design: Design) -> Check:
 
 # --------------------------------------------------------------------------- P3
 def level_pairs(network: Network):
-    """(node, airway j, airway k, sin(θ/2)) of every pair of level airways meeting at a node."""
-    pairs = network.node_pairs
+    """(node, airway j, airway k, sin(θ/2)) of the pairs of level airways at a node that `angle_pairs`
+    lists (every pair at nodes of degree up to `ALL_PAIRS_DEGREE`)."""
+    pairs = angle_pairs(network)
     level = ~network.vertical[pairs.j] & ~network.vertical[pairs.k]
     sel = np.flatnonzero(level)
     return pairs.node[sel], pairs.j[sel], pairs.k[sel], pairs.sin_half[sel]
+
+
+def p3_pairs(network: Network, r_a: float, w: np.ndarray, D: np.ndarray):
+    """(node, j, k, sin(θ/2)) of level pairs that hold every node's largest P3 requirement.
+
+    `level_pairs`, plus every level pair at the hubs where the listed pairs might not hold the largest
+    requirement. A pair not listed at node ``v`` has ``sin(θ/2) >= s_v`` (``unlisted_sin_half``), so its
+    requirement is at most ``sqrt(w_max² + ((r_a + D_max) / (2 s_v))²)`` with the node's widest airway;
+    where that bound exceeds the largest listed requirement (unequal strips at a dense hub) the node's
+    pairs are all listed. With equal strips the bound never exceeds it: O(K d) pairs per hub.
+    """
+    node, j, k, s = level_pairs(network)
+    unl = angle_pairs(network).unlisted_sin_half
+    open_nodes = np.flatnonzero(unl <= 1.0)
+    if not len(open_nodes):
+        return node, j, k, s
+    n = network.n_nodes
+    he = network.half_edges
+    level = ~network.vertical[he.airway]
+    w_max = np.zeros(n)
+    D_max = np.zeros(n)
+    np.maximum.at(w_max, he.node[level], w[he.airway[level]])
+    np.maximum.at(D_max, he.node[level], D[he.airway[level]])
+    listed = np.zeros(n)
+    np.maximum.at(listed, node, p3_required(r_a, w[j], w[k], D[j], D[k], s))
+    bound = np.hypot(w_max, (r_a + D_max) / (2.0 * np.maximum(unl, MIN_SIN_HALF)))
+    redo = open_nodes[bound[open_nodes] > listed[open_nodes] * (1.0 + 1e-12)]
+    if not len(redo):
+        return node, j, k, s
+    # every level pair at those nodes (their listed pairs dropped first)
+    keep = ~np.isin(node, redo)
+    hl = np.flatnonzero(level & np.isin(he.node, redo))
+    cnt = np.bincount(he.node[hl], minlength=n)
+    st = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(cnt, out=st[1:])
+    rn, ra, rb = _triu_pairs(st, cnt, redo)
+    a, b = hl[ra], hl[rb]
+    rs = np.linalg.norm(he.unit[a] - he.unit[b], axis=1) / 2.0
+    return (np.concatenate([node[keep], rn]), np.concatenate([j[keep], he.airway[a]]),
+            np.concatenate([k[keep], he.airway[b]]), np.concatenate([s[keep], rs]))
 
 
 def p3_required(r_a: float, w_j, w_k, D_j, D_k, sin_half) -> np.ndarray:
@@ -173,12 +343,24 @@ def p3_required(r_a: float, w_j, w_k, D_j, D_k, sin_half) -> np.ndarray:
     return np.hypot(np.maximum(w_j, w_k), A / (2.0 * np.maximum(sin_half, MIN_SIN_HALF)))
 
 
+def p3_degenerate(required: np.ndarray, shorter_length_m: np.ndarray) -> np.ndarray:
+    """True for a *degenerate* pair: Proposition 3 asks for an intersection at least as long as the
+    shorter of its two airways (``required >= min(l_j, l_k)``).
+
+    No intersection separates such airways (one that large leaves the shorter airway no room: C1
+    fails, and so does X between its two end cylinders); they overlap, as at a fork of a fraction of
+    a degree or two coincident airways (0°). Sizing does not let such a pair set the radius.
+    """
+    return required >= shorter_length_m
+
+
 def p3_intersection(design: Design) -> Check:
     """Proposition 3: airways meeting at an intersection are apart outside its cylinder.
 
-    ``r_IT_v > sqrt(w_jk**2 + (A_jk / (2 sin(θ_jk/2)))**2)`` for every pair of level airways at ``v``.
+    ``r_IT_v > sqrt(w_jk**2 + (A_jk / (2 sin(θ_jk/2)))**2)`` for every pair of level airways at ``v``
+    (checked on `p3_pairs`, which hold each node's largest requirement).
     """
-    node, j, k, sin_half = level_pairs(design.network)
+    node, j, k, sin_half = p3_pairs(design.network, design.params.r_a, design.w, design.D)
     req = p3_required(design.params.r_a, design.w[j], design.w[k], design.D[j], design.D[k], sin_half)
     return Check("P3", "r_IT", req, design.r_IT[node], True, node, j, airway2=k)
 
@@ -308,11 +490,17 @@ def c1_fit(design: Design) -> Check:
 # --------------------------------------------------------------------------- C2, C3, P2 (pairs)
 def c2_candidates(design: Design):
     """Intersection pairs (u, v) not joined by an airway that C2 could fail at this design's radii:
-    their centres' horizontal distance and their cylinders' vertical gap."""
+    their centres' horizontal distance and their cylinders' vertical gap.
+
+    Candidates: centres within ``r_IT_u + r_IT_v + r_a`` (each node's box grown by its own radius).
+    """
     net = design.network
     xy = net.xyz[:, :2]
-    reach = 2.0 * float(design.r_IT.max(initial=0.0)) + design.params.r_a
-    i, j, d_xy = near_segments(xy, xy, xy, xy, reach, same=True)
+    r_a = design.params.r_a
+    i, j = grown_box_pairs(xy, xy, design.r_IT + r_a / 2.0, xy, xy, None, same=True)
+    d_xy = np.linalg.norm(xy[i] - xy[j], axis=1)
+    near = d_xy <= design.r_IT[i] + design.r_IT[j] + r_a
+    i, j, d_xy = i[near], j[near], d_xy[near]
     ends = np.sort(net.edges, axis=1)
     joined = np.isin(i * net.n_nodes + j, ends[:, 0] * net.n_nodes + ends[:, 1])
     i, j, d_xy = i[~joined], j[~joined], d_xy[~joined]
@@ -331,7 +519,8 @@ def c2_intersections(design: Design) -> Check:
     """C2: two intersections that are not the ends of one airway are more than ``r_a`` apart.
 
     Clearance of two cylinders: ``sqrt(max(0, |o_u - o_v|_xy - r_IT_u - r_IT_v)**2 + gap_z**2)``.
-    Only pairs within ``2 max r_IT + r_a`` (from an STRtree) can fail; the others are not listed.
+    Only pairs with centres within ``r_IT_u + r_IT_v + r_a`` (from an STRtree) can fail; the others are
+    not listed.
     """
     i, j, clearance = c2_pairs(design)
     k = len(i)
@@ -340,14 +529,20 @@ def c2_intersections(design: Design) -> Check:
 
 def c3_candidates(design: Design):
     """(node, foreign airway) pairs that C3 could fail at this design's radii: the node's horizontal
-    distance to the airway's centre line and the vertical gap between cylinder and airway."""
+    distance to the airway's centre line and the vertical gap between cylinder and airway.
+
+    Candidates: centre lines within ``r_IT_v + reach_e + r_a`` of the node (each grown by its own reach).
+    """
     net = design.network
     a, b = centre_line_ends_2d(design)
     xy = net.xyz[:, :2]
-    reach = float(design.r_IT.max(initial=0.0)) + float(design.reach.max(initial=0.0)) + design.params.r_a
-    v, e, d_xy = near_segments(xy, xy, a, b, reach)
+    r_a = design.params.r_a
+    v, e = grown_box_pairs(xy, xy, design.r_IT + r_a / 2.0, np.minimum(a, b), np.maximum(a, b), design.reach + r_a / 2.0)
     foreign = (net.edges[e, 0] != v) & (net.edges[e, 1] != v)
-    v, e, d_xy = v[foreign], e[foreign], d_xy[foreign]
+    v, e = v[foreign], e[foreign]
+    d_xy = point_segment_distance(xy[v], a[e], b[e])
+    near = d_xy <= design.r_IT[v] + design.reach[e] + r_a
+    v, e, d_xy = v[near], e[near], d_xy[near]
     z_lo, z_hi = airway_z_range(design)
     zv = net.xyz[v, 2]
     gap = interval_gap(zv - design.h_IT[v] / 2, zv + design.h_IT[v] / 2, z_lo[e], z_hi[e])
@@ -372,17 +567,22 @@ def c3_intersection_airway(design: Design) -> Check:
 
 
 def p2_pairs(design: Design):
-    """Candidate airway pairs sharing no node, with the distance between their centre lines."""
+    """Candidate airway pairs sharing no node, with the distance between their centre lines.
+
+    Candidates: centre lines within ``r_a + (D_i + D_j)/2`` (each grown by its own ``D/2``).
+    """
     net = design.network
     a, b = centre_line_ends_2d(design)
-    reach = design.params.r_a + float(design.D.max(initial=0.0))
-    i, j, _ = near_segments(a, b, a, b, reach, same=True)
+    r_a = design.params.r_a
+    i, j = grown_box_pairs(np.minimum(a, b), np.maximum(a, b), design.D / 2.0 + r_a / 2.0, None, None, None, same=True)
     ei, ej = net.edges[i], net.edges[j]
     share = (ei[:, :1] == ej).any(axis=1) | (ei[:, 1:] == ej).any(axis=1)
     i, j = i[~share], j[~share]
     p0, p1 = net.xyz[net.edges[i, 0]], net.xyz[net.edges[i, 1]]
     q0, q1 = net.xyz[net.edges[j, 0]], net.xyz[net.edges[j, 1]]
-    return i, j, segment_distance(p0, p1, q0, q1)
+    d = segment_distance(p0, p1, q0, q1)
+    near = d <= r_a + (design.D[i] + design.D[j]) / 2.0
+    return i[near], j[near], d[near]
 
 
 def p2_airways(design: Design) -> Check:

@@ -109,8 +109,8 @@ class _NodeRules:
     c4: np.ndarray
 
 
-def _node_rules(network: Network) -> _NodeRules:
-    node, j, k, sin_half = P.level_pairs(network)
+def _node_rules(network: Network, params: Params, w: np.ndarray, D: np.ndarray) -> _NodeRules:
+    node, j, k, sin_half = P.p3_pairs(network, params.r_a, w, D)
     t_node, t_airway = P.level_ends(network)
     sel = P.t_required_nodes(network)
     v_node, v_airway, v_with_level = P.vertical_ends(network)
@@ -118,20 +118,35 @@ def _node_rules(network: Network) -> _NodeRules:
                       network.kind != TERMINATION)
 
 
+def _p3_terms(network: Network, params: Params, rules: _NodeRules, w: np.ndarray, D: np.ndarray):
+    """(requirement + margin, length of the shorter airway) of every P3 pair."""
+    j, k = rules.p3_j, rules.p3_k
+    req = P.p3_required(params.r_a, w[j], w[k], D[j], D[k], rules.p3_sin) + params.margin
+    return req, np.minimum(network.length_m[j], network.length_m[k])
+
+
 def node_radii(network: Network, params: Params, r_IS: np.ndarray, r_AW) -> tuple[np.ndarray, np.ndarray]:
     """Least r_IT per node (margins included) and the binding rule, for strips ``r_IS`` and widths ``r_AW``.
 
-    ``r_AW`` is a scalar or one value per airway.
+    ``r_AW`` is a scalar or one value per airway. A *degenerate* pair, whose P3 radius would reach
+    past the end of the shorter of its two airways (`propositions.p3_degenerate`), does not set the
+    radius: no intersection separates those airways, P3 fails there and names them; the node keeps
+    what its other airways need (at least every mouth, ``w``), so radii stay bounded by the network.
     """
-    rules = _node_rules(network)
     r_AW = np.broadcast_to(np.asarray(r_AW, dtype=float), r_IS.shape)
     w = r_AW + r_IS / 2.0
     D = np.hypot(params.h_AW, 2.0 * r_AW + r_IS)
+    rules = _node_rules(network, params, w, D)
     n = network.n_nodes
     r_IT = np.zeros(n)
     binding = np.full(n, "", dtype=object)
+    p3, shorter = _p3_terms(network, params, rules, w, D)
+    degenerate = P.p3_degenerate(p3, shorter)
+    he_node, he_airway = P.level_ends(network)
+    at_degenerate = np.isin(he_node, rules.p3_node[degenerate])
     terms = [
-        ("P3", rules.p3_node, P.p3_required(params.r_a, w[rules.p3_j], w[rules.p3_k], D[rules.p3_j], D[rules.p3_k], rules.p3_sin) + params.margin),
+        ("P3", rules.p3_node[~degenerate], p3[~degenerate]),
+        ("P3", he_node[at_degenerate], w[he_airway[at_degenerate]]),
         ("C4", np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t + params.margin)),
         ("T", rules.t_node, w[rules.t_airway]),
         ("V", rules.v_node, P.v_required(params.r_a, D[rules.v_airway], rules.v_with_level) + np.where(rules.v_with_level, params.margin, 0.0)),
@@ -178,16 +193,50 @@ def _csr(keys: np.ndarray, n: int):
     return order, start
 
 
+def _undominated(node, r_IS_j, r_IS_k, sin_half, shorter) -> np.ndarray:
+    """Mask of the P3 pairs that some width could make a node's largest capped term.
+
+    A pair's term ``min(P3(r_AW), shorter)`` depends on its strips only through ``max(r_IS)`` and
+    ``r_IS_j + r_IS_k``; among the pairs of one node with the same two values, a pair with a smaller
+    ``sin(θ/2)`` and a longer shorter airway is at least as large at every width. The rest are dropped
+    (at a hub of d equal airways, O(log d) pairs remain of the O(d) listed).
+    """
+    if not len(node):
+        return np.zeros(0, dtype=bool)
+    hi = np.maximum(r_IS_j, r_IS_k)
+    total = r_IS_j + r_IS_k
+    _, cls = np.unique(np.stack([node.astype(float), hi, total], axis=1), axis=0, return_inverse=True)
+    cls = cls.ravel()
+    order = np.lexsort((-shorter, sin_half, cls))
+    g, sh = cls[order], shorter[order]
+    base = g * (float(sh.max()) + 1.0)  # groups in increasing order: one running maximum serves all
+    run = np.maximum.accumulate(sh + base)
+    prev = np.concatenate([[-np.inf], run[:-1]])
+    first = np.concatenate([[True], g[1:] != g[:-1]])
+    keep = np.zeros(len(node), dtype=bool)
+    keep[order] = first | (sh + base > prev)
+    return keep
+
+
 class _RadiusAt:
-    """Least r_IT at given nodes for given uniform widths: ``at(nodes, r_AW) -> r_IT`` (vectorised)."""
+    """Least r_IT at given nodes for given uniform widths: ``at(nodes, r_AW) -> r_IT`` (vectorised).
+
+    A P3 term is capped at the length of the shorter airway of its pair (monotone in ``r_AW``): from
+    there on the pair is degenerate, the least design fails P3 (`node_radii`), and the capped radius
+    fails C1 on that airway, so capacity and sizing agree on which widths are feasible, and no
+    radius exceeds the airways it serves.
+    """
 
     def __init__(self, network: Network, params: Params, r_IS: np.ndarray):
         self.net, self.p, self.r_IS = network, params, r_IS
-        rules = _node_rules(network)
+        w = params.r_AW + r_IS / 2.0
+        rules = _node_rules(network, params, w, np.hypot(params.h_AW, 2.0 * params.r_AW + r_IS))
+        shorter = np.minimum(network.length_m[rules.p3_j], network.length_m[rules.p3_k])
+        keep = _undominated(rules.p3_node, r_IS[rules.p3_j], r_IS[rules.p3_k], rules.p3_sin, shorter)
         n = network.n_nodes
         self.groups = []
         for node, cols in (
-            (rules.p3_node, (rules.p3_j, rules.p3_k, rules.p3_sin)),
+            (rules.p3_node[keep], (rules.p3_j[keep], rules.p3_k[keep], rules.p3_sin[keep], shorter[keep])),
             (rules.t_node, (rules.t_airway,)),
             (rules.v_node, (rules.v_airway, rules.v_with_level)),
         ):
@@ -198,12 +247,12 @@ class _RadiusAt:
     def at(self, nodes: np.ndarray, r_AW: np.ndarray) -> np.ndarray:
         p, r_IS = self.p, self.r_IS
         out = np.where(self.c4[nodes], p.r_t + p.margin, 0.0)
-        (s3, (j, k, sin)), (st, (ta,)), (sv, (va, vl)) = self.groups
+        (s3, (j, k, sin, shorter)), (st, (ta,)), (sv, (va, vl)) = self.groups
         q, i = _expand(s3, nodes)
         r = r_AW[q]
         wj, wk = r + r_IS[j[i]] / 2, r + r_IS[k[i]] / 2
         Dj, Dk = np.hypot(p.h_AW, 2 * r + r_IS[j[i]]), np.hypot(p.h_AW, 2 * r + r_IS[k[i]])
-        np.maximum.at(out, q, P.p3_required(p.r_a, wj, wk, Dj, Dk, sin[i]) + p.margin)
+        np.maximum.at(out, q, np.minimum(P.p3_required(p.r_a, wj, wk, Dj, Dk, sin[i]) + p.margin, shorter[i]))
         q, i = _expand(st, nodes)
         np.maximum.at(out, q, r_AW[q] + r_IS[ta[i]] / 2)
         q, i = _expand(sv, nodes)
@@ -293,6 +342,8 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         take(vert[bad_v], np.zeros(int(bad_v.sum())), "C1")
 
         trial, _, _ = least_design(network, params.with_(r_AW=cap))
+        # candidate pairs at the capped radii of the trial width: a superset of those at any width below
+        trial = Design(network, trial.params, trial.r_IS, radius.at(np.arange(n), np.full(n, cap)), trial.h_IT, trial.r_AW)
         # P2 pairs: d > r_a + (D_i + D_j)/2
         i, j, d = P.p2_pairs(trial)
 

@@ -386,16 +386,25 @@ def polar_deg(length, eps_deg):
 
 @pytest.mark.parametrize("theta_deg", [5.0, 1e-3, 1e-6, 1e-9, 0.0])
 def test_near_zero_angle_is_finite_and_named(theta_deg):
-    """θ → 0: requirements grow like 1/θ but stay finite (MIN_SIN_HALF); exactly 0 is a named problem."""
+    """θ → 0: requirements grow like 1/θ but stay finite (MIN_SIN_HALF); the fork is one named problem
+    (the two airways overlap) and the sized radius stays bounded (what the node's other pairs need)."""
     params = Params()
     net = from_arrays([(0, 0), (400, 0), polar_deg(300, theta_deg), (-400, 0)], [(0, 1), (0, 2), (0, 3)])
     result = size(net, params)
     _finite_design(result.design)
     data = _all_finite_json(result)
-    assert data["status"] == "infeasible"  # airways so close in angle: C1 fails along them
-    req = result.design.r_IT[0]
+    assert data["status"] == "infeasible"  # airways so close in angle: no intersection separates them
     sin_half = max(math.sin(math.radians(theta_deg) / 2), MIN_SIN_HALF)
-    assert req >= (params.r_a + result.design.D[0]) / (2 * sin_half) * 0.999
+    w, A = result.design.w[0], params.r_a + result.design.D[0]
+    fork_r = math.hypot(w, A / (2 * sin_half))
+    if fork_r + params.margin < 300.0:  # 5°: 296.6 m, inside the 300 m airway: it sets the radius, C1 fails
+        assert result.design.r_IT[0] == pytest.approx(fork_r + params.margin, rel=1e-9)
+    else:  # sharper: past the end of airway 0-2, so the pair is degenerate, named, and does not set the radius
+        fork = [v for v in result.violations if v.rule == "P3"]
+        assert len(fork) == 1 and "0-1" in fork[0].label and "0-2" in fork[0].label and "overlap" in fork[0].message
+        assert fork[0].required >= fork_r * 0.999
+        # bounded: the near-straight pair 0-2, 0-3 (θ = 180° - θ_fork) binds, far below 300 m
+        assert result.design.r_IT[0] == pytest.approx(math.hypot(w, A / (2 * math.sin(math.radians(180 - theta_deg) / 2))) + params.margin, rel=1e-9)
     cert = certify(result.design, "both")
     cj = _all_finite_json(cert)
     assert cj["status"] == "not_certified" and all(v["required"] is None or math.isfinite(v["required"]) for v in cj["violations"])

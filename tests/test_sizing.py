@@ -160,13 +160,16 @@ def test_block_too_short_is_c1_with_length_fix():
 
 
 def test_acute_fork_names_the_angle():
+    """A 4° fork of 200 m airways: P3 asks for r_IT = 370 m, past the end of both airways, so no
+    intersection separates them (degenerate): one named problem, and a radius that stays bounded."""
     r = size(star([0, 4, 180], length=200.0), P)
     assert not r.feasible
-    rules = {v.rule for v in r.violations}
-    assert rules & {"C1", "C2", "C3", "P2"}
-    # the binding radius at the hub comes from the 4 degree pair
+    p3v = [v for v in r.violations if v.rule == "P3"]
+    assert len(p3v) == 1 and "at 4°" in p3v[0].message and "overlap" in p3v[0].message
+    assert p3v[0].required == pytest.approx(p3(math.radians(4), P.r_a + M), rel=1e-9)
+    # the radius is what the node's other pairs need (the 176° pair binds), far below 200 m
     assert r.binding_r_IT[0] == "P3"
-    assert r.design.r_IT[0] == pytest.approx(p3(math.radians(4), P.r_a + M) + M, rel=1e-9)
+    assert r.design.r_IT[0] == pytest.approx(p3(math.radians(176), P.r_a + M) + M, rel=1e-9)
     assert all(np.isfinite([v.required for v in r.violations if v.required is not None]))
 
 
