@@ -1,11 +1,19 @@
 """Benchmark of the core stages on synthetic grid cities (figures, not timed tests).
 
     python benchmarks/bench_core.py [--sizes 1000 10000 100000] [--convex-max 10000]
+    python benchmarks/bench_core.py --pathological [--sizes 1000 10000 100000] [--hubs 1000 10000]
+                                    [--coincident 3000] [--memory-cap-mb 8000] [--timeout 600]
 
 For each city (a jittered square grid of blocks, deterministic) it writes a GraphML file and prints
 the time of each stage, the ratio of each to networkx's own parse of the same file, and the wall
 time and peak RSS of ``skydesign size`` run as a separate process (also against a process that
 only imports networkx and parses the file).
+
+``--pathological`` runs every command (size, certify --method paper / exact / both on the sized file,
+size --maximize-width, size --method exact) as a separate process, with its address space capped
+(``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
+acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
+and prints wall time, peak RSS and exit code of each, and the fitted exponent over the city sizes.
 """
 
 from __future__ import annotations
@@ -118,14 +126,60 @@ _LAUNCH = ("import atexit, runpy, sys\n"
            "runpy.run_module('skydesign', run_name='__main__')\n")
 
 
-def child_peak_rss_mb(args) -> tuple[float, float]:
-    """Wall time and peak RSS of ``skydesign ARGS`` run as a separate process."""
+def child_peak_rss_mb(args, cap_mb: float | None = None, timeout_s: float | None = None) -> tuple[float, float, int]:
+    """Wall time, peak RSS and exit code of ``skydesign ARGS`` run as a separate process (its address
+    space capped at ``cap_mb`` when given; exit code -9 when it ran out of ``timeout_s``)."""
+    import resource
+
+    def limit():
+        if cap_mb:
+            resource.setrlimit(resource.RLIMIT_AS, (int(cap_mb * 2**20), int(cap_mb * 2**20)))
+
     t = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", _LAUNCH, *args], check=False, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True)
+    try:
+        done = subprocess.run([sys.executable, "-c", _LAUNCH, *args], check=False, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, preexec_fn=limit, timeout=timeout_s,
+                              cwd=tempfile.gettempdir())  # not the checkout: the skydesign of PYTHONPATH runs
+    except subprocess.TimeoutExpired:
+        return time.perf_counter() - t, float("nan"), -9
     wall = time.perf_counter() - t
     peak = [line.split()[1] for line in done.stderr.splitlines() if line.startswith("peak_rss_kb")]
-    return wall, float(peak[-1]) / 1024.0 if peak else float("nan")
+    return wall, float(peak[-1]) / 1024.0 if peak else float("nan"), done.returncode
+
+
+def pathological(args) -> None:
+    """Every command on the generated worst cases, each a capped process (see the module docstring)."""
+    cases = [(f"city_{n}", street_city(n)) for n in args.sizes]
+    cases += [(f"hub_{d}", hub_star(d)) for d in args.hubs]
+    cases += [(f"coincident_{n}", coincident_star(n)) for n in args.coincident]
+    header = f"{'case':<16} {'airways':>8} {'command':<26} {'seconds':>8} {'peak MB':>8} {'exit':>5}"
+    print(header)
+    print("-" * len(header))
+    fits: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, G in cases:
+            path = Path(tmp) / f"{name}.graphml"
+            nx.write_graphml(G, path)
+            sized = Path(tmp) / f"{name}.sized.graphml"
+            commands = [
+                ("size", ["size", str(path), "-o", str(sized)]),
+                ("certify --method paper", ["certify", str(sized), "--method", "paper"]),
+                ("certify --method exact", ["certify", str(sized), "--method", "exact"]),
+                ("certify --method both", ["certify", str(sized), "--method", "both"]),
+                ("size --maximize-width", ["size", str(path), "--maximize-width", "-o", str(Path(tmp) / "w.graphml")]),
+                ("size --method exact", ["size", str(path), "--method", "exact", "-o", str(Path(tmp) / "x.graphml")]),
+            ]
+            for label, cmd in commands:
+                if cmd[0] == "size":
+                    cmd += ["--no-report", "--no-simulate"]
+                wall, rss, code = child_peak_rss_mb([*cmd, "-q"], args.memory_cap_mb, args.timeout)
+                print(f"{name:<16} {G.number_of_edges():>8} {label:<26} {wall:>8.2f} {rss:>8.0f} {code:>5}", flush=True)
+                if name.startswith("city_"):
+                    fits.setdefault(label, []).append((G.number_of_edges(), wall))
+    for label, rows in fits.items():
+        if len(rows) >= 2:
+            slope = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
+            print(f"fitted exponent of {label} (process wall time) vs airways, infeasible cities: {slope:.2f}")
 
 
 def process_wall_s(code: str) -> float:
@@ -145,7 +199,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     ap.add_argument("--convex-max", type=int, default=10000, help="largest city for the convex program")
+    ap.add_argument("--pathological", action="store_true", help="every command on the generated worst cases")
+    ap.add_argument("--hubs", type=int, nargs="*", default=[1000, 10000], help="hub degrees (--pathological)")
+    ap.add_argument("--coincident", type=int, nargs="*", default=[3000], help="coincident airways (--pathological)")
+    ap.add_argument("--memory-cap-mb", type=float, default=8000.0, help="address-space cap of each process (--pathological)")
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds before a process is stopped (--pathological)")
     args = ap.parse_args()
+    if args.pathological:
+        pathological(args)
+        return
     params = Params()
     print(f"machine: {platform.machine()}, {platform.python_implementation()} {platform.python_version()}, "
           f"{__import__('os').cpu_count()} cores")
@@ -182,8 +244,8 @@ def main() -> None:
                 solved, t_cvx = timed(convex.solve, net, params, design)
                 stages.append(("convex: cvxpy compile", solved.compile_s))
                 stages.append(("convex: Clarabel solve", solved.solve_s))
-            wall, rss = child_peak_rss_mb(["size", str(path), "--no-report", "--no-simulate", "-q",
-                                           "-o", str(Path(tmp) / f"out_{n}.graphml")])
+            wall, rss, _ = child_peak_rss_mb(["size", str(path), "--no-report", "--no-simulate", "-q",
+                                              "-o", str(Path(tmp) / f"out_{n}.graphml")])
             t_nx_process = process_wall_s(f"import networkx; networkx.read_graphml({str(path)!r})")
             stages.append(("networkx parse (process)", t_nx_process))
             stages.append(("skydesign size CLI (process)", wall))

@@ -283,6 +283,14 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
                 f"move node {net.node_ids[v]} away from the airway, or split the airway at a node there")
     if r == "X":
         a, b = volume_name(volumes, v, net), volume_name(volumes, v2, net)
+        fork = _degenerate_fork(design, int(volumes.owner_airway[v]), int(volumes.owner_airway[v2]))
+        if fork is not None:
+            node, theta = fork
+            return (f"airways {airway_from(net, int(volumes.owner_airway[v]), node)} and "
+                    f"{airway_from(net, int(volumes.owner_airway[v2]), node)} leave {_node_title(net, node)} at "
+                    f"{math.degrees(theta):.2g}°: they overlap ({a} and {b} are {_fmt(act)} m apart, and no "
+                    f"intersection short of the shorter airway's end separates them)",
+                    "merge them or move one (open the angle between them)")
         return (f"{a} and {b} are {_fmt(act)} m apart; UAVs in them must be more than r_a = {_fmt(req)} m apart",
                 "enlarge the intersection between them, widen the isolation strip, or move the airways apart")
     return (f"{r} failed: {_fmt(act)} vs {_fmt(req)}", "")
@@ -316,6 +324,22 @@ def reported(check: Check, per_element: int = MAX_PER_ELEMENT, per_rule: int = M
         rank[by] = np.arange(len(order)) - first
         keep &= (key < 0) | (rank < per_element)
     return order[keep][:per_rule]
+
+
+def _degenerate_fork(design: Design, e: int, e2: int):
+    """(node, θ) when level airways ``e`` and ``e2`` meet at a node as a degenerate pair
+    (`propositions.p3_degenerate`), else None."""
+    net = design.network
+    if e < 0 or e2 < 0 or e == e2 or net.vertical[e] or net.vertical[e2]:
+        return None
+    shared = set(net.edges[e].tolist()) & set(net.edges[e2].tolist())
+    if len(shared) != 1:
+        return None
+    node = shared.pop()
+    theta = pair_angle(net, node, e, e2)
+    req = P.p3_required(design.params.r_a, design.w[e], design.w[e2], design.D[e], design.D[e2], np.sin(theta / 2.0))
+    shorter = min(float(net.length_m[e]), float(net.length_m[e2]))
+    return (node, theta) if P.p3_degenerate(float(req), shorter) else None
 
 
 def violations_of(checks, design: Design, volumes=None) -> list[Violation]:

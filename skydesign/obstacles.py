@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign import propositions as P
-from skydesign.certify import check_label
+from skydesign.certify import check_label, reported
 from skydesign.geometry import airway_z_range, interval_gap, point_segment_distance, prism_clearance
 from skydesign.network import TERMINATION
 
@@ -297,7 +297,7 @@ def _rescued(design, checks, r_IS_cf, r_IT_cf) -> set:
     for check in checks:
         if check.rule not in ("C1", "C2", "C3", "P2"):
             continue
-        bad = np.flatnonzero(~check.passed)
+        bad = np.sort(reported(check))  # only the listed violations are explained
         if not len(bad):
             continue
         if check.rule == "C1":

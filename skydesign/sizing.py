@@ -277,26 +277,58 @@ class Capacity:
     cap: float
 
 
-def _bisect(ok, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Largest value in [lo, hi] for which the monotone predicate ``ok`` holds, element-wise."""
+#: Relative bracket of the first, coarse bisection of every open condition (see `_limits`).
+COARSE_RTOL = 1e-3
+
+
+def _bisect(ok, lo: np.ndarray, hi: np.ndarray, idx: np.ndarray, rtol: float = BISECTION_RTOL):
+    """Brackets [lo, hi] of the largest value for which the monotone predicate ``ok(r, idx)`` holds,
+    for the conditions ``idx``; each stops once its bracket is within ``rtol``."""
+    lo, hi = lo.copy(), hi.copy()
+    live = np.arange(len(idx))
     for _ in range(200):
-        mid = (lo + hi) / 2.0
-        good = ok(mid)
-        lo = np.where(good, mid, lo)
-        hi = np.where(good, hi, mid)
-        if np.all(hi - lo <= BISECTION_RTOL * np.maximum(hi, 1.0)):
+        live = live[hi[live] - lo[live] > rtol * np.maximum(hi[live], 1.0)]
+        if not len(live):
             break
-    return lo
+        mid = (lo[live] + hi[live]) / 2.0
+        good = ok(mid, idx[live])
+        lo[live[good]] = mid[good]
+        hi[live[~good]] = mid[~good]
+    return lo, hi
 
 
-def _limits(ok, k: int, cap: float) -> np.ndarray:
-    """Per condition: ``cap`` where it holds at ``cap``, 0 where it fails as r_AW -> 0, else its limit."""
-    zero = np.zeros(k)
-    top = np.full(k, cap)
-    at_cap = ok(top)
-    at_zero = ok(zero)
-    lim = np.where(at_zero, _bisect(ok, zero, top), 0.0)
-    return np.where(at_cap, cap, lim)
+def _limits(ok, k: int, cap: float, owners=()) -> np.ndarray:
+    """Per condition: ``cap`` where it holds at ``cap``, 0 where it fails as r_AW -> 0, else its limit.
+
+    ``ok(r, idx)`` tells whether the conditions ``idx`` hold at widths ``r``. Only the conditions that
+    hold at 0 and fail at ``cap`` are bisected: all of them to `COARSE_RTOL`, then to
+    `BISECTION_RTOL` those that can be the smallest limit of one of their ``owners`` (pairs
+    ``(element index per condition, number of elements)``: the airways or nodes a limit is taken
+    for). The others keep their coarse lower end, which lies above their owners' smallest limits.
+    """
+    every = np.arange(k)
+    at_cap = ok(np.full(k, cap), every)
+    at_zero = ok(np.zeros(k), every)
+    lim = np.where(at_cap, cap, 0.0)
+    open_ = np.flatnonzero(at_zero & ~at_cap)
+    if not len(open_):
+        return lim
+    if not owners:
+        lim[open_] = _bisect(ok, np.zeros(len(open_)), np.full(len(open_), cap), open_)[0]
+        return lim
+    lo, hi = _bisect(ok, np.zeros(len(open_)), np.full(len(open_), cap), open_, COARSE_RTOL)
+    upper = lim.copy()
+    upper[open_] = hi
+    relevant = np.zeros(len(open_), dtype=bool)
+    for element, size in owners:
+        least = np.full(size, np.inf)
+        np.minimum.at(least, element, upper)
+        relevant |= lo <= least[element[open_]]
+    sel = np.flatnonzero(relevant)
+    lim[open_] = lo
+    if len(sel):
+        lim[open_[sel]] = _bisect(ok, lo[sel], hi[sel], open_[sel])[0]
+    return lim
 
 
 def capacity(network: Network, params: Params, progress=None) -> Capacity:
@@ -332,8 +364,8 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         level = np.flatnonzero(~vertical)
         u, v = edges[level, 0], edges[level, 1]
 
-        def c1_ok(r):
-            return radius.at(u, r) + radius.at(v, r) + params.r_a < length[level]
+        def c1_ok(r, s):
+            return radius.at(u[s], r) + radius.at(v[s], r) + params.r_a < length[level[s]]
 
         lim = _limits(c1_ok, len(level), cap)
         take(level, lim, "C1")
@@ -347,29 +379,30 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         # P2 pairs: d > r_a + (D_i + D_j)/2
         i, j, d = P.p2_pairs(trial)
 
-        def p2_ok(r):
-            return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i]) + np.hypot(params.h_AW, 2 * r + r_IS[j])) / 2 < d
+        def p2_ok(r, s):
+            return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i[s]]) + np.hypot(params.h_AW, 2 * r + r_IS[j[s]])) / 2 < d[s]
 
-        lim = _limits(p2_ok, len(i), cap)
+        lim = _limits(p2_ok, len(i), cap, owners=((i, m), (j, m)))
         take(i, lim, "P2")
         take(j, lim, "P2")
         # C2 pairs of intersections
         a, b, d_ab, gap = P.c2_candidates(trial)
 
-        def c2_ok(r):
-            return np.hypot(np.maximum(0.0, d_ab - radius.at(a, r) - radius.at(b, r)), gap) > params.r_a
+        def c2_ok(r, s):
+            return np.hypot(np.maximum(0.0, d_ab[s] - radius.at(a[s], r) - radius.at(b[s], r)), gap[s]) > params.r_a
 
-        lim = _limits(c2_ok, len(a), cap)
+        lim = _limits(c2_ok, len(a), cap, owners=((a, n), (b, n)))
         np.minimum.at(per_node, a, lim)
         np.minimum.at(per_node, b, lim)
         # C3 pairs (node, foreign airway)
         cv, ce, d_ve, gap3 = P.c3_candidates(trial)
 
-        def c3_ok(r):
-            reach = np.where(vertical[ce], np.hypot(params.h_AW, 2 * r + r_IS[ce]) / 2, r + r_IS[ce] / 2)
-            return np.hypot(np.maximum(0.0, d_ve - radius.at(cv, r) - reach), gap3) > params.r_a
+        def c3_ok(r, s):
+            e = ce[s]
+            reach = np.where(vertical[e], np.hypot(params.h_AW, 2 * r + r_IS[e]) / 2, r + r_IS[e] / 2)
+            return np.hypot(np.maximum(0.0, d_ve[s] - radius.at(cv[s], r) - reach), gap3[s]) > params.r_a
 
-        lim = _limits(c3_ok, len(cv), cap)
+        lim = _limits(c3_ok, len(cv), cap, owners=((ce, m), (cv, n)))
         take(ce, lim, "C3")
         np.minimum.at(per_node, cv, lim)
         # an airway is limited by the C2/C3 limits of its end nodes too
