@@ -13,7 +13,8 @@ only imports networkx and parses the file).
 size --maximize-width, size --method exact) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
-and prints wall time, peak RSS and exit code of each, and the fitted exponent over the city sizes.
+and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
+of each, and the fitted exponent of the CPU time over the city sizes.
 """
 
 from __future__ import annotations
@@ -126,6 +127,14 @@ _LAUNCH = ("import atexit, runpy, sys\n"
            "runpy.run_module('skydesign', run_name='__main__')\n")
 
 
+def child_cpu_s() -> float:
+    """User + system CPU seconds of the waited-for children so far."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def child_peak_rss_mb(args, cap_mb: float | None = None, timeout_s: float | None = None) -> tuple[float, float, int]:
     """Wall time, peak RSS and exit code of ``skydesign ARGS`` run as a separate process (its address
     space capped at ``cap_mb`` when given; exit code -9 when it ran out of ``timeout_s``)."""
@@ -152,7 +161,7 @@ def pathological(args) -> None:
     cases = [(f"city_{n}", street_city(n)) for n in args.sizes]
     cases += [(f"hub_{d}", hub_star(d)) for d in args.hubs]
     cases += [(f"coincident_{n}", coincident_star(n)) for n in args.coincident]
-    header = f"{'case':<16} {'airways':>8} {'command':<26} {'seconds':>8} {'peak MB':>8} {'exit':>5}"
+    header = f"{'case':<16} {'airways':>8} {'command':<26} {'wall s':>8} {'CPU s':>8} {'peak MB':>8} {'exit':>5}"
     print(header)
     print("-" * len(header))
     fits: dict = {}
@@ -172,14 +181,16 @@ def pathological(args) -> None:
             for label, cmd in commands:
                 if cmd[0] == "size":
                     cmd += ["--no-report", "--no-simulate"]
+                cpu = child_cpu_s()
                 wall, rss, code = child_peak_rss_mb([*cmd, "-q"], args.memory_cap_mb, args.timeout)
-                print(f"{name:<16} {G.number_of_edges():>8} {label:<26} {wall:>8.2f} {rss:>8.0f} {code:>5}", flush=True)
+                cpu = child_cpu_s() - cpu
+                print(f"{name:<16} {G.number_of_edges():>8} {label:<26} {wall:>8.2f} {cpu:>8.2f} {rss:>8.0f} {code:>5}", flush=True)
                 if name.startswith("city_"):
-                    fits.setdefault(label, []).append((G.number_of_edges(), wall))
+                    fits.setdefault(label, []).append((G.number_of_edges(), cpu))
     for label, rows in fits.items():
         if len(rows) >= 2:
             slope = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
-            print(f"fitted exponent of {label} (process wall time) vs airways, infeasible cities: {slope:.2f}")
+            print(f"fitted exponent of {label} (process CPU time) vs airways, infeasible cities: {slope:.2f}")
 
 
 def process_wall_s(code: str) -> float:

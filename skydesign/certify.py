@@ -72,9 +72,9 @@ class Certificate:
     """The verdict on a design.
 
     ``violations`` are the failures of the checks that decide (worst first), at most
-    `MAX_PER_ELEMENT` per element and `MAX_PER_RULE` per rule; ``n_failed`` counts every failed
-    instance (the verdict). With method ``both`` the paper's failures are in ``paper_violations``
-    (``paper_n_failed`` in all) and do not decide.
+    `MAX_PER_ELEMENT` per element and `MAX_PER_RULE` per rule; ``violations_total`` counts every
+    failed instance (the verdict). With method ``both`` the paper's failures are in
+    ``paper_violations`` (``paper_violations_total`` in all) and do not decide.
     """
 
     design: Design
@@ -85,23 +85,28 @@ class Certificate:
     paper_violations: tuple = ()
     min_clearance_m: float | None = None
     clearance_cutoff_m: float | None = None
-    n_failed: int | None = None
-    paper_n_failed: int | None = None
+    violations_total: int | None = None
+    paper_violations_total: int | None = None
 
     def __post_init__(self):
-        if self.n_failed is None:
-            object.__setattr__(self, "n_failed", failed_count(self.checks))
-        if self.paper_n_failed is None:
-            object.__setattr__(self, "paper_n_failed", failed_count(self.paper_checks))
+        if self.violations_total is None:
+            object.__setattr__(self, "violations_total", failed_count(self.checks))
+        if self.paper_violations_total is None:
+            object.__setattr__(self, "paper_violations_total", failed_count(self.paper_checks))
+
+    @property
+    def n_failed(self) -> int:
+        """Every failed instance of the checks that decide (``violations_total``)."""
+        return self.violations_total
+
+    @property
+    def paper_n_failed(self) -> int:
+        """Every failed instance of the paper's checks (``paper_violations_total``)."""
+        return self.paper_violations_total
 
     @property
     def certified(self) -> bool:
         return self.n_failed == 0 and not self.violations
-
-    @property
-    def violations_total(self) -> int:
-        """Every failed instance of the checks that decide (``n_failed``)."""
-        return self.n_failed
 
     @property
     def violations_truncated(self) -> int:

@@ -237,11 +237,15 @@ def _junit_suite(cert: Certificate) -> list[str]:
 
             vol = volumes(cert.design)
         if len(check) <= JUNIT_CASES_PER_RULE:
+            passed = check.passed
             for i in range(len(check)):
                 label = check_label(check, i, net, vol)
                 v = failures.get(label)
-                n_failures += v is not None
-                case(check.rule, label, v)
+                n_failures += not passed[i]
+                text = None if passed[i] or v is not None else (
+                    f"required {check.required[i]:.6g} m, actual {check.actual[i]:.6g} m "
+                    f"(counted, not listed: the worst of each rule and place are)")
+                case(check.rule, label, v, text)
             continue
         listed = reported(check)
         for i in listed:

@@ -331,6 +331,28 @@ def _limits(ok, k: int, cap: float, owners=()) -> np.ndarray:
     return lim
 
 
+#: Capacity's first trial width is halved (down to the given r_AW) while its intersections would bring
+#: more than this many other intersections, on average over a sample, within reach of each node.
+CROWDED_NEIGHBOURS = 64
+
+
+def _crowded(network: Network, r_IT: np.ndarray, r_a: float, sample: int = 2000) -> bool:
+    """True when cylinders of radii ``r_IT`` reach, on average over a fixed sample of nodes, more than
+    `CROWDED_NEIGHBOURS` others (within ``r_IT_u + r_IT_v + r_a``): the candidate pairs at that trial
+    width would grow with the square of the network, not with the network."""
+    from shapely import STRtree, box
+
+    n = network.n_nodes
+    if n < 2:
+        return False
+    xy = network.xyz[:, :2]
+    grow = (r_IT + r_a / 2.0)[:, None]
+    boxes = box(*(xy - grow).T, *(xy + grow).T)
+    pick = np.random.default_rng(0).permutation(n)[:sample]
+    hits, _ = STRtree(boxes).query(boxes[pick])
+    return len(hits) / len(pick) > CROWDED_NEIGHBOURS + 1
+
+
 def capacity(network: Network, params: Params, progress=None) -> Capacity:
     """The widest uniform carriageway width ``r_AW`` the network hosts (paper method), and where it binds.
 
@@ -346,6 +368,8 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
     length = network.length_m
     edges = network.edges
     cap = max(params.r_AW, float(np.median(length)) / 4.0, 1.0)
+    while cap > params.r_AW and _crowded(network, radius.at(np.arange(n), np.full(n, cap)), params.r_a):
+        cap = max(params.r_AW, cap / 2.0)  # a trial width that brings every node near every other: lower it
     h_IT = P.least_h_IT(network, params)
     vertical = network.vertical
     while True:

@@ -152,3 +152,61 @@ def test_every_check_is_finite_on_named_networks(name, params):
     for f in P.PAPER_CHECKS:
         c = f(d)
         assert np.all(np.isfinite(c.required)) and np.all(np.isfinite(c.actual)), f.__name__
+
+
+def _all_pairs_p3_max(design):
+    """Largest P3 requirement at the hub (node 0) over every pair, by brute force."""
+    net, p = design.network, design.params
+    best = 0.0
+    for j in range(net.n_airways):
+        for k in range(j + 1, net.n_airways):
+            uj, uk = net.xyz[net.edges[j, 1], :2], net.xyz[net.edges[k, 1], :2]
+            uj, uk = uj / np.linalg.norm(uj), uk / np.linalg.norm(uk)
+            s = np.linalg.norm(uj - uk) / 2
+            best = max(best, float(P.p3_required(p.r_a, design.w[j], design.w[k], design.D[j], design.D[k], s)))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("unequal", [False, True])
+def test_p3_at_a_dense_hub_holds_the_largest_pair(seed, unequal, params):
+    """At a hub of 60 airways P3 lists O(K d) pairs, not d(d-1)/2, yet its largest requirement is the
+    brute-force maximum over all 1,770 pairs, with equal strips and with strips of random widths
+    (where the bound on the unlisted pairs makes it list more)."""
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(0, 360, 60)
+    angles[:3] = angles[0] + np.array([0.0, 0.05, 0.3])  # a tight cluster
+    net = star(list(angles), length=500.0)
+    d = _design(net, params)
+    if unequal:
+        d = design_from_network(net, params, r_IT=30.0, r_IS=3.5)
+        d = type(d)(d.network, d.params, rng.uniform(3.1, 12.0, net.n_airways), d.r_IT, d.h_IT, d.r_AW)
+    check = P.p3_intersection(d)
+    if not unequal:
+        assert len(check) <= 2 * P.NEIGHBOURS_PER_SIDE * 60
+    assert check.required.max() == pytest.approx(_all_pairs_p3_max(d), rel=1e-12)
+    assert np.degrees(P.min_angles(net)[0]) == pytest.approx(0.05, rel=1e-6)
+
+
+def test_violations_bounded_per_element_and_counted(params):
+    """A hub of 60 airways with r_IT = 30 m fails P3 on every listed pair: at most MAX_PER_ELEMENT are
+    listed for the hub (worst first), every failure is counted, and JSON and JUnit give the totals."""
+    import json
+    import xml.etree.ElementTree as ET
+
+    from skydesign.certify import MAX_PER_ELEMENT, certify
+    from skydesign.formats import certificate_json, junit_xml
+
+    net = star(list(np.linspace(0, 360, 60, endpoint=False)), length=500.0)
+    cert = certify(_design(net, params), "paper")
+    p3 = next(c for c in cert.checks if c.rule == "P3")
+    n_p3 = int((~p3.passed).sum())
+    listed = [v for v in cert.violations if v.rule == "P3"]
+    assert n_p3 == len(p3) > 100 and len(listed) == MAX_PER_ELEMENT
+    assert listed[0].shortfall == pytest.approx(float(p3.shortfall.max()))
+    assert cert.n_failed == sum(int((~c.passed).sum()) for c in cert.checks) and not cert.certified
+    data = json.loads(json.dumps(certificate_json(cert)))
+    assert data["violations_total"] == cert.n_failed
+    assert data["violations_truncated"] == cert.n_failed - len(data["violations"]) > 0
+    suite = ET.fromstring(junit_xml(cert)).find("testsuite")
+    assert int(suite.get("failures")) == cert.n_failed
