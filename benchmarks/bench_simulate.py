@@ -3,6 +3,7 @@ UAVs, and the cost of a full control period against the bare neighbour query at 
 
     python benchmarks/bench_simulate.py            # 100, 1000, 10000 UAVs
     python benchmarks/bench_simulate.py 1000       # chosen sizes
+    python benchmarks/bench_simulate.py --whole 10000    # the whole 60 s run: planning, ramp-up, steady state
     python benchmarks/bench_simulate.py --fraction 0.5   # coarser sub-steps (default 0.25)
     SKYDESIGN_SIM_KERNEL=numpy python benchmarks/bench_simulate.py   # without the numba sub-step
 
@@ -17,6 +18,12 @@ measured window; a control period runs its sub-steps on Verlet lists (two trees,
 positions, queried at r_a + skin and rebuilt every few periods), so "step / query" is the cost of
 a whole control period against one bare neighbour query. "kernel" is the sub-step used (numba when
 installed and >= 500 UAVs, else numpy: same numbers).
+
+``--whole``: one 60 s run of `simulate` per size, timed from the call to its return: "whole x" is
+simulated time over that wall time; "setup" is the wall time outside the control periods (traffic,
+route planning, legs, results); "ramp" the control periods before 95 % of the UAVs are in flight
+(departures); "steady x" the median real-time factor of the periods after; "whole/steady" their
+ratio (1 = the whole run as fast as its steady state; less load-sensitive than either figure).
 """
 
 from __future__ import annotations
@@ -90,7 +97,40 @@ def bench(design, n: int, seed: int = 0, fraction: float = 0.25) -> dict:
     }
 
 
+def bench_whole(design, n: int, duration_s: float = 60.0, seed: int = 0) -> dict:
+    """Figures of one whole run of `simulate` (see the module docstring, ``--whole``)."""
+    settings = SwarmSettings(uavs=n, seed=seed, duration_s=duration_s)
+    t0 = time.perf_counter()
+    res = simulate(design, settings)
+    wall = time.perf_counter() - t0
+    s = res.series
+    walls = s["step_wall_s"]
+    steady = s["in_flight"] >= 0.95 * n
+    steady_x = settings.dt_s / float(np.median(walls[steady])) if steady.any() else float("nan")
+    whole_x = float(s["t_s"][-1]) / wall
+    return {"uavs": n, "sim_s": float(s["t_s"][-1]), "wall_s": wall, "whole_x": whole_x,
+            "setup_s": wall - float(walls.sum()), "ramp_s": float(walls[~steady].sum()),
+            "ramp_sim_s": float(np.sum(~steady) * settings.dt_s), "steady_s": float(walls[steady].sum()),
+            "steady_x": steady_x, "ratio": whole_x / steady_x, "completed": res.metrics["completed"]}
+
+
+def main_whole(sizes: list[int]) -> None:
+    design = size(grid_city(), Params()).design
+    print(f"whole runs of 60 s on a 20 x 20 grid city ({design.network.n_airways} airways), dt = 0.05 s")
+    print(f"{'UAVs':>6} {'wall s':>7} {'whole x':>8} {'setup s':>8} {'ramp s (sim s)':>15} {'steady s':>9} "
+          f"{'steady x':>9} {'whole/steady':>12}")
+    for n in sizes:
+        r = bench_whole(design, n)
+        print(f"{r['uavs']:>6} {r['wall_s']:>7.1f} {r['whole_x']:>8.2f} {r['setup_s']:>8.2f} "
+              f"{r['ramp_s']:>7.1f} ({r['ramp_sim_s']:>4.1f}) {r['steady_s']:>9.1f} {r['steady_x']:>9.2f} "
+              f"{r['ratio']:>12.2f}", flush=True)
+
+
 def main(argv: list[str]) -> None:
+    if "--whole" in argv:
+        argv = [a for a in argv if a != "--whole"]
+        main_whole([int(a) for a in argv] or [10000])
+        return
     fraction = 0.25
     if "--fraction" in argv:
         k = argv.index("--fraction")

@@ -100,10 +100,18 @@ class LegBuilder:
         for e, (u, v) in enumerate(net.edges):
             self.pair_to_airway[(int(u), int(v))] = (e, 0)
             self.pair_to_airway[(int(v), int(u))] = (e, 1)
+        self._frames: dict = {}
 
     # ------------------------------------------------------------------ geometry helpers
     def frame(self, e: int, d: int):
-        """Start node, end node, origin, t, n, b, length of airway ``e`` travelled in direction ``d``."""
+        """Start node, end node, origin, t, n, b, length of airway ``e`` travelled in direction ``d``
+        (computed once per airway and direction; the arrays are shared, never written to)."""
+        key = (e, d)
+        if key not in self._frames:
+            self._frames[key] = self._frame(e, d)
+        return self._frames[key]
+
+    def _frame(self, e: int, d: int):
         net = self.net
         a, z = (int(net.edges[e, 0]), int(net.edges[e, 1])) if d == 0 else (int(net.edges[e, 1]), int(net.edges[e, 0]))
         A = net.xyz[a]
@@ -248,21 +256,71 @@ class LegBuilder:
                    label=f"merge {name}", **common)
         return self._add(key, row)
 
+    def hop_legs(self, step: tuple, next_step: tuple, node: int) -> list[int]:
+        """Legs of one hop of a route: airway ``step = (e, d)`` up to ``node``, then the transit
+        through ``node`` to airway ``next_step``."""
+        (e, d), (e2, d2) = step, next_step
+        kind = self.transit_kind(node, e, e2)
+        return self.lane(e, d, "strip" if kind == "strip" else "wall") + [self.transit_leg(node, e, d, e2, d2)]
+
+    def last_legs(self, step: tuple) -> list[int]:
+        """Legs of a route's last airway ``step = (e, d)``, to its airport."""
+        return self.lane(*step, "term")
+
     def route_legs(self, route: np.ndarray) -> list[int]:
         """Leg indices of a route (node indices, airport to airport)."""
         steps = [self.pair_to_airway[(int(u), int(v))] for u, v in zip(route[:-1], route[1:])]
         legs = []
-        for k, (e, d) in enumerate(steps):
-            if k + 1 == len(steps):
-                legs.append(-1)  # the last carriageway, to the airport: below
-                break
-            e2, d2 = steps[k + 1]
-            node = int(route[k + 1])
-            kind = self.transit_kind(node, e, e2)
-            legs.extend(self.lane(e, d, "strip" if kind == "strip" else "wall"))
-            legs.append(self.transit_leg(node, e, d, e2, d2))
-        legs[-1:] = self.lane(*steps[-1], "term")
+        for k in range(len(steps) - 1):
+            legs.extend(self.hop_legs(steps[k], steps[k + 1], int(route[k + 1])))
+        legs.extend(self.last_legs(steps[-1]))
         return legs
+
+    def routes_legs(self, routes) -> tuple[np.ndarray, np.ndarray]:
+        """Every route's legs concatenated (``seq``) and where each route's begin (``seq_start``, N + 1).
+
+        The same legs as `route_legs` route by route, built in the same order (so the table is the
+        same), but each distinct hop (airway in, airway out) is turned into legs once: the routes
+        are split into hops with numpy and only the distinct ones are built in Python.
+        """
+        n_routes = len(routes)
+        nodes = np.concatenate([np.asarray(r, dtype=np.int64) for r in routes])
+        hops = np.array([len(r) - 1 for r in routes], dtype=np.int64)
+        node_start = np.concatenate([[0], np.cumsum(hops + 1)])
+        # hop j of route r goes from nodes[node_start[r] + k] to the next node
+        route_of = np.repeat(np.arange(n_routes), hops)
+        hop_start = np.concatenate([[0], np.cumsum(hops)])
+        at = node_start[route_of] + np.arange(len(route_of)) - hop_start[route_of]
+        u, v = nodes[at], nodes[at + 1]
+        pairs = np.array(list(self.pair_to_airway), dtype=np.int64).reshape(-1, 2)
+        steps = np.array(list(self.pair_to_airway.values()), dtype=np.int64).reshape(-1, 2)
+        n = self.net.n_nodes
+        order = np.argsort(pairs[:, 0] * n + pairs[:, 1])
+        keys = (pairs[:, 0] * n + pairs[:, 1])[order]
+        where = order[np.searchsorted(keys, u * n + v)]
+        cw = 2 * steps[where, 0] + steps[where, 1]  # directed airway of every hop
+        last = np.zeros(len(cw), dtype=bool)
+        last[hop_start[1:] - 1] = True
+        n_cw = 2 * self.net.n_airways
+        nxt = np.where(last, 0, np.roll(cw, -1))
+        item = np.where(last, n_cw * n_cw + cw, cw * n_cw + nxt)
+        codes, first, inverse = np.unique(item, return_index=True, return_inverse=True)
+        built: list = [None] * len(codes)
+        for k in np.argsort(first, kind="stable"):  # first appearance: the order route_legs builds in
+            j = first[k]
+            step = (int(cw[j] // 2), int(cw[j] % 2))
+            built[k] = (self.last_legs(step) if last[j]
+                        else self.hop_legs(step, (int(nxt[j] // 2), int(nxt[j] % 2)), int(v[j])))
+        size = np.array([len(b) for b in built], dtype=np.int64)
+        flat = np.array([leg for b in built for leg in b], dtype=np.int64)
+        flat_start = np.concatenate([[0], np.cumsum(size)])
+        inverse = inverse.ravel()
+        count = size[inverse]
+        seq_start = np.concatenate([[0], np.cumsum(np.add.reduceat(count, hop_start[:-1]))]) if n_routes else np.zeros(1, np.int64)
+        occ = np.repeat(np.arange(len(inverse)), count)
+        offset = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        seq = flat[flat_start[inverse[occ]] + offset]
+        return seq, seq_start.astype(np.int64)
 
     def lane(self, e: int, d: int, end: str) -> list[int]:
         """The legs of one carriageway: one, or one per waypoint in waypoint mode."""

@@ -189,6 +189,17 @@ def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, loc
     return g
 
 
+def route_lengths(xyz: np.ndarray, routes) -> np.ndarray:
+    """(N,) length of each route (node index arrays): the sum of its airways' centre-line lengths."""
+    nodes = np.concatenate([np.asarray(r, dtype=np.int64) for r in routes])
+    ends = np.cumsum([len(r) for r in routes])
+    hop = np.ones(len(nodes) - 1, dtype=bool)
+    hop[ends[:-1] - 1] = False  # no hop from one route's arrival to the next one's departure
+    hop_len = np.linalg.norm(xyz[nodes[1:][hop]] - xyz[nodes[:-1][hop]], axis=1)
+    hop_end = np.cumsum([len(r) - 1 for r in routes])
+    return np.array([hop_len[a:b].sum() for a, b in zip(np.r_[0, hop_end[:-1]], hop_end)])
+
+
 def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.random.Generator | None = None,
              progress=None) -> SimulationResult:
     """Fly a swarm through ``design`` and measure separation, containment and completion.
@@ -225,13 +236,11 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     builder = LegBuilder(design, settings.hub, settings.rotation, spacing)
     hand = builder.hand
     paper_rotary = settings.hub == "rotary-paper"  # the paper's rotary island: no local right of way
-    seqs = [builder.route_legs(r) for r in traffic.routes]
+    seq, seq_start = builder.routes_legs(traffic.routes)
     legs = builder.table()
-    seq_start = np.zeros(N + 1, dtype=np.int64)
-    np.cumsum([len(s) for s in seqs], out=seq_start[1:])
-    seq = np.concatenate([np.asarray(s, dtype=np.int64) for s in seqs])
-    spawn_pt = np.array([builder.spawn_point(s[0]) for s in seqs])
-    origin = np.array([int(r[0]) for r in traffic.routes])
+    first_legs, first_of = np.unique(seq[seq_start[:-1]], return_inverse=True)
+    spawn_pt = np.array([builder.spawn_point(int(leg)) for leg in first_legs]).reshape(-1, 3)[first_of.ravel()]
+    origin = np.array([r[0] for r in traffic.routes], dtype=np.int64)
     volumes = Volumes.of(design)
     centre_of_node = design.network.xyz
 
@@ -260,8 +269,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     r_lag = 2.0 * r_s + LAG_BAND_SHARE * (r_a - 2.0 * r_s)
 
     # duration bound
-    route_len = np.array([design.network.length_m[[builder.pair_to_airway[(int(u), int(v))][0]
-                                                     for u, v in zip(r[:-1], r[1:])]].sum() for r in traffic.routes])
+    route_len = route_lengths(design.network.xyz, traffic.routes)
     queue = np.bincount(origin).max()
     if settings.duration_s is not None:
         duration = float(settings.duration_s)

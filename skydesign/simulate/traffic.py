@@ -66,17 +66,7 @@ def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.
         if not len(pairs):
             raise InputError(f"{network.source}: no airport can reach another: the airports lie in different components")
         pick = pairs[rng.integers(0, len(pairs), size=n)]
-        cache: dict = {}
-        out = []
-        for a, b in pick:
-            key = (int(a), int(b))
-            if key not in cache:
-                path = [int(ports[b])]
-                while path[-1] != ports[a]:
-                    path.append(int(pred[a, path[-1]]))
-                cache[key] = np.array(path[::-1], dtype=np.int64)
-            out.append(cache[key])
-        routes = tuple(out)
+        routes = shortest_routes(ports, pred, pick)
     if settings.spawn_times_s is not None:
         depart = np.asarray(settings.spawn_times_s, dtype=float)
     elif settings.spawn_rate_per_s is not None:
@@ -96,6 +86,30 @@ def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.
     if settings.priorities is not None:
         priority = np.asarray(settings.priorities, dtype=np.int64)
     return Traffic(routes=routes, depart_s=depart, speed_max_mps=speed, priority=priority)
+
+
+def shortest_routes(ports: np.ndarray, pred: np.ndarray, pick: np.ndarray) -> tuple:
+    """The node path of each picked airport pair (rows ``(a, b)`` of indices into ``ports``).
+
+    ``pred`` holds the shortest-path predecessors from each airport (`scipy.sparse.csgraph.dijkstra`).
+    Every distinct pair is walked back from its arrival airport once, all pairs in lockstep (one
+    vectorised step per node of the longest route); UAVs with the same pair share one route array.
+    """
+    pair_code = pick[:, 0] * len(ports) + pick[:, 1]
+    codes, inverse = np.unique(pair_code, return_inverse=True)
+    a, b = codes // len(ports), codes % len(ports)
+    start = ports[a]
+    cur = ports[b].astype(np.int64)
+    walk = [cur]
+    open_ = cur != start
+    while np.any(open_):
+        cur = np.where(open_, pred[a, cur], cur)
+        walk.append(cur)
+        open_ = cur != start
+    walk = np.stack(walk, axis=1)  # (pairs, longest): arrival first, then the departure repeated
+    length = 1 + np.argmax(walk == start[:, None], axis=1)
+    paths = [walk[i, length[i] - 1::-1].copy() for i in range(len(codes))]
+    return tuple(paths[i] for i in inverse.ravel())
 
 
 def _explicit_route(network: Network, route, k: int) -> np.ndarray:
