@@ -1,6 +1,6 @@
 """Write the bundled cases (run from the repository root: python cases/make_cases.py).
 
-- flight_experiment.graphml: the paper's flight experiment (geometry.md §6): nodes 1-6 at z = 1 m,
+- flight_experiment.graphml: the paper's flight experiment (docs/model.md §6): nodes 1-6 at z = 1 m,
   airports 7 and 8 on the ground below nodes 1 and 6, joined by vertical connectors; the airways
   among 1-6 are the 2 x 3 ladder that fits every sentence of the text (the figure is unavailable).
 - city16.graphml: a 16-node city-like network in the spirit of the paper's 80-UAV simulation

@@ -22,7 +22,7 @@ from skydesign.sizing import size
 HERE = Path(__file__).resolve().parent
 
 #: The flight experiment's six routes between airports 7 and 8: UAV 3 enters the carriageway 6 -> 4
-#: and UAVs 2, 4, 6 pass hub 3 (geometry.md §6); every other choice is ours.
+#: and UAVs 2, 4, 6 pass hub 3 (docs/model.md §6); every other choice is ours.
 FLIGHT_ROUTES = (("8", "6", "5", "3", "1", "7"), ("7", "1", "3", "5", "6", "8"), ("8", "6", "4", "2", "1", "7"),
                  ("7", "1", "3", "4", "6", "8"), ("8", "6", "4", "3", "1", "7"), ("7", "1", "3", "5", "6", "8"))
 FLIGHT_SPEEDS = dict(speed_min_mps=0.2, speed_max_mps=0.3)

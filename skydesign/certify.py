@@ -1,6 +1,6 @@
 """Certification: a verdict on a design, recomputed from its geometry alone, with every violation.
 
-Methods (interface.md):
+Methods (docs/interface.md):
 
 - ``paper``: Propositions 1–4 and the added conditions C1–C4, T, V (sufficient conditions);
 - ``exact``: the exact clearance between the actual volumes (rule X) plus the conditions that are not

@@ -195,7 +195,7 @@ def _emit_json(json_path, data) -> None:
 
 
 def _geojson_options(func):
-    """``--geojson FILE`` and ``--geojson-crs`` (issue 6): the volumes and violations for QGIS and web maps."""
+    """``--geojson FILE`` and ``--geojson-crs``: the volumes and violations for QGIS and web maps."""
     func = click.option("--geojson-crs", "geojson_crs", type=click.Choice(["wgs84", "input"]), default="wgs84", show_default=True,
                         help="wgs84: RFC 7946 longitude/latitude; input: the input's CRS, named in a 'crs' member (QGIS)")(func)
     return click.option("--geojson", "geojson_path", help="also write the designed volumes and the violations as GeoJSON to FILE")(func)
@@ -435,7 +435,7 @@ def _size_summary(result) -> str:
     lines += [f"  note: {note}" for note in result.notes]
     from skydesign.obstacles import city_allows, summary_lines
 
-    lines += summary_lines(city_allows(result))  # issue 6: obstacles by cause, widths most airways host
+    lines += summary_lines(city_allows(result))  # obstacles by cause, widths most airways host
     return shown_lines(lines)
 
 

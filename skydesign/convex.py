@@ -1,4 +1,4 @@
-"""The sizing problem as a convex program (cvxpy + Clarabel), geometry.md §4.
+"""The sizing problem as a convex program (cvxpy + Clarabel), docs/model.md §4.
 
 Variables ``r_IS_e``, ``r_IT_v``, ``t_e ≥ D_e`` and, in capacity mode, ``r_AW`` (uniform or per
 airway). Proposition 3 is a pair of second-order cones per pair of airways at a node,

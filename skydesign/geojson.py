@@ -1,4 +1,4 @@
-"""GeoJSON export of a design's volumes, for QGIS and web maps (issue 6, part 4).
+"""GeoJSON export of a design's volumes, for QGIS and web maps.
 
 One FeatureCollection; every feature has a ``feature`` property naming its layer:
 

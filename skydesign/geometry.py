@@ -1,5 +1,5 @@
 """Distances and shapes: vectorised segment distances, spatial candidate pairs, and the exact
-clearance between the actual volumes (geometry.md §3).
+clearance between the actual volumes (docs/model.md §3).
 
 Volumes, all vertical prisms (footprint × altitude interval):
 

@@ -463,7 +463,7 @@ def check_outputs(outputs, inputs) -> None:
 
 
 def refuse_overwriting_input(output: str | Path, input_path: str | Path) -> None:
-    """An input file is never overwritten (interface.md); symlinks and hard links are seen through."""
+    """An input file is never overwritten (docs/interface.md); symlinks and hard links are seen through."""
     if str(output) != "-" and input_path is not None and _same_file(output, input_path):
         raise InputError(f"output {output} is the input file; skydesign never overwrites its input: choose -o/--output")
 

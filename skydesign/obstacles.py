@@ -1,4 +1,4 @@
-"""What a city allows: its obstacles grouped by cause, and the carriageway widths it hosts (issue 6, part 3).
+"""What a city allows: its obstacles grouped by cause, and the carriageway widths it hosts.
 
 With the paper's parameters a real street network is often infeasible in places. A list of rule
 failures (C1, C3, P2 ...) does not tell a planner what to change, so every violation is given one

@@ -1,6 +1,6 @@
 """The design parameters, in metres, validated once.
 
-Precedence when resolving (interface.md): command-line flag > ``--config`` TOML file > graph
+Precedence when resolving (docs/interface.md): command-line flag > ``--config`` TOML file > graph
 attributes of the network file > built-in defaults (the paper's simulation).
 """
 

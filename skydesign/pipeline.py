@@ -83,12 +83,12 @@ def size_json(result: SizingResult) -> dict:
     out["notes"] = list(result.notes)
     from skydesign.obstacles import city_allows
 
-    out["city_allows"] = city_allows(result).to_dict()  # issue 6: obstacles by cause, hosted widths
+    out["city_allows"] = city_allows(result).to_dict()  # obstacles by cause, hosted widths
     return out
 
 
 def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
-    """What `size` adds to the input graph: graph, per-node and per-edge attributes (interface.md).
+    """What `size` adds to the input graph: graph, per-node and per-edge attributes (docs/interface.md).
 
     Nodes and edges are keyed as in the input graph (edges ``(u, v)`` or ``(u, v, key)``).
     """
@@ -114,7 +114,7 @@ def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
 
 
 def sized_graph(result: SizingResult) -> nx.Graph:
-    """The input graph with every attribute kept, plus the design (interface.md)."""
+    """The input graph with every attribute kept, plus the design (docs/interface.md)."""
     return with_attributes(result.design.network.graph, *sized_attributes(result), drop_defaults=True)
 
 

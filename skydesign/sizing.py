@@ -1,7 +1,7 @@
 """Sizing: the least strip widths and intersection radii that make a network safe.
 
 With ``r_a, r_AW, h_AW, r_t`` fixed every requirement grows with the strip widths, so there is a
-componentwise-least design (geometry.md §4):
+componentwise-least design (docs/model.md §4):
 
 1. ``r_IS_e = max(r_a, r_a / sin(θ/2) at each connection end) + margin`` (P1, P4);
 2. ``r_IT_v = max(P3 bound + margin, r_t + margin, w_e, V bound (+ margin))`` (P3, C4, T, V);

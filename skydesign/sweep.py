@@ -1,4 +1,4 @@
-"""Capacity studies: sweeps of simulations over traffic levels, seeds and flight modes (issue 9).
+"""Capacity studies: sweeps of simulations over traffic levels, seeds and flight modes.
 
 A `SweepSpec` (validated up front, every problem at once) expands into `SweepTask` rows, one
 simulation per (traffic level, seed, mode, hub). Each task is a pure function of its row and the
@@ -7,7 +7,7 @@ numbers whichever engine runs it. Engines: local processes (``concurrent.futures
 an existing Dask distributed cluster given by its scheduler address (dask is imported only then).
 
 The result is a tidy table, one row per run: the row's spec columns, every metric of the
-interface.md simulation block, and the measures of the macroscopic fundamental diagram:
+docs/interface.md simulation block, and the measures of the macroscopic fundamental diagram:
 
 * ``carriageway_km`` = 2 × (sum of the airway lengths) / 1000: every airway carries two carriageways
   (intersections are not counted);
@@ -49,7 +49,7 @@ WALL_COLUMNS = ("wall_s", "real_time_factor")
 SPEC_COLUMNS = (("run", int), ("network", str), ("level_kind", str), ("level", float), ("uavs", int),
                 ("spawn_rate_per_s", float), ("seed", int), ("mode", str), ("hub", str),
                 ("max_duration_s", float), ("dt_s", float), ("rotation", str), ("high_priority_share", float))
-#: Types of the interface.md simulation keys and the simulator's extras kept in the table.
+#: Types of the docs/interface.md simulation keys and the simulator's extras kept in the table.
 _METRIC_TYPES = {"status": str, "uavs": int, "completed": int, "duration_s": float, "min_separation_m": float,
                  "min_separation_cross_m": float, "collisions": int, "containment_violations": int,
                  "throughput_per_min": float, "mean_travel_time_s": float, "steps": int, "wall_s": float}

@@ -1,4 +1,4 @@
-"""Named tiny networks reused across the tests (style.md habit 10)."""
+"""Named tiny networks reused across the tests."""
 
 from __future__ import annotations
 

@@ -185,7 +185,7 @@ def test_c3_intersection_apart_from_a_foreign_airway():
 # =========================================================================== C4, T
 def test_c4_turning_radius_is_above_r_t():
     # r_t = 25 at a T hub whose P3 bound is 21.2: r_IT > 25, strict (the r_t term of the paper's P3,
-    # r_IT > max(..., r_t); issue 16 made it strict, equality now fails)
+    # r_IT > max(..., r_t): strict, so equality fails)
     p = Params(r_t=25.0)
     net = star([0, 90, 180])
     assert_boundary(lambda r: design(net, [r, 12.0, 12.0, 12.0], 3.1, params=p), 25.0,

@@ -1,5 +1,5 @@
 """CI certification as users wire it: several files per call, SARIF 2.1.0, the job summary, the config
-file search, the composite GitHub Action run locally, and the pre-commit hook (issue 18)."""
+file search, the composite GitHub Action run locally, and the pre-commit hook."""
 
 from __future__ import annotations
 

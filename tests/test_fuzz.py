@@ -1,4 +1,4 @@
-"""Hostile input (issue 8, part 3): the reader returns a network or raises InputError, never anything else.
+"""Hostile input: the reader returns a network or raises InputError, never anything else.
 
 A bounded fuzz of ``parse_graph`` + ``build_network`` over mutated GraphML (truncation, random bytes,
 deep nesting, huge attribute values, wrong encodings, entity declarations, broken values), the CLI's

@@ -1,4 +1,4 @@
-"""Reliability (issue 8): sound verdicts on adversarial random networks, numerical robustness, solver failures.
+"""Reliability: sound verdicts on adversarial random networks, numerical robustness, solver failures.
 
 The soundness oracle lives in ``benchmarks/soundness.py`` (the nightly mode runs it on thousands of cases);
 it shares no code with ``skydesign.geometry``: footprints are exact regions bounded by segments and

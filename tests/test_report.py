@@ -1,4 +1,4 @@
-"""The HTML report (issue 5): self-contained, escaped, numbers equal to the JSON result, and it works
+"""The HTML report: self-contained, escaped, numbers equal to the JSON result, and it works
 in a real browser (Debian's chromium driven by Playwright; skipped with a reason where absent)."""
 
 from __future__ import annotations
@@ -405,7 +405,7 @@ def test_report_of_a_real_simulation(feasible):
     assert 'id="play"' in html and "minimum separation" in html
 
 
-# --------------------------------------------------------------------------- reports that scale (issue 14)
+# --------------------------------------------------------------------------- reports that scale
 LONG = "Mannerheimintie-between-Kaivokatu-and-Postikatu-" * 2  # an id with no place to break
 
 

@@ -75,7 +75,7 @@ def test_barrier_matches_derivative_of_potential():
 
 
 def test_avoidance_points_away_at_every_distance_below_r_a():
-    """The sign pitfall of flight-control.md: never an attraction, at any distance below r_a."""
+    """The sign pitfall of docs/flight-control.md: never an attraction, at any distance below r_a."""
     xs = np.concatenate([np.geomspace(1e-9, 2 * R_S, 200), np.linspace(2 * R_S, R_A, 400, endpoint=False)])
     assert np.all(barrier_push(xs, 2 * R_S, R_A) > 0)
     assert np.all(barrier_push(np.array([R_A, R_A + 1, np.inf]), 2 * R_S, R_A) == 0)
@@ -138,7 +138,7 @@ def test_one_uav_reaches_finishing_line_at_its_speed(straight):
 @pytest.mark.parametrize("rotation, side", [("cw", 1.0), ("ccw", -1.0)])
 def test_head_on_in_opposite_carriageways_never_interact(straight, rotation, side):
     """Each UAV on its lane centre: left of its direction with the paper's clockwise rotation, right
-    with counter-clockwise (the default became clockwise with issue 16)."""
+    with counter-clockwise (the default is clockwise, the paper's sense)."""
     v = 7.0
     single = simulate(straight, SwarmSettings(uavs=1, routes=(("0", "1"),), speeds_mps=(v,), rotation=rotation))
     pair = simulate(straight, SwarmSettings(uavs=2, routes=(("0", "1"), ("1", "0")), speeds_mps=(v, v), sample_hz=20,
@@ -201,7 +201,7 @@ def test_priority_decides_who_yields_not_whether_the_barrier_applies(speeds, spa
     assert _lateral_span(ranked, 1) < 0.6 * _lateral_span(ranked, 0)
 
 
-# ----------------------------------------------------------------------------- vehicle lag (issue 4 (c))
+# ----------------------------------------------------------------------------- vehicle lag
 def test_lag_barrier_acts_only_where_true_positions_are_closer():
     """Zero where the true positions are at least as far apart as the filtered ones; else away, and unbounded."""
     r_lag = 2 * R_S + 0.25 * (R_A - 2 * R_S)
@@ -273,7 +273,7 @@ def test_lag_barrier_compiled_gives_the_same_numbers():
     assert a[:2] == b[:2] and np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3])
 
 
-# ----------------------------------------------------------------------------- give way (issue 4 (b))
+# ----------------------------------------------------------------------------- give way
 def test_a_uav_that_gives_way_does_not_press_on():
     """Issue 4 (b): a ring UAV yielding to a leaving UAV straight ahead kept pushing into it (pinned at
     the outer wall, it then blocked that UAV, and the ring locked). Its line term now fades to zero at
@@ -308,7 +308,7 @@ def test_a_uav_that_gives_way_does_not_press_on():
 def test_rotary_exit_at_the_right_airway_for_every_mouth(star, rotation):
     """For every (in, out) pair of a five-arm hub: circulate in the rotation's sense, leave into the
     right carriageway (keep left clockwise, right counter-clockwise) of the right airway, arrive at
-    the right airport. (Clockwise is the default since issue 16: the paper's sense.)"""
+    the right airport. (Clockwise, the paper's sense, is the default.)"""
     net = star.network
     routes = [(str(a), "0", str(b)) for a in range(1, 6) for b in range(1, 6) if a != b]
     sim = simulate(star, SwarmSettings(uavs=len(routes), routes=tuple(routes), speeds_mps=(6.0,) * len(routes),
@@ -407,7 +407,7 @@ def test_flight_experiment_with_vertical_connectors():
     assert m["min_separation_m"] >= 2 * m["r_s_m"]
 
 
-# ----------------------------------------------------------------------------- stability (issue 8 part 6)
+# ----------------------------------------------------------------------------- stability
 @pytest.fixture(scope="module")
 def small_city():
     xyz = [[0, 0, 0], [150, 0, 0], [0, 150, 0], [-150, 0, 0], [0, -150, 0], [150, 120, 0]]
@@ -499,7 +499,7 @@ def test_compiled_kernel_gives_the_same_numbers(small_city, monkeypatch, mode, h
     assert np.array_equal(a.traffic["arrive_s"], b.traffic["arrive_s"], equal_nan=True)
 
 
-# ----------------------------------------------------------------------------- issue 16: metrics that can fail
+# ----------------------------------------------------------------------------- metrics that can fail
 def _leg_fields(builder, legs_idx):
     legs = builder.table()
     F = {k: getattr(legs, k)[legs_idx] for k in ("kind", "A", "t", "n", "b", "lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R",

@@ -1,4 +1,4 @@
-"""HTML reports: one self-contained page per sizing, certificate or simulation result (issue 5).
+"""HTML reports: one self-contained page per sizing, certificate or simulation result.
 
 ``render_*_html`` return the page as a string (pure); ``write_*_report`` write it atomically.
 """
@@ -12,7 +12,7 @@ from skydesign.report.render import (
     write_simulation_report,
     write_sizing_report,
 )
-from skydesign.report.sweep import render_sweep_html, write_sweep_report  # issue 9
+from skydesign.report.sweep import render_sweep_html, write_sweep_report
 
 __all__ = [
     "regenerate_case_reports",

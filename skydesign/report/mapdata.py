@@ -197,7 +197,7 @@ def replay_data(design, t_s, positions, modes=None, mode_names=(), max_values: i
     return out
 
 
-# --------------------------------------------------------------------------- what the city allows (issue 6)
+# --------------------------------------------------------------------------- what the city allows
 #: Colours of the widths an airway can host (none, up to 1/3, 2/3, under the sized width, the sized width).
 WIDTH_COLOURS = ("#c0262f", "#f08c3a", "#e9c46a", "#8ab17d", "#2a9d8f")
 UNKNOWN_WIDTH_COLOUR = "#8a8f98"

@@ -1,4 +1,4 @@
-"""The HTML report: one self-contained file per result (issue 5).
+"""The HTML report: one self-contained file per result.
 
 ``render_*_html(...) -> str`` are pure; ``write_*_report(path, ...)`` write them atomically. The page
 has no external resource: CSS, the script and the data are inline, the Content-Security-Policy
@@ -448,7 +448,7 @@ def sizing_context(result, simulation=None, now=None) -> dict:
         simulation=simulation_context(simulation, d),
         max_rows=MAX_TABLE_ROWS,
     )
-    ctx["allows"] = allows_context(result)  # issue 6: what the city allows
+    ctx["allows"] = allows_context(result)  # what the city allows
     ctx["data"] = {"map": md, "replay": ctx["simulation"]["replay"] if ctx["simulation"] else None}
     return ctx
 

@@ -1,4 +1,4 @@
-"""The HTML report of a sweep (issue 9): the fundamental diagram per flight mode and the separation minima.
+"""The HTML report of a sweep: the fundamental diagram per flight mode and the separation minima.
 
 ``render_sweep_html(result) -> str`` is pure; ``write_sweep_report(path, result)`` writes it atomically.
 The page is self-contained and has no script: inline CSS (the reports' stylesheet) and inline SVG

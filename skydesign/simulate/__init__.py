@@ -1,6 +1,6 @@
 """The swarm simulator: UAVs flying the paper's flight modes through a sized network.
 
-``simulate(design, SwarmSettings(...))`` returns a `SimulationResult` with the interface.md
+``simulate(design, SwarmSettings(...))`` returns a `SimulationResult` with the docs/interface.md
 ``simulation`` metrics, time series for plots and a decimated trajectory for replay.
 """
 

@@ -1,4 +1,4 @@
-"""The terms of the velocity command (flight-control.md), vectorised over UAVs and pairs.
+"""The terms of the velocity command (docs/flight-control.md), vectorised over UAVs and pairs.
 
 All feedback acts on the filtered position ``xi = p + v / l``. The avoidance and curb terms are
 the barrier form of the note::

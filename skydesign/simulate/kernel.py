@@ -1,6 +1,6 @@
 """One control sub-step of the whole swarm, in numpy and (optionally) compiled by numba.
 
-A sub-step evaluates every term of the velocity command (flight-control.md) on all UAVs and
+A sub-step evaluates every term of the velocity command (docs/flight-control.md) on all UAVs and
 candidate pairs, integrates the zero-order hold, measures separations on the true positions and
 flags the UAVs that crossed their finishing line (or reached their rotary exit). Both
 implementations take the same arrays and perform the same floating-point operations in the same

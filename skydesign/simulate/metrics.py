@@ -32,7 +32,7 @@ from skydesign.simulate.legs import EX, EZ, RING
 #: Positions this close outside a volume still count as inside (floating-point slack), metres.
 CONTAIN_TOL_M = 1e-9
 
-#: The interface.md keys of the "simulation" block, in order.
+#: The docs/interface.md keys of the "simulation" block, in order.
 METRIC_KEYS = ("status", "uavs", "completed", "duration_s", "min_separation_m", "min_separation_cross_m",
                "collisions", "containment_violations", "throughput_per_min", "mean_travel_time_s", "steps", "wall_s")
 
@@ -205,7 +205,7 @@ class SimulationResult:
 
     Attributes
     ----------
-    metrics : the interface.md ``simulation`` keys (`METRIC_KEYS`) plus extras; never NaN or infinity
+    metrics : the docs/interface.md ``simulation`` keys (`METRIC_KEYS`) plus extras; never NaN or infinity
         (None where undefined).
     series : time series for plots and replay: ``t_s`` and ``min_separation_m`` per control step
         (NaN: no pair within r_a; values are exact below r_a), ``in_flight``;

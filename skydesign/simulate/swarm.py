@@ -156,7 +156,7 @@ def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, loc
     continuous), the smallest over such pairs; the avoidance and curb terms are unchanged. Without it, a ring UAV
     that yields to a leaving UAV but whose own exit lies across the leaving lane kept pushing along
     the ring into it; pinned between that UAV and the outer wall (which it cannot yield through),
-    it stopped the leaving UAV behind it, and that one the ring: the rotary lock of issue 4 (b)
+    it stopped the leaving UAV behind it, and that one the ring: the rotary lock
     (measured on hub6x3 at 1,200-2,400 UAVs: the head of the stopped leaving queue 2.3 m behind
     two ring UAVs at 1.5 m from the wall). Fading, the yielding UAV is pushed back by the barrier
     and opens the way. The order (entering < ring < leaving) has no cycle, so neither does this.
