@@ -777,15 +777,29 @@ def prune_bends(coords_m: np.ndarray, min_length_m: float) -> np.ndarray:
     c = np.asarray(coords_m, dtype=float)
     if len(c) <= 2 or np.linalg.norm(np.diff(c, axis=0), axis=1).min() >= min_length_m:
         return c
-    pts = [(float(x), float(y)) for x, y in c]  # short lists: plain floats beat numpy per step
-    while len(pts) > 2:
-        seg = [math.dist(p, q) for p, q in itertools.pairwise(pts)]
-        s = min(range(len(seg)), key=seg.__getitem__)
-        if seg[s] >= min_length_m:
+    pts = [(float(x), float(y)) for x, y in c]
+    last = len(pts) - 1
+    prev = list(range(-1, last))
+    nxt = list(range(1, last + 2))
+    alive = [True] * len(pts)
+    # the shortest piece first, the first along the chain among equals: (length, its first vertex)
+    heap = [(math.dist(pts[i], pts[i + 1]), i, i + 1) for i in range(last)]
+    heapq.heapify(heap)
+    while heap:
+        length_m, a, b = heapq.heappop(heap)
+        if not (alive[a] and alive[b] and nxt[a] == b):
+            continue  # a piece of a bend removed since
+        if length_m >= min_length_m:
             break
-        cands = [i for i in (s, s + 1) if 0 < i < len(pts) - 1]
-        del pts[min(cands, key=lambda i: _offset_of(pts[i - 1], pts[i], pts[i + 1]))]
-    return np.array(pts)
+        cands = [i for i in (a, b) if 0 < i < last]
+        if not cands:
+            break  # the two ends alone are left
+        x = min(cands, key=lambda i: _offset_of(pts[prev[i]], pts[i], pts[nxt[i]]))
+        p, q = prev[x], nxt[x]
+        alive[x] = False
+        nxt[p], prev[q] = q, p
+        heapq.heappush(heap, (math.dist(pts[p], pts[q]), p, q))
+    return np.array([pt for pt, keep in zip(pts, alive) if keep])
 
 
 def _offset_of(p: tuple, x: tuple, q: tuple) -> float:

@@ -574,3 +574,33 @@ def test_cli_prepare_derives_its_tolerances_from_the_parameter_flags_and_writes_
     bad = CliRunner().invoke(main, ["prepare", src, "-o", str(tmp_path / "x.graphml"), "--min-airway", "-1"])
     assert bad.exit_code == 2 and "min_airway_m = -1.0" in bad.output
     assert not (tmp_path / "x.graphml").exists()
+
+
+def _prune_bends_by_rescan(coords_m, min_length_m):
+    """The rule of `prune_bends` written the plain way: rescan every piece after each removal."""
+    import itertools
+    import math
+
+    from skydesign.prepare import _offset_of
+
+    pts = [tuple(map(float, p)) for p in coords_m]
+    while len(pts) > 2:
+        seg = [math.dist(p, q) for p, q in itertools.pairwise(pts)]
+        s = min(range(len(seg)), key=seg.__getitem__)
+        if seg[s] >= min_length_m:
+            break
+        cands = [i for i in (s, s + 1) if 0 < i < len(pts) - 1]
+        del pts[min(cands, key=lambda i: _offset_of(pts[i - 1], pts[i], pts[i + 1]))]
+    return np.array(pts)
+
+
+def test_prune_bends_keeps_the_vertices_a_plain_rescan_keeps():
+    from skydesign.prepare import prune_bends
+
+    rng = np.random.default_rng(7)
+    for trial in range(400):
+        c = np.cumsum(rng.normal(size=(int(rng.integers(3, 40)), 2)) * rng.uniform(1, 30), axis=0)
+        if trial % 4 == 0:
+            c = np.round(c)  # equal pieces: the first along the chain goes first
+        m = float(rng.uniform(0, 60))
+        assert np.array_equal(prune_bends(c, m), _prune_bends_by_rescan(c, m)), trial
