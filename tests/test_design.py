@@ -115,7 +115,8 @@ def test_winding_street_is_straightened_within_the_corridor():
     assert any(d["role"] == "bend" for _, d in narrow.graph.nodes(data=True))
 
 
-def test_of_two_parallel_streets_too_close_the_main_one_is_kept():
+def _parallel_streets() -> nx.Graph:
+    """A primary street and a residential one 20 m beside it (closer than P2 allows), crossed at both ends."""
     G = nx.Graph()
     for n, (x, y) in {"a": (0, 0), "b": (600, 0), "c": (0, 20), "d": (600, 20), "n": (0, 320), "s": (0, -300),
                       "n2": (600, 320), "s2": (600, -300)}.items():
@@ -124,6 +125,11 @@ def test_of_two_parallel_streets_too_close_the_main_one_is_kept():
     G.add_edge("c", "d", highway="residential", name="Back")
     for u, v in (("s", "a"), ("a", "c"), ("c", "n"), ("s2", "b"), ("b", "d"), ("d", "n2")):
         G.add_edge(u, v, highway="secondary", name="Cross")
+    return G
+
+
+def test_of_two_parallel_streets_too_close_the_main_one_is_kept():
+    G = _parallel_streets()
     result = design_network(G, PAPER)
     check_design(result, G)
     names = {d.get("name") for _, _, d in result.graph.edges(data=True)}
@@ -291,14 +297,7 @@ def test_vertiports_too_close_for_two_intersections_are_no_design_naming_one():
 def test_report_draws_streets_design_coverage_and_what_was_dropped():
     from skydesign.report.design import render_design_html
 
-    G = nx.Graph()
-    for n, (x, y) in {"a": (0, 0), "b": (600, 0), "c": (0, 20), "d": (600, 20), "n": (0, 320), "s": (0, -300),
-                      "n2": (600, 320), "s2": (600, -300)}.items():
-        G.add_node(n, x=float(x), y=float(y))
-    G.add_edge("a", "b", highway="primary", name="Main")
-    G.add_edge("c", "d", highway="residential", name="Back")
-    for u, v in (("s", "a"), ("a", "c"), ("c", "n"), ("s2", "b"), ("b", "d"), ("d", "n2")):
-        G.add_edge(u, v, highway="secondary", name="Cross")
+    G = _parallel_streets()
     result = design_network(G, PAPER, tradeoff=True)
     page = render_design_html(result)
     J = len(result.junctions)

@@ -149,24 +149,9 @@ def _adjacency(streets: Streets) -> list:
     return adj
 
 
-def _within(adj: list, source: int, cutoff: float) -> dict:
-    """Street distance from ``source`` to every node within ``cutoff`` (Dijkstra)."""
-    dist = {source: 0.0}
-    heap = [(0.0, source)]
-    while heap:
-        d, x = heapq.heappop(heap)
-        if d > dist.get(x, math.inf):
-            continue
-        for y, w in adj[x]:
-            nd = d + w
-            if nd <= cutoff and nd < dist.get(y, math.inf):
-                dist[y] = nd
-                heapq.heappush(heap, (nd, y))
-    return dist
-
-
-def _path_to(adj: list, source: int, target: int, cutoff: float) -> list:
-    """Street nodes of the shortest path from ``source`` to ``target`` (within ``cutoff``), or []."""
+def _dijkstra(adj: list, source: int, cutoff: float, target: int | None = None) -> tuple[dict, dict]:
+    """Street distance from ``source`` to every node within ``cutoff`` (to ``target`` only, if
+    given), and each reached node's predecessor on its shortest path."""
     dist = {source: 0.0}
     prev = {}
     heap = [(0.0, source)]
@@ -182,6 +167,17 @@ def _path_to(adj: list, source: int, target: int, cutoff: float) -> list:
                 dist[y] = nd
                 prev[y] = x
                 heapq.heappush(heap, (nd, y))
+    return dist, prev
+
+
+def _within(adj: list, source: int, cutoff: float) -> dict:
+    """Street distance from ``source`` to every node within ``cutoff``."""
+    return _dijkstra(adj, source, cutoff)[0]
+
+
+def _path_to(adj: list, source: int, target: int, cutoff: float) -> list:
+    """Street nodes of the shortest path from ``source`` to ``target`` (within ``cutoff``), or []."""
+    dist, prev = _dijkstra(adj, source, cutoff, target)
     if target not in dist:
         return []
     path = [target]
