@@ -623,3 +623,12 @@ def write_geojson(path: str | Path, text: str, input_path: str | Path | None = N
     if input_path is not None:
         refuse_overwriting_input(path, input_path)
     write_text_atomic(path, text)
+
+
+def network_stem(name: str) -> str:
+    """A network file's name without its GraphML suffix (``.graphml``, ``.xml``, ``.gml``), the stem
+    every default output is named after."""
+    for suffix in (".graphml", ".xml", ".gml"):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return name

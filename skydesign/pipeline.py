@@ -13,7 +13,7 @@ from skydesign.crs import check_margin
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
 from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
-from skydesign.io import graphml_text, read_graph, refuse_overwriting_input, with_attributes, write_text_atomic
+from skydesign.io import graphml_text, network_stem, read_graph, refuse_overwriting_input, with_attributes, write_text_atomic
 from skydesign.network import KIND_NAMES, Network, build_network
 from skydesign.params import Params, read_config, resolve_params, uniform_radii
 from skydesign.sizing import SizingResult, size
@@ -24,7 +24,7 @@ log = logging.getLogger("skydesign")
 def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[Network, Params, dict]:
     """Read and validate a network and resolve its parameters (flag > config > graph > default).
 
-    Refuses (`InputError`) a network whose local frame's error exceeds the margin (`check_margin`).
+    Refuses (`InputError`) a network whose local frame could err past the margin (`check_margin`).
 
     Returns the network, the parameters, and the config table (for other keys it may hold).
     """
@@ -166,13 +166,6 @@ def simulation_design(network: Network, params: Params, size_first: bool = False
     return sized.design
 
 
-def _stem(name: str) -> str:
-    for suffix in (".graphml", ".xml", ".gml"):
-        if name.lower().endswith(suffix):
-            return name[: -len(suffix)]
-    return name
-
-
 def default_outputs(input_path, report=None, output=None, variant: str | None = None) -> tuple[Path, Path]:
     """The report and the sized GraphML of ``size``, named by what they hold.
 
@@ -180,11 +173,11 @@ def default_outputs(input_path, report=None, output=None, variant: str | None = 
     (``capacity``, ``exact``) joins the stem, so designs of different kinds never replace each
     other. Given only ``-o X.sized.graphml``, the report is ``X.html`` beside it.
     """
-    stem = _stem(Path(input_path).name) + (f".{variant}" if variant else "")
+    stem = network_stem(Path(input_path).name) + (f".{variant}" if variant else "")
     if report:
         report_path = Path(report)
     elif output:
-        name = _stem(Path(output).name)
+        name = network_stem(Path(output).name)
         report_path = Path(output).with_name((name[: -len(".sized")] if name.endswith(".sized") else name) + ".html")
     else:
         report_path = Path("reports") / f"{stem}.html"

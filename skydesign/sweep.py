@@ -35,6 +35,7 @@ import numpy as np
 
 from skydesign.design import Design
 from skydesign.errors import InputError, SkydesignError
+from skydesign.io import network_stem
 from skydesign.simulate import METRIC_KEYS, SwarmSettings, simulate
 from skydesign.simulate.settings import HUB_MODES, MODES
 
@@ -812,11 +813,7 @@ def default_outputs(network, output=None, report=None) -> tuple[Path, Path]:
     the report is FILE's name with ``.html``, beside it (a second study never replaces the first's
     report); given only ``--report``, the table is ``<stem>.sweep.csv`` beside the report.
     """
-    stem = Path(network).name
-    for suffix in (".graphml", ".xml", ".gml"):
-        if stem.lower().endswith(suffix):
-            stem = stem[: -len(suffix)]
-            break
+    stem = network_stem(Path(network).name)
     if report:
         report_file = Path(report)
     elif output:

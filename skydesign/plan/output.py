@@ -3,7 +3,7 @@ and the text summary. Rendering only; the design itself is computed in `skydesig
 
 from __future__ import annotations
 
-from skydesign.io import refuse_overwriting_input
+from skydesign.io import network_stem, refuse_overwriting_input
 from skydesign.pipeline import size_json, write_sized
 from skydesign.plan.design import DesignResult
 
@@ -60,11 +60,7 @@ def default_paths(input_path, report=None, output=None):
     """``reports/<stem>.design.html`` and ``<stem>.design.graphml`` beside it."""
     from pathlib import Path
 
-    stem = Path(input_path).name
-    for suffix in (".graphml", ".xml", ".gml"):
-        if stem.lower().endswith(suffix):
-            stem = stem[: -len(suffix)]
-            break
+    stem = network_stem(Path(input_path).name)
     report_path = Path(report) if report else Path("reports") / f"{stem}.design.html"
     output_path = Path(output) if output else report_path.parent / f"{stem}.design.graphml"
     return report_path, output_path
