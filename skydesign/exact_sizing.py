@@ -11,16 +11,23 @@ disk removes more), so the least radius is found by bisection, for every node at
 
 with ``lo_v`` the radius the non-distance rules need (T: the mouth fits, C4: r_t, V: connectors).
 The result never exceeds the paper's radius and is then certified by the full exact check.
+
+At each step only the pairs that can hold a node's least clearance are measured: the footprints of
+two strips at a node lie in two cones round it, outside a disk, and the angle between the cones
+bounds their distance from below (`_Cones.lower_bound`); a pair whose bound exceeds a distance
+already found is skipped, which leaves every node's least clearance, and so every radius, unchanged.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
 from skydesign import propositions as P
 from skydesign.design import Design
-from skydesign.geometry import Strips, strip_frames
+from skydesign.geometry import ARC_STEP_RAD, Strips, strip_frames
 from skydesign.network import TERMINATION
 
 #: Stop when every bracket is narrower than this (metres).
@@ -93,6 +100,7 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
         return lo, lo_rule
     halves = _half_strips(design)
     strip_node = np.repeat(net.half_edges.node, 2)
+    cone = _cones(halves)
     r_a_needed = p.r_a + p.margin
 
     def gap(r: np.ndarray, nodes: np.ndarray) -> np.ndarray:
@@ -100,18 +108,10 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
         (+inf where a strip is covered); computed for ``nodes`` only (NaN elsewhere)."""
         want = np.zeros(n, dtype=bool)
         want[nodes] = True
-        sub = np.flatnonzero(want[strip_node])
-        where = np.full(len(strip_node), -1)
-        where[sub] = np.arange(len(sub))
-        part = Strips(*(getattr(halves, f)[sub] for f in ("start", "t", "normal", "n_in", "n_out", "length")),
-                      r[strip_node[sub]], halves.r_end[sub])
-        cut = part.polygons()  # the node's disk cut out
-        live = want[pn]
-        a, b = cut[where[pa[live]]], cut[where[pb[live]]]
-        d = np.where(shapely.is_empty(a) | shapely.is_empty(b), np.inf, shapely.distance(a, b))
+        live = np.flatnonzero(want[pn])
+        least = _least_distances(halves, r[strip_node], cone, pn[live], pa[live], pb[live], n)
         out = np.full(n, np.nan)
-        out[nodes] = np.inf
-        np.fmin.at(out, pn[live], d - r_a_needed)
+        out[nodes] = least[nodes] - r_a_needed
         return out
 
     nodes = np.unique(pn)
@@ -124,6 +124,97 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
     g_high[todo] = gap(hi, np.flatnonzero(todo))[todo]
     _illinois(gap, low, high, g_low, g_high, todo & (g_high >= 0))
     return np.where(todo, high, lo), np.where(todo, "X", lo_rule).astype(object)
+
+
+@dataclass(frozen=True)
+class _Cones:
+    """Per strip, what bounds the directions of its footprint as seen from its node (its ``start``):
+    the axis azimuth, which way its normal turns (+1 counter-clockwise), the least polar angle in
+    its own frame and a slack for rounding (metres)."""
+
+    halves: Strips
+    azimuth: np.ndarray
+    turn: np.ndarray
+    psi_min: np.ndarray
+    slack: np.ndarray
+
+    def lower_bound(self, r: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A lower bound (>= 0) of the distance between the footprints of strips a and b (same node),
+        their disks of radius ``r`` (per strip) cut out as `Strips.polygons` cuts them, and the angle
+        between their cones (radians, negative where they overlap).
+
+        Every point of a footprint is at least ``rho = max(n_in, r cos(ARC_STEP_RAD / 2))`` from the
+        node (the chords of the cut are that far from it) and, in the strip's frame, at a polar angle in
+        ``[atan2(n_in, L), arcsin(min(1, n_out / rho))]``. Two points at least ``rho`` from the node whose
+        directions are at least ``gamma`` apart are at least ``2 rho sin(gamma / 2)`` apart. Less a
+        slack for rounding: a pair whose bound exceeds a distance found is never the least.
+        """
+        h = self.halves
+        rho = np.maximum(h.n_in, r * np.cos(ARC_STEP_RAD / 2.0))
+        psi_max = np.arcsin(np.minimum(1.0, h.n_out / np.maximum(rho, 1e-300)))
+        centre = self.azimuth + self.turn * (self.psi_min + psi_max) / 2.0
+        half = (psi_max - self.psi_min) / 2.0
+        apart = np.abs((centre[a] - centre[b] + np.pi) % (2.0 * np.pi) - np.pi)
+        gamma = np.clip(apart - half[a] - half[b], 0.0, np.pi)
+        bound = 2.0 * np.minimum(rho[a], rho[b]) * np.sin(gamma / 2.0)
+        return np.maximum(bound * (1.0 - 1e-9) - self.slack[a] - self.slack[b], 0.0), apart - half[a] - half[b]
+
+
+def _cones(halves: Strips) -> _Cones:
+    """The `_Cones` of the half strips (they do not depend on the radius)."""
+    t, normal = halves.t, halves.normal
+    return _Cones(halves, np.arctan2(t[:, 1], t[:, 0]),
+                  np.where(t[:, 0] * normal[:, 1] - t[:, 1] * normal[:, 0] >= 0, 1.0, -1.0),
+                  np.arctan2(halves.n_in, halves.length),
+                  1e-9 * (1.0 + np.abs(halves.start).max(axis=1) + halves.length + halves.n_out))
+
+
+def _least_distances(halves: Strips, r: np.ndarray, cone: _Cones, pn: np.ndarray, pa: np.ndarray, pb: np.ndarray,
+                     n: int) -> np.ndarray:
+    """Per node, the least distance between the footprints of its strip pairs (pa, pb) with the
+    disks of radius ``r`` (per strip) cut out (+inf where a strip is covered or the node has no pair).
+
+    The same value as the least distance of every pair, computed for fewer: first the pair of least
+    `_Cones.lower_bound` at each node (of most overlapping cones where several bounds are 0), then
+    only the pairs whose bound is below the distance found. Footprints are built only for the strips
+    of the pairs computed.
+    """
+    least = np.full(n, np.inf)
+    if not len(pn):
+        return least
+    bound, angle = cone.lower_bound(r, pa, pb)
+    key = np.where(bound > 0.0, bound, angle - 2.0 * np.pi)  # bound 0: the most overlapping cones first
+    key_min = np.full(n, np.inf)
+    np.fmin.at(key_min, pn, key)
+    pick = np.full(n, -1)
+    at_min = np.flatnonzero(key == key_min[pn])
+    pick[pn[at_min]] = at_min
+    first = pick[pick >= 0]
+    polygons = np.full(len(r), None, dtype=object)
+    built = np.zeros(len(r), dtype=bool)
+
+    def distances(sel: np.ndarray) -> np.ndarray:
+        a, b = pa[sel], pb[sel]
+        need = np.zeros(len(r), dtype=bool)
+        need[a] = True
+        need[b] = True
+        need = np.flatnonzero(need & ~built)
+        built[need] = True
+        if len(need):
+            part = Strips(*(getattr(halves, f)[need] for f in ("start", "t", "normal", "n_in", "n_out", "length")),
+                          r[need], halves.r_end[need])
+            polygons[need] = part.polygons()
+        ga, gb = polygons[a], polygons[b]
+        return np.where(shapely.is_empty(ga) | shapely.is_empty(gb), np.inf, shapely.distance(ga, gb))
+
+    np.fmin.at(least, pn[first], distances(first))
+    rest = np.ones(len(pn), dtype=bool)
+    rest[first] = False
+    rest &= bound < least[pn]
+    sel = np.flatnonzero(rest)
+    if len(sel):
+        np.fmin.at(least, pn[sel], distances(sel))
+    return least
 
 
 def _illinois(gap, low, high, g_low, g_high, active: np.ndarray, max_steps: int = 100) -> None:

@@ -207,6 +207,50 @@ def test_exact_sizing_random_hubs(angles):
         assert not certify(shrunk, "exact").certified
 
 
+def _all_pairs(halves, r, pa, pb):
+    """The distance of every strip pair, disks cut out (+inf where one is covered)."""
+    import shapely
+
+    from skydesign.geometry import Strips
+
+    cut = Strips(halves.start, halves.t, halves.normal, halves.n_in, halves.n_out, halves.length, r, halves.r_end).polygons()
+    a, b = cut[pa], cut[pb]
+    return np.where(shapely.is_empty(a) | shapely.is_empty(b), np.inf, shapely.distance(a, b))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(hubs=st.lists(st.tuples(st.lists(st.floats(0, 360), min_size=2, max_size=7),
+                               st.lists(st.floats(2.0, 400.0), min_size=7, max_size=7),
+                               st.floats(0.0, 90.0)), min_size=1, max_size=3),
+       offset=st.sampled_from([0.0, 5e5, 1e7]), r_IS=st.floats(3.0, 12.0))
+def test_exact_sizing_pruned_pair_search_gives_every_pairs_least_distance(hubs, offset, r_IS):
+    # hubs of 2-7 airways at any angles (coincident ones included), lengths from 2 m, any disk radius
+    # (none, overlapping, covering), far from the origin: the least distance per node, bit for bit
+    from skydesign.design import Design
+    from skydesign.exact_sizing import _cones, _half_strips, _least_distances, _local_pairs
+
+    xy, edges, radius = [], [], []
+    for i, (angles, lengths, r) in enumerate(hubs):
+        hub = len(xy)
+        xy.append((offset + 2000.0 * i, offset))
+        radius.append(r)
+        for a, length in zip(angles, lengths):
+            edges.append((hub, len(xy)))
+            xy.append((offset + 2000.0 * i + length * math.cos(math.radians(a)), offset + length * math.sin(math.radians(a))))
+            radius.append(0.0)
+    net = from_arrays(xy, edges)
+    design = Design(net, P, np.full(net.n_airways, r_IS), np.array(radius), np.full(net.n_nodes, P.h_AW),
+                    np.full(net.n_airways, P.r_AW))
+    pn, pa, pb = _local_pairs(design)
+    halves = _half_strips(design)
+    r = np.array(radius)[np.repeat(net.half_edges.node, 2)]
+    d = _all_pairs(halves, r, pa, pb)
+    assert np.all(_cones(halves).lower_bound(r, pa, pb)[0] <= d)
+    least = np.full(net.n_nodes, np.inf)
+    np.fmin.at(least, pn, d)
+    np.testing.assert_array_equal(_least_distances(halves, r, _cones(halves), pn, pa, pb, net.n_nodes), least)
+
+
 def test_flight_experiment_as_published_is_infeasible():
     """The paper's flight experiment (cases/flight_experiment.graphml): r_a = 0.4, r_AW = h_AW = 0.6."""
     from pathlib import Path
