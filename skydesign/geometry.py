@@ -120,6 +120,210 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
     return i.astype(np.int64), j.astype(np.int64)
 
 
+#: Nodes with more airways than this hold their level airways as a *star* in the pair searches
+#: (`airway_stars`): the pairs of one star share its hub and are never formed.
+STAR_DEGREE = 24
+
+#: Widening of every star search (`star_hits`): angles by this many radians, radii by this relative
+#: amount plus `STAR_SLACK_M`, so that rounding never drops a pair the exact filter would keep.
+STAR_SLACK_RAD = 1e-9
+STAR_SLACK_M = 1e-6
+
+
+@dataclass(frozen=True)
+class Stars:
+    """The level airways at dense hubs, grouped by hub and sorted by azimuth (`airway_stars`).
+
+    Star ``s`` is centred on node ``centre[s]``; its airways are ``member[start[s]:start[s + 1]]``
+    at azimuths ``azimuth`` (rad in [-π, π], increasing within a star, seen from the hub) with
+    horizontal lengths ``length_m``. ``owner[e]`` is the star holding airway ``e`` (-1: a *free*
+    airway, searched by its bounding box as before).
+    """
+
+    centre: np.ndarray
+    start: np.ndarray
+    member: np.ndarray
+    azimuth: np.ndarray
+    length_m: np.ndarray
+    owner: np.ndarray
+
+    @property
+    def size(self) -> np.ndarray:
+        return np.diff(self.start)
+
+    def boxes(self, lo: np.ndarray, hi: np.ndarray, grow: np.ndarray):
+        """(lo, hi, grow) per star: the bounding box of its airways' boxes and their largest margin."""
+        k = len(self.centre)
+        s = self.owner[self.member]
+        out_lo, out_hi, out_grow = np.full((k, 2), np.inf), np.full((k, 2), -np.inf), np.zeros(k)
+        for axis in (0, 1):
+            np.minimum.at(out_lo[:, axis], s, lo[self.member, axis])
+            np.maximum.at(out_hi[:, axis], s, hi[self.member, axis])
+        np.maximum.at(out_grow, s, grow[self.member])
+        return out_lo, out_hi, out_grow
+
+
+def airway_stars(network) -> Stars:
+    """The stars of a network: each level airway with an end of more than `STAR_DEGREE` airways
+    belongs to the star of that end (of its end with more airways, the first on a tie)."""
+    edges = network.edges
+    deg = network.degree
+    xy = network.xyz[:, :2]
+    a, b = edges[:, 0], edges[:, 1]
+    to_b = deg[b] > deg[a]
+    hub = np.where(to_b, b, a)
+    vec = xy[np.where(to_b, a, b)] - xy[hub]
+    length = np.hypot(vec[:, 0], vec[:, 1])
+    own = (deg[hub] > STAR_DEGREE) & ~network.vertical & (length > 0)
+    centre = np.unique(hub[own])
+    star_of = np.full(network.n_nodes, -1, dtype=np.int64)
+    star_of[centre] = np.arange(len(centre))
+    owner = np.full(len(edges), -1, dtype=np.int64)
+    owner[own] = star_of[hub[own]]
+    azimuth = np.arctan2(vec[:, 1], vec[:, 0])
+    sel = np.flatnonzero(own)
+    member = sel[np.lexsort((azimuth[sel], owner[sel]))]
+    start = np.zeros(len(centre) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(owner[member], minlength=len(centre)), out=start[1:])
+    return Stars(centre=centre, start=start, member=member, azimuth=azimuth[member], length_m=length[member], owner=owner)
+
+
+def _star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, hub_xy: np.ndarray):
+    """(query, first, last) ranges of member positions whose azimuth lies in each query's cone.
+
+    The cone of a query is the set of directions from the hub that meet the stadium of points within
+    ``radius`` of the segment ``[a, b]``. The stadium is the convex hull of the two disks of that
+    radius round ``a`` and ``b``, so when the hub lies outside it the cone is the smallest arc holding
+    the two disks' cones (half-angles ``asin(radius / |a - hub|)``), and spans less than π (a convex
+    set not holding the apex lies in an open half-plane through it). A hub inside the stadium sees it
+    in every direction: the whole star.
+    """
+    ra, rb = a - hub_xy, b - hub_xy
+    rho_a, rho_b = np.hypot(ra[:, 0], ra[:, 1]), np.hypot(rb[:, 0], rb[:, 1])
+    inside = point_segment_distance(hub_xy, a, b) <= radius
+    safe = lambda rho: np.where(inside, 1.0, np.maximum(rho, radius))  # noqa: E731
+    half_a = np.arcsin(np.clip(radius / safe(rho_a), 0.0, 1.0))
+    half_b = np.arcsin(np.clip(radius / safe(rho_b), 0.0, 1.0))
+    az_a = np.arctan2(ra[:, 1], ra[:, 0])
+    delta = np.angle(np.exp(1j * (np.arctan2(rb[:, 1], rb[:, 0]) - az_a)))  # in (-π, π]
+    lo = az_a + np.minimum(-half_a, delta - half_b) - STAR_SLACK_RAD
+    span = np.maximum(half_a, delta + half_b) - np.minimum(-half_a, delta - half_b) + 2 * STAR_SLACK_RAD
+    lo = np.mod(lo + np.pi, 2 * np.pi) - np.pi  # in [-π, π)
+    hi = lo + span
+    wraps = ~inside & (hi > np.pi)
+    q = np.arange(len(star))
+    ranges = [
+        (q[inside], np.full(int(inside.sum()), -np.pi), np.full(int(inside.sum()), np.pi)),
+        (q[~inside], lo[~inside], np.minimum(hi[~inside], np.pi)),
+        (q[wraps], np.full(int(wraps.sum()), -np.pi), hi[wraps] - 2 * np.pi),
+    ]
+    key = stars.owner[stars.member] * 8.0 + (stars.azimuth + np.pi)  # one sorted key over all stars (2π < 8)
+    qs = np.concatenate([r[0] for r in ranges])
+    x = np.concatenate([r[1] for r in ranges])
+    y = np.concatenate([r[2] for r in ranges])
+    base = star[qs] * 8.0 + np.pi
+    return qs, np.searchsorted(key, base + x, side="left"), np.searchsorted(key, base + y, side="right")
+
+
+def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,
+              node_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(query, airway) pairs: for each query ``q``, the airways of star ``star[q]`` whose centre lines
+    may come within ``radius[q]`` of the segment ``[a[q], b[q]]`` (a point when ``a = b``); ``node_xy``
+    the positions of the network's nodes.
+
+    A superset of the airways within that distance: a star's airways are segments from its hub
+    ``o``; one within ``radius`` of the segment meets the stadium of points that close to it, so its
+    azimuth lies in the stadium's cone seen from ``o`` (`_star_ranges`) and its length is at least
+    the distance from ``o`` to the stadium. Those two tests are all that is computed: O(log d) per
+    query and O(1) per airway found, never the d (d - 1) / 2 pairs of a star of d airways. Angles
+    are widened by `STAR_SLACK_RAD` and radii by `STAR_SLACK_M` (and 1e-9 relative) against rounding.
+    """
+    if not len(star):
+        e = np.zeros(0, dtype=np.int64)
+        return e, e
+    radius = np.asarray(radius, dtype=float) * (1.0 + 1e-9) + STAR_SLACK_M
+    hub_xy = node_xy[stars.centre[star]]
+    qs, first, last = _star_ranges(stars, star, a, b, radius, hub_xy)
+    count = last - first
+    q = np.repeat(qs, count)
+    pos = np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    reach = point_segment_distance(hub_xy[q], a[q], b[q]) - radius[q]
+    keep = stars.length_m[pos] >= reach
+    return q[keep], stars.member[pos[keep]]
+
+
+def _shares_node(edges: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    ei, ej = edges[i], edges[j]
+    return (ei[:, :1] == ej).any(axis=1) | (ei[:, 1:] == ej).any(axis=1)
+
+
+def airway_pairs_near(network, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Airway pairs (i < j, sorted) that share no node and whose boxes, each grown by its own
+    ``grow``, meet: a superset of the pairs sharing no node whose horizontal centre-line distance is at
+    most ``grow_i + grow_j``.
+
+    Free airways pair by their grown bounding boxes (an STRtree). A star (`airway_stars`) is one box
+    (its airways' boxes, grown by their largest margin) against the free airways' and the other
+    stars' boxes; each airway near a star box then finds its partners in the star by `star_hits`
+    (for two stars, the airways of the smaller one in the larger). Two airways of one star share its
+    hub and are never paired: at a hub of d airways this is O(d log d + k), k the pairs found, not
+    the d (d - 1) / 2 pairs whose boxes all hold the hub.
+    """
+    a, b = network.xyz[network.edges[:, 0], :2], network.xyz[network.edges[:, 1], :2]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    stars = airway_stars(network)
+    free = np.flatnonzero(stars.owner < 0)
+    fi, fj = grown_box_pairs(lo[free], hi[free], grow[free], None, None, None, same=True)
+    i, j = [free[fi]], [free[fj]]
+    if len(stars.centre):
+        s_lo, s_hi, s_grow = stars.boxes(lo, hi, grow)
+        qs, qf = grown_box_pairs(s_lo, s_hi, s_grow, lo[free], hi[free], grow[free])
+        s1, s2 = grown_box_pairs(s_lo, s_hi, s_grow, None, None, None, same=True)
+        small = np.where(stars.size[s1] <= stars.size[s2], s1, s2)
+        large = np.where(stars.size[s1] <= stars.size[s2], s2, s1)
+        count = stars.size[small]
+        pos = np.repeat(stars.start[small], count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+        star = np.concatenate([qs, np.repeat(large, count)])
+        other = np.concatenate([free[qf], stars.member[pos]])
+        q, e = star_hits(stars, star, a[other], b[other], s_grow[star] + grow[other], network.xyz[:, :2])
+        i.append(e)
+        j.append(other[q])
+    i, j = np.concatenate(i), np.concatenate(j)
+    keep = ~_shares_node(network.edges, i, j)
+    i, j = np.minimum(i[keep], j[keep]), np.maximum(i[keep], j[keep])
+    order = np.lexsort((j, i))
+    return i[order], j[order]
+
+
+def node_airway_pairs_near(network, node_grow: np.ndarray, airway_grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(node, airway) pairs, the airway not ending at the node, sorted: a superset of those whose
+    horizontal distance (node to centre line) is at most ``node_grow_v + airway_grow_e``.
+
+    Free airways by grown bounding boxes (an STRtree); a node near a star's box finds the star's
+    airways near it by `star_hits` (the star's own hub is skipped: every airway of the star ends there).
+    """
+    xy = network.xyz[:, :2]
+    a, b = xy[network.edges[:, 0]], xy[network.edges[:, 1]]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    stars = airway_stars(network)
+    free = np.flatnonzero(stars.owner < 0)
+    v, e = grown_box_pairs(xy, xy, node_grow, lo[free], hi[free], airway_grow[free])
+    nodes, airways = [v], [free[e]]
+    if len(stars.centre):
+        s_lo, s_hi, s_grow = stars.boxes(lo, hi, airway_grow)
+        v, s = grown_box_pairs(xy, xy, node_grow, s_lo, s_hi, s_grow)
+        keep = stars.centre[s] != v
+        v, s = v[keep], s[keep]
+        q, e = star_hits(stars, s, xy[v], xy[v], node_grow[v] + s_grow[s], xy)
+        nodes.append(v[q])
+        airways.append(e)
+    v, e = np.concatenate(nodes), np.concatenate(airways)
+    foreign = (network.edges[e, 0] != v) & (network.edges[e, 1] != v)
+    v, e = v[foreign], e[foreign]
+    order = np.lexsort((e, v))
+    return v[order], e[order]
+
+
 def centre_line_ends_2d(design: Design) -> tuple[np.ndarray, np.ndarray]:
     """(m, 2) start and end of every airway's centre-line footprint (equal for vertical connectors)."""
     net = design.network

@@ -18,10 +18,12 @@ import numpy as np
 
 from skydesign.design import Design
 from skydesign.geometry import (
+    airway_pairs_near,
     airway_z_range,
     centre_line_ends_2d,
     grown_box_pairs,
     interval_gap,
+    node_airway_pairs_near,
     point_segment_distance,
     prism_clearance,
     segment_distance,
@@ -531,15 +533,15 @@ def c3_candidates(design: Design):
     """(node, foreign airway) pairs that C3 could fail at this design's radii: the node's horizontal
     distance to the airway's centre line and the vertical gap between cylinder and airway.
 
-    Candidates: centre lines within ``r_IT_v + reach_e + r_a`` of the node (each grown by its own reach).
+    Candidates: centre lines within ``r_IT_v + reach_e + r_a`` of the node
+    (`geometry.node_airway_pairs_near`: each grown by its own reach; the airways of a dense hub found
+    by azimuth from the hub).
     """
     net = design.network
     a, b = centre_line_ends_2d(design)
     xy = net.xyz[:, :2]
     r_a = design.params.r_a
-    v, e = grown_box_pairs(xy, xy, design.r_IT + r_a / 2.0, np.minimum(a, b), np.maximum(a, b), design.reach + r_a / 2.0)
-    foreign = (net.edges[e, 0] != v) & (net.edges[e, 1] != v)
-    v, e = v[foreign], e[foreign]
+    v, e = node_airway_pairs_near(net, design.r_IT + r_a / 2.0, design.reach + r_a / 2.0)
     d_xy = point_segment_distance(xy[v], a[e], b[e])
     near = d_xy <= design.r_IT[v] + design.reach[e] + r_a
     v, e, d_xy = v[near], e[near], d_xy[near]
@@ -569,15 +571,12 @@ def c3_intersection_airway(design: Design) -> Check:
 def p2_pairs(design: Design):
     """Candidate airway pairs sharing no node, with the distance between their centre lines.
 
-    Candidates: centre lines within ``r_a + (D_i + D_j)/2`` (each grown by its own ``D/2``).
+    Candidates: centre lines within ``r_a + (D_i + D_j)/2`` (`geometry.airway_pairs_near`: each grown
+    by its own ``D/2``; the airways of a dense hub, which all share it, never paired with each other).
     """
     net = design.network
-    a, b = centre_line_ends_2d(design)
     r_a = design.params.r_a
-    i, j = grown_box_pairs(np.minimum(a, b), np.maximum(a, b), design.D / 2.0 + r_a / 2.0, None, None, None, same=True)
-    ei, ej = net.edges[i], net.edges[j]
-    share = (ei[:, :1] == ej).any(axis=1) | (ei[:, 1:] == ej).any(axis=1)
-    i, j = i[~share], j[~share]
+    i, j = airway_pairs_near(net, design.D / 2.0 + r_a / 2.0)
     p0, p1 = net.xyz[net.edges[i, 0]], net.xyz[net.edges[i, 1]]
     q0, q1 = net.xyz[net.edges[j, 0]], net.xyz[net.edges[j, 1]]
     d = segment_distance(p0, p1, q0, q1)

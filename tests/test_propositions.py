@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 from conftest import NETWORKS, star
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from skydesign import propositions as P
 from skydesign.design import design_from_network
@@ -210,3 +212,90 @@ def test_violations_bounded_per_element_and_counted(params):
     assert data["violations_truncated"] == cert.n_failed - len(data["violations"]) > 0
     suite = ET.fromstring(junit_xml(cert)).find("testsuite")
     assert int(suite.get("failures")) == cert.n_failed
+
+
+def _brute_p2(design):
+    """Every pair of airways sharing no node with centre lines within r_a + (D_i + D_j)/2: all pairs."""
+    from skydesign.geometry import segment_distance
+
+    net = design.network
+    i, j = np.triu_indices(net.n_airways, k=1)
+    apart = ~(net.edges[i][:, :, None] == net.edges[j][:, None, :]).any(axis=(1, 2))
+    i, j = i[apart], j[apart]
+    p, q = net.xyz[net.edges[i]], net.xyz[net.edges[j]]
+    d = segment_distance(p[:, 0], p[:, 1], q[:, 0], q[:, 1])
+    near = d <= design.params.r_a + (design.D[i] + design.D[j]) / 2.0
+    return {(int(a), int(b)): float(x) for a, b, x in zip(i[near], j[near], d[near])}
+
+
+def _brute_c3(design):
+    """Every (node, airway not ending there) within r_IT + reach + r_a of the centre line: all pairs."""
+    from skydesign.geometry import point_segment_distance
+
+    net = design.network
+    v, e = (x.ravel() for x in np.meshgrid(np.arange(net.n_nodes), np.arange(net.n_airways), indexing="ij"))
+    foreign = (net.edges[e, 0] != v) & (net.edges[e, 1] != v)
+    v, e = v[foreign], e[foreign]
+    xy = net.xyz[:, :2]
+    d = point_segment_distance(xy[v], xy[net.edges[e, 0]], xy[net.edges[e, 1]])
+    near = d <= design.r_IT[v] + design.reach[e] + design.params.r_a
+    return {(int(a), int(b)): float(x) for a, b, x in zip(v[near], e[near], d[near])}
+
+
+@st.composite
+def hubs_and_streets(draw):
+    """1-3 hubs of degree 3-40 (airways at random headings, some in tight clusters or coincident, some
+    joining two hubs) and free airways crossing among them, with random radii."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n_hubs = draw(st.integers(1, 3))
+    xy = [tuple(rng.uniform(-60, 60, 2)) for _ in range(n_hubs)]
+    edges = []
+    for h in range(n_hubs):
+        base = rng.uniform(0, 2 * np.pi)
+        for _ in range(draw(st.integers(3, 40))):
+            other = int(rng.integers(n_hubs))
+            if rng.random() < 0.1 and other != h and (h, other) not in edges and (other, h) not in edges:
+                edges.append((h, other))
+                continue
+            turn = rng.uniform(0, 2 * np.pi) if rng.random() < 0.6 else rng.choice([0.0, rng.normal(0, 0.02)])
+            length = rng.uniform(5.0, 250.0)
+            xy.append((xy[h][0] + length * math.cos(base + turn), xy[h][1] + length * math.sin(base + turn)))
+            edges.append((h, len(xy) - 1))
+    for _ in range(draw(st.integers(0, 8))):
+        p = rng.uniform(-200, 200, 2)
+        xy += [tuple(p), tuple(p + rng.uniform(-80, 80, 2))]
+        edges.append((len(xy) - 2, len(xy) - 1))
+    xy = np.asarray(xy)
+    keep = np.ones(len(xy), dtype=bool)  # drop far ends that land on another node
+    for a in range(len(xy)):
+        keep[a] = not any(np.linalg.norm(xy[a] - xy[b]) < 1e-3 for b in range(a) if keep[b])
+    edges = [(u, v) for u, v in edges if keep[u] and keep[v]]
+    used = sorted({x for e in edges for x in e})
+    index = {old: new for new, old in enumerate(used)}
+    net = from_arrays(xy[used], [(index[u], index[v]) for u, v in edges])
+    params = Params(r_a=draw(st.floats(0.5, 5.0)), r_AW=draw(st.floats(1.0, 10.0)), h_AW=draw(st.floats(1.0, 10.0)))
+    r_IT = rng.uniform(0.5, 1.0, net.n_nodes) * draw(st.floats(1.0, 60.0))
+    design = design_from_network(net, params, r_IT=1.0, r_IS=params.r_a * 1.1)
+    return type(design)(net, params, rng.uniform(1.0, 3.0, net.n_airways) * params.r_a, r_IT, design.h_IT, design.r_AW)
+
+
+@pytest.mark.parametrize("star_degree", [2, 24])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(design=hubs_and_streets())
+def test_p2_and_c3_pairs_at_hubs_equal_brute_force(design, star_degree, monkeypatch):
+    """The pairs P2 and C3 list at dense hubs (a star's airways found by azimuth from its hub, never
+    paired with each other) are exactly the failing pairs of the brute-force search over every pair,
+    with the same distances, whether the hubs are searched as stars (degree > 2) or by boxes."""
+    from skydesign import geometry
+
+    monkeypatch.setattr(geometry, "STAR_DEGREE", star_degree)
+    i, j, d = P.p2_pairs(design)
+    got = {(int(a), int(b)): float(x) for a, b, x in zip(i, j, d)}
+    want = _brute_p2(design)
+    assert got.keys() == want.keys()
+    assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in want)
+    v, e, d_xy, _ = P.c3_candidates(design)
+    got = {(int(a), int(b)): float(x) for a, b, x in zip(v, e, d_xy)}
+    want = _brute_c3(design)
+    assert got.keys() == want.keys()
+    assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in want)
