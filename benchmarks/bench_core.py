@@ -200,12 +200,11 @@ def process_wall_s(code: str) -> float:
 
 
 def main() -> None:
-    from skydesign import convex
     from skydesign.certify import certify
     from skydesign.io import read_graph
     from skydesign.network import build_network
     from skydesign.params import Params
-    from skydesign.sizing import capacity, least_design, size
+    from skydesign.sizing import capacity, convex, least_design, size
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])

@@ -579,7 +579,7 @@ def random_design(rng, case: Case | None = None):
     d = Design(net, params, r_IS, r_IT_least, h_IT, d.r_AW)
     exact = rng.random() < EXACT_SHARE
     if exact:  # near the exact least radii (below the paper's), to stress the exact method
-        from skydesign.exact_sizing import exact_radii
+        from skydesign.sizing.exact import exact_radii
 
         r_IT_least, _ = exact_radii(d, bind_it)
     r_IT = r_IT_least * _factors(rng, net.n_nodes, below)

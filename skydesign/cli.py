@@ -245,7 +245,7 @@ def certify(networks, method, fmt, output, r_IT, r_IS, json_path, quiet, config_
     """Judge the geometry stored in each NETWORK (exit 0 all certified, 1 one not certified, 2 one unreadable:
     the worst over the files). Parameters come from the flags, --config or the project's skydesign.toml /
     [tool.skydesign] in pyproject.toml (searched from the working directory upward), then the file."""
-    from skydesign import formats
+    from skydesign import export
 
     _setup_logging(quiet or fmt != "text" and not output)
     flags = _flags(kwargs)
@@ -277,12 +277,12 @@ def certify(networks, method, fmt, output, r_IT, r_IS, json_path, quiet, config_
         write_certificate_report(report_path, cert)
         log.info("wrote %s", report_path)
     _write_report_dir(reports, outcomes)
-    return formats.worst_exit_code(outcomes)
+    return export.worst_exit_code(outcomes)
 
 
 def _certify_one(path, several: bool, **options):
     """One file's `Outcome`; with one file an error propagates as it always did (exit 2 or 3)."""
-    from skydesign.formats import Outcome
+    from skydesign.export import Outcome
     from skydesign.pipeline import certify_file
 
     try:
@@ -300,21 +300,21 @@ def _certify_one(path, several: bool, **options):
 def _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary_path, several) -> None:
     from pathlib import Path
 
-    from skydesign import formats
+    from skydesign import export
     from skydesign.io import json_text, write_text_atomic
 
     def sarif() -> str:
         texts = {o.path: Path(o.path).read_text(encoding="utf-8", errors="replace") for o in outcomes if o.certificate}
-        return json_text(formats.outcomes_sarif(outcomes, texts))
+        return json_text(export.outcomes_sarif(outcomes, texts))
 
     cert = outcomes[0].certificate
     render = {
-        "text": (lambda: formats.outcomes_text(outcomes)) if several else (lambda: formats.certificate_text(cert)),
-        "json": lambda: json_text(formats.outcomes_json(outcomes) if several else formats.certificate_json(cert)),
-        "junit": lambda: formats.outcomes_junit(outcomes),
-        "github": lambda: formats.outcomes_github(outcomes),
+        "text": (lambda: export.outcomes_text(outcomes)) if several else (lambda: export.certificate_text(cert)),
+        "json": lambda: json_text(export.outcomes_json(outcomes) if several else export.certificate_json(cert)),
+        "junit": lambda: export.outcomes_junit(outcomes),
+        "github": lambda: export.outcomes_github(outcomes),
         "sarif": sarif,
-        "markdown": lambda: formats.outcomes_markdown(outcomes),
+        "markdown": lambda: export.outcomes_markdown(outcomes),
     }
     text = render[fmt]()
     if output:
@@ -325,13 +325,13 @@ def _write_certify_outputs(outcomes, fmt, output, json_path, sarif_path, summary
     elif log.isEnabledFor(logging.INFO):
         _out(text, err=True)  # stdout holds the JSON document alone
     if json_path:
-        _emit_json(json_path, formats.outcomes_json(outcomes) if several else formats.certificate_json(cert))
+        _emit_json(json_path, export.outcomes_json(outcomes) if several else export.certificate_json(cert))
     if sarif_path:
         write_text_atomic(sarif_path, text if fmt == "sarif" else sarif())
         log.info("wrote %s", sarif_path)
     if summary_path:
         with open(summary_path, "a", encoding="utf-8") as summary:
-            summary.write(formats.outcomes_markdown(outcomes))
+            summary.write(export.outcomes_markdown(outcomes))
         log.info("appended the summary to %s", summary_path)
 
 
@@ -378,7 +378,7 @@ def _write_report_dir(reports: dict, outcomes) -> None:
 def size(network, method, maximize_width, engine, output, report_path, no_report, run_simulation, json_path, quiet, config_path, crs, **kwargs):
     """Size NETWORK: least r_IS per airway and r_IT per intersection (exit 0 feasible, 1 infeasible)."""
     from skydesign import pipeline
-    from skydesign.formats import violations_text
+    from skydesign.export import violations_text
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
@@ -420,7 +420,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
 def _size_summary(result) -> str:
     import numpy as np
 
-    from skydesign.formats import header_lines
+    from skydesign.export import header_lines
 
     d = result.design
     lines = header_lines("size", d, result.method) + [
@@ -433,7 +433,7 @@ def _size_summary(result) -> str:
         lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
     lines.append(f"  {result.status.upper()}: {result.certificate.n_failed} violation(s)")
     lines += [f"  note: {note}" for note in result.notes]
-    from skydesign.obstacles import city_allows, summary_lines
+    from skydesign.sizing.diagnosis import city_allows, summary_lines
 
     lines += summary_lines(city_allows(result))  # obstacles by cause, widths most airways host
     return shown_lines(lines)
@@ -684,7 +684,7 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
     if not no_report:
         sw.check_output(report_file)
     if scheduler is not None:
-        sw._import_distributed()  # say how to install it before any work
+        sw.import_distributed()  # say how to install it before any work
         _quiet_dask_logs()
     net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=config_file)
     r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_file)

@@ -14,6 +14,7 @@ from functools import cached_property
 
 import networkx as nx
 import numpy as np
+
 from skydesign import crs as frames
 from skydesign.crs import LocalFrame
 from skydesign.errors import InputError

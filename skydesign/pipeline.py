@@ -12,8 +12,16 @@ from skydesign.certify import Certificate, certify
 from skydesign.crs import check_margin
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
-from skydesign.formats import _num, airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
-from skydesign.io import graphml_text, network_stem, read_graph, refuse_overwriting_input, with_attributes, write_text_atomic
+from skydesign.export import airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
+from skydesign.io import (
+    graphml_text,
+    json_number,
+    network_stem,
+    read_graph,
+    refuse_overwriting_input,
+    with_attributes,
+    write_text_atomic,
+)
 from skydesign.network import KIND_NAMES, Network, build_network
 from skydesign.params import Params, read_config, resolve_params, uniform_radii
 from skydesign.sizing import SizingResult, size
@@ -60,7 +68,7 @@ def size_json(result: SizingResult) -> dict:
     out = base_json(net, d.params, result.method, result.status)
     out["nodes"] = node_rows(net, d.r_IT, cert.checks, binding=result.binding_r_IT)
     for row, paper in zip(out["nodes"], result.paper_r_IT):
-        row["paper_r_IT"] = _num(paper)
+        row["paper_r_IT"] = json_number(paper)
         row.pop("required_r_IT", None)
         row.pop("slack", None)
     out["airways"] = airway_rows(net, d.r_IS, cert.checks, binding=result.binding_r_IS)
@@ -68,20 +76,20 @@ def size_json(result: SizingResult) -> dict:
         row.pop("required_r_IS", None)
     if result.max_r_AW_local is not None:
         for row, lim in zip(out["airways"], result.max_r_AW_local):
-            row["max_r_AW"] = _num(lim)
+            row["max_r_AW"] = json_number(lim)
     out["violations"] = violation_dicts(result.violations, net)
     out["violations_total"] = cert.n_failed
     out["violations_truncated"] = cert.violations_truncated
     if result.max_r_AW is not None:
-        out["max_r_AW"] = _num(result.max_r_AW)
+        out["max_r_AW"] = json_number(result.max_r_AW)
     if result.method == "exact":
         ratio = d.r_IT / np.maximum(result.paper_r_IT, 1e-300)
         out["exact"] = {
-            "min_clearance_m": _num(cert.min_clearance_m),
-            "r_IT_exact_over_paper": {"min": _num(ratio.min()), "median": _num(np.median(ratio)), "max": _num(ratio.max())},
+            "min_clearance_m": json_number(cert.min_clearance_m),
+            "r_IT_exact_over_paper": {"min": json_number(ratio.min()), "median": json_number(np.median(ratio)), "max": json_number(ratio.max())},
         }
     out["notes"] = list(result.notes)
-    from skydesign.obstacles import city_allows
+    from skydesign.sizing.diagnosis import city_allows
 
     out["city_allows"] = city_allows(result).to_dict()  # obstacles by cause, hosted widths
     return out
@@ -127,8 +135,8 @@ def write_sized(path, result: SizingResult) -> None:
 
 
 def write_size_geojson(path, result: SizingResult, crs: str = "wgs84") -> None:
-    """``size --geojson``: the sized volumes, violations and their causes (`skydesign.geojson`)."""
-    from skydesign.geojson import sizing_geojson_text, warn_if_local
+    """``size --geojson``: the sized volumes, violations and their causes (`skydesign.export.geojson`)."""
+    from skydesign.export.geojson import sizing_geojson_text, warn_if_local
     from skydesign.io import write_geojson
 
     warn_if_local(result.design.network, crs)
@@ -137,9 +145,9 @@ def write_size_geojson(path, result: SizingResult, crs: str = "wgs84") -> None:
 
 def write_certificate_geojson(path, cert: Certificate, crs: str = "wgs84") -> None:
     """``certify --geojson``: the certified volumes and the violations, with their causes."""
-    from skydesign.geojson import geojson_text, warn_if_local
+    from skydesign.export.geojson import geojson_text, warn_if_local
     from skydesign.io import write_geojson
-    from skydesign.obstacles import certificate_allows
+    from skydesign.sizing.diagnosis import certificate_allows
 
     warn_if_local(cert.design.network, crs)
     write_geojson(path, geojson_text(cert.design, cert, allows=certificate_allows(cert), crs=crs), cert.design.network.source)

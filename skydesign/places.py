@@ -62,7 +62,7 @@ def _names(value: str) -> list[str]:
 
 def places(network) -> Places:
     """The `Places` of a `skydesign.network.Network` (its airways' ``name`` attributes)."""
-    from skydesign.obstacles import airway_attribute
+    from skydesign.sizing.diagnosis import airway_attribute
 
     m, n = network.n_airways, network.n_nodes
     names = [_names(x) for x in airway_attribute(network, "name")]

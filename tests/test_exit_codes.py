@@ -18,6 +18,7 @@ from test_cli import HUB, HUB_EDGES
 from skydesign import io
 from skydesign.cli import main
 from skydesign.errors import InputError
+from skydesign.io import graphml as graphml_reader
 
 
 def cli(*args):
@@ -174,10 +175,10 @@ def test_duplicate_key_ids_are_refused(tmp_path):
 def test_element_count_is_capped_before_parsing(monkeypatch):
     data = b'<graphml xmlns="http://graphml.graphdrawing.org/xmlns"><graph>' + b"<node/>" * 2000 + b"</graph></graphml>"
     assert io.count_elements(data) == 2002
-    monkeypatch.setattr(io, "MAX_INPUT_ELEMENTS", 2001)
+    monkeypatch.setattr(graphml_reader, "MAX_INPUT_ELEMENTS", 2001)
     with pytest.raises(InputError, match="2,002 XML elements, over the limit of 2,001.*SKYDESIGN_MAX_INPUT_ELEMENTS"):
         io.parse_graph(data)
-    monkeypatch.setattr(io, "MAX_INPUT_ELEMENTS", 2002)
+    monkeypatch.setattr(graphml_reader, "MAX_INPUT_ELEMENTS", 2002)
     with pytest.raises(InputError, match="2000 <node> element.s. have no id") as excinfo:
         io.parse_graph(data)
     assert "XML elements" not in str(excinfo.value)

@@ -1,4 +1,4 @@
-"""skydesign.geojson: the designed volumes and the violations as GeoJSON, in WGS 84 or the input's CRS.
+"""skydesign.export.geojson: the designed volumes and the violations as GeoJSON, in WGS 84 or the input's CRS.
 
 Fixtures (tests/fixtures/make_geojson_fixtures.py): a T of three 300 m airways, hub H with arms west
 (T1), east (T2) and north (T3), in UTM 35N (EPSG:32635) and in lon/lat. Sized with the paper's
@@ -32,7 +32,7 @@ from click.testing import CliRunner
 from pyproj import Geod, Proj, Transformer
 
 from skydesign.certify import certify
-from skydesign.geojson import GEOJSON_CIRCLE_VERTICES, design_features, geojson_text, sizing_features
+from skydesign.export.geojson import GEOJSON_CIRCLE_VERTICES, design_features, geojson_text, sizing_features
 from skydesign.network import from_arrays, read_network
 from skydesign.params import Params
 from skydesign.sizing import size
@@ -212,7 +212,7 @@ def test_violations_at_their_places():
     """The obstacles fixture of test_obstacles.py: 14 violations, each where it is, with its cause."""
     from test_obstacles import three_obstacles
 
-    from skydesign.obstacles import city_allows
+    from skydesign.sizing.diagnosis import city_allows
 
     result = size(three_obstacles(), Params())
     fc = sizing_features(result)
@@ -280,7 +280,7 @@ def test_vectorised_cut_equals_the_geos_difference(which):
     band) = rectangle minus the two end polygons by GEOS."""
     from test_obstacles import three_obstacles
 
-    from skydesign.geojson import airway_pieces, circle_polygons, circle_rings, strip_rectangles
+    from skydesign.export.geojson import airway_pieces, circle_polygons, circle_rings, strip_rectangles
     from skydesign.geometry import carriageway_rectangles
 
     if which == "jittered grid":

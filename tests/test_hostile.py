@@ -14,8 +14,8 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parent / "hostile"))
 from make_corpus import cases, write_case  # noqa: E402
 
-from skydesign import io  # noqa: E402
 from skydesign.cli import main  # noqa: E402
+from skydesign.io import graphml  # noqa: E402
 
 CASES = {case.name: case for case in cases()}
 #: An annotation line of ours: two properties, neither holding a raw ',' or ':'.
@@ -34,7 +34,7 @@ def test_hostile_case(tmp_path, monkeypatch, name):
     args = write_case(case, tmp_path / "case")
     before = snapshot(tmp_path)
     if "SKYDESIGN_MAX_INPUT_ELEMENTS" in case.env:
-        monkeypatch.setattr(io, "MAX_INPUT_ELEMENTS", int(case.env["SKYDESIGN_MAX_INPUT_ELEMENTS"]))
+        monkeypatch.setattr(graphml, "MAX_INPUT_ELEMENTS", int(case.env["SKYDESIGN_MAX_INPUT_ELEMENTS"]))
     monkeypatch.chdir(tmp_path)
     result = CliRunner().invoke(main, list(args))
     if result.exception is not None and not isinstance(result.exception, SystemExit):

@@ -8,7 +8,8 @@ import networkx as nx
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skydesign.io import _networkx_graphml, graphml_text
+from skydesign.io import graphml_text
+from skydesign.io.graphml import _networkx_graphml
 
 names = st.text(st.characters(codec="utf-8", exclude_categories=("Cs", "Cc")), min_size=1, max_size=6)
 values = st.one_of(st.booleans(), st.integers(-10**12, 10**12), st.floats(allow_nan=False), names)

@@ -1,4 +1,4 @@
-"""skydesign.obstacles: what a city allows (obstacles by cause, hosted widths), in the text, JSON and report.
+"""skydesign.sizing.diagnosis: what a city allows (obstacles by cause, hosted widths), in the text, JSON and report.
 
 The fixture has three components 10 km apart, each failing for one known reason (paper parameters
 r_a = 3, r_AW = h_AW = 9; every radius below is derived by hand from Proposition 3 and rule T):
@@ -24,7 +24,11 @@ import pytest
 from scipy.optimize import brentq
 
 from skydesign.network import from_arrays
-from skydesign.obstacles import (
+from skydesign.params import Params
+from skydesign.pipeline import size_json
+from skydesign.report import render_sizing_html
+from skydesign.sizing import size
+from skydesign.sizing.diagnosis import (
     CAUSES,
     RULE_CAUSES,
     certificate_allows,
@@ -32,10 +36,6 @@ from skydesign.obstacles import (
     hosted_width,
     summary_lines,
 )
-from skydesign.params import Params
-from skydesign.pipeline import size_json
-from skydesign.report import render_sizing_html
-from skydesign.sizing import size
 
 HELSINKI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "helsinki_center_drive.graphml"
 
@@ -214,7 +214,7 @@ def helsinki_result():
 
 
 def test_helsinki_summary_and_geojson_agree_with_the_violations(helsinki_result):
-    from skydesign.geojson import sizing_features
+    from skydesign.export.geojson import sizing_features
 
     r = helsinki_result
     allows = city_allows(r)

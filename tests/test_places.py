@@ -11,12 +11,12 @@ import networkx as nx
 import pytest
 
 from skydesign.network import build_network
-from skydesign.obstacles import city_allows, prepare_advice, summary_lines
 from skydesign.params import Params
 from skydesign.pipeline import size_json
 from skydesign.places import places
 from skydesign.prepare import prepare
 from skydesign.sizing import size
+from skydesign.sizing.diagnosis import city_allows, prepare_advice, summary_lines
 
 
 def named_street() -> nx.Graph:

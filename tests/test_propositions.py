@@ -197,7 +197,7 @@ def test_violations_bounded_per_element_and_counted(params):
     import xml.etree.ElementTree as ET
 
     from skydesign.certify import MAX_PER_ELEMENT, certify
-    from skydesign.formats import certificate_json, junit_xml
+    from skydesign.export import certificate_json, junit_xml
 
     net = star(list(np.linspace(0, 360, 60, endpoint=False)), length=500.0)
     cert = certify(_design(net, params), "paper")

@@ -239,9 +239,9 @@ import cvxpy as cp  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
 from conftest import NETWORKS, write_graphml  # noqa: E402
 
-from skydesign import convex  # noqa: E402
 from skydesign.cli import main as cli_main  # noqa: E402
 from skydesign.errors import SolverFailure  # noqa: E402
+from skydesign.sizing import convex  # noqa: E402
 
 _real_solve = cp.Problem.solve
 
@@ -339,7 +339,7 @@ def test_cli_convex_solver_failure_exits_3_with_one_message(monkeypatch, tmp_pat
 
 
 # =========================================================================== numerical robustness
-from skydesign.formats import certificate_json  # noqa: E402
+from skydesign.export import certificate_json  # noqa: E402
 from skydesign.io import json_text, parse_graph  # noqa: E402
 from skydesign.network import build_network  # noqa: E402
 from skydesign.pipeline import size_json  # noqa: E402

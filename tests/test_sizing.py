@@ -10,11 +10,10 @@ from conftest import NETWORKS, grid, star
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from skydesign import convex
 from skydesign.certify import certify
 from skydesign.network import from_arrays, read_network
 from skydesign.params import Params
-from skydesign.sizing import capacity, least_design, size
+from skydesign.sizing import capacity, convex, least_design, size
 
 P = Params()
 M = P.margin

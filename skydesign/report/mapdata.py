@@ -201,7 +201,7 @@ def replay_data(design, t_s, positions, modes=None, mode_names=(), max_values: i
 #: Colours of the widths an airway can host (none, up to 1/3, 2/3, under the sized width, the sized width).
 WIDTH_COLOURS = ("#c0262f", "#f08c3a", "#e9c46a", "#8ab17d", "#2a9d8f")
 UNKNOWN_WIDTH_COLOUR = "#8a8f98"
-#: Colours of the obstacle causes (`skydesign.obstacles.CAUSES`).
+#: Colours of the obstacle causes (`skydesign.sizing.diagnosis.CAUSES`).
 CAUSE_COLOURS = {"acute_fork": "#6a3d9a", "short_block": "#1f78b4", "too_close": "#e7298a", "undersized": "#8c564b"}
 
 
@@ -228,7 +228,7 @@ def width_class(per_airway: np.ndarray, reference_m: float, cap: float = math.in
 
 def obstacle_map_data(design, allows) -> dict | None:
     """What the obstacle map draws: airways by the width they can host, failing airways and
-    junctions by cause (`skydesign.obstacles.CityAllows`). Coordinates are metres with y flipped
+    junctions by cause (`skydesign.sizing.diagnosis.CityAllows`). Coordinates are metres with y flipped
     (SVG's y points down). None when there is nothing to show (a feasible design, no widths)."""
     if allows is None or (allows.widths is None and not allows.violations):
         return None

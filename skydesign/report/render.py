@@ -24,8 +24,8 @@ from markupsafe import Markup
 
 from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements
-from skydesign.formats import _num, airway_rows, node_rows
-from skydesign.io import write_text_atomic
+from skydesign.export import airway_rows, node_rows
+from skydesign.io import json_number, write_text_atomic
 from skydesign.pipeline import short_simulation
 from skydesign.propositions import RULE_TITLES
 from skydesign.report import mapdata, svg
@@ -185,7 +185,7 @@ def _node_table(design, r_IT, checks, binding, paper_r_IT=None) -> list[dict]:
     xy = design.network.xyz[:, :2]
     for i, row in enumerate(rows):
         row["focus"] = (float(xy[i, 0]), float(xy[i, 1]), max(3.0 * float(r_IT[i]), 4 * design.params.r_a))
-        row["paper_r_IT"] = None if paper_r_IT is None else _num(paper_r_IT[i])
+        row["paper_r_IT"] = None if paper_r_IT is None else json_number(paper_r_IT[i])
         row["ok"] = row["slack"] is None or row["slack"] >= -1e-9
     rows.sort(key=lambda r: (math.inf if r["slack"] is None else r["slack"], r["id"]))
     return rows
@@ -198,8 +198,8 @@ def _airway_table(design, r_IS, checks, binding, local_r_AW=None) -> list[dict]:
         a, b = net.xyz[net.edges[e], :2]
         c = (a + b) / 2
         row["focus"] = (float(c[0]), float(c[1]), max(float(net.length_m[e]) / 2 + float(design.w[e]), 4 * design.params.r_a))
-        row["max_r_AW"] = None if local_r_AW is None else _num(local_r_AW[e])
-        row["slack"] = None if row["required_r_IS"] is None else _num(row["r_IS"] - row["required_r_IS"])
+        row["max_r_AW"] = None if local_r_AW is None else json_number(local_r_AW[e])
+        row["slack"] = None if row["required_r_IS"] is None else json_number(row["r_IS"] - row["required_r_IS"])
     rows.sort(key=lambda r: (math.inf if r["slack"] is None else r["slack"], r["u"], r["v"]))
     return rows
 
@@ -210,9 +210,9 @@ def _largest(design) -> dict:
         return {}
     i = int(np.argmax(design.r_IT))
     return {
-        "max_r_IT": _num(design.r_IT[i]), "max_r_IT_node": net.node_ids[i],
-        "min_r_IS": _num(design.r_IS.min()) if net.n_airways else None,
-        "max_r_IS": _num(design.r_IS.max()) if net.n_airways else None,
+        "max_r_IT": json_number(design.r_IT[i]), "max_r_IT_node": net.node_ids[i],
+        "min_r_IS": json_number(design.r_IS.min()) if net.n_airways else None,
+        "max_r_IS": json_number(design.r_IS.max()) if net.n_airways else None,
     }
 
 
@@ -454,8 +454,8 @@ def sizing_context(result, simulation=None, now=None) -> dict:
 
 
 def allows_context(result) -> dict:
-    """The "what the city allows" section of the sizing report (`skydesign.obstacles`)."""
-    from skydesign import obstacles as ob
+    """The "what the city allows" section of the sizing report (`skydesign.sizing.diagnosis`)."""
+    from skydesign.sizing import diagnosis as ob
 
     a = ob.city_allows(result)
     d = result.design

@@ -1,179 +1,20 @@
-"""Sizing: the least strip widths and intersection radii that make a network safe.
-
-With ``r_a, r_AW, h_AW, r_t`` fixed every requirement grows with the strip widths, so there is a
-componentwise-least design (docs/model.md §4):
-
-1. ``r_IS_e = max(r_a, r_a / sin(θ/2) at each connection end) + margin`` (P1, P4);
-2. ``r_IT_v = max(P3 bound + margin, r_t + margin, w_e, V bound (+ margin))`` (P3, C4, T, V);
-3. ``h_IT_v = h_AW``.
-
-C1–C3 and P2 then only test that least design: if it fails them, no design with these parameters
-exists, and the violations say where and by how much. `convex_least_design` states the same as a
-cvxpy/Clarabel program (a test checks the two agree); `max_width` finds the widest carriageways
-(capacity mode) by a vectorised bisection per constraint.
-"""
+"""Capacity mode: the widest carriageway ``r_AW`` each airway and intersection allows, by a vectorised
+bisection per constraint, and the network's limit (the least of them)."""
 
 from __future__ import annotations
 
-import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from skydesign import propositions as P
-from skydesign.certify import Certificate, certify
 from skydesign.design import Design
-from skydesign.errors import InputError
-from skydesign.network import TERMINATION, Network
+from skydesign.network import Network
 from skydesign.params import Params
-
-log = logging.getLogger("skydesign")
-
-SIZING_METHODS = ("paper", "exact")
+from skydesign.sizing.closed_form import least_design, least_strips, node_rules
 
 #: Relative tolerance of every bisection over a width or a radius.
 BISECTION_RTOL = 1e-10
-
-
-@dataclass(frozen=True, eq=False)
-class SizingResult:
-    """The outcome of `size`.
-
-    Attributes
-    ----------
-    design : the least design (at ``max_r_AW`` in capacity mode).
-    method : ``paper`` or ``exact``.
-    certificate : the certification of ``design`` with the same method (``paper`` or ``exact``).
-    binding_r_IS, binding_r_IT : per airway / node, the rule that sets the value.
-    paper_r_IT : the paper method's radii (equal to ``design.r_IT`` for ``method="paper"``).
-    max_r_AW : capacity mode: the widest uniform carriageway the geometry hosts (None otherwise).
-    max_r_AW_local : capacity mode: per airway, the widest carriageway its own conditions allow.
-    capacity : the `Capacity` computed along the way (capacity mode, or the diagnosis of an
-        infeasible design); None when none was needed. `skydesign.obstacles` reads its widths.
-    """
-
-    design: Design
-    method: str
-    certificate: Certificate
-    binding_r_IS: np.ndarray
-    binding_r_IT: np.ndarray
-    paper_r_IT: np.ndarray
-    max_r_AW: float | None = None
-    max_r_AW_local: np.ndarray | None = None
-    notes: tuple = field(default=())
-    capacity: "Capacity | None" = None
-
-    @property
-    def feasible(self) -> bool:
-        return self.certificate.certified
-
-    @property
-    def status(self) -> str:
-        return "feasible" if self.feasible else "infeasible"
-
-    @property
-    def violations(self) -> tuple:
-        return self.certificate.violations
-
-
-# --------------------------------------------------------------------------- closed form
-def least_strips(network: Network, params: Params) -> tuple[np.ndarray, np.ndarray]:
-    """Least r_IS per airway and its binding rule (P1 or P4)."""
-    m = network.n_airways
-    r_IS = np.full(m, params.r_a + params.margin)
-    binding = np.full(m, "P1", dtype=object)
-    node, j, k, sin_half = P.connection_pairs(network)
-    req = P.p4_required(params.r_a, sin_half) + params.margin
-    for airway in (j, k):
-        top = np.full(m, -np.inf)
-        np.maximum.at(top, airway, req)
-        better = top > r_IS
-        r_IS = np.where(better, top, r_IS)
-        binding[better] = "P4"
-    return r_IS, binding
-
-
-@dataclass(frozen=True)
-class _NodeRules:
-    """The per-node requirement terms of one network, grouped by node for fast re-evaluation."""
-
-    p3_node: np.ndarray
-    p3_j: np.ndarray
-    p3_k: np.ndarray
-    p3_sin: np.ndarray
-    t_node: np.ndarray
-    t_airway: np.ndarray
-    v_node: np.ndarray
-    v_airway: np.ndarray
-    v_with_level: np.ndarray
-    c4: np.ndarray
-
-
-def _node_rules(network: Network, params: Params, w: np.ndarray, D: np.ndarray) -> _NodeRules:
-    node, j, k, sin_half = P.p3_pairs(network, params.r_a, w, D)
-    t_node, t_airway = P.level_ends(network)
-    sel = P.t_required_nodes(network)
-    v_node, v_airway, v_with_level = P.vertical_ends(network)
-    return _NodeRules(node, j, k, sin_half, t_node[sel], t_airway[sel], v_node, v_airway, v_with_level,
-                      network.kind != TERMINATION)
-
-
-def _p3_terms(network: Network, params: Params, rules: _NodeRules, w: np.ndarray, D: np.ndarray):
-    """(requirement + margin, length of the shorter airway) of every P3 pair."""
-    j, k = rules.p3_j, rules.p3_k
-    req = P.p3_required(params.r_a, w[j], w[k], D[j], D[k], rules.p3_sin) + params.margin
-    return req, np.minimum(network.length_m[j], network.length_m[k])
-
-
-def node_radii(network: Network, params: Params, r_IS: np.ndarray, r_AW) -> tuple[np.ndarray, np.ndarray]:
-    """Least r_IT per node (margins included) and the binding rule, for strips ``r_IS`` and widths ``r_AW``.
-
-    ``r_AW`` is a scalar or one value per airway. A *degenerate* pair, whose P3 radius would reach
-    past the end of the shorter of its two airways (`propositions.p3_degenerate`), does not set the
-    radius: no intersection separates those airways, P3 fails there and names them; the node keeps
-    what its other airways need (at least every mouth, ``w``), so radii stay bounded by the network.
-    """
-    r_AW = np.broadcast_to(np.asarray(r_AW, dtype=float), r_IS.shape)
-    w = r_AW + r_IS / 2.0
-    D = np.hypot(params.h_AW, 2.0 * r_AW + r_IS)
-    rules = _node_rules(network, params, w, D)
-    n = network.n_nodes
-    r_IT = np.zeros(n)
-    binding = np.full(n, "", dtype=object)
-    p3, shorter = _p3_terms(network, params, rules, w, D)
-    degenerate = P.p3_degenerate(p3, shorter)
-    he_node, he_airway = P.level_ends(network)
-    at_degenerate = np.isin(he_node, rules.p3_node[degenerate])
-    terms = [
-        ("P3", rules.p3_node[~degenerate], p3[~degenerate]),
-        ("P3", he_node[at_degenerate], w[he_airway[at_degenerate]]),
-        ("C4", np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t + params.margin)),
-        ("T", rules.t_node, w[rules.t_airway]),
-        ("V", rules.v_node, P.v_required(params.r_a, D[rules.v_airway], rules.v_with_level) + np.where(rules.v_with_level, params.margin, 0.0)),
-    ]
-    for rule, node, req in terms:
-        top = np.full(n, -np.inf)
-        np.maximum.at(top, node, req)
-        better = top > r_IT
-        r_IT = np.where(better, top, r_IT)
-        binding[better] = rule
-    return r_IT, binding
-
-
-def least_design(network: Network, params: Params, r_AW=None) -> tuple[Design, np.ndarray, np.ndarray]:
-    """The componentwise-least design by the paper's conditions, with binding rules (r_IS, r_IT)."""
-    r_AW = params.r_AW if r_AW is None else r_AW
-    r_IS, bind_is = least_strips(network, params)
-    r_IT, bind_it = node_radii(network, params, r_IS, r_AW)
-    design = Design(
-        network=network,
-        params=params.with_(r_AW=float(np.max(r_AW))) if np.ndim(r_AW) == 0 else params,
-        r_IS=r_IS,
-        r_IT=r_IT,
-        h_IT=P.least_h_IT(network, params),  # h_AW, raised where V (stacked connectors) needs it
-        r_AW=np.broadcast_to(np.asarray(r_AW, dtype=float), (network.n_airways,)).copy(),
-    )
-    return design, bind_is, bind_it
 
 
 # --------------------------------------------------------------------------- capacity mode
@@ -230,7 +71,7 @@ class _RadiusAt:
     def __init__(self, network: Network, params: Params, r_IS: np.ndarray):
         self.net, self.p, self.r_IS = network, params, r_IS
         w = params.r_AW + r_IS / 2.0
-        rules = _node_rules(network, params, w, np.hypot(params.h_AW, 2.0 * params.r_AW + r_IS))
+        rules = node_rules(network, params, w, np.hypot(params.h_AW, 2.0 * params.r_AW + r_IS))
         shorter = np.minimum(network.length_m[rules.p3_j], network.length_m[rules.p3_k])
         keep = _undominated(rules.p3_node, r_IS[rules.p3_j], r_IS[rules.p3_k], rules.p3_sin, shorter)
         n = network.n_nodes
@@ -438,116 +279,3 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
                 progress(f"capacity: max r_AW = {best:.4g} m")
             return Capacity(max_r_AW=best, per_airway=per_airway, per_node=per_node, limit_rule=rule, cap=cap)
         cap = min(2.0 * cap, float(length.max()))
-
-
-# --------------------------------------------------------------------------- diagnosis
-def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Certificate, str, "Capacity"]:
-    """Add to each violation of an infeasible least design the widest r_AW that would pass there."""
-    from dataclasses import replace
-
-    cap = capacity(network, params)
-    index = network.index
-    edge_of = {tuple(sorted((int(u), int(v)))): e for e, (u, v) in enumerate(network.edges)}
-    out = []
-    for v in cert.violations:
-        airways = [v.where["airway"]] if "airway" in v.where else v.where.get("airways", [])
-        limits = [cap.per_airway[edge_of[tuple(sorted((index[a], index[b])))]] for a, b in airways]
-        nodes = [v.where["node"]] if "node" in v.where else v.where.get("nodes", [])
-        limits += [cap.per_node[index[n]] for n in nodes]
-        if limits and v.rule in ("C1", "C2", "C3", "P2"):
-            widest = min(limits)
-            hint = (f"; the widest carriageway that passes here is r_AW = {widest:.3g} m" if widest > 0
-                    else "; no carriageway width passes here")
-            v = replace(v, fix=v.fix + hint)
-        out.append(v)
-    if cap.max_r_AW > 0:
-        note = (f"no design exists with r_AW = {params.r_AW:g} m; the widest uniform carriageway this network "
-                f"hosts is r_AW = {cap.max_r_AW:.4g} m (skydesign size --maximize-width)")
-    else:
-        note = "no design exists at any carriageway width: the violations name the airways and nodes to change"
-    return replace(cert, violations=tuple(out)), note, cap
-
-
-# --------------------------------------------------------------------------- size
-def size(
-    network: Network,
-    params: Params,
-    method: str = "paper",
-    maximize_width: bool = False,
-    engine: str = "closed",
-    progress=None,
-) -> SizingResult:
-    """Size a network: the least design by ``method`` (``paper`` or ``exact``), certified.
-
-    With ``maximize_width`` the carriageway width ``r_AW`` is the largest the geometry hosts
-    (``params.r_AW`` is then ignored) and the design is the least one at that width.
-    ``engine="convex"`` solves the paper method's program with cvxpy/Clarabel instead of the closed
-    form (the same answer to solver tolerance; for cross-checking); a solver failure raises
-    `SolverFailure`. ``engine="auto"`` does the same but falls back to the closed form (and says so
-    in ``notes``) when the solver fails.
-    """
-    if method not in SIZING_METHODS:
-        raise InputError(f"--method must be paper or exact for size, not {method!r}")
-    notes = []
-    max_r = None
-    local = None
-    cap = None
-    if maximize_width:
-        if progress:
-            progress("capacity: bisection over r_AW")
-        cap = capacity(network, params, progress)
-        local = cap.per_airway
-        max_r = max(0.0, cap.max_r_AW - params.margin) if cap.max_r_AW < cap.cap else cap.max_r_AW
-        if max_r <= 0.0:
-            notes.append("no carriageway width makes this network feasible: see the violations at r_AW = the given value")
-        else:
-            params = params.with_(r_AW=max_r)
-    design, bind_is, bind_it = least_design(network, params)
-    if engine in ("convex", "auto"):
-        from skydesign.convex import solve
-        from skydesign.errors import SolverFailure
-
-        if progress:
-            progress("convex program (cvxpy + Clarabel)")
-        try:
-            solved = solve(network, params, design)
-        except SolverFailure as exc:
-            if engine == "convex":
-                raise
-            # sound: at a fixed carriageway width the program and the closed form are one least design
-            solved = None
-            notes.append(f"the convex solver failed (status {exc.status}); engine auto used the closed-form least design "
-                         "instead, which is the same least design computed without a solver")
-        if solved is None:
-            pass
-        elif solved.status == "feasible":
-            design, bind_it = solved.design, solved.binding_r_IT
-        else:
-            notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
-    elif engine != "closed":
-        raise InputError(f"--engine must be closed, convex or auto, not {engine!r}")
-    paper_r_IT = design.r_IT.copy()
-    if method == "exact":
-        from skydesign.exact_sizing import exact_radii
-
-        if progress:
-            progress("exact: tightest radii by exact clearance")
-        r_IT_exact, bind_exact = exact_radii(design, bind_it)
-        design = Design(network, design.params, design.r_IS, r_IT_exact, design.h_IT, design.r_AW)
-        bind_it = bind_exact
-    cert = certify(design, "paper" if method == "paper" else "exact")
-    if not cert.certified and not maximize_width:
-        cert, note, cap = _diagnose(network, params, cert)
-        notes.append(note)
-    return SizingResult(
-        design=design,
-        method=method,
-        certificate=cert,
-        binding_r_IS=bind_is,
-        binding_r_IT=bind_it,
-        paper_r_IT=paper_r_IT,
-        max_r_AW=max_r,
-        max_r_AW_local=local,
-        notes=tuple(notes),
-        capacity=cap,
-    )

@@ -32,7 +32,7 @@ end at the two ends of one block counts as ``short_block`` when that block fails
 has no C1: always). Exact violations (X) are classified by
 what the two volumes are; no such counterfactual is run for them.
 
-Widths come from the capacity computation (`skydesign.sizing.capacity`), which `size` runs in
+Widths come from the capacity computation (`skydesign.sizing.widest`), which `size` runs in
 capacity mode and when it diagnoses an infeasible design. They are the largest uniform ``r_AW``
 the whole network hosts, and the width ``p`` of the airways host for p = 50 % and 90 %: the
 largest ``w`` such that a share ``p`` of the airways have a per-airway limit of at least ``w``.
@@ -49,6 +49,7 @@ import numpy as np
 from skydesign import propositions as P
 from skydesign.certify import check_label, reported
 from skydesign.geometry import airway_z_range, interval_gap, point_segment_distance, prism_clearance
+from skydesign.io import json_number
 from skydesign.network import TERMINATION
 
 #: Causes, in the order they are listed and take precedence on the map.
@@ -160,7 +161,7 @@ class CityAllows:
         net = self.design.network
         out = {
             "feasible": self.feasible,
-            "given_r_AW": _num(self.design.params.r_AW),
+            "given_r_AW": json_number(self.design.params.r_AW),
             "widths": None,
             "causes": [],
             "rule_causes": dict(RULE_CAUSES),
@@ -170,11 +171,11 @@ class CityAllows:
         if self.widths is not None:
             w = self.widths
             out["widths"] = {
-                "max_r_AW": _num(w.max_r_AW),
-                **{f"r_AW_hosted_by_{round(100 * s)}pct": _num(v) for s, v in w.hosted.items()},
+                "max_r_AW": json_number(w.max_r_AW),
+                **{f"r_AW_hosted_by_{round(100 * s)}pct": json_number(v) for s, v in w.hosted.items()},
                 "airways_hosting_given_r_AW": int(w.n_hosting_given),
-                "share_hosting_given_r_AW": _num(w.share_hosting_given, 4),
-                "search_cap_m": _num(w.cap),
+                "share_hosting_given_r_AW": json_number(w.share_hosting_given, 4),
+                "search_cap_m": json_number(w.cap),
             }
         angles = min_angles_deg(net)
         advice = prepare_advice(self)
@@ -191,18 +192,13 @@ class CityAllows:
                 "nodes": [net.node_ids[int(v)] for v in g.nodes],
                 "streets": len({self.streets[e] for e in g.airways}),
                 "street_names": names,
-                "acute_junctions": [{"id": net.node_ids[int(v)], "min_angle_deg": _num(angles[v], 3)} for v in g.acute_nodes],
+                "acute_junctions": [{"id": net.node_ids[int(v)], "min_angle_deg": json_number(angles[v], 3)} for v in g.acute_nodes],
                 "worst": {"label": g.worst_label, "message": g.worst_message},
                 "prepare_advice": [a.to_dict() for a in advice if a.cause == g.cause],
             })
         return out
 
 
-def _num(x, digits: int = 6):
-    if x is None:
-        return None
-    x = float(x)
-    return round(x, digits) if math.isfinite(x) else None
 
 
 # --------------------------------------------------------------------------- helpers
@@ -554,7 +550,7 @@ class PrepareAdvice:
         return f"skydesign prepare {self.flag} {self.value_m:g} (now {self.now_m:.3g} m) {what}"
 
     def to_dict(self) -> dict:
-        return {"flag": self.flag, "value_m": self.value_m, "now_m": _num(self.now_m), "changes": self.n, "of": self.k,
+        return {"flag": self.flag, "value_m": self.value_m, "now_m": json_number(self.now_m), "changes": self.n, "of": self.k,
                 "text": self.sentence()}
 
 

@@ -26,9 +26,8 @@ import numpy as np
 from skydesign import propositions as P
 from skydesign.design import Design
 from skydesign.errors import SolverFailure
-from skydesign.network import Network, TERMINATION
+from skydesign.network import TERMINATION, Network
 from skydesign.params import Params
-
 
 #: Capacity mode: weight of the pull on the mean radius that makes the widest design unique.
 WIDTH_OBJECTIVE_PULL = 1e-7

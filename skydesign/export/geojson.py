@@ -10,7 +10,7 @@ One FeatureCollection; every feature has a ``feature`` property naming its layer
 - ``isolation_strip``: the strip of width ``r_IS`` between them, cut the same way;
 - ``connector``: the footprint (radius ``D/2``) of a vertical connector;
 - ``airway``: the centre line, with the width the airway can host (``max_r_AW``) when known and the
-  cause of its failures (`skydesign.obstacles`);
+  cause of its failures (`skydesign.sizing.diagnosis`);
 - ``violation``: where a check fails: a point at the node (P3, P4, T, V, C4), the centre line of
   the airway (C1, P1), or the shortest line between the two places (P2, C2, C3, X); rule, label,
   required, actual, message, fix, cause.
@@ -384,7 +384,7 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
     else:
         causes = [None] * len(violations)
     if paper_only:
-        from skydesign.obstacles import certificate_allows
+        from skydesign.sizing.diagnosis import certificate_allows
 
         causes = causes + list(certificate_allows(certificate, paper=True).causes)
     fails_node = np.zeros(n, dtype=bool)
@@ -477,7 +477,7 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
         cw_by_airway = [dict(zip(level.tolist(), polys)) for polys in cw]
         conn_by_airway = dict(zip(vert.tolist(), conn))
         places = _violation_places(all_v, net, lines, points, inter, cw_by_airway, conn_by_airway)
-        from skydesign.obstacles import CAUSE_TITLES
+        from skydesign.sizing.diagnosis import CAUSE_TITLES
 
         def num(x):
             return np.nan if x is None else float(x)
@@ -550,7 +550,7 @@ def design_features(design, certificate=None, *, binding_r_IT=None, binding_r_IS
 
 def sizing_geojson_text(result, crs: str = "wgs84") -> str:
     """The export of a `SizingResult`: its design, binding rules, violations and their causes, widths."""
-    from skydesign.obstacles import city_allows
+    from skydesign.sizing.diagnosis import city_allows
 
     return geojson_text(result.design, result.certificate, binding_r_IT=result.binding_r_IT,
                         binding_r_IS=result.binding_r_IS, allows=city_allows(result), crs=crs)

@@ -1,0 +1,138 @@
+"""Text for people: the certificate summary on the terminal and the Markdown step summary, for one
+file or several.
+
+Pure functions from results to strings; the CLI writes them."""
+
+from __future__ import annotations
+
+import math
+
+from skydesign.certify import (
+    MAX_PER_ELEMENT,
+    MAX_PER_RULE,
+    Certificate,
+)
+from skydesign.export.outcome import EXIT_CODES, Outcome, failed_count
+from skydesign.places import places
+from skydesign.terminal import shown, shown_lines
+
+
+# --------------------------------------------------------------------------- text
+def violations_text(violations, limit: int = 20, indent: str = "  ", network=None, total: int | None = None) -> list[str]:
+    """The first ``limit`` violations, one line each with its place in street names when
+    ``network`` has them (`skydesign.places`), and the fix; then how many more there are
+    (``total``: every failure, listed or not)."""
+    lines = []
+    where = places(network) if network is not None and violations else None
+    for v in violations[:limit]:
+        short = "" if v.required is None or v.actual is None else f" (short by {v.required - v.actual:.3g} m)"
+        place = where.of(v.where) if where is not None else ""
+        lines.append(f"{indent}{v.label}{f' ({place})' if place else ''}: {v.message}{short}")
+        if v.fix:
+            lines.append(f"{indent}  fix: {v.fix}")
+    total = len(violations) if total is None else max(total, len(violations))
+    if len(violations) > limit:
+        lines.append(f"{indent}... and {len(violations) - limit} more listed (see --json or the report)")
+    if total > len(violations):
+        lines.append(f"{indent}{total - len(violations)} more failures are counted, not listed "
+                     f"(at most {MAX_PER_ELEMENT} per rule and element, {MAX_PER_RULE} per rule, the worst first)")
+    return lines
+
+
+def header_lines(command: str, design, method: str) -> list[str]:
+    """The first lines of a text summary: command, network counts, effective parameters."""
+    net = design.network
+    s = net.summary()
+    return [
+        f"skydesign {command} {net.source}  (method {method})",
+        f"  network: {s['nodes']} nodes ({s['hubs']} hubs, {s['connections']} connections, {s['terminations']} terminations), {s['airways']} airways",
+        "  parameters: " + ", ".join(f"{k} = {v:g} m" for k, v in design.params.to_dict().items()),
+    ]
+
+
+def certificate_text(cert: Certificate, limit: int = 20) -> str:
+    d = cert.design
+    lines = header_lines("certify", d, cert.method)
+    if cert.method != "paper":
+        if cert.min_clearance_m is None:
+            lines.append(f"  exact clearance: no foreign volumes within {cert.clearance_cutoff_m:g} m of each other")
+        else:
+            lines.append(f"  exact clearance: {cert.min_clearance_m:.3f} m at the closest foreign pair (r_a = {d.params.r_a:g} m)")
+    verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
+    lines.append(f"  {verdict}: {cert.n_checks} checks, {cert.n_failed} failed")
+    lines += violations_text(cert.violations, limit, network=d.network, total=cert.n_failed)
+    if cert.method == "both":
+        word = "hold" if cert.paper_certified else f"fail in {cert.paper_n_failed} places"
+        lines.append(f"  the paper's conditions (Propositions 1-4, C1-C4, T, V) {word}; they are sufficient, not necessary, and do not decide")
+        lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ", network=d.network,
+                                 total=cert.paper_n_failed)
+    return shown_lines(lines)
+
+
+def _clearance(cert: Certificate) -> str:
+    """The least exact clearance, or the distance within which no foreign volumes are."""
+    if cert.min_clearance_m is None:
+        return f"over {cert.clearance_cutoff_m:g} m"
+    return f"{cert.min_clearance_m:.3f} m"
+
+
+def outcome_line(outcome: Outcome) -> str:
+    """One line per file: ``net.graphml: NOT CERTIFIED (13 checks, 2 failed)``."""
+    cert = outcome.certificate
+    if cert is None:
+        more = f" (and {len(outcome.problems) - 1} more problems)" if len(outcome.problems) > 1 else ""
+        return f"{outcome.path}: ERROR: {outcome.problems[0]}{more}"
+    verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
+    clearance = "" if cert.method == "paper" else f", exact clearance {_clearance(cert)}"
+    return f"{outcome.path}: {verdict} ({cert.n_checks} checks, {failed_count(cert)} failed{clearance}, method {cert.method})"
+
+
+def outcomes_text(outcomes, limit: int = 5) -> str:
+    """The text output of ``certify`` on several files: a line per file, its worst violations, a total."""
+    lines = []
+    for o in outcomes:
+        lines.append(outcome_line(o))
+        if o.certificate is None:
+            lines += [f"  error: {p}" for p in o.problems[1:]]
+        else:
+            lines += violations_text(o.certificate.violations, limit, network=o.certificate.design.network)
+    counts = {s: sum(o.status == s for o in outcomes) for s in EXIT_CODES}
+    errors = counts["input_error"] + counts["internal_error"]
+    lines.append(f"skydesign certify: {len(outcomes)} networks: {counts['certified']} certified, "
+                 f"{counts['not_certified']} not certified, {errors} not checked (errors)")
+    return shown_lines(lines)
+
+
+# --------------------------------------------------------------------------- Markdown (a CI job summary)
+def _md(text) -> str:
+    return shown(text).replace("\\", "\\\\").replace("|", "\\|").replace("\r", " ").replace("\n", " ")
+
+
+def _md_metres(x) -> str:
+    return "—" if x is None or not math.isfinite(float(x)) else f"{float(x):.3f}"
+
+
+def outcomes_markdown(outcomes, limit: int = 5) -> str:
+    """A Markdown summary: per file a table of its verdict and checks, and a table of its worst violations."""
+    certified = sum(o.status == "certified" for o in outcomes)
+    lines = [f"## skydesign certify: {certified} of {len(outcomes)} networks certified", ""]
+    for o in outcomes:
+        cert = o.certificate
+        mark = {"certified": "✅", "not_certified": "❌"}.get(o.status, "⚠️")
+        lines += [f"### {mark} {_md(o.path)}", ""]
+        if cert is None:
+            lines += ["| verdict | problem |", "|---|---|"] + [f"| {o.status.replace('_', ' ')} | {_md(p)} |" for p in o.problems] + [""]
+            continue
+        clearance = "—" if cert.method == "paper" else _clearance(cert)
+        paper = {None: "—", True: "hold", False: f"fail ({cert.paper_n_failed})"}[cert.paper_certified]
+        lines += ["| verdict | method | checks | failed | least exact clearance | r_a | paper's conditions |",
+                  "|---|---|---|---|---|---|---|",
+                  f"| {cert.status.replace('_', ' ')} | {cert.method} | {cert.n_checks} | {failed_count(cert)} | {clearance} "
+                  f"| {cert.design.params.r_a:g} m | {paper} |", ""]
+        if cert.violations:
+            shown = cert.violations[:limit]
+            lines += [f"Worst violations ({len(shown)} of {failed_count(cert)}):", "",
+                      "| rule | where | required (m) | actual (m) | fix |", "|---|---|---|---|---|"]
+            lines += [f"| {_md(v.rule)} | {_md(v.label)} | {_md_metres(v.required)} | {_md_metres(v.actual)} | {_md(v.fix)} |"
+                      for v in shown] + [""]
+    return "\n".join(lines) + "\n"
