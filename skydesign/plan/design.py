@@ -317,52 +317,15 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
     say = progress or (lambda msg: None)
     base = streets if streets is not None else read_streets(source, crs)
     base, vp_nodes = place_vertiports(base, list(vertiports), settings.corridor_m)
-    cands = candidates(base, params, settings.corridor_m, vp_nodes)
-    cands = _name_vertiports(cands, vertiports, vp_nodes)
-    if cands.n_chains == 0:
-        raise InputError(f"no street is left in the corridor: every street between two intersections is too short "
-                         f"for two cylinders at r_AW = {params.r_AW:g} m (streets are merged within "
-                         f"{cands.merge_radius_m:.1f} m); narrow the carriageway (--r-aw) or give a larger area")
+    cands = _candidates(base, params, settings, vertiports, vp_nodes)
     say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
     banned, static = CF.static_conflicts(cands, params)
     junction_xy = base.xy[base.junction]
     cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m)
     forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
-    learned: dict = {}
     problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
-    rounds = 0
-    final = None
-    runs_cache: dict = {}
-    while rounds < MAX_ROUNDS:
-        rounds += 1
-        problem = replace(problem, conflicts=tuple(static) + tuple(learned.values()))
-        sel = _select(problem, settings)
-        if not sel.chains:
-            break
-        built = CF.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
-        least, _, _ = least_design(built.network, params)
-        new = [c for c in CF.learned_conflicts(built, least) if c.chains not in learned]
-        if not new:
-            G, _, sized, cert = _round_trip(built, cands, base, params, settings, vertiports)
-            if cert.certified and cert.paper_certified:
-                final = (sel, built, G, sized, cert)
-                break
-            new = [c for c in _learn_from_final(built, sized) if c.chains not in learned]
-            if not new:  # nothing to learn from: give up the chain of lowest weight among the selected
-                worst = min(sel.chains, key=lambda c: (cands.weight[c], cands.length_m[c]))
-                new = [CF.Conflict((worst,), "X")]
-        for c in new:
-            learned[c.chains] = c
-    if final is None:
-        raise NoDesignFound(f"no certified design was found in {rounds} rounds ({len(learned)} conflicts learned): "
-                         "try a smaller --r-aw or a wider --corridor")
-    sel, built, G, sized, cert = final
-    served = {n for _, d in G.nodes(data=True) for n in str(d.get("vertiport", "")).split("; ") if n}
-    missing = [vp.name for vp in vertiports if vp.name not in served]
-    if missing:
-        raise NoDesignFound(f"no certified design connects every vertiport: {', '.join(missing)} could not be joined "
-                            "to the others without a conflict (too close to another vertiport or on streets that cannot "
-                            "carry an airway); move them or narrow the carriageway")
+    problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports)
+    _check_vertiports_served(G, vertiports)
     say(f"design certified after {rounds} rounds: {sized.design.network.n_airways} airways")
     covered = covered_mask(junction_xy, built.network, settings.coverage_radius_m)
     corridor = corridor_per_airway(_in_street_frame(built, sized), base)
@@ -380,6 +343,61 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
              getattr(base.network, "source", "streets"), 100 * result.coverage, len(covered), sized.design.network.n_airways,
              result.airway_km, float(corridor.max(initial=0.0)), rounds, result.elapsed_s)
     return result
+
+
+def _candidates(base: Streets, params: Params, settings: DesignSettings, vertiports, vp_nodes) -> Candidates:
+    """The candidate chains of the street base, vertiports named; InputError when none is left."""
+    cands = _name_vertiports(candidates(base, params, settings.corridor_m, vp_nodes), vertiports, vp_nodes)
+    if cands.n_chains == 0:
+        raise InputError(f"no street is left in the corridor: every street between two intersections is too short "
+                         f"for two cylinders at r_AW = {params.r_AW:g} m (streets are merged within "
+                         f"{cands.merge_radius_m:.1f} m); narrow the carriageway (--r-aw) or give a larger area")
+    return cands
+
+
+def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Params, settings: DesignSettings,
+                  vertiports) -> tuple:
+    """Select, build and check until a selection certifies (paper and exact) after its round trip.
+
+    Each round adds the conflicts its failures teach (by the least design first, then by the
+    read-back design); when a failed round teaches nothing, the selected chain of lowest weight is
+    given up. Returns (the last problem, (selection, built, graph, sizing, certificate), rounds).
+    """
+    static = problem.conflicts
+    learned: dict = {}
+    runs_cache: dict = {}
+    rounds = 0
+    while rounds < MAX_ROUNDS:
+        rounds += 1
+        problem = replace(problem, conflicts=static + tuple(learned.values()))
+        sel = _select(problem, settings)
+        if not sel.chains:
+            break
+        built = CF.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
+        least, _, _ = least_design(built.network, params)
+        new = [c for c in CF.learned_conflicts(built, least) if c.chains not in learned]
+        if not new:
+            G, _, sized, cert = _round_trip(built, cands, base, params, settings, vertiports)
+            if cert.certified and cert.paper_certified:
+                return problem, (sel, built, G, sized, cert), rounds
+            new = [c for c in _learn_from_final(built, sized) if c.chains not in learned]
+            if not new:  # nothing to learn from: give up the chain of lowest weight among the selected
+                worst = min(sel.chains, key=lambda c: (cands.weight[c], cands.length_m[c]))
+                new = [CF.Conflict((worst,), "X")]
+        for c in new:
+            learned[c.chains] = c
+    raise NoDesignFound(f"no certified design was found in {rounds} rounds ({len(learned)} conflicts learned): "
+                        "try a smaller --r-aw or a wider --corridor")
+
+
+def _check_vertiports_served(G, vertiports) -> None:
+    """NoDesignFound when a vertiport is not on the certified graph."""
+    served = {n for _, d in G.nodes(data=True) for n in str(d.get("vertiport", "")).split("; ") if n}
+    missing = [vp.name for vp in vertiports if vp.name not in served]
+    if missing:
+        raise NoDesignFound(f"no certified design connects every vertiport: {', '.join(missing)} could not be joined "
+                            "to the others without a conflict (too close to another vertiport or on streets that cannot "
+                            "carry an airway); move them or narrow the carriageway")
 
 
 def _name_vertiports(cands: Candidates, vertiports, vp_nodes) -> Candidates:
