@@ -306,3 +306,21 @@ def test_report_draws_streets_design_coverage_and_what_was_dropped():
     assert "Back" in page.split("<b>Dropped</b>")[1]
     assert "coverage against carriageway width" in page
     assert len(result.tradeoff) == 5 and [p["r_AW"] for p in result.tradeoff] == sorted(p["r_AW"] for p in result.tradeoff)
+
+
+def test_summary_text_accounts_for_every_dropped_street():
+    """The terminal summary lists four causes; the others are one line, and the counts sum to the total."""
+    from types import SimpleNamespace
+
+    from skydesign.plan.output import summary_text
+
+    dropped = [{"cause": f"cause {k}", "streets": ["s"] * n, "count": n} for k, n in enumerate((5, 4, 3, 2, 2, 1))]
+    summary = {"detour": {"pairs": 0}, "coverage": 1.0, "junctions": 10, "coverage_radius_m": 100, "airways": 3,
+               "airway_km": 1.0, "intersections": 4, "corridor_max_m": 1.0, "corridor_m": 15, "vertiports": 0,
+               "kept": [], "merged": [], "straightened": [], "dropped": dropped}
+    result = SimpleNamespace(summary=lambda: summary, certified=True, params=Params())
+    lines = summary_text(result).splitlines()
+    assert lines[3].endswith("17 dropped")
+    per_cause = [int(line.split()[1].rstrip(":")) for line in lines[4:]]
+    assert per_cause == [5, 4, 3, 2, 3] and sum(per_cause) == 17
+    assert lines[-1].strip() == "dropped 3 more for 2 other causes (see the report)"

@@ -53,6 +53,9 @@ def summary_text(result: DesignResult) -> str:
                  f"{len(s['straightened'])} streets straightened, {sum(d['count'] for d in s['dropped'])} dropped")
     for d in s["dropped"][:4]:
         lines.append(f"    dropped {d['count']}: {d['cause']}")
+    rest = s["dropped"][4:]
+    if rest:
+        lines.append(f"    dropped {sum(d['count'] for d in rest)} more for {len(rest)} other causes (see the report)")
     return "\n".join(lines) + "\n"
 
 
