@@ -555,6 +555,7 @@ def prepare(network, output, json_path, quiet, config_path, crs, simplify_tolera
     if output is None:
         path = Path(network)
         output = path.with_name(path.name.rsplit(".", 1)[0] + ".airways.graphml")
+    config_path = _found_config(config_path)
     _check_outputs([("-o/--output", output), ("--json", json_path)], [network, config_path])
     config = read_config(config_path) if config_path else {}
     params = resolve_params(_flags(kwargs), config, None, config_source=str(config_path or "config"))
@@ -595,6 +596,7 @@ def design(network, method, vertiports_path, corridor_m, coverage_radius_m, maxi
     from skydesign.plan.output import run_design
 
     _setup_logging(quiet)
+    config_path = _found_config(config_path)
     _check_outputs([("-o/--output", output), ("--report", None if no_report else report_path), ("--json", json_path)],
                    [network, config_path, vertiports_path])
 

@@ -127,6 +127,20 @@ def test_config_is_found_from_the_working_directory_upward(nets):
     assert code == 2 and "unknown key(s) r_aa" in err and "skydesign.toml" in err
 
 
+def test_prepare_and_design_find_the_config_too(tmp_path):
+    """The --config default (the project's file found upward) holds for every command that takes it."""
+    streets = REPO / "tests" / "fixtures" / "streets_osmnx_utm.graphml"
+    (tmp_path / "skydesign.toml").write_text("r_a = 2.5\n", encoding="utf-8")
+    deep = tmp_path / "a"
+    deep.mkdir()
+    code, out, err = run("prepare", streets, "-o", tmp_path / "p.graphml", "--json", "-", "-q", cwd=deep)
+    assert code == 0, err
+    assert json.loads(out)["parameters"]["r_a"] == 2.5
+    code, out, err = run("design", streets, "--no-report", "-o", tmp_path / "d.graphml", "--json", "-", "-q", cwd=deep)
+    assert code == 0, err
+    assert json.loads(out)["parameters"]["r_a"] == 2.5
+
+
 def test_a_pyproject_without_the_table_is_passed_over(nets):
     (nets / "pyproject.toml").write_text('[project]\nname = "skydesign-user"\n', encoding="utf-8")
     code, out, err = run("certify", "good.graphml", "--format", "json", cwd=nets)
