@@ -206,7 +206,7 @@ def zigzag(n: int, amplitude_m: float = 3.0, step_m: float = 0.5) -> np.ndarray:
 
 
 def test_simplify_equals_shapely_on_short_lines_and_stays_within_tolerance_on_long_ones():
-    from skydesign.simplify import MAX_RUN_VERTICES, simplify_lines
+    from skydesign.prepare.simplify import MAX_RUN_VERTICES, simplify_lines
 
     rng = np.random.default_rng(0)
     short = [shapely.linestrings(np.cumsum(rng.normal(size=(k, 2)) * 5, axis=0)) for k in (2, 3, 50, MAX_RUN_VERTICES)]

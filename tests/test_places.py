@@ -1,4 +1,4 @@
-"""Street names beside violations (skydesign.places) and the prepare settings size advises (obstacles).
+"""Street names beside violations (skydesign.prepare.places) and the prepare settings size advises (obstacles).
 
 Hand-built street graphs: every expected name and number is read off the drawing in the docstring.
 """
@@ -13,7 +13,7 @@ import pytest
 from skydesign.network import build_network
 from skydesign.params import Params
 from skydesign.pipeline import size_json
-from skydesign.places import places
+from skydesign.prepare.places import places
 from skydesign.prepare import prepare
 from skydesign.sizing import size
 from skydesign.sizing.diagnosis import city_allows, prepare_advice, summary_lines

@@ -581,7 +581,7 @@ def _prune_bends_by_rescan(coords_m, min_length_m):
     import itertools
     import math
 
-    from skydesign.prepare import _offset_of
+    from skydesign.prepare.bends import _offset_of
 
     pts = [tuple(map(float, p)) for p in coords_m]
     while len(pts) > 2:

@@ -13,14 +13,14 @@ from skydesign.certify import (
     Certificate,
 )
 from skydesign.export.outcome import EXIT_CODES, Outcome, failed_count
-from skydesign.places import places
+from skydesign.prepare.places import places
 from skydesign.terminal import shown, shown_lines
 
 
 # --------------------------------------------------------------------------- text
 def violations_text(violations, limit: int = 20, indent: str = "  ", network=None, total: int | None = None) -> list[str]:
     """The first ``limit`` violations, one line each with its place in street names when
-    ``network`` has them (`skydesign.places`), and the fix; then how many more there are
+    ``network`` has them (`skydesign.prepare.places`), and the fix; then how many more there are
     (``total``: every failure, listed or not)."""
     lines = []
     where = places(network) if network is not None and violations else None

@@ -727,6 +727,6 @@ def summary_lines(allows: CityAllows, indent: str = "  ") -> list[str]:
 
 
 def _places(allows: CityAllows):
-    from skydesign.places import places
+    from skydesign.prepare.places import places
 
     return places(allows.design.network)

@@ -1,0 +1,106 @@
+"""Step 2, consolidation: junction nodes closer than ``consolidate_tolerance_m``, and the ends of the
+two one-way carriageways of one street, become one intersection at the centroid of the union of
+their buffers (as osmnx ``consolidate_intersections``); `rewire` moves the streets onto it and
+drops the street geometry inside the junction area.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from skydesign.prepare.tolerances import SAME_POINT_M
+
+
+def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance_m: float,
+                       links: np.ndarray | None = None) -> np.ndarray:
+    """Cluster label of each node: junctions closer than ``tolerance_m`` form one intersection.
+
+    Nodes within ``tolerance_m`` of each other are joined (single linkage, pairs from an STRtree
+    ``dwithin`` query; the same as buffering each node by ``tolerance_m / 2`` and taking the union,
+    so osmnx's ``tolerance`` is half of this). As in osmnx, a cluster whose nodes are not joined to
+    each other by streets is split into its street-connected parts.
+
+    Parameters
+    ----------
+    xy_m : (n, 2) node positions, metres.
+    u, v : (m,) node indices of the street edges.
+    tolerance_m : consolidation distance, metres (0 merges only coincident nodes).
+    links : (k, 2) node pairs joined whatever their distance (`dual_carriageway_links`).
+
+    Returns
+    -------
+    (n,) int labels 0 .. k-1, numbered in order of each cluster's first node.
+    """
+    n = len(xy_m)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    points = shapely.points(xy_m)
+    i, j = shapely.STRtree(points).query(points, predicate="dwithin", distance=max(tolerance_m, 0.0))
+    _, proximity = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
+    inside = proximity[u] == proximity[v]
+    streets = coo_matrix((np.ones(int(inside.sum())), (u[inside], v[inside])), shape=(n, n))
+    # street-connected parts of each proximity cluster (the edges join same-cluster nodes only);
+    # coincident nodes are one point whether or not a street joins them
+    same = np.linalg.norm(xy_m[i] - xy_m[j], axis=1) <= SAME_POINT_M
+    coincident = coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(n, n))
+    links = np.zeros((0, 2), dtype=np.int64) if links is None else np.asarray(links, dtype=np.int64).reshape(-1, 2)
+    linked = coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(n, n))
+    _, labels = connected_components(streets + coincident + linked, directed=False)
+    _, first = np.unique(labels, return_index=True)
+    relabel = np.empty(len(first), dtype=np.int64)
+    relabel[np.argsort(first)] = np.arange(len(first))
+    return relabel[labels]
+
+
+def cluster_geometry(xy_m: np.ndarray, labels: np.ndarray, tolerance_m: float):
+    """Centre (metres), junction area (polygon; None for single nodes) and size of each cluster.
+
+    The centre of a cluster of two or more nodes is the centroid of the union of the nodes'
+    ``tolerance_m / 2`` buffers (osmnx: buffer, union, centroid).
+    """
+    k = int(labels.max()) + 1 if len(labels) else 0
+    size = np.bincount(labels, minlength=k)
+    centre = np.zeros((k, 2))
+    node_of = np.full(k, -1)
+    node_of[labels] = np.arange(len(labels))
+    single = size == 1
+    centre[single] = xy_m[node_of[single]]
+    areas = np.full(k, None, dtype=object)
+    multi = np.flatnonzero(~single)
+    if len(multi):
+        buffers = shapely.buffer(shapely.points(xy_m), max(tolerance_m / 2.0, SAME_POINT_M))
+        order = np.argsort(labels, kind="stable")
+        bounds = np.concatenate([[0], np.cumsum(size)])
+        for c in multi:
+            area = shapely.union_all(buffers[order[bounds[c]:bounds[c + 1]]])
+            areas[c] = area
+            cen = shapely.centroid(area)
+            centre[c] = (shapely.get_x(cen), shapely.get_y(cen))
+    return centre, areas, size
+
+
+def rewire(lines_m: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray, areas: np.ndarray):
+    """Move each line's ends to its intersections' centres, dropping the interior vertices that
+    lie inside a consolidated junction area next to that end.
+
+    Returns the new lines and the number of interior vertices dropped from each.
+    """
+    out = lines_m.copy()  # an end at a single node is already on it: only cluster ends move
+    dropped = np.zeros(len(lines_m), dtype=np.int64)
+    has_area = np.array([x is not None for x in areas], dtype=bool)
+    moved = np.flatnonzero(has_area[a] | has_area[b])
+    for e in moved:
+        c = shapely.get_coordinates(lines_m[e])[1:-1]
+        n0 = len(c)
+        if len(c) and areas[a[e]] is not None:
+            inside = shapely.contains_xy(areas[a[e]], c[:, 0], c[:, 1])
+            c = c[:0] if inside.all() else c[np.argmin(inside):]
+        if len(c) and areas[b[e]] is not None:
+            inside = shapely.contains_xy(areas[b[e]], c[::-1, 0], c[::-1, 1])
+            c = c[:0] if inside.all() else c[:len(c) - np.argmin(inside)]
+        dropped[e] = n0 - len(c)
+        out[e] = shapely.linestrings(np.vstack([centre[a[e]], c, centre[b[e]]]))
+    return out, dropped

@@ -1,0 +1,259 @@
+"""Step 8, the prepared network: `airway_graph` gives short ids in a stable order (``n1``, ``n2`` ...
+west to east, ``a1`` ...), the street-graph ids (``source_nodes``, ``source_edges``, ``osmid``) and
+names as attributes; `write_prepared` writes it. All nodes are at one altitude (no ``z`` is
+written; a graph ``altitude`` attribute is kept).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from skydesign import __version__
+from skydesign.io import RawGraph, graphml_text, refuse_overwriting_input, write_text_atomic
+from skydesign.params import Params
+from skydesign.prepare.chains import Chains
+from skydesign.prepare.pieces import Pieces
+from skydesign.prepare.streets import Streets, as_list, truthy
+from skydesign.prepare.tolerances import Tolerances
+
+
+#: Graph attributes prepare writes: where the network came from and the settings that made it.
+PROVENANCE_ATTRS = ("prepared_by", "prepared_from", "prepared_sha256", "simplify_tolerance_m",
+                    "consolidate_tolerance_m", "merge_tolerance_m", "min_stub_m", "min_airway_m",
+                    "prepared_r_a", "prepared_r_AW", "prepared_h_AW", "prepared_r_t")
+#: Node attributes not copied to the prepared graph: positions (rewritten), and values that
+#: describe the street graph and would be stale or contradictory for the airway network.
+_NODE_ATTRS_DROPPED = frozenset({"x", "y", "z", "lon", "lat", "street_count", "kind", "r_IT", "h_IT"})
+
+
+@dataclass(frozen=True)
+class PrepareSummary:
+    """What `prepare` did, in counts (and metres where named so).
+
+    Attributes
+    ----------
+    input_nodes, input_edges : nodes and (directed or undirected) edges of the street graph.
+    bent_edges : input edges whose geometry has interior vertices.
+    vertices_simplified : interior geometry vertices of the chains removed by Douglas–Peucker or
+        because they lay inside a consolidated junction area.
+    bends_pruned : bends removed because an airway next to them would be shorter than
+        ``min_airway_m``.
+    bends_split : connection nodes made at the bends that remain (each splits a chain).
+    clusters_consolidated : intersections made from two or more junction nodes.
+    nodes_consolidated : junction nodes merged away (members minus clusters).
+    dual_carriageways : pairs of one-way carriageways of one street whose ends were linked.
+    self_loops_dropped : edges whose two ends fell into one intersection (or were one node).
+    reciprocal_merged : directed edges merged into their opposite twin (a two-way street).
+    parallel_merged : further edges between the same two intersections merged into another one
+        within ``merge_tolerance_m``.
+    parallel_kept : extra chains kept between two intersections already joined by a chain.
+    stubs_clipped : chains removed as parts of dead-end branches shorter than ``min_stub_m``.
+    stub_length_clipped_m : their total length.
+    points_merged : bends merged into a close node of another chain (nodes merged away).
+    points_snapped : nodes made nodes of a foreign airway they lay beside (`snap_points_to_airways`).
+    short_airways_contracted : nodes merged away by `contract_short_airways`.
+    airways_merged : airways that point merging made twice (dropped, their streets kept on the other).
+    output_nodes, output_airways : size of the prepared network.
+    min_airway_length_m, total_airway_length_m : its shortest airway and the sum of all.
+    max_offset_m : the farthest any street centre line lies from its airways (Hausdorff distance
+        of each chain to the street it came from, after consolidation).
+    """
+
+    input_nodes: int
+    input_edges: int
+    bent_edges: int
+    vertices_simplified: int
+    bends_pruned: int
+    bends_split: int
+    clusters_consolidated: int
+    nodes_consolidated: int
+    dual_carriageways: int
+    self_loops_dropped: int
+    reciprocal_merged: int
+    parallel_merged: int
+    parallel_kept: int
+    stubs_clipped: int
+    stub_length_clipped_m: float
+    points_merged: int
+    points_snapped: int
+    short_airways_contracted: int
+    airways_merged: int
+    output_nodes: int
+    output_airways: int
+    min_airway_length_m: float
+    total_airway_length_m: float
+    max_offset_m: float
+    simplify_tolerance_m: float
+    consolidate_tolerance_m: float
+    merge_tolerance_m: float
+    min_stub_m: float
+    min_airway_m: float
+    crs: str | None
+    elapsed_s: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def line(self) -> str:
+        """One log line with the counts."""
+        return (
+            f"prepared {self.input_nodes} nodes / {self.input_edges} edges -> {self.output_nodes} nodes / "
+            f"{self.output_airways} airways: {self.bends_split} bends split ({self.bends_pruned} pruned under "
+            f"{self.min_airway_m:.3g} m), {self.nodes_consolidated} nodes consolidated into "
+            f"{self.clusters_consolidated} intersections ({self.dual_carriageways} dual carriageways), "
+            f"{self.reciprocal_merged} reciprocal and {self.parallel_merged} parallel edges merged "
+            f"({self.parallel_kept} parallel kept), {self.points_merged} close points merged, "
+            f"{self.points_snapped} snapped onto airways, {self.short_airways_contracted} short airways contracted, "
+            f"{self.stubs_clipped} stubs clipped, {self.self_loops_dropped} self-loops dropped "
+            f"in {self.elapsed_s:.2f} s"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedNetwork:
+    """A network of straight airways made from a street graph.
+
+    Attributes
+    ----------
+    graph : undirected ``nx.Graph``; nodes ``n1``, ``n2`` ... with attributes ``x``, ``y`` in the
+        input CRS, ``role`` (``junction`` or ``bend``), ``source_nodes`` (JSON list of the
+        street-graph node ids an intersection stands for), ``streets`` (the names of the streets
+        that meet there); airways with ``id`` (``a1``, ``a2`` ...), ``source_edges`` (JSON list of
+        ``[u, v, key]`` or ``[u, v]`` of the street edges the airway lies on), ``chain`` (the
+        street chain it is a piece of), ``name``, ``osmid``, ``highway``, ``oneway``
+        (``oneway_from``), ``length_m``; graph attribute ``crs`` kept, `PROVENANCE_ATTRS` added.
+    summary : counts of what was done.
+    warnings : sentences about the input the user may want to know.
+    source, sha256 : the input file, when read from one.
+    """
+
+    graph: nx.Graph
+    summary: PrepareSummary
+    warnings: tuple = ()
+    source: str = "<graph>"
+    sha256: str = ""
+
+
+def provenance(raw: RawGraph, tol: Tolerances, params: Params) -> dict:
+    """The graph attributes that record where a prepared network came from and how it was made."""
+    return {
+        "prepared_by": f"skydesign {__version__} prepare",
+        "prepared_from": raw.path,
+        "prepared_sha256": raw.sha256,
+        "simplify_tolerance_m": tol.simplify_m,
+        "consolidate_tolerance_m": tol.consolidate_m,
+        "merge_tolerance_m": tol.merge_m,
+        "min_stub_m": tol.min_stub_m,
+        "min_airway_m": tol.min_airway_m,
+        "prepared_r_a": float(params.r_a),
+        "prepared_r_AW": float(params.r_AW),
+        "prepared_h_AW": float(params.h_AW),
+        "prepared_r_t": float(params.r_t),
+    }
+
+
+def stable_order(xy_m: np.ndarray) -> np.ndarray:
+    """Rank of each point west to east (then south to north), positions rounded to the millimetre."""
+    r = np.round(np.asarray(xy_m, dtype=float), 3)
+    order = np.lexsort((np.arange(len(r)), r[:, 1], r[:, 0]))
+    rank = np.empty(len(r), dtype=np.int64)
+    rank[order] = np.arange(len(r))
+    return rank
+
+
+def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph, np.ndarray]:
+    """The nx.Graph of straight airways with short ids (``n1`` ..., ``a1`` ...) and street attributes.
+
+    Returns the graph and the airway lengths, metres.
+    """
+    G = nx.Graph()
+    G.graph.update(st.graph_attrs)
+    if st.frame.crs is not None:
+        G.graph["crs"] = st.frame.crs
+    rank = stable_order(pieces.node_xy_m)
+    ids = [f"n{r + 1}" for r in rank]
+    edges = np.sort(rank[pieces.edges], axis=1) if len(pieces.edges) else pieces.edges
+    order = np.lexsort((edges[:, 1], edges[:, 0])) if len(edges) else np.zeros(0, dtype=np.int64)
+    chain_attrs = [_chain_attrs(st, chains, c, ids, pieces) for c in range(len(chains.a))]
+    street_names: list[set] = [set() for _ in range(len(ids))]
+    for row, (p, q) in enumerate(pieces.edges):
+        for c in pieces.chains_of[row]:
+            for name in chain_attrs[c].get("_names", ()):
+                street_names[p].add(str(name))
+                street_names[q].add(str(name))
+    degree = np.bincount(pieces.edges.ravel(), minlength=len(ids))
+    bend_streets: dict = {}
+    for c, seq in enumerate(pieces.chain_nodes):
+        for i in seq[1:-1]:
+            bend_streets.setdefault(i, json.dumps(chain_attrs[c]["source_edges"], default=str))
+    for i in np.argsort(rank, kind="stable"):
+        attrs = {k: str(v) for k, v in pieces.node_attrs[i].items() if k not in _NODE_ATTRS_DROPPED and v is not None}
+        x, y = pieces.node_xy_in[i]
+        attrs.update(x=float(x), y=float(y), role="bend" if pieces.is_bend[i] and degree[i] == 2 else "junction",
+                     source_nodes=json.dumps(pieces.node_sources[i], default=str))
+        if street_names[i]:
+            attrs["streets"] = "; ".join(sorted(street_names[i]))
+        if attrs["role"] == "bend" and i in bend_streets:
+            attrs["source_edges"] = bend_streets[i]
+        G.add_node(ids[i], **attrs)
+    length_m = np.linalg.norm(pieces.node_xy_m[pieces.edges[:, 0]] - pieces.node_xy_m[pieces.edges[:, 1]], axis=1) \
+        if len(pieces.edges) else np.zeros(0)
+    for k, row in enumerate(order):
+        p, q = pieces.edges[row]
+        attrs = _airway_attrs([chain_attrs[c] for c in pieces.chains_of[row]])
+        G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **attrs, length_m=float(length_m[row]))
+    return G, length_m
+
+
+def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces) -> dict:
+    """Street attributes of chain ``c``: its source edges, ids, names, classes and direction."""
+    src = chains.members[c]
+    names, osmids, highways = [], [], []
+    for i in src:
+        d = st.edge_attrs[i]
+        for target, attr in ((names, "name"), (osmids, "osmid"), (highways, "highway")):
+            for item in as_list(d.get(attr)):
+                if item is not None and item not in target:
+                    target.append(item)
+    directions = {bool(f) for f in chains.forward[c]}
+    oneway = len(directions) == 1 if st.directed else any(truthy(st.edge_attrs[i].get("oneway")) for i in src)
+    seq = pieces.chain_nodes[c]
+    ends = (ids[seq[0]], ids[seq[-1]]) if seq else ("", "")
+    out = {"source_edges": [list(st.refs[i]) for i in src], "chain": f"{ends[0]}~{ends[1]}", "oneway": bool(oneway),
+           "_names": names, "_osmids": osmids, "_highways": highways}
+    if oneway and st.directed:
+        out["oneway_from"] = ends[0] if True in directions else ends[1]
+    return out
+
+
+def _airway_attrs(chain_attrs: list) -> dict:
+    """Edge attributes of one airway from the attributes of the chains it lies on (usually one)."""
+    first = chain_attrs[0]
+    merged: dict = {"source_edges": [], "_names": [], "_osmids": [], "_highways": []}
+    for ca in chain_attrs:
+        for key, values in merged.items():
+            values += [x for x in ca[key] if x not in values]
+    out = {"source_edges": json.dumps(merged["source_edges"], default=str),
+           "chain": "; ".join(dict.fromkeys(ca["chain"] for ca in chain_attrs)),
+           "oneway": bool(first["oneway"]) and len(chain_attrs) == 1}
+    if out["oneway"] and "oneway_from" in first:
+        out["oneway_from"] = first["oneway_from"]
+    if merged["_names"]:
+        out["name"] = "; ".join(map(str, merged["_names"]))
+    if merged["_osmids"]:
+        out["osmid"] = json.dumps(merged["_osmids"], default=str)
+    if merged["_highways"]:
+        out["highway"] = "; ".join(map(str, merged["_highways"]))
+    return out
+
+
+def write_prepared(path: str | Path, prepared: PreparedNetwork) -> None:
+    """Write the prepared airway graph as GraphML, atomically; never over its input file."""
+    if not prepared.source.startswith("<"):
+        refuse_overwriting_input(path, prepared.source)
+    write_text_atomic(path, graphml_text(prepared.graph))

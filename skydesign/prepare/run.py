@@ -1,0 +1,114 @@
+"""`prepare`: the steps chained, one log line with the counts."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import networkx as nx
+import numpy as np
+import shapely
+
+from skydesign import crs as frames
+from skydesign.errors import InputError
+from skydesign.io import RawGraph
+from skydesign.params import Params
+from skydesign.prepare.chains import Chains, street_chains
+from skydesign.prepare.output import PreparedNetwork, PrepareSummary, airway_graph, provenance
+from skydesign.prepare.pieces import Pieces, airway_pieces
+from skydesign.prepare.streets import read_streets
+from skydesign.prepare.tolerances import resolve_tolerances
+
+log = logging.getLogger("skydesign")
+
+
+def prepare(
+    raw: RawGraph | nx.Graph,
+    crs: str | None = None,
+    simplify_tolerance_m: float | None = None,
+    consolidate_tolerance_m: float | None = None,
+    min_stub_m: float | None = None,
+    merge_tolerance_m: float | None = None,
+    min_airway_m: float | None = None,
+    params: Params | None = None,
+) -> PreparedNetwork:
+    """Turn a street graph into a network of straight, level airways.
+
+    Parameters
+    ----------
+    raw : a `RawGraph` from `skydesign.io.read_graph`, or a networkx graph (Graph, DiGraph,
+        MultiGraph or MultiDiGraph; attributes typed or all text, as OSMnx writes them).
+    crs : CRS of the node coordinates; wins over the graph's ``crs`` attribute. Neither: metres in
+        a local frame (but ``lon``/``lat`` node attributes without ``x``/``y`` are EPSG:4326).
+    simplify_tolerance_m, consolidate_tolerance_m, merge_tolerance_m, min_stub_m, min_airway_m :
+        the `Tolerances`, metres; each one not given comes from ``params`` (`default_tolerances`).
+    params : the design parameters the defaults are derived from (default: the paper's).
+
+    Returns
+    -------
+    PreparedNetwork
+        ``.graph`` is accepted by `skydesign.network.build_network` (no duplicate, zero-length or
+        sloped airways); ``.summary`` counts what was done.
+
+    Raises
+    ------
+    InputError
+        Listing every problem: missing or non-numeric coordinates, bad WKT, unknown CRS, bad
+        tolerances.
+    """
+    t0 = time.perf_counter()
+    params = (params or Params()).validated()
+    tol = resolve_tolerances(params, simplify_tolerance_m=simplify_tolerance_m, consolidate_tolerance_m=consolidate_tolerance_m,
+                             merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
+    if isinstance(raw, nx.Graph):
+        raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
+    st = read_streets(raw, crs)
+    warnings = list(st.warnings)
+    counts: dict = {}
+    chains, labels, centre = street_chains(st, tol, counts, warnings, raw.path)
+    pieces = airway_pieces(st, chains, labels, centre, tol, counts)
+    graph, airway_m = airway_graph(st, chains, pieces)
+    graph.graph.update(provenance(raw, tol, params))
+    summary = PrepareSummary(
+        input_nodes=len(st.node_ids),
+        input_edges=len(st.u),
+        **counts,
+        output_nodes=graph.number_of_nodes(),
+        output_airways=graph.number_of_edges(),
+        min_airway_length_m=float(airway_m.min()) if len(airway_m) else 0.0,
+        total_airway_length_m=float(airway_m.sum()),
+        max_offset_m=_max_offset(chains, pieces),
+        simplify_tolerance_m=tol.simplify_m,
+        consolidate_tolerance_m=tol.consolidate_m,
+        merge_tolerance_m=tol.merge_m,
+        min_stub_m=tol.min_stub_m,
+        min_airway_m=tol.min_airway_m,
+        crs=st.frame.crs,
+        elapsed_s=time.perf_counter() - t0,
+    )
+    if graph.number_of_edges() == 0:
+        raise InputError(_nothing_left(raw.path, st, len(st.u)))
+    log.info(summary.line())
+    for w in warnings:
+        log.warning(w)
+    return PreparedNetwork(graph=graph, summary=summary, warnings=tuple(warnings), source=raw.path, sha256=raw.sha256)
+
+
+def _nothing_left(source: str, st, edges_in: int) -> str:
+    """Why ``prepare`` has no airway to write, and what to try."""
+    if st.frame.crs is None and frames.looks_like_lonlat(st.xy_in):
+        hint = ("x and y look like longitude/latitude but the file has no crs, so they were read as metres "
+                "and every junction is within the consolidation tolerance of the others: pass --crs EPSG:4326")
+    else:
+        hint = "check the file's crs and the tolerances (--consolidate-tolerance, --min-stub)"
+    return f"{source}: nothing is left after preparing its {edges_in} edge(s): no airway to write; {hint}"
+
+
+def _max_offset(chains: Chains, pieces: Pieces) -> float:
+    """The farthest a street centre line lies from the airways made of it (Hausdorff), metres."""
+    if not len(chains.street_m):
+        return 0.0
+    made = np.array([shapely.linestrings(pieces.node_xy_m[s]) if len(s) > 1 else shapely.points(pieces.node_xy_m[s[0]])
+                     for s in pieces.chain_nodes if len(s)], dtype=object)
+    streets = chains.street_m[[len(s) > 0 for s in pieces.chain_nodes]]
+    return float(np.max(shapely.hausdorff_distance(streets, made))) if len(made) else 0.0
