@@ -226,7 +226,7 @@ def test_exact_sizing_pruned_pair_search_gives_every_pairs_least_distance(hubs, 
     # hubs of 2-7 airways at any angles (coincident ones included), lengths from 2 m, any disk radius
     # (none, overlapping, covering), far from the origin: the least distance per node, bit for bit
     from skydesign.design import Design
-    from skydesign.exact_sizing import _cones, _half_strips, _least_distances, _local_pairs
+    from skydesign.sizing.exact import _cones, _half_strips, _least_distances, _local_pairs
 
     xy, edges, radius = [], [], []
     for i, (angles, lengths, r) in enumerate(hubs):
