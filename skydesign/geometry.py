@@ -348,7 +348,7 @@ ARC_STEP_RAD = 2 * np.pi / CIRCLE_VERTICES
 
 
 @dataclass(frozen=True)
-class Volumes:
+class Prisms:
     """The prisms of a design: footprints, altitude intervals, and what each one belongs to.
 
     Carriageways come first (the ``strips``, rows ``0 .. len(strips) - 1``, their footprint
@@ -566,7 +566,7 @@ def carriageway_strips(design: Design) -> Strips:
                   twice(design.r_IT[net.edges[:, 0]]), twice(design.r_IT[net.edges[:, 1]]))
 
 
-def volumes(design: Design) -> Volumes:
+def volumes(design: Design) -> Prisms:
     """Every carriageway, vertical connector and intersection of a design as a prism."""
     net = design.network
     n = net.n_nodes
@@ -606,7 +606,7 @@ def volumes(design: Design) -> Volumes:
     owner_e.append(np.full(n, -1))
     owner_v.append(np.arange(n))
     side.append(np.full(n, -1))
-    return Volumes(
+    return Prisms(
         strips=strips,
         polygon=np.concatenate(polygon),
         centre_xy=np.concatenate(centre),
@@ -626,11 +626,11 @@ class Clearances:
     a: np.ndarray
     b: np.ndarray
     clearance: np.ndarray
-    volumes: Volumes
+    volumes: Prisms
     within: float
 
 
-def _envelopes(vol: Volumes) -> np.ndarray:
+def _envelopes(vol: Prisms) -> np.ndarray:
     """(k, 4) bounding boxes of the footprints (empty footprints: NaN)."""
     box = np.full((len(vol.radius), 4), np.nan)
     disk = vol.is_disk
@@ -641,7 +641,7 @@ def _envelopes(vol: Volumes) -> np.ndarray:
     return box
 
 
-def _foreign(vol: Volumes, net, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+def _foreign(vol: Prisms, net, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Pairs that must be apart: not one airway's two carriageways, not an airway and its end cylinder."""
     ea, eb = vol.owner_airway[i], vol.owner_airway[j]
     va, vb = vol.owner_node[i], vol.owner_node[j]
@@ -652,7 +652,7 @@ def _foreign(vol: Volumes, net, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return ~(same_airway | touches_a | touches_b)
 
 
-def footprint_distance(vol: Volumes, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+def footprint_distance(vol: Prisms, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """2-D distance between the footprints of volume pairs: exact where a disk is one of the two
     (closed forms), between the chord polygons for two carriageways (never more than the truth)."""
     di, dj = vol.is_disk[i], vol.is_disk[j]

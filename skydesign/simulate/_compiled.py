@@ -58,6 +58,9 @@ def _barrier(x, r_in, r_a):
     return min(push, _CAP)
 
 
+# A numba kernel, longer than 80 lines on purpose: one function holds the loops of a whole sub-step,
+# so the per-UAV and per-pair terms share their arrays without a Python call or temporary between
+# them, and each block mirrors its numpy counterpart in `kernel.substep_numpy` line by line.
 @njit(cache=True, parallel=True)
 def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,

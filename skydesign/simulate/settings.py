@@ -154,6 +154,22 @@ class SwarmSettings:
                 and self.speed_min_mps > self.speed_max_mps):
             out.append(f"simulation setting speed_min_mps = {self.speed_min_mps:g} exceeds speed_max_mps = {self.speed_max_mps:g}")
         positive("spawn_rate_per_s", self.spawn_rate_per_s, allow_none=True)
+        out += self._per_uav_problems()
+        if isinstance(self.priority_levels, bool) or not isinstance(self.priority_levels, int) or self.priority_levels < 1:
+            out.append(f"simulation setting priority_levels = {self.priority_levels!r} must be a whole number >= 1")
+        positive("l_per_s", self.l_per_s)
+        positive("avoid_gain", self.avoid_gain)
+        positive("curb_gain", self.curb_gain)
+        positive("sample_hz", self.sample_hz)
+        if not (isinstance(self.substep_band_fraction, (int, float)) and 0 < self.substep_band_fraction <= 1):
+            out.append(f"simulation setting substep_band_fraction = {self.substep_band_fraction!r} must be in (0, 1]")
+        if r_a is not None:
+            out += self._radius_problems(r_a, checked=not out)
+        return out
+
+    def _per_uav_problems(self) -> list[str]:
+        """The explicit per-UAV settings (spawn times, routes, speeds, priorities): one value per UAV."""
+        out = []
         if self.spawn_times_s is not None:
             try:
                 times = [float(t) for t in self.spawn_times_s]
@@ -175,20 +191,18 @@ class SwarmSettings:
                     or (name == "speeds_mps" and min(arr) <= 0) or (name == "priorities" and any(x != int(x) for x in arr)):
                 out.append(f"simulation setting {name} must give {self.uavs} values (one per UAV): "
                            + ("positive speeds in m/s" if name == "speeds_mps" else "whole numbers"))
-        if isinstance(self.priority_levels, bool) or not isinstance(self.priority_levels, int) or self.priority_levels < 1:
-            out.append(f"simulation setting priority_levels = {self.priority_levels!r} must be a whole number >= 1")
-        positive("l_per_s", self.l_per_s)
-        positive("avoid_gain", self.avoid_gain)
-        positive("curb_gain", self.curb_gain)
-        positive("sample_hz", self.sample_hz)
-        if not (isinstance(self.substep_band_fraction, (int, float)) and 0 < self.substep_band_fraction <= 1):
-            out.append(f"simulation setting substep_band_fraction = {self.substep_band_fraction!r} must be in (0, 1]")
-        if r_a is not None and self.r_s_m is not None and isinstance(self.r_s_m, (int, float)) and 2 * self.r_s_m >= r_a:
+        return out
+
+    def _radius_problems(self, r_a: float, checked: bool) -> list[str]:
+        """The settings that must fit ``r_a``: r_s, and (when every other setting is valid, ``checked``)
+        the sub-steps and the lag rate."""
+        out = []
+        if self.r_s_m is not None and isinstance(self.r_s_m, (int, float)) and 2 * self.r_s_m >= r_a:
             out.append(
                 f"safety radius r_s = {self.r_s_m:g} m is too large for r_a = {r_a:g} m: the avoidance acts on "
                 f"2 r_s < d < r_a, so r_s must be below {r_a / 2:g} m (default r_a / 3)"
             )
-        if r_a is not None and not out:
+        if checked and not out:
             v_top = self.top_speed(r_a)
             r_s = self.r_s_m if self.r_s_m is not None else r_a / 3.0
             if substeps(self, v_top, r_a, r_s) > MAX_SUBSTEPS:

@@ -1,0 +1,111 @@
+"""One control period of the UAVs in flight: ``n_sub`` sub-steps, leg switching, end-of-period checks.
+
+Each sub-step evaluates every term of the velocity command on all UAVs and listed pairs at once
+(`skydesign.simulate.kernel`), integrates the zero-order hold, measures separations on the true
+positions and flags the UAVs that finished their leg, which then switch to the next one (or arrive).
+Containment, the lane check and the opposite-direction clearance run on the true positions at the
+end of the period (`skydesign.simulate.metrics`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from skydesign.simulate.metrics import opposite_separation
+from skydesign.simulate.neighbours import Slots, build_lists
+from skydesign.simulate.state import ARRIVED_UAV, LEG_FIELDS, Fleet, Plan, Tally
+
+
+def pair_weights(slots: Slots, local: np.ndarray) -> tuple:
+    """The listed pairs and their gains: ``(IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)``.
+
+    On ``PX`` (filtered positions) a UAV yields in the whole avoidance band (``wf``) unless it has
+    priority or the local right of way (``local``, higher goes first), then it keeps only the inner
+    barrier up to ``r_near`` (``wn``): priorities decide who yields, never whether the safety
+    barrier applies. On ``PP`` (true positions) the lag barrier is mutual (``wq``).
+    """
+    IX, JX = slots.PX[:, 0], slots.PX[:, 1]
+    pr, ak = slots.pr, slots.ak
+    full_i = (pr[IX] <= pr[JX]) & (local[IX] <= local[JX])
+    full_j = (pr[JX] <= pr[IX]) & (local[JX] <= local[IX])
+    aki, akj = ak[IX], ak[JX]
+    wq_i, wq_j = ak[slots.PP[:, 0]], ak[slots.PP[:, 1]]
+    return (IX, JX, aki * full_i, akj * full_j, aki * ~full_i, akj * ~full_j, wq_i, wq_j)
+
+
+def switch_legs(plan: Plan, fleet: Fleet, slots: Slots, rows: np.ndarray, now_s: float) -> None:
+    """Slots ``rows`` finished their leg at ``now_s``: the next leg, or arrival (slot switched off)."""
+    F = slots.F
+    g = slots.idx[rows]
+    fleet.ptr[g] += 1
+    done = fleet.ptr[g] >= plan.seq_start[g + 1]
+    if np.any(done):
+        gd = g[done]
+        fleet.status[gd] = ARRIVED_UAV
+        fleet.t_arrive[gd] = now_s
+        slots.live[rows[done]] = False
+        fleet.p[gd] = np.nan
+    keep = rows[~done]
+    if len(keep):
+        newleg = plan.seq[fleet.ptr[slots.idx[keep]]]
+        for k in LEG_FIELDS:
+            F[k][keep] = getattr(plan.legs, k)[newleg]
+        F["C"][keep] = plan.centre_of_node[F["node"][keep]]
+        F["prev"][keep] = plan.seq[fleet.ptr[slots.idx[keep]] - 1]
+
+
+def _substep(plan: Plan, slots: Slots, vl: np.ndarray, W: tuple, fin: np.ndarray, hit: np.ndarray):
+    F = slots.F
+    IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j = W
+    return plan.kernel.substep(
+        slots.p, slots.v, slots.live, F["kind"], F["A"], F["t"], F["n"], F["b"], F["lat_lo"], F["lat_hi"], F["b_lo"],
+        F["b_hi"], F["cyl_R"], F["C"], F["wp"], F["s_end"], F["exit_t"], F["exit_n"], F["exit_lo"], F["exit_hi"],
+        F["cw"], F["s_lo"], F["s_hi"], slots.vm, vl, slots.ck, IX, JX, wf_i, wf_j, wn_i, wn_j, slots.PP[:, 0],
+        slots.PP[:, 1], wq_i, wq_j, plan.consts, plan.waypoint, fin, hit)
+
+
+def fly_period(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally, t: float, local: np.ndarray,
+               vl: np.ndarray) -> tuple[float, float]:
+    """Fly the slots through one control period from time ``t``.
+
+    ``local`` is the local right of way of each slot and ``vl`` the speed of its line term (its
+    maximum speed times the give-way factor). The lists are checked for staleness every
+    ``check_every`` sub-steps and rebuilt (same slots) when needed. Collisions (pairs closer than
+    ``2 r_s``) are added to ``tally.collided``. Returns the period's least separation among pairs
+    within ``r_a``, and among such pairs in different carriageways (``inf`` if none).
+    """
+    step_min = step_cross = math.inf
+    W = pair_weights(slots, local)
+    fin = np.zeros(len(slots.idx), dtype=bool)
+    n_sub, every = plan.n_sub, plan.check_every
+    for sub in range(n_sub):
+        if sub and sub % every == 0 and slots.stale(plan, min(every, n_sub - sub) * plan.dts):
+            build_lists(slots, plan)  # same slots; the weights follow the new pairs
+            W = pair_weights(slots, local)
+        hit = np.zeros(len(slots.PP), dtype=bool)
+        m, mc = _substep(plan, slots, vl, W, fin, hit)
+        step_min = min(step_min, m)
+        step_cross = min(step_cross, mc)
+        if m < 2.0 * plan.r_s:
+            for k in np.flatnonzero(hit):
+                a, b = int(slots.idx[slots.PP[k, 0]]), int(slots.idx[slots.PP[k, 1]])
+                tally.collided.add((min(a, b), max(a, b)))
+        if np.any(fin):
+            switch_legs(plan, fleet, slots, np.flatnonzero(fin), t + (sub + 1) * plan.dts)
+    return step_min, step_cross
+
+
+def check_volumes(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally) -> None:
+    """End of a period, on the true positions: containment, the lane check and the opposite clearance."""
+    F, p, live = slots.F, slots.p, slots.live
+    out = plan.kernel.outside(plan.volumes, p, live, F["airway"], F["node2"], F["node"], F["airway2"])
+    if np.any(out):
+        fleet.ever_out[slots.idx[out]] = True
+    off, depth = plan.volumes.out_of_lane(p, live, F, plan.legs, plan.hand)
+    if np.any(off):
+        fleet.ever_off_lane[slots.idx[off]] = True
+        tally.lane_depth = max(tally.lane_depth, depth)
+    PP = slots.PP
+    tally.min_opposite = min(tally.min_opposite, opposite_separation(p, live, F, PP[:, 0], PP[:, 1], plan.r_a))
