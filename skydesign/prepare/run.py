@@ -11,7 +11,7 @@ import shapely
 
 from skydesign import crs as frames
 from skydesign.errors import InputError
-from skydesign.io import RawGraph
+from skydesign.io import RawGraph, gc_paused
 from skydesign.params import Params
 from skydesign.prepare.chains import Chains, street_chains
 from skydesign.prepare.output import PreparedNetwork, PrepareSummary, airway_graph, provenance
@@ -62,12 +62,13 @@ def prepare(
                              merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
-    st = read_streets(raw, crs)
-    warnings = list(st.warnings)
-    counts: dict = {}
-    chains, labels, centre = street_chains(st, tol, counts, warnings, raw.path)
-    pieces = airway_pieces(st, chains, labels, centre, tol, counts)
-    graph, airway_m = airway_graph(st, chains, pieces)
+    with gc_paused():  # a few small containers per street edge, none in a cycle: the collector would rescan them all
+        st = read_streets(raw, crs)
+        warnings = list(st.warnings)
+        counts: dict = {}
+        chains, labels, centre = street_chains(st, tol, counts, warnings, raw.path)
+        pieces = airway_pieces(st, chains, labels, centre, tol, counts)
+        graph, airway_m = airway_graph(st, chains, pieces)
     graph.graph.update(provenance(raw, tol, params))
     summary = PrepareSummary(
         input_nodes=len(st.node_ids),
