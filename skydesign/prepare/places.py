@@ -9,6 +9,7 @@ streets that meet there. A network without names has no places (empty strings).
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,12 +61,25 @@ def _names(value: str) -> list[str]:
     return [x.strip() for x in (value or "").split(";") if x.strip()]
 
 
+#: The places of each network alive, computed once (text, JSON and the city summary each ask).
+_COMPUTED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def places(network) -> Places:
     """The `Places` of a `skydesign.network.Network` (its airways' ``name`` attributes)."""
+    found = _COMPUTED.get(network)
+    if found is None:
+        found = _COMPUTED[network] = _street_places(network)
+    return found
+
+
+def _street_places(network) -> Places:
     from skydesign.sizing.diagnosis import airway_attribute
 
     m, n = network.n_airways, network.n_nodes
     names = [_names(x) for x in airway_attribute(network, "name")]
+    if not any(names):
+        return Places(airway=("",) * m, node=("",) * n, pairs={})
     street = [x[0] if x else "" for x in names]
     he = network.half_edges
     at_node: list[list[int]] = [he.airway[he.start[v]:he.start[v + 1]].tolist() for v in range(n)]
