@@ -18,6 +18,7 @@ import numpy as np
 
 from skydesign import propositions as P
 from skydesign.design import Design
+from skydesign.errors import InputError
 from skydesign.geometry import exact_clearances
 from skydesign.network import KIND_NAMES
 from skydesign.propositions import Check
@@ -408,7 +409,7 @@ def _v_fit(design: Design) -> Check:
 def certify(design: Design, method: str = "both") -> Certificate:
     """Judge a design (see the module docstring for the methods)."""
     if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, not {method!r}")
+        raise InputError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
     paper = paper_checks(design) if method in ("paper", "both") else ()
     paper_v = tuple(violations_of(paper, design)) if paper else ()
     if method == "paper":

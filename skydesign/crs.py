@@ -203,6 +203,28 @@ def coordinate_names(node_attrs) -> tuple[str, str]:
     return "x", "y"
 
 
+def input_crs(source: str, crs, file_crs, xy, lonlat: bool) -> tuple[str | None, list[str]]:
+    """The CRS of a file's node coordinates, and the warnings about it.
+
+    ``crs`` (the caller's) wins over ``file_crs`` (the graph's ``crs`` attribute); with neither,
+    ``lon``/``lat`` nodes (``lonlat``) are EPSG:4326 and anything else is metres in a local frame,
+    with a warning when ``xy`` looks like longitude/latitude (`looks_like_lonlat`).
+    """
+    warnings = []
+    if crs is not None and file_crs is not None and str(crs).lower() != str(file_crs).lower():
+        warnings.append(f"{source}: --crs {crs} overrides the file's crs {file_crs}")
+    crs_text = crs if crs is not None else file_crs
+    if crs_text is None and lonlat:
+        crs_text = "EPSG:4326"
+        warnings.append(f"{source}: nodes carry lon/lat and no crs: read as EPSG:4326")
+    if crs_text is None and looks_like_lonlat(xy):
+        warnings.append(
+            f"{source}: the file has no crs, so x and y are read as metres, but they look like "
+            "longitude/latitude; if they are, pass --crs EPSG:4326"
+        )
+    return crs_text, warnings
+
+
 def local_frame(crs_text, xy, lonlat: bool = False) -> LocalFrame:
     """The local ground frame of nodes at input coordinates ``xy`` (n, 2) in the CRS ``crs_text``
     (an EPSG code, PROJ string or pyproj CRS; None: metres in a local frame). ``lonlat``: the

@@ -279,168 +279,31 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
 
 
 def _build_network(raw: RawGraph, crs: str | None) -> Network:
+    """`build_network` on a `RawGraph`: nodes, airways, frame, shapes and kinds checked in turn."""
     G = raw.graph
     problems = _Problems(raw.path)
     warnings: list[str] = []
     graph_attrs = dict(G.graph)
-
-    # ---- nodes
-    undeclared = sorted(str(n) for n in G.nodes if str(n) not in raw.declared)
-    for node in undeclared:
-        users = [f"{u}-{v}" for u, v in list(G.edges(node))[:3]] if not G.is_directed() else \
-            [f"{u}-{v}" for u, v in list(G.in_edges(node))[:2] + list(G.out_edges(node))[:2]]
-        problems.add("undeclared", f"airway {', '.join(users)} refers to node {node!r}, which is not declared: add <node id=\"{node}\"> with x and y, or remove the edge")
-    altitude = _number(graph_attrs.get("altitude"))
-    if altitude is not None and not math.isfinite(altitude):
-        problems.add("altitude", f"graph attribute altitude = {graph_attrs['altitude']!r} is not a number")
-        altitude = 0.0
-    default_z = altitude if altitude is not None else 0.0
-
-    # Isolated nodes are not part of any airway: dropped with a warning.
-    isolated = [n for n in G.nodes if G.degree(n) == 0 and str(n) in raw.declared]
-    if isolated:
-        shown = ", ".join(repr(str(n)) for n in isolated[:5])
-        more = f" and {len(isolated) - 5} more" if len(isolated) > 5 else ""
-        warnings.append(f"{raw.path}: {len(isolated)} node(s) with no airway ignored: {shown}{more}")
-    keep = [n for n in G.nodes if G.degree(n) > 0]
+    _check_declared(G, raw.declared, problems)
+    default_z = _default_altitude(graph_attrs, problems)
+    keep = _nodes_with_airways(G, raw, warnings)
     node_ids = tuple(str(n) for n in keep)
-    index = {n: i for i, n in enumerate(keep)}
-    n = len(keep)
-    node_data = G.nodes
-    datas = [node_data[node] for node in keep]
-    declared = np.fromiter((str(node) in raw.declared for node in keep), dtype=bool, count=n)
-    xyz = np.zeros((n, 3))
-    placed = np.ones(n, dtype=bool)  # x and y given and finite: a missing or bad one is its own problem
+    datas = [G.nodes[node] for node in keep]
+    declared = np.fromiter((str(node) in raw.declared for node in keep), dtype=bool, count=len(keep))
     x_name, y_name = frames.coordinate_names(datas)
-    for axis, name in enumerate((x_name, y_name, "z")):
-        value, present = _numbers([d.get(name) for d in datas])
-        bad = present & ~np.isfinite(value)
-        placed &= (present & ~bad) if name != "z" else True
-        for i in np.flatnonzero(bad):
-            problems.add("coordinates", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}, not a finite number: give {name} in the CRS's units")
-        if name != "z":
-            for i in np.flatnonzero(~present & declared):
-                problems.add("coordinates", f"node {node_ids[i]!r} has no {name} coordinate: add a numeric {name} attribute")
-        xyz[:, axis] = np.where(present & ~bad, value, default_z if name == "z" else np.nan)
-    radii = {}
-    for name in ("r_IT", "h_IT"):
-        value, present = _numbers([d.get(name) for d in datas])
-        bad = present & ~(value > 0)  # NaN and infinity fail too
-        bad |= present & ~np.isfinite(value)
-        for i in np.flatnonzero(bad):
-            problems.add("geometry", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}: it must be a positive number of metres")
-        radii[name] = np.where(present & ~bad, value, np.nan)
-    r_IT, h_IT = radii["r_IT"], radii["h_IT"]
-    kind_attr: list = [None] * n
-    for i in (i for i, d in enumerate(datas) if d.get("kind") is not None):
-        k = str(datas[i]["kind"]).strip().lower()
-        if k not in KIND_NAMES:
-            problems.add("kind", f"node {node_ids[i]!r} has kind = {datas[i]['kind']!r}: use termination, connection or hub")
-        else:
-            kind_attr[i] = k
-
-    # ---- edges -> airways (reciprocal directed edges are one airway)
-    multi = G.is_multigraph()
-    directed = G.is_directed()
-    pair_of: dict = {}
-    refs: list[list] = []
-    ends: list[tuple] = []
-    seen_dir: dict = {}
-    r_IS_values: list[list] = []
-    bent_count = 0
-    edge_iter = G.edges(keys=True, data=True) if multi else ((u, v, None, d) for u, v, d in G.edges(data=True))
-    for u, v, key, data in edge_iter:
-        if u == v:
-            problems.add("self-loop", f"edge {u}-{v} is a self-loop: an airway joins two different nodes; remove it (for a street network, run skydesign prepare first)")
-            continue
-        iu, iv = index[u], index[v]
-        pair = (min(iu, iv), max(iu, iv))
-        direction = (iu, iv) if directed else pair
-        count = seen_dir.get(direction, 0) + 1
-        seen_dir[direction] = count
-        if count == 2:
-            problems.add("duplicate", f"airway {u}-{v} appears more than once: keep one edge per airway (one per direction in a directed graph); for a street network, skydesign prepare merges or splits parallel streets")
-        ref = (u, v, key) if multi else (u, v)
-        if bent_count < 1 and isinstance(data.get("geometry"), str) and data["geometry"].count(",") >= 2:
-            bent_count += 1
-            warnings.append(
-                f"{raw.path}: edge {u}-{v} has a bent geometry (WKT with interior vertices), but an airway is the straight "
-                "segment between its nodes; run skydesign prepare to turn bent streets into chains of straight airways"
-            )
-        if pair in pair_of:
-            e = pair_of[pair]
-            refs[e].append(ref)
-        else:
-            e = pair_of[pair] = len(ends)
-            ends.append((iu, iv))
-            refs.append([ref])
-            r_IS_values.append([])
-        value = _number(data.get("r_IS"))
-        if value is not None:
-            if not math.isfinite(value) or value <= 0:
-                problems.add("geometry", f"airway {u}-{v} has r_IS = {data.get('r_IS')!r}: it must be a positive number of metres")
-            else:
-                r_IS_values[e].append(value)
-    m = len(ends)
-    edges = np.array(ends, dtype=np.int64).reshape(m, 2)
-    r_IS = np.full(m, np.nan)
-    for e, values in enumerate(r_IS_values):
-        if values:
-            if max(values) - min(values) > R_IS_AGREEMENT_RTOL * max(values):
-                problems.add("geometry", f"airway {node_ids[edges[e, 0]]}-{node_ids[edges[e, 1]]} has different r_IS on its two directed edges ({min(values):g} and {max(values):g}): give one value")
-            r_IS[e] = max(values)
-    if n == 0 or m == 0:
+    xyz, placed = _node_positions(node_ids, datas, declared, (x_name, y_name), default_z, problems)
+    r_IT, h_IT = (_node_radius(node_ids, datas, name, problems) for name in ("r_IT", "h_IT"))
+    kind_attr = _kind_attributes(node_ids, datas, problems)
+    edges, refs, r_IS = _airways(G, {n: i for i, n in enumerate(keep)}, node_ids, raw.path, problems, warnings)
+    if not len(keep) or not len(edges):
         problems.add("empty", "the network has no airways: a network needs at least one edge between two nodes with x and y")
         problems.raise_if_any()
-
-    # ---- coordinates to metres
-    crs_text = graph_attrs.get("crs")
-    if crs is not None and crs_text is not None and str(crs).lower() != str(crs_text).lower():
-        warnings.append(f"{raw.path}: --crs {crs} overrides the file's crs {crs_text}")
-    crs_text = crs if crs is not None else crs_text
-    if crs_text is None and x_name == "lon":
-        crs_text = "EPSG:4326"
-        warnings.append(f"{raw.path}: nodes carry lon/lat and no crs: read as EPSG:4326")
-    if crs_text is None and frames.looks_like_lonlat(xyz[:, :2]):
-        warnings.append(
-            f"{raw.path}: the file has no crs, so x and y are read as metres, but they look like "
-            "longitude/latitude; if they are, pass --crs EPSG:4326"
-        )
+    crs_text, said = frames.input_crs(raw.path, crs, graph_attrs.get("crs"), xyz[:, :2], lonlat=x_name == "lon")
+    warnings.extend(said)
     frame, xyz_m = _to_frame(crs_text, xyz, problems, lonlat=x_name == "lon")
-
-    # ---- airway shape checks
-    if m and frame is not None:
-        delta = xyz_m[edges[:, 1]] - xyz_m[edges[:, 0]]
-        length = np.linalg.norm(delta, axis=1)
-        horizontal = np.hypot(delta[:, 0], delta[:, 1])
-        for e in np.flatnonzero((length < MIN_LENGTH_M) & placed[edges[:, 0]] & placed[edges[:, 1]]):
-            a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
-            problems.add("zero-length", f"airway {a}-{b} has zero length (both nodes at the same position): merge the two nodes or move one")
-        sloped = (np.abs(delta[:, 2]) > LEVEL_TOL_M) & (horizontal > LEVEL_TOL_M) & (length >= MIN_LENGTH_M)
-        for e in np.flatnonzero(sloped):
-            a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
-            problems.add(
-                "sloped",
-                f"airway {a}-{b} climbs {delta[e, 2]:+.3f} m over {horizontal[e]:.3f} m horizontally; the model has level "
-                "airways and vertical connectors only (the paper covers one altitude): put both nodes at one z, or insert "
-                "a node above one end and join it by a vertical connector",
-            )
-
-    # ---- kinds: by degree, `kind` attribute honoured
-    degree = np.bincount(edges.ravel(), minlength=n) if m else np.zeros(n, dtype=np.int64)
-    kind = np.where(degree <= 1, TERMINATION, np.where(degree == 2, CONNECTION, HUB)).astype(np.int8)
-    for i, k in enumerate(kind_attr):
-        if k is None:
-            continue
-        if k == "termination":
-            kind[i] = TERMINATION
-        elif degree[i] <= 1:
-            problems.add("kind", f"node {node_ids[i]!r} has kind = {k} but only one airway: a node with one airway is a termination")
-        elif k == "connection" and degree[i] > 2:
-            problems.add("kind", f"node {node_ids[i]!r} has kind = connection but {degree[i]} airways: a connection joins exactly two; use hub")
-        else:
-            kind[i] = CONNECTION if k == "connection" else HUB
-
+    if frame is not None:
+        _check_shapes(xyz_m, edges, placed, node_ids, problems)
+    kind = _node_kinds(edges, kind_attr, node_ids, problems)
     problems.raise_if_any()
     for w in warnings:
         log.warning(w)
@@ -461,6 +324,172 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
         graph_attrs=graph_attrs,
         warnings=tuple(warnings),
     )
+
+
+def _check_declared(G: nx.Graph, declared: frozenset, problems: _Problems) -> None:
+    """An edge may only join nodes the file declares (a node made by an edge alone has no position)."""
+    for node in sorted(str(n) for n in G.nodes if str(n) not in declared):
+        users = [f"{u}-{v}" for u, v in list(G.edges(node))[:3]] if not G.is_directed() else \
+            [f"{u}-{v}" for u, v in list(G.in_edges(node))[:2] + list(G.out_edges(node))[:2]]
+        problems.add("undeclared", f"airway {', '.join(users)} refers to node {node!r}, which is not declared: add <node id=\"{node}\"> with x and y, or remove the edge")
+
+
+def _default_altitude(graph_attrs: dict, problems: _Problems) -> float:
+    """The ``z`` of a node without one: the graph attribute ``altitude``, else 0."""
+    altitude = _number(graph_attrs.get("altitude"))
+    if altitude is not None and not math.isfinite(altitude):
+        problems.add("altitude", f"graph attribute altitude = {graph_attrs['altitude']!r} is not a number")
+        altitude = 0.0
+    return altitude if altitude is not None else 0.0
+
+
+def _nodes_with_airways(G: nx.Graph, raw: RawGraph, warnings: list) -> list:
+    """The nodes of at least one airway; isolated declared nodes are dropped with a warning."""
+    isolated = [n for n in G.nodes if G.degree(n) == 0 and str(n) in raw.declared]
+    if isolated:
+        shown = ", ".join(repr(str(n)) for n in isolated[:5])
+        more = f" and {len(isolated) - 5} more" if len(isolated) > 5 else ""
+        warnings.append(f"{raw.path}: {len(isolated)} node(s) with no airway ignored: {shown}{more}")
+    return [n for n in G.nodes if G.degree(n) > 0]
+
+
+def _node_positions(node_ids: tuple, datas: list, declared: np.ndarray, xy_names: tuple, default_z: float,
+                    problems: _Problems) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) input coordinates (NaN where missing or bad; ``default_z`` for a node without z) and
+    which nodes have both x and y (a missing or bad one is its own problem)."""
+    n = len(node_ids)
+    xyz = np.zeros((n, 3))
+    placed = np.ones(n, dtype=bool)
+    for axis, name in enumerate((*xy_names, "z")):
+        value, present = _numbers([d.get(name) for d in datas])
+        bad = present & ~np.isfinite(value)
+        placed &= (present & ~bad) if name != "z" else True
+        for i in np.flatnonzero(bad):
+            problems.add("coordinates", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}, not a finite number: give {name} in the CRS's units")
+        if name != "z":
+            for i in np.flatnonzero(~present & declared):
+                problems.add("coordinates", f"node {node_ids[i]!r} has no {name} coordinate: add a numeric {name} attribute")
+        xyz[:, axis] = np.where(present & ~bad, value, default_z if name == "z" else np.nan)
+    return xyz, placed
+
+
+def _node_radius(node_ids: tuple, datas: list, name: str, problems: _Problems) -> np.ndarray:
+    """(n,) the stored ``r_IT`` or ``h_IT`` of each node (NaN where absent or bad: a problem)."""
+    value, present = _numbers([d.get(name) for d in datas])
+    bad = present & ~(value > 0)  # NaN and infinity fail too
+    bad |= present & ~np.isfinite(value)
+    for i in np.flatnonzero(bad):
+        problems.add("geometry", f"node {node_ids[i]!r} has {name} = {datas[i].get(name)!r}: it must be a positive number of metres")
+    return np.where(present & ~bad, value, np.nan)
+
+
+def _kind_attributes(node_ids: tuple, datas: list, problems: _Problems) -> list:
+    """Per node, the ``kind`` attribute in `KIND_NAMES` (None where absent or unknown: a problem)."""
+    kind_attr: list = [None] * len(datas)
+    for i in (i for i, d in enumerate(datas) if d.get("kind") is not None):
+        k = str(datas[i]["kind"]).strip().lower()
+        if k not in KIND_NAMES:
+            problems.add("kind", f"node {node_ids[i]!r} has kind = {datas[i]['kind']!r}: use termination, connection or hub")
+        else:
+            kind_attr[i] = k
+    return kind_attr
+
+
+def _airways(G: nx.Graph, index: dict, node_ids: tuple, source: str, problems: _Problems,
+             warnings: list) -> tuple[np.ndarray, list, np.ndarray]:
+    """The airways of the edges (reciprocal directed edges are one airway): (m, 2) node indices, the
+    raw edges of each, and the stored ``r_IS`` (NaN where none)."""
+    multi = G.is_multigraph()
+    directed = G.is_directed()
+    pair_of: dict = {}
+    refs: list[list] = []
+    ends: list[tuple] = []
+    seen_dir: dict = {}
+    r_IS_values: list[list] = []
+    bent_count = 0
+    edge_iter = G.edges(keys=True, data=True) if multi else ((u, v, None, d) for u, v, d in G.edges(data=True))
+    for u, v, key, data in edge_iter:
+        if u == v:
+            problems.add("self-loop", f"edge {u}-{v} is a self-loop: an airway joins two different nodes; remove it (for a street network, run skydesign prepare first)")
+            continue
+        iu, iv = index[u], index[v]
+        pair = (min(iu, iv), max(iu, iv))
+        direction = (iu, iv) if directed else pair
+        count = seen_dir.get(direction, 0) + 1
+        seen_dir[direction] = count
+        if count == 2:
+            problems.add("duplicate", f"airway {u}-{v} appears more than once: keep one edge per airway (one per direction in a directed graph); for a street network, skydesign prepare merges or splits parallel streets")
+        if bent_count < 1 and isinstance(data.get("geometry"), str) and data["geometry"].count(",") >= 2:
+            bent_count += 1
+            warnings.append(
+                f"{source}: edge {u}-{v} has a bent geometry (WKT with interior vertices), but an airway is the straight "
+                "segment between its nodes; run skydesign prepare to turn bent streets into chains of straight airways"
+            )
+        if pair not in pair_of:
+            pair_of[pair] = len(ends)
+            ends.append((iu, iv))
+            refs.append([])
+            r_IS_values.append([])
+        e = pair_of[pair]
+        refs[e].append((u, v, key) if multi else (u, v))
+        value = _number(data.get("r_IS"))
+        if value is not None:
+            if not math.isfinite(value) or value <= 0:
+                problems.add("geometry", f"airway {u}-{v} has r_IS = {data.get('r_IS')!r}: it must be a positive number of metres")
+            else:
+                r_IS_values[e].append(value)
+    edges = np.array(ends, dtype=np.int64).reshape(len(ends), 2)
+    return edges, refs, _agreed_r_IS(r_IS_values, edges, node_ids, problems)
+
+
+def _agreed_r_IS(r_IS_values: list, edges: np.ndarray, node_ids: tuple, problems: _Problems) -> np.ndarray:
+    """(m,) one ``r_IS`` per airway from the values on its directed edges (which must agree)."""
+    r_IS = np.full(len(edges), np.nan)
+    for e, values in enumerate(r_IS_values):
+        if values:
+            if max(values) - min(values) > R_IS_AGREEMENT_RTOL * max(values):
+                problems.add("geometry", f"airway {node_ids[edges[e, 0]]}-{node_ids[edges[e, 1]]} has different r_IS on its two directed edges ({min(values):g} and {max(values):g}): give one value")
+            r_IS[e] = max(values)
+    return r_IS
+
+
+def _check_shapes(xyz_m: np.ndarray, edges: np.ndarray, placed: np.ndarray, node_ids: tuple, problems: _Problems) -> None:
+    """Every airway has a length, and is level or vertical (the model has no sloped airways)."""
+    delta = xyz_m[edges[:, 1]] - xyz_m[edges[:, 0]]
+    length = np.linalg.norm(delta, axis=1)
+    horizontal = np.hypot(delta[:, 0], delta[:, 1])
+    for e in np.flatnonzero((length < MIN_LENGTH_M) & placed[edges[:, 0]] & placed[edges[:, 1]]):
+        a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
+        problems.add("zero-length", f"airway {a}-{b} has zero length (both nodes at the same position): merge the two nodes or move one")
+    sloped = (np.abs(delta[:, 2]) > LEVEL_TOL_M) & (horizontal > LEVEL_TOL_M) & (length >= MIN_LENGTH_M)
+    for e in np.flatnonzero(sloped):
+        a, b = node_ids[edges[e, 0]], node_ids[edges[e, 1]]
+        problems.add(
+            "sloped",
+            f"airway {a}-{b} climbs {delta[e, 2]:+.3f} m over {horizontal[e]:.3f} m horizontally; the model has level "
+            "airways and vertical connectors only (the paper covers one altitude): put both nodes at one z, or insert "
+            "a node above one end and join it by a vertical connector",
+        )
+
+
+def _node_kinds(edges: np.ndarray, kind_attr: list, node_ids: tuple, problems: _Problems) -> np.ndarray:
+    """(n,) kind codes by degree (one airway: termination, two: connection, more: hub), a ``kind``
+    attribute honoured where the degree allows it."""
+    n = len(kind_attr)
+    degree = np.bincount(edges.ravel(), minlength=n) if len(edges) else np.zeros(n, dtype=np.int64)
+    kind = np.where(degree <= 1, TERMINATION, np.where(degree == 2, CONNECTION, HUB)).astype(np.int8)
+    for i, k in enumerate(kind_attr):
+        if k is None:
+            continue
+        if k == "termination":
+            kind[i] = TERMINATION
+        elif degree[i] <= 1:
+            problems.add("kind", f"node {node_ids[i]!r} has kind = {k} but only one airway: a node with one airway is a termination")
+        elif k == "connection" and degree[i] > 2:
+            problems.add("kind", f"node {node_ids[i]!r} has kind = connection but {degree[i]} airways: a connection joins exactly two; use hub")
+        else:
+            kind[i] = CONNECTION if k == "connection" else HUB
+    return kind
 
 
 def read_network(path, crs: str | None = None) -> Network:

@@ -1,6 +1,6 @@
 """skydesign design: from streets to a certified network (tiny hand-built street graphs).
 
-Every design is judged by the independent soundness oracle (benchmarks/soundness.py), its airways are
+Every design is judged by the independent soundness oracle (tests/oracle.py), its airways are
 measured against the streets with shapely, its coverage recounted with shapely, and bad input exits 2.
 """
 
@@ -10,7 +10,6 @@ import json
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -18,15 +17,14 @@ import pytest
 import shapely
 from scipy.sparse import csr_matrix
 
+import oracle
+
 from skydesign.errors import InputError
 from skydesign.params import Params
 from skydesign.plan.conflicts import Conflict
 from skydesign.plan.design import DesignSettings, design_network
 from skydesign.plan.select import Problem, greedy, milp_select
 from skydesign.plan.streets import Vertiport
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import soundness as S
 
 PAPER = Params(r_a=3.0, r_AW=9.0, h_AW=9.0)
 
@@ -68,7 +66,7 @@ def check_design(result, G_streets, corridor_m=15.0, radius_m=150.0):
     d = result.sizing.design
     assert result.certified
     # the oracle: every two foreign volumes more than r_a apart
-    assert S.oracle_for_design(d).minimum() > d.params.r_a
+    assert oracle.oracle_for_design(d).minimum() > d.params.r_a
     out = result.graph
     assert nx.is_connected(out)
     # airways over streets: centre line outside the two cylinders within the corridor

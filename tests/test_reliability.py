@@ -1,6 +1,6 @@
 """Reliability: sound verdicts on adversarial random networks, numerical robustness, solver failures.
 
-The soundness oracle lives in ``benchmarks/soundness.py`` (the nightly mode runs it on thousands of cases);
+The soundness oracle lives in ``tests/oracle.py`` (``benchmarks/soundness.py`` runs it on thousands of cases);
 it shares no code with ``skydesign.geometry``: footprints are exact regions bounded by segments and
 circular arcs, distances are closed-form. Here hypothesis draws the networks (hubs of 3-8 airways at
 random angles, chains, grids, two levels joined by vertical connectors) and a seed for the radii near
@@ -13,24 +13,20 @@ from __future__ import annotations
 import json
 import logging
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+import oracle
 from conftest import star
 from hypothesis import HealthCheck, event, given, settings, target
 from hypothesis import strategies as st
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import soundness as S  # noqa: E402
-
-from skydesign.certify import certify  # noqa: E402
-from skydesign.design import Design, design_from_network  # noqa: E402
-from skydesign.geometry import CIRCLE_VERTICES, exact_clearances  # noqa: E402
-from skydesign.network import from_arrays  # noqa: E402
-from skydesign.params import Params  # noqa: E402
-from skydesign.sizing import least_design, size  # noqa: E402
+from skydesign.certify import certify
+from skydesign.design import Design, design_from_network
+from skydesign.geometry import CIRCLE_VERTICES, exact_clearances
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.sizing import least_design, size
 
 logging.getLogger("skydesign").setLevel(logging.ERROR)  # unit-scale networks look like lon/lat
 
@@ -44,9 +40,9 @@ def _min_gap_deg(angles):
 
 
 hub_cases = st.builds(
-    lambda angles, lengths: S.Case(
+    lambda angles, lengths: oracle.Case(
         "hub",
-        np.column_stack([np.vstack([[0, 0], S._polar(np.radians(angles)) * np.asarray(lengths[: len(angles)])[:, None]]),
+        np.column_stack([np.vstack([[0, 0], oracle.polar(np.radians(angles)) * np.asarray(lengths[: len(angles)])[:, None]]),
                          np.zeros(len(angles) + 1)]),
         np.array([(0, i + 1) for i in range(len(angles))]),
         {},
@@ -62,10 +58,10 @@ def chain_cases(draw):
     heading = draw(st.floats(0, 2 * math.pi))
     xy = [np.zeros(2)]
     for _ in range(k - 1):
-        xy.append(xy[-1] + S._polar(heading) * draw(st.floats(1.0, 2.0)))
+        xy.append(xy[-1] + oracle.polar(heading) * draw(st.floats(1.0, 2.0)))
         heading += draw(st.floats(-math.radians(150), math.radians(150)))
     xyz = np.column_stack([np.array(xy), np.zeros(k)])
-    return S.Case("chain", xyz, np.array([(i, i + 1) for i in range(k - 1)]), {})
+    return oracle.Case("chain", xyz, np.array([(i, i + 1) for i in range(k - 1)]), {})
 
 
 @st.composite
@@ -79,10 +75,10 @@ def grid_cases(draw):
     edges = [e for k, e in enumerate(edges) if k not in drop]
     used = sorted({v for e in edges for v in e})
     remap = {v: k for k, v in enumerate(used)}
-    return S.Case("grid", np.column_stack([xy[used], np.zeros(len(used))]), np.array([(remap[a], remap[b]) for a, b in edges]), {})
+    return oracle.Case("grid", np.column_stack([xy[used], np.zeros(len(used))]), np.array([(remap[a], remap[b]) for a, b in edges]), {})
 
 
-multilevel_cases = st.one_of(hub_cases, chain_cases(), grid_cases()).map(lambda c: S.Case("multilevel", c.xyz, c.edges, {}))
+multilevel_cases = st.one_of(hub_cases, chain_cases(), grid_cases()).map(lambda c: oracle.Case("multilevel", c.xyz, c.edges, {}))
 
 params_strategy = st.builds(
     lambda r_a, aw, h, t, turn: {"r_a": r_a, "r_AW": r_a * aw, "h_AW": r_a * h, "r_t": r_a * t if turn else 0.0, "margin": r_a * 1e-4},
@@ -93,13 +89,13 @@ params_strategy = st.builds(
 def _judge_case(case, params, seed):
     """Size near the bounds, certify by every method, and check the oracle where one passes."""
     rng = np.random.default_rng(seed)
-    design, case = S.random_design(rng, S.Case(case.family, case.xyz, case.edges, params))
+    design, case = oracle.random_design(rng, oracle.Case(case.family, case.xyz, case.edges, params))
     r_a = design.params.r_a
     paper = certify(design, "paper")
     exact = certify(design, "exact")
     both = certify(design, "both")
     assert both.certified == exact.certified  # method both: the exact check decides
-    cl = S.oracle_for_design(design)
+    cl = oracle.oracle_for_design(design)
     truth = cl.minimum()
     event(f"certified: paper={paper.certified}, exact={exact.certified}")
     if paper.certified or exact.certified:
@@ -142,15 +138,15 @@ def test_oracle_agrees_with_the_exact_clearance(case, params, seed):
     """The oracle and skydesign.geometry compute one distance two ways: geometry's conservative
     polygons may fall short of the oracle's exact value by the polygons' radius error only."""
     rng = np.random.default_rng(seed)
-    design, _ = S.random_design(rng, S.Case(case.family, case.xyz, case.edges, params))
+    design, _ = oracle.random_design(rng, oracle.Case(case.family, case.xyz, case.edges, params))
     within = 4.0 * design.params.r_a
-    cl = S.oracle_for_design(design, within=within)
-    oracle = min(cl.minimum(skip_same_airway=True), within)
+    cl = oracle.oracle_for_design(design, within=within)
+    exact_m = min(cl.minimum(skip_same_airway=True), within)
     g = exact_clearances(design, within=within)
     found = min(float(g.clearance.min()) if len(g.clearance) else math.inf, within)
     tol = 2 * float(design.r_IT.max()) * (1 / math.cos(math.pi / CIRCLE_VERTICES) - 1) + 1e-7 * within
-    assert found <= oracle + 1e-7 * within
-    assert oracle - found <= tol
+    assert found <= exact_m + 1e-7 * within
+    assert exact_m - found <= tol
 
 
 # --------------------------------------------------------------------------- the oracle by hand
@@ -160,7 +156,7 @@ def test_oracle_by_hand_right_angle_hub():
     r, r_IS = 16.0, 3.1
     w = params.r_AW + r_IS / 2
     d = design_from_network(star([0, 90]), params, r_IT=r, r_IS=r_IS)
-    cl = S.oracle_for_design(d, within=100.0)
+    cl = oracle.oracle_for_design(d, within=100.0)
     assert cl.minimum(carriageways_only=True, skip_same_airway=True) == pytest.approx(math.sqrt(2) * (math.sqrt(r * r - w * w) - w), abs=1e-9)
     vol = cl.volumes
     same = (vol.kind[cl.a] == 0) & (vol.kind[cl.b] == 0) & (vol.airway[cl.a] == vol.airway[cl.b])
@@ -174,7 +170,7 @@ def test_oracle_by_hand_arcs_facing_across_a_straight_connection():
     w = params.r_AW + r_IS / 2
     r = w + 0.2
     d = design_from_network(from_arrays([(-300, 0), (0, 0), (300, 0)], [(0, 1), (1, 2)]), params, r_IT=r, r_IS=r_IS)
-    cl = S.oracle_for_design(d, within=100.0)
+    cl = oracle.oracle_for_design(d, within=100.0)
     assert cl.minimum(carriageways_only=True, skip_same_airway=True) == pytest.approx(2 * math.sqrt(r * r - w * w), abs=1e-9)
 
 
@@ -182,10 +178,10 @@ def test_oracle_by_hand_levels_and_disks():
     params = Params()
     # two airways crossing 15 m apart vertically (h_AW = 9): 6 m; the cylinders 300 m away do not matter
     d = design_from_network(from_arrays([(-300, 0, 0), (300, 0, 0), (0, -300, 15), (0, 300, 15)], [(0, 1), (2, 3)]), params, r_IT=12.0, r_IS=3.1)
-    assert S.oracle_for_design(d).minimum(skip_same_airway=True) == pytest.approx(6.0, abs=1e-12)
+    assert oracle.oracle_for_design(d).minimum(skip_same_airway=True) == pytest.approx(6.0, abs=1e-12)
     # parallel airways 50 m apart: curbs 50 - 2 w; cylinders at their ends 50 - 24 (exact disks)
     d = design_from_network(from_arrays([(0, 0), (300, 0), (0, 50), (300, 50)], [(0, 1), (2, 3)]), params, r_IT=12.0, r_IS=3.1)
-    cl = S.oracle_for_design(d, within=100.0)
+    cl = oracle.oracle_for_design(d, within=100.0)
     assert cl.minimum(carriageways_only=True, skip_same_airway=True) == pytest.approx(50 - 2 * 10.55, abs=1e-9)
     assert cl.minimum(skip_same_airway=True) == pytest.approx(26.0, abs=1e-9)
 
@@ -195,7 +191,7 @@ def test_oracle_sees_a_carriageway_inside_a_foreign_cylinder():
     params = Params()
     net = from_arrays([(0, 0), (300, 0), (150, 5), (150, 300)], [(0, 1), (2, 3)])
     d = design_from_network(net, params, r_IT=12.0, r_IS=3.1)
-    assert S.oracle_for_design(d).minimum() == 0.0
+    assert oracle.oracle_for_design(d).minimum() == 0.0
     assert not certify(d, "paper").certified and not certify(d, "exact").certified
 
 
@@ -218,7 +214,7 @@ def test_regression_connectors_above_and_below_a_node_need_h_IT_over_r_a():
     down 2 m apart (h_IT = h_AW = 2 < r_a = 3): P2 skips airways sharing a node, and V only looks at
     the level airways. Now rule V checks h_IT > r_a there, and sizing raises h_IT to r_a + margin."""
     bad = _stacked(h_IT_mid=2.0)
-    assert S.oracle_for_design(bad).minimum() == pytest.approx(2.0, abs=1e-12)  # the two connectors
+    assert oracle.oracle_for_design(bad).minimum() == pytest.approx(2.0, abs=1e-12)  # the two connectors
     cert = certify(bad, "paper")
     assert not cert.certified
     v = [x for x in cert.violations if x.rule == "V"]
@@ -228,7 +224,7 @@ def test_regression_connectors_above_and_below_a_node_need_h_IT_over_r_a():
     good = _stacked()  # the least design: h_IT(B) = r_a + margin
     assert good.h_IT[1] == pytest.approx(3.001)
     assert certify(good, "paper").certified
-    assert S.oracle_for_design(good).minimum() > 3.0
+    assert oracle.oracle_for_design(good).minimum() > 3.0
     # (the exact method rejects this least design: the V radius leaves 1 mm, less than its polygons' error)
     result = size(good.network, good.params)
     assert result.feasible and result.design.h_IT[1] == pytest.approx(3.001)
@@ -438,7 +434,7 @@ def test_verdicts_stable_under_utm_offsets_and_scaling(case, params, seed, log_s
     """Translating by UTM-sized offsets and scaling geometry and parameters by 10^-2.5..10^3 changes no
     verdict, and the radii scale exactly (relative 1e-9): no tolerance hides a unit."""
     rng = np.random.default_rng(seed)
-    design, _ = S.random_design(rng, S.Case(case.family, case.xyz, case.edges, params))
+    design, _ = oracle.random_design(rng, oracle.Case(case.family, case.xyz, case.edges, params))
     net = design.network
     s = 10.0**log_scale
 
@@ -523,6 +519,6 @@ def test_regression_exact_check_accepts_the_paper_least_design_at_a_connector():
     net, params = _airport_at_a_connection(), Params()
     paper = size(net, params)
     assert paper.feasible
-    assert S.oracle_for_design(paper.design).minimum() > params.r_a  # truly safe: 3.001 m
+    assert oracle.oracle_for_design(paper.design).minimum() > params.r_a  # truly safe: 3.001 m
     assert certify(paper.design, "exact").certified
     assert size(net, params, method="exact").feasible

@@ -265,3 +265,14 @@ def test_flight_experiment_as_published_is_infeasible():
     assert by_rule["C1[airway 1-2]"].actual == pytest.approx(2.4)
     assert by_rule["C1[airway 1-2]"].required == pytest.approx(4.013, abs=1e-3)
     assert capacity(net, p).max_r_AW == 0.0
+
+
+@pytest.mark.parametrize("run", [lambda net: size(net, P, method="closed"),
+                                 lambda net: certify(least_design(net, P), "closed")], ids=["size", "certify"])
+def test_a_bad_method_is_one_input_error_from_the_api(run):
+    """size and certify refuse an unknown method alike, naming the methods, not a command-line flag."""
+    from skydesign.errors import InputError
+
+    with pytest.raises(InputError, match=r"method must be one of paper, exact.*not 'closed'") as err:
+        run(star([0.0, 90.0, 180.0]))
+    assert "--" not in str(err.value)

@@ -16,8 +16,8 @@ from skydesign.params import Params
 from skydesign.prepare.chains import Chains, street_chains
 from skydesign.prepare.output import PreparedNetwork, PrepareSummary, airway_graph, provenance
 from skydesign.prepare.pieces import Pieces, airway_pieces
-from skydesign.prepare.streets import read_streets
-from skydesign.prepare.tolerances import resolve_tolerances
+from skydesign.prepare.streets import Streets, read_streets
+from skydesign.prepare.tolerances import Tolerances, resolve_tolerances
 
 log = logging.getLogger("skydesign")
 
@@ -70,7 +70,19 @@ def prepare(
         pieces = airway_pieces(st, chains, labels, centre, tol, counts)
         graph, airway_m = airway_graph(st, chains, pieces)
     graph.graph.update(provenance(raw, tol, params))
-    summary = PrepareSummary(
+    summary = _summary(st, tol, counts, graph, airway_m, _max_offset(chains, pieces), t0)
+    if graph.number_of_edges() == 0:
+        raise InputError(_nothing_left(raw.path, st, len(st.u)))
+    log.info(summary.line())
+    for w in warnings:
+        log.warning(w)
+    return PreparedNetwork(graph=graph, summary=summary, warnings=tuple(warnings), source=raw.path, sha256=raw.sha256)
+
+
+def _summary(st: Streets, tol: Tolerances, counts: dict, graph: nx.Graph, airway_m: np.ndarray, max_offset_m: float,
+             t0: float) -> PrepareSummary:
+    """The `PrepareSummary` of one run: the steps' ``counts``, the sizes in and out, the tolerances."""
+    return PrepareSummary(
         input_nodes=len(st.node_ids),
         input_edges=len(st.u),
         **counts,
@@ -78,7 +90,7 @@ def prepare(
         output_airways=graph.number_of_edges(),
         min_airway_length_m=float(airway_m.min()) if len(airway_m) else 0.0,
         total_airway_length_m=float(airway_m.sum()),
-        max_offset_m=_max_offset(chains, pieces),
+        max_offset_m=max_offset_m,
         simplify_tolerance_m=tol.simplify_m,
         consolidate_tolerance_m=tol.consolidate_m,
         merge_tolerance_m=tol.merge_m,
@@ -87,12 +99,6 @@ def prepare(
         crs=st.frame.crs,
         elapsed_s=time.perf_counter() - t0,
     )
-    if graph.number_of_edges() == 0:
-        raise InputError(_nothing_left(raw.path, st, len(st.u)))
-    log.info(summary.line())
-    for w in warnings:
-        log.warning(w)
-    return PreparedNetwork(graph=graph, summary=summary, warnings=tuple(warnings), source=raw.path, sha256=raw.sha256)
 
 
 def _nothing_left(source: str, st, edges_in: int) -> str:

@@ -96,12 +96,36 @@ def read_streets(raw: RawGraph, crs: str | None) -> Streets:
     problems: list[str] = []
     warnings: list[str] = []
     graph_attrs = {k: v for k, v in G.graph.items() if k not in _GRAPH_ATTRS_DROPPED}
-
-    node_ids = tuple(str(n) for n in G.nodes)
-    index = {n: i for i, n in enumerate(G.nodes)}
-    xy_in = np.full((len(node_ids), 2), np.nan)
     x_name, y_name = frames.coordinate_names(d for _, d in G.nodes(data=True))
-    for i, (node, data) in enumerate(G.nodes(data=True)):
+    xy_in = _node_positions(raw, x_name, y_name, problems)
+    _warn_about_z(raw, warnings)
+    frame = _street_frame(raw.path, crs, graph_attrs.get("crs"), xy_in, x_name == "lon", warnings, problems)
+    u, v, refs, attrs, wkt, geoms = _edge_records(G)
+    if problems:
+        raise InputError([f"{raw.path}: {p}" for p in problems])
+    xy_m = frame.to_m(xy_in) if len(xy_in) else xy_in
+    lines_m = _edge_lines(raw.path, xy_m, u, v, refs, wkt, geoms, frame, warnings)
+    return Streets(
+        node_ids=tuple(str(n) for n in G.nodes),
+        node_attrs=tuple(dict(d) for _, d in G.nodes(data=True)),
+        xy_in=xy_in,
+        xy_m=xy_m,
+        u=u,
+        v=v,
+        lines_m=lines_m,
+        refs=tuple(refs),
+        edge_attrs=tuple(attrs),
+        directed=G.is_directed(),
+        frame=frame,
+        graph_attrs=graph_attrs,
+        warnings=tuple(warnings),
+    )
+
+
+def _node_positions(raw: RawGraph, x_name: str, y_name: str, problems: list) -> np.ndarray:
+    """(n, 2) input coordinates of the nodes; an undeclared node or a missing number is a problem."""
+    xy_in = np.full((raw.graph.number_of_nodes(), 2), np.nan)
+    for i, (node, data) in enumerate(raw.graph.nodes(data=True)):
         if str(node) not in raw.declared:
             problems.append(f"an edge refers to node {str(node)!r}, which is not declared: add <node id=\"{node}\"> with x and y, or remove the edge")
             continue
@@ -109,30 +133,34 @@ def read_streets(raw: RawGraph, crs: str | None) -> Streets:
         if not (math.isfinite(x) and math.isfinite(y)):
             problems.append(f"node {str(node)!r} has {x_name} = {data.get(x_name)!r}, {y_name} = {data.get(y_name)!r}: give both as numbers in the CRS's units")
         xy_in[i] = (x, y)
+    return xy_in
 
-    z = np.array([_number(d.get("z")) for _, d in G.nodes(data=True)])
+
+def _warn_about_z(raw: RawGraph, warnings: list) -> None:
+    """Node altitudes that differ are ignored (the prepared airways are level): say so."""
+    z = np.array([_number(d.get("z")) for _, d in raw.graph.nodes(data=True)])
     if np.isfinite(z).any() and np.nanmax(z) - np.nanmin(z) > 1e-3:
         warnings.append(
             f"{raw.path}: node z values from {np.nanmin(z):g} to {np.nanmax(z):g} are ignored: the prepared "
             "airways are all at one altitude (set the graph attribute altitude to choose it)"
         )
-    crs_text = crs if crs is not None else graph_attrs.get("crs")
-    if crs is not None and graph_attrs.get("crs") is not None and str(crs).lower() != str(graph_attrs["crs"]).lower():
-        warnings.append(f"{raw.path}: --crs {crs} overrides the file's crs {graph_attrs['crs']}")
-    if crs_text is None and x_name == "lon":
-        crs_text = "EPSG:4326"
-        warnings.append(f"{raw.path}: nodes carry lon/lat and no crs: read as EPSG:4326")
-    if crs_text is None and frames.looks_like_lonlat(xy_in):
-        warnings.append(
-            f"{raw.path}: the file has no crs, so x and y are read as metres, but they look like "
-            "longitude/latitude; if they are, pass --crs EPSG:4326"
-        )
+
+
+def _street_frame(source: str, crs: str | None, file_crs, xy_in: np.ndarray, lonlat: bool, warnings: list,
+                  problems: list) -> LocalFrame:
+    """The local ground frame of the nodes (`skydesign.crs.input_crs` says which CRS)."""
+    crs_text, said = frames.input_crs(source, crs, file_crs, xy_in, lonlat)
+    warnings.extend(said)
     try:
-        frame = frames.local_frame(crs_text, xy_in, lonlat=x_name == "lon")
+        return frames.local_frame(crs_text, xy_in, lonlat=lonlat)
     except InputError as err:
         problems.extend(err.problems)
-        frame = LocalFrame()
+        return LocalFrame()
 
+
+def _edge_records(G) -> tuple:
+    """Per edge: end node indices ``u``, ``v``, its reference, attributes, WKT text and shapely geometry."""
+    index = {n: i for i, n in enumerate(G.nodes)}
     multi = G.is_multigraph()
     edge_iter = G.edges(keys=True, data=True) if multi else ((p, q, None, d) for p, q, d in G.edges(data=True))
     u_list, v_list, refs, attrs, wkt, geoms = [], [], [], [], [], []
@@ -148,28 +176,7 @@ def read_streets(raw: RawGraph, crs: str | None) -> Streets:
         else:
             geoms.append(None)
             wkt.append(None if geom is None or str(geom).strip() == "" else str(geom))
-    if problems:
-        raise InputError([f"{raw.path}: {p}" for p in problems])
-
-    u = np.asarray(u_list, dtype=np.int64)
-    v = np.asarray(v_list, dtype=np.int64)
-    xy_m = frame.to_m(xy_in) if len(xy_in) else xy_in
-    lines_m = _edge_lines(raw.path, xy_m, u, v, refs, wkt, geoms, frame, warnings)
-    return Streets(
-        node_ids=node_ids,
-        node_attrs=tuple(dict(d) for _, d in G.nodes(data=True)),
-        xy_in=xy_in,
-        xy_m=xy_m,
-        u=u,
-        v=v,
-        lines_m=lines_m,
-        refs=tuple(refs),
-        edge_attrs=tuple(attrs),
-        directed=G.is_directed(),
-        frame=frame,
-        graph_attrs=graph_attrs,
-        warnings=tuple(warnings),
-    )
+    return np.asarray(u_list, dtype=np.int64), np.asarray(v_list, dtype=np.int64), refs, attrs, wkt, geoms
 
 
 def edge_name(ref) -> str:

@@ -110,7 +110,7 @@ def size(
     in ``notes``) when the solver fails.
     """
     if method not in SIZING_METHODS:
-        raise InputError(f"--method must be paper or exact for size, not {method!r}")
+        raise InputError(f"method must be one of {', '.join(SIZING_METHODS)}, not {method!r}")
     notes = []
     max_r = None
     local = None
