@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,18 +37,33 @@ MAX_PER_ELEMENT = 3
 MAX_PER_RULE = 1000
 
 
+class VolumeRef(NamedTuple):
+    """One volume of rule X: an intersection (``node``; ``airway`` = -1), a vertical connector
+    (``airway``; ``side`` = -1) or a carriageway (``airway``; ``side`` 0 runs u>v, 1 runs v>u)."""
+
+    node: int
+    airway: int
+    side: int
+
+
 @dataclass(frozen=True)
 class Violation:
-    """One failed check instance: rule, stable label, place, required vs actual (metres), and a fix."""
+    """One failed check instance: rule, stable label, place, required vs actual (metres), and a fix.
+
+    The place is indices: ``nodes`` and ``airways`` the instance names (rule X: none), ``volumes``
+    the two volumes of rule X. `where` writes them as ids.
+    """
 
     rule: str
     label: str
-    where: dict
     required: float | None
     actual: float | None
     quantity: str
     message: str
     fix: str
+    nodes: tuple[int, ...] = ()
+    airways: tuple[int, ...] = ()
+    volumes: tuple[VolumeRef, ...] = ()
 
     @property
     def shortfall(self) -> float:
@@ -55,17 +71,56 @@ class Violation:
             return math.inf
         return self.required - self.actual
 
-    def to_dict(self) -> dict:
+    def elements(self) -> tuple[list[int], list[int]]:
+        """Every node and airway index the violation names, its volumes' owners included."""
+        nodes = list(self.nodes) + [x.node for x in self.volumes if x.airway < 0]
+        airways = list(self.airways) + [x.airway for x in self.volumes if x.airway >= 0]
+        return nodes, airways
+
+    def where(self, net) -> dict:
+        """The place in ids: ``node``/``nodes``, ``airway``/``airways`` (id pairs), or ``volumes``."""
+        if self.volumes:
+            return {"volumes": [volume_where(net, x) for x in self.volumes]}
+        out: dict = {}
+        if len(self.nodes) == 1:
+            out["node"] = net.node_ids[self.nodes[0]]
+        elif self.nodes:
+            out["nodes"] = [net.node_ids[v] for v in self.nodes]
+        if len(self.airways) == 1:
+            out["airway"] = net.airway_ids(self.airways[0])
+        elif self.airways:
+            out["airways"] = [net.airway_ids(e) for e in self.airways]
+        return out
+
+    def to_dict(self, net) -> dict:
+        """The JSON form, ids from network ``net``."""
         return {
             "rule": self.rule,
             "label": self.label,
-            "where": self.where,
+            "where": self.where(net),
             "required": self.required,
             "actual": self.actual,
             "quantity": self.quantity,
             "message": self.message,
             "fix": self.fix,
         }
+
+
+#: Rules whose failure is about the node's radius alone (a map paints the node) ...
+NODE_RULES = ("P3", "C4", "T", "V")
+#: ... and about the airway's strip alone (a map paints the airway).
+AIRWAY_RULES = ("P1", "P4")
+
+
+def painted_elements(violation: Violation) -> tuple[list[int], list[int]]:
+    """The node and airway indices a map paints for a violation: `Violation.elements`, without the
+    airways of a node rule (`NODE_RULES`) and the nodes of an airway rule (`AIRWAY_RULES`)."""
+    nodes, airways = violation.elements()
+    if violation.rule in NODE_RULES and nodes:
+        airways = []
+    elif violation.rule in AIRWAY_RULES and airways:
+        nodes = []
+    return nodes, airways
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,48 +235,39 @@ def check_label(check: Check, i: int, net, volumes=None) -> str:
     if r == "V":
         return f"V[{_node_title(net, v)}: connector {airway_from(net, e, v)}]"
     if r == "X":
-        return f"X[{volume_name(volumes, v, net)} | {volume_name(volumes, v2, net)}]"
+        return f"X[{volume_name(net, volume_ref(volumes, v))} | {volume_name(net, volume_ref(volumes, v2))}]"
     return f"{r}[{i}]"
 
 
-def volume_name(volumes, k: int, net) -> str:
-    """``carriageway 1>2``, ``connector 1-7`` or ``intersection 5`` for volume ``k``."""
-    e = int(volumes.owner_airway[k])
-    if e < 0:
-        return f"intersection {net.node_ids[volumes.owner_node[k]]}"
-    if volumes.side[k] < 0:
-        return f"connector {net.airway_name(e)}"
-    a, b = net.edges[e] if volumes.side[k] == 0 else net.edges[e][::-1]
+def volume_ref(volumes, k: int) -> VolumeRef:
+    """The `VolumeRef` of volume ``k`` of `skydesign.geometry.Volumes`."""
+    return VolumeRef(int(volumes.owner_node[k]), int(volumes.owner_airway[k]), int(volumes.side[k]))
+
+
+def volume_name(net, ref: VolumeRef) -> str:
+    """``carriageway 1>2``, ``connector 1-7`` or ``intersection 5``."""
+    if ref.airway < 0:
+        return f"intersection {net.node_ids[ref.node]}"
+    if ref.side < 0:
+        return f"connector {net.airway_name(ref.airway)}"
+    a, b = _carriageway_ends(net, ref)
     return f"carriageway {net.node_ids[a]}>{net.node_ids[b]}"
 
 
-def _where(check: Check, i: int, net, volumes=None) -> dict:
-    v, e, v2, e2 = int(check.node[i]), int(check.airway[i]), int(check.node2[i]), int(check.airway2[i])
-    r = check.rule
-    if r == "X":
-        return {"volumes": [_volume_where(volumes, v, net), _volume_where(volumes, v2, net)]}
-    if r == "P2":
-        return {"airways": [net.airway_ids(e), net.airway_ids(e2)]}
-    if r == "C2":
-        return {"nodes": [net.node_ids[v], net.node_ids[v2]]}
-    out: dict = {}
-    if v >= 0:
-        out["node"] = net.node_ids[v]
-    if e >= 0 and e2 >= 0:
-        out["airways"] = [net.airway_ids(e), net.airway_ids(e2)]
-    elif e >= 0:
-        out["airway"] = net.airway_ids(e)
-    return out
-
-
-def _volume_where(volumes, k: int, net) -> dict:
-    e = int(volumes.owner_airway[k])
-    if e < 0:
-        return {"intersection": net.node_ids[volumes.owner_node[k]]}
-    if volumes.side[k] < 0:
-        return {"connector": net.airway_ids(e)}
-    a, b = net.edges[e] if volumes.side[k] == 0 else net.edges[e][::-1]
+def volume_where(net, ref: VolumeRef) -> dict:
+    """``{"intersection": id}``, ``{"connector": [u, v]}`` or ``{"carriageway": [from, to]}``."""
+    if ref.airway < 0:
+        return {"intersection": net.node_ids[ref.node]}
+    if ref.side < 0:
+        return {"connector": net.airway_ids(ref.airway)}
+    a, b = _carriageway_ends(net, ref)
     return {"carriageway": [net.node_ids[a], net.node_ids[b]]}
+
+
+def _carriageway_ends(net, ref: VolumeRef):
+    """(from, to) node indices of a carriageway, in its direction."""
+    u, v = net.edges[ref.airway]
+    return (u, v) if ref.side == 0 else (v, u)
 
 
 def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, str]:
@@ -288,7 +334,7 @@ def _message(check: Check, i: int, design: Design, volumes=None) -> tuple[str, s
         return (f"intersection {net.node_ids[v]} is {_fmt(act)} m from airway {net.airway_name(e)}, which does not meet it; more than r_a = {_fmt(req)} m needed",
                 f"move node {net.node_ids[v]} away from the airway, or split the airway at a node there")
     if r == "X":
-        a, b = volume_name(volumes, v, net), volume_name(volumes, v2, net)
+        a, b = volume_name(net, volume_ref(volumes, v)), volume_name(net, volume_ref(volumes, v2))
         fork = _degenerate_fork(design, int(volumes.owner_airway[v]), int(volumes.owner_airway[v2]))
         if fork is not None:
             node, theta = fork
@@ -348,6 +394,16 @@ def _degenerate_fork(design: Design, e: int, e2: int):
     return (node, theta) if P.p3_degenerate(float(req), shorter) else None
 
 
+def _place(check: Check, i: int, volumes=None) -> dict:
+    """The `Violation` fields ``nodes``, ``airways`` (the instance's indices that are set) or, for
+    rule X, ``volumes``."""
+    if check.rule == "X":
+        return {"volumes": (volume_ref(volumes, int(check.node[i])), volume_ref(volumes, int(check.node2[i])))}
+    nodes = tuple(int(x) for x in (check.node[i], check.node2[i]) if x >= 0)
+    airways = tuple(int(x) for x in (check.airway[i], check.airway2[i]) if x >= 0)
+    return {"nodes": nodes, "airways": airways}
+
+
 def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
     """The failed instances of the checks to list (`reported`), worst (largest shortfall) first."""
     out = []
@@ -358,12 +414,12 @@ def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
             out.append(Violation(
                 rule=check.rule,
                 label=check_label(check, i, net, volumes),
-                where=_where(check, i, net, volumes),
                 required=_finite(check.required[i]),
                 actual=_finite(check.actual[i]),
                 quantity=check.quantity,
                 message=what,
                 fix=fix,
+                **_place(check, i, volumes),
             ))
     out.sort(key=lambda v: (-v.shortfall, v.rule, v.label))
     return out

@@ -10,6 +10,7 @@ import json
 import networkx as nx
 import pytest
 
+from skydesign.certify import Violation, VolumeRef
 from skydesign.network import build_network
 from skydesign.params import Params
 from skydesign.pipeline import size_json
@@ -43,8 +44,16 @@ def test_airway_and_node_places_name_the_street_and_its_cross_streets():
     assert pl.airway[e[("C", "D")]] == "Stub at East"  # D is a dead end
     assert pl.node[net.index["C"]] == "at East, Main and Stub"
     assert pl.node[net.index["B"]] == "at Main"
-    assert pl.of({"airway": ["C", "A"]}) == ""  # no such airway
-    assert pl.of({"node": "A", "airway": ["A", "B"]}) == "at Main and West / Main between West and East"
+    def violation(**place):
+        return Violation("C3", "C3[...]", 3.0, 1.0, "clearance", "", "", **place)
+
+    assert pl.of(violation()) == ""  # a violation that names no element
+    assert pl.of(violation(nodes=(net.index["A"],), airways=(e[("A", "B")],))) == "at Main and West / Main between West and East"
+    # rule X: the places of its two volumes' owners, the same street once
+    side = 0 if net.node_ids[net.edges[e[("B", "C")], 0]] == "B" else 1
+    cw = VolumeRef(-1, e[("B", "C")], side)
+    assert pl.of(violation(volumes=(VolumeRef(net.index["C"], -1, -1), cw))) == "at East, Main and Stub / Main between West and East"
+    assert pl.of(violation(volumes=(cw, VolumeRef(-1, e[("A", "B")], 1 - side)))) == "Main between West and East"
     unnamed = nx.relabel_nodes(named_street(), str)
     for _, _, d in unnamed.edges(data=True):
         d.pop("name")

@@ -153,7 +153,7 @@ def test_block_too_short_is_c1_with_length_fix():
     net = from_arrays([(0, 0), (300, 0), (300, 30), (600, 30)], [(0, 1), (1, 2), (2, 3)])
     r = size(net, P)
     c1 = [v for v in r.violations if v.rule == "C1"]
-    assert c1 and c1[0].where == {"airway": ["1", "2"]}
+    assert c1 and c1[0].airways == (1,) and c1[0].where(net) == {"airway": ["1", "2"]}
     assert f"lengthen the airway by {c1[0].required - 30:.3f}".rstrip("0") in c1[0].fix
     assert c1[0].actual == pytest.approx(30.0)
 

@@ -16,6 +16,7 @@ from skydesign.certify import (
     Certificate,
     check_label,
     reported,
+    volume_where,
 )
 from skydesign.export.outcome import worst_exit_code
 from skydesign.io import json_number
@@ -154,26 +155,12 @@ def graphml_lines(text: str) -> dict:
     return out
 
 
-def _places(where: dict) -> list[tuple[str, tuple]]:
-    """The nodes and airways a violation's ``where`` names: ``("node", (id,))``, ``("airway", (u, v))``."""
-    out = []
-
-    def add(key, value):
-        if key in ("node", "intersection"):
-            out.append(("node", (value,)))
-        elif key in ("airway", "connector", "carriageway"):
-            out.append(("airway", tuple(value)))
-        elif key == "nodes":
-            out.extend(("node", (n,)) for n in value)
-        elif key == "airways":
-            out.extend(("airway", tuple(a)) for a in value)
-        elif key == "volumes":
-            for volume in value:
-                for k, v in volume.items():
-                    add(k, v)
-
-    for key, value in where.items():
-        add(key, value)
+def _places(v, net) -> list[tuple[str, tuple]]:
+    """The nodes and airways a violation names, in ids: ``("node", (id,))``, ``("airway", (u, v))``."""
+    out = [("node", (net.node_ids[x],)) for x in v.nodes] + [("airway", tuple(net.airway_ids(e))) for e in v.airways]
+    for ref in v.volumes:
+        (kind, ids), = volume_where(net, ref).items()
+        out.append(("node", (ids,)) if kind == "intersection" else ("airway", tuple(ids)))
     return list(dict.fromkeys(out))
 
 
@@ -198,8 +185,8 @@ def _artifact_uri(path: str) -> dict:
     return {"uri": quote(p.as_posix()), "uriBaseId": "SRCROOT"}
 
 
-def _sarif_result(v, rule_index: dict, artifact: dict, index: int, lines: dict, decides: bool) -> dict:
-    places = _places(v.where)
+def _sarif_result(v, net, rule_index: dict, artifact: dict, index: int, lines: dict, decides: bool) -> dict:
+    places = _places(v, net)
     logical = [{"name": "-".join(ids), "kind": "element", "fullyQualifiedName": f"{kind} {'-'.join(ids)}"} for kind, ids in places]
     physical: dict = {"artifactLocation": {**artifact, "index": index}}
     line = next((lines[(("node",) if kind == "node" else ("edge",)) + ids] for kind, ids in places
@@ -250,8 +237,9 @@ def outcomes_sarif(outcomes, texts: dict | None = None, root: str | None = None)
                               for p in o.problems]
             continue
         lines = graphml_lines(texts[o.path]) if o.path in texts else {}
-        results += [_sarif_result(v, rule_index, artifact, index, lines, True) for v in o.certificate.violations]
-        results += [_sarif_result(v, rule_index, artifact, index, lines, False) for v in o.certificate.paper_violations]
+        net = o.certificate.design.network
+        results += [_sarif_result(v, net, rule_index, artifact, index, lines, True) for v in o.certificate.violations]
+        results += [_sarif_result(v, net, rule_index, artifact, index, lines, False) for v in o.certificate.paper_violations]
     worst = worst_exit_code(outcomes)
     run = {
         "tool": {"driver": {"name": "skydesign", "version": __version__, "semanticVersion": __version__,

@@ -293,53 +293,36 @@ def _node_attrs(network) -> list[dict]:
 
 
 # --------------------------------------------------------------------------- violations
-def _violation_places(violations, network, airway_lines, node_points, inter_polys, cw_polys, conn_polys):
+def _violation_places(violations, airway_lines, node_points, inter_polys, cw_polys, conn_polys):
     """Per violation, the two geometries its place is between (equal for a single place)."""
-    idx = network.index
-    pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(network.edges)}
     empty = shapely.Point()
 
-    def airway_of(ab):
-        if not ab or len(ab) != 2 or ab[0] not in idx or ab[1] not in idx:
-            return None
-        return pairs.get(tuple(sorted((idx[ab[0]], idx[ab[1]]))))
-
-    def volume(vol):
-        if "intersection" in vol and vol["intersection"] in idx:
-            return inter_polys[idx[vol["intersection"]]]
-        if "connector" in vol:
-            e = airway_of(vol["connector"])
-            return empty if e is None else conn_polys.get(e, airway_lines[e])
-        ab = vol.get("carriageway")
-        e = airway_of(ab)
-        if e is None:
-            return empty
-        side = 0 if idx[ab[0]] == network.edges[e, 0] else 1
-        poly = cw_polys[side].get(e)
-        return airway_lines[e] if poly is None or shapely.is_empty(poly) else poly
+    def volume(ref):
+        if ref.airway < 0:
+            return inter_polys[ref.node]
+        if ref.side < 0:
+            return conn_polys.get(ref.airway, airway_lines[ref.airway])
+        poly = cw_polys[ref.side].get(ref.airway)
+        return airway_lines[ref.airway] if poly is None or shapely.is_empty(poly) else poly
 
     first, second = [], []
     for v in violations:
-        where = v.where or {}
-        node = idx.get(where.get("node")) if where.get("node") is not None else None
-        e = airway_of(where.get("airway"))
-        if v.rule == "X" and len(where.get("volumes", ())) == 2:
-            a, b = (volume(x) for x in where["volumes"])
-        elif "nodes" in where and len(where["nodes"]) == 2:
-            a, b = (node_points[idx[n]] if n in idx else empty for n in where["nodes"])
-        elif v.rule == "P2" and len(where.get("airways", ())) == 2:
-            ea, eb = (airway_of(ab) for ab in where["airways"])
-            a = empty if ea is None else airway_lines[ea]
-            b = empty if eb is None else airway_lines[eb]
+        node = v.nodes[0] if len(v.nodes) == 1 else None
+        e = v.airways[0] if len(v.airways) == 1 else None
+        if v.rule == "X" and len(v.volumes) == 2:
+            a, b = (volume(x) for x in v.volumes)
+        elif len(v.nodes) == 2:
+            a, b = (node_points[x] for x in v.nodes)
+        elif v.rule == "P2" and len(v.airways) == 2:
+            a, b = (airway_lines[x] for x in v.airways)
         elif v.rule == "C3" and node is not None and e is not None:
             a, b = node_points[node], airway_lines[e]
         elif node is not None:
             a = b = node_points[node]
         elif e is not None:
             a = b = airway_lines[e]
-        elif where.get("airways"):
-            ea = airway_of(where["airways"][0])
-            a = b = empty if ea is None else airway_lines[ea]
+        elif v.airways:
+            a = b = airway_lines[v.airways[0]]
         else:
             a = b = empty
         first.append(a)
@@ -389,19 +372,10 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
         causes = causes + list(certificate_allows(certificate, paper=True).causes)
     fails_node = np.zeros(n, dtype=bool)
     fails_airway = np.zeros(m, dtype=bool)
-    pairs = {(int(min(a, b)), int(max(a, b))): e for e, (a, b) in enumerate(net.edges)}
     for v in violations:
-        where = v.where or {}
-        names = [where.get("node")] + list(where.get("nodes", ())) + [x.get("intersection") for x in where.get("volumes", ())]
-        for name in names:
-            if name in net.index:
-                fails_node[net.index[name]] = True
-        ways = [where.get("airway")] + list(where.get("airways", ())) + [x.get("carriageway") or x.get("connector") for x in where.get("volumes", ())]
-        for ab in ways:
-            if ab and len(ab) == 2 and ab[0] in net.index and ab[1] in net.index:
-                e = pairs.get(tuple(sorted((net.index[ab[0]], net.index[ab[1]]))))
-                if e is not None:
-                    fails_airway[e] = True
+        nodes, airways = v.elements()
+        fails_node[nodes] = True
+        fails_airway[airways] = True
     edge_attrs = _edge_attrs(net)
     node_attrs = _node_attrs(net)
 
@@ -476,7 +450,7 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
     if all_v:
         cw_by_airway = [dict(zip(level.tolist(), polys)) for polys in cw]
         conn_by_airway = dict(zip(vert.tolist(), conn))
-        places = _violation_places(all_v, net, lines, points, inter, cw_by_airway, conn_by_airway)
+        places = _violation_places(all_v, lines, points, inter, cw_by_airway, conn_by_airway)
         from skydesign.sizing.diagnosis import CAUSE_TITLES
 
         def num(x):

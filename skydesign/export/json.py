@@ -120,7 +120,7 @@ def violation_dicts(violations, network) -> list[dict]:
     if not violations:
         return []
     where = places(network)
-    return [{**v.to_dict(), "place": where.of(v.where)} for v in violations]
+    return [{**v.to_dict(network), "place": where.of(v)} for v in violations]
 
 
 def _counts_by_rule(checks) -> dict:

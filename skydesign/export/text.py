@@ -26,7 +26,7 @@ def violations_text(violations, limit: int = 20, indent: str = "  ", network=Non
     where = places(network) if network is not None and violations else None
     for v in violations[:limit]:
         short = "" if v.required is None or v.actual is None else f" (short by {v.required - v.actual:.3g} m)"
-        place = where.of(v.where) if where is not None else ""
+        place = where.of(v) if where is not None else ""
         lines.append(f"{indent}{v.label}{f' ({place})' if place else ''}: {v.message}{short}")
         if v.fix:
             lines.append(f"{indent}  fix: {v.fix}")

@@ -26,35 +26,12 @@ class Places:
 
     airway: tuple
     node: tuple
-    pairs: dict
 
-    def of(self, where: dict) -> str:
-        """The place of a violation's ``where`` (node ids, airways as id pairs, exact volumes)."""
-        out: list[str] = []
-        where = where or {}
-        if "node" in where:
-            out.append(self._node(where["node"]))
-        out += [self._node(n) for n in where.get("nodes", ())]
-        if "airway" in where:
-            out.append(self._airway(where["airway"]))
-        out += [self._airway(ab) for ab in where.get("airways", ())]
-        for vol in where.get("volumes", ()):
-            if "intersection" in vol:
-                out.append(self._node(vol["intersection"]))
-            for key in ("carriageway", "connector"):
-                if key in vol:
-                    out.append(self._airway(vol[key]))
+    def of(self, violation) -> str:
+        """The place of a `skydesign.certify.Violation`: its nodes, airways and volumes' owners."""
+        out = [self.node[v] for v in violation.nodes] + [self.airway[e] for e in violation.airways]
+        out += [self.node[x.node] if x.airway < 0 else self.airway[x.airway] for x in violation.volumes]
         return " / ".join(dict.fromkeys(p for p in out if p))
-
-    def _node(self, node_id) -> str:
-        i = self.pairs.get(("node", str(node_id)))
-        return self.node[i] if i is not None else ""
-
-    def _airway(self, ab) -> str:
-        if not ab or len(ab) != 2:
-            return ""
-        e = self.pairs.get(tuple(sorted(map(str, ab))))
-        return self.airway[e] if e is not None else ""
 
 
 def _names(value: str) -> list[str]:
@@ -105,10 +82,7 @@ def _street_places(network) -> Places:
             continue
         airway_place.append(_between(s, [[x for x in node_names[v] if x != s] for v in dict.fromkeys(ends.get(int(run[e]), []))]))
     node_place = [_junction(x) for x in node_names]
-    ids = [str(x) for x in network.node_ids]
-    pairs: dict = {tuple(sorted((ids[u], ids[v]))): e for e, (u, v) in enumerate(network.edges)}
-    pairs.update({("node", nid): i for i, nid in enumerate(ids)})
-    return Places(airway=tuple(airway_place), node=tuple(node_place), pairs=pairs)
+    return Places(airway=tuple(airway_place), node=tuple(node_place))
 
 
 def _between(street: str, others: list) -> str:

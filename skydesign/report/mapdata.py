@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from skydesign.certify import painted_elements
+
 #: Colours by rule (intersections: P3, C4, T, V; airways: P1, P4) and by status. Shared with the legend.
 RULE_COLOURS = {
     "P1": "#5b8fc7",
@@ -24,10 +26,6 @@ RULE_COLOURS = {
 PASS_COLOUR = "#5f9e7c"
 FAIL_COLOUR = "#d62839"
 
-#: Rules whose failure is about the node's radius / the airway's strip alone.
-NODE_RULES = ("P3", "C4", "T", "V")
-AIRWAY_RULES = ("P1", "P4")
-
 
 def precision_digits(r_a: float) -> int:
     """Decimals that keep a thousandth of ``r_a`` (at least millimetres for r_a of a few metres)."""
@@ -38,49 +36,6 @@ def _round(values, digits: int) -> list:
     arr = np.round(np.asarray(values, dtype=float), digits)
     out = arr.tolist()
     return [None if (isinstance(v, float) and not math.isfinite(v)) else (int(v) if float(v).is_integer() else v) for v in out]
-
-
-def airway_index(network) -> dict:
-    """(node index, node index) sorted -> airway index."""
-    return {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(network.edges)}
-
-
-def violation_elements(violation, network, pairs: dict) -> tuple[list, list]:
-    """Node and airway indices a violation is about (the ones to paint red)."""
-    where = violation.where or {}
-    idx = network.index
-    nodes, airways = [], []
-
-    def node(n):
-        if n in idx:
-            nodes.append(idx[n])
-
-    def airway(ab):
-        if ab and len(ab) == 2 and ab[0] in idx and ab[1] in idx:
-            a, b = idx[ab[0]], idx[ab[1]]
-            e = pairs.get((min(a, b), max(a, b)))
-            if e is not None:
-                airways.append(e)
-
-    if "node" in where:
-        node(where["node"])
-    for n in where.get("nodes", ()):
-        node(n)
-    if "airway" in where:
-        airway(where["airway"])
-    for ab in where.get("airways", ()):
-        airway(ab)
-    for vol in where.get("volumes", ()):
-        if "intersection" in vol:
-            node(vol["intersection"])
-        for key in ("carriageway", "connector"):
-            if key in vol:
-                airway(vol[key])
-    if violation.rule in NODE_RULES and nodes:
-        airways = []
-    elif violation.rule in AIRWAY_RULES and airways:
-        nodes = []
-    return nodes, airways
 
 
 def focus_of(nodes: list, airways: list, design) -> tuple[float, float, float] | None:
@@ -126,11 +81,10 @@ def map_data(design, node_binding, airway_binding, violations) -> dict:
     """The arrays the canvas draws: nodes, airways, their colours by rule and by pass/fail."""
     net = design.network
     digits = precision_digits(design.params.r_a)
-    pairs = airway_index(net)
     bad_nodes = np.zeros(net.n_nodes, dtype=bool)
     bad_airways = np.zeros(net.n_airways, dtype=bool)
     for v in violations:
-        nodes, airways = violation_elements(v, net, pairs)
+        nodes, airways = painted_elements(v)
         bad_nodes[nodes] = True
         bad_airways[airways] = True
     rules = sorted({str(b or "") for b in node_binding} | {str(b or "") for b in airway_binding})

@@ -23,7 +23,7 @@ from jinja2 import Environment, PackageLoader, StrictUndefined
 from markupsafe import Markup
 
 from skydesign import __version__
-from skydesign.certify import airway_requirements, node_requirements
+from skydesign.certify import airway_requirements, node_requirements, painted_elements
 from skydesign.export import airway_rows, node_rows
 from skydesign.io import json_number, write_text_atomic
 from skydesign.pipeline import short_simulation
@@ -156,11 +156,9 @@ def _place(label: str) -> str:
 
 
 def _violation_rows(violations, design) -> list[dict]:
-    net = design.network
-    pairs = mapdata.airway_index(net)
     out = []
     for v in violations[:MAX_TABLE_ROWS]:
-        nodes, airways = mapdata.violation_elements(v, net, pairs)
+        nodes, airways = painted_elements(v)
         focus = mapdata.focus_of(nodes, airways, design)
         short = None if v.required is None or v.actual is None else v.required - v.actual
         out.append({
@@ -460,12 +458,11 @@ def allows_context(result) -> dict:
     a = ob.city_allows(result)
     d = result.design
     net = d.network
-    pairs = mapdata.airway_index(net)
     angles = ob.min_angles_deg(net)
     groups = []
     for g in a.groups:
         k = a.causes.index(g.cause)
-        nodes, airways = mapdata.violation_elements(a.violations[k], net, pairs)
+        nodes, airways = painted_elements(a.violations[k])
         names = ob._names(a, g)
         sharpest = ""
         if len(g.acute_nodes) and np.isfinite(angles[g.acute_nodes]).any():

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign import propositions as P
-from skydesign.certify import check_label, reported
+from skydesign.certify import check_label, painted_elements, reported
 from skydesign.geometry import airway_z_range, interval_gap, point_segment_distance, prism_clearance
 from skydesign.io import json_number
 from skydesign.network import TERMINATION
@@ -318,36 +318,6 @@ def _rescued(design, checks, r_IS_cf, r_IT_cf) -> set:
     return out
 
 
-def _elements(violation, net, pairs: dict) -> tuple[list, list]:
-    """Node and airway indices a violation is about (as the report map paints them)."""
-    where = violation.where or {}
-    idx = net.index
-    nodes, airways = [], []
-
-    def airway(ab):
-        if ab and len(ab) == 2 and ab[0] in idx and ab[1] in idx:
-            e = pairs.get(tuple(sorted((idx[ab[0]], idx[ab[1]]))))
-            if e is not None:
-                airways.append(e)
-
-    if where.get("node") in idx:
-        nodes.append(idx[where["node"]])
-    nodes += [idx[n] for n in where.get("nodes", ()) if n in idx]
-    airway(where.get("airway"))
-    for ab in where.get("airways", ()):
-        airway(ab)
-    for vol in where.get("volumes", ()):
-        if vol.get("intersection") in idx:
-            nodes.append(idx[vol["intersection"]])
-        for key in ("carriageway", "connector"):
-            airway(vol.get(key))
-    if violation.rule in ("P3", "C4", "T", "V") and nodes:
-        airways = []
-    elif violation.rule in ("P1", "P4") and airways:
-        nodes = []
-    return nodes, airways
-
-
 def _neighbours(net) -> list:
     """Per node, the set of nodes one airway away."""
     out = [set() for _ in range(net.n_nodes)]
@@ -386,14 +356,11 @@ def _along_short_block(violation, nodes, airways, net, pairs, neighbours, short:
 
 def _x_cause(violation, net, pairs) -> str:
     """The cause of an exact-clearance failure, from what its two volumes are."""
-    vols = violation.where.get("volumes", [])
-    idx = net.index
-    inter = [v["intersection"] for v in vols if "intersection" in v]
-    ways = [v.get("carriageway") or v.get("connector") for v in vols if "intersection" not in v]
+    inter = [x.node for x in violation.volumes if x.airway < 0]
+    ways = [x.airway for x in violation.volumes if x.airway >= 0]
     if len(inter) == 2:
-        a, b = idx.get(inter[0]), idx.get(inter[1])
-        return "short_block" if a is not None and b is not None and tuple(sorted((a, b))) in pairs else "too_close"
-    if len(ways) == 2 and all(ways) and set(ways[0]) & set(ways[1]):
+        return "short_block" if tuple(sorted(inter)) in pairs else "too_close"
+    if len(ways) == 2 and set(net.edges[ways[0]].tolist()) & set(net.edges[ways[1]].tolist()):
         return "acute_fork"
     return "too_close"
 
@@ -439,8 +406,7 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
         r_IS_cf, r_IT_cf = opened_radii(design)
         rescued = _rescued(design, checks, r_IS_cf, r_IT_cf)
         shrank = r_IT_cf < design.r_IT * (1.0 - 1e-12)
-    short = {pairs.get(tuple(sorted(net.index[x] for x in v.where["airway"])))
-             for v in violations if v.rule == "C1" and v.label not in rescued and "airway" in v.where}
+    short = {v.airways[0] for v in violations if v.rule == "C1" and v.label not in rescued and v.airways}
     neighbours = _neighbours(net) if violations else []
     causes = []
     acc: dict = {c: {"rules": {}, "n": 0, "airways": set(), "nodes": set(), "acute": set(), "worst": None} for c in CAUSES}
@@ -448,7 +414,7 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
     node_cause = np.full(net.n_nodes, "", dtype=object)
     rank = {c: i for i, c in enumerate(CAUSES)}
     for v in violations:
-        nodes, airways = _elements(v, net, pairs)
+        nodes, airways = painted_elements(v)
         if v.label in rescued:
             cause = "acute_fork"
         elif _along_short_block(v, nodes, airways, net, pairs, neighbours, short):
@@ -573,12 +539,11 @@ def _needs(allows: CityAllows, g: CauseGroup) -> dict:
     net = allows.design.network
     xy = net.xyz[:, :2]
     deg = net.degree
-    pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(net.edges)}
     needs: dict = {flag: {} for flag in PREPARE_SETTINGS}
     for v, cause in zip(allows.violations, allows.causes):
         if cause != g.cause:
             continue
-        nodes, airways = _elements(v, net, pairs)
+        nodes, airways = painted_elements(v)
         if v.rule == "C1" and airways:
             e = airways[0]
             a, b = net.edges[e]
@@ -720,7 +685,7 @@ def summary_lines(allows: CityAllows, indent: str = "  ") -> list[str]:
     for g in allows.groups:
         lines.append(f"{indent}  {group_sentence(allows, g)}")
         worst = next(v for v in allows.violations if v.label == g.worst_label)
-        place = places.of(worst.where)
+        place = places.of(worst)
         lines.append(f"{indent}    worst: {g.worst_label}" + (f" ({place})" if place else ""))
         lines += [f"{indent}    prepare: {a.sentence()}" for a in advice if a.cause == g.cause]
     return lines

@@ -69,14 +69,9 @@ def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Cert
     from dataclasses import replace
 
     cap = capacity(network, params)
-    index = network.index
-    edge_of = {tuple(sorted((int(u), int(v)))): e for e, (u, v) in enumerate(network.edges)}
     out = []
     for v in cert.violations:
-        airways = [v.where["airway"]] if "airway" in v.where else v.where.get("airways", [])
-        limits = [cap.per_airway[edge_of[tuple(sorted((index[a], index[b])))]] for a, b in airways]
-        nodes = [v.where["node"]] if "node" in v.where else v.where.get("nodes", [])
-        limits += [cap.per_node[index[n]] for n in nodes]
+        limits = [cap.per_airway[e] for e in v.airways] + [cap.per_node[x] for x in v.nodes]
         if limits and v.rule in ("C1", "C2", "C3", "P2"):
             widest = min(limits)
             hint = (f"; the widest carriageway that passes here is r_AW = {widest:.3g} m" if widest > 0
