@@ -56,7 +56,7 @@ def _street_places(network) -> Places:
     m, n = network.n_airways, network.n_nodes
     names = [_names(x) for x in airway_attribute(network, "name")]
     if not any(names):
-        return Places(airway=("",) * m, node=("",) * n, pairs={})
+        return Places(airway=("",) * m, node=("",) * n)
     street = [x[0] if x else "" for x in names]
     he = network.half_edges
     at_node: list[list[int]] = [he.airway[he.start[v]:he.start[v + 1]].tolist() for v in range(n)]
