@@ -128,6 +128,8 @@ STAR_DEGREE = 24
 #: amount plus `STAR_SLACK_M`, so that rounding never drops a pair the exact filter would keep.
 STAR_SLACK_RAD = 1e-9
 STAR_SLACK_M = 1e-6
+#: Stride between stars in `Stars.key` (more than an azimuth plus a window, 3π).
+_KEY_STRIDE = 16.0
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,11 @@ class Stars:
     @property
     def size(self) -> np.ndarray:
         return np.diff(self.start)
+
+    @cached_property
+    def key(self) -> np.ndarray:
+        """One increasing key over every star's members: ``star * _KEY_STRIDE + azimuth + π``."""
+        return self.owner[self.member] * _KEY_STRIDE + (self.azimuth + np.pi)
 
     def boxes(self, lo: np.ndarray, hi: np.ndarray, grow: np.ndarray):
         """(lo, hi, grow) per star: the bounding box of its airways' boxes and their largest margin."""
@@ -217,16 +224,15 @@ def _star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, r
         (q[~inside], lo[~inside], np.minimum(hi[~inside], np.pi)),
         (q[wraps], np.full(int(wraps.sum()), -np.pi), hi[wraps] - 2 * np.pi),
     ]
-    key = stars.owner[stars.member] * 8.0 + (stars.azimuth + np.pi)  # one sorted key over all stars (2π < 8)
     qs = np.concatenate([r[0] for r in ranges])
     x = np.concatenate([r[1] for r in ranges])
     y = np.concatenate([r[2] for r in ranges])
-    base = star[qs] * 8.0 + np.pi
-    return qs, np.searchsorted(key, base + x, side="left"), np.searchsorted(key, base + y, side="right")
+    base = star[qs] * _KEY_STRIDE + np.pi
+    return qs, np.searchsorted(stars.key, base + x, side="left"), np.searchsorted(stars.key, base + y, side="right")
 
 
 def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,
-              node_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              node_xy: np.ndarray, skip=None) -> tuple[np.ndarray, np.ndarray]:
     """(query, airway) pairs: for each query ``q``, the airways of star ``star[q]`` whose centre lines
     may come within ``radius[q]`` of the segment ``[a[q], b[q]]`` (a point when ``a = b``); ``node_xy``
     the positions of the network's nodes.
@@ -237,6 +243,8 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
     the distance from ``o`` to the stadium. Those two tests are all that is computed: O(log d) per
     query and O(1) per airway found, never the d (d - 1) / 2 pairs of a star of d airways. Angles
     are widened by `STAR_SLACK_RAD` and radii by `STAR_SLACK_M` (and 1e-9 relative) against rounding.
+    ``skip`` (two arrays of member positions per query, or None) leaves out the positions
+    ``skip[0][q] <= p < skip[1][q]`` (a `star_bundles` run the query belongs to).
     """
     if not len(star):
         e = np.zeros(0, dtype=np.int64)
@@ -244,12 +252,43 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
     radius = np.asarray(radius, dtype=float) * (1.0 + 1e-9) + STAR_SLACK_M
     hub_xy = node_xy[stars.centre[star]]
     qs, first, last = _star_ranges(stars, star, a, b, radius, hub_xy)
-    count = last - first
+    if skip is not None:  # each range less the skipped run: the part before it and the part after it
+        s0, s1 = skip[0][qs], skip[1][qs]
+        qs = np.concatenate([qs, qs])
+        first, last = np.concatenate([first, np.maximum(first, s1)]), np.concatenate([np.minimum(last, s0), last])
+    count = np.maximum(last - first, 0)
     q = np.repeat(qs, count)
     pos = np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
     reach = point_segment_distance(hub_xy[q], a[q], b[q]) - radius[q]
     keep = stars.length_m[pos] >= reach
     return q[keep], stars.member[pos[keep]]
+
+
+def star_bundles(stars: Stars, close: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per member position ``p``, the run ``[first, end)`` of positions it belongs to: consecutive
+    members of one star (not wrapping past its last) each ``close`` (a mask over positions) to the next."""
+    q = len(stars.member)
+    last = np.zeros(q, dtype=bool)
+    last[stars.start[1:] - 1] = True
+    link = close & ~last  # p joined to p + 1
+    new = np.ones(q, dtype=bool)
+    new[1:] = ~link[:-1]
+    run = np.cumsum(new) - 1
+    head = np.flatnonzero(new)
+    end = np.append(head[1:], q)
+    return head[run], end[run]
+
+
+def member_position(stars: Stars, network, star: np.ndarray, node: np.ndarray) -> np.ndarray:
+    """Position of the airway from the hub of ``star`` to ``node`` among the star's members (-1: none)."""
+    e = stars.member
+    far = np.where(network.edges[e, 0] == stars.centre[stars.owner[e]], network.edges[e, 1], network.edges[e, 0])
+    key = stars.owner[e] * np.int64(network.n_nodes) + far
+    order = np.argsort(key, kind="stable")
+    want = star * np.int64(network.n_nodes) + node
+    at = np.minimum(np.searchsorted(key[order], want), len(key) - 1) if len(key) else np.zeros(len(want), dtype=np.int64)
+    found = (len(key) > 0) & (key[order][at] == want) if len(key) else np.zeros(len(want), dtype=bool)
+    return np.where(found, order[at], -1)
 
 
 def _shares_node(edges: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -295,12 +334,14 @@ def airway_pairs_near(network, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return i[order], j[order]
 
 
-def node_airway_pairs_near(network, node_grow: np.ndarray, airway_grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def node_airway_pairs_near(network, node_grow: np.ndarray, airway_grow: np.ndarray, bundled=None) -> tuple[np.ndarray, np.ndarray]:
     """(node, airway) pairs, the airway not ending at the node, sorted: a superset of those whose
     horizontal distance (node to centre line) is at most ``node_grow_v + airway_grow_e``.
 
     Free airways by grown bounding boxes (an STRtree); a node near a star's box finds the star's
     airways near it by `star_hits` (the star's own hub is skipped: every airway of the star ends there).
+    ``bundled(stars)``, when given, is a mask over the stars' member positions (each linked to the
+    next, `star_bundles`): the far end of a bundled airway is not paired with the airways of its run.
     """
     xy = network.xyz[:, :2]
     a, b = xy[network.edges[:, 0]], xy[network.edges[:, 1]]
@@ -314,7 +355,12 @@ def node_airway_pairs_near(network, node_grow: np.ndarray, airway_grow: np.ndarr
         v, s = grown_box_pairs(xy, xy, node_grow, s_lo, s_hi, s_grow)
         keep = stars.centre[s] != v
         v, s = v[keep], s[keep]
-        q, e = star_hits(stars, s, xy[v], xy[v], node_grow[v] + s_grow[s], xy)
+        skip = None
+        if bundled is not None:
+            head, end = star_bundles(stars, bundled(stars))
+            own = member_position(stars, network, s, v)
+            skip = (np.where(own >= 0, head[own], 0), np.where(own >= 0, end[own], 0))
+        q, e = star_hits(stars, s, xy[v], xy[v], node_grow[v] + s_grow[s], xy, skip)
         nodes.append(v[q])
         airways.append(e)
     v, e = np.concatenate(nodes), np.concatenate(airways)
@@ -673,24 +719,193 @@ def footprint_distance(vol: Prisms, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return np.maximum(out, 0.0)
 
 
-def exact_clearances(design: Design, within: float | None = None) -> Clearances:
-    """Exact distances between every foreign pair of volumes closer than ``within`` (default 2 r_a).
+#: At a star, the carriageways of each airway are measured against those of its next this many airways
+#: counter-clockwise; the other pairs only where `_star_windows` cannot rule them out.
+STAR_NEIGHBOURS = 4
 
-    Candidate pairs come from an STRtree of the footprints' bounding boxes, each grown by ``within``;
-    pairs whose vertical gap alone exceeds ``within`` are dropped before any distance is computed.
+
+def star_neighbour_pairs(stars: Stars, per_side: int):
+    """(position, position) of each star airway with its next ``per_side`` counter-clockwise (every
+    pair once), and per star the least azimuth span of ``per_side + 1`` consecutive gaps (inf where
+    every pair is listed): a lower bound of the angle between two airways not listed."""
+    q = len(stars.member)
+    s = stars.owner[stars.member]
+    first, d = stars.start[s], stars.size[s]
+    pos = np.arange(q) - first
+    a, b = [], []
+    for o in range(1, per_side + 1):
+        keep = (o < d) & ((2 * o < d) | ((2 * o == d) & (pos < o)))
+        a.append(np.flatnonzero(keep))
+        b.append((first + (pos + o) % d)[keep])
+    span = np.full(len(stars.centre), np.inf)
+    wide = 2 * per_side < d
+    nxt = first + (pos + per_side + 1) % d
+    gap = stars.azimuth[nxt] - stars.azimuth + np.where(pos + per_side + 1 >= d, 2 * np.pi, 0.0)
+    np.minimum.at(span, s[wide], gap[wide])
+    return np.concatenate(a), np.concatenate(b), span
+
+
+def star_window_pairs(stars: Stars, sel: np.ndarray, window: np.ndarray, skip: int):
+    """(position, position) of every pair of airways of the stars ``sel`` at most ``window[s]`` apart in
+    azimuth, but for the ``skip`` next counter-clockwise of each (listed by `star_neighbour_pairs`)."""
+    is_sel = np.zeros(len(stars.centre), dtype=bool)
+    is_sel[sel] = True
+    at = np.flatnonzero(is_sel[stars.owner[stars.member]])
+    s = stars.owner[stars.member[at]]
+    first, d = stars.start[s], stars.size[s]
+    wide = np.minimum(window[s], np.pi) + STAR_SLACK_RAD
+    end = stars.key[at] + wide  # members up to az + wide, then those past 2π
+    ahead = np.searchsorted(stars.key, end, side="right") - at - 1
+    ahead = np.minimum(ahead, stars.start[s + 1] - at - 1)
+    wrap = np.searchsorted(stars.key, end - 2 * np.pi, side="right") - first
+    count = np.minimum(ahead + np.maximum(wrap, 0), d - 1)
+    count = np.minimum(np.where(window[s] >= np.pi, d - 1, count), d - 1 - skip) - skip  # listed either way
+    count = np.maximum(count, 0)
+    p = np.repeat(at, count)
+    o = skip + 1 + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    fs, ds = np.repeat(first, count), np.repeat(d, count)
+    b = fs + (p - fs + o) % ds
+    pairs = np.unique(np.stack([np.minimum(p, b), np.maximum(p, b)], axis=1), axis=0)
+    return pairs[:, 0], pairs[:, 1]
+
+
+def _star_windows(stars: Stars, design: Design, within: float) -> np.ndarray:
+    """Per star, the largest azimuth difference at which two of its airways' carriageways can be
+    within ``within`` of each other (π or more: any).
+
+    Outside its hub's cylinder a carriageway's footprint lies at least ``r' = r_IT cos(ARC_STEP_RAD / 2)``
+    from the hub (the cut is by inscribed chords) and within ``w`` of its centre line, on the far side of
+    the hub (``s >= 0``): at azimuths within ``β = asin(w / r')`` of the airway's. Two airways ``θ``
+    apart have footprints in sectors ``α = θ - β_i - β_k`` apart, and two points at least ``r'`` from
+    the hub whose azimuths differ by ``α <= π`` are at least ``2 r' sin(α / 2)`` apart. They can be
+    within ``within`` only if ``θ <= 2 β_max + 2 asin(within / (2 r'))``.
     """
-    within = 2.0 * design.params.r_a if within is None else float(within)
-    vol = volumes(design)
-    box = _envelopes(vol)
-    empty = np.isnan(box[:, 0]) | (vol.z_hi < vol.z_lo)
-    live = np.flatnonzero(~empty)
-    lo, hi = box[live, :2], box[live, 2:]
-    qi, qj = box_pairs(lo, hi, lo, hi, within, same=True)
-    i, j = live[qi], live[qj]
+    r = design.r_IT[stars.centre] * np.cos(ARC_STEP_RAD / 2.0)
+    w_max = np.zeros(len(stars.centre))
+    np.maximum.at(w_max, stars.owner[stars.member], design.w[stars.member])
+    safe = np.maximum(r, 1e-300)
+    window = 2 * np.arcsin(np.clip(w_max / safe, 0.0, 1.0)) + 2 * np.arcsin(np.clip(within / (2 * safe), 0.0, 1.0))
+    return np.where(r > 0, window, np.inf)
+
+
+def _strips_of(design: Design) -> np.ndarray:
+    """(m, 2) the volume indices of each level airway's right and left carriageways (-1: vertical)."""
+    level = np.flatnonzero(~design.network.vertical)
+    out = np.full((design.network.n_airways, 2), -1, dtype=np.int64)
+    out[level, 0] = np.arange(len(level))
+    out[level, 1] = len(level) + np.arange(len(level))
+    return out
+
+
+def _airway_strip_pairs(strips: np.ndarray, i: np.ndarray, k: np.ndarray):
+    """The four carriageway pairs of each airway pair (i, k)."""
+    a = np.concatenate([strips[i, x] for x in (0, 0, 1, 1)])
+    b = np.concatenate([strips[k, y] for y in (0, 1, 0, 1)])
+    return a, b
+
+
+def _star_candidates(design: Design, vol: Prisms, box: np.ndarray, live: np.ndarray, stars: Stars, within: float,
+                     failed: np.ndarray):
+    """Volume pairs between a star's carriageways and the free volumes or another star's (`star_hits`).
+
+    ``failed`` (a mask over member positions: the carriageways of the airway there and the next are
+    within ``r_a``) links runs (`star_bundles`); the intersection at the far end of an airway of a run
+    is not paired with the carriageways of the run: X fails in the run already.
+    """
+    net = design.network
+    xy = net.xyz[:, :2]
+    a, b = xy[net.edges[:, 0]], xy[net.edges[:, 1]]
+    strips = _strips_of(design)
+    w = design.w
+    s_lo, s_hi, s_w = stars.boxes(np.minimum(a, b), np.maximum(a, b), w)
+    free = np.flatnonzero(live & ~_in_star(vol, stars))
+    s, f = grown_box_pairs(s_lo, s_hi, s_w + within, box[free, :2], box[free, 2:], np.zeros(len(free)))
+    f = free[f]
+    e = vol.owner_airway[f]
+    strip = ~vol.is_disk[f]
+    qa = np.where(strip[:, None], a[np.maximum(e, 0)], vol.centre_xy[f])
+    qb = np.where(strip[:, None], b[np.maximum(e, 0)], vol.centre_xy[f])
+    reach = np.where(strip, w[np.maximum(e, 0)], vol.radius[f])
+    head, end = star_bundles(stars, failed)
+    own = np.where(vol.owner_node[f] >= 0, member_position(stars, net, s, np.maximum(vol.owner_node[f], 0)), -1)
+    skip = (np.where(own >= 0, head[np.maximum(own, 0)], 0), np.where(own >= 0, end[np.maximum(own, 0)], 0))
+    q, hit = star_hits(stars, s, qa, qb, reach + s_w[s] + within, xy, skip)
+    out_a = [np.concatenate([f[q], f[q]])]
+    out_b = [np.concatenate([strips[hit, 0], strips[hit, 1]])]
+    s1, s2 = grown_box_pairs(s_lo, s_hi, s_w + within / 2.0, None, None, None, same=True)
+    small = np.where(stars.size[s1] <= stars.size[s2], s1, s2)
+    large = np.where(stars.size[s1] <= stars.size[s2], s2, s1)
+    count = stars.size[small]
+    pos = np.repeat(stars.start[small], count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    k = stars.member[pos]
+    large = np.repeat(large, count)
+    q, hit = star_hits(stars, large, a[k], b[k], w[k] + s_w[large] + within, xy)
+    pa, pb = _airway_strip_pairs(strips, hit, k[q])
+    out_a.append(pa)
+    out_b.append(pb)
+    return np.concatenate(out_a), np.concatenate(out_b)
+
+
+def _in_star(vol: Prisms, stars: Stars) -> np.ndarray:
+    """Mask of the carriageways of star airways."""
+    e = vol.owner_airway
+    return (e >= 0) & (vol.side >= 0) & (stars.owner[np.maximum(e, 0)] >= 0)
+
+
+def _measure(design: Design, vol: Prisms, live: np.ndarray, i: np.ndarray, j: np.ndarray, within: float):
+    """(i, j, clearance) of the live foreign pairs among (i, j) closer than ``within``."""
+    ok = (i >= 0) & (j >= 0)
+    i, j = i[ok], j[ok]
+    ok = live[i] & live[j]
+    i, j = i[ok], j[ok]
     gap = interval_gap(vol.z_lo[i], vol.z_hi[i], vol.z_lo[j], vol.z_hi[j])
     keep = (gap <= within) & _foreign(vol, design.network, i, j)
     i, j, gap = i[keep], j[keep], gap[keep]
     d2 = footprint_distance(vol, i, j)
     keep = d2 <= within
-    i, j = i[keep], j[keep]
-    return Clearances(a=i, b=j, clearance=prism_clearance(d2[keep], gap[keep]), volumes=vol, within=within)
+    return i[keep], j[keep], prism_clearance(d2[keep], gap[keep])
+
+
+def exact_clearances(design: Design, within: float | None = None) -> Clearances:
+    """Exact distances between every foreign pair of volumes closer than ``within`` (default 2 r_a).
+
+    Candidate pairs come from an STRtree of the footprints' bounding boxes, each grown by ``within``;
+    pairs whose vertical gap alone exceeds ``within`` are dropped before any distance is computed.
+    The carriageways of a star (`airway_stars`) are found by azimuth from its hub instead
+    (`star_hits`); within one star, each airway's against its `STAR_NEIGHBOURS` next ones, and the
+    other pairs that `_star_windows` cannot rule out, unless a listed pair of that star is already
+    within ``r_a`` (X fails there: the hub is reported, and the rest of its pairs are not measured);
+    nor are the intersections at the far ends of a run of airways whose carriageways are within
+    ``r_a`` of the next one's (coincident airways) paired with the run's carriageways.
+    """
+    within = 2.0 * design.params.r_a if within is None else float(within)
+    vol = volumes(design)
+    box = _envelopes(vol)
+    live = ~(np.isnan(box[:, 0]) | (vol.z_hi < vol.z_lo))
+    stars = airway_stars(design.network)
+    plain = np.flatnonzero(live & ~_in_star(vol, stars))
+    qi, qj = box_pairs(box[plain, :2], box[plain, 2:], box[plain, :2], box[plain, 2:], within, same=True)
+    i, j, c = _measure(design, vol, live, plain[qi], plain[qj], within)
+    if not len(stars.centre):
+        return Clearances(a=i, b=j, clearance=c, volumes=vol, within=within)
+    strips = _strips_of(design)
+    pa, pb, span = star_neighbour_pairs(stars, STAR_NEIGHBOURS)
+    na, nb = _airway_strip_pairs(strips, stars.member[pa], stars.member[pb])
+    listed = _measure(design, vol, live, na, nb, within)
+    near = listed[2] <= design.params.r_a
+    fails = np.zeros(len(stars.centre), dtype=bool)
+    fails[stars.owner[vol.owner_airway[listed[0][near]]]] = True
+    position = np.full(design.network.n_airways, -1, dtype=np.int64)
+    position[stars.member] = np.arange(len(stars.member))
+    x, y = position[vol.owner_airway[listed[0][near]]], position[vol.owner_airway[listed[1][near]]]
+    failed = np.zeros(len(stars.member), dtype=bool)
+    failed[np.minimum(x, y)[np.abs(x - y) == 1]] = True  # the pair (p, p + 1) is within r_a
+    si, sj = _star_candidates(design, vol, box, live, stars, within, failed)
+    out = [(i, j, c), _measure(design, vol, live, si, sj, within), listed]
+    window = _star_windows(stars, design, within)
+    open_ = np.flatnonzero((span <= window) & ~fails)
+    if len(open_):
+        wa, wb = star_window_pairs(stars, open_, window, STAR_NEIGHBOURS)
+        out.append(_measure(design, vol, live, *_airway_strip_pairs(strips, stars.member[wa], stars.member[wb]), within))
+    return Clearances(a=np.concatenate([o[0] for o in out]), b=np.concatenate([o[1] for o in out]),
+                      clearance=np.concatenate([o[2] for o in out]), volumes=vol, within=within)

@@ -334,6 +334,24 @@ def p3_pairs(network: Network, r_a: float, w: np.ndarray, D: np.ndarray):
             np.concatenate([k[keep], he.airway[b]]), np.concatenate([s[keep], rs]))
 
 
+def coincident_links(stars, r_a: float) -> np.ndarray:
+    """Mask over the member positions of `geometry.airway_stars`: airways that leave their hub within
+    ``2 asin(r_a / (4 L))`` of the next one, ``L`` the star's longest airway.
+
+    Such a pair is degenerate at every width (`p3_degenerate`): ``A >= r_a``, so its P3 requirement is
+    at least ``r_a / (2 sin(θ/2)) >= 2 L``, past the end of either airway. It is a listed P3 pair
+    (angular neighbours, `angle_pairs`), so the design fails P3 there, or C1 on the shorter airway
+    when ``r_IT`` exceeds the requirement; the C3 failures between the airways of such a run and the
+    far ends of the others are its consequences and are not searched (at 3,000 coincident airways
+    they would be 4.5 million).
+    """
+    s = stars.owner[stars.member]
+    longest = np.zeros(len(stars.centre))
+    np.maximum.at(longest, s, stars.length_m)
+    gap = np.append(np.diff(stars.azimuth), np.inf)  # to the next position (the last of a star: none)
+    return gap <= 2.0 * np.arcsin(np.minimum(1.0, r_a / (4.0 * np.maximum(longest[s], 1e-300))))
+
+
 def p3_required(r_a: float, w_j, w_k, D_j, D_k, sin_half) -> np.ndarray:
     """Least radius Proposition 3 allows for one pair of airways meeting at an intersection.
 
@@ -535,13 +553,15 @@ def c3_candidates(design: Design):
 
     Candidates: centre lines within ``r_IT_v + reach_e + r_a`` of the node
     (`geometry.node_airway_pairs_near`: each grown by its own reach; the airways of a dense hub found
-    by azimuth from the hub).
+    by azimuth from the hub). At a dense hub, the far end of an airway is not paired with the airways
+    it leaves the hub with in a run of `coincident_links`: P3 fails there already (one named problem).
     """
     net = design.network
     a, b = centre_line_ends_2d(design)
     xy = net.xyz[:, :2]
     r_a = design.params.r_a
-    v, e = node_airway_pairs_near(net, design.r_IT + r_a / 2.0, design.reach + r_a / 2.0)
+    v, e = node_airway_pairs_near(net, design.r_IT + r_a / 2.0, design.reach + r_a / 2.0,
+                                  lambda stars: coincident_links(stars, r_a))
     d_xy = point_segment_distance(xy[v], a[e], b[e])
     near = d_xy <= design.r_IT[v] + design.reach[e] + r_a
     v, e, d_xy = v[near], e[near], d_xy[near]

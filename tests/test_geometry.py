@@ -250,3 +250,82 @@ def test_point_to_strip_distance_is_exact(length, n_in, width, r_u, r_v, px, py)
     fine_out = _strip_minus_disks(length, n_in, n_out, r_u, r_v)  # within the true region
     fine_in = _strip_minus_disks(length, n_in, n_out, r_u, r_v, shrink=1 - 1e-6)  # covers it (to 1e-6 r)
     assert fine_in.distance(point) - 1e-9 <= got <= fine_out.distance(point) + 1e-9
+
+
+def _all_pair_clearances(design, within):
+    """Exact clearances of every foreign pair of volumes closer than ``within``: all pairs measured."""
+    from skydesign import geometry
+
+    vol = geometry.volumes(design)
+    box = geometry._envelopes(vol)
+    live = ~(np.isnan(box[:, 0]) | (vol.z_hi < vol.z_lo))
+    i, j = np.triu_indices(len(live), k=1)
+    a, b, c = geometry._measure(design, vol, live, i, j, within)
+    return {(int(x), int(y)): float(z) for x, y, z in zip(a, b, c)}
+
+
+@pytest.mark.parametrize("star_degree", [2, 24])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), degree=st.integers(3, 40), hubs=st.integers(1, 2), scale=st.floats(0.5, 1.6),
+       cutoff=st.sampled_from([2.0, 12.0]))
+def test_exact_clearances_at_dense_hubs_equal_all_pairs(seed, degree, hubs, scale, cutoff, star_degree, monkeypatch):
+    """At hubs searched as stars (carriageways found by azimuth from the hub, neighbours measured first),
+    X measures exactly the pairs an all-pairs search finds within the cut-off (2 r_a, and 12 r_a, where
+    pairs beyond the listed neighbours are near), with the same clearances; it leaves out pairs only at
+    a star where a measured pair is already within r_a (X fails there)."""
+    from skydesign import geometry
+    from skydesign.sizing import least_design
+
+    monkeypatch.setattr(geometry, "STAR_DEGREE", star_degree)
+    rng = np.random.default_rng(seed)
+    xy, edges = [tuple(rng.uniform(-40, 40, 2)) for _ in range(hubs)], [(0, 1)] if hubs == 2 else []
+    for h in range(hubs):
+        base, spread = rng.uniform(0, 2 * np.pi), rng.choice([2 * np.pi, 1.0, 0.3])
+        for _ in range(degree):
+            angle, length = base + rng.uniform(0, spread), rng.uniform(20, 300)
+            xy.append((xy[h][0] + length * math.cos(angle), xy[h][1] + length * math.sin(angle)))
+            edges.append((h, len(xy) - 1))
+    net = from_arrays(np.array(xy), edges)
+    params = Params(r_a=float(rng.uniform(1, 4)), r_AW=float(rng.uniform(2, 9)), h_AW=float(rng.uniform(2, 9)))
+    least, _, _ = least_design(net, params)
+    r_IT = np.where(net.degree > 1, least.r_IT * scale, least.r_IT)
+    design = Design(net, params, least.r_IS, r_IT, least.h_IT, least.r_AW)
+    cl = exact_clearances(design, cutoff * params.r_a)
+    got = {(int(min(a, b)), int(max(a, b))): float(c) for a, b, c in zip(cl.a, cl.b, cl.clearance)}
+    assert len(got) == len(cl.a)  # no pair twice
+    want = _all_pair_clearances(design, cutoff * params.r_a)
+    assert got.keys() <= want.keys()
+    assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in got)
+    stars, vol = geometry.airway_stars(net), cl.volumes
+    star_of = np.where((vol.owner_airway >= 0) & (vol.side >= 0), stars.owner[np.maximum(vol.owner_airway, 0)], -1)
+    failed = {int(star_of[a]) for (a, b), c in got.items() if c <= params.r_a and star_of[a] >= 0 and star_of[a] == star_of[b]}
+    for a, b in want.keys() - got.keys():
+        disk, strip = (a, b) if vol.owner_node[a] >= 0 else (b, a)
+        if vol.owner_node[disk] >= 0:  # the far end of an airway of the star, against the star's carriageways
+            hub = stars.centre[star_of[strip]]
+            assert star_of[strip] in failed and net.degree[vol.owner_node[disk]] >= 1
+            assert any({hub, vol.owner_node[disk]} == set(e.tolist()) for e in net.edges)
+        else:  # two carriageways of one star
+            assert star_of[a] == star_of[b] and star_of[a] in failed
+
+
+def test_exact_clearances_at_a_fan_reach_past_the_listed_neighbours(monkeypatch):
+    """A fan of 12 airways 5.7° apart round a hub of r_IT = 300 m, searched as a star: with a cut-off of
+    60 r_a the pairs up to 9 airways apart are within it, past the 4 neighbours listed on each side; X
+    measures every one of them (those `_star_windows` cannot rule out), as all pairs do."""
+    from skydesign import geometry
+
+    monkeypatch.setattr(geometry, "STAR_DEGREE", 2)
+    angles = np.radians(5.7) * np.arange(12)
+    xy = [(0.0, 0.0)] + [(600 * math.cos(a), 600 * math.sin(a)) for a in angles]
+    net = from_arrays(np.array(xy), [(0, i + 1) for i in range(12)])
+    design = design_from_network(net, Params(), r_IT=10.5, r_IS=3.001)
+    design = Design(net, design.params, design.r_IS, np.r_[300.0, np.full(12, 10.5)], design.h_IT, design.r_AW)
+    cl = exact_clearances(design, 60 * design.params.r_a)
+    want = _all_pair_clearances(design, 60 * design.params.r_a)
+    got = {(int(min(a, b)), int(max(a, b))): float(c) for a, b, c in zip(cl.a, cl.b, cl.clearance)}
+    far = [k for k in want if abs(int(cl.volumes.owner_airway[k[0]]) - int(cl.volumes.owner_airway[k[1]])) > 4
+           and cl.volumes.side[k[0]] >= 0 and cl.volumes.side[k[1]] >= 0]
+    assert len(far) > 20 and min(got.values()) > design.params.r_a
+    assert got.keys() == want.keys()
+    assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in want)

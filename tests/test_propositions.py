@@ -285,7 +285,8 @@ def hubs_and_streets(draw):
 def test_p2_and_c3_pairs_at_hubs_equal_brute_force(design, star_degree, monkeypatch):
     """The pairs P2 and C3 list at dense hubs (a star's airways found by azimuth from its hub, never
     paired with each other) are exactly the failing pairs of the brute-force search over every pair,
-    with the same distances, whether the hubs are searched as stars (degree > 2) or by boxes."""
+    with the same distances, whether the hubs are searched as stars (degree > 2) or by boxes; C3 leaves
+    out only the pairs inside a run of coincident airways, where P3 fails."""
     from skydesign import geometry
 
     monkeypatch.setattr(geometry, "STAR_DEGREE", star_degree)
@@ -297,5 +298,31 @@ def test_p2_and_c3_pairs_at_hubs_equal_brute_force(design, star_degree, monkeypa
     v, e, d_xy, _ = P.c3_candidates(design)
     got = {(int(a), int(b)): float(x) for a, b, x in zip(v, e, d_xy)}
     want = _brute_c3(design)
-    assert got.keys() == want.keys()
-    assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in want)
+    assert got.keys() <= want.keys()
+    assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in got)
+    for node, airway in want.keys() - got.keys():
+        assert _in_coincident_run(design, node, airway, star_degree)
+
+
+def _in_coincident_run(design, node, airway, star_degree):
+    """True when the far end ``node`` of an airway and ``airway`` leave a hub of more than
+    ``star_degree`` airways in a run of airways each within 2 asin(r_a / 4 L) of the next (L the
+    longest there), and P3 fails at that hub (C3 is not searched there: `coincident_links`)."""
+    net, r_a = design.network, design.params.r_a
+    for hub in net.edges[airway]:
+        at = np.flatnonzero((net.edges == hub).any(axis=1))
+        mine = [a for a in at if node in net.edges[a]]
+        if len(at) <= star_degree or not mine:
+            continue
+        far = np.where(net.edges[at, 0] == hub, net.edges[at, 1], net.edges[at, 0])
+        vec = net.xyz[far, :2] - net.xyz[hub, :2]
+        az = np.arctan2(vec[:, 1], vec[:, 0])
+        order = np.argsort(az, kind="stable")
+        rank = {int(at[o]): r for r, o in enumerate(order)}
+        lo, hi = sorted((rank[int(mine[0])], rank[airway]))
+        limit = 2 * math.asin(min(1.0, r_a / (4 * np.hypot(vec[:, 0], vec[:, 1]).max())))
+        p3 = P.p3_intersection(design)
+        fails = (~p3.passed & (p3.node == hub)).any()
+        if np.all(np.diff(az[order][lo:hi + 1]) <= limit) and fails:
+            return True
+    return False

@@ -552,8 +552,9 @@ def _needs(allows: CityAllows, g: CauseGroup) -> dict:
         elif v.rule in ("C3", "P2", "C2"):
             for key, d in _snaps(v.rule, nodes, airways, net, xy):
                 needs["--consolidate-tolerance"][key] = d
+    sharpest = _sharpest_pairs(net) if len(g.acute_nodes) else None
     for x in g.acute_nodes:
-        for key, d in _fork_snaps(int(x), net, xy):
+        for key, d in _fork_snaps(int(x), net, xy, sharpest):
             needs["--consolidate-tolerance"][key] = d
     return needs
 
@@ -580,15 +581,25 @@ def _snaps(rule, nodes, airways, net, xy) -> list:
     return out[:1] if rule == "P2" else out
 
 
-def _fork_snaps(v: int, net, xy) -> list:
+def _sharpest_pairs(net) -> tuple:
+    """(j, k) per node: the airways of its sharpest pair (-1: fewer than two), from
+    `propositions.angle_pairs` (at a dense hub the sharpest pair is one of angular neighbours)."""
+    pairs = P.angle_pairs(net)
+    order = np.lexsort((pairs.theta, pairs.node))  # stable: the first sharpest pair of each node
+    node = pairs.node[order]
+    first = order[np.r_[True, node[1:] != node[:-1]]] if len(node) else order
+    j = np.full(net.n_nodes, -1, dtype=np.int64)
+    k = np.full(net.n_nodes, -1, dtype=np.int64)
+    j[pairs.node[first]], k[pairs.node[first]] = pairs.j[first], pairs.k[first]
+    return j, k
+
+
+def _fork_snaps(v: int, net, xy, sharpest: tuple) -> list:
     """At an acute junction, the far end of the shorter airway of its sharpest pair, if prepare would
     snap it onto the longer one (that fork then becomes one airway and a junction farther on)."""
-    pairs = net.node_pairs
-    at = np.flatnonzero(pairs.node == v)
-    if not len(at):
+    j, k = int(sharpest[0][v]), int(sharpest[1][v])
+    if j < 0:
         return []
-    q = at[np.argmin(pairs.theta[at])]
-    j, k = int(pairs.j[q]), int(pairs.k[q])
     short, long_ = (j, k) if net.length_m[j] <= net.length_m[k] else (k, j)
     far = int(net.edges[short, 1] if net.edges[short, 0] == v else net.edges[short, 0])
     return _snaps("C3", [far], [long_], net, xy)
