@@ -64,6 +64,9 @@ LINEAR_DECIMALS = 3
 STREET_EDGE_ATTRS = ("source_edges", "osmid", "name", "chain", "highway")
 STREET_NODE_ATTRS = ("source_nodes", "osmid")
 WGS84 = CRS.from_epsg(4326)
+#: Airways whose carriageways and strips `airway_pieces` builds at once; features `_text` writes at once.
+PIECES_BLOCK = 8192
+TEXT_BLOCK = 16384
 
 
 # --------------------------------------------------------------------------- shapes (local metres)
@@ -122,7 +125,18 @@ def airway_pieces(design, level, rings) -> tuple[np.ndarray, np.ndarray, np.ndar
     boundaries of the two, built from their vertices and edge crossings: no boolean operation, and
     the same result as GEOS's difference (a test checks it). Any other airway (an invalid or crowded
     design) falls back to GEOS: the band's rectangle minus the union of the two polygons.
+
+    Built `PIECES_BLOCK` airways at a time (each piece depends on its airway alone), so the per-vertex
+    work arrays stay bounded whatever the size of the network.
     """
+    level = np.asarray(level, dtype=np.int64)
+    blocks = [_pieces_block(design, level[i:i + PIECES_BLOCK], rings) for i in range(0, len(level), PIECES_BLOCK)]
+    if not blocks:
+        return tuple(np.zeros(0, dtype=object) for _ in range(3))
+    return tuple(np.concatenate([b[k] for b in blocks]) for k in range(3))
+
+
+def _pieces_block(design, level, rings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     net = design.network
     u, v = net.edges[level, 0], net.edges[level, 1]
     a, b = net.xyz[u, :2], net.xyz[v, :2]
@@ -232,34 +246,48 @@ def to_output(network, geoms: np.ndarray, target: CRS | None) -> np.ndarray:
 
 # --------------------------------------------------------------------------- properties
 _DUMPS = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode
+_QUOTE = json.encoder.encode_basestring
 
 
 class _Column:
-    """One property over a layer's features: Python values, or (``encoded``) their JSON text."""
+    """One property over a layer's features: Python values, their JSON text (``kind="text"``), or a
+    numpy array of rounded numbers (``"number"``) or booleans (``"bool"``) encoded when written."""
 
-    def __init__(self, values, encoded: bool = False):
+    def __init__(self, values, kind: str = "python"):
         self.values = values
-        self.encoded = encoded
+        self.kind = kind
 
     def take(self, index) -> "_Column":
-        return _Column([self.values[i] for i in index], self.encoded) if len(index) != len(self.values) else self
+        if len(index) == len(self.values):
+            return self
+        if self.kind in ("number", "bool"):
+            return _Column(self.values[index], self.kind)
+        return _Column([self.values[i] for i in index], self.kind)
 
-    def encoded_values(self) -> list:
-        return self.values if self.encoded else [_DUMPS(v) for v in self.values]
+    def encoded_values(self, start: int = 0, stop: int | None = None) -> list:
+        """The JSON text of values ``start:stop``."""
+        values = self.values[start:stop]
+        if self.kind == "text":
+            return values
+        if self.kind == "number":  # NaN and infinities become null (one JSON dump)
+            finite = np.isfinite(values)
+            text = json.dumps(np.where(finite, values, 0.0).tolist())[1:-1]
+            out = np.array(text.split(", ") if text else [], dtype=object)
+            out[~finite] = "null"
+            return out.tolist()
+        if self.kind == "bool":
+            return np.where(values, "true", "false").tolist()
+        # strings straight through the C quoting that JSONEncoder.encode calls for them (same text)
+        return [_QUOTE(v) if type(v) is str else "null" if v is None else _DUMPS(v) for v in values]
 
 
 def _nums(values, digits: int = 6) -> _Column:
-    """A numeric column, rounded; NaN and infinities become null (vectorised, one JSON dump)."""
-    arr = np.round(np.asarray(values, dtype=float), digits)
-    finite = np.isfinite(arr)
-    text = json.dumps(np.where(finite, arr, 0.0).tolist())[1:-1]
-    out = np.array(text.split(", ") if text else [], dtype=object)
-    out[~finite] = "null"
-    return _Column(out.tolist(), encoded=True)
+    """A numeric column, rounded; NaN and infinities are written as null."""
+    return _Column(np.round(np.asarray(values, dtype=float), digits), "number")
 
 
 def _bools(values) -> _Column:
-    return _Column(np.where(np.asarray(values, dtype=bool), "true", "false").tolist(), encoded=True)
+    return _Column(np.asarray(values, dtype=bool), "bool")
 
 
 def _edge_attrs(network) -> list[dict]:
@@ -391,7 +419,7 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
 
     def add(name, layer_geoms, columns, extras=None):
         keep = np.flatnonzero(~shapely.is_empty(layer_geoms))
-        cols = {"feature": _Column(['"' + name + '"'] * len(keep), encoded=True)}
+        cols = {"feature": _Column(['"' + name + '"'] * len(keep), "text")}
         for key, col in columns.items():
             cols[key] = col.take(keep)
         layers.append((layer_geoms[keep], cols, None if extras is None else [extras[i] for i in keep]))
@@ -493,20 +521,23 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
 
 
 def _text(geometry, layers, meta) -> str:
-    """The GeoJSON text: properties serialised column by column, geometry by GEOS (``to_geojson``)."""
+    """The GeoJSON text: properties serialised column by column, geometry by GEOS (``to_geojson``),
+    `TEXT_BLOCK` features at a time (only the finished text grows with the network)."""
     head = _DUMPS(meta)[:-1]  # without the closing brace
-    geo = shapely.to_geojson(geometry).tolist() if len(geometry) else []
-    parts, start = [], 0
+    chunks, start = [], 0
     for cols, extras in layers:
         k = len(next(iter(cols.values())).values)
         names = list(cols)
         template = ('{"type":"Feature","properties":{' + ",".join(f"{_DUMPS(name)}:%s" for name in names)
                     + '%s},"geometry":%s}')
-        encoded = [cols[name].encoded_values() for name in names]
-        more = [""] * k if extras is None else ["," + _DUMPS(x)[1:-1] if x else "" for x in extras]
-        parts.extend(template % row for row in zip(*encoded, more, geo[start:start + k]))
+        for i in range(0, k, TEXT_BLOCK):
+            j = min(k, i + TEXT_BLOCK)
+            encoded = [cols[name].encoded_values(i, j) for name in names]
+            more = [""] * (j - i) if extras is None else ["," + _DUMPS(x)[1:-1] if x else "" for x in extras[i:j]]
+            geo = shapely.to_geojson(geometry[start + i:start + j]).tolist()
+            chunks.append(",\n".join(template % row for row in zip(*encoded, more, geo)))
         start += k
-    return head + ',"features":[\n' + ",\n".join(parts) + "\n]}\n"
+    return head + ',"features":[\n' + ",\n".join(chunks) + "\n]}\n"
 
 
 def geojson_text(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None, crs: str = "wgs84") -> str:
