@@ -10,7 +10,8 @@ time and peak RSS of ``skydesign size`` run as a separate process (also against 
 only imports networkx and parses the file).
 
 ``--pathological`` runs every command (size, certify --method paper / exact / both on the sized file,
-size --maximize-width, size --method exact) as a separate process, with its address space capped
+size --maximize-width, size --method exact, size and certify with --json and --geojson, and with the
+HTML report) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
@@ -177,10 +178,16 @@ def pathological(args) -> None:
                 ("certify --method both", ["certify", str(sized), "--method", "both"]),
                 ("size --maximize-width", ["size", str(path), "--maximize-width", "-o", str(Path(tmp) / "w.graphml")]),
                 ("size --method exact", ["size", str(path), "--method", "exact", "-o", str(Path(tmp) / "x.graphml")]),
+                ("size --json --geojson", ["size", str(path), "--json", str(Path(tmp) / "s.json"), "--geojson",
+                                           str(Path(tmp) / "s.geojson"), "-o", str(Path(tmp) / "s.graphml")]),
+                ("size (HTML report)", ["size", str(path), "--report", str(Path(tmp) / "s.html"), "-o", str(Path(tmp) / "r.graphml")]),
+                ("certify --json --geojson", ["certify", str(sized), "--json", str(Path(tmp) / "c.json"), "--geojson",
+                                              str(Path(tmp) / "c.geojson")]),
+                ("certify (HTML report)", ["certify", str(sized), "--report", str(Path(tmp) / "c.html")]),
             ]
             for label, cmd in commands:
                 if cmd[0] == "size":
-                    cmd += ["--no-report", "--no-simulate"]
+                    cmd += ["--no-simulate"] + ([] if "--report" in cmd else ["--no-report"])
                 cpu = child_cpu_s()
                 wall, rss, code = child_peak_rss_mb([*cmd, "-q"], args.memory_cap_mb, args.timeout)
                 cpu = child_cpu_s() - cpu
