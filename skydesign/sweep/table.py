@@ -212,7 +212,7 @@ def write_table(path, result: SweepResult) -> None:
 
 def sweep_json(result: SweepResult) -> dict:
     """The JSON result: the usual header, then the spec, the engine, the per-mode summary and every run."""
-    from skydesign.formats import base_json
+    from skydesign.export.json import base_json
 
     d = result.design
     out = base_json(d.network, d.params, "sweep", result.status)
