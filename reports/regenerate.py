@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from skydesign.errors import SkydesignError
-from skydesign.report import regenerate_case_reports
+from skydesign.pipeline import regenerate_case_reports
 
 HERE = Path(__file__).resolve().parent
 

@@ -379,6 +379,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     """Size NETWORK: least r_IS per airway and r_IT per intersection (exit 0 feasible, 1 infeasible)."""
     from skydesign import pipeline
     from skydesign.export import violations_text
+    from skydesign.sizing import size as size_network
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
@@ -389,8 +390,8 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     _check_outputs([("-o/--output", output_file), ("--report", None if no_report else report_file), ("--json", json_path),
                     ("--geojson", geojson_path)], [network, config_path])
     net, params, _ = pipeline.load(network, crs=crs, flags=flags, config_path=config_path)
-    result = pipeline.size(net, params, method=method, maximize_width=maximize_width, engine=engine,
-                           progress=lambda msg: log.info("%s", msg))
+    result = size_network(net, params, method=method, maximize_width=maximize_width, engine=engine,
+                          progress=lambda msg: log.info("%s", msg))
     d = result.design
     log.info("sized %s: %s (method %s)", network, result.status.upper(), method)
     if json_path != "-" or not quiet:
@@ -402,13 +403,8 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     if geojson_path:
         pipeline.write_size_geojson(geojson_path, result, geojson_crs)
         log.info("wrote %s", geojson_path)
-    data = pipeline.size_json(result)
-    sim = None
-    if run_simulation and result.feasible and not no_report:
-        sim = pipeline.short_simulation(d)
-        if sim is not None:
-            data["simulation"] = sim.metrics
-    _emit_json(json_path, data)
+    sim = pipeline.short_simulation(d) if run_simulation and result.feasible and not no_report else None
+    _emit_json(json_path, pipeline.size_json(result, sim))
     if not no_report:
         from skydesign.report import write_sizing_report
 
@@ -433,9 +429,9 @@ def _size_summary(result) -> str:
         lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
     lines.append(f"  {result.status.upper()}: {result.certificate.n_failed} violation(s)")
     lines += [f"  note: {note}" for note in result.notes]
-    from skydesign.sizing.diagnosis import city_allows, summary_lines
+    from skydesign.sizing.diagnosis import summary_lines
 
-    lines += summary_lines(city_allows(result))  # obstacles by cause, widths most airways host
+    lines += summary_lines(result.allows)  # obstacles by cause, widths most airways host
     return shown_lines(lines)
 
 
@@ -479,9 +475,9 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, rotation, high_pr
     settings = SwarmSettings(uavs=uavs, seed=seed, duration_s=duration_s, dt_s=dt_s, mode=mode, hub=hub,
                              rotation=rotation, high_priority_share=high_priority_share)
     from skydesign.certify import certify
-    from skydesign.report.render import design_method, uncertified_note
+    from skydesign.report.render import uncertified_note
 
-    method = "paper" if size_first else design_method(design)
+    method = pipeline.flight_method(design, size_first)
     cert = certify(design, method)
     if not cert.certified:
         log.warning("simulate: %s", uncertified_note(cert))
@@ -507,14 +503,16 @@ def simulate(network, uavs, seed, duration_s, dt_s, mode, hub, rotation, high_pr
         + ("" if cert.certified else f"; over an UNCERTIFIED geometry ({len(cert.violations)} violations, {method} check)"))
     if json_path != "-" or not quiet:
         _out(shown_lines([line]), err=json_path == "-")  # stdout holds the JSON document alone
-    data = pipeline.base_json(net, design.params, "simulate", m["status"])
+    from skydesign.export import base_json
+
+    data = base_json(net, design.params, "simulate", m["status"])
     data["simulation"] = m
     data["geometry"] = {"method": method, "certified": cert.certified, "violations": len(cert.violations)}
     _emit_json(json_path, data)
     if report_path:
         from skydesign.report import write_simulation_report
 
-        write_simulation_report(report_path, design, result)
+        write_simulation_report(report_path, pipeline.SimulationRun(design, cert, result))
         log.info("wrote %s", report_path)
     return EXIT_OK if m["status"] == "pass" else EXIT_FAIL
 

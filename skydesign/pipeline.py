@@ -1,8 +1,14 @@
-"""Short orchestrators that the CLI and the Python API both call: load, certify, size, write."""
+"""The application layer: each result is built here once, for the command line and the Python API.
+
+A sizing result carries its analysis (`SizingResult.allows`); a simulation run carries the certificate
+of the geometry it flew (`SimulationRun`). The outputs (`skydesign.export`, `skydesign.report`) only
+render them.
+"""
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 import networkx as nx
@@ -12,7 +18,7 @@ from skydesign.certify import Certificate, certify
 from skydesign.crs import check_margin
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
-from skydesign.export import airway_rows, base_json, certificate_json, node_rows, violation_dicts  # noqa: F401
+from skydesign.export import airway_rows, base_json, node_rows, violation_dicts
 from skydesign.io import (
     graphml_text,
     json_number,
@@ -61,7 +67,8 @@ def certify_file(path, method="both", crs=None, flags=None, config_path=None, r_
 
 
 # --------------------------------------------------------------------------- sizing outputs
-def size_json(result: SizingResult) -> dict:
+def size_json(result: SizingResult, simulation=None) -> dict:
+    """The JSON result of ``size`` (docs/interface.md), with the metrics of ``simulation`` when one ran."""
     d = result.design
     net = d.network
     cert = result.certificate
@@ -89,9 +96,9 @@ def size_json(result: SizingResult) -> dict:
             "r_IT_exact_over_paper": {"min": json_number(ratio.min()), "median": json_number(np.median(ratio)), "max": json_number(ratio.max())},
         }
     out["notes"] = list(result.notes)
-    from skydesign.sizing.diagnosis import city_allows
-
-    out["city_allows"] = city_allows(result).to_dict()  # obstacles by cause, hosted widths
+    out["city_allows"] = result.allows.to_dict()  # obstacles by cause, hosted widths
+    if simulation is not None:
+        out["simulation"] = simulation.metrics
     return out
 
 
@@ -149,8 +156,10 @@ def write_certificate_geojson(path, cert: Certificate, crs: str = "wgs84") -> No
     from skydesign.io import write_geojson
     from skydesign.sizing.diagnosis import certificate_allows
 
+    paper = certificate_allows(cert, paper=True) if cert.method == "both" else None
     warn_if_local(cert.design.network, crs)
-    write_geojson(path, geojson_text(cert.design, cert, allows=certificate_allows(cert), crs=crs), cert.design.network.source)
+    text = geojson_text(cert.design, cert, allows=certificate_allows(cert), paper_allows=paper, crs=crs)
+    write_geojson(path, text, cert.design.network.source)
 
 
 def short_simulation(design: Design):
@@ -174,6 +183,29 @@ def simulation_design(network: Network, params: Params, size_first: bool = False
     return sized.design
 
 
+@dataclass(frozen=True, eq=False)
+class SimulationRun:
+    """A simulation and the certificate of the geometry it flew (``certificate.method``: `flight_method`)."""
+
+    design: Design
+    certificate: Certificate
+    simulation: object
+
+
+def flight_method(design: Design, size_first: bool = False) -> str:
+    """The check of a flown geometry: ``paper`` for a design sized first, else the method its file
+    was sized with (graph attribute ``method``), else ``both``."""
+    if size_first:
+        return "paper"
+    method = str(design.network.graph_attrs.get("method", "")).strip().lower()
+    return method if method in ("paper", "exact") else "both"
+
+
+def simulation_run(design: Design, simulation, method: str | None = None) -> SimulationRun:
+    """``simulation`` over ``design`` with the certificate of that geometry (by ``method``, default `flight_method`)."""
+    return SimulationRun(design, certify(design, method or flight_method(design)), simulation)
+
+
 def default_outputs(input_path, report=None, output=None, variant: str | None = None) -> tuple[Path, Path]:
     """The report and the sized GraphML of ``size``, named by what they hold.
 
@@ -193,5 +225,44 @@ def default_outputs(input_path, report=None, output=None, variant: str | None = 
     return report_path, output_path
 
 
-__all__ = ["certify_file", "default_outputs", "load", "simulation_design", "size", "size_json", "sized_attributes", "sized_graph", "write_sized",
-           "certificate_json", "Design"]
+def regenerate_case_reports(cases_dir="cases", reports_dir="reports", simulate: bool = True, method: str = "paper",
+                            progress=None) -> list[Path]:
+    """Size every ``cases_dir/*.graphml`` and write ``reports_dir/<stem>.html`` (what ``size`` writes).
+
+    With ``simulate`` a short simulation is added to feasible designs (as ``skydesign size`` does).
+    Returns the written paths.
+    """
+    from skydesign.report import write_sizing_report
+
+    out = []
+    for case in sorted(Path(cases_dir).glob("*.graphml")):
+        if case.name.endswith(".sized.graphml"):
+            continue
+        net, params, _ = load(case)
+        result = size(net, params, method=method)
+        sim = short_simulation(result.design) if simulate and result.feasible else None
+        report, _ = default_outputs(case, Path(reports_dir) / (case.name[: -len(".graphml")] + ".html"))
+        write_sizing_report(report, result, simulation=sim)
+        if progress:
+            progress(f"{case}: {result.status}, wrote {report} ({report.stat().st_size / 1024:.0f} KiB)")
+        out.append(report)
+    return out
+
+
+__all__ = [
+    "SimulationRun",
+    "certify_file",
+    "default_outputs",
+    "flight_method",
+    "load",
+    "regenerate_case_reports",
+    "short_simulation",
+    "simulation_design",
+    "simulation_run",
+    "size_json",
+    "sized_attributes",
+    "sized_graph",
+    "write_certificate_geojson",
+    "write_size_geojson",
+    "write_sized",
+]

@@ -18,9 +18,8 @@ import pytest
 from skydesign.certify import certify
 from skydesign.network import build_network, from_arrays
 from skydesign.params import Params
-from skydesign.pipeline import size_json
+from skydesign.pipeline import regenerate_case_reports, simulation_run, size_json
 from skydesign.report import (
-    regenerate_case_reports,
     render_certificate_html,
     render_simulation_html,
     render_sizing_html,
@@ -28,7 +27,8 @@ from skydesign.report import (
     write_simulation_report,
     write_sizing_report,
 )
-from skydesign.report.render import OSM_ATTRIBUTION, json_for_script
+from skydesign.report.page import OSM_ATTRIBUTION
+from skydesign.report.render import json_for_script
 from skydesign.sizing import size
 
 EVIL = "<script>alert('x')</script>"
@@ -245,14 +245,14 @@ def test_simulation_section_present_only_with_a_result(feasible):
 
 
 def test_simulation_report(feasible):
-    html = render_simulation_html(feasible.design, fake_simulation(feasible.design), now=NOW)
+    html = render_simulation_html(simulation_run(feasible.design, fake_simulation(feasible.design)), now=NOW)
     assert page_keys(html).keys["status"] == "pass"
 
 
 def test_writers_write_the_rendered_page(tmp_path, feasible, infeasible):
     write_sizing_report(tmp_path / "a" / "s.html", feasible, simulation=None)
     write_certificate_report(tmp_path / "c.html", certify(infeasible.design, "paper"))
-    write_simulation_report(tmp_path / "sim.html", feasible.design, fake_simulation(feasible.design))
+    write_simulation_report(tmp_path / "sim.html", simulation_run(feasible.design, fake_simulation(feasible.design)))
     for name in ("a/s.html", "c.html", "sim.html"):
         text = (tmp_path / name).read_text(encoding="utf-8")
         assert text.startswith("<!DOCTYPE html>") and text.rstrip().endswith("</html>")

@@ -369,7 +369,8 @@ def _violation_places(violations, airway_lines, node_points, inter_polys, cw_pol
 
 
 # --------------------------------------------------------------------------- the collection
-def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, allows=None, crs: str = "wgs84"):
+def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, allows=None, paper_allows=None,
+              crs: str = "wgs84"):
     """(geometries in output coordinates, property dicts, top-level members) of the export."""
     net = design.network
     p = design.params
@@ -395,9 +396,7 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
     else:
         causes = [None] * len(violations)
     if paper_only:
-        from skydesign.sizing.diagnosis import certificate_allows
-
-        causes = causes + list(certificate_allows(certificate, paper=True).causes)
+        causes = causes + (list(paper_allows.causes) if paper_allows is not None else [None] * len(paper_only))
     fails_node = np.zeros(n, dtype=bool)
     fails_airway = np.zeros(m, dtype=bool)
     for v in violations:
@@ -540,25 +539,29 @@ def _text(geometry, layers, meta) -> str:
     return head + ',"features":[\n' + ",\n".join(chunks) + "\n]}\n"
 
 
-def geojson_text(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None, crs: str = "wgs84") -> str:
-    """The export of a design (and its certificate's violations) as GeoJSON text (see the module docstring)."""
+def geojson_text(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None, paper_allows=None,
+                 crs: str = "wgs84") -> str:
+    """The export of a design (and its certificate's violations) as GeoJSON text (see the module docstring).
+
+    ``allows`` (a `skydesign.sizing.diagnosis.CityAllows` of the certificate's violations) gives them their
+    causes and the airways their causes and hosted widths; ``paper_allows`` the causes of the paper's
+    violations reported beside an exact verdict (``method="both"``). Without them the causes are null.
+    """
     with gc_paused():  # millions of short strings: the cyclic GC would rescan the whole graph again and again
-        return _text(*_features(design, certificate, binding_r_IT, binding_r_IS, allows, crs))
+        return _text(*_features(design, certificate, binding_r_IT, binding_r_IS, allows, paper_allows, crs))
 
 
-def design_features(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None,
+def design_features(design, certificate=None, *, binding_r_IT=None, binding_r_IS=None, allows=None, paper_allows=None,
                     crs: str = "wgs84") -> dict:
     """The export as a GeoJSON FeatureCollection dict (the parsed `geojson_text`)."""
     return json.loads(geojson_text(design, certificate, binding_r_IT=binding_r_IT, binding_r_IS=binding_r_IS,
-                                   allows=allows, crs=crs))
+                                   allows=allows, paper_allows=paper_allows, crs=crs))
 
 
 def sizing_geojson_text(result, crs: str = "wgs84") -> str:
     """The export of a `SizingResult`: its design, binding rules, violations and their causes, widths."""
-    from skydesign.sizing.diagnosis import city_allows
-
     return geojson_text(result.design, result.certificate, binding_r_IT=result.binding_r_IT,
-                        binding_r_IS=result.binding_r_IS, allows=city_allows(result), crs=crs)
+                        binding_r_IS=result.binding_r_IS, allows=result.allows, crs=crs)
 
 
 def sizing_features(result, crs: str = "wgs84") -> dict:

@@ -4,7 +4,6 @@
 """
 
 from skydesign.report.render import (
-    regenerate_case_reports,
     render_certificate_html,
     render_simulation_html,
     render_sizing_html,
@@ -15,7 +14,6 @@ from skydesign.report.render import (
 from skydesign.report.sweep import render_sweep_html, write_sweep_report
 
 __all__ = [
-    "regenerate_case_reports",
     "render_certificate_html",
     "render_simulation_html",
     "render_sizing_html",

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from skydesign.io import write_text_atomic
-from skydesign.report.render import generated_at
+from skydesign.report.page import generated_at
 from skydesign.report.sweep import xy_chart
 
 MAP_WIDTH_PX = 900

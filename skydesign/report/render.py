@@ -9,26 +9,20 @@ ids, file names) goes through Jinja2's autoescaping or ``textContent``.
 from __future__ import annotations
 
 import base64
-import datetime as _dt
 import hashlib
 import json
 import logging
 import math
-import os
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
-from jinja2 import Environment, PackageLoader, StrictUndefined
 from markupsafe import Markup
 
-from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements, painted_elements
 from skydesign.export import airway_rows, node_rows
 from skydesign.io import json_number, write_text_atomic
-from skydesign.pipeline import short_simulation
 from skydesign.propositions import RULE_TITLES
 from skydesign.report import mapdata, svg
+from skydesign.report.page import asset, environment, fmt_m, head
 
 log = logging.getLogger("skydesign")
 
@@ -37,103 +31,14 @@ MAX_TABLE_ROWS = 5000
 #: Simulations with more UAV samples than this are not replayed (the charts remain).
 MAX_REPLAY_VALUES = 600_000
 
-OSM_ATTRIBUTION = "Contains data © OpenStreetMap contributors, ODbL"
 
-
-# --------------------------------------------------------------------------- environment
-def _env() -> Environment:
-    env = Environment(
-        loader=PackageLoader("skydesign.report", "templates"),
-        autoescape=True,
-        undefined=StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-    )
-    env.filters["m"] = fmt_m
-    env.filters["num"] = fmt_num
-    return env
-
-
-def _asset(name: str) -> str:
-    return resources.files("skydesign.report").joinpath("templates", name).read_text(encoding="utf-8")
-
-
-def fmt_m(x, digits: int = 3) -> str:
-    """Metres for the page: fixed decimals, '—' for missing."""
-    if x is None:
-        return "—"
-    x = float(x)
-    if not math.isfinite(x):
-        return "∞" if x > 0 else "—"
-    return f"{x:.{digits}f}"
-
-
-def fmt_num(x) -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, (int, np.integer)):
-        return f"{int(x):,}".replace(",", "\u202f")
-    return f"{float(x):.4g}"
-
-
+# --------------------------------------------------------------------------- shared pieces
 def json_for_script(data) -> Markup:
     """JSON safe inside ``<script type="application/json">`` (no ``</script>``, no ``<!--``)."""
     text = json.dumps(data, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     text = text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
     text = text.replace("\u2028", "\\u2028").replace("\u2029", "\\u2029")
     return Markup(text)
-
-
-def generated_at(now=None) -> str:
-    """ISO time of making (UTC); ``SOURCE_DATE_EPOCH`` makes regenerated reports reproducible."""
-    if now is not None:
-        return now if isinstance(now, str) else now.astimezone(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    when = _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc) if epoch and epoch.isdigit() else _dt.datetime.now(_dt.timezone.utc)
-    return when.strftime("%Y-%m-%dT%H:%M:%SZ")
-
-
-def from_openstreetmap(network) -> bool:
-    """True when the input came from OpenStreetMap (OSMnx graph attributes or osmid attributes)."""
-    attrs = network.graph_attrs or {}
-    for key in ("created_with", "created_by", "source"):
-        text = str(attrs.get(key, "")).lower()
-        if "osmnx" in text or "openstreetmap" in text:
-            return True
-    G = network.graph
-    if G is None:
-        return False
-    for _, data in G.nodes(data=True):
-        if "osmid" in data:
-            return True
-        break
-    edges = G.edges(data=True)
-    for item in edges:
-        if "osmid" in item[-1]:
-            return True
-        break
-    return False
-
-
-# --------------------------------------------------------------------------- shared pieces
-def _head(design, method: str, status: str, title: str, now=None) -> dict:
-    net = design.network
-    return {
-        "title": title,
-        "input_name": Path(net.source).name if net.source else "<memory>",
-        "input_path": net.source,
-        "sha256": net.sha256 or "—",
-        "crs": net.crs or "local metres",
-        "version": __version__,
-        "generated_at": generated_at(now),
-        "parameters": design.params.to_dict(),
-        "method": method,
-        "status": status,
-        "ok": status in ("feasible", "certified", "pass"),
-        "osm": from_openstreetmap(net),
-        "attribution": OSM_ATTRIBUTION,
-        "warnings": list(net.warnings),
-    }
 
 
 def _counts(design) -> dict:
@@ -220,12 +125,12 @@ def _legend(md: dict) -> list[dict]:
 
 
 def _render(context: dict) -> str:
-    env = _env()
-    script = _asset("report.js")
+    env = environment()
+    script = asset("report.js")
     digest = base64.b64encode(hashlib.sha256(script.encode("utf-8")).digest()).decode("ascii")
     csp = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
            f"script-src 'sha256-{digest}'; base-uri 'none'; form-action 'none'")
-    context = dict(context, csp=csp, css=Markup(_asset("report.css")), script=Markup(script),
+    context = dict(context, csp=csp, css=Markup(asset("report.css")), script=Markup(script),
                    data_json=json_for_script(context.pop("data")), fmt_m=fmt_m)
     return env.get_template("report.html.j2").render(**context)
 
@@ -408,7 +313,7 @@ def sizing_context(result, simulation=None, now=None) -> dict:
     """Everything the sizing report shows (plain data; the template only lays it out)."""
     d = result.design
     cert = result.certificate
-    ctx = _head(d, result.method, result.status, "sizing", now)
+    ctx = head(d, result.method, result.status, "sizing", now)
     n_checks = cert.n_checks
     nodes = _node_table(d, d.r_IT, cert.checks, result.binding_r_IT,
                         paper_r_IT=result.paper_r_IT if result.method != "paper" else None)
@@ -455,7 +360,7 @@ def allows_context(result) -> dict:
     """The "what the city allows" section of the sizing report (`skydesign.sizing.diagnosis`)."""
     from skydesign.sizing import diagnosis as ob
 
-    a = ob.city_allows(result)
+    a = result.allows
     d = result.design
     net = d.network
     angles = ob.min_angles_deg(net)
@@ -543,7 +448,7 @@ def _certificate_sentence(cert) -> str:
 
 def certificate_context(cert, now=None) -> dict:
     d = cert.design
-    ctx = _head(d, cert.method, cert.status, "certificate", now)
+    ctx = head(d, cert.method, cert.status, "certificate", now)
     table_checks = cert.paper_checks or cert.checks
     _, binding = node_requirements(table_checks, d.network.n_nodes)
     _, a_binding = airway_requirements(table_checks, d.network.n_airways)
@@ -589,27 +494,19 @@ def write_certificate_report(path, cert) -> None:
 
 
 # --------------------------------------------------------------------------- simulation report
-def simulation_report_context(design, sim_result, now=None) -> dict:
-    from skydesign.certify import certify
-
-    method = design_method(design)
-    cert = certify(design, method)
-    sim = simulation_context(sim_result, design)
+def simulation_report_context(run, now=None) -> dict:
+    """The simulation page of a `skydesign.pipeline.SimulationRun`: the certificate page with the simulation on top."""
+    design, cert = run.design, run.certificate
+    sim = simulation_context(run.simulation, design)
     status = (sim or {}).get("metrics", {}).get("status", "pass" if sim and sim["ok"] else "fail")
     ctx = certificate_context(cert, now)
-    ctx.update(_head(design, method, status, "simulation", now))
+    ctx.update(head(design, cert.method, status, "simulation", now))
     sentence = sim["sentence"] if sim else "No simulation result."
     if not cert.certified:
         sentence = uncertified_note(cert) + " " + sentence
     ctx.update(kind="simulation", simulation=sim, sentence=sentence)
     ctx["data"] = {"map": ctx["data"]["map"], "replay": sim["replay"] if sim else None}
     return ctx
-
-
-def design_method(design) -> str:
-    """The method a design file was sized with (graph attribute ``method``), else ``both``."""
-    method = str(design.network.graph_attrs.get("method", "")).strip().lower()
-    return method if method in ("paper", "exact") else "both"
 
 
 def uncertified_note(cert) -> str:
@@ -619,38 +516,11 @@ def uncertified_note(cert) -> str:
             "covers only the traffic that was flown.")
 
 
-def render_simulation_html(design, sim_result, now=None) -> str:
-    """The simulation report: the design's map and tables with the simulation on top."""
-    return _render(simulation_report_context(design, sim_result, now))
+def render_simulation_html(run, now=None) -> str:
+    """The simulation report of a `skydesign.pipeline.SimulationRun`: the design's map and tables with the
+    simulation on top."""
+    return _render(simulation_report_context(run, now))
 
 
-def write_simulation_report(path, design, sim_result) -> None:
-    write_text_atomic(path, render_simulation_html(design, sim_result))
-
-
-# --------------------------------------------------------------------------- the example reports
-def regenerate_case_reports(cases_dir="cases", reports_dir="reports", simulate: bool = True, method: str = "paper",
-                            progress=None) -> list[Path]:
-    """Size every ``cases_dir/*.graphml`` and write ``reports_dir/<stem>.html`` (what ``size`` writes).
-
-    With ``simulate`` a short simulation is added to feasible designs when the simulator is
-    installed (as ``skydesign size`` does). Returns the written paths.
-    """
-    from skydesign import pipeline
-
-    cases = sorted(Path(cases_dir).glob("*.graphml"))
-    out = []
-    for case in cases:
-        if case.name.endswith(".sized.graphml"):
-            continue
-        net, params, _ = pipeline.load(case)
-        result = pipeline.size(net, params, method=method)
-        sim = short_simulation(result.design) if simulate and result.feasible else None
-        report, _ = pipeline.default_outputs(case, Path(reports_dir) / (case.name[: -len(".graphml")] + ".html"))
-        write_sizing_report(report, result, simulation=sim)
-        if progress:
-            progress(f"{case}: {result.status}, wrote {report} ({report.stat().st_size / 1024:.0f} KiB)")
-        out.append(report)
-    return out
-
-
+def write_simulation_report(path, run) -> None:
+    write_text_atomic(path, render_simulation_html(run))

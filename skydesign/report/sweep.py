@@ -19,7 +19,7 @@ from markupsafe import Markup, escape
 
 from skydesign.io import write_text_atomic
 from skydesign.report import svg
-from skydesign.report.render import _asset, _env, _head
+from skydesign.report.page import asset, environment, head
 from skydesign.sweep import SweepResult, columns, summarise
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'none'; base-uri 'none'; form-action 'none'"
@@ -199,7 +199,7 @@ def charts(result: SweepResult, modes=None) -> dict:
 def sweep_context(result: SweepResult, now=None) -> dict:
     """Everything the page shows (plain data; the template only lays it out)."""
     modes = summarise(result)
-    ctx = _head(result.design, result.design_source, result.status, "sweep", now)
+    ctx = head(result.design, result.design_source, result.status, "sweep", now)
     n = len(result.rows)
     passed = sum(r["status"] == "pass" for r in result.rows)
     spec = result.spec
@@ -234,8 +234,8 @@ def sweep_context(result: SweepResult, now=None) -> dict:
 
 def render_sweep_html(result: SweepResult, now=None) -> str:
     """The sweep report of a `SweepResult` as one self-contained HTML page."""
-    context = dict(sweep_context(result, now), csp=CSP, css=Markup(_asset("report.css") + _asset("sweep.css")))
-    return _env().get_template("sweep.html.j2").render(**context)
+    context = dict(sweep_context(result, now), csp=CSP, css=Markup(asset("report.css") + asset("sweep.css")))
+    return environment().get_template("sweep.html.j2").render(**context)
 
 
 def write_sweep_report(path, result: SweepResult) -> None:

@@ -41,7 +41,6 @@ largest ``w`` such that a share ``p`` of the airways have a per-airway limit of 
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -366,25 +365,17 @@ def _x_cause(violation, net, pairs) -> str:
 
 
 # --------------------------------------------------------------------------- the analysis
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def city_allows(result) -> CityAllows:
     """What a `skydesign.sizing.SizingResult` says about its network (see the module docstring).
 
-    Pure and cached per result (the text summary, the JSON and the report share one analysis).
+    `size` keeps this analysis as ``SizingResult.allows``; every output reads it from there.
     """
-    try:
-        return _CACHE[result]
-    except (KeyError, TypeError):
-        pass
-    out = _analyse(result.design, result.certificate.checks, result.violations, result.feasible,
-                   result.capacity, result.max_r_AW)
-    try:
-        _CACHE[result] = out
-    except TypeError:
-        pass
-    return out
+    return sizing_allows(result.design, result.certificate, result.capacity, result.max_r_AW)
+
+
+def sizing_allows(design, certificate, capacity=None, max_r_AW=None) -> CityAllows:
+    """The analysis of a least design and its certificate, with the widths of ``capacity`` when one was computed."""
+    return _analyse(design, certificate.checks, certificate.violations, certificate.certified, capacity, max_r_AW)
 
 
 def certificate_allows(cert, paper: bool = False) -> CityAllows:

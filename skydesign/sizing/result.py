@@ -14,6 +14,7 @@ from skydesign.errors import InputError
 from skydesign.network import Network
 from skydesign.params import Params
 from skydesign.sizing.closed_form import least_design
+from skydesign.sizing.diagnosis import CityAllows, sizing_allows
 from skydesign.sizing.widest import Capacity, capacity
 
 log = logging.getLogger("skydesign")
@@ -33,10 +34,12 @@ class SizingResult:
     certificate : the certification of ``design`` with the same method (``paper`` or ``exact``).
     binding_r_IS, binding_r_IT : per airway / node, the rule that sets the value.
     paper_r_IT : the paper method's radii (equal to ``design.r_IT`` for ``method="paper"``).
+    allows : what the city allows (`skydesign.sizing.diagnosis`): the violations by cause and, when a
+        capacity was computed, the widths the network hosts; the text, JSON, GeoJSON and HTML outputs read it.
     max_r_AW : capacity mode: the widest uniform carriageway the geometry hosts (None otherwise).
     max_r_AW_local : capacity mode: per airway, the widest carriageway its own conditions allow.
     capacity : the `Capacity` computed along the way (capacity mode, or the diagnosis of an
-        infeasible design); None when none was needed. `skydesign.sizing.diagnosis` reads its widths.
+        infeasible design); None when none was needed. ``allows`` holds its widths.
     """
 
     design: Design
@@ -45,6 +48,7 @@ class SizingResult:
     binding_r_IS: np.ndarray
     binding_r_IT: np.ndarray
     paper_r_IT: np.ndarray
+    allows: CityAllows
     max_r_AW: float | None = None
     max_r_AW_local: np.ndarray | None = None
     notes: tuple = field(default=())
@@ -164,6 +168,7 @@ def size(
         binding_r_IS=bind_is,
         binding_r_IT=bind_it,
         paper_r_IT=paper_r_IT,
+        allows=sizing_allows(design, cert, cap, max_r),
         max_r_AW=max_r,
         max_r_AW_local=local,
         notes=tuple(notes),
