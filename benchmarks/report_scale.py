@@ -56,10 +56,9 @@ def sized_city(airways: int, spacing_m: float, folder: Path):
 
 def sweep_result(table: Path):
     """The SweepResult of a sweep table (the rows as the CSV holds them, the design sized again)."""
-    from skydesign import pipeline
-    from skydesign import sweep as sw
+    from skydesign import pipeline, sweep
 
-    types = dict(sw.columns())
+    types = dict(sweep.columns())
     rows = []
     with open(table, newline="", encoding="utf-8") as f:
         for raw in csv.DictReader(f):
@@ -67,10 +66,10 @@ def sweep_result(table: Path):
                          for k, v in raw.items()})
     network = table.parent / rows[0]["network"]
     net, params, _ = pipeline.load(network)
-    spec = sw.SweepSpec(network=str(network), uavs=tuple(sorted({int(r["uavs"]) for r in rows})),
-                        seeds=tuple(sorted({int(r["seed"]) for r in rows})), modes=tuple(dict.fromkeys(r["mode"] for r in rows)),
-                        hubs=tuple(dict.fromkeys(r["hub"] for r in rows)))
-    return sw.SweepResult(spec=spec, rows=tuple(rows), design=pipeline.size(net, params).design)
+    spec = sweep.SweepSpec(network=str(network), uavs=tuple(sorted({int(r["uavs"]) for r in rows})),
+                           seeds=tuple(sorted({int(r["seed"]) for r in rows})), modes=tuple(dict.fromkeys(r["mode"] for r in rows)),
+                           hubs=tuple(dict.fromkeys(r["hub"] for r in rows)))
+    return sweep.SweepResult(spec=spec, rows=tuple(rows), design=pipeline.size(net, params).design)
 
 
 def measure(browser, path: Path, shots: Path | None, click: str | None = None) -> None:

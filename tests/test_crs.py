@@ -1,8 +1,9 @@
 """skydesign.crs: every distance a check uses is a ground distance, whatever the input's CRS.
 
 Ground truth comes from pyproj alone (``Geod`` geodesics, a CRS's own inverse), never from
-`skydesign.crs`. The regressions are the repros of the issue on map coordinates; each was
-certified (or crashed) before the local ground frame.
+`skydesign.crs`. The regressions are networks on map coordinates (across the antimeridian, in
+projected CRSs with scale distortion, with huge coordinates) whose distances a planar reading of x/y
+gets wrong: unsafe designs certified, or a crash (CHANGELOG.md, Fixed).
 """
 
 from __future__ import annotations

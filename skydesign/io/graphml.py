@@ -179,7 +179,7 @@ class _Unusual(Exception):
 
 
 def _make_graph(reader: GraphMLReader, graph_xml, keys: dict, defaults: dict) -> nx.Graph:
-    """The graph networkx's ``GraphMLReader.make_graph`` builds, built in one pass (3x faster).
+    """The graph networkx's ``GraphMLReader.make_graph`` builds, built in one pass over the elements.
 
     Same node and edge order, attribute types, multigraph detection and edge ids; anything
     unusual (nested graphs, ports, yfiles data, hyperedges) goes to networkx itself.
@@ -309,9 +309,9 @@ def graphml_text(graph: nx.Graph, extra_graph: dict | None = None, extra_nodes: 
 
     ``extra_*`` add attributes on the way out, as if set on a copy of the graph (nodes keyed as in
     the graph, edges ``(u, v)`` or ``(u, v, key)``); ``drop_defaults`` leaves out the graph's
-    ``node_default``/``edge_default``. Written directly as text, ten times faster than networkx's
-    element-tree writer on a city; graphs with values other than str/int/float/bool, or with
-    attribute defaults, go through networkx's writer.
+    ``node_default``/``edge_default``. Written directly as text, without networkx's element tree;
+    graphs with values other than str/int/float/bool, or with attribute defaults, go through
+    networkx's writer.
     """
     with gc_paused():
         return _graphml_text(graph, extra_graph, extra_nodes, extra_edges, drop_defaults)

@@ -25,7 +25,7 @@ from skydesign.certify import Certificate, certify
 from skydesign.errors import InputError, SkydesignError
 from skydesign.network import Network, build_network
 from skydesign.params import Params
-from skydesign.plan import conflicts as CF
+from skydesign.plan import conflicts
 from skydesign.plan.candidates import Candidates, candidates
 from skydesign.plan.select import Problem, Selection, greedy, milp_select
 from skydesign.plan.streets import HIGHWAY_RANK, Streets, read_streets
@@ -97,7 +97,7 @@ class DesignResult:
 
     streets: Streets
     candidates: Candidates
-    built: CF.Built
+    built: conflicts.Built
     selection: Selection
     sizing: SizingResult
     certificate: Certificate
@@ -260,7 +260,7 @@ def _select(problem: Problem, settings: DesignSettings) -> Selection:
     return greedy(problem)
 
 
-def _round_trip(built: CF.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports):
+def _round_trip(built: conflicts.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports):
     """The built network as the output graph, read back, sized and certified."""
     G = output_graph(built, cands, streets, params, settings, vertiports)
     net = build_network(G)
@@ -269,7 +269,7 @@ def _round_trip(built: CF.Built, cands: Candidates, streets: Streets, params: Pa
     return G, net, sized, cert
 
 
-def _learn_from_final(built: CF.Built, sized: SizingResult) -> list:
+def _learn_from_final(built: conflicts.Built, sized: SizingResult) -> list:
     """Failures of the read-back design, as conflicts on the built network's chains."""
     net = sized.design.network
     pos = {nid: i for i, nid in enumerate(built.network.node_ids)}
@@ -278,7 +278,7 @@ def _learn_from_final(built: CF.Built, sized: SizingResult) -> list:
     edge_map = [key[(min(node_map[a], node_map[b]), max(node_map[a], node_map[b]))] for a, b in net.edges.tolist()]
     chains_of = tuple(built.airway_chains[edge_map[e]] for e in range(net.n_airways))
     shadow = replace(built, network=net, airway_chains=chains_of)
-    return CF.learned_conflicts(shadow, sized.design, exact=True)
+    return conflicts.learned_conflicts(shadow, sized.design, exact=True)
 
 
 def design_network(source, params: Params | None = None, settings: DesignSettings | None = None, vertiports=(),
@@ -319,7 +319,7 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
     base, vp_nodes = place_vertiports(base, list(vertiports), settings.corridor_m)
     cands = _candidates(base, params, settings, vertiports, vp_nodes)
     say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
-    banned, static = CF.static_conflicts(cands, params)
+    banned, static = conflicts.static_conflicts(cands, params)
     junction_xy = base.xy[base.junction]
     cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m)
     forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
@@ -373,9 +373,9 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
         sel = _select(problem, settings)
         if not sel.chains:
             break
-        built = CF.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
+        built = conflicts.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
         least, _, _ = least_design(built.network, params)
-        new = [c for c in CF.learned_conflicts(built, least) if c.chains not in learned]
+        new = [c for c in conflicts.learned_conflicts(built, least) if c.chains not in learned]
         if not new:
             G, _, sized, cert = _round_trip(built, cands, base, params, settings, vertiports)
             if cert.certified and cert.paper_certified:
@@ -383,7 +383,7 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
             new = [c for c in _learn_from_final(built, sized) if c.chains not in learned]
             if not new:  # nothing to learn from: give up the chain of lowest weight among the selected
                 worst = min(sel.chains, key=lambda c: (cands.weight[c], cands.length_m[c]))
-                new = [CF.Conflict((worst,), "X")]
+                new = [conflicts.Conflict((worst,), "X")]
         for c in new:
             learned[c.chains] = c
     raise NoDesignFound(f"no certified design was found in {rounds} rounds ({len(learned)} conflicts learned): "
@@ -412,7 +412,7 @@ def _name_vertiports(cands: Candidates, vertiports, vp_nodes) -> Candidates:
     return replace(cands, vertiport=tuple(names))
 
 
-def _in_street_frame(built: CF.Built, sized: SizingResult):
+def _in_street_frame(built: conflicts.Built, sized: SizingResult):
     """The final radii on the built network (street frame, same node order by id)."""
     r = dict(zip(sized.design.network.node_ids, sized.design.r_IT.tolist()))
     r_IT = np.array([r[n] for n in built.network.node_ids])
@@ -426,7 +426,7 @@ def _in_street_frame(built: CF.Built, sized: SizingResult):
 
 
 # --------------------------------------------------------------------------- detours
-def detour_ratios(built: CF.Built, streets: Streets, cands: Candidates, vp_nodes) -> np.ndarray:
+def detour_ratios(built: conflicts.Built, streets: Streets, cands: Candidates, vp_nodes) -> np.ndarray:
     """Route length on the design over route length on the streets, between vertiport pairs (or,
     without vertiports, between up to `DETOUR_NODES` intersections of the design spread over it)."""
     net = built.network
@@ -478,7 +478,7 @@ def _street_id(streets: Streets, node: int) -> str:
     return f"v{node}"
 
 
-def output_graph(built: CF.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports) -> nx.Graph:
+def output_graph(built: conflicts.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports) -> nx.Graph:
     """The design as a graph in the input's coordinates, with where each element came from."""
     net = built.network
     xy_in = streets.to_input(net.xyz[:, :2]) if net.n_nodes else np.zeros((0, 2))
@@ -532,12 +532,12 @@ def levers(result: DesignResult, banned: dict, problem: Problem) -> dict:
             continue
         b = reasons.get(c)
         if c in banned:
-            why = CF.RULE_CAUSE.get(banned[c], banned[c]) + " (on its own)"
+            why = conflicts.RULE_CAUSE.get(banned[c], banned[c]) + " (on its own)"
         elif b is None:
             why = "not needed for coverage or not reachable without a conflict"
         else:
             others = [label(o) for o in b.chains if o != c]
-            why = CF.RULE_CAUSE.get(b.rule, b.rule) + (f" with {', '.join(others[:2])}" if others else "")
+            why = conflicts.RULE_CAUSE.get(b.rule, b.rule) + (f" with {', '.join(others[:2])}" if others else "")
         dropped.setdefault(why, []).append(label(c))
     merged = [{"intersection": _street_id(streets, int(cands.node_street[k])),
                "junctions": [_street_id(streets, m) for m in cands.members[k]]}
