@@ -23,6 +23,15 @@ from skydesign.io import json_number, write_text_atomic
 from skydesign.propositions import RULE_TITLES
 from skydesign.report import mapdata, svg
 from skydesign.report.page import asset, environment, fmt_m, head
+from skydesign.sizing.diagnosis import (
+    ACUTE_DEG,
+    CAUSE_EXPLANATIONS,
+    CAUSE_TITLES,
+    RIGHT_ANGLE_DEG,
+    RULE_CAUSES,
+    group_street_names,
+    widths_sentence,
+)
 
 log = logging.getLogger("skydesign")
 
@@ -157,6 +166,21 @@ def _get(obj, *names):
     return None
 
 
+#: The simulation metrics shown in the main table, with their labels (the others follow under their keys).
+SIMULATION_LABELS = {
+    "status": "verdict", "uavs": "UAVs", "completed": "completed their route", "duration_s": "simulated time (s)",
+    "min_separation_m": "min separation, any two UAVs (m)",
+    "min_separation_cross_m": "min separation, different carriageways (m; the geometry guarantees more than r_a)",
+    "collisions": "collisions (two UAVs closer than 2 r_s)",
+    "containment_violations": "containment violations (outside every volume)",
+    "lane_violations": "lane violations (outside its own carriageway or chord)",
+    "min_separation_opposite_m": "min separation, opposite directions inside intersections (m; more than r_a)",
+    "throughput_per_min": "throughput (UAVs / min)",
+    "mean_travel_time_s": "mean travel time (s)", "steps": "steps", "wall_s": "wall time (s)",
+}
+_POSITIONS = ("positions", "xy", "trajectory", "trajectories", "positions_m")
+
+
 def simulation_context(sim, design) -> dict | None:
     """The simulation section: metrics, charts (inline SVG) and the replay data; None without a result."""
     if sim is None:
@@ -165,79 +189,16 @@ def simulation_context(sim, design) -> dict | None:
     series = _get(sim, "series")
     r_a = design.params.r_a
     t = _get(series, "t_s", "t")
-    charts = {}
-    replay = None
-    replay_legend = []
+    charts, replay, replay_legend = {}, None, []
     if t is not None:
         t = np.asarray(t, dtype=float)
-        sep = _get(series, "min_separation_m", "min_sep_m", "min_separation")
-        cross = _get(series, "min_separation_cross_m", "min_sep_cross_m")
-        lines = []
-        if sep is not None and len(sep) == len(t):
-            lines.append((t, np.asarray(sep, dtype=float), "any two UAVs", "#3b7dd8"))
-        if cross is not None and len(cross) == len(t):
-            lines.append((t, np.asarray(cross, dtype=float), "different carriageways", "#e08a2e"))
-        st, ss = _get(series, "sample_t_s"), _get(series, "sample_min_separation_m")
-        if st is not None and ss is not None and len(st) == len(ss) and len(st):
-            lines.append((np.asarray(st, dtype=float), np.asarray(ss, dtype=float), "nearest pair at the samples", "#9aa3ad"))
-        if lines:
-            charts["separation"] = Markup(svg.line_chart(
-                None, lines, hlines=[(r_a, f"r_a = {r_a:g} m", "#d62839")], ylabel="min separation (m)",
-                title="minimum separation between UAVs over time", y_cap=6 * r_a))
-        flow = []
-        arrive = _get(_get(sim, "traffic"), "arrive_s")
-        if arrive is not None:
-            a = np.sort(np.asarray(arrive, dtype=float))
-            a = a[np.isfinite(a)]
-            if len(a):
-                ta = np.concatenate([[t[0]], np.repeat(a, 2), [max(t[-1], a[-1])]])
-                ya = np.concatenate([[0.0], np.repeat(np.arange(len(a) + 1, dtype=float), 2)[1:-1], [float(len(a))]])
-                flow.append((ta, ya, "arrived (cumulative)", "#3e9e6a"))
-        in_flight = _get(series, "in_flight")
-        if in_flight is not None and len(in_flight) == len(t):
-            flow.append((t, np.asarray(in_flight, dtype=float), "in flight", "#3b7dd8"))
-        if flow:
-            charts["arrivals"] = Markup(svg.line_chart(None, flow, ylabel="UAVs", title="UAVs in flight and arrived", height=220))
-        mode_names = tuple(_first(_get(series, "mode_names"), _get(sim, "mode_names"), ()))
-        modes = _get(series, "mode", "modes")
-        mode_t = np.asarray(_first(_get(series, "mode_t_s", "sample_t_s"), t), dtype=float)
-        if modes is not None:
-            m = np.asarray(modes)
-            if m.ndim == 2 and m.shape[0] != len(mode_t) and m.shape[1] == len(mode_t):
-                m = m.T
-            charts["modes"] = Markup(svg.mode_strip(mode_t, m, mode_names or [f"mode {k}" for k in range(int(m.max()) + 1 if m.size else 0)]))
-        positions = _get(series, "positions", "xy", "trajectory", "trajectories", "positions_m")
-        pos_t = np.asarray(_first(_get(series, "positions_t_s", "trajectory_t_s", "sample_t_s", "mode_t_s"), t), dtype=float)
-        if positions is not None:
-            pos = np.asarray(positions, dtype=float)
-            if pos.ndim == 3 and pos.shape[0] != len(pos_t) and pos.shape[1] == len(pos_t):
-                pos = pos.transpose(1, 0, 2)
-            T, N = pos.shape[:2] if pos.ndim == 3 else (0, 0)
-            if 0 < T * N <= 20 * MAX_REPLAY_VALUES:
-                m = np.asarray(modes) if modes is not None else None
-                if m is not None and m.ndim == 2 and m.shape != (T, N) and m.shape == (N, T):
-                    m = m.T
-                replay = mapdata.replay_data(design, pos_t, pos, m if m is not None and m.shape == (T, N) else None,
-                                             mode_names or (), MAX_REPLAY_VALUES)
-                if replay is not None:
-                    replay["mode_colours"] = svg.mode_colours(mode_names)
-                    replay_legend = [{"name": nm, "colour": c} for nm, c in zip(mode_names, replay["mode_colours"]) if c]
+        charts = _simulation_charts(sim, series, t, r_a)
+        replay, replay_legend = _replay(sim, series, t, design)
     rows, extra = [], []
-    labels = {
-        "status": "verdict", "uavs": "UAVs", "completed": "completed their route", "duration_s": "simulated time (s)",
-        "min_separation_m": "min separation, any two UAVs (m)",
-        "min_separation_cross_m": "min separation, different carriageways (m; the geometry guarantees more than r_a)",
-        "collisions": "collisions (two UAVs closer than 2 r_s)",
-        "containment_violations": "containment violations (outside every volume)",
-        "lane_violations": "lane violations (outside its own carriageway or chord)",
-        "min_separation_opposite_m": "min separation, opposite directions inside intersections (m; more than r_a)",
-        "throughput_per_min": "throughput (UAVs / min)",
-        "mean_travel_time_s": "mean travel time (s)", "steps": "steps", "wall_s": "wall time (s)",
-    }
     for key, value in metrics.items():
         if isinstance(value, (dict, list, tuple)):
             continue
-        (rows if key in labels else extra).append({"key": key, "label": labels.get(key, key), "value": value})
+        (rows if key in SIMULATION_LABELS else extra).append({"key": key, "label": SIMULATION_LABELS.get(key, key), "value": value})
     return {
         "metrics": metrics,
         "rows": rows,
@@ -246,9 +207,86 @@ def simulation_context(sim, design) -> dict | None:
         "charts": charts,
         "replay": replay,
         "replay_legend": replay_legend,
-        "replay_omitted": replay is None and _get(series, "positions", "xy", "trajectory", "trajectories", "positions_m") is not None,
+        "replay_omitted": replay is None and _get(series, *_POSITIONS) is not None,
         "sentence": _simulation_sentence(metrics, r_a),
     }
+
+
+def _simulation_charts(sim, series, t: np.ndarray, r_a: float) -> dict:
+    """The separation, arrivals and mode charts of a simulation (inline SVG), those its series allow."""
+    charts = {}
+    sep = _get(series, "min_separation_m", "min_sep_m", "min_separation")
+    cross = _get(series, "min_separation_cross_m", "min_sep_cross_m")
+    lines = []
+    if sep is not None and len(sep) == len(t):
+        lines.append((t, np.asarray(sep, dtype=float), "any two UAVs", "#3b7dd8"))
+    if cross is not None and len(cross) == len(t):
+        lines.append((t, np.asarray(cross, dtype=float), "different carriageways", "#e08a2e"))
+    st, ss = _get(series, "sample_t_s"), _get(series, "sample_min_separation_m")
+    if st is not None and ss is not None and len(st) == len(ss) and len(st):
+        lines.append((np.asarray(st, dtype=float), np.asarray(ss, dtype=float), "nearest pair at the samples", "#9aa3ad"))
+    if lines:
+        charts["separation"] = Markup(svg.line_chart(
+            None, lines, hlines=[(r_a, f"r_a = {r_a:g} m", "#d62839")], ylabel="min separation (m)",
+            title="minimum separation between UAVs over time", y_cap=6 * r_a))
+    flow = _flow_lines(sim, series, t)
+    if flow:
+        charts["arrivals"] = Markup(svg.line_chart(None, flow, ylabel="UAVs", title="UAVs in flight and arrived", height=220))
+    modes = _get(series, "mode", "modes")
+    if modes is not None:
+        mode_names = _mode_names(sim, series)
+        mode_t = np.asarray(_first(_get(series, "mode_t_s", "sample_t_s"), t), dtype=float)
+        m = np.asarray(modes)
+        if m.ndim == 2 and m.shape[0] != len(mode_t) and m.shape[1] == len(mode_t):
+            m = m.T
+        charts["modes"] = Markup(svg.mode_strip(mode_t, m, mode_names or [f"mode {k}" for k in range(int(m.max()) + 1 if m.size else 0)]))
+    return charts
+
+
+def _flow_lines(sim, series, t: np.ndarray) -> list:
+    """The lines of the arrivals chart: UAVs arrived (cumulative, a step line) and in flight."""
+    flow = []
+    arrive = _get(_get(sim, "traffic"), "arrive_s")
+    if arrive is not None:
+        a = np.sort(np.asarray(arrive, dtype=float))
+        a = a[np.isfinite(a)]
+        if len(a):
+            ta = np.concatenate([[t[0]], np.repeat(a, 2), [max(t[-1], a[-1])]])
+            ya = np.concatenate([[0.0], np.repeat(np.arange(len(a) + 1, dtype=float), 2)[1:-1], [float(len(a))]])
+            flow.append((ta, ya, "arrived (cumulative)", "#3e9e6a"))
+    in_flight = _get(series, "in_flight")
+    if in_flight is not None and len(in_flight) == len(t):
+        flow.append((t, np.asarray(in_flight, dtype=float), "in flight", "#3b7dd8"))
+    return flow
+
+
+def _mode_names(sim, series) -> tuple:
+    return tuple(_first(_get(series, "mode_names"), _get(sim, "mode_names"), ()))
+
+
+def _replay(sim, series, t: np.ndarray, design) -> tuple[dict | None, list]:
+    """The replay data of the recorded positions (None when there are none or too many) and its legend."""
+    positions = _get(series, *_POSITIONS)
+    if positions is None:
+        return None, []
+    pos_t = np.asarray(_first(_get(series, "positions_t_s", "trajectory_t_s", "sample_t_s", "mode_t_s"), t), dtype=float)
+    pos = np.asarray(positions, dtype=float)
+    if pos.ndim == 3 and pos.shape[0] != len(pos_t) and pos.shape[1] == len(pos_t):
+        pos = pos.transpose(1, 0, 2)
+    T, N = pos.shape[:2] if pos.ndim == 3 else (0, 0)
+    if not 0 < T * N <= 20 * MAX_REPLAY_VALUES:
+        return None, []
+    modes = _get(series, "mode", "modes")
+    mode_names = _mode_names(sim, series)
+    m = np.asarray(modes) if modes is not None else None
+    if m is not None and m.ndim == 2 and m.shape != (T, N) and m.shape == (N, T):
+        m = m.T
+    replay = mapdata.replay_data(design, pos_t, pos, m if m is not None and m.shape == (T, N) else None,
+                                 mode_names or (), MAX_REPLAY_VALUES)
+    if replay is None:
+        return None, []
+    replay["mode_colours"] = svg.mode_colours(mode_names)
+    return replay, [{"name": nm, "colour": c} for nm, c in zip(mode_names, replay["mode_colours"]) if c]
 
 
 def _simulation_sentence(metrics: dict, r_a: float) -> str:
@@ -358,23 +396,21 @@ def sizing_context(result, simulation=None, now=None) -> dict:
 
 def allows_context(result) -> dict:
     """The "what the city allows" section of the sizing report (`skydesign.sizing.diagnosis`)."""
-    from skydesign.sizing import diagnosis as ob
-
     a = result.allows
     d = result.design
     net = d.network
-    angles = ob.min_angles_deg(net)
+    angles = a.min_angle_deg
     groups = []
     for g in a.groups:
         k = a.causes.index(g.cause)
         nodes, airways = painted_elements(a.violations[k])
-        names = ob._names(a, g)
+        names = group_street_names(a, g)
         sharpest = ""
         if len(g.acute_nodes) and np.isfinite(angles[g.acute_nodes]).any():
             i = int(g.acute_nodes[int(np.nanargmin(angles[g.acute_nodes]))])
             sharpest = f"{angles[i]:.0f}° at node {net.node_ids[i]}"
         groups.append({
-            "cause": g.cause, "title": g.title, "explanation": ob.CAUSE_EXPLANATIONS[g.cause],
+            "cause": g.cause, "title": g.title, "explanation": CAUSE_EXPLANATIONS[g.cause],
             "colour": mapdata.CAUSE_COLOURS.get(g.cause, "#888"),
             "rules": ", ".join(f"{r} {n}" for r, n in g.rules.items()), "violations": g.n_violations,
             "airways": len(g.airways), "streets": len({a.streets[e] for e in g.airways}), "junctions": len(g.nodes),
@@ -391,16 +427,16 @@ def allows_context(result) -> dict:
                   "given": d.params.r_AW}
     md = mapdata.obstacle_map_data(d, a)
     return {
-        "sentence": ob.widths_sentence(a)[:1].upper() + ob.widths_sentence(a)[1:] + ".",
+        "sentence": widths_sentence(a)[:1].upper() + widths_sentence(a)[1:] + ".",
         "feasible": a.feasible,
         "widths": widths,
         "groups": groups,
         "map": Markup(svg.obstacle_map(md)) if md else None,
         "bins": [] if not md else [{"label": b["label"], "colour": b["colour"], "count": b["count"]} for b in md["bins"]],
-        "halos": [] if not md else [{"title": ob.CAUSE_TITLES[h["cause"]], "colour": h["colour"], "airways": h["airways"],
+        "halos": [] if not md else [{"title": CAUSE_TITLES[h["cause"]], "colour": h["colour"], "airways": h["airways"],
                                      "junctions": h["junctions"]} for h in md["halos"]],
-        "rule_table": [{"rule": r, "title": RULE_TITLES.get(r, r), "cause": ob.CAUSE_TITLES[c]} for r, c in ob.RULE_CAUSES.items()],
-        "acute_deg": ob.ACUTE_DEG, "right_angle_deg": ob.RIGHT_ANGLE_DEG,
+        "rule_table": [{"rule": r, "title": RULE_TITLES.get(r, r), "cause": CAUSE_TITLES[c]} for r, c in RULE_CAUSES.items()],
+        "acute_deg": ACUTE_DEG, "right_angle_deg": RIGHT_ANGLE_DEG,
     }
 
 

@@ -14,13 +14,18 @@ distance drawn.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from markupsafe import Markup, escape
 
 from skydesign.io import write_text_atomic
 from skydesign.report import svg
 from skydesign.report.page import asset, environment, head
-from skydesign.sweep import SweepResult, columns, summarise
+from skydesign.sweep.spec import columns
+from skydesign.sweep.table import summarise
+
+if TYPE_CHECKING:
+    from skydesign.sweep import SweepResult
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'none'; base-uri 'none'; form-action 'none'"
 
@@ -30,6 +35,34 @@ MAX_RUN_ROWS = 5000
 
 def _finite(v) -> bool:
     return v is not None and math.isfinite(float(v))
+
+
+class _Frame:
+    """The plot area of a chart: margins, size, data ranges and the data -> pixel maps ``sx``, ``sy``."""
+
+    def __init__(self, ml, mt, pw, ph, x0, x1, y0, y1):
+        self.ml, self.mt, self.pw, self.ph = ml, mt, pw, ph
+        self.x0, self.x1, self.y0, self.y1 = x0, x1, y0, y1
+
+    def sx(self, v) -> float:
+        return self.ml + (float(v) - self.x0) / (self.x1 - self.x0) * self.pw
+
+    def sy(self, v) -> float:
+        return self.mt + self.ph - (float(v) - self.y0) / (self.y1 - self.y0) * self.ph
+
+
+def _extent(series, hlines) -> tuple[list, list]:
+    """The finite x and y values a chart must show."""
+    xs, ys = [], []
+    for s in series:
+        xs += [x for x in s["x"] if _finite(x)]
+        ys += [y for key in ("y", "lo", "hi") for y in s.get(key, ()) if _finite(y)]
+        for x, y in s.get("dots", ()):
+            if _finite(x) and _finite(y):
+                xs.append(x)
+                ys.append(y)
+    ys += [h for h, _, _ in hlines if _finite(h)]
+    return xs, ys
 
 
 def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), width: int = 620,
@@ -44,15 +77,7 @@ def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), 
     """
     ml, mr, mt, mb = 62, 16, 20 + 16 * ((len(series) + 2) // 3), 42
     pw, ph = width - ml - mr, height - mt - mb
-    xs, ys = [], []
-    for s in series:
-        xs += [x for x in s["x"] if _finite(x)]
-        ys += [y for key in ("y", "lo", "hi") for y in s.get(key, ()) if _finite(y)]
-        for x, y in s.get("dots", ()):
-            if _finite(x) and _finite(y):
-                xs.append(x)
-                ys.append(y)
-    ys += [h for h, _, _ in hlines if _finite(h)]
+    xs, ys = _extent(series, hlines)
     if not xs or not ys:
         return ""
     x0, x1 = min(0.0, min(xs)), max(xs) * 1.06
@@ -61,63 +86,89 @@ def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), 
         x1 = x0 + 1.0
     if y1 <= y0:
         y1 = y0 + 1.0
-
-    def sx(v):
-        return ml + (float(v) - x0) / (x1 - x0) * pw
-
-    def sy(v):
-        return mt + ph - (float(v) - y0) / (y1 - y0) * ph
-
+    f = _Frame(ml, mt, pw, ph, x0, x1, y0, y1)
     parts = [f'<svg xmlns="http://www.w3.org/2000/svg" class="chart" viewBox="0 0 {width} {height}" role="img" aria-label="{escape(title)}">',
              f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="#fff" stroke="#c8cdd3"/>']
     for v in svg.nice_ticks(y0, y1):
-        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{sy(v):.1f}" y2="{sy(v):.1f}" stroke="#eceef1"/>'
-                     f'<text x="{ml - 6}" y="{sy(v) + 4:.1f}" text-anchor="end">{svg._fmt(v)}</text>')
+        parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{f.sy(v):.1f}" y2="{f.sy(v):.1f}" stroke="#eceef1"/>'
+                     f'<text x="{ml - 6}" y="{f.sy(v) + 4:.1f}" text-anchor="end">{svg._fmt(v)}</text>')
     for v in svg.nice_ticks(x0, x1, 7):
-        parts.append(f'<line x1="{sx(v):.1f}" x2="{sx(v):.1f}" y1="{mt + ph}" y2="{mt + ph + 4}" stroke="#888"/>'
-                     f'<text x="{sx(v):.1f}" y="{mt + ph + 16}" text-anchor="middle">{svg._fmt(v)}</text>')
+        parts.append(f'<line x1="{f.sx(v):.1f}" x2="{f.sx(v):.1f}" y1="{mt + ph}" y2="{mt + ph + 4}" stroke="#888"/>'
+                     f'<text x="{f.sx(v):.1f}" y="{mt + ph + 16}" text-anchor="middle">{svg._fmt(v)}</text>')
     for s in series:
-        colour = escape(s["colour"])
-        lo, hi = s.get("lo"), s.get("hi")
-        if lo is not None and hi is not None:
-            band = [(x, a, b) for x, a, b in zip(s["x"], lo, hi) if _finite(x) and _finite(a) and _finite(b)]
-            if len(band) >= 2:
-                pts = [f"{sx(x):.1f},{sy(b):.1f}" for x, _, b in band] + [f"{sx(x):.1f},{sy(a):.1f}" for x, a, _ in reversed(band)]
-                parts.append(f'<polygon points="{" ".join(pts)}" fill="{colour}" fill-opacity="0.16" stroke="none">'
-                             f'<title>{escape(s["label"])}: smallest to largest over the seeds</title></polygon>')
-            for x, a, b in band:  # whiskers: also visible with one level
-                parts.append(f'<line x1="{sx(x):.1f}" x2="{sx(x):.1f}" y1="{sy(a):.1f}" y2="{sy(b):.1f}" stroke="{colour}" stroke-opacity="0.5"/>')
-        for x, y in s.get("dots", ()):
-            if _finite(x) and _finite(y):
-                parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="2" fill="{colour}" fill-opacity="0.45"/>')
-        path, pen = [], "M"
-        for x, y in zip(s["x"], s["y"]):
-            if not (_finite(x) and _finite(y)):
-                pen = "M"
-                continue
-            path.append(f"{pen}{sx(x):.1f},{sy(y):.1f}")
-            pen = "L"
-        dash = ' stroke-dasharray="5 3"' if s.get("dash") else ""
-        if path:
-            parts.append(f'<path d="{"".join(path)}" fill="none" stroke="{colour}" stroke-width="1.8"{dash}><title>{escape(s["label"])}</title></path>')
-        for x, y in zip(s["x"], s["y"]):
-            if _finite(x) and _finite(y):
-                parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="3.2" fill="{colour}"><title>{escape(s["label"])}: '
-                             f'{svg._fmt(x)}, {svg._fmt(y)}</title></circle>')
+        parts += _series_svg(f, s)
     taken = []  # label boxes and mark rings placed so far: no label may cover them
+    parts += _hlines_svg(f, hlines, taken)
+    parts += _marks_svg(f, marks, taken)
+    parts.append(f'<text x="{ml + pw / 2}" y="{height - 6}" text-anchor="middle">{escape(xlabel)}</text>')
+    parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
+    for k, s in enumerate(series):  # legend, three per line
+        lx, ly = ml + (k % 3) * (pw / 3), 14 + 16 * (k // 3)
+        dash = ' stroke-dasharray="5 3"' if s.get("dash") else ""
+        parts.append(f'<line x1="{lx:.1f}" x2="{lx + 18:.1f}" y1="{ly - 4}" y2="{ly - 4}" stroke="{escape(s["colour"])}" stroke-width="2"{dash}/>'
+                     f'<text x="{lx + 22:.1f}" y="{ly}">{escape(s["label"])}</text>')
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def _series_svg(f: _Frame, s: dict) -> list[str]:
+    """One series: its min–max band and whiskers, its dots, its line and the markers on it."""
+    sx, sy = f.sx, f.sy
+    parts = []
+    colour = escape(s["colour"])
+    lo, hi = s.get("lo"), s.get("hi")
+    if lo is not None and hi is not None:
+        band = [(x, a, b) for x, a, b in zip(s["x"], lo, hi) if _finite(x) and _finite(a) and _finite(b)]
+        if len(band) >= 2:
+            pts = [f"{sx(x):.1f},{sy(b):.1f}" for x, _, b in band] + [f"{sx(x):.1f},{sy(a):.1f}" for x, a, _ in reversed(band)]
+            parts.append(f'<polygon points="{" ".join(pts)}" fill="{colour}" fill-opacity="0.16" stroke="none">'
+                         f'<title>{escape(s["label"])}: smallest to largest over the seeds</title></polygon>')
+        for x, a, b in band:  # whiskers: also visible with one level
+            parts.append(f'<line x1="{sx(x):.1f}" x2="{sx(x):.1f}" y1="{sy(a):.1f}" y2="{sy(b):.1f}" stroke="{colour}" stroke-opacity="0.5"/>')
+    for x, y in s.get("dots", ()):
+        if _finite(x) and _finite(y):
+            parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="2" fill="{colour}" fill-opacity="0.45"/>')
+    path, pen = [], "M"
+    for x, y in zip(s["x"], s["y"]):
+        if not (_finite(x) and _finite(y)):
+            pen = "M"
+            continue
+        path.append(f"{pen}{sx(x):.1f},{sy(y):.1f}")
+        pen = "L"
+    dash = ' stroke-dasharray="5 3"' if s.get("dash") else ""
+    if path:
+        parts.append(f'<path d="{"".join(path)}" fill="none" stroke="{colour}" stroke-width="1.8"{dash}><title>{escape(s["label"])}</title></path>')
+    for x, y in zip(s["x"], s["y"]):
+        if _finite(x) and _finite(y):
+            parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="3.2" fill="{colour}"><title>{escape(s["label"])}: '
+                         f'{svg._fmt(x)}, {svg._fmt(y)}</title></circle>')
+    return parts
+
+
+def _hlines_svg(f: _Frame, hlines, taken: list) -> list[str]:
+    """The horizontal reference lines, each label where it covers no label placed before (``taken`` grows)."""
+    ml, pw = f.ml, f.pw
+    parts = []
     for h, label, colour in hlines:
         if not _finite(h):
             continue
-        y = sy(h)
+        y = f.sy(h)
         spots = ((ml + pw - 4, y - 5, "end"), (ml + 4, y - 5, "start"), (ml + pw - 4, y + 14, "end"), (ml + 4, y + 14, "start"))
         tx, ty, anchor = next((p for p in spots if not any(svg._overlap(svg.label_box(*p[:2], label, p[2]), b) for b in taken)),
                               spots[0])
         taken.append(svg.label_box(tx, ty, label, anchor))
         parts.append(f'<line x1="{ml}" x2="{ml + pw}" y1="{y:.1f}" y2="{y:.1f}" stroke="{escape(colour)}" stroke-width="1.3" stroke-dasharray="6 4"/>'
                      f'<text x="{tx:.1f}" y="{ty:.1f}" text-anchor="{anchor}" fill="{escape(colour)}" font-weight="600">{escape(label)}</text>')
+    return parts
+
+
+def _marks_svg(f: _Frame, marks, taken: list) -> list[str]:
+    """The marks: a dashed line from the axis, a ring, and a label placed clear of ``taken`` and the rings."""
+    sx, sy, mt, ph = f.sx, f.sy, f.mt, f.ph
+    parts = []
     shown = [mk for mk in marks if _finite(mk["x"]) and _finite(mk["y"])]
     rings = [(sx(mk["x"]) - 8, sy(mk["y"]) - 8, sx(mk["x"]) + 8, sy(mk["y"]) + 8) for mk in shown]
-    spots = svg.place_labels([(sx(mk["x"]), sy(mk["y"]), mk["label"]) for mk in shown], (ml, mt, ml + pw, mt + ph), taken + rings)
+    spots = svg.place_labels([(sx(mk["x"]), sy(mk["y"]), mk["label"]) for mk in shown], (f.ml, mt, f.ml + f.pw, mt + ph), taken + rings)
     for mk, (tx, ty, anchor) in zip(shown, spots):
         colour = escape(mk["colour"])
         X, Y = sx(mk["x"]), sy(mk["y"])
@@ -128,15 +179,7 @@ def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), 
                      f'<line x1="{X:.1f}" x2="{X:.1f}" y1="{mt + ph}" y2="{Y:.1f}" stroke="{colour}" stroke-width="1.3" stroke-dasharray="4 3"/>'
                      f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="6.5" fill="none" stroke="{colour}" stroke-width="2"/>{leader}'
                      f'<text x="{tx:.1f}" y="{ty:.1f}" text-anchor="{anchor}" fill="{colour}" font-weight="600">{escape(mk["label"])}</text></g>')
-    parts.append(f'<text x="{ml + pw / 2}" y="{height - 6}" text-anchor="middle">{escape(xlabel)}</text>')
-    parts.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" text-anchor="middle">{escape(ylabel)}</text>')
-    for k, s in enumerate(series):  # legend, three per line
-        lx, ly = ml + (k % 3) * (pw / 3), 14 + 16 * (k // 3)
-        dash = ' stroke-dasharray="5 3"' if s.get("dash") else ""
-        parts.append(f'<line x1="{lx:.1f}" x2="{lx + 18:.1f}" y1="{ly - 4}" y2="{ly - 4}" stroke="{escape(s["colour"])}" stroke-width="2"{dash}/>'
-                     f'<text x="{lx + 22:.1f}" y="{ly}">{escape(s["label"])}</text>')
-    parts.append("</svg>")
-    return "".join(parts)
+    return parts
 
 
 def _mode_series(result: SweepResult, modes, key: str) -> list[dict]:

@@ -141,7 +141,8 @@ class CityAllows:
     ``airway_cause`` / ``node_cause`` the first cause (in `CAUSES` order) of each element that
     fails, '' where none does; ``widths`` is None when no capacity was computed (a feasible network
     sized at a given width). ``street_names`` per airway the names of its streets (a prepared
-    network's ``name``), ``streets`` per airway its street chain (``chain``, else the airway).
+    network's ``name``), ``streets`` per airway its street chain (``chain``, else the airway);
+    ``min_angle_deg`` per node the smallest angle between two of its airways (NaN with fewer than two).
     """
 
     design: object
@@ -154,6 +155,7 @@ class CityAllows:
     widths: Widths | None
     street_names: tuple
     streets: tuple
+    min_angle_deg: np.ndarray
 
     def to_dict(self) -> dict:
         """The ``city_allows`` block of the JSON result."""
@@ -176,11 +178,11 @@ class CityAllows:
                 "share_hosting_given_r_AW": json_number(w.share_hosting_given, 4),
                 "search_cap_m": json_number(w.cap),
             }
-        angles = min_angles_deg(net)
+        angles = self.min_angle_deg
         advice = prepare_advice(self)
         out["prepared"] = prepared_settings(net) is not None
         for g in self.groups:
-            names = _names(self, g)
+            names = group_street_names(self, g)
             out["causes"].append({
                 "cause": g.cause,
                 "title": g.title,
@@ -392,7 +394,8 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
     pairs = {(int(min(u, v)), int(max(u, v))): e for e, (u, v) in enumerate(net.edges)} if violations else {}
     rescued = set()
     shrank = np.zeros(net.n_nodes, dtype=bool)
-    acute_node = min_angles_deg(net) < ACUTE_DEG if violations else np.zeros(net.n_nodes, dtype=bool)
+    angles = min_angles_deg(net)
+    acute_node = angles < ACUTE_DEG if violations else np.zeros(net.n_nodes, dtype=bool)
     if violations and any(c.rule in ("C1", "C2", "C3", "P2") for c in checks):
         r_IS_cf, r_IT_cf = opened_radii(design)
         rescued = _rescued(design, checks, r_IS_cf, r_IT_cf)
@@ -462,10 +465,11 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
     return CityAllows(
         design=design, feasible=feasible, violations=tuple(violations), causes=tuple(causes), groups=tuple(groups),
         airway_cause=airway_cause, node_cause=node_cause, widths=widths, street_names=names, streets=streets,
+        min_angle_deg=angles,
     )
 
 
-def _names(allows: CityAllows, g: CauseGroup) -> list:
+def group_street_names(allows: CityAllows, g: CauseGroup) -> list:
     """The street names (``name`` of a prepared network) of a group's airways, most airways first."""
     count: dict = {}
     for e in g.airways:
@@ -668,11 +672,11 @@ def group_sentence(allows: CityAllows, g: CauseGroup, max_names: int = 3) -> str
     if len(g.nodes):
         where += f", {len(g.nodes)} junction(s)"
     parts.append(where)
-    names = _names(allows, g)
+    names = group_street_names(allows, g)
     if names:
         parts.append(", ".join(names[:max_names]) + (f" and {len(names) - max_names} more" if len(names) > max_names else ""))
     if len(g.acute_nodes):
-        angles = min_angles_deg(net)[g.acute_nodes]
+        angles = allows.min_angle_deg[g.acute_nodes]
         if np.isfinite(angles).any():
             k = int(np.nanargmin(angles))
             parts.append(f"sharpest fork {angles[k]:.0f}° at node {net.node_ids[int(g.acute_nodes[k])]}")
