@@ -369,25 +369,28 @@ def _violation_places(violations, airway_lines, node_points, inter_polys, cw_pol
 
 
 # --------------------------------------------------------------------------- the collection
-def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, allows=None, paper_allows=None,
-              crs: str = "wgs84"):
-    """(geometries in output coordinates, property dicts, top-level members) of the export."""
-    net = design.network
-    p = design.params
-    m, n = net.n_airways, net.n_nodes
-    target, needs_member = output_crs(net, crs)
-    xy, z = net.xyz[:, :2], net.xyz[:, 2]
-    level = np.flatnonzero(~net.vertical)
-    vert = np.flatnonzero(net.vertical)
-    u_all, v_all = net.edges[:, 0], net.edges[:, 1]
-    ids = net.node_ids
+class _Layers:
+    """The layers of the export: (geometries, {property: column}, per-row street ids or None) each."""
 
-    if certificate is not None:
-        checks = certificate.paper_checks or certificate.checks
-        if binding_r_IT is None:
-            binding_r_IT = node_requirements(checks, n)[1]
-        if binding_r_IS is None:
-            binding_r_IS = airway_requirements(checks, m)[1]
+    def __init__(self):
+        self.layers: list = []
+
+    def add(self, name, geoms, columns, extras=None) -> int:
+        """Add the features of ``geoms`` that are not empty; returns how many were empty."""
+        keep = np.flatnonzero(~shapely.is_empty(geoms))
+        cols = {"feature": _Column(['"' + name + '"'] * len(keep), "text")}
+        for key, col in columns.items():
+            cols[key] = col.take(keep)
+        self.layers.append((geoms[keep], cols, None if extras is None else [extras[i] for i in keep]))
+        return len(geoms) - len(keep)
+
+
+def _strs(values) -> _Column:
+    return _Column(list(values))
+
+
+def _violation_lists(certificate, allows, paper_allows) -> tuple[list, list, list]:
+    """The deciding violations, the paper's reported beside them (``method="both"``) and the cause of each."""
     violations = list(certificate.violations) if certificate is not None else []
     paper_only = list(certificate.paper_violations) if certificate is not None and certificate.method == "both" else []
     if allows is not None:
@@ -397,105 +400,101 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
         causes = [None] * len(violations)
     if paper_only:
         causes = causes + (list(paper_allows.causes) if paper_allows is not None else [None] * len(paper_only))
+    return violations, paper_only, causes
+
+
+def _failing(violations, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which nodes and airways a deciding violation is about."""
     fails_node = np.zeros(n, dtype=bool)
     fails_airway = np.zeros(m, dtype=bool)
     for v in violations:
         nodes, airways = v.elements()
         fails_node[nodes] = True
         fails_airway[airways] = True
-    edge_attrs = _edge_attrs(net)
-    node_attrs = _node_attrs(net)
+    return fails_node, fails_airway
 
-    # ---- shapes in local metres
-    inter = circle_polygons(xy, design.r_IT)
-    right, left, strips = airway_pieces(design, level, circle_rings(xy, design.r_IT))
-    cw = [right, left]
-    conn = circle_polygons(xy[u_all[vert]], design.D[vert] / 2.0) if len(vert) else np.zeros(0, dtype=object)
-    lines = centre_lines(net)
-    points = shapely.points(xy)
 
-    layers: list = []  # (geometries, {property: column}, per-row street ids or None)
-
-    def add(name, layer_geoms, columns, extras=None):
-        keep = np.flatnonzero(~shapely.is_empty(layer_geoms))
-        cols = {"feature": _Column(['"' + name + '"'] * len(keep), "text")}
-        for key, col in columns.items():
-            cols[key] = col.take(keep)
-        layers.append((layer_geoms[keep], cols, None if extras is None else [extras[i] for i in keep]))
-        return len(layer_geoms) - len(keep)
-
-    def strs(values):
-        return _Column(list(values))
-
-    # intersections
-    binding = binding_r_IT if binding_r_IT is not None else [None] * n
-    add("intersection", inter, {
-        "id": strs(ids), "kind": strs(KIND_NAMES[k] for k in net.kind),
+def _add_intersections(layers: _Layers, design, inter, binding_r_IT, fails_node) -> None:
+    net = design.network
+    z = net.xyz[:, 2]
+    binding = binding_r_IT if binding_r_IT is not None else [None] * net.n_nodes
+    layers.add("intersection", inter, {
+        "id": _strs(net.node_ids), "kind": _strs(KIND_NAMES[k] for k in net.kind),
         "r_IT": _nums(design.r_IT), "h_IT": _nums(design.h_IT),
         "z_min_m": _nums(z - design.h_IT / 2), "z_max_m": _nums(z + design.h_IT / 2),
-        "binding": strs(b or None for b in binding), "fails": _bools(fails_node),
-    }, node_attrs)
-    # carriageways and strips
+        "binding": _strs(b or None for b in binding), "fails": _bools(fails_node),
+    }, _node_attrs(net))
+
+
+def _add_volumes(layers: _Layers, design, level, vert, cw, strips, conn, fails_airway, edge_attrs) -> tuple[int, int]:
+    """The carriageways and isolation strips of the level airways and the connectors; returns how many
+    carriageways and strips were empty (eaten by their intersections)."""
+    net = design.network
+    z, ids = net.xyz[:, 2], net.node_ids
+    u_all, v_all = net.edges[:, 0], net.edges[:, 1]
     lu, lv = [ids[i] for i in u_all[level]], [ids[i] for i in v_all[level]]
     level_attrs = [edge_attrs[e] for e in level]
     common = {
         "r_AW": _nums(design.r_AW[level]), "r_IS": _nums(design.r_IS[level]), "length_m": _nums(net.length_m[level]),
-        "z_min_m": _nums(z[u_all[level]] - p.h_AW / 2), "z_max_m": _nums(z[u_all[level]] + p.h_AW / 2),
+        "z_min_m": _nums(z[u_all[level]] - design.params.h_AW / 2), "z_max_m": _nums(z[u_all[level]] + design.params.h_AW / 2),
     }
     empty_cw = 0
     for side, polys in enumerate(cw):
-        empty_cw += add("carriageway", polys, {
-            "u": strs(lu), "v": strs(lv), "side": strs(["right" if side == 0 else "left"] * len(level)),
-            "from": strs(lu if side == 0 else lv), "to": strs(lv if side == 0 else lu),
+        empty_cw += layers.add("carriageway", polys, {
+            "u": _strs(lu), "v": _strs(lv), "side": _strs(["right" if side == 0 else "left"] * len(level)),
+            "from": _strs(lu if side == 0 else lv), "to": _strs(lv if side == 0 else lu),
             **common, "fails": _bools(fails_airway[level]),
         }, level_attrs)
-    empty_strips = add("isolation_strip", strips, {
-        "u": strs(lu), "v": strs(lv), "r_IS": common["r_IS"], "length_m": common["length_m"],
+    empty_strips = layers.add("isolation_strip", strips, {
+        "u": _strs(lu), "v": _strs(lv), "r_IS": common["r_IS"], "length_m": common["length_m"],
         "z_min_m": common["z_min_m"], "z_max_m": common["z_max_m"],
     }, level_attrs)
     if len(vert):
         zl, zh = np.minimum(z[u_all[vert]], z[v_all[vert]]), np.maximum(z[u_all[vert]], z[v_all[vert]])
-        add("connector", conn, {
-            "u": strs(ids[i] for i in u_all[vert]), "v": strs(ids[i] for i in v_all[vert]),
+        layers.add("connector", conn, {
+            "u": _strs(ids[i] for i in u_all[vert]), "v": _strs(ids[i] for i in v_all[vert]),
             "radius_m": _nums(design.D[vert] / 2), "r_AW": _nums(design.r_AW[vert]), "r_IS": _nums(design.r_IS[vert]),
             "length_m": _nums(net.length_m[vert]), "z_min_m": _nums(zl), "z_max_m": _nums(zh),
             "fails": _bools(fails_airway[vert]),
         }, [edge_attrs[e] for e in vert])
-    # centre lines
+    return empty_cw, empty_strips
+
+
+def _add_centre_lines(layers: _Layers, design, lines, binding_r_IS, fails_airway, allows, edge_attrs) -> None:
+    net = design.network
+    m, ids = net.n_airways, net.node_ids
     hosted = allows.widths.per_airway if allows is not None and allows.widths is not None else None
     cause_of = allows.airway_cause if allows is not None else [None] * m
     b_is = binding_r_IS if binding_r_IS is not None else [None] * m
-    add("airway", lines, {
-        "u": strs(ids[i] for i in u_all), "v": strs(ids[i] for i in v_all), "length_m": _nums(net.length_m),
-        "vertical": _bools(net.vertical), "r_AW": _nums(design.r_AW), "r_IS": _nums(design.r_IS),
-        "binding": strs(b or None for b in b_is), "fails": _bools(fails_airway),
+    layers.add("airway", lines, {
+        "u": _strs(ids[i] for i in net.edges[:, 0]), "v": _strs(ids[i] for i in net.edges[:, 1]),
+        "length_m": _nums(net.length_m), "vertical": _bools(net.vertical), "r_AW": _nums(design.r_AW),
+        "r_IS": _nums(design.r_IS), "binding": _strs(b or None for b in b_is), "fails": _bools(fails_airway),
         "max_r_AW": _nums(np.full(m, np.nan) if hosted is None else hosted),
-        "cause": strs(c or None for c in cause_of),
+        "cause": _strs(c or None for c in cause_of),
     }, edge_attrs)
-    # violations
-    all_v = violations + paper_only
-    if all_v:
-        cw_by_airway = [dict(zip(level.tolist(), polys)) for polys in cw]
-        conn_by_airway = dict(zip(vert.tolist(), conn))
-        places = _violation_places(all_v, lines, points, inter, cw_by_airway, conn_by_airway)
-        from skydesign.sizing.diagnosis import CAUSE_TITLES
 
-        def num(x):
-            return np.nan if x is None else float(x)
 
-        required = np.array([num(v.required) for v in all_v])
-        actual = np.array([num(v.actual) for v in all_v])
-        add("violation", places, {
-            "rule": strs(v.rule for v in all_v), "label": strs(v.label for v in all_v),
-            "quantity": strs(v.quantity for v in all_v), "required": _nums(required), "actual": _nums(actual),
-            "short_by": _nums(required - actual), "message": strs(v.message for v in all_v), "fix": strs(v.fix for v in all_v),
-            "decides": _bools(np.arange(len(all_v)) < len(violations)), "cause": strs(causes),
-            "cause_title": strs(CAUSE_TITLES.get(c) if c else None for c in causes),
-        })
+def _add_violations(layers: _Layers, all_v: list, n_deciding: int, causes: list, places) -> None:
+    from skydesign.sizing.diagnosis import CAUSE_TITLES
 
-    geometry = np.concatenate([g for g, _, _ in layers])
-    geometry = to_output(net, geometry, target)
-    geometry = shapely.orient_polygons(geometry, exterior_cw=False)  # RFC 7946 §3.1.6: exteriors counter-clockwise
+    def num(x):
+        return np.nan if x is None else float(x)
+
+    required = np.array([num(v.required) for v in all_v])
+    actual = np.array([num(v.actual) for v in all_v])
+    layers.add("violation", places, {
+        "rule": _strs(v.rule for v in all_v), "label": _strs(v.label for v in all_v),
+        "quantity": _strs(v.quantity for v in all_v), "required": _nums(required), "actual": _nums(actual),
+        "short_by": _nums(required - actual), "message": _strs(v.message for v in all_v), "fix": _strs(v.fix for v in all_v),
+        "decides": _bools(np.arange(len(all_v)) < n_deciding), "cause": _strs(causes),
+        "cause_title": _strs(CAUSE_TITLES.get(c) if c else None for c in causes),
+    })
+
+
+def _meta(design, certificate, target, needs_member: bool, empty_cw: int, empty_strips: int) -> dict:
+    """The top-level members: type, name, the ``crs`` member where needed, and ``skydesign`` (what the file holds)."""
+    net = design.network
     if target is None:
         coordinates = "input x/y as given (local metres; the input has no CRS, so the file is not RFC 7946 lon/lat)"
     elif needs_member:
@@ -511,12 +510,55 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
     status = certificate.status if certificate is not None else None
     meta["skydesign"] = {
         "version": __version__, "input": net.source, "sha256": net.sha256, "input_crs": net.crs,
-        "coordinates": coordinates, "parameters": p.to_dict(),
+        "coordinates": coordinates, "parameters": design.params.to_dict(),
         "method": certificate.method if certificate is not None else None, "status": status,
         "circle_vertices": GEOJSON_CIRCLE_VERTICES, "circles": "circumscribed polygons",
         "empty_carriageways": empty_cw, "empty_isolation_strips": empty_strips,
     }
-    return geometry, [(cols, extras) for _, cols, extras in layers], meta
+    return meta
+
+
+def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, allows=None, paper_allows=None,
+              crs: str = "wgs84"):
+    """(geometries in output coordinates, property dicts, top-level members) of the export."""
+    net = design.network
+    target, needs_member = output_crs(net, crs)
+    xy = net.xyz[:, :2]
+    level = np.flatnonzero(~net.vertical)
+    vert = np.flatnonzero(net.vertical)
+    if certificate is not None:
+        checks = certificate.paper_checks or certificate.checks
+        if binding_r_IT is None:
+            binding_r_IT = node_requirements(checks, net.n_nodes)[1]
+        if binding_r_IS is None:
+            binding_r_IS = airway_requirements(checks, net.n_airways)[1]
+    violations, paper_only, causes = _violation_lists(certificate, allows, paper_allows)
+    fails_node, fails_airway = _failing(violations, net.n_nodes, net.n_airways)
+    edge_attrs = _edge_attrs(net)
+
+    # ---- shapes in local metres
+    inter = circle_polygons(xy, design.r_IT)
+    right, left, strips = airway_pieces(design, level, circle_rings(xy, design.r_IT))
+    cw = [right, left]
+    conn = circle_polygons(xy[net.edges[vert, 0]], design.D[vert] / 2.0) if len(vert) else np.zeros(0, dtype=object)
+    lines = centre_lines(net)
+
+    layers = _Layers()
+    _add_intersections(layers, design, inter, binding_r_IT, fails_node)
+    empty_cw, empty_strips = _add_volumes(layers, design, level, vert, cw, strips, conn, fails_airway, edge_attrs)
+    _add_centre_lines(layers, design, lines, binding_r_IS, fails_airway, allows, edge_attrs)
+    all_v = violations + paper_only
+    if all_v:
+        cw_by_airway = [dict(zip(level.tolist(), polys)) for polys in cw]
+        conn_by_airway = dict(zip(vert.tolist(), conn))
+        places = _violation_places(all_v, lines, shapely.points(xy), inter, cw_by_airway, conn_by_airway)
+        _add_violations(layers, all_v, len(violations), causes, places)
+
+    geometry = np.concatenate([g for g, _, _ in layers.layers])
+    geometry = to_output(net, geometry, target)
+    geometry = shapely.orient_polygons(geometry, exterior_cw=False)  # RFC 7946 §3.1.6: exteriors counter-clockwise
+    meta = _meta(design, certificate, target, needs_member, empty_cw, empty_strips)
+    return geometry, [(cols, extras) for _, cols, extras in layers.layers], meta
 
 
 def _text(geometry, layers, meta) -> str:
