@@ -1,8 +1,12 @@
-"""Named tiny networks reused across the tests."""
+"""Named tiny networks reused across the tests, and the command line run in this process (`cli`)."""
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,3 +79,29 @@ def write_graphml(path, nodes, edges, graph_attrs=None, node_attrs=None, edge_at
 
 
 __all__ = ["NETWORKS", "grid", "polar", "star", "write_graphml", "np"]
+
+
+def cli(*args, cwd=None) -> tuple[int, str, str]:
+    """``skydesign ARGS`` in this process (click's CliRunner): (exit code, stdout, stderr).
+
+    Runs in ``cwd`` (default: a scratch folder, so default outputs never land in the checkout), with
+    `Path` arguments made absolute first; the ``skydesign`` logger the command sets up is put back as
+    it was. An exception other than the exit is raised (from the command line it would be a traceback).
+    """
+    from click.testing import CliRunner
+
+    from skydesign.cli import main
+
+    args = [str(Path(a).resolve()) if isinstance(a, Path) else str(a) for a in args]
+    log = logging.getLogger("skydesign")
+    handlers, level, propagate = log.handlers[:], log.level, log.propagate
+    here = os.getcwd()
+    os.chdir(cwd or tempfile.mkdtemp(prefix="skydesign-cli-"))
+    try:
+        result = CliRunner().invoke(main, args)
+    finally:
+        os.chdir(here)
+        log.handlers[:], log.level, log.propagate = handlers, level, propagate
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return result.exit_code, result.stdout, result.stderr

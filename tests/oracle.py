@@ -176,7 +176,8 @@ def _x_lo(y, r):
 
 
 def oracle_volumes(xyz, edges, r_IS, r_IT, h_IT, r_AW, h_AW, level_tol_m=1e-3) -> OracleVolumes:
-    """The exact volumes of a design given as plain arrays (metres)."""
+    """The exact volumes of a design given as plain arrays (metres): two carriageway regions per
+    level airway, then a disk per vertical connector and per node."""
     xyz = np.asarray(xyz, float)
     edges = np.asarray(edges, np.int64)
     r_AW = np.broadcast_to(np.asarray(r_AW, float), (len(edges),))
@@ -185,120 +186,118 @@ def oracle_volumes(xyz, edges, r_IS, r_IT, h_IT, r_AW, h_AW, level_tol_m=1e-3) -
     vertical = horiz <= level_tol_m
     lev = np.flatnonzero(~vertical)
     ver = np.flatnonzero(vertical)
-    # ---- carriageway regions, two per level airway
     u, v = edges[lev, 0], edges[lev, 1]
-    o = xyz[u, :2]
     L = horiz[lev]
     t = delta[lev, :2] / L[:, None]
     left = np.stack([-t[:, 1], t[:, 0]], axis=1)
     a = r_IS[lev] / 2.0
     b = a + r_AW[lev]
     ru, rv = r_IT[u], r_IT[v]
-    regions = []
-    for s, nrm in ((0, -left), (1, left)):
-        # lowest non-empty row: rows are the x-intervals [x_lo(y), L - x_lo_v(y)], widening with y
-        def gap(y):
-            return L - _x_lo(y, ru) - _x_lo(y, rv)
+    sides = [_carriageway(s, nrm, xyz, u, v, t, L, a, b, ru, rv, h_AW, lev) for s, nrm in ((0, -left), (1, left))]
+    disks = _disks(xyz, edges, ver, r_IS, r_IT, h_IT, r_AW, h_AW)
+    kd = len(disks["radius"])
+    k_reg = 2 * len(lev)
+    cat = np.concatenate
 
-        lo, hi = a.copy(), b.copy()
-        ok_a = gap(a) >= 0
-        ok_b = gap(b) >= 0
-        for _ in range(80):
-            mid = (lo + hi) / 2
-            good = gap(mid) >= 0
-            hi = np.where(good, mid, hi)
-            lo = np.where(good, lo, mid)
-        y0 = np.where(ok_a, a, hi)
-        empty = ~ok_b
-        regions.append((s, nrm, y0, empty))
-    kinds, zlo, zhi, owner_e, owner_v, side = [], [], [], [], [], []
-    origin, T, N, LL, YL, YH, RU, RV = [], [], [], [], [], [], [], []
-    segp, segq, arcc, arcr, arcs, arcw = [], [], [], [], [], []
+    def column(key, shape_tail, fill=np.nan):
+        return cat([s[key] for s in sides] + [np.full((kd,) + shape_tail, fill)])
+
+    return OracleVolumes(
+        kind=cat([s["kind"] for s in sides] + [disks["kind"]]),
+        z_lo=cat([s["z_lo"] for s in sides] + [disks["z_lo"]]),
+        z_hi=cat([s["z_hi"] for s in sides] + [disks["z_hi"]]),
+        airway=cat([s["airway"] for s in sides] + [disks["airway"]]).astype(np.int64),
+        node=cat([s["node"] for s in sides] + [disks["node"]]).astype(np.int64),
+        side=cat([s["side"] for s in sides] + [np.full(kd, -1)]).astype(np.int64),
+        origin=column("origin", (2,)), t=column("t", (2,)), n=column("n", (2,)), L=column("L", ()),
+        y_lo=column("y_lo", ()), y_hi=column("y_hi", ()), r_u=column("r_u", ()), r_v=column("r_v", ()),
+        seg_p=column("seg_p", (4, 2)), seg_q=column("seg_q", (4, 2)),
+        arc_c=column("arc_c", (2, 2)), arc_r=column("arc_r", (2,)), arc_start=column("arc_start", (2,)),
+        arc_span=column("arc_span", (2,)),
+        centre=cat([np.full((k_reg, 2), np.nan), disks["centre"]]),
+        radius=cat([np.full(k_reg, np.nan), disks["radius"]]),
+    )
+
+
+def _lowest_row(L, ru, rv, a, b):
+    """The lowest non-empty row ``y0`` of each carriageway, and which are empty: rows are the
+    x-intervals ``[x_lo(y), L - x_lo_v(y)]``, widening with ``y`` (bisection between ``a`` and ``b``)."""
+    def gap(y):
+        return L - _x_lo(y, ru) - _x_lo(y, rv)
+
+    lo, hi = a.copy(), b.copy()
+    ok_a = gap(a) >= 0
+    ok_b = gap(b) >= 0
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        good = gap(mid) >= 0
+        hi = np.where(good, mid, hi)
+        lo = np.where(good, lo, mid)
+    return np.where(ok_a, a, hi), ~ok_b
+
+
+def _carriageway(s, nrm, xyz, u, v, t, L, a, b, ru, rv, h_AW, lev) -> dict:
+    """The region of side ``s`` (across-unit ``nrm``) of every level airway: its frame and boundary."""
+    y0, empty = _lowest_row(L, ru, rv, a, b)
+    o = xyz[u, :2]
     z = xyz[:, 2]
     nan2 = np.full((len(lev), 2), np.nan)
-    for s, nrm, y0, empty in regions:
-        keep = ~empty
-        sigma = np.sign(_cross(t, nrm))  # +1: n is t turned anticlockwise
-        ang_t = np.arctan2(t[:, 1], t[:, 0])
+    sigma = np.sign(_cross(t, nrm))  # +1: n is t turned anticlockwise
+    ang_t = np.arctan2(t[:, 1], t[:, 0])
 
-        def world(x, y):
-            return o + t * x[:, None] + nrm * y[:, None]
+    def world(x, y):
+        return o + t * x[:, None] + nrm * y[:, None]
 
-        xl0, xh0 = _x_lo(y0, ru), L - _x_lo(y0, rv)
-        xlb, xhb = _x_lo(b, ru), L - _x_lo(b, rv)
-        bottom = (world(xl0, y0), world(xh0, y0))
-        top = (world(xlb, b), world(xhb, b))
-        zero = np.zeros(len(lev))
-        lcap_ok = ru < b
-        lcap = (np.where(lcap_ok[:, None], world(zero, np.maximum(y0, ru)), nan2), np.where(lcap_ok[:, None], world(zero, b), nan2))
-        rcap_ok = rv < b
-        rcap = (np.where(rcap_ok[:, None], world(L, np.maximum(y0, rv)), nan2), np.where(rcap_ok[:, None], world(L, b), nan2))
-        segp.append(np.stack([bottom[0], top[0], lcap[0], rcap[0]], axis=1))
-        segq.append(np.stack([bottom[1], top[1], lcap[1], rcap[1]], axis=1))
-        # arcs: local angle psi of the boundary point (x, y) seen from the arc's centre
-        larc_ok = ru > y0
-        psi0 = np.arcsin(np.clip(y0 / np.where(ru > 0, ru, 1), -1, 1))
-        psi1 = np.arcsin(np.clip(np.minimum(b, ru) / np.where(ru > 0, ru, 1), -1, 1))
-        l_lo, l_hi = sigma * psi0, sigma * psi1
-        l_start = ang_t + np.minimum(l_lo, l_hi)
-        l_span = psi1 - psi0
-        rarc_ok = rv > y0
-        phi0 = np.pi - np.arcsin(np.clip(np.minimum(b, rv) / np.where(rv > 0, rv, 1), -1, 1))
-        phi1 = np.pi - np.arcsin(np.clip(y0 / np.where(rv > 0, rv, 1), -1, 1))
-        r_lo, r_hi = sigma * phi0, sigma * phi1
-        r_start = ang_t + np.minimum(r_lo, r_hi)
-        r_span = phi1 - phi0
-        arcc.append(np.stack([np.where(larc_ok[:, None], o, np.nan), np.where(rarc_ok[:, None], xyz[v, :2], np.nan)], axis=1))
-        arcr.append(np.stack([np.where(larc_ok, ru, np.nan), np.where(rarc_ok, rv, np.nan)], axis=1))
-        arcs.append(np.stack([l_start, r_start], axis=1))
-        arcw.append(np.stack([l_span, r_span], axis=1))
-        kinds.append(np.where(keep, 0, -1))
-        zlo.append(z[u] - h_AW / 2)
-        zhi.append(z[u] + h_AW / 2)
-        owner_e.append(lev)
-        owner_v.append(np.full(len(lev), -1))
-        side.append(np.full(len(lev), s))
-        origin.append(o)
-        T.append(t)
-        N.append(nrm)
-        LL.append(L)
-        YL.append(y0)
-        YH.append(b)
-        RU.append(ru)
-        RV.append(rv)
-    k_reg = 2 * len(lev)
-    # ---- disks: vertical connectors (radius D/2 round the axis) and intersections
-    W = 2 * r_AW + r_IS
-    D = np.hypot(h_AW, W)
+    xl0, xh0 = _x_lo(y0, ru), L - _x_lo(y0, rv)
+    xlb, xhb = _x_lo(b, ru), L - _x_lo(b, rv)
+    bottom = (world(xl0, y0), world(xh0, y0))
+    top = (world(xlb, b), world(xhb, b))
+    zero = np.zeros(len(lev))
+    lcap_ok = ru < b
+    lcap = (np.where(lcap_ok[:, None], world(zero, np.maximum(y0, ru)), nan2), np.where(lcap_ok[:, None], world(zero, b), nan2))
+    rcap_ok = rv < b
+    rcap = (np.where(rcap_ok[:, None], world(L, np.maximum(y0, rv)), nan2), np.where(rcap_ok[:, None], world(L, b), nan2))
+    # arcs: local angle psi of the boundary point (x, y) seen from the arc's centre
+    larc_ok = ru > y0
+    psi0 = np.arcsin(np.clip(y0 / np.where(ru > 0, ru, 1), -1, 1))
+    psi1 = np.arcsin(np.clip(np.minimum(b, ru) / np.where(ru > 0, ru, 1), -1, 1))
+    l_lo, l_hi = sigma * psi0, sigma * psi1
+    rarc_ok = rv > y0
+    phi0 = np.pi - np.arcsin(np.clip(np.minimum(b, rv) / np.where(rv > 0, rv, 1), -1, 1))
+    phi1 = np.pi - np.arcsin(np.clip(y0 / np.where(rv > 0, rv, 1), -1, 1))
+    r_lo, r_hi = sigma * phi0, sigma * phi1
+    return {
+        "seg_p": np.stack([bottom[0], top[0], lcap[0], rcap[0]], axis=1),
+        "seg_q": np.stack([bottom[1], top[1], lcap[1], rcap[1]], axis=1),
+        "arc_c": np.stack([np.where(larc_ok[:, None], o, np.nan), np.where(rarc_ok[:, None], xyz[v, :2], np.nan)], axis=1),
+        "arc_r": np.stack([np.where(larc_ok, ru, np.nan), np.where(rarc_ok, rv, np.nan)], axis=1),
+        "arc_start": np.stack([ang_t + np.minimum(l_lo, l_hi), ang_t + np.minimum(r_lo, r_hi)], axis=1),
+        "arc_span": np.stack([psi1 - psi0, phi1 - phi0], axis=1),
+        "kind": np.where(~empty, 0, -1),
+        "z_lo": z[u] - h_AW / 2, "z_hi": z[u] + h_AW / 2,
+        "airway": lev, "node": np.full(len(lev), -1), "side": np.full(len(lev), s),
+        "origin": o, "t": t, "n": nrm, "L": L, "y_lo": y0, "y_hi": b, "r_u": ru, "r_v": rv,
+    }
+
+
+def _disks(xyz, edges, ver, r_IS, r_IT, h_IT, r_AW, h_AW) -> dict:
+    """The disks: vertical connectors (radius D/2 round the axis, between the two intersections),
+    then the intersections, one per node."""
+    z = xyz[:, 2]
+    D = np.hypot(h_AW, 2 * r_AW + r_IS)
     cu, cv = edges[ver, 0], edges[ver, 1]
     low = np.where(z[cu] <= z[cv], cu, cv)
     high = np.where(z[cu] <= z[cv], cv, cu)
     n_nodes = len(xyz)
-    disk_centre = np.concatenate([xyz[cu, :2], xyz[:, :2]])
-    disk_radius = np.concatenate([D[ver] / 2, r_IT])
-    disk_zlo = np.concatenate([z[low] + h_IT[low] / 2, z - h_IT / 2])
-    disk_zhi = np.concatenate([z[high] - h_IT[high] / 2, z + h_IT / 2])
-    kd = len(disk_radius)
-    cat = np.concatenate
-
-    def pad(arrs, shape_tail, fill=np.nan):
-        return cat(arrs + [np.full((kd,) + shape_tail, fill)]) if arrs else np.full((kd,) + shape_tail, fill)
-
-    kind = cat(kinds + [np.where(disk_zlo <= disk_zhi, 1, -1)])
-    return OracleVolumes(
-        kind=kind,
-        z_lo=cat(zlo + [disk_zlo]),
-        z_hi=cat(zhi + [disk_zhi]),
-        airway=cat(owner_e + [ver, np.full(n_nodes, -1)]).astype(np.int64),
-        node=cat(owner_v + [np.full(len(ver), -1), np.arange(n_nodes)]).astype(np.int64),
-        side=cat(side + [np.full(kd, -1)]).astype(np.int64),
-        origin=pad(origin, (2,)), t=pad(T, (2,)), n=pad(N, (2,)), L=pad(LL, ()), y_lo=pad(YL, ()),
-        y_hi=pad(YH, ()), r_u=pad(RU, ()), r_v=pad(RV, ()),
-        seg_p=pad(segp, (4, 2)), seg_q=pad(segq, (4, 2)),
-        arc_c=pad(arcc, (2, 2)), arc_r=pad(arcr, (2,)), arc_start=pad(arcs, (2,)), arc_span=pad(arcw, (2,)),
-        centre=cat([np.full((k_reg, 2), np.nan), disk_centre]),
-        radius=cat([np.full(k_reg, np.nan), disk_radius]),
-    )
+    z_lo = np.concatenate([z[low] + h_IT[low] / 2, z - h_IT / 2])
+    z_hi = np.concatenate([z[high] - h_IT[high] / 2, z + h_IT / 2])
+    return {
+        "centre": np.concatenate([xyz[cu, :2], xyz[:, :2]]),
+        "radius": np.concatenate([D[ver] / 2, r_IT]),
+        "z_lo": z_lo, "z_hi": z_hi, "kind": np.where(z_lo <= z_hi, 1, -1),
+        "airway": np.concatenate([ver, np.full(n_nodes, -1)]),
+        "node": np.concatenate([np.full(len(ver), -1), np.arange(n_nodes)]),
+    }
 
 
 def _in_region(vol: OracleVolumes, i, p):

@@ -13,7 +13,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 from action_local import run_action
-from conftest import polar, write_graphml
+from conftest import cli, polar, write_graphml
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = Path(__file__).parent / "schemas" / "sarif-schema-2.1.0.json"
@@ -28,12 +28,6 @@ GOOD_R_IT, BAD_R_IT = 40.0, 12.0
 def cross(path, r_IT, **graph_attrs):
     return write_graphml(path, CROSS, CROSS_EDGES, graph_attrs=graph_attrs, node_attrs={k: {"r_IT": r_IT} for k in CROSS},
                          edge_attrs={e: {"r_IS": 4.0} for e in CROSS_EDGES})
-
-
-def run(*args, cwd):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
-    proc = subprocess.run([sys.executable, "-m", "skydesign", *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env)
-    return proc.returncode, proc.stdout, proc.stderr
 
 
 @pytest.fixture
@@ -60,7 +54,7 @@ def sarif_errors(log: dict) -> list[str]:
     (["missing.graphml", "good.graphml"], 2),
 ])
 def test_several_files_exit_with_the_worst_code(nets, files, code):
-    got, out, err = run("certify", *files, cwd=nets)
+    got, out, err = cli("certify", *files, cwd=nets)
     assert got == code, err
     if len(files) > 1:
         summary = [line for line in out.splitlines() if not line.startswith(" ")]
@@ -70,7 +64,7 @@ def test_several_files_exit_with_the_worst_code(nets, files, code):
 
 
 def test_several_files_name_each_verdict_and_the_violation(nets):
-    code, out, _ = run("certify", "good.graphml", "bad.graphml", "broken.graphml", "--method", "paper", cwd=nets)
+    code, out, _ = cli("certify", "good.graphml", "bad.graphml", "broken.graphml", "--method", "paper", cwd=nets)
     lines = out.splitlines()
     assert code == 2
     assert lines[0].startswith("good.graphml: CERTIFIED (")
@@ -80,28 +74,28 @@ def test_several_files_name_each_verdict_and_the_violation(nets):
 
 
 def test_several_files_json_junit_and_refused_single_file_outputs(nets):
-    code, out, _ = run("certify", "good.graphml", "bad.graphml", "--format", "json", cwd=nets)
+    code, out, _ = cli("certify", "good.graphml", "bad.graphml", "--format", "json", cwd=nets)
     data = json.loads(out)
     assert code == 1 and data["exit_code"] == 1 and data["status"] == "not_certified"
     assert [f["status"] for f in data["files"]] == ["certified", "not_certified"]
-    code, out, _ = run("certify", "good.graphml", "broken.graphml", "--format", "junit", cwd=nets)
+    code, out, _ = cli("certify", "good.graphml", "broken.graphml", "--format", "junit", cwd=nets)
     import xml.etree.ElementTree as ET
 
     suites = ET.fromstring(out).findall("testsuite")
     assert code == 2 and len(suites) == 2 and suites[1].get("errors") == "1"
-    code, _, err = run("certify", "good.graphml", "bad.graphml", "--report", "r.html", cwd=nets)
+    code, _, err = cli("certify", "good.graphml", "bad.graphml", "--report", "r.html", cwd=nets)
     assert code == 2 and "--report-dir" in err and not (nets / "r.html").exists()
 
 
 def test_report_dir_holds_one_report_per_file(nets):
     (nets / "sub").mkdir()
     cross(nets / "sub" / "good.graphml", GOOD_R_IT)
-    code, _, err = run("certify", "good.graphml", "bad.graphml", "sub/good.graphml", "--report-dir", "out", cwd=nets)
+    code, _, err = cli("certify", "good.graphml", "bad.graphml", "sub/good.graphml", "--report-dir", "out", cwd=nets)
     assert code == 1, err
     assert sorted(p.name for p in (nets / "out").iterdir()) == ["bad.html", "good.html", "sub__good.html"]
     shutil.copy(nets / "good.graphml", nets / "net.html")  # a network whose report would land on it
     before = (nets / "net.html").read_bytes()
-    code, _, err = run("certify", "net.html", "bad.graphml", "--report-dir", ".", cwd=nets)
+    code, _, err = cli("certify", "net.html", "bad.graphml", "--report-dir", ".", cwd=nets)
     assert code == 2 and "is the input file" in err and (nets / "net.html").read_bytes() == before
 
 
@@ -111,19 +105,19 @@ def test_config_is_found_from_the_working_directory_upward(nets):
     deep = nets / "a" / "b"
     deep.mkdir(parents=True)
     (nets / "pyproject.toml").write_text('[project]\nname = "x"\n\n[tool.skydesign]\nr_a = 2.5\n', encoding="utf-8")
-    _, out, _ = run("certify", nets / "good.graphml", "--format", "json", cwd=deep)
+    _, out, _ = cli("certify", nets / "good.graphml", "--format", "json", cwd=deep)
     assert json.loads(out)["parameters"]["r_a"] == 2.5
     (nets / "a" / "skydesign.toml").write_text("r_a = 4.0\n", encoding="utf-8")  # nearer: wins
-    _, out, err = run("certify", nets / "good.graphml", "--format", "json", cwd=deep)
+    _, out, err = cli("certify", nets / "good.graphml", "--format", "json", cwd=deep)
     assert json.loads(out)["parameters"]["r_a"] == 4.0
     explicit = nets / "mine.toml"
     explicit.write_text("[skydesign]\nr_a = 3.5\n", encoding="utf-8")
-    _, out, _ = run("certify", nets / "good.graphml", "--format", "json", "--config", explicit, cwd=deep)
+    _, out, _ = cli("certify", nets / "good.graphml", "--format", "json", "--config", explicit, cwd=deep)
     assert json.loads(out)["parameters"]["r_a"] == 3.5
-    _, out, _ = run("certify", nets / "good.graphml", "--format", "json", "--r-a", "1", cwd=deep)
+    _, out, _ = cli("certify", nets / "good.graphml", "--format", "json", "--r-a", "1", cwd=deep)
     assert json.loads(out)["parameters"]["r_a"] == 1.0
     (nets / "a" / "skydesign.toml").write_text("r_aa = 4.0\n", encoding="utf-8")
-    code, _, err = run("certify", nets / "good.graphml", cwd=deep)
+    code, _, err = cli("certify", nets / "good.graphml", cwd=deep)
     assert code == 2 and "unknown key(s) r_aa" in err and "skydesign.toml" in err
 
 
@@ -133,23 +127,23 @@ def test_prepare_and_design_find_the_config_too(tmp_path):
     (tmp_path / "skydesign.toml").write_text("r_a = 2.5\n", encoding="utf-8")
     deep = tmp_path / "a"
     deep.mkdir()
-    code, out, err = run("prepare", streets, "-o", tmp_path / "p.graphml", "--json", "-", "-q", cwd=deep)
+    code, out, err = cli("prepare", streets, "-o", tmp_path / "p.graphml", "--json", "-", "-q", cwd=deep)
     assert code == 0, err
     assert json.loads(out)["parameters"]["r_a"] == 2.5
-    code, out, err = run("design", streets, "--no-report", "-o", tmp_path / "d.graphml", "--json", "-", "-q", cwd=deep)
+    code, out, err = cli("design", streets, "--no-report", "-o", tmp_path / "d.graphml", "--json", "-", "-q", cwd=deep)
     assert code == 0, err
     assert json.loads(out)["parameters"]["r_a"] == 2.5
 
 
 def test_a_pyproject_without_the_table_is_passed_over(nets):
     (nets / "pyproject.toml").write_text('[project]\nname = "skydesign-user"\n', encoding="utf-8")
-    code, out, err = run("certify", "good.graphml", "--format", "json", cwd=nets)
+    code, out, err = cli("certify", "good.graphml", "--format", "json", cwd=nets)
     assert code == 0 and json.loads(out)["parameters"]["r_a"] == 3.0, err
 
 
 # --------------------------------------------------------------------------- SARIF
 def test_sarif_is_valid_and_has_one_result_per_violation(nets):
-    code, out, err = run("certify", "good.graphml", "bad.graphml", "broken.graphml", "--format", "sarif",
+    code, out, err = cli("certify", "good.graphml", "bad.graphml", "broken.graphml", "--format", "sarif",
                          "--json", "result.json", cwd=nets)
     log = json.loads(out)
     assert code == 2 and sarif_errors(log) == []
@@ -176,7 +170,7 @@ def test_sarif_is_valid_and_has_one_result_per_violation(nets):
 
 
 def test_the_schema_check_rejects_a_broken_log(nets):
-    _, out, _ = run("certify", "bad.graphml", "--format", "sarif", cwd=nets)
+    _, out, _ = cli("certify", "bad.graphml", "--format", "sarif", cwd=nets)
     log = json.loads(out)
     log["runs"][0]["results"][0]["level"] = "fatal"
     del log["runs"][0]["tool"]["driver"]["name"]

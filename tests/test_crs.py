@@ -13,13 +13,12 @@ import math
 import networkx as nx
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from conftest import cli
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from pyproj import CRS, Geod, Transformer
 
 from skydesign.certify import certify
-from skydesign.cli import main as cli_main
 from skydesign.crs import FRAME_BUFFER_M, looks_like_lonlat
 from skydesign.design import Design
 from skydesign.errors import InputError
@@ -32,11 +31,6 @@ GEOD = Geod(ellps="WGS84")
 R_IS, R_IT = 3.001, 10.5005
 
 
-def _cli(*args):
-    result = CliRunner().invoke(cli_main, [str(a) for a in args])
-    return result.exit_code, result.stdout, result.stderr
-
-
 def _write(path, nodes, edges, crs=None, keys=("x", "y")):
     G = nx.Graph(**({"crs": crs} if crs else {}))
     for i, (x, y) in enumerate(nodes):
@@ -47,11 +41,11 @@ def _write(path, nodes, edges, crs=None, keys=("x", "y")):
 
 
 def _size(path, *extra):
-    return _cli("size", path, "--no-report", "--no-simulate", "-o", path.with_suffix(".sized.graphml"), "-q", *extra)
+    return cli("size", path, "--no-report", "--no-simulate", "-o", path.with_suffix(".sized.graphml"), "-q", *extra)
 
 
 def _certify(path, *extra):
-    return _cli("certify", path, "--r-it", R_IT, "--r-is", R_IS, "-q", *extra)
+    return cli("certify", path, "--r-it", R_IT, "--r-is", R_IS, "-q", *extra)
 
 
 def _north_south(lon, lat, length_m=330.0):

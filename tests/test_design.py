@@ -7,9 +7,6 @@ measured against the streets with shapely, its coverage recounted with shapely, 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import tempfile
 
 import networkx as nx
 import numpy as np
@@ -18,6 +15,7 @@ import shapely
 from scipy.sparse import csr_matrix
 
 import oracle
+from conftest import cli
 
 from skydesign.errors import InputError
 from skydesign.params import Params
@@ -149,16 +147,10 @@ def _write(G, path):
     return path
 
 
-def _run(*args):
-    cwd = tempfile.mkdtemp(prefix="skydesign-design-")
-    proc = subprocess.run([sys.executable, "-m", "skydesign", *map(str, args)], check=False, capture_output=True, text=True, cwd=cwd)
-    return proc.returncode, proc.stdout, proc.stderr
-
-
 def test_cli_design_then_certify_round_trip(tmp_path):
     streets = _write(grid_streets(3, 3, 250.0), tmp_path / "streets.graphml")
     out, js = tmp_path / "d.graphml", tmp_path / "d.json"
-    code, stdout, err = _run("design", streets, "-o", out, "--json", js, "--no-report", "-q")
+    code, stdout, err = cli("design", streets, "-o", out, "--json", js, "--no-report", "-q")
     assert code == 0, err
     data = json.loads(js.read_text())
     block = data["design"]
@@ -169,7 +161,7 @@ def test_cli_design_then_certify_round_trip(tmp_path):
     offsets = [row["street_offset_m"] for row in data["airways"]]
     assert len(offsets) == block["airways"] and max(offsets) <= 15.0
     assert max(offsets) == pytest.approx(block["corridor_max_m"], abs=1e-3)
-    code, stdout, err = _run("certify", out, "--method", "both", "-q")
+    code, stdout, err = cli("certify", out, "--method", "both", "-q")
     assert code == 0, stdout + err
 
 
@@ -194,7 +186,7 @@ def test_cli_bad_input_exits_2(tmp_path, case, message):
     elif case == "short":
         G = grid_streets(3, 3, 12.0)
     streets = _write(G, tmp_path / "streets.graphml")
-    code, stdout, err = _run("design", streets, "-o", tmp_path / "d.graphml", "--no-report", *args)
+    code, stdout, err = cli("design", streets, "-o", tmp_path / "d.graphml", "--no-report", *args)
     assert code == 2, stdout + err
     assert message in err
     assert "Traceback" not in err
@@ -273,13 +265,13 @@ def test_cli_vertiports_from_geojson_in_lon_lat(tmp_path):
     vp = tmp_path / "vp.geojson"
     vp.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
     out, js = tmp_path / "d.graphml", tmp_path / "d.json"
-    code, stdout, err = _run("design", streets, "--vertiports", vp, "-o", out, "--json", js, "--no-report", "-q")
+    code, stdout, err = cli("design", streets, "--vertiports", vp, "-o", out, "--json", js, "--no-report", "-q")
     assert code == 0, err
     D = nx.read_graphml(out)
     assert sorted(d["vertiport"] for _, d in D.nodes(data=True) if "vertiport" in d) == ["pad A", "pad B"]
     assert nx.is_connected(D)
     assert json.loads(js.read_text())["design"]["vertiports_connected"] == 2
-    code, stdout, err = _run("certify", out, "-q")
+    code, stdout, err = cli("certify", out, "-q")
     assert code == 0, stdout + err
 
 

@@ -11,22 +11,12 @@ import networkx as nx
 import numpy as np
 import pytest
 import shapely
-from click.testing import CliRunner
-from conftest import write_graphml
+from conftest import cli, write_graphml
 from test_cli import HUB, HUB_EDGES
 
 from skydesign import io
-from skydesign.cli import main
 from skydesign.errors import InputError
 from skydesign.io import graphml as graphml_reader
-
-
-def cli(*args):
-    """The CLI in this process (fast); an exception other than the exit would be a traceback."""
-    result = CliRunner().invoke(main, [str(a) for a in args])
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    return result.exit_code, result.stdout, result.stderr
 
 
 def one_error(err: str) -> str:

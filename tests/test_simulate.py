@@ -263,6 +263,7 @@ def test_true_positions_kept_apart_when_the_vehicle_lags(offset_m):
     assert d_p >= 2 * R_S
 
 
+@pytest.mark.slow
 def test_lag_barrier_compiled_gives_the_same_numbers():
     pytest.importorskip("numba")
     from skydesign.simulate._compiled import substep_numba
@@ -304,6 +305,7 @@ def test_a_uav_that_gives_way_does_not_press_on():
 
 
 # ----------------------------------------------------------------------------- rotary island
+@pytest.mark.slow
 @pytest.mark.parametrize("rotation", ["cw", "ccw"])
 def test_rotary_exit_at_the_right_airway_for_every_mouth(star, rotation):
     """For every (in, out) pair of a five-arm hub: circulate in the rotation's sense, leave into the
@@ -483,6 +485,7 @@ def test_verlet_lists_do_not_change_the_flight(small_city, monkeypatch):
     assert np.nanmax(np.abs(a - b)) < 1e-6
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode, hub", [("highway", "rotary"), ("waypoint", "direct")])
 def test_compiled_kernel_gives_the_same_numbers(small_city, monkeypatch, mode, hub):
     """The optional numba sub-step repeats the numpy one operation by operation: bit-identical."""

@@ -130,12 +130,8 @@ class SweepSpec:
                 return False
             return True
 
-        if not require_network:
-            pass
-        elif not isinstance(self.network, (str, os.PathLike)) or not str(self.network):
-            out.append("sweep network: no network given: pass NETWORK on the command line or network = \"FILE.graphml\" in the spec")
-        elif not Path(self.network).is_file():
-            out.append(f"sweep network: {self.network} is not a file: check the path")
+        if require_network:
+            out += self._network_problems()
         sequence("uavs", self.uavs, "--uavs", lambda v: is_int(v) and v >= 1, "whole numbers >= 1")
         if self.spawn_rates_per_s is not None:
             sequence("spawn_rates_per_s", self.spawn_rates_per_s, "--spawn-rates", lambda v: is_number(v) and v > 0,
@@ -151,13 +147,19 @@ class SweepSpec:
         if not (is_number(self.dt_s) and self.dt_s > 0):
             out.append(f"sweep dt_s = {self.dt_s!r} must be a positive number of seconds (--dt)")
         if not out:  # the simulator's own checks (e.g. r_s against r_a), once per distinct message
-            seen = set()
-            for task in self.tasks()[:1]:
-                for p in task.settings().problems(r_a):
-                    if p not in seen:
-                        seen.add(p)
-                        out.append(p)
+            out += self._simulator_problems(r_a)
         return out
+
+    def _network_problems(self) -> list[str]:
+        if not isinstance(self.network, (str, os.PathLike)) or not str(self.network):
+            return ["sweep network: no network given: pass NETWORK on the command line or network = \"FILE.graphml\" in the spec"]
+        if not Path(self.network).is_file():
+            return [f"sweep network: {self.network} is not a file: check the path"]
+        return []
+
+    def _simulator_problems(self, r_a: float | None) -> list[str]:
+        """The simulator's own checks of the first run's settings, each message once."""
+        return list(dict.fromkeys(p for task in self.tasks()[:1] for p in task.settings().problems(r_a)))
 
     def validated(self, r_a: float | None = None) -> "SweepSpec":
         problems = self.problems(r_a)
@@ -290,6 +292,22 @@ def read_spec_file(path) -> tuple[dict, bool]:
     return dict(data), False
 
 
+def _spec_value(key: str, raw, where: str, problems: list, base_dir=None):
+    """One spec entry parsed (None after a problem); a relative ``network`` is under ``base_dir``."""
+    if key == "network":
+        path = str(raw)
+        return str(Path(base_dir) / path) if base_dir is not None and not Path(path).is_absolute() else path
+    if key in ("uavs", "seeds"):
+        return _parse_ints(raw, key, where, problems, ranges=key == "seeds")
+    if key == "spawn_rates_per_s":
+        return _parse_floats(raw, key, where, problems)
+    if key in ("modes", "hubs"):
+        return tuple(str(v) for v in _split(raw))
+    if key == "rotation":
+        return str(raw)
+    return _parse_number(raw, key, where, problems)
+
+
 def spec_from_sources(flags: dict | None = None, table: dict | None = None, source: str = "spec",
                       base_dir=None) -> SweepSpec:
     """A validated `SweepSpec` from flags (strings, None = not given) over a TOML table over defaults.
@@ -308,29 +326,10 @@ def spec_from_sources(flags: dict | None = None, table: dict | None = None, sour
         for key in SPEC_KEYS:
             if key not in origin:
                 continue
-            raw = origin[key]
             where = f"{source}: {key}" if origin is table else f"{FLAGS[key]}:"
-            if key == "network":
-                path = str(raw)
-                if origin is table and base_dir is not None and not Path(path).is_absolute():
-                    path = str(Path(base_dir) / path)
-                values[key] = path
-            elif key in ("uavs", "seeds"):
-                parsed = _parse_ints(raw, key, where, problems, ranges=key == "seeds")
-                if parsed is not None:
-                    values[key] = parsed
-            elif key == "spawn_rates_per_s":
-                parsed = _parse_floats(raw, key, where, problems)
-                if parsed is not None:
-                    values[key] = parsed
-            elif key in ("modes", "hubs"):
-                values[key] = tuple(str(v) for v in _split(raw))
-            elif key == "rotation":
-                values[key] = str(raw)
-            else:
-                parsed = _parse_number(raw, key, where, problems)
-                if parsed is not None:
-                    values[key] = parsed
+            parsed = _spec_value(key, origin[key], where, problems, base_dir if origin is table else None)
+            if parsed is not None:
+                values[key] = parsed
     if values.get("spawn_rates_per_s") and "uavs" not in values:
         values["uavs"] = (40,)  # one count flown at every rate
     spec = SweepSpec(**values)
