@@ -647,27 +647,27 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
     from pathlib import Path
 
     from skydesign import pipeline
-    from skydesign import sweep as sw
+    from skydesign import sweep  # the package (this function is the command)
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
     problems, table, config_file = [], {}, config_path
     try:
         if spec_path:
-            table, has_params = sw.read_spec_file(spec_path)
+            table, has_params = sweep.read_spec_file(spec_path)
             config_file = config_path or (spec_path if has_params else None)
         given = {"network": network, "uavs": uavs, "spawn_rates_per_s": spawn_rates, "seeds": seeds, "modes": modes,
                  "hubs": hubs, "duration_s": duration_s, "dt_s": dt_s, "rotation": rotation,
                  "high_priority_share": high_priority_share}
-        spec = sw.spec_from_sources(given, table, source=str(spec_path or "spec"),
-                                    base_dir=Path(spec_path).parent if spec_path else None)
+        spec = sweep.spec_from_sources(given, table, source=str(spec_path or "spec"),
+                                       base_dir=Path(spec_path).parent if spec_path else None)
     except InputError as exc:
         problems += exc.problems
         spec = None
     if workers is not None and workers < 1:
         problems.append(f"--workers {workers}: give a whole number >= 1")
     if scheduler is not None:
-        problems += sw.scheduler_problems(scheduler)
+        problems += sweep.scheduler_problems(scheduler)
     if scheduler is not None and workers is not None:
         problems.append("--workers sets local processes; with --scheduler the cluster's workers run the tasks: give one of them")
     if retries < 0:
@@ -677,14 +677,14 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
     if problems:
         raise InputError(problems)
     config_file = _found_config(config_file)
-    table_file, report_file = sw.default_outputs(spec.network, output, report_path)
+    table_file, report_file = sweep.default_outputs(spec.network, output, report_path)
     _check_outputs([("-o/--output", table_file), ("--report", None if no_report else report_file), ("--json", json_path)],
                    [spec.network, spec_path, config_file])
-    sw.check_output(table_file)
+    sweep.check_output(table_file)
     if not no_report:
-        sw.check_output(report_file)
+        sweep.check_output(report_file)
     if scheduler is not None:
-        sw.import_distributed()  # say how to install it before any work
+        sweep.import_distributed()  # say how to install it before any work
         _quiet_dask_logs()
     net, params, config = pipeline.load(spec.network, crs=crs, flags=flags, config_path=config_file)
     r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_file)
@@ -696,10 +696,10 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
             log.info("sweep: %d/%d runs done (last: run %d, %d UAVs, seed %d, %s/%s: %s)", done, total, row["run"],
                      row["uavs"], row["seed"], row["mode"], row["hub"], row["status"])
 
-    result = sw.run_sweep(design, spec, workers=workers, scheduler=scheduler, retries=retries, progress=progress,
-                          timeout_s=scheduler_timeout_s,
-                          design_source="sized by the paper's method" if size_first else "radii stored in the network file")
-    sw.write_table(table_file, result)
+    result = sweep.run_sweep(design, spec, workers=workers, scheduler=scheduler, retries=retries, progress=progress,
+                             timeout_s=scheduler_timeout_s,
+                             design_source="sized by the paper's method" if size_first else "radii stored in the network file")
+    sweep.write_table(table_file, result)
     log.info("wrote %s", table_file)
     if not no_report:
         from skydesign.report import write_sweep_report
@@ -707,8 +707,8 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
         write_sweep_report(report_file, result)
         log.info("wrote %s", report_file)
     if json_path != "-" or not quiet:
-        _out(sw.summary_text(result, spec.network), err=json_path == "-")  # stdout: the JSON alone
-    _emit_json(json_path, sw.sweep_json(result))
+        _out(sweep.summary_text(result, spec.network), err=json_path == "-")  # stdout: the JSON alone
+    _emit_json(json_path, sweep.sweep_json(result))
     return EXIT_OK if result.passed else EXIT_FAIL
 
 

@@ -190,7 +190,9 @@ def _make_graph(reader: GraphMLReader, graph_xml, keys: dict, defaults: dict) ->
         return reader.make_graph(graph_xml, keys, defaults)
 
 
-def _make_graph_directly(reader: GraphMLReader, graph_xml, keys: dict, defaults: dict) -> nx.Graph:
+# one pass over every element of a city file: the per-element work stays in this frame (a call per
+# element would cost what reading directly saves)
+def _make_graph_directly(reader: GraphMLReader, graph_xml, keys: dict, defaults: dict) -> nx.Graph:  # noqa: C901, PLR0915
     ns = f"{{{reader.NS_GRAPHML}}}"
     node_tag, edge_tag, data_tag = f"{ns}node", f"{ns}edge", f"{ns}data"
     unusual = {f"{ns}port", f"{ns}graph", f"{ns}hyperedge"}
@@ -317,7 +319,8 @@ def graphml_text(graph: nx.Graph, extra_graph: dict | None = None, extra_nodes: 
         return _graphml_text(graph, extra_graph, extra_nodes, extra_edges, drop_defaults)
 
 
-def _graphml_text(graph: nx.Graph, extra_graph, extra_nodes, extra_edges, drop_defaults: bool) -> str:
+# one pass writing every element of a city (see _make_graph_directly)
+def _graphml_text(graph: nx.Graph, extra_graph, extra_nodes, extra_edges, drop_defaults: bool) -> str:  # noqa: C901
     def fallback() -> str:
         return _networkx_graphml(with_attributes(graph, extra_graph, extra_nodes, extra_edges, drop_defaults))
 

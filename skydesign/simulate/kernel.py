@@ -45,7 +45,7 @@ KERNEL_ENV = "SKYDESIGN_SIM_KERNEL"
 AUTO_MIN_UAVS = 500
 
 
-def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
+def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,  # noqa: PLR0915 (the reference the compiled kernel mirrors block by block)
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
                   IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
     """The reference sub-step (see the module docstring for the arguments)."""
