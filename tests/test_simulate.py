@@ -252,10 +252,9 @@ def _head_on(kernel, lag_on, offset_m, speed_mps=10.0, l_per_s=3.5, time_s=3.0):
 
 @pytest.mark.parametrize("offset_m", [0.0, 0.75, 1.0, 1.25, 1.4])
 def test_true_positions_kept_apart_when_the_vehicle_lags(offset_m):
-    """Issue 4 (c): the barrier on filtered positions holds them >= 2.75 m apart here, but the vehicles
-    lag them by v / l (10 m/s at l = 3.5 /s, an accepted setting: 2.9 m), and passing head-on at
-    1.25 m offset their true positions came to 1.93 m (below 2 r_s = 2 m) before the lag barrier;
-    on hub6x3 the same mechanism gave the sweep's collisions (1.95-1.99 m, filtered >= 2.45 m)."""
+    """The barrier on filtered positions holds them >= 2.75 m apart here, but the vehicles lag them by
+    v / l (10 m/s at l = 3.5 /s, an accepted setting: 2.9 m); passing head-on at up to 1.4 m offset,
+    the lag barrier keeps their true positions 2 r_s = 2 m apart too (without it, 1.93 m at 1.25 m)."""
     from skydesign.simulate.kernel import substep_numpy
 
     d_p, d_xi, _, _ = _head_on(substep_numpy, True, offset_m)
@@ -276,9 +275,9 @@ def test_lag_barrier_compiled_gives_the_same_numbers():
 
 # ----------------------------------------------------------------------------- give way
 def test_a_uav_that_gives_way_does_not_press_on():
-    """Issue 4 (b): a ring UAV yielding to a leaving UAV straight ahead kept pushing into it (pinned at
-    the outer wall, it then blocked that UAV, and the ring locked). Its line term now fades to zero at
-    2 r_s straight ahead; abeam, behind, beyond r_a, or when it has the right of way, it is untouched."""
+    """A ring UAV yielding to a leaving UAV straight ahead must not keep pushing into it (pinned at the
+    outer wall, it would block that UAV and lock the ring): its line term fades to zero at 2 r_s
+    straight ahead; abeam, behind, beyond r_a, or when it has the right of way, it is untouched."""
     from skydesign.simulate.swarm import give_way
 
     t = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
