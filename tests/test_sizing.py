@@ -267,12 +267,16 @@ def test_flight_experiment_as_published_is_infeasible():
     assert capacity(net, p).max_r_AW == 0.0
 
 
-@pytest.mark.parametrize("run", [lambda net: size(net, P, method="closed"),
-                                 lambda net: certify(least_design(net, P), "closed")], ids=["size", "certify"])
-def test_a_bad_method_is_one_input_error_from_the_api(run):
-    """size and certify refuse an unknown method alike, naming the methods, not a command-line flag."""
+@pytest.mark.parametrize("run, message", [
+    (lambda net: size(net, P, method="closed"), r"method must be one of paper, exact, not 'closed'"),
+    (lambda net: certify(least_design(net, P), "closed"), r"method must be one of paper, exact, both, not 'closed'"),
+    (lambda net: size(net, P, engine="exact"), r"engine must be one of closed, convex, auto, not 'exact'"),
+], ids=["size", "certify", "engine"])
+def test_a_bad_method_is_one_input_error_from_the_api(run, message):
+    """size and certify refuse an unknown method (and size an unknown engine) alike, naming the
+    choices, not a command-line flag."""
     from skydesign.errors import InputError
 
-    with pytest.raises(InputError, match=r"method must be one of paper, exact.*not 'closed'") as err:
+    with pytest.raises(InputError, match=message) as err:
         run(star([0.0, 90.0, 180.0]))
     assert "--" not in str(err.value)

@@ -21,6 +21,8 @@ log = logging.getLogger("skydesign")
 
 
 SIZING_METHODS = ("paper", "exact")
+#: How the paper method's least design is computed: closed form, convex program, convex with fallback.
+SIZING_ENGINES = ("closed", "convex", "auto")
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +112,8 @@ def size(
     """
     if method not in SIZING_METHODS:
         raise InputError(f"method must be one of {', '.join(SIZING_METHODS)}, not {method!r}")
+    if engine not in SIZING_ENGINES:
+        raise InputError(f"engine must be one of {', '.join(SIZING_ENGINES)}, not {engine!r}")
     notes = []
     max_r = None
     local = None
@@ -146,8 +150,6 @@ def size(
             design, bind_it = solved.design, solved.binding_r_IT
         else:
             notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
-    elif engine != "closed":
-        raise InputError(f"--engine must be closed, convex or auto, not {engine!r}")
     paper_r_IT = design.r_IT.copy()
     if method == "exact":
         from skydesign.sizing.exact import exact_radii
