@@ -15,7 +15,7 @@ HTML report) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
-of each, and the fitted exponent of the CPU time over the city sizes.
+of each, and the fitted exponent of the CPU time over the sizes of each family given more than once.
 """
 
 from __future__ import annotations
@@ -192,12 +192,12 @@ def pathological(args) -> None:
                 wall, rss, code = child_peak_rss_mb([*cmd, "-q"], args.memory_cap_mb, args.timeout)
                 cpu = child_cpu_s() - cpu
                 print(f"{name:<16} {G.number_of_edges():>8} {label:<26} {wall:>8.2f} {cpu:>8.2f} {rss:>8.0f} {code:>5}", flush=True)
-                if name.startswith("city_"):
-                    fits.setdefault(label, []).append((G.number_of_edges(), cpu))
-    for label, rows in fits.items():
+                fits.setdefault((name.split("_")[0], label), []).append((G.number_of_edges(), cpu))
+    families = {"city": "infeasible cities", "hub": "hubs", "coincident": "coincident airways"}
+    for (family, label), rows in fits.items():
         if len(rows) >= 2:
             slope = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
-            print(f"fitted exponent of {label} (process CPU time) vs airways, infeasible cities: {slope:.2f}")
+            print(f"fitted exponent of {label} (process CPU time) vs airways, {families[family]}: {slope:.2f}")
 
 
 def process_wall_s(code: str) -> float:

@@ -394,6 +394,22 @@ def _degenerate_fork(design: Design, e: int, e2: int):
     return (node, theta) if P.p3_degenerate(float(req), shorter) else None
 
 
+def _per_fork(listed: np.ndarray, check: Check, design: Design, volumes) -> np.ndarray:
+    """The listed X failures, at most `MAX_PER_ELEMENT` of them between carriageways of a degenerate
+    pair at one node (`_degenerate_fork`: one named problem, "they overlap", however many airways
+    leave the node together)."""
+    seen: dict = {}
+    keep = []
+    for i in listed:
+        fork = _degenerate_fork(design, int(volumes.owner_airway[check.node[i]]), int(volumes.owner_airway[check.node2[i]]))
+        if fork is not None:
+            seen[fork[0]] = seen.get(fork[0], 0) + 1
+            if seen[fork[0]] > MAX_PER_ELEMENT:
+                continue
+        keep.append(i)
+    return np.asarray(keep, dtype=np.int64)
+
+
 def _place(check: Check, i: int, volumes=None) -> dict:
     """The `Violation` fields ``nodes``, ``airways`` (the instance's indices that are set) or, for
     rule X, ``volumes``."""
@@ -409,7 +425,10 @@ def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
     out = []
     net = design.network
     for check in checks:
-        for i in reported(check):
+        listed = reported(check)
+        if check.rule == "X":
+            listed = _per_fork(listed, check, design, volumes)
+        for i in listed:
             what, fix = _message(check, i, design, volumes)
             out.append(Violation(
                 rule=check.rule,

@@ -195,7 +195,8 @@ def airway_stars(network) -> Stars:
     return Stars(centre=centre, start=start, member=member, azimuth=azimuth[member], length_m=length[member], owner=owner)
 
 
-def _star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, hub_xy: np.ndarray):
+def _star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, hub_xy: np.ndarray,
+                 dist: np.ndarray):
     """(query, first, last) ranges of member positions whose azimuth lies in each query's cone.
 
     The cone of a query is the set of directions from the hub that meet the stadium of points within
@@ -203,11 +204,11 @@ def _star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, r
     radius round ``a`` and ``b``, so when the hub lies outside it the cone is the smallest arc holding
     the two disks' cones (half-angles ``asin(radius / |a - hub|)``), and spans less than π (a convex
     set not holding the apex lies in an open half-plane through it). A hub inside the stadium sees it
-    in every direction: the whole star.
+    in every direction: the whole star. ``dist`` is the hub's distance to each segment.
     """
     ra, rb = a - hub_xy, b - hub_xy
     rho_a, rho_b = np.hypot(ra[:, 0], ra[:, 1]), np.hypot(rb[:, 0], rb[:, 1])
-    inside = point_segment_distance(hub_xy, a, b) <= radius
+    inside = dist <= radius
     safe = lambda rho: np.where(inside, 1.0, np.maximum(rho, radius))  # noqa: E731
     half_a = np.arcsin(np.clip(radius / safe(rho_a), 0.0, 1.0))
     half_b = np.arcsin(np.clip(radius / safe(rho_b), 0.0, 1.0))
@@ -251,7 +252,8 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
         return e, e
     radius = np.asarray(radius, dtype=float) * (1.0 + 1e-9) + STAR_SLACK_M
     hub_xy = node_xy[stars.centre[star]]
-    qs, first, last = _star_ranges(stars, star, a, b, radius, hub_xy)
+    dist = point_segment_distance(hub_xy, a, b)
+    qs, first, last = _star_ranges(stars, star, a, b, radius, hub_xy, dist)
     if skip is not None:  # each range less the skipped run: the part before it and the part after it
         s0, s1 = skip[0][qs], skip[1][qs]
         qs = np.concatenate([qs, qs])
@@ -259,8 +261,7 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
     count = np.maximum(last - first, 0)
     q = np.repeat(qs, count)
     pos = np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
-    reach = point_segment_distance(hub_xy[q], a[q], b[q]) - radius[q]
-    keep = stars.length_m[pos] >= reach
+    keep = stars.length_m[pos] >= (dist - radius)[q]  # at least the hub's distance to the stadium
     return q[keep], stars.member[pos[keep]]
 
 
