@@ -24,6 +24,8 @@ simulated time over that wall time; "setup" is the wall time outside the control
 route planning, legs, results); "ramp" the control periods before 95 % of the UAVs are in flight
 (departures); "steady x" the median real-time factor of the periods after; "whole/steady" their
 ratio (1 = the whole run as fast as its steady state; less load-sensitive than either figure).
+"whole x cpu" and "steady x cpu" are the same rates over the process's CPU time instead of wall
+time: on a loaded machine they show what the run costs, whatever else shares the cores.
 """
 
 from __future__ import annotations
@@ -100,30 +102,34 @@ def bench(design, n: int, seed: int = 0, fraction: float = 0.25) -> dict:
 def bench_whole(design, n: int, duration_s: float = 60.0, seed: int = 0) -> dict:
     """Figures of one whole run of `simulate` (see the module docstring, ``--whole``)."""
     settings = SwarmSettings(uavs=n, seed=seed, duration_s=duration_s)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = simulate(design, settings)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s = res.series
     walls = s["step_wall_s"]
     steady = s["in_flight"] >= 0.95 * n
-    steady_x = settings.dt_s / float(np.median(walls[steady])) if steady.any() else float("nan")
-    whole_x = float(s["t_s"][-1]) / wall
-    return {"uavs": n, "sim_s": float(s["t_s"][-1]), "wall_s": wall, "whole_x": whole_x,
+    nan = float("nan")
+    steady_x = settings.dt_s / float(np.median(walls[steady])) if steady.any() else nan
+    steady_x_cpu = settings.dt_s / float(np.median(s["step_cpu_s"][steady])) if steady.any() else nan
+    sim_s = float(s["t_s"][-1])
+    whole_x = sim_s / wall
+    return {"uavs": n, "sim_s": sim_s, "wall_s": wall, "whole_x": whole_x, "cpu_s": cpu, "whole_x_cpu": sim_s / cpu,
             "setup_s": wall - float(walls.sum()), "ramp_s": float(walls[~steady].sum()),
             "ramp_sim_s": float(np.sum(~steady) * settings.dt_s), "steady_s": float(walls[steady].sum()),
-            "steady_x": steady_x, "ratio": whole_x / steady_x, "completed": res.metrics["completed"]}
+            "steady_x": steady_x, "steady_x_cpu": steady_x_cpu, "ratio": whole_x / steady_x,
+            "completed": res.metrics["completed"]}
 
 
 def main_whole(sizes: list[int]) -> None:
     design = size(grid_city(), Params()).design
     print(f"whole runs of 60 s on a 20 x 20 grid city ({design.network.n_airways} airways), dt = 0.05 s")
     print(f"{'UAVs':>6} {'wall s':>7} {'whole x':>8} {'setup s':>8} {'ramp s (sim s)':>15} {'steady s':>9} "
-          f"{'steady x':>9} {'whole/steady':>12}")
+          f"{'steady x':>9} {'whole/steady':>12} {'cpu s':>6} {'whole x cpu':>11} {'steady x cpu':>12}")
     for n in sizes:
         r = bench_whole(design, n)
         print(f"{r['uavs']:>6} {r['wall_s']:>7.1f} {r['whole_x']:>8.2f} {r['setup_s']:>8.2f} "
               f"{r['ramp_s']:>7.1f} ({r['ramp_sim_s']:>4.1f}) {r['steady_s']:>9.1f} {r['steady_x']:>9.2f} "
-              f"{r['ratio']:>12.2f}", flush=True)
+              f"{r['ratio']:>12.2f} {r['cpu_s']:>6.1f} {r['whole_x_cpu']:>11.2f} {r['steady_x_cpu']:>12.2f}", flush=True)
 
 
 def main(argv: list[str]) -> None:

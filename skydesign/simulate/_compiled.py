@@ -3,7 +3,8 @@
 Every expression repeats the numpy reference (`kernel.substep_numpy` and the functions of
 `control`) operation by operation, in the same order, without fast-math (no reassociation, no
 fused multiply-add), so the numbers are the same bit for bit. Pair sums are accumulated in pair
-order, first over ``I`` then over ``J``, exactly as ``np.bincount(I) + np.bincount(J)``.
+order, into one array over ``I`` and one over ``J``, exactly as ``np.bincount(I) + np.bincount(J)``.
+Every pass runs on one thread (`skydesign.simulate.kernel` says why).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from skydesign.simulate.control import NORM_FLOOR_M, PUSH_CAP
 
@@ -58,30 +59,12 @@ def _barrier(x, r_in, r_a):
     return min(push, _CAP)
 
 
-# A numba kernel, longer than 80 lines on purpose: one function holds the loops of a whole sub-step,
-# so the per-UAV and per-pair terms share their arrays without a Python call or temporary between
-# them, and each block mirrors its numpy counterpart in `kernel.substep_numpy` line by line.
-@njit(cache=True, parallel=True)
-def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
-                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
-                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
-    lrate = consts[0]
-    dts = consts[1]
-    a_zoh = consts[2]
-    b_zoh = consts[3]
-    r_s = consts[4]
-    r_a = consts[5]
-    r_near = consts[6]
-    share = consts[7]
-    rate = consts[8]
-    r_lag = consts[9]
-    r_cap = consts[10]
-    hand = consts[11]
-    n = p.shape[0]
-    xi = np.empty((n, 3))
-    u = np.empty((n, 3))
-    # ---- per-UAV terms: rotary frame, curbs, cylinder wall, line (each UAV on its own: parallel)
-    for i in prange(n):
+@njit(cache=True)
+def _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, vl, ck, lrate, r_s, r_a, rate, hand,
+               waypoint, xi, u):
+    """Per UAV: the filtered position ``xi``, the rotary frame, and the curb, cylinder-wall and line
+    terms in ``u``."""
+    for i in range(p.shape[0]):
         for k in range(3):
             xi[i, k] = p[i, k] + v[i, k] / lrate
         r0 = xi[i, 0] - A[i, 0]
@@ -141,12 +124,13 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         else:
             for k in range(3):
                 u[i, k] += T[i, k] * vl[i]
-    # ---- avoidance between UAVs: each pair's terms in parallel, then summed in pair order (I sums,
-    # then J sums), serially, so the sums are those of the numpy reference bit for bit
-    nx_ = IX.shape[0]
-    cx = np.empty((nx_, 6))
-    okx = np.zeros(nx_, dtype=np.bool_)
-    for m in prange(nx_):
+
+
+@njit(cache=True)
+def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, acc_i, acc_j):
+    """`control.avoidance` on the pairs ``IX, JX``, added to ``acc_i`` (on I) and ``acc_j`` (on J) in
+    pair order, as ``np.bincount(I) + np.bincount(J)`` sums them."""
+    for m in range(IX.shape[0]):
         i = IX[m]
         j = JX[m]
         if not (live[i] and live[j]):
@@ -186,30 +170,18 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             vj0 -= sj * Nn[j, 0]
             vj1 -= sj * Nn[j, 1]
             vj2 -= sj * Nn[j, 2]
-        cx[m, 0] = vi0
-        cx[m, 1] = vi1
-        cx[m, 2] = vi2
-        cx[m, 3] = vj0
-        cx[m, 4] = vj1
-        cx[m, 5] = vj2
-        okx[m] = True
-    acc_i = np.zeros((n, 3))
-    acc_j = np.zeros((n, 3))
-    for m in range(nx_):
-        if okx[m]:
-            i = IX[m]
-            j = JX[m]
-            acc_i[i, 0] += cx[m, 0]
-            acc_i[i, 1] += cx[m, 1]
-            acc_i[i, 2] += cx[m, 2]
-            acc_j[j, 0] += cx[m, 3]
-            acc_j[j, 1] += cx[m, 4]
-            acc_j[j, 2] += cx[m, 5]
-    # ---- `control.lag_barrier` on true positions (PP pairs): in parallel, then summed in pair order
-    np_ = IP.shape[0]
-    cq = np.empty((np_, 6))
-    okq = np.zeros(np_, dtype=np.bool_)
-    for m in prange(np_):
+        acc_i[i, 0] += vi0
+        acc_i[i, 1] += vi1
+        acc_i[i, 2] += vi2
+        acc_j[j, 0] += vj0
+        acc_j[j, 1] += vj1
+        acc_j[j, 2] += vj2
+
+
+@njit(cache=True)
+def _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j):
+    """`control.lag_barrier` on the pairs ``IP, JP`` (true positions), summed like `_avoid_terms`."""
+    for m in range(IP.shape[0]):
         i = IP[m]
         j = JP[m]
         if not (live[i] and live[j]):
@@ -235,28 +207,19 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
             n0 = c0 / x
             n1 = c1 / x
             n2 = c2 / x
-        cq[m, 0] = ci * n0
-        cq[m, 1] = ci * n1
-        cq[m, 2] = ci * n2
-        cq[m, 3] = -cj * n0
-        cq[m, 4] = -cj * n1
-        cq[m, 5] = -cj * n2
-        okq[m] = True
-    acq_i = np.zeros((n, 3))
-    acq_j = np.zeros((n, 3))
-    for m in range(np_):
-        if okq[m]:
-            i = IP[m]
-            j = JP[m]
-            acq_i[i, 0] += cq[m, 0]
-            acq_i[i, 1] += cq[m, 1]
-            acq_i[i, 2] += cq[m, 2]
-            acq_j[j, 0] += cq[m, 3]
-            acq_j[j, 1] += cq[m, 4]
-            acq_j[j, 2] += cq[m, 5]
-    # ---- saturation, zero-order hold, finishing lines
-    sp = np.empty(n)
-    for i in prange(n):  # each UAV on its own: parallel
+        acq_i[i, 0] += ci * n0
+        acq_i[i, 1] += ci * n1
+        acq_i[i, 2] += ci * n2
+        acq_j[j, 0] += -cj * n0
+        acq_j[j, 1] += -cj * n1
+        acq_j[j, 2] += -cj * n2
+
+
+@njit(cache=True)
+def _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, acc_i, acc_j, acq_i,
+               acq_j, dts, a_zoh, b_zoh, r_cap, waypoint, sp, fin):
+    """Saturation, zero-order hold and the finishing lines; ``sp`` the new position along ``T``."""
+    for i in range(p.shape[0]):
         a0 = (u[i, 0] + (acc_i[i, 0] + acc_j[i, 0])) + (acq_i[i, 0] + acq_j[i, 0])
         a1 = (u[i, 1] + (acc_i[i, 1] + acc_j[i, 1])) + (acq_i[i, 1] + acq_j[i, 1])
         a2 = (u[i, 2] + (acc_i[i, 2] + acc_j[i, 2])) + (acq_i[i, 2] + acq_j[i, 2])
@@ -295,7 +258,12 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
         else:
             f = sp[i] >= s_end[i]
         fin[i] = f and live[i]
-    # ---- separations on true positions
+
+
+@njit(cache=True)
+def _separations(p, live, cw, s_lo, s_hi, sp, IP, JP, r_s, r_a, hit):
+    """The least distance of a live pair within ``r_a``, and of such a pair in different carriageways;
+    ``hit`` the pairs closer than ``2 r_s``."""
     step_min = np.inf
     step_cross = np.inf
     two_rs = 2.0 * r_s
@@ -322,6 +290,31 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
 
 
 @njit(cache=True)
+def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
+                  exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
+                  IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
+    """`kernel.substep_numpy`, compiled: one pass per block, on one thread (threads waiting for each
+    other at every block cost more than they save on a shared machine)."""
+    lrate, dts, a_zoh, b_zoh, r_s, r_a = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5]
+    r_near, share, rate, r_lag, r_cap, hand = consts[6], consts[7], consts[8], consts[9], consts[10], consts[11]
+    n = p.shape[0]
+    xi = np.empty((n, 3))
+    u = np.empty((n, 3))
+    _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, vl, ck, lrate, r_s, r_a, rate, hand,
+               waypoint, xi, u)
+    acc_i = np.zeros((n, 3))
+    acc_j = np.zeros((n, 3))
+    _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, acc_i, acc_j)
+    acq_i = np.zeros((n, 3))
+    acq_j = np.zeros((n, 3))
+    _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j)
+    sp = np.empty(n)
+    _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, acc_i, acc_j, acq_i, acq_j,
+               dts, a_zoh, b_zoh, r_cap, waypoint, sp, fin)
+    return _separations(p, live, cw, s_lo, s_hi, sp, IP, JP, r_s, r_a, hit)
+
+
+@njit(cache=True)
 def stale_numba(p, v, refx, refp, live, vm, lrate, half_skin, horizon):
     """`swarm` list check: some live UAV could leave ``half_skin`` of its reference within ``horizon``."""
     for i in range(p.shape[0]):
@@ -344,44 +337,165 @@ def stale_numba(p, v, refx, refp, live, vm, lrate, half_skin, horizon):
     return False
 
 
+# The helpers of the containment and lane passes take scalars, not arrays: a call with array
+# arguments, even inlined, costs more than the test itself.
 @njit(cache=True, inline="always")
-def _in_airway(p, i, e, O, t, n, b, length, half_w, half_h, tol):
-    if e < 0:
-        return False
-    r0 = p[i, 0] - O[e, 0]
-    r1 = p[i, 1] - O[e, 1]
-    r2 = p[i, 2] - O[e, 2]
-    s = r0 * t[e, 0] + r1 * t[e, 1] + r2 * t[e, 2]
-    y = r0 * n[e, 0] + r1 * n[e, 1] + r2 * n[e, 2]
-    z = r0 * b[e, 0] + r1 * b[e, 1] + r2 * b[e, 2]
-    return s >= -tol and s <= length[e] + tol and abs(y) <= half_w[e] + tol and abs(z) <= half_h + tol
+def _in_box(r0, r1, r2, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, half_w, half_h, tol):
+    s = r0 * t0 + r1 * t1 + r2 * t2
+    y = r0 * n0 + r1 * n1 + r2 * n2
+    z = r0 * b0 + r1 * b1 + r2 * b2
+    return s >= -tol and s <= length + tol and abs(y) <= half_w + tol and abs(z) <= half_h + tol
 
 
 @njit(cache=True, inline="always")
-def _in_cylinder(p, i, k, centre, r_IT, half_h_IT, tol):
-    if k < 0:
-        return False
-    r0 = p[i, 0] - centre[k, 0]
-    r1 = p[i, 1] - centre[k, 1]
-    r2 = p[i, 2] - centre[k, 2]
+def _in_cyl(r0, r1, r2, r_IT, half_h_IT, tol):
     r = math.sqrt(r0 * r0 + r1 * r1)
-    return r <= r_IT[k] + tol and abs(r2) <= half_h_IT[k] + tol
+    return r <= r_IT + tol and abs(r2) <= half_h_IT + tol
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def outside_numba(p, live, airway, node2, node, airway2, O, t, n, b, length, half_w, half_h, centre, r_IT,
                   half_h_IT, tol):
     """`metrics.Volumes.outside`, one pass."""
     out = np.zeros(p.shape[0], dtype=np.bool_)
-    for i in prange(p.shape[0]):  # each UAV on its own: parallel
+    for i in range(p.shape[0]):
         if not live[i]:
             continue
-        if _in_airway(p, i, airway[i], O, t, n, b, length, half_w, half_h, tol):
-            continue
-        if _in_cylinder(p, i, node2[i], centre, r_IT, half_h_IT, tol) or _in_cylinder(p, i, node[i], centre, r_IT,
-                                                                                     half_h_IT, tol):
-            continue
-        if _in_airway(p, i, airway2[i], O, t, n, b, length, half_w, half_h, tol):
-            continue
-        out[i] = True
+        inside = False
+        for q in range(4):
+            if q == 0 or q == 3:
+                e = airway[i] if q == 0 else airway2[i]
+                if e >= 0:
+                    inside = _in_box(p[i, 0] - O[e, 0], p[i, 1] - O[e, 1], p[i, 2] - O[e, 2], t[e, 0], t[e, 1], t[e, 2],
+                                     n[e, 0], n[e, 1], n[e, 2], b[e, 0], b[e, 1], b[e, 2], length[e], half_w[e], half_h,
+                                     tol)
+            else:
+                k = node2[i] if q == 1 else node[i]
+                if k >= 0:
+                    inside = _in_cyl(p[i, 0] - centre[k, 0], p[i, 1] - centre[k, 1], p[i, 2] - centre[k, 2], r_IT[k],
+                                     half_h_IT[k], tol)
+            if inside:
+                break
+        out[i] = not inside
     return out
+
+
+@njit(cache=True, inline="always")
+def _in_leg(px, py, pz, A0, A1, A2, n0, n1, n2, b0, b1, b2, ring, cyl_R, cw, lat_lo, lat_hi, b_lo, b_hi, k, c0, c1, c2,
+            r_IT, half_h_IT, tol):
+    """`metrics.Volumes._in_leg` for one point and one leg (``k`` its node, ``c`` that node's centre,
+    its ``r_IT`` and ``half_h_IT``): (inside, depth)."""
+    r0 = px - A0
+    r1 = py - A1
+    r2 = pz - A2
+    merge = not ring and math.isfinite(cyl_R)
+    transit = cw < 0
+    chord = transit and not ring and not merge
+    z = r0 * b0 + r1 * b1 + r2 * b2
+    lat = math.sqrt(r0 * r0 + r1 * r1) if ring else r0 * n0 + r1 * n1 + r2 * n2
+    ok = True
+    wmax = -np.inf
+    for q in range(4):
+        if q == 0:
+            d = lat_lo - lat
+        elif q == 1:
+            d = lat - lat_hi
+        elif q == 2:
+            d = b_lo - z
+        else:
+            d = z - b_hi
+        if not math.isfinite(d):
+            d = -np.inf
+        ok = ok and d <= tol
+        wmax = max(wmax, d)
+    in_cyl = transit and k >= 0 and _in_cyl(px - c0, py - c1, pz - c2, r_IT, half_h_IT, tol)
+    if chord:
+        ok = ok and in_cyl
+    if merge:
+        ok = in_cyl
+    rc = math.hypot(px - c0, py - c1) - r_IT
+    rz = abs(pz - c2) - half_h_IT
+    depth = max(rc, rz) if merge else wmax
+    if chord:
+        depth = max(depth, max(rc, rz))
+    return ok, depth
+
+
+@njit(cache=True, inline="always")
+def _in_carriageway(r0, r1, r2, side, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, lane_lo, lane_hi, half_h, tol):
+    s = r0 * t0 + r1 * t1 + r2 * t2
+    y = side * (r0 * n0 + r1 * n1 + r2 * n2)
+    z = r0 * b0 + r1 * b1 + r2 * b2
+    return s >= -tol and s <= length + tol and y >= lane_lo - tol and y <= lane_hi + tol and abs(z) <= half_h + tol
+
+
+@njit(cache=True)
+def out_of_lane_numba(p, live, A, n, b, kind, cyl_R, cw, lat_lo, lat_hi, b_lo, b_hi, node, cw_in, cw_out, prev,
+                      L_A, L_n, L_b, L_kind, L_cyl_R, L_cw, L_lat_lo, L_lat_hi, L_b_lo, L_b_hi, L_node,
+                      O, t, en, eb, length, lane_lo, lane_hi, half_h, centre, r_IT, half_h_IT, hand, tol):
+    """`metrics.Volumes.out_of_lane`, one pass: (out, deepest excursion, 0 if none). The fields of
+    each UAV's leg come first, then the leg table (``L_*``, for the leg flown before)."""
+    out = np.zeros(p.shape[0], dtype=np.bool_)
+    deepest = -np.inf
+    for i in range(p.shape[0]):
+        if not live[i]:
+            continue
+        px = p[i, 0]
+        py = p[i, 1]
+        pz = p[i, 2]
+        k = node[i] if cw[i] < 0 else -1
+        v = max(k, 0)
+        ok, depth = _in_leg(px, py, pz, A[i, 0], A[i, 1], A[i, 2], n[i, 0], n[i, 1], n[i, 2], b[i, 0], b[i, 1], b[i, 2],
+                            kind[i] == 1, cyl_R[i], cw[i], lat_lo[i], lat_hi[i], b_lo[i], b_hi[i], k, centre[v, 0],
+                            centre[v, 1], centre[v, 2], r_IT[v], half_h_IT[v], tol)
+        if ok:
+            continue
+        if cw[i] < 0:
+            for c in (cw_in[i], cw_out[i]):
+                if c >= 0:
+                    e = c // 2
+                    side = hand * (1.0 - 2.0 * (c % 2))
+                    ok = ok or _in_carriageway(px - O[e, 0], py - O[e, 1], pz - O[e, 2], side, t[e, 0], t[e, 1],
+                                               t[e, 2], en[e, 0], en[e, 1], en[e, 2], eb[e, 0], eb[e, 1], eb[e, 2],
+                                               length[e], lane_lo[e], lane_hi[e], half_h, tol)
+            if ok:
+                continue
+        w = prev[i]
+        if w >= 0 and L_cw[w] < 0:
+            k = L_node[w]
+            v = max(k, 0)
+            if _in_leg(px, py, pz, L_A[w, 0], L_A[w, 1], L_A[w, 2], L_n[w, 0], L_n[w, 1], L_n[w, 2], L_b[w, 0],
+                       L_b[w, 1], L_b[w, 2], L_kind[w] == 1, L_cyl_R[w], L_cw[w], L_lat_lo[w], L_lat_hi[w], L_b_lo[w],
+                       L_b_hi[w], k, centre[v, 0], centre[v, 1], centre[v, 2], r_IT[v], half_h_IT[v], tol)[0]:
+                continue
+        out[i] = True
+        deepest = max(deepest, depth)
+    return out, max(deepest, 0.0)
+
+
+@njit(cache=True)
+def opposite_numba(p, live, A, t, cw, s_lo, s_hi, cw_in, cw_out, opposed, I, J, r_a):
+    """`metrics.opposite_separation`, one pass over the pairs."""
+    best = np.inf
+    for m in range(I.shape[0]):
+        i = I[m]
+        j = J[m]
+        if not (live[i] and live[j] and opposed[i] and opposed[j]):
+            continue
+        c0 = p[i, 0] - p[j, 0]
+        c1 = p[i, 1] - p[j, 1]
+        c2 = p[i, 2] - p[j, 2]
+        dist = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not dist <= r_a:
+            continue
+        b1 = cw_in[j] ^ 1
+        b2 = cw_out[j] ^ 1
+        if not (cw_in[i] == b1 or cw_in[i] == b2 or cw_out[i] == b1 or cw_out[i] == b2):
+            continue
+        both_out = True
+        for k in (i, j):
+            sp = (p[k, 0] - A[k, 0]) * t[k, 0] + (p[k, 1] - A[k, 1]) * t[k, 1] + (p[k, 2] - A[k, 2]) * t[k, 2]
+            both_out = both_out and cw[k] >= 0 and sp >= s_lo[k] and sp <= s_hi[k]
+        if not both_out and dist < best:
+            best = dist
+    return best

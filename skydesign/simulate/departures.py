@@ -23,7 +23,7 @@ def depart(plan: Plan, fleet: Fleet, slots: Slots, t: float, n_live: int) -> np.
     cand = ready[first]
     pts = plan.spawn_pt[cand]
     if n_live:
-        ok = slots.clear_of(pts, plan.clear_m, plan.half_skin, plan.lrate)
+        ok = slots.clear_of(plan, pts)
     else:
         ok = np.ones(len(cand), dtype=bool)
     go = cand[ok]

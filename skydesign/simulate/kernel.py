@@ -10,7 +10,10 @@ is installed); the numpy one, `substep_numpy`, is the reference and works everyw
 Why a compiled kernel: at 10,000 UAVs a numpy sub-step is ~100 array passes of 10,000 rows, each
 paying memory traffic and temporaries; the fused loop does one pass (about 10x less time), which
 is what the field uses for swarm simulators (numba is a PyPI wheel). It is optional: without numba
-(or with ``SKYDESIGN_SIM_KERNEL=numpy``) the numpy sub-step runs, with the same results.
+(or with ``SKYDESIGN_SIM_KERNEL=numpy``) the numpy sub-step runs, with the same results. The
+compiled passes run on one thread: split over threads, every block of a sub-step ends with the
+threads waiting for each other, and on a shared machine that wait cost more than the split saved
+(measured at 10,000 UAVs under load: 3.5x the CPU time and 5x the wall time of one thread).
 
 Arguments of both, in order: ``p, v`` (n, 3) positions and velocities (updated in place);
 ``live`` (n,) bool; the leg fields of each UAV ``kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi,
@@ -34,9 +37,11 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, dot3, lag_barrier, sat
 from skydesign.simulate.legs import RING
+from skydesign.simulate.metrics import opposite_separation
 
 #: Environment variable choosing the sub-step: ``auto`` (default), ``numba`` or ``numpy``.
 KERNEL_ENV = "SKYDESIGN_SIM_KERNEL"
@@ -117,8 +122,8 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
 
 
 def use_one_thread() -> None:
-    """Run the compiled sub-step on one thread: for pools of processes, which are the parallelism
-    (the per-UAV loops run in parallel otherwise; the numbers are the same either way)."""
+    """Keep numba to one thread in a pool of processes, which are the parallelism (the compiled
+    passes here are serial; this also holds numba's own threaded functions to one thread)."""
     if numba_available():
         import numba
 
@@ -144,18 +149,95 @@ def stale_numpy(p, v, refx, refp, live, vm, lrate, half_skin, horizon) -> bool:
     return bool(np.any(far > np.where(reach > 0, reach * reach, -1.0)))
 
 
+def canonical_pairs(pairs: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """The pairs ``(a, b)`` oriented so that ``key[a] < key[b]`` and sorted by ``(key[a], key[b])``.
+
+    With ``key`` the UAV ids, the sub-step adds each UAV's pair terms in an order that depends only
+    on which UAVs are near, not on how the pairs were found (tree, grid) or on when the lists were
+    built: the flight is the same whatever the skin.
+    """
+    if not len(pairs):
+        return pairs
+    a, b = pairs[:, 0], pairs[:, 1]
+    swap = key[a] > key[b]
+    lo, hi = np.where(swap, b, a), np.where(swap, a, b)
+    order = np.argsort(key[lo] * (int(key.max()) + 1) + key[hi])  # unique keys
+    return np.column_stack([lo[order], hi[order]])
+
+
+def _index_numpy(pts: np.ndarray, cell_m: float):
+    return cKDTree(pts)
+
+
+def _pairs_numpy(index, r_m: float) -> np.ndarray:
+    return index.query_pairs(r_m, output_type="ndarray")
+
+
+def _near_numpy(index, q: np.ndarray, r_m: float) -> tuple[np.ndarray, np.ndarray]:
+    m = cKDTree(q).sparse_distance_matrix(index, r_m, output_type="ndarray")
+    return m["i"], m["j"]
+
+
+def _closest_numpy(pts: np.ndarray, cell_m: float) -> float:
+    dd, _ = cKDTree(pts).query(pts, k=2)
+    return float(dd[:, 1].min())
+
+
 @dataclass(frozen=True)
 class Kernel:
-    """The compiled or numpy versions of the per-sub-step and per-period passes."""
+    """The compiled or numpy versions of the per-sub-step and per-period passes.
+
+    Besides the sub-step: ``stale`` (the Verlet-list check), ``outside``, ``out_of_lane`` and
+    ``opposite`` (the containment and lane checks of `skydesign.simulate.metrics.Volumes` and
+    `skydesign.simulate.metrics.opposite_separation`), and the
+    neighbour search: ``index(pts, cell_m)`` indexes points, ``pairs(index, r_m)`` gives every pair of
+    them within ``r_m`` (rows into ``pts``, any order), ``near(index, q, r_m)`` every ``(i, j)`` with
+    ``|q_i - pts_j| <= r_m``, ``closest(pts, cell_m)`` the least distance between two points. The
+    numpy versions use k-d trees, the compiled ones a cell grid (`skydesign.simulate._grid`): the
+    same pairs.
+    """
 
     name: str
     substep: object
     stale: object
     outside: object  # (volumes, p, live, airway, node2, node, airway2) -> bool array
+    out_of_lane: object  # (volumes, p, live, F, legs, hand) -> (bool array, depth)
+    opposite: object  # (p, live, F, I, J, r_a) -> least distance
+    index: object = _index_numpy
+    pairs: object = _pairs_numpy
+    near: object = _near_numpy
+    closest: object = _closest_numpy
 
 
 def _outside_numpy(volumes, p, live, airway, node2, node, airway2):
     return volumes.outside(p, live, airway, node2, node, airway2)
+
+
+def _out_of_lane_numpy(volumes, p, live, F, legs, hand):
+    return volumes.out_of_lane(p, live, F, legs, hand)
+
+
+def _grid_passes():
+    """``index, pairs, near, closest`` on the compiled cell grid."""
+    from skydesign.simulate import _grid as g
+
+    def index(pts, cell_m):
+        return (pts,) + tuple(g.grid_build(pts, cell_m)) + (float(cell_m),)
+
+    def pairs(ix, r_m):
+        pts, order, keys, _, _, nx, ny, cell = ix
+        return g.grid_pairs(pts, order, keys, nx, ny, cell, float(r_m))
+
+    def near(ix, q, r_m):
+        pts, order, keys, x0, y0, nx, ny, cell = ix
+        return g.grid_cross(np.ascontiguousarray(q, dtype=float), pts, order, keys, x0, y0, nx, ny, cell, float(r_m))
+
+    def closest(pts, cell_m):
+        order, keys, _, _, nx, ny = g.grid_build(pts, cell_m)
+        d = float(g.grid_closest(pts, order, keys, nx, ny, float(cell_m)))
+        return d if np.isfinite(d) else _closest_numpy(pts, cell_m)  # no pair within a cell: the tree
+
+    return index, pairs, near, closest
 
 
 def choose(n_uavs: int) -> Kernel:
@@ -167,7 +249,7 @@ def choose(n_uavs: int) -> Kernel:
     """
     want = os.environ.get(KERNEL_ENV, "auto").strip().lower() or "auto"
     if want == "numpy" or (want == "auto" and n_uavs < AUTO_MIN_UAVS) or not numba_available():
-        return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy)
+        return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation)
     from skydesign.simulate import _compiled as c
     from skydesign.simulate.metrics import CONTAIN_TOL_M
 
@@ -176,4 +258,15 @@ def choose(n_uavs: int) -> Kernel:
                                vol.half_width_m, float(vol.half_height_m), vol.centre, vol.r_IT, vol.half_h_IT,
                                CONTAIN_TOL_M)
 
-    return Kernel("numba", c.substep_numba, c.stale_numba, outside)
+    def out_of_lane(vol, p, live, F, legs, hand):
+        own = [F[k] for k in ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")]
+        table = [getattr(legs, k) for k in ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")]
+        return c.out_of_lane_numba(p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b,
+                                   vol.length_m, vol.lane_lo_m, vol.lane_hi_m, float(vol.half_height_m), vol.centre,
+                                   vol.r_IT, vol.half_h_IT, float(hand), CONTAIN_TOL_M)
+
+    def opposite(p, live, F, I, J, r_a):
+        return float(c.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],
+                                      F["opposed"], I, J, float(r_a)))
+
+    return Kernel("numba", c.substep_numba, c.stale_numba, outside, out_of_lane, opposite, *_grid_passes())

@@ -208,7 +208,8 @@ class SimulationResult:
     metrics : the docs/interface.md ``simulation`` keys (`METRIC_KEYS`) plus extras; never NaN or infinity
         (None where undefined).
     series : time series for plots and replay: ``t_s`` and ``min_separation_m`` per control step
-        (NaN: no pair within r_a; values are exact below r_a), ``in_flight``;
+        (NaN: no pair within r_a; values are exact below r_a), ``in_flight``, ``step_wall_s`` and
+        ``step_cpu_s`` (wall and process CPU time of each step);
         ``sample_t_s``, ``sample_min_separation_m`` (exact nearest pair at the sample times),
         ``modes`` (samples, N) int8 codes named by ``mode_names``, ``positions`` (samples, N, 3)
         float32 (NaN when not in flight; empty when trajectories are not recorded).

@@ -1,14 +1,16 @@
 """The UAVs in flight ("slots") and their Verlet neighbour lists.
 
 The lists hold every pair within ``list_r = r_a + skin`` of the reference positions (filtered
-positions ``xi`` in ``PX``, true positions ``p`` in ``PP``), found by two k-d trees, and are kept
-until some UAV could have moved ``skin / 2`` from its reference (`Slots.stale`, checked with the
-distance it can still fly before the next check: ``|p'| = |v| <= v_max`` and ``|xi'| = |v_c| <=
-v_max``). Until then a pair not listed is farther apart than ``list_r - skin = r_a`` in both ``xi``
-and ``p``, so no avoidance term and no separation below ``r_a`` is missed. Departures are appended
-with their departure point as reference (`append`: a pair of them with any UAV is listed when the
-references are within ``list_r``, which keeps the same guarantee); arrivals stay in their slot,
-switched off (``live = False``), until the next build (`rebuild`).
+positions ``xi`` in ``PX``, true positions ``p`` in ``PP``), found by the kernel's neighbour search
+(`kernel.Kernel`: a cell grid when compiled, k-d trees otherwise) and put in the canonical order of
+`kernel.canonical_pairs`. They are kept until some UAV could have moved ``skin / 2`` from its
+reference (`Slots.stale`, checked with the distance it can still fly before the next check: ``|p'| =
+|v| <= v_max`` and ``|xi'| = |v_c| <= v_max``). Until then a pair not listed is farther apart than
+``list_r - skin = r_a`` in both ``xi`` and ``p``, so no avoidance term and no separation below
+``r_a`` is missed. Departures are appended with their departure point as reference (`append`: a
+pair of them with any UAV is listed when the references are within ``list_r``, which keeps the same
+guarantee); arrivals stay in their slot, switched off (``live = False``), until the slots are
+compacted (`rebuild`).
 """
 
 from __future__ import annotations
@@ -16,8 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
-
+from skydesign.simulate.kernel import canonical_pairs
 from skydesign.simulate.state import LEG_FIELDS, Fleet, Plan
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
@@ -38,7 +39,9 @@ class Slots:
     F : the fields of each slot's current leg (`state.LEG_FIELDS`, plus ``C`` the centre of its
         node and ``prev`` the leg flown before, -1 for none).
     refx, refp : reference filtered and true positions of the lists.
-    n_tree : slots present at the last build (the trees hold the live ones, ``tree_mem``).
+    mem : the slots live at the last build; ``index_x, index_p`` the kernel's index of their
+        references (None when there were none); ``n_index`` the slots present at that build (those
+        after it were appended since).
     PX, PP : (m, 2) listed slot pairs on filtered and true positions.
     builds : number of list builds so far.
     """
@@ -54,10 +57,10 @@ class Slots:
     F: dict | None = None
     refx: np.ndarray = field(default_factory=_rows3)
     refp: np.ndarray = field(default_factory=_rows3)
-    n_tree: int = 0
-    tree_x: cKDTree | None = None
-    tree_p: cKDTree | None = None
-    tree_mem: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mem: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    index_x: object = None
+    index_p: object = None
+    n_index: int = 0
     PX: np.ndarray = field(default_factory=lambda: _NO_PAIRS)
     PP: np.ndarray = field(default_factory=lambda: _NO_PAIRS)
     builds: int = 0
@@ -92,33 +95,31 @@ class Slots:
         return bool(plan.kernel.stale(self.p, self.v, self.refx, self.refp, self.live, self.vm, plan.lrate,
                                       plan.half_skin, horizon_s))
 
-    def clear_of(self, pts: np.ndarray, clear_m: float, half_skin: float, lrate: float) -> np.ndarray:
-        """Whether each point is farther than ``clear_m`` from every live UAV's ``p`` and ``xi``.
+    def clear_of(self, plan: Plan, pts: np.ndarray) -> np.ndarray:
+        """Whether each point is farther than ``plan.clear_m`` from every live UAV's ``p`` and ``xi``.
 
-        Exact on the current positions: the trees (built on the references) give every UAV within
-        ``clear_m + skin / 2`` of the point, a superset of those within ``clear_m`` now; the UAVs
-        appended since the build are checked on a small tree of their current positions.
+        Exact on the current positions: the index (built on the references) gives every UAV within
+        ``clear_m + skin / 2`` of the point, a superset of those within ``clear_m`` now.
         """
         ok = np.ones(len(pts), dtype=bool)
-        tp = cKDTree(pts)
+        K, clear_m = plan.kernel, plan.clear_m
 
-        def check(pairs, slots_of, use_xi):
-            if not len(pairs):
-                return
-            rows, slots = pairs["i"], slots_of[pairs["j"]]
-            pos = self.p[slots] + self.v[slots] / lrate if use_xi else self.p[slots]
+        def check(rows, slots, use_xi):
+            pos = self.p[slots] + self.v[slots] / plan.lrate if use_xi else self.p[slots]
             d = pos - pts[rows]
             bad = self.live[slots] & (np.sqrt(np.sum(d * d, axis=1)) <= clear_m)
             ok[rows[bad]] = False
 
-        if self.tree_p is not None:
-            for tree, use_xi in ((self.tree_p, False), (self.tree_x, True)):
-                check(tp.sparse_distance_matrix(tree, clear_m + half_skin, output_type="ndarray"), self.tree_mem, use_xi)
-        late = np.arange(self.n_tree, len(self.idx))
+        if self.index_p is not None:
+            for index, use_xi in ((self.index_p, False), (self.index_x, True)):
+                rows, j = K.near(index, pts, clear_m + plan.half_skin)
+                check(rows, self.mem[j], use_xi)
+        late = np.arange(self.n_index, len(self.idx))
         if len(late):
             for use_xi in (False, True):
-                pos = self.p[late] + self.v[late] / lrate if use_xi else self.p[late]
-                check(tp.sparse_distance_matrix(cKDTree(pos), clear_m * 1.001 + 1e-9, output_type="ndarray"), late, use_xi)
+                pos = self.p[late] + self.v[late] / plan.lrate if use_xi else self.p[late]
+                rows, j = K.near(K.index(pos, plan.list_r), pts, clear_m * 1.001 + 1e-9)
+                check(rows, late[j], use_xi)
         return ok
 
 
@@ -134,22 +135,21 @@ def gather(plan: Plan, fleet: Fleet, g: np.ndarray) -> dict:
 
 
 def build_lists(slots: Slots, plan: Plan) -> None:
-    """Rebuild the trees and both pair lists on the current positions (same slots)."""
+    """Build both pair lists on the current positions of the live slots (same slots)."""
     slots.builds += 1
     slots.refx = slots.p + slots.v / plan.lrate
     slots.refp = slots.p.copy()
     mem = np.flatnonzero(slots.live)
-    slots.n_tree = len(slots.idx)
-    if len(mem):
-        slots.tree_x, slots.tree_p, slots.tree_mem = cKDTree(slots.refx[mem]), cKDTree(slots.refp[mem]), mem
-    else:
-        slots.tree_x = slots.tree_p = None
-        slots.tree_mem = mem
+    slots.mem, slots.n_index = mem, len(slots.idx)
+    slots.index_x = slots.index_p = None
+    slots.PX = slots.PP = _NO_PAIRS
+    if not len(mem):
+        return
+    K, r = plan.kernel, plan.list_r
+    slots.index_x, slots.index_p = K.index(slots.refx[mem], r), K.index(slots.refp[mem], r)
     if len(mem) >= 2:
-        slots.PX = mem[slots.tree_x.query_pairs(plan.list_r, output_type="ndarray")]
-        slots.PP = mem[slots.tree_p.query_pairs(plan.list_r, output_type="ndarray")]
-    else:
-        slots.PX = slots.PP = _NO_PAIRS
+        slots.PX = canonical_pairs(mem[K.pairs(slots.index_x, r)], slots.idx)
+        slots.PP = canonical_pairs(mem[K.pairs(slots.index_p, r)], slots.idx)
 
 
 def rebuild(slots: Slots, plan: Plan, fleet: Fleet, new: np.ndarray) -> None:
@@ -168,7 +168,7 @@ def append(slots: Slots, plan: Plan, fleet: Fleet, new: np.ndarray) -> None:
     within ``skin / 2`` of its own reference, a pair not listed is farther apart than
     ``list_r - skin = r_a``.
     """
-    list_r = plan.list_r
+    K, r = plan.kernel, plan.list_r
     k0 = len(slots.idx)
     slots.extend(gather(plan, fleet, new))
     pts = slots.p[k0:]
@@ -176,30 +176,31 @@ def append(slots: Slots, plan: Plan, fleet: Fleet, new: np.ndarray) -> None:
     slots.refp = np.concatenate([slots.refp, pts])
     newslot = np.arange(k0, k0 + len(new))
     add_x, add_p = [slots.PX], [slots.PP]
-    tn = cKDTree(pts)
-    if slots.tree_x is not None:
-        for tree, out in ((slots.tree_x, add_x), (slots.tree_p, add_p)):
-            m = tn.sparse_distance_matrix(tree, list_r, output_type="ndarray")
-            if len(m):
-                out.append(np.column_stack([slots.tree_mem[m["j"]], newslot[m["i"]]]))
+    if slots.index_x is not None:
+        for index, out in ((slots.index_x, add_x), (slots.index_p, add_p)):
+            i, j = K.near(index, pts, r)
+            out.append(np.column_stack([slots.mem[j], newslot[i]]))
     # pairs with the UAVs appended since the build (and among the new ones): reference = departure point
-    late = np.arange(slots.n_tree, k0 + len(new))
-    m = tn.sparse_distance_matrix(cKDTree(slots.refp[late]), list_r, output_type="ndarray")
-    a, b = newslot[m["i"]], late[m["j"]]
+    late = np.arange(slots.n_index, k0 + len(new))
+    i, j = K.near(K.index(slots.refp[late], r), pts, r)
+    a, b = newslot[i], late[j]
     keep = b < a  # each pair once (new vs earlier slot)
-    if np.any(keep):
-        pairs = np.column_stack([b[keep], a[keep]])
-        add_x.append(pairs)
-        add_p.append(pairs)
-    slots.PX = np.concatenate(add_x) if len(add_x) > 1 else slots.PX
-    slots.PP = np.concatenate(add_p) if len(add_p) > 1 else slots.PP
+    pairs = np.column_stack([b[keep], a[keep]])
+    slots.PX = canonical_pairs(np.concatenate(add_x + [pairs]), slots.idx)
+    slots.PP = canonical_pairs(np.concatenate(add_p + [pairs]), slots.idx)
 
 
 def refresh(slots: Slots, plan: Plan, fleet: Fleet, pending: np.ndarray) -> None:
-    """Start of a period: last period's departures join; the lists are rebuilt when they could go
-    stale within the period's first check interval or when most slots are dead."""
-    if len(slots.idx) == 0 or slots.stale(plan, plan.check_every * plan.dts) or slots.dead_share() > 0.5:
+    """Start of a period: last period's departures join; the lists are built again when they could
+    go stale within the period's first check interval (the slots compacted then if some have
+    arrived), and the slots compacted whenever most have arrived."""
+    stale = len(slots.idx) > 0 and slots.stale(plan, plan.check_every * plan.dts)
+    if len(slots.idx) == 0 or slots.dead_share() > 0.5 or (stale and not slots.live.all()):
         if len(slots.idx) or len(pending):
             rebuild(slots, plan, fleet, pending)
+    elif stale:
+        if len(pending):
+            slots.extend(gather(plan, fleet, pending))
+        build_lists(slots, plan)
     elif len(pending):
         append(slots, plan, fleet, pending)

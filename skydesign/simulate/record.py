@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from skydesign.simulate.legs import ARRIVED, HIGHWAY, MODE_NAMES, WAITING, WAYPOINT
 from skydesign.simulate.neighbours import Slots
@@ -23,17 +22,19 @@ class Recorder:
     min_cross: list = field(default_factory=list)
     in_flight: list = field(default_factory=list)
     wall_s: list = field(default_factory=list)
+    cpu_s: list = field(default_factory=list)
     sample_t: list = field(default_factory=list)
     sample_min: list = field(default_factory=list)
     modes: list = field(default_factory=list)
     positions: list = field(default_factory=list)
 
-    def period(self, t: float, step_min: float, step_cross: float, in_flight: int, wall_s: float) -> None:
+    def period(self, t: float, step_min: float, step_cross: float, in_flight: int, wall_s: float, cpu_s: float) -> None:
         self.t_s.append(t)
         self.min_sep.append(step_min)
         self.min_cross.append(step_cross)
         self.in_flight.append(in_flight)
         self.wall_s.append(wall_s)
+        self.cpu_s.append(cpu_s)
 
     def sample(self, t: float, plan: Plan, fleet: Fleet, slots: Slots, tally: Tally) -> None:
         """The exact nearest pair of UAVs in flight (also counted in ``tally.min_sep``), every UAV's mode
@@ -41,8 +42,7 @@ class Recorder:
         slots.write_back(fleet)
         fl = np.flatnonzero(fleet.status == FLYING_UAV)
         if len(fl) >= 2:
-            dd, _ = cKDTree(fleet.p[fl]).query(fleet.p[fl], k=2)
-            exact = float(dd[:, 1].min())
+            exact = plan.kernel.closest(fleet.p[fl], plan.list_r)
             tally.min_sep = min(tally.min_sep, exact)
         else:
             exact = math.nan
@@ -66,6 +66,7 @@ class Recorder:
             "min_separation_cross_m": np.where(np.isfinite(self.min_cross), self.min_cross, np.nan),
             "in_flight": np.asarray(self.in_flight),
             "step_wall_s": np.asarray(self.wall_s),
+            "step_cpu_s": np.asarray(self.cpu_s),
             "sample_t_s": np.asarray(self.sample_t),
             "sample_min_separation_m": np.asarray(self.sample_min, dtype=float),
             "modes": np.asarray(self.modes, dtype=np.int8).reshape(len(self.sample_t), n_uavs),

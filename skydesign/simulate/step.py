@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 
-from skydesign.simulate.metrics import opposite_separation
 from skydesign.simulate.neighbours import Slots, build_lists
 from skydesign.simulate.state import ARRIVED_UAV, LEG_FIELDS, Fleet, Plan, Tally
 
@@ -103,9 +102,9 @@ def check_volumes(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally) -> None:
     out = plan.kernel.outside(plan.volumes, p, live, F["airway"], F["node2"], F["node"], F["airway2"])
     if np.any(out):
         fleet.ever_out[slots.idx[out]] = True
-    off, depth = plan.volumes.out_of_lane(p, live, F, plan.legs, plan.hand)
+    off, depth = plan.kernel.out_of_lane(plan.volumes, p, live, F, plan.legs, plan.hand)
     if np.any(off):
         fleet.ever_off_lane[slots.idx[off]] = True
         tally.lane_depth = max(tally.lane_depth, depth)
     PP = slots.PP
-    tally.min_opposite = min(tally.min_opposite, opposite_separation(p, live, F, PP[:, 0], PP[:, 1], plan.r_a))
+    tally.min_opposite = min(tally.min_opposite, plan.kernel.opposite(p, live, F, PP[:, 0], PP[:, 1], plan.r_a))

@@ -215,7 +215,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     pending = np.zeros(0, dtype=np.int64)  # departed last period: they join now
     t, step, last_report = 0.0, 0, -1.0
     while step < n_steps_max and not np.all(fleet.status == ARRIVED_UAV):
-        step_wall0 = time.perf_counter()
+        step_wall0, step_cpu0 = time.perf_counter(), time.process_time()
         refresh(slots, plan, fleet, pending)
         n_live = int(slots.live.sum())
         pending = depart(plan, fleet, slots, t, n_live)
@@ -227,7 +227,8 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             tally.min_sep = min(tally.min_sep, step_min)
             tally.min_cross = min(tally.min_cross, step_cross)
         t = (step + 1) * plan.dt_s
-        rec.period(t, step_min, step_cross, int(np.sum(fleet.status == FLYING_UAV)), time.perf_counter() - step_wall0)
+        rec.period(t, step_min, step_cross, int(np.sum(fleet.status == FLYING_UAV)), time.perf_counter() - step_wall0,
+                   time.process_time() - step_cpu0)
         if step % sample_every == 0:
             rec.sample(t, plan, fleet, slots, tally)
         step += 1

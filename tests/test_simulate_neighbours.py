@@ -1,0 +1,106 @@
+"""The simulator's neighbour search and its compiled per-period checks against their references.
+
+The compiled kernel finds pairs on a cell grid and checks lanes and the opposite-direction clearance
+in compiled loops; the numpy kernel uses k-d trees and the numpy checks of `simulate.metrics`. Both
+must give the same pairs and the same safety figures, and the flight must not depend on how often
+the neighbour lists are rebuilt.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.simulate import SwarmSettings, simulate
+from skydesign.simulate.kernel import canonical_pairs, choose
+from skydesign.sizing import size
+
+
+@pytest.fixture(scope="module")
+def small_city():
+    xyz = [[0, 0, 0], [150, 0, 0], [0, 150, 0], [-150, 0, 0], [0, -150, 0], [150, 120, 0]]
+    return size(from_arrays(xyz, [[0, 1], [0, 2], [0, 3], [0, 4], [1, 5]]), Params()).design
+
+
+def _clouds(rng):
+    """Point sets: uniform, flat, a line, coincident points, clustered, far apart."""
+    line = np.column_stack([np.linspace(0, 50, 400), np.zeros(400), np.zeros(400)])
+    return [rng.uniform(0, 100, (3000, 3)), rng.uniform(-50, 50, (2000, 3)) * [1, 1, 0.01], line, np.zeros((6, 3)),
+            rng.normal(size=(1500, 3)) * [30, 2, 1] + rng.integers(0, 4, (1500, 1)) * 200.0,
+            rng.normal(size=(3, 3)) * 1e4]
+
+
+@pytest.mark.parametrize("r_m, cell_m", [(0.5, 0.5), (3.0, 3.0), (3.0, 8.0), (8.0, 3.0), (20.0, 8.0)])
+def test_grid_finds_the_pairs_the_kd_tree_finds(r_m, cell_m):
+    """Every pair within r (each once), every query hit within r, and the closest pair's exact
+    distance, whatever the cell size against r."""
+    pytest.importorskip("numba")
+    grid, tree = choose(10_000), choose(1)
+    assert grid.name == "numba" and tree.name == "numpy"
+    rng = np.random.default_rng(7)
+    for pts in _clouds(rng):
+        key = rng.permutation(len(pts))
+        a = canonical_pairs(grid.pairs(grid.index(pts, cell_m), r_m), key)
+        b = canonical_pairs(tree.pairs(tree.index(pts, cell_m), r_m), key)
+        assert np.array_equal(a, b)
+        if len(a):
+            assert np.all(key[a[:, 0]] < key[a[:, 1]])  # canonical: oriented and sorted by key
+            k = key[a[:, 0]] * len(pts) + key[a[:, 1]]
+            assert np.all(np.diff(k) > 0)
+        q = rng.uniform(pts.min(axis=0) - 10, pts.max(axis=0) + 10, (60, 3))
+        hits_grid = sorted(zip(*grid.near(grid.index(pts, cell_m), q, r_m)))
+        hits_tree = sorted(zip(*tree.near(tree.index(pts, cell_m), q, r_m)))
+        assert hits_grid == hits_tree
+        assert grid.closest(pts, cell_m) == tree.closest(pts, cell_m)
+
+
+def test_flight_does_not_depend_on_the_skin(small_city, monkeypatch):
+    """Pair terms are summed in the canonical order of the UAV ids, so lists rebuilt 20x more often
+    (tiny skin) fly the same traffic bit for bit, not only up to summation order."""
+    import skydesign.simulate.swarm as swarm
+
+    settings = SwarmSettings(uavs=40, seed=2, sample_hz=20)
+    base = simulate(small_city, settings)
+    monkeypatch.setattr(swarm, "SKIN_TIME_S", 0.25 / 20)
+    tight = simulate(small_city, settings)
+    assert tight.metrics["list_builds"] > 5 * base.metrics["list_builds"]
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_s", "real_time_factor", "list_builds",
+                                                               "search_radius_m")}
+    assert strip(base.metrics) == strip(tight.metrics)
+    assert np.array_equal(base.series["positions"], tight.series["positions"], equal_nan=True)
+
+
+def test_compiled_checks_match_numpy_on_perturbed_flights(small_city, monkeypatch):
+    """The compiled lane check and opposite clearance give the numpy numbers (flags, deepest
+    excursion, least distance) on the states of a real run, moved off their lanes by noise of
+    0-6 m so that many UAVs are out of lane."""
+    pytest.importorskip("numba")
+    import skydesign.simulate.swarm as swarm
+    from skydesign.simulate.kernel import _out_of_lane_numpy
+    from skydesign.simulate.metrics import opposite_separation
+
+    rng = np.random.default_rng(0)
+    seen = {"states": 0, "off_lane": 0}
+    real = swarm.check_volumes
+
+    def check(plan, fleet, slots, tally):
+        K, F = plan.kernel, slots.F
+        for scale in (0.0, 2.0, 6.0):
+            p = slots.p + rng.normal(size=slots.p.shape) * scale
+            off_a, depth_a = _out_of_lane_numpy(plan.volumes, p, slots.live, F, plan.legs, plan.hand)
+            off_b, depth_b = K.out_of_lane(plan.volumes, p, slots.live, F, plan.legs, plan.hand)
+            assert np.array_equal(off_a, off_b) and depth_a == depth_b
+            I, J = np.triu_indices(len(p), 1)
+            r = plan.r_a + 5 * scale
+            assert opposite_separation(p, slots.live, F, I, J, r) == K.opposite(p, slots.live, F, I, J, r)
+            seen["states"] += 1
+            seen["off_lane"] += int(off_a.sum())
+        return real(plan, fleet, slots, tally)
+
+    monkeypatch.setattr(swarm, "check_volumes", check)
+    monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", "numba")
+    for hub in ("rotary", "direct"):
+        simulate(small_city, SwarmSettings(uavs=30, seed=1, duration_s=20, hub=hub))
+    assert seen["states"] > 100 and seen["off_lane"] > 1000
