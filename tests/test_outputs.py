@@ -14,10 +14,21 @@ from pathlib import Path
 
 import pytest
 from conftest import write_graphml
-from test_cli import HUB, HUB_EDGES, run
+from test_cli import HUB, HUB_EDGES
 
 from skydesign import io
 from skydesign.errors import InputError
+
+
+def run(*args, cwd=None):
+    """The CLI as its own process (stdout, devices and pipes are the point here), in a scratch folder
+    so that default outputs never land in the checkout."""
+    import tempfile
+
+    cwd = cwd or tempfile.mkdtemp(prefix="skydesign-cli-")
+    args = [str(Path(a).resolve()) if isinstance(a, Path) else str(a) for a in args]
+    proc = subprocess.run([sys.executable, "-m", "skydesign", *args], capture_output=True, text=True, cwd=cwd)
+    return proc.returncode, proc.stdout, proc.stderr
 
 
 @pytest.fixture(scope="module")
