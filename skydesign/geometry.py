@@ -100,7 +100,7 @@ def box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.nda
 
 
 def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray,
-                    grow_b: np.ndarray, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                    grow_b: np.ndarray | None, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j) of 2-D boxes ``[lo_a - grow_a, hi_a + grow_a]``, ``[lo_b - grow_b, hi_b + grow_b]``
     that intersect (each box grown by its own margin: the per-axis gap of the boxes is at most
     ``grow_a_i + grow_b_j``). With ``same=True`` the two sets are one and each pair is given once (i < j).

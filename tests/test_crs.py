@@ -285,7 +285,7 @@ def test_rule_x_adds_the_frame_slack_of_the_largest_cut_disk_to_r_a():
     # r_a + 1e-3 * max r_IT, by hand
     from dataclasses import replace as _replace
 
-    from skydesign.certify import x_check
+    from skydesign.rules.exact import x_check
     from skydesign.crs import LocalFrame
     from skydesign.design import Design
 

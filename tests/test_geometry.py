@@ -15,7 +15,7 @@ from skydesign.design import Design, design_from_network
 from skydesign.geometry import CIRCLE_VERTICES, exact_clearances, segment_distance
 from skydesign.network import from_arrays
 from skydesign.params import Params
-from skydesign.propositions import p3_intersection
+from skydesign.rules.paper import p3_intersection
 
 #: the inscribed 128-gon cut removes less than the disk: found distances may be short of the true
 #: ones by at most about r (1 - cos(pi / 128)) per disk, times two for a pair of cuts

@@ -13,8 +13,8 @@ RENDERING = ("skydesign.errors", "skydesign.export", "skydesign.io", "skydesign.
 #: What report/ may take from the other skydesign modules: tables, and helpers that read a computed result.
 READ_ONLY = {
     "skydesign": {"__version__"},
-    "skydesign.certify": {"airway_requirements", "node_requirements", "painted_elements"},
-    "skydesign.propositions": {"RULE_TITLES"},
+    "skydesign.certify": {"airway_requirements", "node_requirements"},
+    "skydesign.rules.catalogue": {"RULE_TITLES", "painted_elements"},
     "skydesign.sizing.diagnosis": {"ACUTE_DEG", "CAUSE_EXPLANATIONS", "CAUSE_TITLES", "RIGHT_ANGLE_DEG", "RULE_CAUSES",
                                    "group_street_names", "widths_sentence"},
     "skydesign.sweep.spec": {"columns"},
@@ -65,7 +65,7 @@ def test_report_imports_nothing_that_computes():
 
 def test_the_import_check_sees_what_computes():
     source = ("from skydesign.certify import certify, node_requirements\nimport skydesign.sizing\n"
-              "from skydesign.pipeline import short_simulation\nfrom skydesign.propositions import RULE_TITLES\n"
+              "from skydesign.pipeline import short_simulation\nfrom skydesign.rules.catalogue import RULE_TITLES\n"
               "from . import svg\nfrom .page import head\n"
               "def f():\n    from skydesign.simulate import simulate\n"
               "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from skydesign.sweep import SweepResult\n")

@@ -1,4 +1,5 @@
-"""The project's own lint settings (pyproject ``[tool.ruff]``) hold over the whole tree."""
+"""The project's own lint settings hold: ruff (pyproject ``[tool.ruff]``) over the whole tree, mypy
+(``[tool.mypy]``) over the rules and the sizing."""
 
 from __future__ import annotations
 
@@ -12,9 +13,21 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _tool(name: str) -> str:
+    path = shutil.which(name) or str(Path(sys.executable).with_name(name))
+    if not Path(path).exists():
+        pytest.skip(f"{name} is not installed (it is in the test extra)")
+    return path
+
+
 def test_ruff_finds_nothing():
-    ruff = shutil.which("ruff") or str(Path(sys.executable).with_name("ruff"))
-    if not Path(ruff).exists():
-        pytest.skip("ruff is not installed (it is in the test extra)")
-    proc = subprocess.run([ruff, "check", "--no-cache", str(ROOT)], capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run([_tool("ruff"), "check", "--no-cache", str(ROOT)], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_mypy_finds_nothing():
+    # the files and settings are pyproject's [tool.mypy]; no cache, so a stale one cannot hide an error
+    proc = subprocess.run([_tool("mypy"), "--no-incremental", "--cache-dir", "/dev/null"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "no issues found in" in proc.stdout

@@ -134,7 +134,7 @@ def test_hosted_width_definition():
 
 
 def test_rule_table_covers_every_rule_and_cause():
-    from skydesign.propositions import RULE_TITLES
+    from skydesign.rules.catalogue import RULE_TITLES
 
     assert set(RULE_CAUSES) == set(RULE_TITLES)
     assert set(RULE_CAUSES.values()) <= set(CAUSES)

@@ -10,7 +10,7 @@ import json
 import networkx as nx
 import pytest
 
-from skydesign.certify import Violation, VolumeRef
+from skydesign.rules.check import Violation, VolumeRef
 from skydesign.network import build_network
 from skydesign.params import Params
 from skydesign.pipeline import size_json

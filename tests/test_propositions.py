@@ -10,7 +10,9 @@ from conftest import NETWORKS, star
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from skydesign import propositions as P
+from skydesign.certify import PAPER_CHECKS
+from skydesign.rules import added, paper
+from skydesign.rules.catalogue import RULE_TITLES
 from skydesign.design import design_from_network
 from skydesign.network import from_arrays
 from skydesign.params import Params
@@ -24,7 +26,7 @@ def _design(net, params, r_IT=30.0, r_IS=3.5):
 def test_p4_is_r_a_over_sin_half_angle(deg, params):
     # a connection turning so that the two airways make angle deg at the node
     net = from_arrays([(300, 0), (0, 0), (300 * math.cos(math.radians(deg)), 300 * math.sin(math.radians(deg)))], [(0, 1), (1, 2)])
-    check = P.p4_connection(_design(net, params))
+    check = paper.p4_connection(_design(net, params))
     assert len(check) == 2
     np.testing.assert_allclose(check.required, params.r_a / math.sin(math.radians(deg) / 2), rtol=1e-12)
 
@@ -46,7 +48,7 @@ def _paper_implicit_p3(r_a, D, w, theta):
 def test_p3_closed_form_equals_the_papers_implicit_form(deg, params):
     net = star([0, deg])
     d = _design(net, params)
-    check = P.p3_intersection(d)
+    check = paper.p3_intersection(d)
     w, D = float(d.w[0]), float(d.D[0])
     assert check.required[0] == pytest.approx(_paper_implicit_p3(params.r_a, D, w, math.radians(deg)), rel=1e-9)
 
@@ -57,7 +59,7 @@ def test_p3_hand_value_right_angle():
     d = _design(star([0, 90]), params, r_IS=3.1)
     D = math.hypot(9, 21.1)
     expected = math.hypot(10.55, (3 + D) / (2 * math.sin(math.pi / 4)))
-    assert P.p3_intersection(d).required[0] == pytest.approx(expected, rel=1e-12)
+    assert paper.p3_intersection(d).required[0] == pytest.approx(expected, rel=1e-12)
     assert expected == pytest.approx(21.1595, abs=1e-4)
 
 
@@ -65,7 +67,7 @@ def test_p3_unequal_widths_use_the_wider_airway(params):
     net = star([0, 90])
     d = _design(net, params)
     d = type(d)(d.network, d.params, np.array([3.2, 5.0]), d.r_IT, d.h_IT, d.r_AW)
-    req = P.p3_intersection(d).required[0]
+    req = paper.p3_intersection(d).required[0]
     w = 9 + 5.0 / 2
     A = 3 + (math.hypot(9, 21.2) + math.hypot(9, 23.0)) / 2
     assert req == pytest.approx(math.hypot(w, A / (2 * math.sin(math.pi / 4))))
@@ -74,9 +76,9 @@ def test_p3_unequal_widths_use_the_wider_airway(params):
 def test_p1_and_c1_by_hand(params):
     net = from_arrays([(0, 0), (100, 0)], [(0, 1)])
     d = design_from_network(net, params, r_IT=20.0, r_IS=2.5)
-    p1 = P.p1_isolation_strip(d)
+    p1 = paper.p1_isolation_strip(d)
     assert not p1.passed[0] and p1.required[0] == 3.0 and p1.actual[0] == 2.5
-    c1 = P.c1_fit(d)
+    c1 = added.c1_fit(d)
     assert c1.required[0] == pytest.approx(43.0) and c1.actual[0] == pytest.approx(100.0) and c1.passed[0]
 
 
@@ -86,7 +88,7 @@ def test_p2_parallel_airways_by_hand(gap, params):
     # pairs farther apart than r_a + max D cannot fail and are not listed
     net = from_arrays([(0, 0), (200, 0), (0, gap), (200, gap)], [(0, 1), (2, 3)])
     d = design_from_network(net, params, r_IT=12.0, r_IS=3.0)
-    check = P.p2_airways(d)
+    check = paper.p2_airways(d)
     required = 3 + math.hypot(9, 21)
     if gap > required:
         assert len(check) == 0 or check.passed.all()
@@ -102,7 +104,7 @@ def test_c2_counts_the_vertical_gap(params):
     # horizontal gap 2, vertical gap 20 - 9 = 11: clearance hypot(2, 11)
     net = from_arrays([(0, 0, 0), (100, 0, 0), (30, 0, 20), (30, 100, 20)], [(0, 1), (2, 3)])
     d = design_from_network(net, params, r_IT=14.0, r_IS=3.1)
-    check = P.c2_intersections(d)
+    check = added.c2_intersections(d)
     pairs = {(int(a), int(b)): c for a, b, c in zip(check.node, check.node2, check.actual)}
     assert pairs[(0, 2)] == pytest.approx(math.hypot(2.0, 11.0))
 
@@ -110,7 +112,7 @@ def test_c2_counts_the_vertical_gap(params):
 def test_c4_turning_radius():
     params = Params(r_t=25.0)
     d = _design(star([0, 90, 180]), params, r_IT=24.0)
-    check = P.c4_turning(d)
+    check = paper.c4_turning(d)
     assert list(check.node) == [0] and not check.passed[0]
 
 
@@ -121,9 +123,9 @@ def test_c4_is_the_strict_r_t_term_of_p3():
     from skydesign.sizing import size
 
     params = Params(r_t=60.0)
-    assert not P.c4_turning(_design(star([0, 90, 180]), params, r_IT=60.0)).passed[0]
-    assert P.c4_turning(_design(star([0, 90, 180]), params, r_IT=60.0 + params.margin)).passed[0]
-    assert "r_t term of Proposition 3" in P.RULE_TITLES["C4"]
+    assert not paper.c4_turning(_design(star([0, 90, 180]), params, r_IT=60.0)).passed[0]
+    assert paper.c4_turning(_design(star([0, 90, 180]), params, r_IT=60.0 + params.margin)).passed[0]
+    assert "r_t term of Proposition 3" in RULE_TITLES["C4"]
     result = size(star([0, 90, 180], length=400.0), params)
     assert result.feasible
     assert result.design.r_IT[0] == pytest.approx(60.0 + params.margin, abs=1e-12)
@@ -132,7 +134,7 @@ def test_c4_is_the_strict_r_t_term_of_p3():
 
 def test_t_mouth_at_terminations(params):
     d = _design(from_arrays([(0, 0), (100, 0)], [(0, 1)]), params, r_IT=10.0, r_IS=3.1)
-    check = P.t_mouth(d)
+    check = added.t_mouth(d)
     assert len(check) == 2
     np.testing.assert_allclose(check.required, 10.55)
     assert not check.passed.any()
@@ -142,7 +144,7 @@ def test_v_connector_rule(params):
     # a hub at z = 30 with an airport directly below: r_IT > r_a + D/2 at the hub, >= D/2 at the airport
     net = from_arrays([(0, 0, 30), (200, 0, 30), (0, 200, 30), (0, 0, 0)], [(0, 1), (0, 2), (0, 3)])
     d = _design(net, params, r_IT=20.0, r_IS=3.1)
-    check = P.v_connector(d)
+    check = added.v_connector(d)
     D = math.hypot(9, 21.1)
     got = {int(n): r for n, r in zip(check.node, check.required)}
     assert got[0] == pytest.approx(3 + D / 2) and got[3] == pytest.approx(D / 2)
@@ -151,7 +153,7 @@ def test_v_connector_rule(params):
 @pytest.mark.parametrize("name", sorted(NETWORKS))
 def test_every_check_is_finite_on_named_networks(name, params):
     d = _design(NETWORKS[name](), params)
-    for f in P.PAPER_CHECKS:
+    for f in PAPER_CHECKS:
         c = f(d)
         assert np.all(np.isfinite(c.required)) and np.all(np.isfinite(c.actual)), f.__name__
 
@@ -165,7 +167,7 @@ def _all_pairs_p3_max(design):
             uj, uk = net.xyz[net.edges[j, 1], :2], net.xyz[net.edges[k, 1], :2]
             uj, uk = uj / np.linalg.norm(uj), uk / np.linalg.norm(uk)
             s = np.linalg.norm(uj - uk) / 2
-            best = max(best, float(P.p3_required(p.r_a, design.w[j], design.w[k], design.D[j], design.D[k], s)))
+            best = max(best, float(paper.p3_required(p.r_a, design.w[j], design.w[k], design.D[j], design.D[k], s)))
     return best
 
 
@@ -183,11 +185,11 @@ def test_p3_at_a_dense_hub_holds_the_largest_pair(seed, unequal, params):
     if unequal:
         d = design_from_network(net, params, r_IT=30.0, r_IS=3.5)
         d = type(d)(d.network, d.params, rng.uniform(3.1, 12.0, net.n_airways), d.r_IT, d.h_IT, d.r_AW)
-    check = P.p3_intersection(d)
+    check = paper.p3_intersection(d)
     if not unequal:
-        assert len(check) <= 2 * P.NEIGHBOURS_PER_SIDE * 60
+        assert len(check) <= 2 * paper.NEIGHBOURS_PER_SIDE * 60
     assert check.required.max() == pytest.approx(_all_pairs_p3_max(d), rel=1e-12)
-    assert np.degrees(P.min_angles(net)[0]) == pytest.approx(0.05, rel=1e-6)
+    assert np.degrees(paper.min_angles(net)[0]) == pytest.approx(0.05, rel=1e-6)
 
 
 def test_violations_bounded_per_element_and_counted(params):
@@ -196,7 +198,8 @@ def test_violations_bounded_per_element_and_counted(params):
     import json
     import xml.etree.ElementTree as ET
 
-    from skydesign.certify import MAX_PER_ELEMENT, certify
+    from skydesign.certify import certify
+    from skydesign.rules.check import MAX_PER_ELEMENT
     from skydesign.export import certificate_json, junit_xml
 
     net = star(list(np.linspace(0, 360, 60, endpoint=False)), length=500.0)
@@ -290,12 +293,12 @@ def test_p2_and_c3_pairs_at_hubs_equal_brute_force(design, star_degree, monkeypa
     from skydesign import geometry
 
     monkeypatch.setattr(geometry, "STAR_DEGREE", star_degree)
-    i, j, d = P.p2_pairs(design)
+    i, j, d = paper.p2_pairs(design)
     got = {(int(a), int(b)): float(x) for a, b, x in zip(i, j, d)}
     want = _brute_p2(design)
     assert got.keys() == want.keys()
     assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in want)
-    v, e, d_xy, _ = P.c3_candidates(design)
+    v, e, d_xy, _ = added.c3_candidates(design)
     got = {(int(a), int(b)): float(x) for a, b, x in zip(v, e, d_xy)}
     want = _brute_c3(design)
     assert got.keys() <= want.keys()
@@ -321,7 +324,7 @@ def _in_coincident_run(design, node, airway, star_degree):
         rank = {int(at[o]): r for r, o in enumerate(order)}
         lo, hi = sorted((rank[int(mine[0])], rank[airway]))
         limit = 2 * math.asin(min(1.0, r_a / (4 * np.hypot(vec[:, 0], vec[:, 1]).max())))
-        p3 = P.p3_intersection(design)
+        p3 = paper.p3_intersection(design)
         fails = (~p3.passed & (p3.node == hub)).any()
         if np.all(np.diff(az[order][lo:hi + 1]) <= limit) and fails:
             return True

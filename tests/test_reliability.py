@@ -339,7 +339,7 @@ from skydesign.export import certificate_json  # noqa: E402
 from skydesign.io import json_text, parse_graph  # noqa: E402
 from skydesign.network import build_network  # noqa: E402
 from skydesign.pipeline import size_json  # noqa: E402
-from skydesign.propositions import MIN_SIN_HALF  # noqa: E402
+from skydesign.rules.paper import MIN_SIN_HALF  # noqa: E402
 
 
 def _all_finite_json(result_or_cert) -> dict:

@@ -12,15 +12,12 @@ from urllib.parse import quote
 from xml.sax.saxutils import escape, quoteattr, unescape
 
 from skydesign import __version__
-from skydesign.certify import (
-    Certificate,
-    check_label,
-    reported,
-    volume_where,
-)
+from skydesign.certify import Certificate
 from skydesign.export.outcome import worst_exit_code
 from skydesign.io import json_number
-from skydesign.propositions import RULE_DESCRIPTIONS, RULE_TITLES
+from skydesign.rules.catalogue import RULE_DESCRIPTIONS, RULE_TITLES, check_label
+from skydesign.rules.check import reported
+from skydesign.rules.names import volume_where
 from skydesign.terminal import github_data, github_property, shown
 
 # --------------------------------------------------------------------------- CI formats

@@ -17,7 +17,7 @@ from skydesign.export.outcome import EXIT_CODES, worst_exit_code
 from skydesign.io import json_number
 from skydesign.network import KIND_NAMES, Network
 from skydesign.prepare.places import places
-from skydesign.propositions import min_angles
+from skydesign.rules.paper import min_angles
 from skydesign.terminal import plain_path
 
 SCHEMA_VERSION = "1"

@@ -7,13 +7,10 @@ from __future__ import annotations
 
 import math
 
-from skydesign.certify import (
-    MAX_PER_ELEMENT,
-    MAX_PER_RULE,
-    Certificate,
-)
+from skydesign.certify import Certificate
 from skydesign.export.outcome import EXIT_CODES, Outcome, failed_count
 from skydesign.prepare.places import places
+from skydesign.rules.check import MAX_PER_ELEMENT, MAX_PER_RULE
 from skydesign.terminal import shown, shown_lines
 
 

@@ -22,7 +22,7 @@ import shapely
 
 from skydesign.params import Params
 from skydesign.plan.streets import CLASS_WEIGHT, Streets
-from skydesign.propositions import p3_required
+from skydesign.rules.paper import p3_required
 
 #: Spacing of the points at which a straight piece is tested against the corridor, metres. The distance
 #: to a line is 1-Lipschitz, so the test asks for ``corridor - SAMPLE_M / 2`` at the samples.

@@ -22,7 +22,7 @@ from skydesign.certify import exact_checks, paper_checks
 from skydesign.network import Network, from_arrays
 from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
-from skydesign.propositions import p3_required
+from skydesign.rules.paper import p3_required
 from skydesign.sizing import least_design
 
 RULE_CAUSE = {

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 from skydesign.errors import InputError
 from skydesign.params import Params
-from skydesign.propositions import p3_required
+from skydesign.rules.paper import p3_required
 
 
 #: Two points closer than this are one point (matches ``network.MIN_LENGTH_M``).

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from skydesign.certify import painted_elements
+from skydesign.rules.catalogue import painted_elements
 
 #: Colours by rule (intersections: P3, C4, T, V; airways: P1, P4) and by status. Shared with the legend.
 RULE_COLOURS = {

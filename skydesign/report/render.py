@@ -17,10 +17,10 @@ import math
 import numpy as np
 from markupsafe import Markup
 
-from skydesign.certify import airway_requirements, node_requirements, painted_elements
+from skydesign.certify import airway_requirements, node_requirements
 from skydesign.export import airway_rows, node_rows
 from skydesign.io import json_number, write_text_atomic
-from skydesign.propositions import RULE_TITLES
+from skydesign.rules.catalogue import RULE_TITLES, painted_elements
 from skydesign.report import mapdata, svg
 from skydesign.report.page import asset, environment, fmt_m, head
 from skydesign.sizing.diagnosis import (

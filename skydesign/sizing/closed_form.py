@@ -19,10 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skydesign import propositions as P
 from skydesign.design import Design
 from skydesign.network import TERMINATION, Network
 from skydesign.params import Params
+from skydesign.rules.added import least_h_IT, level_ends, t_required_nodes, v_required, vertical_ends
+from skydesign.rules.paper import connection_pairs, p3_degenerate, p3_pairs, p3_required, p4_required
+from skydesign.rules.codes import RuleCode
 
 
 # --------------------------------------------------------------------------- closed form
@@ -30,15 +32,15 @@ def least_strips(network: Network, params: Params) -> tuple[np.ndarray, np.ndarr
     """Least r_IS per airway and its binding rule (P1 or P4)."""
     m = network.n_airways
     r_IS = np.full(m, params.r_a + params.margin)
-    binding = np.full(m, "P1", dtype=object)
-    node, j, k, sin_half = P.connection_pairs(network)
-    req = P.p4_required(params.r_a, sin_half) + params.margin
+    binding = np.full(m, RuleCode.P1, dtype=object)
+    node, j, k, sin_half = connection_pairs(network)
+    req = p4_required(params.r_a, sin_half) + params.margin
     for airway in (j, k):
         top = np.full(m, -np.inf)
         np.maximum.at(top, airway, req)
         better = top > r_IS
         r_IS = np.where(better, top, r_IS)
-        binding[better] = "P4"
+        binding[better] = RuleCode.P4
     return r_IS, binding
 
 
@@ -59,10 +61,10 @@ class NodeRules:
 
 
 def node_rules(network: Network, params: Params, w: np.ndarray, D: np.ndarray) -> NodeRules:
-    node, j, k, sin_half = P.p3_pairs(network, params.r_a, w, D)
-    t_node, t_airway = P.level_ends(network)
-    sel = P.t_required_nodes(network)
-    v_node, v_airway, v_with_level = P.vertical_ends(network)
+    node, j, k, sin_half = p3_pairs(network, params.r_a, w, D)
+    t_node, t_airway = level_ends(network)
+    sel = t_required_nodes(network)
+    v_node, v_airway, v_with_level = vertical_ends(network)
     return NodeRules(node, j, k, sin_half, t_node[sel], t_airway[sel], v_node, v_airway, v_with_level,
                       network.kind != TERMINATION)
 
@@ -70,7 +72,7 @@ def node_rules(network: Network, params: Params, w: np.ndarray, D: np.ndarray) -
 def _p3_terms(network: Network, params: Params, rules: NodeRules, w: np.ndarray, D: np.ndarray):
     """(requirement + margin, length of the shorter airway) of every P3 pair."""
     j, k = rules.p3_j, rules.p3_k
-    req = P.p3_required(params.r_a, w[j], w[k], D[j], D[k], rules.p3_sin) + params.margin
+    req = p3_required(params.r_a, w[j], w[k], D[j], D[k], rules.p3_sin) + params.margin
     return req, np.minimum(network.length_m[j], network.length_m[k])
 
 
@@ -78,7 +80,7 @@ def node_radii(network: Network, params: Params, r_IS: np.ndarray, r_AW) -> tupl
     """Least r_IT per node (margins included) and the binding rule, for strips ``r_IS`` and widths ``r_AW``.
 
     ``r_AW`` is a scalar or one value per airway. A *degenerate* pair, whose P3 radius would reach
-    past the end of the shorter of its two airways (`propositions.p3_degenerate`), does not set the
+    past the end of the shorter of its two airways (`skydesign.rules.paper.p3_degenerate`), does not set the
     radius: no intersection separates those airways, P3 fails there and names them; the node keeps
     what its other airways need (at least every mouth, ``w``), so radii stay bounded by the network.
     """
@@ -90,15 +92,15 @@ def node_radii(network: Network, params: Params, r_IS: np.ndarray, r_AW) -> tupl
     r_IT = np.zeros(n)
     binding = np.full(n, "", dtype=object)
     p3, shorter = _p3_terms(network, params, rules, w, D)
-    degenerate = P.p3_degenerate(p3, shorter)
-    he_node, he_airway = P.level_ends(network)
+    degenerate = p3_degenerate(p3, shorter)
+    he_node, he_airway = level_ends(network)
     at_degenerate = np.isin(he_node, rules.p3_node[degenerate])
     terms = [
-        ("P3", rules.p3_node[~degenerate], p3[~degenerate]),
-        ("P3", he_node[at_degenerate], w[he_airway[at_degenerate]]),
-        ("C4", np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t + params.margin)),
-        ("T", rules.t_node, w[rules.t_airway]),
-        ("V", rules.v_node, P.v_required(params.r_a, D[rules.v_airway], rules.v_with_level) + np.where(rules.v_with_level, params.margin, 0.0)),
+        (RuleCode.P3, rules.p3_node[~degenerate], p3[~degenerate]),
+        (RuleCode.P3, he_node[at_degenerate], w[he_airway[at_degenerate]]),
+        (RuleCode.C4, np.flatnonzero(rules.c4), np.full(int(rules.c4.sum()), params.r_t + params.margin)),
+        (RuleCode.T, rules.t_node, w[rules.t_airway]),
+        (RuleCode.V, rules.v_node, v_required(params.r_a, D[rules.v_airway], rules.v_with_level) + np.where(rules.v_with_level, params.margin, 0.0)),
     ]
     for rule, node, req in terms:
         top = np.full(n, -np.inf)
@@ -119,7 +121,7 @@ def least_design(network: Network, params: Params, r_AW=None) -> tuple[Design, n
         params=params.with_(r_AW=float(np.max(r_AW))) if np.ndim(r_AW) == 0 else params,
         r_IS=r_IS,
         r_IT=r_IT,
-        h_IT=P.least_h_IT(network, params),  # h_AW, raised where V (stacked connectors) needs it
+        h_IT=least_h_IT(network, params),  # h_AW, raised where V (stacked connectors) needs it
         r_AW=np.broadcast_to(np.asarray(r_AW, dtype=float), (network.n_airways,)).copy(),
     )
     return design, bind_is, bind_it

@@ -42,14 +42,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from skydesign import propositions as P
-from skydesign.certify import check_label, painted_elements, reported
+from skydesign.rules.catalogue import RULES, SPACING_RULES, check_label, painted_elements
+from skydesign.rules.check import reported
+from skydesign.design import Design
 from skydesign.geometry import airway_z_range, interval_gap, point_segment_distance, prism_clearance
 from skydesign.io import json_number
 from skydesign.network import TERMINATION
+from skydesign.rules.added import level_ends, t_required_nodes, v_required, vertical_ends
+from skydesign.rules.paper import angle_pairs, connection_pairs, level_pairs, min_angles, p3_required, p4_required
+from skydesign.rules.codes import RuleCode
 
 #: Causes, in the order they are listed and take precedence on the map.
 CAUSES = ("acute_fork", "short_block", "too_close", "undersized")
@@ -70,21 +75,10 @@ CAUSE_EXPLANATIONS = {
     "undersized": "a stored intersection radius or strip is smaller than its rule requires (P1, C4, T, V): re-size the "
                   "network with skydesign size",
 }
-#: The one table from rule codes to causes (X is split by what its two volumes are; C1, C2, C3 and
-#: P2 become ``acute_fork`` where right-angle forks would clear them; see the module docstring).
-RULE_CAUSES = {
-    "C1": "short_block",
-    "P3": "acute_fork",
-    "P4": "acute_fork",
-    "P2": "too_close",
-    "C2": "too_close",
-    "C3": "too_close",
-    "X": "too_close",
-    "P1": "undersized",
-    "C4": "undersized",
-    "T": "undersized",
-    "V": "undersized",
-}
+#: Rule code -> cause, from the catalogue (`skydesign.rules.catalogue.Rule.cause`), grouped by cause.
+#: X is split by what its two volumes are; C1, C2, C3 and P2 become ``acute_fork`` where right-angle
+#: forks would clear them (see the module docstring).
+RULE_CAUSES = {code: r.cause for code, r in sorted(RULES.items(), key=lambda item: list(CAUSE_TITLES).index(item[1].cause))}
 #: Forks sharper than ACUTE_DEG count as acute; the counterfactual opens them to RIGHT_ANGLE_DEG.
 ACUTE_DEG = 60.0
 RIGHT_ANGLE_DEG = 90.0
@@ -145,7 +139,7 @@ class CityAllows:
     ``min_angle_deg`` per node the smallest angle between two of its airways (NaN with fewer than two).
     """
 
-    design: object
+    design: Design
     feasible: bool
     violations: tuple
     causes: tuple
@@ -160,7 +154,7 @@ class CityAllows:
     def to_dict(self) -> dict:
         """The ``city_allows`` block of the JSON result."""
         net = self.design.network
-        out = {
+        out: dict[str, Any] = {
             "feasible": self.feasible,
             "given_r_AW": json_number(self.design.params.r_AW),
             "widths": None,
@@ -205,7 +199,7 @@ class CityAllows:
 # --------------------------------------------------------------------------- helpers
 def min_angles_deg(network) -> np.ndarray:
     """(n,) the smallest angle (degrees) between two airways at each node (NaN with fewer than two)."""
-    return np.degrees(P.min_angles(network))
+    return np.degrees(min_angles(network))
 
 
 def hosted_width(per_airway: np.ndarray, share: float) -> float:
@@ -265,8 +259,8 @@ def opened_radii(design, acute_deg: float = ACUTE_DEG, open_to_deg: float = RIGH
         return np.where(s < s_acute, np.maximum(s, s_open), s)
 
     r_IS = np.full(m, p.r_a + p.margin)
-    node, j, k, s = P.connection_pairs(net)
-    req = P.p4_required(p.r_a, opened(s)) + p.margin
+    node, j, k, s = connection_pairs(net)
+    req = p4_required(p.r_a, opened(s)) + p.margin
     np.maximum.at(r_IS, j, req)
     np.maximum.at(r_IS, k, req)
     r_IS = np.minimum(r_IS, design.r_IS)
@@ -274,13 +268,13 @@ def opened_radii(design, acute_deg: float = ACUTE_DEG, open_to_deg: float = RIGH
     w = r_AW + r_IS / 2.0
     D = np.hypot(p.h_AW, 2.0 * r_AW + r_IS)
     r_IT = np.where(net.kind != TERMINATION, p.r_t, 0.0)
-    node, j, k, s = P.level_pairs(net)
-    np.maximum.at(r_IT, node, P.p3_required(p.r_a, w[j], w[k], D[j], D[k], opened(s)) + p.margin)
-    t_node, t_airway = P.level_ends(net)
-    sel = P.t_required_nodes(net)
+    node, j, k, s = level_pairs(net)
+    np.maximum.at(r_IT, node, p3_required(p.r_a, w[j], w[k], D[j], D[k], opened(s)) + p.margin)
+    t_node, t_airway = level_ends(net)
+    sel = t_required_nodes(net)
     np.maximum.at(r_IT, t_node[sel], w[t_airway[sel]])
-    v_node, v_airway, with_level = P.vertical_ends(net)
-    np.maximum.at(r_IT, v_node, P.v_required(p.r_a, D[v_airway], with_level) + np.where(with_level, p.margin, 0.0))
+    v_node, v_airway, with_level = vertical_ends(net)
+    np.maximum.at(r_IT, v_node, v_required(p.r_a, D[v_airway], with_level) + np.where(with_level, p.margin, 0.0))
     return r_IS, np.minimum(r_IT, design.r_IT)
 
 
@@ -290,23 +284,23 @@ def _rescued(design, checks, r_IS_cf, r_IT_cf) -> set:
     xy, z = net.xyz[:, :2], net.xyz[:, 2]
     D_cf = np.hypot(p.h_AW, 2.0 * design.r_AW + r_IS_cf)
     reach_cf = np.where(net.vertical, D_cf / 2.0, design.r_AW + r_IS_cf / 2.0)
-    out = set()
+    out: set[str] = set()
     for check in checks:
-        if check.rule not in ("C1", "C2", "C3", "P2"):
+        if check.rule not in SPACING_RULES:
             continue
         bad = np.sort(reported(check))  # only the listed violations are explained
         if not len(bad):
             continue
-        if check.rule == "C1":
+        if check.rule == RuleCode.C1:
             e = check.airway[bad]
             u, v = net.edges[e, 0], net.edges[e, 1]
             ok = ~net.vertical[e] & (net.length_m[e] > r_IT_cf[u] + r_IT_cf[v] + p.r_a)
-        elif check.rule == "C2":
+        elif check.rule == RuleCode.C2:
             a, b = check.node[bad], check.node2[bad]
             d = np.linalg.norm(xy[a] - xy[b], axis=1)
             gap = interval_gap(z[a] - design.h_IT[a] / 2, z[a] + design.h_IT[a] / 2, z[b] - design.h_IT[b] / 2, z[b] + design.h_IT[b] / 2)
             ok = prism_clearance(d - r_IT_cf[a] - r_IT_cf[b], gap) > p.r_a
-        elif check.rule == "C3":
+        elif check.rule == RuleCode.C3:
             v, e = check.node[bad], check.airway[bad]
             d = point_segment_distance(xy[v], xy[net.edges[e, 0]], xy[net.edges[e, 1]])
             z_lo, z_hi = airway_z_range(design)
@@ -321,7 +315,7 @@ def _rescued(design, checks, r_IS_cf, r_IT_cf) -> set:
 
 def _neighbours(net) -> list:
     """Per node, the set of nodes one airway away."""
-    out = [set() for _ in range(net.n_nodes)]
+    out: list[set[int]] = [set() for _ in range(net.n_nodes)]
     for u, v in net.edges:
         out[u].add(int(v))
         out[v].add(int(u))
@@ -334,25 +328,25 @@ def _along_short_block(violation, nodes, airways, net, pairs, neighbours, short:
     a common neighbour, two streets that end at the two ends of one block) and a block between them
     fails C1 (X, which has no C1: is between them)."""
     rule = violation.rule
-    if rule not in ("C2", "C3", "P2", "X"):
+    if rule not in (RuleCode.C2, RuleCode.C3, RuleCode.P2, RuleCode.X):
         return False
-    if rule in ("P2", "X") and len(airways) == 2 and not nodes:
+    if rule in (RuleCode.P2, RuleCode.X) and len(airways) == 2 and not nodes:
         (a, b), (c, d) = net.edges[airways[0]], net.edges[airways[1]]
         if {int(a), int(b)} & {int(c), int(d)}:
             return False  # two airways that meet: a fork, not a block
-        return any(pairs.get(tuple(sorted((int(x), int(y))))) in short or (rule == "X" and int(y) in neighbours[int(x)])
+        return any(pairs.get(tuple(sorted((int(x), int(y))))) in short or (rule == RuleCode.X and int(y) in neighbours[int(x)])
                    for x in (a, b) for y in (c, d))
-    if rule == "C2" or (rule == "X" and len(nodes) == 2 and not airways):
+    if rule == RuleCode.C2 or (rule == RuleCode.X and len(nodes) == 2 and not airways):
         if len(nodes) != 2:
             return False
         a, b = nodes
         blocks = [(pairs.get(tuple(sorted((a, c)))), pairs.get(tuple(sorted((c, b))))) for c in neighbours[a] & neighbours[b]]
-        return any(e in short or f in short or rule == "X" for e, f in blocks)
+        return any(e in short or f in short or rule == RuleCode.X for e, f in blocks)
     if len(nodes) != 1 or len(airways) != 1:
         return False
     v, (p, q) = nodes[0], net.edges[airways[0]]
     ends = [w for w in (int(p), int(q)) if w in neighbours[v]]
-    return any(pairs.get(tuple(sorted((v, w)))) in short or rule == "X" for w in ends)
+    return any(pairs.get(tuple(sorted((v, w)))) in short or rule == RuleCode.X for w in ends)
 
 
 def _x_cause(violation, net, pairs) -> str:
@@ -396,11 +390,11 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
     shrank = np.zeros(net.n_nodes, dtype=bool)
     angles = min_angles_deg(net)
     acute_node = angles < ACUTE_DEG if violations else np.zeros(net.n_nodes, dtype=bool)
-    if violations and any(c.rule in ("C1", "C2", "C3", "P2") for c in checks):
+    if violations and any(c.rule in SPACING_RULES for c in checks):
         r_IS_cf, r_IT_cf = opened_radii(design)
         rescued = _rescued(design, checks, r_IS_cf, r_IT_cf)
         shrank = r_IT_cf < design.r_IT * (1.0 - 1e-12)
-    short = {v.airways[0] for v in violations if v.rule == "C1" and v.label not in rescued and v.airways}
+    short = {v.airways[0] for v in violations if v.rule == RuleCode.C1 and v.label not in rescued and v.airways}
     neighbours = _neighbours(net) if violations else []
     causes = []
     acc: dict = {c: {"rules": {}, "n": 0, "airways": set(), "nodes": set(), "acute": set(), "worst": None} for c in CAUSES}
@@ -413,7 +407,7 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
             cause = "acute_fork"
         elif _along_short_block(v, nodes, airways, net, pairs, neighbours, short):
             cause = "short_block"
-        elif v.rule == "X":
+        elif v.rule == RuleCode.X:
             cause = _x_cause(v, net, pairs)
         else:
             cause = RULE_CAUSES.get(v.rule, "undersized")
@@ -434,7 +428,7 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
             marked = acute
         else:
             g["nodes"].update(nodes)
-            marked = nodes
+            marked = set(nodes)
         for e in airways:
             if not airway_cause[e] or rank[cause] < rank[airway_cause[e]]:
                 airway_cause[e] = cause
@@ -539,31 +533,32 @@ def _needs(allows: CityAllows, g: CauseGroup) -> dict:
         if cause != g.cause:
             continue
         nodes, airways = painted_elements(v)
-        if v.rule == "C1" and airways:
+        if v.rule == RuleCode.C1 and airways:
             e = airways[0]
             a, b = net.edges[e]
             flag = "--min-airway" if deg[a] > 1 and deg[b] > 1 else "--min-stub"
             needs[flag][("airway", e)] = float(net.length_m[e])
-        elif v.rule in ("C3", "P2", "C2"):
+        elif v.rule in (RuleCode.C3, RuleCode.P2, RuleCode.C2):
             for key, d in _snaps(v.rule, nodes, airways, net, xy):
                 needs["--consolidate-tolerance"][key] = d
-    sharpest = _sharpest_pairs(net) if len(g.acute_nodes) else None
-    for x in g.acute_nodes:
-        for key, d in _fork_snaps(int(x), net, xy, sharpest):
-            needs["--consolidate-tolerance"][key] = d
+    if len(g.acute_nodes):
+        sharpest = _sharpest_pairs(net)
+        for x in g.acute_nodes:
+            for key, d in _fork_snaps(int(x), net, xy, sharpest):
+                needs["--consolidate-tolerance"][key] = d
     return needs
 
 
 def _snaps(rule, nodes, airways, net, xy) -> list:
     """(element, distance) of the nodes prepare would snap onto an airway, or merge with a bend, at a
     consolidation tolerance just above the distance (`skydesign.prepare.snap_points_to_airways`)."""
-    if rule == "C2" and len(nodes) == 2:
+    if rule == RuleCode.C2 and len(nodes) == 2:
         bend = net.graph is not None and any(net.graph.nodes.get(net.node_ids[x], {}).get("role") == "bend" for x in nodes)
         return [(("nodes", tuple(sorted(nodes))), float(np.linalg.norm(xy[nodes[0]] - xy[nodes[1]])))] if bend else []
     cands = []
-    if rule == "C3" and len(nodes) == 1 and len(airways) == 1:
+    if rule == RuleCode.C3 and len(nodes) == 1 and len(airways) == 1:
         cands = [(nodes[0], airways[0])]
-    elif rule == "P2" and len(airways) == 2:
+    elif rule == RuleCode.P2 and len(airways) == 2:
         i, j = airways
         cands = [(int(x), j) for x in net.edges[i]] + [(int(x), i) for x in net.edges[j]]
     out = []
@@ -573,13 +568,13 @@ def _snaps(rule, nodes, airways, net, xy) -> list:
         tol = math.floor(d) + 1.0
         if t * L > tol and (1 - t) * L > tol:
             out.append((("node", node), d))
-    return out[:1] if rule == "P2" else out
+    return out[:1] if rule == RuleCode.P2 else out
 
 
 def _sharpest_pairs(net) -> tuple:
     """(j, k) per node: the airways of its sharpest pair (-1: fewer than two), from
-    `propositions.angle_pairs` (at a dense hub the sharpest pair is one of angular neighbours)."""
-    pairs = P.angle_pairs(net)
+    `skydesign.rules.paper.angle_pairs` (at a dense hub the sharpest pair is one of angular neighbours)."""
+    pairs = angle_pairs(net)
     order = np.lexsort((pairs.theta, pairs.node))  # stable: the first sharpest pair of each node
     node = pairs.node[order]
     first = order[np.r_[True, node[1:] != node[:-1]]] if len(node) else order
@@ -597,7 +592,7 @@ def _fork_snaps(v: int, net, xy, sharpest: tuple) -> list:
         return []
     short, long_ = (j, k) if net.length_m[j] <= net.length_m[k] else (k, j)
     far = int(net.edges[short, 1] if net.edges[short, 0] == v else net.edges[short, 0])
-    return _snaps("C3", [far], [long_], net, xy)
+    return _snaps(RuleCode.C3, [far], [long_], net, xy)
 
 
 def _to_segment(p, a, b) -> tuple[float, float]:

@@ -25,10 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from skydesign import propositions as P
 from skydesign.design import Design
 from skydesign.geometry import ARC_STEP_RAD, Strips, strip_frames
 from skydesign.network import TERMINATION
+from skydesign.rules.added import level_ends, v_required, vertical_ends
+from skydesign.rules.paper import level_pairs
+from skydesign.rules.codes import RuleCode
 
 #: Stop when every bracket is narrower than this (metres).
 EXACT_RADIUS_TOL_M = 1e-5
@@ -38,14 +40,14 @@ GAP_TOL_M = 1e-7
 
 def _local_pairs(design: Design):
     """(node, strip a, strip b) for the pairs of carriageways of two level airways at a node that
-    `propositions.level_pairs` lists (every pair up to `propositions.ALL_PAIRS_DEGREE` airways, the
+    `skydesign.rules.paper.level_pairs` lists (every pair up to `skydesign.rules.paper.ALL_PAIRS_DEGREE` airways, the
     angular neighbours at larger hubs: a pair missed here is still judged by the full exact check).
 
     Strips are indexed ``2 * half_edge + side`` over the half-edges.
     """
     net = design.network
     he = net.half_edges
-    node, j, k, _ = P.level_pairs(net)
+    node, j, k, _ = level_pairs(net)
     m = net.n_airways
     key = he.node.astype(np.int64) * m + he.airway
     order = np.argsort(key, kind="stable")
@@ -82,17 +84,17 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
     p = design.params
     n = net.n_nodes
     lo = np.zeros(n)
-    lo_rule = np.full(n, "T", dtype=object)
-    node, airway = P.level_ends(net)
+    lo_rule = np.full(n, RuleCode.T, dtype=object)
+    node, airway = level_ends(net)
     np.maximum.at(lo, node, design.w[airway])
     turning = net.kind != TERMINATION
     c4 = np.where(turning, p.r_t + p.margin, 0.0)
-    lo_rule[c4 > lo] = "C4"
+    lo_rule[c4 > lo] = RuleCode.C4
     lo = np.maximum(lo, c4)
-    vnode, vair, vlevel = P.vertical_ends(net)
+    vnode, vair, vlevel = vertical_ends(net)
     vreq = np.zeros(n)
-    np.maximum.at(vreq, vnode, P.v_required(p.r_a, design.D[vair], vlevel) + np.where(vlevel, p.margin, 0.0))
-    lo_rule[vreq > lo] = "V"
+    np.maximum.at(vreq, vnode, v_required(p.r_a, design.D[vair], vlevel) + np.where(vlevel, p.margin, 0.0))
+    lo_rule[vreq > lo] = RuleCode.V
     lo = np.maximum(lo, vreq)
     hi = np.maximum(design.r_IT.copy(), lo)
     pn, pa, pb = _local_pairs(design)
@@ -123,7 +125,7 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
     g_high = np.zeros(n)
     g_high[todo] = gap(hi, np.flatnonzero(todo))[todo]
     _illinois(gap, low, high, g_low, g_high, todo & (g_high >= 0))
-    return np.where(todo, high, lo), np.where(todo, "X", lo_rule).astype(object)
+    return np.where(todo, high, lo), np.where(todo, RuleCode.X, lo_rule).astype(object)
 
 
 @dataclass(frozen=True)
@@ -201,8 +203,8 @@ def _least_distances(halves: Strips, r: np.ndarray, cone: _Cones, pn: np.ndarray
         need = np.flatnonzero(need & ~built)
         built[need] = True
         if len(need):
-            part = Strips(*(getattr(halves, f)[need] for f in ("start", "t", "normal", "n_in", "n_out", "length")),
-                          r[need], halves.r_end[need])
+            part = Strips(halves.start[need], halves.t[need], halves.normal[need], halves.n_in[need],
+                          halves.n_out[need], halves.length[need], r[need], halves.r_end[need])
             polygons[need] = part.polygons()
         ga, gb = polygons[a], polygons[b]
         return np.where(shapely.is_empty(ga) | shapely.is_empty(gb), np.inf, shapely.distance(ga, gb))

@@ -13,6 +13,8 @@ from skydesign.design import Design
 from skydesign.errors import InputError
 from skydesign.network import Network
 from skydesign.params import Params
+from skydesign.rules.catalogue import SPACING_RULES
+from skydesign.rules.codes import Method, Status
 from skydesign.sizing.closed_form import least_design
 from skydesign.sizing.diagnosis import CityAllows, sizing_allows
 from skydesign.sizing.widest import Capacity, capacity
@@ -20,7 +22,7 @@ from skydesign.sizing.widest import Capacity, capacity
 log = logging.getLogger("skydesign")
 
 
-SIZING_METHODS = ("paper", "exact")
+SIZING_METHODS = (Method.PAPER, Method.EXACT)
 #: How the paper method's least design is computed: closed form, convex program, convex with fallback.
 SIZING_ENGINES = ("closed", "convex", "auto")
 
@@ -62,7 +64,7 @@ class SizingResult:
 
     @property
     def status(self) -> str:
-        return "feasible" if self.feasible else "infeasible"
+        return Status.FEASIBLE if self.feasible else Status.INFEASIBLE
 
     @property
     def violations(self) -> tuple:
@@ -78,7 +80,7 @@ def _diagnose(network: Network, params: Params, cert: Certificate) -> tuple[Cert
     out = []
     for v in cert.violations:
         limits = [cap.per_airway[e] for e in v.airways] + [cap.per_node[x] for x in v.nodes]
-        if limits and v.rule in ("C1", "C2", "C3", "P2"):
+        if limits and v.rule in SPACING_RULES:
             widest = min(limits)
             hint = (f"; the widest carriageway that passes here is r_AW = {widest:.3g} m" if widest > 0
                     else "; no carriageway width passes here")
@@ -146,12 +148,12 @@ def size(
                          "instead, which is the same least design computed without a solver")
         if solved is None:
             pass
-        elif solved.status == "feasible":
+        elif solved.design is not None and solved.binding_r_IT is not None:  # feasible
             design, bind_it = solved.design, solved.binding_r_IT
         else:
             notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
     paper_r_IT = design.r_IT.copy()
-    if method == "exact":
+    if method == Method.EXACT:
         from skydesign.sizing.exact import exact_radii
 
         if progress:
@@ -159,7 +161,7 @@ def size(
         r_IT_exact, bind_exact = exact_radii(design, bind_it)
         design = Design(network, design.params, design.r_IS, r_IT_exact, design.h_IT, design.r_AW)
         bind_it = bind_exact
-    cert = certify(design, "paper" if method == "paper" else "exact")
+    cert = certify(design, Method.PAPER if method == Method.PAPER else Method.EXACT)
     if not cert.certified and not maximize_width:
         cert, note, cap = _diagnose(network, params, cert)
         notes.append(note)

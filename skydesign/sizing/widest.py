@@ -7,11 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skydesign import propositions as P
 from skydesign.design import Design
 from skydesign.network import Network
 from skydesign.params import Params
+from skydesign.rules.added import c2_candidates, c3_candidates, least_h_IT, v_required
+from skydesign.rules.paper import p2_pairs, p3_required
 from skydesign.sizing.closed_form import least_design, least_strips, node_rules
+from skydesign.rules.codes import RuleCode
 
 #: Relative tolerance of every bisection over a width or a radius.
 BISECTION_RTOL = 1e-10
@@ -93,12 +95,12 @@ class _RadiusAt:
         r = r_AW[q]
         wj, wk = r + r_IS[j[i]] / 2, r + r_IS[k[i]] / 2
         Dj, Dk = np.hypot(p.h_AW, 2 * r + r_IS[j[i]]), np.hypot(p.h_AW, 2 * r + r_IS[k[i]])
-        np.maximum.at(out, q, np.minimum(P.p3_required(p.r_a, wj, wk, Dj, Dk, sin[i]) + p.margin, shorter[i]))
+        np.maximum.at(out, q, np.minimum(p3_required(p.r_a, wj, wk, Dj, Dk, sin[i]) + p.margin, shorter[i]))
         q, i = _expand(st, nodes)
         np.maximum.at(out, q, r_AW[q] + r_IS[ta[i]] / 2)
         q, i = _expand(sv, nodes)
         Dv = np.hypot(p.h_AW, 2 * r_AW[q] + r_IS[va[i]])
-        np.maximum.at(out, q, P.v_required(p.r_a, Dv, vl[i]) + np.where(vl[i], p.margin, 0.0))
+        np.maximum.at(out, q, v_required(p.r_a, Dv, vl[i]) + np.where(vl[i], p.margin, 0.0))
         return out
 
 
@@ -211,7 +213,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
     cap = max(params.r_AW, float(np.median(length)) / 4.0, 1.0)
     while cap > params.r_AW and _crowded(network, radius.at(np.arange(n), np.full(n, cap)), params.r_a):
         cap = max(params.r_AW, cap / 2.0)  # a trial width that brings every node near every other: lower it
-    h_IT = P.least_h_IT(network, params)
+    h_IT = least_h_IT(network, params)
     vertical = network.vertical
     while True:
         per_airway = np.full(m, cap)
@@ -233,25 +235,25 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
             return radius.at(u[s], r) + radius.at(v[s], r) + params.r_a < length[level[s]]
 
         lim = _limits(c1_ok, len(level), cap)
-        take(level, lim, "C1")
+        take(level, lim, RuleCode.C1)
         vert = np.flatnonzero(vertical)
         bad_v = length[vert] <= (h_IT[edges[vert, 0]] + h_IT[edges[vert, 1]]) / 2 + params.r_a
-        take(vert[bad_v], np.zeros(int(bad_v.sum())), "C1")
+        take(vert[bad_v], np.zeros(int(bad_v.sum())), RuleCode.C1)
 
         trial, _, _ = least_design(network, params.with_(r_AW=cap))
         # candidate pairs at the capped radii of the trial width: a superset of those at any width below
         trial = Design(network, trial.params, trial.r_IS, radius.at(np.arange(n), np.full(n, cap)), trial.h_IT, trial.r_AW)
         # P2 pairs: d > r_a + (D_i + D_j)/2
-        i, j, d = P.p2_pairs(trial)
+        i, j, d = p2_pairs(trial)
 
         def p2_ok(r, s):
             return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i[s]]) + np.hypot(params.h_AW, 2 * r + r_IS[j[s]])) / 2 < d[s]
 
         lim = _limits(p2_ok, len(i), cap, owners=((i, m), (j, m)))
-        take(i, lim, "P2")
-        take(j, lim, "P2")
+        take(i, lim, RuleCode.P2)
+        take(j, lim, RuleCode.P2)
         # C2 pairs of intersections
-        a, b, d_ab, gap = P.c2_candidates(trial)
+        a, b, d_ab, gap = c2_candidates(trial)
 
         def c2_ok(r, s):
             return np.hypot(np.maximum(0.0, d_ab[s] - radius.at(a[s], r) - radius.at(b[s], r)), gap[s]) > params.r_a
@@ -260,7 +262,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
         np.minimum.at(per_node, a, lim)
         np.minimum.at(per_node, b, lim)
         # C3 pairs (node, foreign airway)
-        cv, ce, d_ve, gap3 = P.c3_candidates(trial)
+        cv, ce, d_ve, gap3 = c3_candidates(trial)
 
         def c3_ok(r, s):
             e = ce[s]
@@ -268,7 +270,7 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
             return np.hypot(np.maximum(0.0, d_ve[s] - radius.at(cv[s], r) - reach), gap3[s]) > params.r_a
 
         lim = _limits(c3_ok, len(cv), cap, owners=((ce, m), (cv, n)))
-        take(ce, lim, "C3")
+        take(ce, lim, RuleCode.C3)
         np.minimum.at(per_node, cv, lim)
         # an airway is limited by the C2/C3 limits of its end nodes too
         node_lim = np.minimum(per_node[edges[:, 0]], per_node[edges[:, 1]])
