@@ -33,7 +33,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,135 +46,147 @@ STAGES = (("tests/test_boundaries.py",),
 
 @dataclass(frozen=True)
 class Mutant:
-    """Replace expression ``old`` (every occurrence) by ``new`` inside ``function`` of ``module``.
+    """Replace expression ``old`` (every occurrence) by ``new`` inside ``function`` of ``module`` (the
+    module that defines it, found by `_module_of`).
 
     ``old == "strict"`` stands for the ``strict`` argument (the fifth) of every ``Check(...)`` call.
     """
 
     id: str
-    module: str
     function: str
     old: str
     new: str
+    module: str = ""
 
     @property
     def location(self) -> str:
         return f"{self.module}:{self.function}"
 
 
-def _scale(mid, module, function, expr, factor):
-    return Mutant(mid, module, function, expr, f"{factor} * ({expr})")
+def _scale(mid, function, expr, factor):
+    return Mutant(mid, function, expr, f"{factor} * ({expr})")
+
+
+def _module_of(function: str) -> str:
+    """The module (path under skydesign/) that defines the top-level function or class of ``function``."""
+    name = function.split(".")[0]
+    found = [str(path.relative_to(PACKAGE)) for path in sorted(PACKAGE.rglob("*.py"))
+             if any(isinstance(n, (ast.FunctionDef, ast.ClassDef)) and n.name == name
+                    for n in ast.parse(path.read_text(encoding="utf-8")).body)]
+    if len(found) != 1:
+        raise LookupError(f"{name!r} is defined in {found or 'no module'}")
+    return found[0]
 
 
 def _mutants() -> list[Mutant]:
     lo, hi = 0.99, 1.01
-    pr, ge, ce, si, ex = "propositions.py", "geometry.py", "certify.py", "sizing.py", "exact_sizing.py"
     s = _scale
-    return [
+    listed = [
         # --- the comparison every paper rule shares
-        Mutant("check-strict", pr, "Check.passed", "self.actual > self.required", "self.actual >= self.required"),
-        Mutant("check-nonstrict", pr, "Check.passed", "self.actual >= self.required", "self.actual >= 0.99 * self.required"),
+        Mutant("check-strict", "Check.passed", "self.actual > self.required", "self.actual >= self.required"),
+        Mutant("check-nonstrict", "Check.passed", "self.actual >= self.required", "self.actual >= 0.99 * self.required"),
         # --- P1, P4, P3
-        s("P1-bound", pr, "p1_isolation_strip", "design.params.r_a", lo),
-        Mutant("P1-strict", pr, "p1_isolation_strip", "strict", "False"),
-        s("P4-bound", pr, "p4_required", "r_a / np.maximum(sin_half, MIN_SIN_HALF)", lo),
-        Mutant("P4-strict", pr, "p4_connection", "strict", "False"),
-        s("P3-bound", pr, "p3_required", "np.hypot(np.maximum(w_j, w_k), A / (2.0 * np.maximum(sin_half, MIN_SIN_HALF)))", lo),
-        s("P3-A", pr, "p3_required", "r_a + (D_j + D_k) / 2.0", lo),
-        s("P3-r_a", pr, "p3_required", "r_a", lo),
-        s("P3-diagonals", pr, "p3_required", "(D_j + D_k) / 2.0", lo),
-        Mutant("P3-max-w", pr, "p3_required", "np.maximum(w_j, w_k)", "np.minimum(w_j, w_k)"),
-        Mutant("P3-strict", pr, "p3_intersection", "strict", "False"),
+        s("P1-bound", "p1_isolation_strip", "design.params.r_a", lo),
+        Mutant("P1-strict", "p1_isolation_strip", "strict", "False"),
+        s("P4-bound", "p4_required", "r_a / np.maximum(sin_half, MIN_SIN_HALF)", lo),
+        Mutant("P4-strict", "p4_connection", "strict", "False"),
+        s("P3-bound", "p3_required", "np.hypot(np.maximum(w_j, w_k), A / (2.0 * np.maximum(sin_half, MIN_SIN_HALF)))", lo),
+        s("P3-A", "p3_required", "r_a + (D_j + D_k) / 2.0", lo),
+        s("P3-r_a", "p3_required", "r_a", lo),
+        s("P3-diagonals", "p3_required", "(D_j + D_k) / 2.0", lo),
+        Mutant("P3-max-w", "p3_required", "np.maximum(w_j, w_k)", "np.minimum(w_j, w_k)"),
+        Mutant("P3-strict", "p3_intersection", "strict", "False"),
         # --- C4, T, V
-        s("C4-bound", pr, "c4_turning", "design.params.r_t", lo),
-        Mutant("C4-strict", pr, "c4_turning", "strict", "False"),
-        s("T-bound", pr, "t_mouth", "design.w[airway]", lo),
-        s("V-level-bound", pr, "v_required", "r_a + D_v / 2.0", lo),
-        Mutant("V-fit-bound", pr, "v_required", "np.where(with_level, r_a + D_v / 2.0, D_v / 2.0)",
+        s("C4-bound", "c4_turning", "design.params.r_t", lo),
+        Mutant("C4-strict", "c4_turning", "strict", "False"),
+        s("T-bound", "t_mouth", "design.w[airway]", lo),
+        s("V-level-bound", "v_required", "r_a + D_v / 2.0", lo),
+        Mutant("V-fit-bound", "v_required", "np.where(with_level, r_a + D_v / 2.0, D_v / 2.0)",
                "np.where(with_level, r_a + D_v / 2.0, 0.99 * (D_v / 2.0))"),
-        Mutant("V-level-strict", pr, "v_connector", "strict", "False"),
-        s("V-stacked-bound", pr, "v_stacked", "design.params.r_a", lo),
-        Mutant("V-stacked-strict", pr, "v_stacked", "strict", "False"),
+        Mutant("V-level-strict", "v_connector", "strict", "False"),
+        s("V-stacked-bound", "v_stacked", "design.params.r_a", lo),
+        Mutant("V-stacked-strict", "v_stacked", "strict", "False"),
         # --- C1
-        s("C1-level-bound", pr, "c1_required", "r_IT[u] + r_IT[v] + design.params.r_a", lo),
-        s("C1-vertical-bound", pr, "c1_required", "(h_IT[u] + h_IT[v]) / 2.0 + design.params.r_a", lo),
-        Mutant("C1-strict", pr, "c1_fit", "strict", "False"),
+        s("C1-level-bound", "c1_required", "r_IT[u] + r_IT[v] + design.params.r_a", lo),
+        s("C1-vertical-bound", "c1_required", "(h_IT[u] + h_IT[v]) / 2.0 + design.params.r_a", lo),
+        Mutant("C1-strict", "c1_fit", "strict", "False"),
         # --- C2
-        s("C2-reach", pr, "c2_candidates", "design.r_IT[i] + design.r_IT[j] + r_a", lo),
-        s("C2-clearance", pr, "c2_pairs", "prism_clearance(d_xy - design.r_IT[i] - design.r_IT[j], gap)", hi),
-        s("C2-bound", pr, "c2_intersections", "design.params.r_a", lo),
-        Mutant("C2-strict", pr, "c2_intersections", "strict", "False"),
+        s("C2-reach", "c2_candidates", "design.r_IT[i] + design.r_IT[j] + r_a", lo),
+        s("C2-clearance", "c2_pairs", "prism_clearance(d_xy - design.r_IT[i] - design.r_IT[j], gap)", hi),
+        s("C2-bound", "c2_intersections", "design.params.r_a", lo),
+        Mutant("C2-strict", "c2_intersections", "strict", "False"),
         # --- C3
-        s("C3-reach", pr, "c3_candidates", "design.r_IT[v] + design.reach[e] + r_a", lo),
-        s("C3-airway-reach", pr, "c3_pairs", "design.reach[e]", lo),
-        s("C3-clearance", pr, "c3_pairs", "prism_clearance(d_xy - design.r_IT[v] - design.reach[e], gap)", hi),
-        s("C3-bound", pr, "c3_intersection_airway", "design.params.r_a", lo),
-        Mutant("C3-strict", pr, "c3_intersection_airway", "strict", "False"),
+        s("C3-reach", "c3_candidates", "design.r_IT[v] + design.reach[e] + r_a", lo),
+        s("C3-airway-reach", "c3_pairs", "design.reach[e]", lo),
+        s("C3-clearance", "c3_pairs", "prism_clearance(d_xy - design.r_IT[v] - design.reach[e], gap)", hi),
+        s("C3-bound", "c3_intersection_airway", "design.params.r_a", lo),
+        Mutant("C3-strict", "c3_intersection_airway", "strict", "False"),
         # --- P2
-        s("P2-reach", pr, "p2_pairs", "design.D / 2.0 + r_a / 2.0", lo),
-        s("P2-distance", pr, "p2_pairs", "segment_distance(p0, p1, q0, q1)", hi),
-        s("P2-bound", pr, "p2_airways", "design.params.r_a + (design.D[i] + design.D[j]) / 2.0", lo),
-        Mutant("P2-strict", pr, "p2_airways", "strict", "False"),
+        s("P2-reach", "p2_pairs", "design.D / 2.0 + r_a / 2.0", lo),
+        s("P2-distance", "p2_pairs", "segment_distance(p0, p1, q0, q1)", hi),
+        s("P2-bound", "p2_airways", "design.params.r_a + (design.D[i] + design.D[j]) / 2.0", lo),
+        Mutant("P2-strict", "p2_airways", "strict", "False"),
         # --- geometry: distances, candidates, volumes
-        s("segment-distance", ge, "segment_distance", "np.linalg.norm(closest, axis=1)", hi),
-        s("interval-gap", ge, "interval_gap", "np.maximum(0.0, np.maximum(lo1 - hi2, lo2 - hi1))", hi),
-        s("prism-clearance", ge, "prism_clearance", "np.hypot(np.maximum(d_2d, 0.0), np.maximum(gap_z, 0.0))", hi),
-        s("airway-z-half", ge, "airway_z_range", "design.params.h_AW / 2.0", lo),
-        s("volume-z-half", ge, "volumes", "design.params.h_AW / 2", lo),
-        s("intersection-height", ge, "volumes", "design.h_IT / 2", lo),
-        s("connector-top", ge, "volumes", "design.h_IT[high] / 2", hi),
-        s("connector-bottom", ge, "volumes", "design.h_IT[low] / 2", hi),
-        s("connector-radius", ge, "volumes", "design.D[vert] / 2.0", lo),
-        s("intersection-radius", ge, "volumes", "design.r_IT.astype(float)", lo),
-        s("carriageway-width", ge, "carriageway_strips", "design.r_AW", lo),
-        s("carriageway-inner-edge", ge, "carriageway_strips", "design.r_IS / 2.0", lo),
-        s("cut-radius-start", ge, "carriageway_strips", "design.r_IT[net.edges[:, 0]]", hi),
-        s("cut-radius-end", ge, "carriageway_strips", "design.r_IT[net.edges[:, 1]]", hi),
-        s("cut-reach", ge, "Strips.reach", "np.sqrt(np.maximum(r * r - offset * offset, 0.0))", hi),
-        s("cut-chord-vertices", ge, "_end_points", "r[owner]", hi),
-        s("strip-point-distance", ge, "Strips.point_distance", "np.where(inside, 0.0, best)", hi),
-        s("disk-disk-distance", ge, "footprint_distance", "gap - vol.radius[i[both]] - vol.radius[j[both]]", hi),
-        s("disk-strip-distance", ge, "footprint_distance", "d - vol.radius[disk]", hi),
-        s("strip-strip-distance", ge, "footprint_distance", "shapely.distance(vol.polygon[i[none]], vol.polygon[j[none]])", hi),
+        s("segment-distance", "segment_distance", "np.linalg.norm(closest, axis=1)", hi),
+        s("interval-gap", "interval_gap", "np.maximum(0.0, np.maximum(lo1 - hi2, lo2 - hi1))", hi),
+        s("prism-clearance", "prism_clearance", "np.hypot(np.maximum(d_2d, 0.0), np.maximum(gap_z, 0.0))", hi),
+        s("airway-z-half", "airway_z_range", "design.params.h_AW / 2.0", lo),
+        s("volume-z-half", "volumes", "design.params.h_AW / 2", lo),
+        s("intersection-height", "volumes", "design.h_IT / 2", lo),
+        s("connector-top", "volumes", "design.h_IT[high] / 2", hi),
+        s("connector-bottom", "volumes", "design.h_IT[low] / 2", hi),
+        s("connector-radius", "volumes", "design.D[vert] / 2.0", lo),
+        s("intersection-radius", "volumes", "design.r_IT.astype(float)", lo),
+        s("carriageway-width", "carriageway_strips", "design.r_AW", lo),
+        s("carriageway-inner-edge", "carriageway_strips", "design.r_IS / 2.0", lo),
+        s("cut-radius-start", "carriageway_strips", "design.r_IT[net.edges[:, 0]]", hi),
+        s("cut-radius-end", "carriageway_strips", "design.r_IT[net.edges[:, 1]]", hi),
+        s("cut-reach", "Strips.reach", "np.sqrt(np.maximum(r * r - offset * offset, 0.0))", hi),
+        s("cut-chord-vertices", "_end_points", "r[owner]", hi),
+        s("strip-point-distance", "Strips.point_distance", "np.where(inside, 0.0, best)", hi),
+        s("disk-disk-distance", "footprint_distance", "gap - vol.radius[i[both]] - vol.radius[j[both]]", hi),
+        s("disk-strip-distance", "footprint_distance", "d - vol.radius[disk]", hi),
+        s("strip-strip-distance", "footprint_distance", "shapely.distance(vol.polygon[i[none]], vol.polygon[j[none]])", hi),
         # --- rule X and the exact method's own checks
-        s("X-bound", ce, "x_check", "design.params.r_a", lo),
-        Mutant("X-strict", ce, "x_check", "strict", "False"),
-        s("exact-T-bound", ce, "_t_all", "design.w[airway]", lo),
-        s("exact-V-fit-bound", ce, "_v_fit", "design.D[airway] / 2.0", lo),
+        s("X-bound", "x_check", "design.params.r_a", lo),
+        Mutant("X-strict", "x_check", "strict", "False"),
+        s("exact-T-bound", "t_all_mouths", "design.w[airway]", lo),
+        s("exact-V-fit-bound", "v_fit", "design.D[airway] / 2.0", lo),
         # --- sizing: the least design sits at bound + margin
-        s("size-P1-margin", si, "least_strips", "params.margin", lo),
-        s("size-P1-bound", si, "least_strips", "params.r_a + params.margin", lo),
-        s("size-P4-bound", si, "least_strips", "P.p4_required(params.r_a, sin_half)", lo),
-        s("size-P3-bound", si, "_p3_terms", "P.p3_required(params.r_a, w[j], w[k], D[j], D[k], rules.p3_sin)", lo),
-        s("size-P3-margin", si, "_p3_terms", "params.margin", lo),
-        s("size-margin", si, "node_radii", "params.margin", lo),
-        s("size-C4-bound", si, "node_radii", "np.full(int(rules.c4.sum()), params.r_t + params.margin)", lo),
-        s("size-T-bound", si, "node_radii", "w[rules.t_airway]", lo),
-        s("size-V-bound", si, "node_radii", "P.v_required(params.r_a, D[rules.v_airway], rules.v_with_level)", lo),
-        s("size-h_IT-stacked", pr, "least_h_IT", "params.r_a + params.margin", lo),
-        s("size-width-margin", si, "size", "params.margin", lo),
+        s("size-P1-margin", "least_strips", "params.margin", lo),
+        s("size-P1-bound", "least_strips", "params.r_a + params.margin", lo),
+        s("size-P4-bound", "least_strips", "p4_required(params.r_a, sin_half)", lo),
+        s("size-P3-bound", "_p3_terms", "p3_required(params.r_a, w[j], w[k], D[j], D[k], rules.p3_sin)", lo),
+        s("size-P3-margin", "_p3_terms", "params.margin", lo),
+        s("size-margin", "node_radii", "params.margin", lo),
+        s("size-C4-bound", "node_radii", "np.full(int(rules.c4.sum()), params.r_t + params.margin)", lo),
+        s("size-T-bound", "node_radii", "w[rules.t_airway]", lo),
+        s("size-V-bound", "node_radii", "v_required(params.r_a, D[rules.v_airway], rules.v_with_level)", lo),
+        s("size-h_IT-stacked", "least_h_IT", "params.r_a + params.margin", lo),
+        replace(s("size-width-margin", "size", "params.margin", lo), module="sizing/result.py"),
         # --- capacity (widest r_AW): every limit loosened
-        s("cap-P3-bound", si, "_RadiusAt.at", "P.p3_required(p.r_a, wj, wk, Dj, Dk, sin[i])", lo),
-        s("cap-margin", si, "_RadiusAt.at", "p.margin", lo),
-        s("cap-C4-bound", si, "_RadiusAt.at", "p.r_t", lo),
-        s("cap-T-bound", si, "_RadiusAt.at", "r_AW[q] + r_IS[ta[i]] / 2", lo),
-        s("cap-V-bound", si, "_RadiusAt.at", "P.v_required(p.r_a, Dv, vl[i])", lo),
-        s("cap-C1-bound", si, "capacity.c1_ok", "radius.at(u[s], r) + radius.at(v[s], r) + params.r_a", lo),
-        s("cap-P2-bound", si, "capacity.p2_ok",
+        s("cap-P3-bound", "_RadiusAt.at", "p3_required(p.r_a, wj, wk, Dj, Dk, sin[i])", lo),
+        s("cap-margin", "_RadiusAt.at", "p.margin", lo),
+        s("cap-C4-bound", "_RadiusAt.at", "p.r_t", lo),
+        s("cap-T-bound", "_RadiusAt.at", "r_AW[q] + r_IS[ta[i]] / 2", lo),
+        s("cap-V-bound", "_RadiusAt.at", "v_required(p.r_a, Dv, vl[i])", lo),
+        s("cap-C1-bound", "capacity.c1_ok", "radius.at(u[s], r) + radius.at(v[s], r) + params.r_a", lo),
+        s("cap-P2-bound", "capacity.p2_ok",
           "params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i[s]]) + np.hypot(params.h_AW, 2 * r + r_IS[j[s]])) / 2", lo),
-        s("cap-C2-bound", si, "capacity.c2_ok", "params.r_a", lo),
-        s("cap-C3-bound", si, "capacity.c3_ok", "params.r_a", lo),
-        s("cap-C3-reach", si, "capacity.c3_ok", "np.where(vertical[e], np.hypot(params.h_AW, 2 * r + r_IS[e]) / 2, r + r_IS[e] / 2)", lo),
+        s("cap-C2-bound", "capacity.c2_ok", "params.r_a", lo),
+        s("cap-C3-bound", "capacity.c3_ok", "params.r_a", lo),
+        s("cap-C3-reach", "capacity.c3_ok", "np.where(vertical[e], np.hypot(params.h_AW, 2 * r + r_IS[e]) / 2, r + r_IS[e] / 2)", lo),
         # --- exact sizing: least radius with clearance r_a + margin
-        s("exact-size-r_a", ex, "exact_radii", "p.r_a + p.margin", lo),
-        Mutant("exact-size-margin", ex, "exact_radii", "p.r_a + p.margin", "p.r_a + 0.99 * p.margin"),
-        s("exact-size-T", ex, "exact_radii", "design.w[airway]", lo),
-        s("exact-size-C4", ex, "exact_radii", "np.where(turning, p.r_t + p.margin, 0.0)", lo),
-        s("exact-size-V", ex, "exact_radii", "P.v_required(p.r_a, design.D[vair], vlevel)", lo),
-        s("exact-size-width", ex, "_half_strips", "np.repeat(design.r_AW[he.airway], 2)", lo),
-        s("exact-size-inner-edge", ex, "_half_strips", "np.repeat(design.r_IS[he.airway] / 2.0, 2)", lo),
-        Mutant("exact-size-bracket", ex, "exact_radii", "np.where(todo, high, lo)", "np.where(todo, low, lo)"),
+        s("exact-size-r_a", "exact_radii", "p.r_a + p.margin", lo),
+        Mutant("exact-size-margin", "exact_radii", "p.r_a + p.margin", "p.r_a + 0.99 * p.margin"),
+        s("exact-size-T", "exact_radii", "design.w[airway]", lo),
+        s("exact-size-C4", "exact_radii", "np.where(turning, p.r_t + p.margin, 0.0)", lo),
+        s("exact-size-V", "exact_radii", "v_required(p.r_a, design.D[vair], vlevel)", lo),
+        s("exact-size-width", "_half_strips", "np.repeat(design.r_AW[he.airway], 2)", lo),
+        s("exact-size-inner-edge", "_half_strips", "np.repeat(design.r_IS[he.airway] / 2.0, 2)", lo),
+        Mutant("exact-size-bracket", "exact_radii", "np.where(todo, high, lo)", "np.where(todo, low, lo)"),
     ]
+    return [m if m.module else replace(m, module=_module_of(m.function)) for m in listed]
 
 
 # --------------------------------------------------------------------------- applying a mutant
