@@ -1,5 +1,5 @@
 """The project's own lint settings hold: ruff (pyproject ``[tool.ruff]``) over the whole tree, mypy
-(``[tool.mypy]``) over the rules and the sizing."""
+(``[tool.mypy]``) over the rules and the sizing, and no function over `MAX_FUNCTION_LINES` lines."""
 
 from __future__ import annotations
 
@@ -31,3 +31,20 @@ def test_mypy_finds_nothing():
                           capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "no issues found in" in proc.stdout
+
+
+#: Longest function body (lines from ``def`` to its last line) in the package.
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_is_longer_than_the_limit():
+    import ast
+
+    long = []
+    for path in sorted((ROOT / "skydesign").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({lines} lines)")
+    assert not long, "split these functions:\n" + "\n".join(long)

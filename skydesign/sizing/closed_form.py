@@ -23,8 +23,8 @@ from skydesign.design import Design
 from skydesign.network import TERMINATION, Network
 from skydesign.params import Params
 from skydesign.rules.added import least_h_IT, level_ends, t_required_nodes, v_required, vertical_ends
-from skydesign.rules.paper import connection_pairs, p3_degenerate, p3_pairs, p3_required, p4_required
 from skydesign.rules.codes import RuleCode
+from skydesign.rules.paper import connection_pairs, p3_degenerate, p3_pairs, p3_required, p4_required
 
 
 # --------------------------------------------------------------------------- closed form

@@ -30,8 +30,8 @@ from skydesign.errors import SolverFailure
 from skydesign.network import TERMINATION, Network
 from skydesign.params import Params
 from skydesign.rules.added import c2_candidates, c3_candidates, least_h_IT, level_ends, t_required_nodes, vertical_ends
-from skydesign.rules.paper import MIN_SIN_HALF, connection_pairs, level_pairs, p2_pairs, p4_required
 from skydesign.rules.codes import RuleCode, Status
+from skydesign.rules.paper import MIN_SIN_HALF, connection_pairs, level_pairs, p2_pairs, p4_required
 
 #: Capacity mode: weight of the pull on the mean radius that makes the widest design unique.
 WIDTH_OBJECTIVE_PULL = 1e-7

@@ -46,15 +46,15 @@ from typing import Any
 
 import numpy as np
 
-from skydesign.rules.catalogue import RULES, SPACING_RULES, check_label, painted_elements
-from skydesign.rules.check import reported
 from skydesign.design import Design
 from skydesign.geometry import airway_z_range, interval_gap, point_segment_distance, prism_clearance
 from skydesign.io import json_number
 from skydesign.network import TERMINATION
 from skydesign.rules.added import level_ends, t_required_nodes, v_required, vertical_ends
-from skydesign.rules.paper import angle_pairs, connection_pairs, level_pairs, min_angles, p3_required, p4_required
+from skydesign.rules.catalogue import RULES, SPACING_RULES, check_label, painted_elements
+from skydesign.rules.check import reported
 from skydesign.rules.codes import RuleCode
+from skydesign.rules.paper import angle_pairs, connection_pairs, level_pairs, min_angles, p3_required, p4_required
 
 #: Causes, in the order they are listed and take precedence on the map.
 CAUSES = ("acute_fork", "short_block", "too_close", "undersized")

@@ -29,8 +29,8 @@ from skydesign.design import Design
 from skydesign.geometry import ARC_STEP_RAD, Strips, strip_frames
 from skydesign.network import TERMINATION
 from skydesign.rules.added import level_ends, v_required, vertical_ends
-from skydesign.rules.paper import level_pairs
 from skydesign.rules.codes import RuleCode
+from skydesign.rules.paper import level_pairs
 
 #: Stop when every bracket is narrower than this (metres).
 EXACT_RADIUS_TOL_M = 1e-5

@@ -116,51 +116,17 @@ def size(
         raise InputError(f"method must be one of {', '.join(SIZING_METHODS)}, not {method!r}")
     if engine not in SIZING_ENGINES:
         raise InputError(f"engine must be one of {', '.join(SIZING_ENGINES)}, not {engine!r}")
-    notes = []
-    max_r = None
-    local = None
-    cap = None
+    notes: list[str] = []
+    max_r = local = cap = None
     if maximize_width:
-        if progress:
-            progress("capacity: bisection over r_AW")
-        cap = capacity(network, params, progress)
+        params, cap, max_r = _widest(network, params, progress, notes)
         local = cap.per_airway
-        max_r = max(0.0, cap.max_r_AW - params.margin) if cap.max_r_AW < cap.cap else cap.max_r_AW
-        if max_r <= 0.0:
-            notes.append("no carriageway width makes this network feasible: see the violations at r_AW = the given value")
-        else:
-            params = params.with_(r_AW=max_r)
     design, bind_is, bind_it = least_design(network, params)
     if engine in ("convex", "auto"):
-        from skydesign.errors import SolverFailure
-        from skydesign.sizing.convex import solve
-
-        if progress:
-            progress("convex program (cvxpy + Clarabel)")
-        try:
-            solved = solve(network, params, design)
-        except SolverFailure as exc:
-            if engine == "convex":
-                raise
-            # sound: at a fixed carriageway width the program and the closed form are one least design
-            solved = None
-            notes.append(f"the convex solver failed (status {exc.status}); engine auto used the closed-form least design "
-                         "instead, which is the same least design computed without a solver")
-        if solved is None:
-            pass
-        elif solved.design is not None and solved.binding_r_IT is not None:  # feasible
-            design, bind_it = solved.design, solved.binding_r_IT
-        else:
-            notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
+        design, bind_it = _convex(network, params, design, bind_it, engine, progress, notes)
     paper_r_IT = design.r_IT.copy()
     if method == Method.EXACT:
-        from skydesign.sizing.exact import exact_radii
-
-        if progress:
-            progress("exact: tightest radii by exact clearance")
-        r_IT_exact, bind_exact = exact_radii(design, bind_it)
-        design = Design(network, design.params, design.r_IS, r_IT_exact, design.h_IT, design.r_AW)
-        bind_it = bind_exact
+        design, bind_it = _exact(design, bind_it, progress)
     cert = certify(design, Method.PAPER if method == Method.PAPER else Method.EXACT)
     if not cert.certified and not maximize_width:
         cert, note, cap = _diagnose(network, params, cert)
@@ -178,3 +144,48 @@ def size(
         notes=tuple(notes),
         capacity=cap,
     )
+
+
+def _widest(network: Network, params: Params, progress, notes: list) -> tuple:
+    """(params at the widest width the network hosts, its `Capacity`, that width), for ``maximize_width``."""
+    if progress:
+        progress("capacity: bisection over r_AW")
+    cap = capacity(network, params, progress)
+    max_r = max(0.0, cap.max_r_AW - params.margin) if cap.max_r_AW < cap.cap else cap.max_r_AW
+    if max_r <= 0.0:
+        notes.append("no carriageway width makes this network feasible: see the violations at r_AW = the given value")
+        return params, cap, max_r
+    return params.with_(r_AW=max_r), cap, max_r
+
+
+def _convex(network: Network, params: Params, design: Design, bind_it, engine: str, progress, notes: list) -> tuple:
+    """(design, binding r_IT rules) from the convex program; the closed form's when it is infeasible, or
+    with engine ``auto`` when the solver fails (said in ``notes``)."""
+    from skydesign.errors import SolverFailure
+    from skydesign.sizing.convex import solve
+
+    if progress:
+        progress("convex program (cvxpy + Clarabel)")
+    try:
+        solved = solve(network, params, design)
+    except SolverFailure as exc:
+        if engine == "convex":
+            raise
+        # sound: at a fixed carriageway width the program and the closed form are one least design
+        notes.append(f"the convex solver failed (status {exc.status}); engine auto used the closed-form least design "
+                     "instead, which is the same least design computed without a solver")
+        return design, bind_it
+    if solved.design is not None and solved.binding_r_IT is not None:  # feasible
+        return solved.design, solved.binding_r_IT
+    notes.append("the convex program is infeasible: the violations below are those of the closed-form least design")
+    return design, bind_it
+
+
+def _exact(design: Design, bind_it, progress) -> tuple:
+    """(design, binding r_IT rules) with the tightest radii by exact clearance."""
+    from skydesign.sizing.exact import exact_radii
+
+    if progress:
+        progress("exact: tightest radii by exact clearance")
+    r_IT_exact, bind_exact = exact_radii(design, bind_it)
+    return Design(design.network, design.params, design.r_IS, r_IT_exact, design.h_IT, design.r_AW), bind_exact

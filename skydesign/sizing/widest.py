@@ -11,9 +11,9 @@ from skydesign.design import Design
 from skydesign.network import Network
 from skydesign.params import Params
 from skydesign.rules.added import c2_candidates, c3_candidates, least_h_IT, v_required
+from skydesign.rules.codes import RuleCode
 from skydesign.rules.paper import p2_pairs, p3_required
 from skydesign.sizing.closed_form import least_design, least_strips, node_rules
-from skydesign.rules.codes import RuleCode
 
 #: Relative tolerance of every bisection over a width or a radius.
 BISECTION_RTOL = 1e-10
@@ -207,77 +207,96 @@ def capacity(network: Network, params: Params, progress=None) -> Capacity:
     """
     r_IS, _ = least_strips(network, params)
     radius = _RadiusAt(network, params, r_IS)
-    m, n = network.n_airways, network.n_nodes
+    n = network.n_nodes
     length = network.length_m
-    edges = network.edges
     cap = max(params.r_AW, float(np.median(length)) / 4.0, 1.0)
     while cap > params.r_AW and _crowded(network, radius.at(np.arange(n), np.full(n, cap)), params.r_a):
         cap = max(params.r_AW, cap / 2.0)  # a trial width that brings every node near every other: lower it
     h_IT = least_h_IT(network, params)
-    vertical = network.vertical
     while True:
-        per_airway = np.full(m, cap)
-        rule = np.full(m, "", dtype=object)
-        per_node = np.full(n, cap)
-
-        def take(airways, limits, name):
-            order = np.argsort(-limits, kind="stable")
-            a, lim = airways[order], limits[order]
-            better = lim < per_airway[a]
-            per_airway[a[better]] = lim[better]
-            rule[a[better]] = name
-
-        # C1: l_e > r_IT_u + r_IT_v + r_a (vertical connectors do not depend on r_AW)
-        level = np.flatnonzero(~vertical)
-        u, v = edges[level, 0], edges[level, 1]
-
-        def c1_ok(r, s):
-            return radius.at(u[s], r) + radius.at(v[s], r) + params.r_a < length[level[s]]
-
-        lim = _limits(c1_ok, len(level), cap)
-        take(level, lim, RuleCode.C1)
-        vert = np.flatnonzero(vertical)
-        bad_v = length[vert] <= (h_IT[edges[vert, 0]] + h_IT[edges[vert, 1]]) / 2 + params.r_a
-        take(vert[bad_v], np.zeros(int(bad_v.sum())), RuleCode.C1)
-
-        trial, _, _ = least_design(network, params.with_(r_AW=cap))
-        # candidate pairs at the capped radii of the trial width: a superset of those at any width below
-        trial = Design(network, trial.params, trial.r_IS, radius.at(np.arange(n), np.full(n, cap)), trial.h_IT, trial.r_AW)
-        # P2 pairs: d > r_a + (D_i + D_j)/2
-        i, j, d = p2_pairs(trial)
-
-        def p2_ok(r, s):
-            return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i[s]]) + np.hypot(params.h_AW, 2 * r + r_IS[j[s]])) / 2 < d[s]
-
-        lim = _limits(p2_ok, len(i), cap, owners=((i, m), (j, m)))
-        take(i, lim, RuleCode.P2)
-        take(j, lim, RuleCode.P2)
-        # C2 pairs of intersections
-        a, b, d_ab, gap = c2_candidates(trial)
-
-        def c2_ok(r, s):
-            return np.hypot(np.maximum(0.0, d_ab[s] - radius.at(a[s], r) - radius.at(b[s], r)), gap[s]) > params.r_a
-
-        lim = _limits(c2_ok, len(a), cap, owners=((a, n), (b, n)))
-        np.minimum.at(per_node, a, lim)
-        np.minimum.at(per_node, b, lim)
-        # C3 pairs (node, foreign airway)
-        cv, ce, d_ve, gap3 = c3_candidates(trial)
-
-        def c3_ok(r, s):
-            e = ce[s]
-            reach = np.where(vertical[e], np.hypot(params.h_AW, 2 * r + r_IS[e]) / 2, r + r_IS[e] / 2)
-            return np.hypot(np.maximum(0.0, d_ve[s] - radius.at(cv[s], r) - reach), gap3[s]) > params.r_a
-
-        lim = _limits(c3_ok, len(cv), cap, owners=((ce, m), (cv, n)))
-        take(ce, lim, RuleCode.C3)
-        np.minimum.at(per_node, cv, lim)
+        found = _Limits(network, cap)
+        _c1_limits(network, params, radius, h_IT, found)
+        _spacing_limits(network, params, radius, r_IS, found)
+        edges = network.edges
         # an airway is limited by the C2/C3 limits of its end nodes too
-        node_lim = np.minimum(per_node[edges[:, 0]], per_node[edges[:, 1]])
-        take(np.arange(m), node_lim, "C2/C3")
-        best = float(min(per_airway.min(initial=cap), per_node.min(initial=cap)))
+        found.take(np.arange(network.n_airways), np.minimum(found.per_node[edges[:, 0]], found.per_node[edges[:, 1]]), "C2/C3")
+        best = float(min(found.per_airway.min(initial=cap), found.per_node.min(initial=cap)))
         if best < cap or cap >= float(length.max()):
             if progress:
                 progress(f"capacity: max r_AW = {best:.4g} m")
-            return Capacity(max_r_AW=best, per_airway=per_airway, per_node=per_node, limit_rule=rule, cap=cap)
+            return Capacity(max_r_AW=best, per_airway=found.per_airway, per_node=found.per_node,
+                            limit_rule=found.rule, cap=cap)
         cap = min(2.0 * cap, float(length.max()))
+
+
+class _Limits:
+    """The least limit on ``r_AW`` found so far per airway (with its rule) and per node, below ``cap``."""
+
+    def __init__(self, network: Network, cap: float):
+        self.cap = cap
+        self.per_airway = np.full(network.n_airways, cap)
+        self.rule = np.full(network.n_airways, "", dtype=object)
+        self.per_node = np.full(network.n_nodes, cap)
+
+    def take(self, airways: np.ndarray, limits: np.ndarray, name: str) -> None:
+        order = np.argsort(-limits, kind="stable")
+        a, lim = airways[order], limits[order]
+        better = lim < self.per_airway[a]
+        self.per_airway[a[better]] = lim[better]
+        self.rule[a[better]] = name
+
+    def take_nodes(self, nodes: np.ndarray, limits: np.ndarray) -> None:
+        np.minimum.at(self.per_node, nodes, limits)
+
+
+def _c1_limits(network: Network, params: Params, radius: "_RadiusAt", h_IT: np.ndarray, found: _Limits) -> None:
+    """C1: l_e > r_IT_u + r_IT_v + r_a (vertical connectors do not depend on r_AW)."""
+    edges, length, vertical = network.edges, network.length_m, network.vertical
+    level = np.flatnonzero(~vertical)
+    u, v = edges[level, 0], edges[level, 1]
+
+    def c1_ok(r, s):
+        return radius.at(u[s], r) + radius.at(v[s], r) + params.r_a < length[level[s]]
+
+    found.take(level, _limits(c1_ok, len(level), found.cap), RuleCode.C1)
+    vert = np.flatnonzero(vertical)
+    bad_v = length[vert] <= (h_IT[edges[vert, 0]] + h_IT[edges[vert, 1]]) / 2 + params.r_a
+    found.take(vert[bad_v], np.zeros(int(bad_v.sum())), RuleCode.C1)
+
+
+def _spacing_limits(network: Network, params: Params, radius: "_RadiusAt", r_IS: np.ndarray, found: _Limits) -> None:
+    """P2, C2 and C3 on the candidate pairs at the capped radii of the trial width ``found.cap`` (a
+    superset of those at any width below)."""
+    cap, m, n = found.cap, network.n_airways, network.n_nodes
+    trial, _, _ = least_design(network, params.with_(r_AW=cap))
+    trial = Design(network, trial.params, trial.r_IS, radius.at(np.arange(n), np.full(n, cap)), trial.h_IT, trial.r_AW)
+    # P2 pairs: d > r_a + (D_i + D_j)/2
+    i, j, d = p2_pairs(trial)
+
+    def p2_ok(r, s):
+        return params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i[s]]) + np.hypot(params.h_AW, 2 * r + r_IS[j[s]])) / 2 < d[s]
+
+    lim = _limits(p2_ok, len(i), cap, owners=((i, m), (j, m)))
+    found.take(i, lim, RuleCode.P2)
+    found.take(j, lim, RuleCode.P2)
+    # C2 pairs of intersections
+    a, b, d_ab, gap = c2_candidates(trial)
+
+    def c2_ok(r, s):
+        return np.hypot(np.maximum(0.0, d_ab[s] - radius.at(a[s], r) - radius.at(b[s], r)), gap[s]) > params.r_a
+
+    lim = _limits(c2_ok, len(a), cap, owners=((a, n), (b, n)))
+    found.take_nodes(a, lim)
+    found.take_nodes(b, lim)
+    # C3 pairs (node, foreign airway)
+    cv, ce, d_ve, gap3 = c3_candidates(trial)
+    vertical = network.vertical
+
+    def c3_ok(r, s):
+        e = ce[s]
+        reach = np.where(vertical[e], np.hypot(params.h_AW, 2 * r + r_IS[e]) / 2, r + r_IS[e] / 2)
+        return np.hypot(np.maximum(0.0, d_ve[s] - radius.at(cv[s], r) - reach), gap3[s]) > params.r_a
+
+    lim = _limits(c3_ok, len(cv), cap, owners=((ce, m), (cv, n)))
+    found.take(ce, lim, RuleCode.C3)
+    found.take_nodes(cv, lim)
