@@ -199,30 +199,24 @@ def certify(design: Design, method: str = "both") -> Certificate:
 # --------------------------------------------------------------------------- per-element tables
 def node_requirements(checks, n: int):
     """Per node: the largest r_IT any check requires, and the rule that requires it."""
-    required = np.zeros(n)
-    binding = np.full(n, "", dtype=object)
-    for check in checks:
-        if check.quantity != "r_IT" or not len(check):
-            continue
-        order = np.argsort(check.required, kind="stable")
-        node, req = check.node[order], check.required[order]
-        top = np.full(n, -np.inf)
-        np.maximum.at(top, node, req)
-        better = top > required
-        required = np.where(better, top, required)
-        binding[better] = check.rule
-    return required, binding
+    return _largest_requirements(checks, n, "r_IT", "node")
 
 
 def airway_requirements(checks, m: int):
     """Per airway: the largest r_IS any check requires, and the rule that requires it."""
-    required = np.zeros(m)
-    binding = np.full(m, "", dtype=object)
+    return _largest_requirements(checks, m, "r_IS", "airway")
+
+
+def _largest_requirements(checks, size: int, quantity: str, column: str):
+    """(largest ``required`` per element of ``column`` over the checks of ``quantity``, the rule of it;
+    the first check wins a tie)."""
+    required = np.zeros(size)
+    binding = np.full(size, "", dtype=object)
     for check in checks:
-        if check.quantity != "r_IS" or not len(check):
+        if check.quantity != quantity or not len(check):
             continue
-        top = np.full(m, -np.inf)
-        np.maximum.at(top, check.airway, check.required)
+        top = np.full(size, -np.inf)
+        np.maximum.at(top, getattr(check, column), check.required)
         better = top > required
         required = np.where(better, top, required)
         binding[better] = check.rule
