@@ -219,22 +219,22 @@ def _out_of_lane_numpy(volumes, p, live, F, legs, hand):
 
 def _grid_passes():
     """``index, pairs, near, closest`` on the compiled cell grid."""
-    from skydesign.simulate import _grid as g
+    from skydesign.simulate import _grid as grid
 
     def index(pts, cell_m):
-        return (pts,) + tuple(g.grid_build(pts, cell_m)) + (float(cell_m),)
+        return (pts,) + tuple(grid.grid_build(pts, cell_m)) + (float(cell_m),)
 
     def pairs(ix, r_m):
         pts, order, keys, _, _, nx, ny, cell = ix
-        return g.grid_pairs(pts, order, keys, nx, ny, cell, float(r_m))
+        return grid.grid_pairs(pts, order, keys, nx, ny, cell, float(r_m))
 
     def near(ix, q, r_m):
         pts, order, keys, x0, y0, nx, ny, cell = ix
-        return g.grid_cross(np.ascontiguousarray(q, dtype=float), pts, order, keys, x0, y0, nx, ny, cell, float(r_m))
+        return grid.grid_cross(np.ascontiguousarray(q, dtype=float), pts, order, keys, x0, y0, nx, ny, cell, float(r_m))
 
     def closest(pts, cell_m):
-        order, keys, _, _, nx, ny = g.grid_build(pts, cell_m)
-        d = float(g.grid_closest(pts, order, keys, nx, ny, float(cell_m)))
+        order, keys, _, _, nx, ny = grid.grid_build(pts, cell_m)
+        d = float(grid.grid_closest(pts, order, keys, nx, ny, float(cell_m)))
         return d if np.isfinite(d) else _closest_numpy(pts, cell_m)  # no pair within a cell: the tree
 
     return index, pairs, near, closest
@@ -250,23 +250,23 @@ def choose(n_uavs: int) -> Kernel:
     want = os.environ.get(KERNEL_ENV, "auto").strip().lower() or "auto"
     if want == "numpy" or (want == "auto" and n_uavs < AUTO_MIN_UAVS) or not numba_available():
         return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation)
-    from skydesign.simulate import _compiled as c
+    from skydesign.simulate import _compiled as compiled
     from skydesign.simulate.metrics import CONTAIN_TOL_M
 
     def outside(vol, p, live, airway, node2, node, airway2):
-        return c.outside_numba(p, live, airway, node2, node, airway2, vol.O, vol.t, vol.n, vol.b, vol.length_m,
+        return compiled.outside_numba(p, live, airway, node2, node, airway2, vol.O, vol.t, vol.n, vol.b, vol.length_m,
                                vol.half_width_m, float(vol.half_height_m), vol.centre, vol.r_IT, vol.half_h_IT,
                                CONTAIN_TOL_M)
 
     def out_of_lane(vol, p, live, F, legs, hand):
         own = [F[k] for k in ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")]
         table = [getattr(legs, k) for k in ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")]
-        return c.out_of_lane_numba(p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b,
+        return compiled.out_of_lane_numba(p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b,
                                    vol.length_m, vol.lane_lo_m, vol.lane_hi_m, float(vol.half_height_m), vol.centre,
                                    vol.r_IT, vol.half_h_IT, float(hand), CONTAIN_TOL_M)
 
     def opposite(p, live, F, I, J, r_a):
-        return float(c.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],
+        return float(compiled.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],
                                       F["opposed"], I, J, float(r_a)))
 
-    return Kernel("numba", c.substep_numba, c.stale_numba, outside, out_of_lane, opposite, *_grid_passes())
+    return Kernel("numba", compiled.substep_numba, compiled.stale_numba, outside, out_of_lane, opposite, *_grid_passes())
