@@ -1,6 +1,6 @@
 """The application layer: each result is built here once, for the command line and the Python API.
 
-A sizing result carries its analysis (`SizingResult.allows`); a simulation run carries the certificate
+A sizing result derives its analysis once (`SizingResult.allows`); a simulation run carries the certificate
 of the geometry it flew (`SimulationRun`). The outputs (`skydesign.export`, `skydesign.report`) only
 render them.
 """

@@ -362,16 +362,13 @@ def _x_cause(violation, net, pairs) -> str:
 
 # --------------------------------------------------------------------------- the analysis
 def city_allows(result) -> CityAllows:
-    """What a `skydesign.sizing.SizingResult` says about its network (see the module docstring).
+    """What a `skydesign.sizing.SizingResult` says about its network (see the module docstring): the
+    analysis of its least design and certificate, with the widths of its capacity when one was computed.
 
-    `size` keeps this analysis as ``SizingResult.allows``; every output reads it from there.
+    ``SizingResult.allows`` keeps it, computed once; every output reads it from there.
     """
-    return sizing_allows(result.design, result.certificate, result.capacity, result.max_r_AW)
-
-
-def sizing_allows(design, certificate, capacity=None, max_r_AW=None) -> CityAllows:
-    """The analysis of a least design and its certificate, with the widths of ``capacity`` when one was computed."""
-    return _analyse(design, certificate.checks, certificate.violations, certificate.certified, capacity, max_r_AW)
+    cert = result.certificate
+    return _analyse(result.design, cert.checks, cert.violations, cert.certified, result.capacity, result.max_r_AW)
 
 
 def certificate_allows(cert, paper: bool = False) -> CityAllows:

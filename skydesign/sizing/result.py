@@ -5,18 +5,19 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from skydesign.certify import Certificate, certify
 from skydesign.design import Design
-from skydesign.errors import InputError
+from skydesign.errors import InputError, SolverFailure
 from skydesign.network import Network
 from skydesign.params import Params
 from skydesign.rules.catalogue import SPACING_RULES
 from skydesign.rules.codes import Method, Status
 from skydesign.sizing.closed_form import least_design
-from skydesign.sizing.diagnosis import CityAllows, sizing_allows
+from skydesign.sizing.diagnosis import CityAllows, city_allows
 from skydesign.sizing.widest import Capacity, capacity
 
 log = logging.getLogger("skydesign")
@@ -38,8 +39,6 @@ class SizingResult:
     certificate : the certification of ``design`` with the same method (``paper`` or ``exact``).
     binding_r_IS, binding_r_IT : per airway / node, the rule that sets the value.
     paper_r_IT : the paper method's radii (equal to ``design.r_IT`` for ``method="paper"``).
-    allows : what the city allows (`skydesign.sizing.diagnosis`): the violations by cause and, when a
-        capacity was computed, the widths the network hosts; the text, JSON, GeoJSON and HTML outputs read it.
     max_r_AW : capacity mode: the widest uniform carriageway the geometry hosts (None otherwise).
     max_r_AW_local : capacity mode: per airway, the widest carriageway its own conditions allow.
     capacity : the `Capacity` computed along the way (capacity mode, or the diagnosis of an
@@ -52,11 +51,17 @@ class SizingResult:
     binding_r_IS: np.ndarray
     binding_r_IT: np.ndarray
     paper_r_IT: np.ndarray
-    allows: CityAllows
     max_r_AW: float | None = None
     max_r_AW_local: np.ndarray | None = None
     notes: tuple = field(default=())
     capacity: "Capacity | None" = None
+
+    @cached_property
+    def allows(self) -> CityAllows:
+        """What the city allows (`skydesign.sizing.diagnosis`): the violations by cause and, when a
+        capacity was computed, the widths the network hosts. Derived from the result, once, when an
+        output (text, JSON, GeoJSON, HTML) first asks."""
+        return city_allows(self)
 
     @property
     def feasible(self) -> bool:
@@ -138,7 +143,6 @@ def size(
         binding_r_IS=bind_is,
         binding_r_IT=bind_it,
         paper_r_IT=paper_r_IT,
-        allows=sizing_allows(design, cert, cap, max_r),
         max_r_AW=max_r,
         max_r_AW_local=local,
         notes=tuple(notes),
@@ -161,7 +165,6 @@ def _widest(network: Network, params: Params, progress, notes: list) -> tuple:
 def _convex(network: Network, params: Params, design: Design, bind_it, engine: str, progress, notes: list) -> tuple:
     """(design, binding r_IT rules) from the convex program; the closed form's when it is infeasible, or
     with engine ``auto`` when the solver fails (said in ``notes``)."""
-    from skydesign.errors import SolverFailure
     from skydesign.sizing.convex import solve
 
     if progress:
