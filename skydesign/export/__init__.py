@@ -24,7 +24,7 @@ from skydesign.export.json import (
     outcomes_json,
     violation_dicts,
 )
-from skydesign.export.outcome import EXIT_CODES, Outcome, failed_count, worst_exit_code
+from skydesign.export.outcome import EXIT_CODES, Outcome, worst_exit_code
 from skydesign.export.text import (
     certificate_text,
     header_lines,
@@ -44,7 +44,6 @@ __all__ = [
     "base_json",
     "certificate_json",
     "certificate_text",
-    "failed_count",
     "github_annotations",
     "graphml_lines",
     "header_lines",

@@ -37,9 +37,3 @@ class Outcome:
 def worst_exit_code(outcomes) -> int:
     """The exit code of several files: the worst of theirs (0 < 1 < 2 < 3)."""
     return max((o.exit_code for o in outcomes), default=0)
-
-
-def failed_count(cert: Certificate) -> int:
-    """Failed checks that decide, counting those a bounded violation list leaves out."""
-    total = getattr(cert, "violations_total", None)
-    return len(cert.violations) if total is None else int(total)

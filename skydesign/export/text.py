@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from skydesign.certify import Certificate
-from skydesign.export.outcome import EXIT_CODES, Outcome, failed_count
+from skydesign.export.outcome import EXIT_CODES, Outcome
 from skydesign.prepare.places import places
 from skydesign.rules.check import MAX_PER_ELEMENT, MAX_PER_RULE
 from skydesign.terminal import shown, shown_lines
@@ -81,7 +81,7 @@ def outcome_line(outcome: Outcome) -> str:
         return f"{outcome.path}: ERROR: {outcome.problems[0]}{more}"
     verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
     clearance = "" if cert.method == "paper" else f", exact clearance {_clearance(cert)}"
-    return f"{outcome.path}: {verdict} ({cert.n_checks} checks, {failed_count(cert)} failed{clearance}, method {cert.method})"
+    return f"{outcome.path}: {verdict} ({cert.n_checks} checks, {cert.n_failed} failed{clearance}, method {cert.method})"
 
 
 def outcomes_text(outcomes, limit: int = 5) -> str:
@@ -124,11 +124,11 @@ def outcomes_markdown(outcomes, limit: int = 5) -> str:
         paper = {None: "—", True: "hold", False: f"fail ({cert.paper_n_failed})"}[cert.paper_certified]
         lines += ["| verdict | method | checks | failed | least exact clearance | r_a | paper's conditions |",
                   "|---|---|---|---|---|---|---|",
-                  f"| {cert.status.replace('_', ' ')} | {cert.method} | {cert.n_checks} | {failed_count(cert)} | {clearance} "
+                  f"| {cert.status.replace('_', ' ')} | {cert.method} | {cert.n_checks} | {cert.n_failed} | {clearance} "
                   f"| {cert.design.params.r_a:g} m | {paper} |", ""]
         if cert.violations:
             shown = cert.violations[:limit]
-            lines += [f"Worst violations ({len(shown)} of {failed_count(cert)}):", "",
+            lines += [f"Worst violations ({len(shown)} of {cert.n_failed}):", "",
                       "| rule | where | required (m) | actual (m) | fix |", "|---|---|---|---|---|"]
             lines += [f"| {_md(v.rule)} | {_md(v.label)} | {_md_metres(v.required)} | {_md_metres(v.actual)} | {_md(v.fix)} |"
                       for v in shown] + [""]
