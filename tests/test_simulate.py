@@ -278,7 +278,7 @@ def test_a_uav_that_gives_way_does_not_press_on():
     """A ring UAV yielding to a leaving UAV straight ahead must not keep pushing into it (pinned at the
     outer wall, it would block that UAV and lock the ring): its line term fades to zero at 2 r_s
     straight ahead; abeam, behind, beyond r_a, or when it has the right of way, it is untouched."""
-    from skydesign.simulate.swarm import give_way
+    from skydesign.simulate.yielding import give_way
 
     t = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     ring, A = np.zeros(2, dtype=bool), np.zeros((2, 3))
@@ -618,10 +618,10 @@ def test_high_priority_share_draws_two_classes_and_keeps_the_traffic(star):
 
 def test_paper_rotary_flies_the_ring_without_right_of_way(star, monkeypatch):
     """``rotary-paper`` flies the same ring as ``rotary`` but never asks the local right of way."""
-    from skydesign.simulate import swarm
+    from skydesign.simulate import yielding
 
     calls = []
-    monkeypatch.setattr(swarm, "right_of_way", lambda F, p: calls.append(1) or np.zeros(len(p), dtype=np.int64))
+    monkeypatch.setattr(yielding, "right_of_way", lambda F, p: calls.append(1) or np.zeros(len(p), dtype=np.int64))
     routes = (("1", "0", "3"),)
     sim = simulate(star, SwarmSettings(uavs=1, routes=routes, hub="rotary-paper"))
     assert sim.metrics["status"] == "pass" and np.any(sim.series["modes"] == ROTARY) and not calls

@@ -104,3 +104,44 @@ def test_compiled_checks_match_numpy_on_perturbed_flights(small_city, monkeypatc
     for hub in ("rotary", "direct"):
         simulate(small_city, SwarmSettings(uavs=30, seed=1, duration_s=20, hub=hub))
     assert seen["states"] > 100 and seen["off_lane"] > 1000
+
+
+def _crowd(rng, n: int, m: int):
+    """A crowd of ``n`` UAVs within a few r_a of each other (some on rings, some leaving, some not live,
+    mixed priorities) and ``m`` random pairs of them."""
+    p = rng.normal(size=(n, 3)) * [4.0, 4.0, 1.0]
+    v = rng.normal(size=(n, 3)) * 3.0
+    A = rng.normal(size=(n, 3)) * 5.0
+    t = rng.normal(size=(n, 3))
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    kind = rng.integers(0, 2, n).astype(np.int8)
+    cw = rng.integers(-1, 6, n)
+    s_lo = rng.normal(size=n) * 3.0
+    live = rng.random(n) > 0.1
+    p[~live] = np.nan
+    vm = rng.uniform(6.0, 10.0, n)
+    pairs = rng.integers(0, n, (m, 2))
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return p, v, A, t, cw, s_lo, kind, live, vm, pairs, rng.integers(0, 2, n), rng.uniform(1.0, 3.0, n)
+
+
+@pytest.mark.parametrize("paper_rotary, hand", [(False, 1.0), (False, -1.0), (True, 1.0)])
+def test_compiled_yielding_and_pair_gains_match_numpy_bit_for_bit(paper_rotary, hand):
+    """The right of way, the give-way factor on the line term and the pair gains: the compiled pass
+    gives the numpy reference's numbers exactly, on crowds where many pairs give way."""
+    pytest.importorskip("numba")
+    grid, tree = choose(10_000), choose(1)
+    rng = np.random.default_rng(7)
+    gave_way = 0
+    for _ in range(5):
+        p, v, A, t, cw, s_lo, kind, live, vm, pairs, pr, ak = _crowd(rng, 400, 3000)
+        I, J = pairs[:, 0], pairs[:, 1]
+        args = (p, v, A, t, cw, s_lo, kind, live, vm, I, J, 4.0, 1.0, 3.0, hand, paper_rotary)
+        local_a, vl_a = tree.yielding(*args)
+        local_b, vl_b = grid.yielding(*args)
+        assert np.array_equal(local_a, local_b) and np.array_equal(vl_a, vl_b)
+        gave_way += int(np.sum(vl_a < vm))
+        wa = tree.weights(I, J, J[::-1].copy(), I[::-1].copy(), pr, local_a, ak)
+        wb = grid.weights(I, J, J[::-1].copy(), I[::-1].copy(), pr, local_a, ak)
+        assert all(np.array_equal(a, b) for a, b in zip(wa, wb, strict=True))
+    assert gave_way == 0 if paper_rotary else gave_way > 100  # no right of way, nobody gives way

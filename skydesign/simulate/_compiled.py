@@ -499,3 +499,82 @@ def opposite_numba(p, live, A, t, cw, s_lo, s_hi, cw_in, cw_out, opposed, I, J, 
         if not both_out and dist < best:
             best = dist
     return best
+
+
+@njit(cache=True)
+def yielding_numba(p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary):
+    """`yielding.yielding_numpy`, one pass over the UAVs and one over the pairs."""
+    n = p.shape[0]
+    xi = np.empty((n, 3))
+    local = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for k in range(3):
+            xi[i, k] = p[i, k] + v[i, k] / lrate
+        if paper_rotary:
+            continue
+        if kind[i] == 1:
+            local[i] = 1
+        else:
+            sp = (p[i, 0] - A[i, 0]) * t[i, 0] + (p[i, 1] - A[i, 1]) * t[i, 1] + (p[i, 2] - A[i, 2]) * t[i, 2]
+            if cw[i] >= 0 and sp < s_lo[i]:
+                local[i] = 2
+    g = np.ones(n)
+    d1 = 2.0 * r_s
+    for m in range(I.shape[0]):
+        i = I[m]
+        j = J[m]
+        if local[i] == local[j] or not (live[i] and live[j]):
+            continue
+        c0 = xi[j, 0] - xi[i, 0]
+        c1 = xi[j, 1] - xi[i, 1]
+        c2 = xi[j, 2] - xi[i, 2]
+        x = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not x < r_a:
+            continue
+        tau = _clip((x - d1) / (r_a - d1), 0.0, 1.0)
+        sigma = (2.0 * tau - 3.0) * tau * tau + 1.0
+        xs = max(x, _FLOOR)
+        w = i if local[i] < local[j] else j  # the one that gives way
+        if kind[w] == 1:  # the ring tangent at xi
+            h0 = xi[w, 0] - A[w, 0]
+            h1 = xi[w, 1] - A[w, 1]
+            r = max(math.sqrt(h0 * h0 + h1 * h1), _FLOOR)
+            t0 = -hand * h1 / r
+            t1 = hand * h0 / r
+            t2 = 0.0
+        else:
+            t0 = t[w, 0]
+            t1 = t[w, 1]
+            t2 = t[w, 2]
+        along = c0 * t0 + c1 * t1 + c2 * t2
+        ahead = max(along / xs, 0.0) if w == i else max(-along / xs, 0.0)
+        g[w] = min(g[w], 1.0 - sigma * ahead)
+    vl = np.empty(n)
+    for i in range(n):
+        vl[i] = vm[i] * g[i]
+    return local, vl
+
+
+@njit(cache=True)
+def pair_weights_numba(IX, JX, IP, JP, pr, local, ak):
+    """`step.pair_weights`' gains ``(wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)``, one pass per list."""
+    m = IX.shape[0]
+    wf_i = np.empty(m)
+    wf_j = np.empty(m)
+    wn_i = np.empty(m)
+    wn_j = np.empty(m)
+    for q in range(m):
+        i = IX[q]
+        j = JX[q]
+        full_i = 1.0 if pr[i] <= pr[j] and local[i] <= local[j] else 0.0
+        full_j = 1.0 if pr[j] <= pr[i] and local[j] <= local[i] else 0.0
+        wf_i[q] = ak[i] * full_i
+        wf_j[q] = ak[j] * full_j
+        wn_i[q] = ak[i] * (1.0 - full_i)
+        wn_j[q] = ak[j] * (1.0 - full_j)
+    wq_i = np.empty(IP.shape[0])
+    wq_j = np.empty(IP.shape[0])
+    for q in range(IP.shape[0]):
+        wq_i[q] = ak[IP[q]]
+        wq_j[q] = ak[JP[q]]
+    return wf_i, wf_j, wn_i, wn_j, wq_i, wq_j

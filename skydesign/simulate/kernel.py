@@ -19,7 +19,7 @@ Arguments of both, in order: ``p, v`` (n, 3) positions and velocities (updated i
 ``live`` (n,) bool; the leg fields of each UAV ``kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi,
 cyl_R, C, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi`` (``T`` and ``Nn`` are
 rewritten in place on rotary legs); ``vm, vl, ck`` (n,) maximum speed, speed of the line term (``vm`` times the give-way factor of
-`swarm.give_way`) and curb gain; the avoidance
+`yielding.give_way`) and curb gain; the avoidance
 pairs ``IX, JX`` on filtered positions with their gains ``wf_i, wf_j`` (full band) and ``wn_i,
 wn_j`` (inner band up to ``r_near``); the separation pairs ``IP, JP`` on true positions with the
 gains ``wq_i, wq_j`` of the lag barrier (`control.lag_barrier`, band up to ``r_lag``);
@@ -42,6 +42,7 @@ from scipy.spatial import cKDTree
 from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, dot3, lag_barrier, sat
 from skydesign.simulate.legs import RING
 from skydesign.simulate.metrics import opposite_separation
+from skydesign.simulate.yielding import weights_numpy, yielding_numpy
 
 #: Environment variable choosing the sub-step: ``auto`` (default), ``numba`` or ``numpy``.
 KERNEL_ENV = "SKYDESIGN_SIM_KERNEL"
@@ -189,7 +190,8 @@ class Kernel:
 
     Besides the sub-step: ``stale`` (the Verlet-list check), ``outside``, ``out_of_lane`` and
     ``opposite`` (the containment and lane checks of `skydesign.simulate.metrics.Volumes` and
-    `skydesign.simulate.metrics.opposite_separation`), and the
+    `skydesign.simulate.metrics.opposite_separation`), ``yielding`` and ``weights`` (the right of way,
+    give-way factor and pair gains of `skydesign.simulate.yielding`), and the
     neighbour search: ``index(pts, cell_m)`` indexes points, ``pairs(index, r_m)`` gives every pair of
     them within ``r_m`` (rows into ``pts``, any order), ``near(index, q, r_m)`` every ``(i, j)`` with
     ``|q_i - pts_j| <= r_m``, ``closest(pts, cell_m)`` the least distance between two points. The
@@ -203,6 +205,8 @@ class Kernel:
     outside: object  # (volumes, p, live, airway, node2, node, airway2) -> bool array
     out_of_lane: object  # (volumes, p, live, F, legs, hand) -> (bool array, depth)
     opposite: object  # (p, live, F, I, J, r_a) -> least distance
+    yielding: object  # (p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary) -> (local, vl)
+    weights: object  # (IX, JX, IP, JP, pr, local, ak) -> (wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)
     index: object = _index_numpy
     pairs: object = _pairs_numpy
     near: object = _near_numpy
@@ -249,7 +253,8 @@ def choose(n_uavs: int) -> Kernel:
     """
     want = os.environ.get(KERNEL_ENV, "auto").strip().lower() or "auto"
     if want == "numpy" or (want == "auto" and n_uavs < AUTO_MIN_UAVS) or not numba_available():
-        return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation)
+        return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation,
+                      yielding_numpy, weights_numpy)
     from skydesign.simulate import _compiled as compiled
     from skydesign.simulate.metrics import CONTAIN_TOL_M
 
@@ -269,4 +274,5 @@ def choose(n_uavs: int) -> Kernel:
         return float(compiled.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],
                                       F["opposed"], I, J, float(r_a)))
 
-    return Kernel("numba", compiled.substep_numba, compiled.stale_numba, outside, out_of_lane, opposite, *_grid_passes())
+    return Kernel("numba", compiled.substep_numba, compiled.stale_numba, outside, out_of_lane, opposite,
+                  compiled.yielding_numba, compiled.pair_weights_numba, *_grid_passes())

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from skydesign.simulate.kernel import canonical_pairs
 from skydesign.simulate.state import LEG_FIELDS, Fleet, Plan
 

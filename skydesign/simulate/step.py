@@ -17,7 +17,7 @@ from skydesign.simulate.neighbours import Slots, build_lists
 from skydesign.simulate.state import ARRIVED_UAV, LEG_FIELDS, Fleet, Plan, Tally
 
 
-def pair_weights(slots: Slots, local: np.ndarray) -> tuple:
+def pair_weights(slots: Slots, local: np.ndarray, kernel) -> tuple:
     """The listed pairs and their gains: ``(IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)``.
 
     On ``PX`` (filtered positions) a UAV yields in the whole avoidance band (``wf``) unless it has
@@ -26,12 +26,7 @@ def pair_weights(slots: Slots, local: np.ndarray) -> tuple:
     barrier applies. On ``PP`` (true positions) the lag barrier is mutual (``wq``).
     """
     IX, JX = slots.PX[:, 0], slots.PX[:, 1]
-    pr, ak = slots.pr, slots.ak
-    full_i = (pr[IX] <= pr[JX]) & (local[IX] <= local[JX])
-    full_j = (pr[JX] <= pr[IX]) & (local[JX] <= local[IX])
-    aki, akj = ak[IX], ak[JX]
-    wq_i, wq_j = ak[slots.PP[:, 0]], ak[slots.PP[:, 1]]
-    return (IX, JX, aki * full_i, akj * full_j, aki * ~full_i, akj * ~full_j, wq_i, wq_j)
+    return (IX, JX) + tuple(kernel.weights(IX, JX, slots.PP[:, 0], slots.PP[:, 1], slots.pr, local, slots.ak))
 
 
 def switch_legs(plan: Plan, fleet: Fleet, slots: Slots, rows: np.ndarray, now_s: float) -> None:
@@ -76,13 +71,13 @@ def fly_period(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally, t: float, l
     within ``r_a``, and among such pairs in different carriageways (``inf`` if none).
     """
     step_min = step_cross = math.inf
-    W = pair_weights(slots, local)
+    W = pair_weights(slots, local, plan.kernel)
     fin = np.zeros(len(slots.idx), dtype=bool)
     n_sub, every = plan.n_sub, plan.check_every
     for sub in range(n_sub):
         if sub and sub % every == 0 and slots.stale(plan, min(every, n_sub - sub) * plan.dts):
             build_lists(slots, plan)  # same slots; the weights follow the new pairs
-            W = pair_weights(slots, local)
+            W = pair_weights(slots, local, plan.kernel)
         hit = np.zeros(len(slots.PP), dtype=bool)
         m, mc = _substep(plan, slots, vl, W, fin, hit)
         step_min = min(step_min, m)

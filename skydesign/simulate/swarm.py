@@ -3,7 +3,7 @@
 One control period ``dt`` is: last period's departures join the UAVs in flight and the neighbour
 lists are refreshed (`skydesign.simulate.neighbours`), departures (at most one per airport, when
 its departure point is clear: `skydesign.simulate.departures`), the local right of way and the
-give-way factor (`right_of_way`, `give_way`), then ``n_sub`` sub-steps of the zero-order-hold
+give-way factor (`skydesign.simulate.yielding`), then ``n_sub`` sub-steps of the zero-order-hold
 update, each evaluating every term on all UAVs and pairs at once, measuring separations on ``p``
 and switching legs, and the containment checks at the end of the period (`skydesign.simulate.step`).
 """
@@ -18,10 +18,9 @@ import numpy as np
 
 from skydesign.design import Design
 from skydesign.errors import InputError
-from skydesign.simulate.control import NORM_FLOOR_M, bump
 from skydesign.simulate.departures import depart
 from skydesign.simulate.kernel import choose
-from skydesign.simulate.legs import RING, LegBuilder
+from skydesign.simulate.legs import LegBuilder
 from skydesign.simulate.metrics import METRIC_KEYS, SimulationResult, Volumes, clean
 from skydesign.simulate.neighbours import Slots, refresh
 from skydesign.simulate.record import Recorder
@@ -43,67 +42,6 @@ LAG_BAND_SHARE = 0.25
 #: The lists are rebuilt before the fastest UAV can have flown this long from its reference
 #: position (skin = 2 v_max SKIN_TIME_S): at 10 m/s a 5 m skin, rebuilt every ~4 periods of 0.05 s.
 SKIN_TIME_S = 0.25
-
-
-def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
-    """Local right of way at rotary islands (higher goes first).
-
-    A UAV leaving the ring (on its next airway, still inside the cylinder) goes before the ring,
-    and the ring goes before UAVs approaching it: entering traffic yields to circulating traffic,
-    which yields to leaving traffic. Without this order, UAVs entering, circulating and leaving a
-    busy ring push against each other in a cycle and the ring locks (measured: a 4-arm hub at 200
-    UAVs). Like a UAV's own priority, right of way does not switch avoidance off: the UAV that
-    has it keeps a shorter barrier (outer edge halfway through the band), so separation is mutual
-    near ``2 r_s``.
-    """
-    sp = np.einsum("ij,ij->i", p - F["A"], F["t"])
-    leaving = (F["cw"] >= 0) & (sp < F["s_lo"])
-    local = np.where(F["kind"] == RING, 1, np.where(leaving, 2, 0))
-    return local
-
-
-def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, local: np.ndarray, I: np.ndarray,
-             J: np.ndarray, live: np.ndarray, r_s: float, r_a: float, hand: float = 1.0) -> np.ndarray:
-    """The factor (n,) on each UAV's line term: a UAV that gives way does not press on.
-
-    A UAV that yields under the local right of way (`right_of_way`) to a UAV *ahead* of it (along its
-    own direction of travel ``t``) within the avoidance band fades its line term by
-    ``1 - sigma(x; 2 r_s, r_a) max(0, cos)`` (``x = |xi_i - xi_j|``, ``cos`` the angle between ``t``
-    and the direction to the other UAV: zero at ``2 r_s`` straight ahead, one at ``r_a`` or abeam;
-    continuous), the smallest over such pairs; the avoidance and curb terms are unchanged. Without it, a ring UAV
-    that yields to a leaving UAV but whose own exit lies across the leaving lane kept pushing along
-    the ring into it; pinned between that UAV and the outer wall (which it cannot yield through),
-    it stopped the leaving UAV behind it, and that one the ring: the rotary lock
-    (measured on hub6x3 at 1,200-2,400 UAVs: the head of the stopped leaving queue 2.3 m behind
-    two ring UAVs at 1.5 m from the wall). Fading, the yielding UAV is pushed back by the barrier
-    and opens the way. The order (entering < ring < leaving) has no cycle, so neither does this.
-    ``hand``: +1 rings turn counter-clockwise, -1 clockwise.
-    """
-    g = np.ones(len(xi))
-    differ = local[I] != local[J]  # only a pair with a right of way between them can give way
-    if not np.any(differ):
-        return g
-    I, J = I[differ], J[differ]
-    if np.any(ring):  # the ring tangent at xi (the legs' t of a ring is set by the sub-step)
-        rr = xi[ring, :2] - A[ring, :2]
-        r = np.maximum(np.sqrt(rr[:, 0] * rr[:, 0] + rr[:, 1] * rr[:, 1]), NORM_FLOOR_M)
-        t = t.copy()
-        t[ring] = np.column_stack([-hand * rr[:, 1] / r, hand * rr[:, 0] / r, np.zeros(len(r))])
-    lv = live[I] & live[J]
-    d = np.take(xi, J, axis=0) - np.take(xi, I, axis=0)
-    x = np.sqrt(np.einsum("ij,ij->i", d, d))
-    band = lv & (x < r_a)
-    if not np.any(band):
-        return g
-    sigma = bump(x, 2.0 * r_s, r_a)[0]
-    xs = np.maximum(x, NORM_FLOOR_M)
-    ahead_i = np.maximum(np.einsum("ij,ij->i", d, np.take(t, I, axis=0)) / xs, 0.0)  # cos, J ahead of I
-    ahead_j = np.maximum(-np.einsum("ij,ij->i", d, np.take(t, J, axis=0)) / xs, 0.0)
-    i_gives = band & (local[I] < local[J])
-    j_gives = band & (local[J] < local[I])
-    np.minimum.at(g, I[i_gives], 1.0 - (sigma * ahead_i)[i_gives])
-    np.minimum.at(g, J[j_gives], 1.0 - (sigma * ahead_j)[j_gives])
-    return g
 
 
 def route_lengths(xyz: np.ndarray, routes) -> np.ndarray:
@@ -170,13 +108,11 @@ def _duration(design: Design, settings: SwarmSettings, traffic: Traffic, plan: P
 
 
 def _yielding(plan: Plan, slots: Slots) -> tuple[np.ndarray, np.ndarray]:
-    """The local right of way of each slot and the speed of its line term (`right_of_way`, `give_way`)."""
+    """The local right of way of each slot and the speed of its line term (`skydesign.simulate.yielding`)."""
     F = slots.F
-    local = np.zeros(len(slots.idx), dtype=np.int64) if plan.paper_rotary else right_of_way(F, slots.p)
-    xi = slots.p + slots.v / plan.lrate
-    factor = give_way(xi, F["t"], F["kind"] == RING, F["A"], local, slots.PX[:, 0], slots.PX[:, 1], slots.live,
-                      plan.r_s, plan.r_a, plan.hand)
-    return local, slots.vm * factor
+    return plan.kernel.yielding(slots.p, slots.v, F["A"], F["t"], F["cw"], F["s_lo"], F["kind"], slots.live, slots.vm,
+                                slots.PX[:, 0], slots.PX[:, 1], plan.lrate, plan.r_s, plan.r_a, plan.hand,
+                                plan.paper_rotary)
 
 
 def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.random.Generator | None = None,
