@@ -129,7 +129,7 @@ def _per_fork(listed: np.ndarray, check: Check, design: Design, volumes) -> np.n
     return np.asarray(keep, dtype=np.int64)
 
 
-def _place(check: Check, i: int, volumes=None) -> dict:
+def instance_place(check: Check, i: int, volumes=None) -> dict:
     """The `Violation` fields ``nodes``, ``airways`` (the instance's indices that are set) or, for
     rule X, ``volumes``."""
     if check.rule == RuleCode.X:
@@ -157,7 +157,7 @@ def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
                 quantity=check.quantity,
                 message=what,
                 fix=fix,
-                **_place(check, i, volumes),
+                **instance_place(check, i, volumes),
             ))
     out.sort(key=lambda v: (-v.shortfall, v.rule, v.label))
     return out

@@ -177,6 +177,93 @@ def test_the_schema_check_rejects_a_broken_log(nets):
     assert len(sarif_errors(log)) == 2
 
 
+# --------------------------------------------------------------------------- street names
+@pytest.fixture
+def named_cross(tmp_path):
+    """The cross as streets: "Katu" runs west-east through the hub, "Tie" south-north; prepared
+    (short node ids) and certified with r_IT = 12 m, r_IS = 4 m, so P3 fails at the hub for all 6
+    pairs (see `BAD_R_IT`): the 3 worst listed, 3 counted. Returns (folder, the hub's id)."""
+    names = {"a": "Katu", "c": "Katu", "b": "Tie", "d": "Tie"}
+    write_graphml(tmp_path / "streets.graphml", CROSS, CROSS_EDGES, edge_attrs={e: {"name": names[e[1]]} for e in CROSS_EDGES})
+    code, _, err = cli("prepare", "streets.graphml", "-o", "cross.graphml", "-q", cwd=tmp_path)
+    assert code == 0, err
+    import networkx as nx
+
+    G = nx.read_graphml(tmp_path / "cross.graphml")
+    hub = next(n for n in G if G.degree[n] == 4)
+    assert hub != "h" and sorted(d["name"] for *_, d in G.edges(data=True)) == ["Katu", "Katu", "Tie", "Tie"]
+    return tmp_path, hub
+
+
+#: The places of a P3 violation at the hub, read off the drawing: the hub where Katu and Tie meet,
+#: and its two airways, each a street that runs from the hub to a dead end.
+HUB, KATU, TIE = "at Katu and Tie", "Katu at Tie", "Tie at Katu"
+
+
+def _hub_place_ok(place: str) -> bool:
+    """The place of a P3 violation at the hub: the hub first, then one or both streets."""
+    parts = place.split(" / ")
+    return parts[0] == HUB and set(parts[1:]) in ({KATU, TIE}, {KATU}, {TIE}) and len(parts) == len(set(parts))
+
+
+def certify_named(folder, fmt):
+    code, out, err = cli("certify", "cross.graphml", "--r-it", BAD_R_IT, "--r-is", 4, "--method", "paper", "--format", fmt,
+                         cwd=folder)
+    assert code == 1, err
+    return out
+
+
+def test_github_annotations_name_the_streets_beside_each_violation(named_cross):
+    folder, hub = named_cross
+    errors = [line for line in certify_named(folder, "github").splitlines() if line.startswith("::error")]
+    assert len(errors) == 3
+    for line in errors:
+        props, message = line[len("::error "):].split("::", 1)
+        assert props.startswith(f"file=cross.graphml,title=P3[hub {hub}%3A airways ")  # the label, as before
+        place, what = message.split(": ", 1)
+        assert _hub_place_ok(place) and what.startswith("airways ") and f"at hub {hub}" in what
+
+
+def test_junit_failures_name_the_streets_listed_or_counted(named_cross):
+    import xml.etree.ElementTree as ET
+
+    folder, hub = named_cross
+    cases = ET.fromstring(certify_named(folder, "junit")).findall("testsuite/testcase")
+    failed = [(c.get("name"), c.find("failure")) for c in cases if c.find("failure") is not None]
+    assert len(failed) == 6 and all(name.startswith(f"P3[hub {hub}: airways ") for name, _ in failed)
+    counted = 0
+    for _, failure in failed:
+        place, what = failure.get("message").split(": ", 1)
+        assert _hub_place_ok(place) and failure.text.startswith(place + ": required ")
+        counted += "counted, not listed" in what
+    assert counted == 3
+    # the two pairs of one street (180°) name it once, the four of two streets (90°) both
+    assert sorted(len(f.get("message").split(": ", 1)[0].split(" / ")) for _, f in failed) == [2, 2, 3, 3, 3, 3]
+
+
+def test_sarif_names_the_streets_and_stays_valid(named_cross):
+    folder, hub = named_cross
+    log = json.loads(certify_named(folder, "sarif"))
+    assert sarif_errors(log) == []
+    results = log["runs"][0]["results"]
+    assert len(results) == 3
+    for r in results:
+        label, place = r["properties"]["label"], r["properties"]["place"]
+        assert label.startswith(f"P3[hub {hub}: ") and _hub_place_ok(place)
+        assert r["message"]["text"].startswith(f"{label} ({place}): airways ")
+        assert r["locations"][0]["logicalLocations"][0]["name"] == hub  # the ids stay
+
+
+def test_markdown_summary_names_the_streets_beside_the_label(named_cross):
+    folder, hub = named_cross
+    rows = [line for line in certify_named(folder, "markdown").splitlines() if line.startswith("| P3 |")]
+    assert len(rows) == 3
+    for row in rows:
+        where = row.split(" | ")[1]
+        label, place = where.split(" (", 1)
+        assert label.startswith(f"P3[hub {hub}: ") and _hub_place_ok(place.removesuffix(")"))
+
+
 # --------------------------------------------------------------------------- the GitHub Action
 def action_env(tmp_path):
     """The venv's bin first on PATH (its skydesign is this checkout via PYTHONPATH): the install step is skipped."""

@@ -107,3 +107,28 @@ def test_a_network_not_made_by_prepare_gets_no_prepare_advice():
     result = size(build_network(two_crossroads()), Params())
     assert not result.feasible and prepare_advice(city_allows(result)) == ()
     assert "prepare:" not in "\n".join(summary_lines(city_allows(result)))
+
+
+def test_report_geojson_and_city_json_name_the_street_beside_the_violation():
+    """The C1 failure of the prepared two crossroads: "Katu between Etelä and Itä" (the block's street
+    between the first cross street at each end) beside it in the HTML tables, the GeoJSON and the
+    "what the city allows" JSON, with its ids kept."""
+    from skydesign.export.geojson import sizing_geojson_text
+    from skydesign.report import render_sizing_html
+
+    result = size(build_network(prepare(two_crossroads()).graph), Params())
+    c1 = next(v for v in result.violations if v.rule == "C1")
+    place = "Katu between Etelä and Itä"
+    html = render_sizing_html(result, now="2024-01-01T00:00:00Z")
+    table = html[html.index('id="violations-table"'):]
+    row = next(r for r in table[:table.index("</table>")].split("</tr>") if "<span class=\"rule\">C1</span>" in r)
+    ids = c1.label[c1.label.index("[") + 1:-1]
+    assert f'<td class="place">{ids}<span class="sub" data-name="street">{place}</span></td>' in row
+    causes = html[html.index('id="causes-table"'):]
+    causes = causes[:causes.index("</table>")]
+    assert f'{c1.label}<span class="sub">{place}: ' in causes  # the short block is the worst of its cause
+    cause = next(c for c in size_json(result)["city_allows"]["causes"] if c["worst"]["label"] == c1.label)
+    assert cause["worst"]["place"] == place
+    features = json.loads(sizing_geojson_text(result, crs="input"))["features"]
+    found = [f["properties"] for f in features if f["properties"]["feature"] == "violation" and f["properties"]["label"] == c1.label]
+    assert [p["place"] for p in found] == [place]

@@ -23,6 +23,7 @@ from skydesign.export.json import (
     node_rows,
     outcomes_json,
     violation_dicts,
+    violation_places,
 )
 from skydesign.export.outcome import EXIT_CODES, Outcome, worst_exit_code
 from skydesign.export.text import (
@@ -58,6 +59,7 @@ __all__ = [
     "outcomes_sarif",
     "outcomes_text",
     "violation_dicts",
+    "violation_places",
     "violations_text",
     "worst_exit_code",
 ]

@@ -12,9 +12,10 @@ from urllib.parse import quote
 from xml.sax.saxutils import escape, quoteattr, unescape
 
 from skydesign import __version__
-from skydesign.certify import Certificate
+from skydesign.certify import Certificate, instance_place
 from skydesign.export.outcome import worst_exit_code
 from skydesign.io import json_number
+from skydesign.prepare.places import places
 from skydesign.rules.catalogue import RULE_DESCRIPTIONS, RULE_TITLES, check_label
 from skydesign.rules.check import reported
 from skydesign.rules.names import volume_where
@@ -27,26 +28,31 @@ JUNIT_CASES_PER_RULE = 2000
 
 
 def junit_xml(cert: Certificate) -> str:
-    """JUnit XML: testcases with unique names, failures with required vs actual (bounded per rule)."""
+    """JUnit XML: testcases with unique names (the labels), failures with their place in street names
+    where the network has them (`skydesign.prepare.places`) and required vs actual (bounded per rule)."""
     return "\n".join(['<?xml version="1.0" encoding="utf-8"?>', "<testsuites>", *_junit_suite(cert), "</testsuites>"]) + "\n"
 
 
 def _junit_suite(cert: Certificate) -> list[str]:
     """The lines of one ``<testsuite>`` element: a testcase per check instance, or for a rule with more
-    than `JUNIT_CASES_PER_RULE` instances its listed failures and two counting testcases."""
+    than `JUNIT_CASES_PER_RULE` instances its listed failures and two counting testcases. A failure's
+    message and text begin with its place in street names (``Mannerheimintie between Kaivokatu and
+    Postikatu: ...``) where the network has them."""
     net = cert.design.network
+    where = places(net)
     vol = None
     failures = {v.label: v for v in cert.violations}
     cases = []
     n_failures = 0
 
-    def case(rule, label, v=None, text=None):
+    def case(rule, label, v=None, text=None, place=""):
         body = ""
+        at = _at(where.of(v) if v is not None else place)
         if v is not None:
-            body = (f"<failure message={quoteattr(shown(v.message))} type={quoteattr(v.rule)}>"
-                    f"{escape(shown(f'required {v.required} m, actual {v.actual} m. fix: {v.fix}'))}</failure>")
+            body = (f"<failure message={quoteattr(shown(at + v.message))} type={quoteattr(v.rule)}>"
+                    f"{escape(shown(f'{at}required {v.required} m, actual {v.actual} m. fix: {v.fix}'))}</failure>")
         elif text is not None:
-            body = f"<failure message={quoteattr(text)} type={quoteattr(rule)}>{escape(text)}</failure>"
+            body = f"<failure message={quoteattr(shown(at + text))} type={quoteattr(rule)}>{escape(shown(at + text))}</failure>"
         cases.append(f'    <testcase classname={quoteattr("skydesign." + rule)} name={quoteattr(shown(label))}>{body}</testcase>')
 
     for check in cert.checks:
@@ -60,10 +66,11 @@ def _junit_suite(cert: Certificate) -> list[str]:
                 label = check_label(check, i, net, vol)
                 v = failures.get(label)
                 n_failures += not passed[i]
-                text = None if passed[i] or v is not None else (
+                counted = not passed[i] and v is None
+                text = None if not counted else (
                     f"required {check.required[i]:.6g} m, actual {check.actual[i]:.6g} m "
                     f"(counted, not listed: the worst of each rule and place are)")
-                case(check.rule, label, v, text)
+                case(check.rule, label, v, text, where.at(**instance_place(check, i, vol)) if counted else "")
             continue
         listed = reported(check)
         for i in listed:
@@ -82,19 +89,27 @@ def _junit_suite(cert: Certificate) -> list[str]:
 
 
 def github_annotations(cert: Certificate) -> str:
-    """GitHub Actions ``::error`` lines, worst first, then a ``::notice`` with the verdict.
+    """GitHub Actions ``::error`` lines, worst first, then a ``::notice`` with the verdict. The title
+    is the violation's label; the message begins with its place in street names where the network has
+    them (`skydesign.prepare.places`).
 
     Escaped as GitHub's toolkit escapes (`skydesign.terminal.github_property`, `github_data`), so
     no id or file name can end a property, start another command or hide the ones after it.
     """
     path = github_property(cert.design.network.source)
+    where = places(cert.design.network) if cert.violations else None
     lines = [
-        f"::error file={path},title={github_property(v.label)}::{github_data(v.message + '. fix: ' + v.fix)}"
+        f"::error file={path},title={github_property(v.label)}::{github_data(_at(where.of(v)) + v.message + '. fix: ' + v.fix)}"
         for v in cert.violations
     ]
     more = f" ({cert.violations_truncated} not annotated: the worst are)" if cert.violations_truncated else ""
     lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {cert.n_failed} failed{more}")
     return "\n".join(lines) + "\n"
+
+
+def _at(place: str) -> str:
+    """``"<place>: "`` before a message, or nothing for a network without street names."""
+    return f"{place}: " if place else ""
 
 
 def outcomes_junit(outcomes) -> str:
@@ -152,7 +167,7 @@ def graphml_lines(text: str) -> dict:
     return out
 
 
-def _places(v, net) -> list[tuple[str, tuple]]:
+def _elements(v, net) -> list[tuple[str, tuple]]:
     """The nodes and airways a violation names, in ids: ``("node", (id,))``, ``("airway", (u, v))``."""
     out = [("node", (net.node_ids[x],)) for x in v.nodes] + [("airway", tuple(net.airway_ids(e))) for e in v.airways]
     for ref in v.volumes:
@@ -183,14 +198,17 @@ def _artifact_uri(path: str) -> dict:
 
 
 def _sarif_result(v, net, rule_index: dict, artifact: dict, index: int, lines: dict, decides: bool) -> dict:
-    places = _places(v, net)
-    logical = [{"name": "-".join(ids), "kind": "element", "fullyQualifiedName": f"{kind} {'-'.join(ids)}"} for kind, ids in places]
+    """One SARIF result: the message ``label (street place): what failed. Fix: ...``, the element's line,
+    its ids as logical locations, and in ``properties`` the label, numbers, fix and ``place``."""
+    elements = _elements(v, net)
+    logical = [{"name": "-".join(ids), "kind": "element", "fullyQualifiedName": f"{kind} {'-'.join(ids)}"} for kind, ids in elements]
     physical: dict = {"artifactLocation": {**artifact, "index": index}}
-    line = next((lines[(("node",) if kind == "node" else ("edge",)) + ids] for kind, ids in places
+    line = next((lines[(("node",) if kind == "node" else ("edge",)) + ids] for kind, ids in elements
                  if (("node",) if kind == "node" else ("edge",)) + ids in lines), None)
     # GitHub code scanning places a result by its line: the element's, else the graph's, else the first
     physical["region"] = {"startLine": line if line is not None else lines.get(("graph",), 1)}
-    text = f"{v.label}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
+    place = places(net).of(v)
+    text = f"{v.label}{f' ({place})' if place else ''}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
     if not decides:
         text = "the paper's condition fails (sufficient, not necessary; the exact check decides): " + text
     location = {"physicalLocation": physical}
@@ -204,7 +222,7 @@ def _sarif_result(v, net, rule_index: dict, artifact: dict, index: int, lines: d
         "locations": [location],
         "partialFingerprints": {"skydesignLabel/v1": f"{artifact['uri']}:{v.label}"},
         "properties": {"label": v.label, "quantity": v.quantity, "required_m": json_number(v.required),
-                       "actual_m": json_number(v.actual), "fix": v.fix},
+                       "actual_m": json_number(v.actual), "fix": v.fix, "place": place},
     }
 
 

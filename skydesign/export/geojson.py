@@ -13,7 +13,7 @@ One FeatureCollection; every feature has a ``feature`` property naming its layer
   cause of its failures (`skydesign.sizing.diagnosis`);
 - ``violation``: where a check fails: a point at the node (P3, P4, T, V, C4), the centre line of
   the airway (C1, P1), or the shortest line between the two places (P2, C2, C3, X); rule, label,
-  required, actual, message, fix, cause.
+  place (in street names, where the network has them), required, actual, message, fix, cause.
 
 Airway features carry the street ids of a prepared network (``source_edges``, ``osmid``,
 ``name``, ``chain``, ``highway``) and intersections their ``source_nodes``/``osmid``.
@@ -48,6 +48,7 @@ from pyproj import CRS
 from skydesign import __version__
 from skydesign.certify import airway_requirements, node_requirements
 from skydesign.errors import InputError
+from skydesign.export.json import violation_places
 from skydesign.io import gc_paused
 from skydesign.network import KIND_NAMES
 
@@ -475,7 +476,7 @@ def _add_centre_lines(layers: _Layers, design, lines, binding_r_IS, fails_airway
     }, edge_attrs)
 
 
-def _add_violations(layers: _Layers, all_v: list, n_deciding: int, causes: list, places) -> None:
+def _add_violations(layers: _Layers, all_v: list, n_deciding: int, causes: list, places, streets: list) -> None:
     from skydesign.sizing.diagnosis import CAUSE_TITLES
 
     def num(x):
@@ -484,7 +485,7 @@ def _add_violations(layers: _Layers, all_v: list, n_deciding: int, causes: list,
     required = np.array([num(v.required) for v in all_v])
     actual = np.array([num(v.actual) for v in all_v])
     layers.add("violation", places, {
-        "rule": _strs(v.rule for v in all_v), "label": _strs(v.label for v in all_v),
+        "rule": _strs(v.rule for v in all_v), "label": _strs(v.label for v in all_v), "place": _strs(p or None for p in streets),
         "quantity": _strs(v.quantity for v in all_v), "required": _nums(required), "actual": _nums(actual),
         "short_by": _nums(required - actual), "message": _strs(v.message for v in all_v), "fix": _strs(v.fix for v in all_v),
         "decides": _bools(np.arange(len(all_v)) < n_deciding), "cause": _strs(causes),
@@ -552,7 +553,7 @@ def _features(design, certificate=None, binding_r_IT=None, binding_r_IS=None, al
         cw_by_airway = [dict(zip(level.tolist(), polys)) for polys in cw]
         conn_by_airway = dict(zip(vert.tolist(), conn))
         places = _violation_places(all_v, lines, shapely.points(xy), inter, cw_by_airway, conn_by_airway)
-        _add_violations(layers, all_v, len(violations), causes, places)
+        _add_violations(layers, all_v, len(violations), causes, places, violation_places(all_v, net))
 
     geometry = np.concatenate([g for g, _, _ in layers.layers])
     geometry = to_output(net, geometry, target)

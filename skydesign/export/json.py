@@ -117,10 +117,16 @@ def certificate_json(cert: Certificate) -> dict:
 
 def violation_dicts(violations, network) -> list[dict]:
     """The JSON form of violations: `Violation.to_dict` and ``place``, the street names (or '')."""
+    return [{**v.to_dict(network), "place": p} for v, p in zip(violations, violation_places(violations, network))]
+
+
+def violation_places(violations, network) -> list[str]:
+    """Each violation's place in street names, "Mannerheimintie between Kaivokatu and Postikatu"
+    (`skydesign.prepare.places`; '' where the network has no names)."""
     if not violations:
         return []
     where = places(network)
-    return [{**v.to_dict(network), "place": where.of(v)} for v in violations]
+    return [where.of(v) for v in violations]
 
 
 def _counts_by_rule(checks) -> dict:

@@ -28,9 +28,14 @@ class Places:
     node: tuple
 
     def of(self, violation) -> str:
-        """The place of a `skydesign.certify.Violation`: its nodes, airways and volumes' owners."""
-        out = [self.node[v] for v in violation.nodes] + [self.airway[e] for e in violation.airways]
-        out += [self.node[x.node] if x.airway < 0 else self.airway[x.airway] for x in violation.volumes]
+        """The place of a `skydesign.rules.check.Violation`: its nodes, airways and volumes' owners."""
+        return self.at(violation.nodes, violation.airways, violation.volumes)
+
+    def at(self, nodes=(), airways=(), volumes=()) -> str:
+        """The place of node and airway indices and `skydesign.rules.check.VolumeRef` volumes (their
+        owners), each street description once, joined by ``" / "``."""
+        out = [self.node[v] for v in nodes] + [self.airway[e] for e in airways]
+        out += [self.node[x.node] if x.airway < 0 else self.airway[x.airway] for x in volumes]
         return " / ".join(dict.fromkeys(p for p in out if p))
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from markupsafe import Markup
 
 from skydesign.certify import airway_requirements, node_requirements
-from skydesign.export import airway_rows, node_rows
+from skydesign.export import airway_rows, node_rows, violation_places
 from skydesign.io import json_number, write_text_atomic
 from skydesign.rules.catalogue import RULE_TITLES, painted_elements
 from skydesign.report import mapdata, svg
@@ -70,13 +70,15 @@ def _place(label: str) -> str:
 
 
 def _violation_rows(violations, design) -> list[dict]:
+    """The rows of a violations table: ``place`` the ids of the label, ``street`` its place in street names."""
     out = []
-    for v in violations[:MAX_TABLE_ROWS]:
+    shown = violations[:MAX_TABLE_ROWS]
+    for v, street in zip(shown, violation_places(shown, design.network)):
         nodes, airways = painted_elements(v)
         focus = mapdata.focus_of(nodes, airways, design)
         short = None if v.required is None or v.actual is None else v.required - v.actual
         out.append({
-            "rule": v.rule, "label": v.label, "place": _place(v.label), "required": v.required,
+            "rule": v.rule, "label": v.label, "place": _place(v.label), "street": street, "required": v.required,
             "actual": v.actual, "short": short, "quantity": v.quantity, "message": v.message, "fix": v.fix,
             "focus": focus, "el_nodes": nodes, "el_airways": airways,
         })
@@ -415,7 +417,7 @@ def allows_context(result) -> dict:
             "rules": ", ".join(f"{r} {n}" for r, n in g.rules.items()), "violations": g.n_violations,
             "airways": len(g.airways), "streets": len({a.streets[e] for e in g.airways}), "junctions": len(g.nodes),
             "names": ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else ""),
-            "sharpest": sharpest, "worst_label": g.worst_label, "worst_message": g.worst_message,
+            "sharpest": sharpest, "worst_label": g.worst_label, "worst_place": g.worst_place, "worst_message": g.worst_message,
             "focus": mapdata.focus_of(nodes, airways, d), "el_nodes": nodes, "el_airways": airways,
         })
     widths = None

@@ -121,6 +121,8 @@ class CauseGroup:
     acute_nodes: np.ndarray
     worst_label: str
     worst_message: str
+    #: the worst violation's place in street names (`skydesign.prepare.places`; '' without names)
+    worst_place: str = ""
 
     @property
     def title(self) -> str:
@@ -188,7 +190,7 @@ class CityAllows:
                 "streets": len({self.streets[e] for e in g.airways}),
                 "street_names": names,
                 "acute_junctions": [{"id": net.node_ids[int(v)], "min_angle_deg": json_number(angles[v], 3)} for v in g.acute_nodes],
-                "worst": {"label": g.worst_label, "message": g.worst_message},
+                "worst": {"label": g.worst_label, "message": g.worst_message, "place": g.worst_place},
                 "prepare_advice": [a.to_dict() for a in advice if a.cause == g.cause],
             })
         return out
@@ -379,6 +381,22 @@ def certificate_allows(cert, paper: bool = False) -> CityAllows:
     return _analyse(cert.design, cert.checks, cert.violations, cert.certified)
 
 
+def _cause_groups(acc: dict, net) -> list[CauseGroup]:
+    """A `CauseGroup` per cause with violations, in `CAUSES` order, from what `_analyse` gathered."""
+    where = _network_places(net)
+    return [CauseGroup(
+        cause=c,
+        rules=dict(sorted(g["rules"].items())),
+        n_violations=g["n"],
+        airways=np.array(sorted(g["airways"]), dtype=np.int64),
+        nodes=np.array(sorted(g["nodes"]), dtype=np.int64),
+        acute_nodes=np.array(sorted(g["acute"]), dtype=np.int64),
+        worst_label=g["worst"].label,
+        worst_message=g["worst"].message,
+        worst_place=where.of(g["worst"]),
+    ) for c, g in ((c, acc[c]) for c in CAUSES) if g["n"]]
+
+
 def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW=None) -> CityAllows:
     net = design.network
     # per-violation lookups, built only when there is something to explain
@@ -432,21 +450,7 @@ def _analyse(design, checks, violations, feasible: bool, capacity=None, max_r_AW
         for x in marked:
             if not node_cause[x] or rank[cause] < rank[node_cause[x]]:
                 node_cause[x] = cause
-    groups = []
-    for c in CAUSES:
-        g = acc[c]
-        if not g["n"]:
-            continue
-        groups.append(CauseGroup(
-            cause=c,
-            rules=dict(sorted(g["rules"].items())),
-            n_violations=g["n"],
-            airways=np.array(sorted(g["airways"]), dtype=np.int64),
-            nodes=np.array(sorted(g["nodes"]), dtype=np.int64),
-            acute_nodes=np.array(sorted(g["acute"]), dtype=np.int64),
-            worst_label=g["worst"].label,
-            worst_message=g["worst"].message,
-        ))
+    groups = _cause_groups(acc, net) if violations else []
     widths = None
     if capacity is not None:
         widths = widths_of(capacity, design.params.r_AW, design.params.margin, max_r_AW)
@@ -679,17 +683,15 @@ def summary_lines(allows: CityAllows, indent: str = "  ") -> list[str]:
     """The "what the city allows" block of the text summary (with `prepare_advice` where it applies)."""
     lines = [f"{indent}what the city allows: {widths_sentence(allows)}"]
     advice = prepare_advice(allows)
-    places = _places(allows)
     for g in allows.groups:
         lines.append(f"{indent}  {group_sentence(allows, g)}")
-        worst = next(v for v in allows.violations if v.label == g.worst_label)
-        place = places.of(worst)
-        lines.append(f"{indent}    worst: {g.worst_label}" + (f" ({place})" if place else ""))
+        lines.append(f"{indent}    worst: {g.worst_label}" + (f" ({g.worst_place})" if g.worst_place else ""))
         lines += [f"{indent}    prepare: {a.sentence()}" for a in advice if a.cause == g.cause]
     return lines
 
 
-def _places(allows: CityAllows):
+def _network_places(network):
+    """`skydesign.prepare.places.places` (imported here: it reads airway attributes through this module)."""
     from skydesign.prepare.places import places
 
-    return places(allows.design.network)
+    return places(network)

@@ -423,9 +423,9 @@
     var table = row.closest("table"), heads = table.tHead ? table.tHead.rows[0].cells : [];
     var title = panel.querySelector("h3"), list = panel.querySelector("dl");
     var place = row.querySelector("td.place");
-    function parts(cell) {  // a cell's own text and the note under it (span.sub)
+    function parts(cell) {  // a cell's own text, the note under it (span.sub) and what the note is (data-name)
       var sub = cell.querySelector(".sub"), all = cell.textContent;
-      return sub ? [all.replace(sub.textContent, "").trim(), sub.textContent.trim()] : [all.trim(), ""];
+      return sub ? [all.replace(sub.textContent, "").trim(), sub.textContent.trim(), sub.getAttribute("data-name")] : [all.trim(), ""];
     }
     function item(name, text) {
       var dt = document.createElement("dt"), dd = document.createElement("dd");
@@ -435,7 +435,7 @@
     var head = parts(place || row.cells[0]);
     title.textContent = head[0];
     list.textContent = "";
-    if (head[1]) item("what failed", head[1]);
+    if (head[1]) item(head[2] || "what failed", head[1]);
     Array.prototype.forEach.call(row.cells, function (cell, i) {
       var name = heads[i] ? heads[i].textContent.replace(/[▲▼]/g, "").trim() : "";
       var text = parts(cell);
