@@ -3,6 +3,7 @@
     python benchmarks/bench_core.py [--sizes 1000 10000 100000] [--convex-max 10000]
     python benchmarks/bench_core.py --pathological [--sizes 1000 10000 100000] [--hubs 1000 10000]
                                     [--coincident 3000] [--memory-cap-mb 8000] [--timeout 600]
+                                    [--only design ...]
 
 For each city (a jittered square grid of blocks, deterministic) it writes a GraphML file and prints
 the time of each stage, the ratio of each to networkx's own parse of the same file, and the wall
@@ -11,11 +12,15 @@ only imports networkx and parses the file).
 
 ``--pathological`` runs every command (size, certify --method paper / exact / both on the sized file,
 size --maximize-width, size --method exact, size and certify with --json and --geojson, and with the
-HTML report) as a separate process, with its address space capped
+HTML report; on the hubs also design, the hub read as a street graph) as a separate process, with its
+address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
 of each, and the fitted exponent of the CPU time over the sizes of each family given more than once.
+``--only`` keeps the commands whose label starts with one of the words given (``--sizes`` and
+``--coincident`` with no value leave those families out), e.g. the design on the hubs alone:
+``--pathological --sizes --coincident --hubs 1000 3000 10000 --only design``.
 """
 
 from __future__ import annotations
@@ -185,7 +190,11 @@ def pathological(args) -> None:
                                               str(Path(tmp) / "c.geojson")]),
                 ("certify (HTML report)", ["certify", str(sized), "--report", str(Path(tmp) / "c.html")]),
             ]
+            if name.startswith("hub"):  # the hub as a street graph: design a network over it
+                commands.append(("design", ["design", str(path), "--no-report", "-o", str(Path(tmp) / "d.graphml")]))
             for label, cmd in commands:
+                if args.only and not any(label.startswith(word) for word in args.only):
+                    continue
                 if cmd[0] == "size":
                     cmd += ["--no-simulate"] + ([] if "--report" in cmd else ["--no-report"])
                 cpu = child_cpu_s()
@@ -214,13 +223,14 @@ def main() -> None:
     from skydesign.sizing import capacity, convex, least_design, size
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[1000, 10000, 100000])
     ap.add_argument("--convex-max", type=int, default=10000, help="largest city for the convex program")
     ap.add_argument("--pathological", action="store_true", help="every command on the generated worst cases")
     ap.add_argument("--hubs", type=int, nargs="*", default=[1000, 10000], help="hub degrees (--pathological)")
     ap.add_argument("--coincident", type=int, nargs="*", default=[3000], help="coincident airways (--pathological)")
     ap.add_argument("--memory-cap-mb", type=float, default=8000.0, help="address-space cap of each process (--pathological)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds before a process is stopped (--pathological)")
+    ap.add_argument("--only", nargs="*", default=[], help="run only the commands whose label starts with one of these (--pathological)")
     args = ap.parse_args()
     if args.pathological:
         pathological(args)

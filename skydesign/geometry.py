@@ -280,6 +280,44 @@ def star_bundles(stars: Stars, close: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return head[run], end[run]
 
 
+def azimuth_window_pairs(group: np.ndarray, azimuth: np.ndarray, window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (p, q), p < q, of items of one ``group`` (directions from one point) whose azimuths (rad,
+    in [-π, π]) are at most ``window[p]`` or ``window[q]`` apart round the circle.
+
+    The items are sorted by (group, azimuth) and each finds the ones within its own window on either
+    side by binary search (wrapping past ±π): O(k log k) and O(1) per pair found, never every pair of a
+    group unless the windows reach π.
+    """
+    k = len(group)
+    if k == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e
+    _, g = np.unique(group, return_inverse=True)
+    order = np.lexsort((azimuth, g))
+    g, az = g[order], azimuth[order] + np.pi
+    win = np.minimum(np.asarray(window, dtype=float)[order], np.pi)
+    count = np.bincount(g)
+    first = (np.cumsum(count) - count)[g]
+    d = count[g]
+    at = np.arange(k)
+    pos = at - first
+    base = g * _KEY_STRIDE
+    key = base + az
+    ahead = np.minimum(np.searchsorted(key, key + win, side="right") - at - 1, d - 1 - pos)
+    ahead += np.clip(np.searchsorted(key, base + az + win - 2 * np.pi, side="right") - first, 0, pos)
+    behind = np.minimum(at - np.searchsorted(key, key - win, side="left"), pos)
+    behind += np.clip(first + d - np.searchsorted(key, base + az - win + 2 * np.pi, side="left"), 0, d - 1 - pos)
+    out_p, out_q = [], []
+    for step, n in ((1, np.minimum(ahead, d - 1)), (-1, np.minimum(behind, d - 1))):
+        p = np.repeat(at, n)
+        offset = 1 + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+        out_p.append(p)
+        out_q.append(first[p] + (pos[p] + step * offset) % d[p])
+    p, q = order[np.concatenate(out_p)], order[np.concatenate(out_q)]
+    pairs = np.unique(np.stack([np.minimum(p, q), np.maximum(p, q)], axis=1), axis=0)
+    return pairs[:, 0], pairs[:, 1]
+
+
 def member_position(stars: Stars, network, star: np.ndarray, node: np.ndarray) -> np.ndarray:
     """Position of the airway from the hub of ``star`` to ``node`` among the star's members (-1: none)."""
     e = stars.member

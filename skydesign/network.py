@@ -130,33 +130,6 @@ class Network:
         return HalfEdges(node=node[order], airway=airway[order], far=far[order], unit=unit[order], start=start)
 
     @cached_property
-    def node_pairs(self) -> "NodePairs":
-        """Every pair of airways meeting at a node, with the angle between them.
-
-        ``sin_half`` is sin(θ_jk / 2) = ‖u_j − u_k‖ / 2 for the unit vectors from the node to the far
-        ends (exact for unit vectors and well conditioned at θ → 0 and θ → π).
-        """
-        he = self.half_edges
-        deg = np.diff(he.start)
-        nodes, a_idx, b_idx = [], [], []
-        for d in np.unique(deg[deg >= 2]):
-            at = np.flatnonzero(deg == d)
-            ia, ib = np.triu_indices(d, k=1)
-            base = he.start[at][:, None]
-            nodes.append(np.repeat(at, len(ia)))
-            a_idx.append((base + ia).ravel())
-            b_idx.append((base + ib).ravel())
-        if nodes:
-            node = np.concatenate(nodes)
-            a = np.concatenate(a_idx)
-            b = np.concatenate(b_idx)
-        else:
-            node = a = b = np.zeros(0, dtype=np.int64)
-        sin_half = np.linalg.norm(he.unit[a] - he.unit[b], axis=1) / 2.0
-        theta = 2.0 * np.arcsin(np.clip(sin_half, 0.0, 1.0))
-        return NodePairs(node=node, j=he.airway[a], k=he.airway[b], sin_half=sin_half, theta=theta)
-
-    @cached_property
     def bounds(self) -> tuple:
         """(xmin, ymin, xmax, ymax) of the nodes, metres."""
         if not self.n_nodes:
@@ -192,17 +165,6 @@ class HalfEdges:
     far: np.ndarray
     unit: np.ndarray
     start: np.ndarray
-
-
-@dataclass(frozen=True)
-class NodePairs:
-    """Pairs of airways ``j, k`` meeting at ``node``, with the angle ``theta`` (rad) between them."""
-
-    node: np.ndarray
-    j: np.ndarray
-    k: np.ndarray
-    sin_half: np.ndarray
-    theta: np.ndarray
 
 
 # --------------------------------------------------------------------------- building a Network

@@ -36,6 +36,7 @@ from skydesign.prepare import (
     snap_points_to_airways,
     write_prepared,
 )
+from skydesign.rules.paper import angle_pairs
 from skydesign.sizing import size
 
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -148,8 +149,8 @@ def test_lonlat_bend_lengths_are_geodesic_distances_and_the_bend_is_square():
     assert lengths[frozenset((A, bend))] + lengths[frozenset((bend, B))] == pytest.approx(222.44, abs=0.05)
     net = build_network(prepared.graph)
     i = net.index[bend]
-    pair = np.flatnonzero(net.node_pairs.node == i)
-    assert math.degrees(net.node_pairs.theta[pair[0]]) == pytest.approx(90.0, abs=0.05)
+    pair = np.flatnonzero(angle_pairs(net).node == i)
+    assert math.degrees(angle_pairs(net).theta[pair[0]]) == pytest.approx(90.0, abs=0.05)
 
 
 def test_bluesky_digraph_text_lonlat_and_geometry_stored_backwards():
@@ -351,10 +352,10 @@ def test_coincident_bends_of_two_streets_become_one_node_not_a_zero_degree_fork(
     assert (prepared.summary.points_merged, prepared.summary.output_nodes, prepared.summary.output_airways) == (1, 5, 4)
     net = build_network(G)
     fork_deg = math.degrees(math.atan2(99.8, 150) + math.atan2(100.2, 150))
-    assert np.degrees(net.node_pairs.theta).min() == pytest.approx(fork_deg, abs=1e-9)  # 67.4 degrees
+    assert np.degrees(angle_pairs(net).theta).min() == pytest.approx(fork_deg, abs=1e-9)  # 67.4 degrees
     # without merging, the two first airways leave J 0.46 degrees apart
     raw = build_network(prepare(fixture("fork"), consolidate_tolerance_m=0.1).graph)
-    assert np.degrees(raw.node_pairs.theta).min() == pytest.approx(math.degrees(math.atan2(0.4, 50)), abs=1e-9)
+    assert np.degrees(angle_pairs(raw).theta).min() == pytest.approx(math.degrees(math.atan2(0.4, 50)), abs=1e-9)
 
 
 def test_a_bend_never_makes_an_airway_too_short_for_two_intersections():

@@ -18,11 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skydesign.certify import exact_checks, paper_checks
+from skydesign.certify import PAPER_CHECKS, exact_checks, paper_checks
+from skydesign.geometry import STAR_SLACK_RAD, airway_pairs_near, azimuth_window_pairs, grown_box_pairs, node_airway_pairs_near
 from skydesign.network import Network, from_arrays
 from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
-from skydesign.rules.paper import p3_required
+from skydesign.rules.added import c2_intersections, c3_intersection_airway
+from skydesign.rules.paper import p2_airways, p3_pairs, p3_required
 from skydesign.sizing import least_design
 
 RULE_CAUSE = {
@@ -195,132 +197,253 @@ def _run_polyline(cands, run, nodes):
 
 
 # --------------------------------------------------------------------------- element -> chains
-def binding_pairs(design) -> list:
-    """Per node, the airways whose requirement binds its radius: P3's largest pair, or its one airway."""
+def binding_airways(design) -> np.ndarray:
+    """(n, 2) per node, the airways whose requirement binds its radius: P3's largest pair, or its one
+    airway (-1: none). The pairs are `skydesign.rules.paper.p3_pairs`, which hold every node's largest
+    P3 requirement without listing every pair at a dense hub."""
     net = design.network
-    out = [[] for _ in range(net.n_nodes)]
-    for e, (u, v) in enumerate(net.edges.tolist()):
-        if net.degree[u] == 1:
-            out[u] = [e]
-        if net.degree[v] == 1:
-            out[v] = [e]
-    pairs = net.node_pairs
-    if len(pairs.node):
-        req = p3_required(design.params.r_a, design.w[pairs.j], design.w[pairs.k], design.D[pairs.j], design.D[pairs.k], pairs.sin_half)
-        order = np.lexsort((-req, pairs.node))
-        first = np.r_[True, pairs.node[order][1:] != pairs.node[order][:-1]]
-        for i in order[first]:
-            out[int(pairs.node[i])] = [int(pairs.j[i]), int(pairs.k[i])]
+    out = np.full((net.n_nodes, 2), -1, dtype=np.int64)
+    lone = net.degree[net.edges] == 1
+    for end in (0, 1):
+        out[net.edges[lone[:, end], end], 0] = np.flatnonzero(lone[:, end])
+    node, j, k, sin_half = p3_pairs(net, design.params.r_a, design.w, design.D)
+    if len(node):
+        req = p3_required(design.params.r_a, design.w[j], design.w[k], design.D[j], design.D[k], sin_half)
+        order = np.lexsort((-req, node))
+        first = order[np.r_[True, node[order][1:] != node[order][:-1]]]
+        out[node[first]] = np.stack([j[first], k[first]], axis=1)
     return out
 
 
-def failures(design, exact: bool = False) -> list:
-    """(rule, airways, nodes) of every failed check of the paper's method (and rule X with ``exact``)."""
-    net = design.network
-    out = []
+@dataclass(frozen=True)
+class Failures:
+    """The failed checks of a design, one row each, in the order of the checks.
+
+    Attributes
+    ----------
+    rule : (k,) the rule of each failure.
+    airways : (k, 2) the airways it is about (-1: none).
+    nodes : (k, 2) the nodes it is about (-1: none); for C1 the two ends of its airway.
+    """
+
+    rule: np.ndarray
+    airways: np.ndarray
+    nodes: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rule)
+
+
+def failures(design, exact: bool = False) -> Failures:
+    """Every failed check of the paper's method (and rule X with ``exact``)."""
     checks = paper_checks(design)
     vol = None
     if exact:
         ex, cl = exact_checks(design)
         checks = checks + tuple(ex)
         vol = cl.volumes
+    return failures_of(checks, design.network, vol)
+
+
+def failures_of(checks, net, volumes=None) -> Failures:
+    """The failed instances of ``checks`` on ``net`` as rows (`Failures`); ``volumes`` the prisms
+    rule X's indices refer to (each volume is its airway's, or else its node's)."""
+    rule, airways, nodes = [], [], []
     for ch in checks:
-        for i in np.flatnonzero(~ch.passed):
-            nodes, airways = [], []
-            if ch.rule == "X":
-                for k in (int(ch.node[i]), int(ch.node2[i])):
-                    e = int(vol.owner_airway[k])
-                    (airways.append(e) if e >= 0 else nodes.append(int(vol.owner_node[k])))
-            else:
-                airways = [int(x) for x in (ch.airway[i], ch.airway2[i]) if x >= 0]
-                nodes = [int(x) for x in (ch.node[i], ch.node2[i]) if x >= 0]
-                if ch.rule == "C1":
-                    nodes += [int(x) for x in net.edges[airways[0]]]
-            out.append((ch.rule, airways, nodes))
-    return out
+        i = np.flatnonzero(~ch.passed)
+        if ch.rule == "X":
+            vols = np.stack([ch.node[i], ch.node2[i]], axis=1)
+            e = volumes.owner_airway[vols]
+            v = np.where(e >= 0, -1, volumes.owner_node[vols])
+        else:
+            e = np.stack([ch.airway[i], ch.airway2[i]], axis=1)
+            v = net.edges[ch.airway[i]] if ch.rule == "C1" else np.stack([ch.node[i], ch.node2[i]], axis=1)
+        rule.append(np.full(len(i), ch.rule, dtype=object))
+        airways.append(e.reshape(-1, 2))
+        nodes.append(v.reshape(-1, 2))
+    if not rule:
+        return Failures(np.zeros(0, dtype=object), np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
+    return Failures(np.concatenate(rule), np.concatenate(airways).astype(np.int64), np.concatenate(nodes).astype(np.int64))
 
 
 # --------------------------------------------------------------------------- static conflicts
 def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
     """Bans (chain -> rule) and pairwise conflicts of the candidate chains (see the module docstring)."""
     net, a_chain, n_chain, n_cand = side_by_side(cands)
-    banned: dict = {}
-    conflicts: dict = {}
     if net.n_airways == 0:
-        return banned, []
+        return {}, []
     design, _, _ = least_design(net, params)
-    shared_node = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))  # copies of one intersection share it
-    ends_of = np.stack([shared_node[net.edges[:, 0]], shared_node[net.edges[:, 1]]], axis=1)
-    for rule, airways, nodes in failures(design):
-        if rule == "C1":
-            nodes = []
-        chains = {int(a_chain[e]) for e in airways} | {int(n_chain[v]) for v in nodes}
-        if len(chains) == 1:
-            banned.setdefault(chains.pop(), rule)
-            continue
-        if _meet_there(rule, airways, nodes, ends_of, shared_node):
-            continue
-        conflicts.setdefault(tuple(sorted(chains)), rule)
-    for pair in _acute_forks(cands, design, net, n_chain, params):
+    shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))  # copies of one intersection share it
+    apart = apart_pairs(design, shared)
+    fail = failures_of(tuple(f(design, apart[f]) if f in apart else f(design) for f in PAPER_CHECKS), net)
+    own_nodes = np.where((fail.rule != "C1")[:, None] & (fail.nodes >= 0), n_chain[np.maximum(fail.nodes, 0)], -1)
+    chains = _distinct(np.concatenate([np.where(fail.airways >= 0, a_chain[np.maximum(fail.airways, 0)], -1), own_nodes], axis=1))
+    distinct = (chains >= 0).sum(axis=1)
+    banned: dict = {}
+    single = np.flatnonzero(distinct == 1)
+    for row in single[_first_rows(chains[single, -1:])]:
+        banned[int(chains[row, -1])] = fail.rule[row]
+    conflicts: dict = {}
+    multi = np.flatnonzero(distinct >= 2)
+    for row in multi[_first_rows(chains[multi])]:
+        conflicts[tuple(int(c) for c in chains[row] if c >= 0)] = fail.rule[row]
+    for pair in _acute_forks(cands, design, net, n_chain, params, banned):
         conflicts.setdefault(pair, "P3")
     return banned, [Conflict(c, r) for c, r in conflicts.items() if not any(x in banned for x in c)]
 
 
-def _meet_there(rule, airways, nodes, ends_of, shared_node) -> bool:
-    """True where a failure of two chains is only their meeting at a shared intersection."""
-    if rule == "P2":
-        return bool(set(ends_of[airways[0]]) & set(ends_of[airways[1]]))
-    if rule == "C2":
-        return shared_node[nodes[0]] == shared_node[nodes[1]]
-    if rule == "C3":
-        return shared_node[nodes[0]] in set(ends_of[airways[0]])
-    return False
+def _distinct(rows: np.ndarray) -> np.ndarray:
+    """Each row's distinct non-negative values, sorted and right-aligned (-1 before them)."""
+    rows = np.sort(rows, axis=1)
+    rows[:, 1:][rows[:, 1:] == rows[:, :-1]] = -1
+    return np.sort(rows, axis=1)
 
 
-def _acute_forks(cands, design, net, n_chain, params) -> list:
-    """Chain pairs at a shared intersection whose fork's P3 cylinder leaves one first airway too short (C1)."""
-    first = {}  # (chain, end 0/1) -> (airway, unit vector, length, radius at the far end)
+def _first_rows(rows: np.ndarray) -> np.ndarray:
+    """Indices of the first occurrence of each distinct row, in the order of the rows."""
+    if not len(rows):
+        return np.zeros(0, dtype=np.int64)
+    _, first = np.unique(rows, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def apart_pairs(design, shared: np.ndarray) -> dict:
+    """The candidates of P2, C2 and C3 (check function -> pairs) on a side-by-side network that do not
+    meet at a shared intersection: nodes of one ``shared`` value are copies of one intersection.
+
+    The copies are one node of a view of the network (`_shared_view`), where the pair searches of the
+    rules run: airways that share it are never paired (at a dense one they form a star,
+    `skydesign.geometry.airway_pairs_near`), nor is it with its own airways or its other copies. The
+    nodes found on the view are mapped back to every copy (each searched at the largest copy's radius):
+    a superset of each check's failing pairs but for those of chains that only meet there, in the
+    order of the checks' own searches (sorted).
+    """
+    view, copies, start, of = _shared_view(design.network, shared)
+    r_a = design.params.r_a
+    grow = np.zeros(view.n_nodes)
+    np.maximum.at(grow, of, design.r_IT + r_a / 2.0)
+    v, e = node_airway_pairs_near(view, grow, design.reach + r_a / 2.0)
+    q, node = _expand(v, copies, start)
+    order = np.lexsort((e[q], node))
+    xy = view.xyz[:, :2]
+    u, w = grown_box_pairs(xy, xy, grow, xy, xy, None, same=True)
+    q2, a = _expand(u, copies, start)
+    r, b = _expand(w[q2], copies, start)
+    i, j = np.minimum(a[r], b), np.maximum(a[r], b)
+    by_pair = np.lexsort((j, i))
+    return {p2_airways: airway_pairs_near(view, design.D / 2.0 + r_a / 2.0),
+            c2_intersections: (i[by_pair], j[by_pair]),
+            c3_intersection_airway: (node[order], e[q][order])}
+
+
+def _shared_view(net: Network, shared: np.ndarray):
+    """The network with the nodes of one ``shared`` value merged into one (the same airways), and per
+    merged node its nodes: ``copies[start[k]:start[k + 1]]``; ``of`` the merged node of each node."""
+    _, of = np.unique(shared, return_inverse=True)
+    k = int(of.max()) + 1
+    xyz = np.zeros((k, 3))
+    xyz[of] = net.xyz
+    view = Network(node_ids=tuple(str(x) for x in range(k)), xyz=xyz, edges=of[net.edges], kind=np.zeros(k, dtype=np.int64),
+                   r_IT=np.full(k, np.nan), h_IT=np.full(k, np.nan), r_IS=np.full(net.n_airways, np.nan))
+    copies = np.argsort(of, kind="stable")
+    start = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(np.bincount(of, minlength=k), out=start[1:])
+    return view, copies, start, of
+
+
+def _expand(merged: np.ndarray, copies: np.ndarray, start: np.ndarray):
+    """(query, node): each query's merged node replaced by every node merged into it."""
+    q, pos = _ranges(start[merged], start[merged + 1] - start[merged])
+    return q, copies[pos]
+
+
+def _ranges(first: np.ndarray, count: np.ndarray):
+    """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query."""
+    q = np.repeat(np.arange(len(first)), count)
+    return q, np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+
+
+def _chain_ends(cands, design, net, n_chain):
+    """The first airway of every chain end, as arrays over the ends ordered by (chain, end 0/1):
+    chain, shared intersection, airway, unit vector from the intersection, length, radius at its far end."""
     base = np.r_[0, np.cumsum([len(vs) for vs in cands.vertices])]
-    for e, (u, v) in enumerate(net.edges.tolist()):
-        c = int(n_chain[u])
-        for end, node, far in ((0, u, v), (1, v, u)):
-            if node - base[c] == (0 if end == 0 else len(cands.vertices[c]) - 1):
-                d = net.xyz[far, :2] - net.xyz[node, :2]
-                L = float(np.hypot(*d))
-                first[(c, end)] = (e, d / L, L, float(design.r_IT[far]))
-    out = []
-    w = least_w(params)
-    at: dict = {}
-    for c in range(cands.n_chains):
-        for end in (0, 1):
-            at.setdefault(int(cands.ends[c, end]), []).append((c, end))
-    for v, items in at.items():
-        for i in range(len(items)):
-            for j in range(i + 1, len(items)):
-                (ci, ei), (cj, ej) = items[i], items[j]
-                if ci == cj:
-                    continue
-                a, b = first[(ci, ei)], first[(cj, ej)]
-                sin_half = np.linalg.norm(a[1] - b[1]) / 2.0
-                r = float(p3_required(params.r_a, design.w[a[0]], design.w[b[0]], design.D[a[0]], design.D[b[0]], max(sin_half, 1e-9)))
-                r = max(r, w)
-                if a[2] <= r + a[3] + params.r_a or b[2] <= r + b[3] + params.r_a:
-                    out.append(tuple(sorted((ci, cj))))
-    return out
+    lo, hi = net.edges.min(axis=1), net.edges.max(axis=1)  # a chain's vertices are consecutive nodes
+    c = n_chain[lo]
+    rows = []
+    for end, at_end, node, far in ((0, lo == base[c], lo, hi), (1, hi == base[c + 1] - 1, hi, lo)):
+        e = np.flatnonzero(at_end)
+        rows.append((2 * c[e] + end, c[e], cands.ends[c[e], end], e, node[e], far[e]))
+    gid, chain, where, e, node, far = (np.concatenate(x) for x in zip(*rows))
+    order = np.argsort(gid, kind="stable")
+    chain, where, e, node, far = chain[order], where[order], e[order], node[order], far[order]
+    d = net.xyz[far, :2] - net.xyz[node, :2]
+    length = np.hypot(d[:, 0], d[:, 1])
+    return chain, where, e, d / length[:, None], length, design.r_IT[far]
+
+
+def _acute_forks(cands, design, net, n_chain, params, banned) -> list:
+    """Chain pairs at a shared intersection whose fork's P3 cylinder leaves one first airway too short (C1).
+
+    The pair's cylinder is ``r = max(P3's requirement, w)`` (`least_w`); it leaves the first airway of
+    length ``L`` too short when ``L <= r + r_far + r_a``. P3's requirement falls as the angle opens, so
+    each end is paired only with the ends within the angle at which the largest requirement there could
+    still reach its ``L - r_far - r_a`` (`azimuth_window_pairs`): not every pair at a dense intersection.
+    Ends of banned chains are left out (their conflicts are dropped).
+    """
+    chain, where, e, unit, length, r_far = _chain_ends(cands, design, net, n_chain)
+    keep = ~np.isin(chain, np.fromiter(banned, dtype=np.int64, count=len(banned)))
+    chain, where, e, unit, length, r_far = chain[keep], where[keep], e[keep], unit[keep], length[keep], r_far[keep]
+    gid = np.flatnonzero(keep)
+    if len(chain) < 2:
+        return []
+    r_a, w0 = params.r_a, least_w(params)
+    w, D = design.w[e], design.D[e]
+    _, at = np.unique(where, return_inverse=True)
+    w_max, D_max = np.zeros(at.max() + 1), np.zeros(at.max() + 1)
+    np.maximum.at(w_max, at, w)
+    np.maximum.at(D_max, at, D)
+    window = fork_window(length - r_far - r_a, np.maximum(w0, w_max[at]), r_a + (D + D_max[at]) / 2.0)
+    a, b = azimuth_window_pairs(where, np.arctan2(unit[:, 1], unit[:, 0]), window)
+    a, b = a[chain[a] != chain[b]], b[chain[a] != chain[b]]
+    sin_half = np.linalg.norm(unit[a] - unit[b], axis=1) / 2.0
+    r = np.maximum(p3_required(r_a, w[a], w[b], D[a], D[b], np.maximum(sin_half, 1e-9)), w0)
+    hit = (length[a] <= r + r_far[a] + r_a) | (length[b] <= r + r_far[b] + r_a)
+    a, b = a[hit], b[hit]
+    first = np.full(at.max() + 1, len(gid))
+    np.minimum.at(first, at, gid)  # the intersections in the order their first end appears
+    order = np.lexsort((gid[b], gid[a], first[at[a]]))
+    return [tuple(sorted((int(chain[x]), int(chain[y])))) for x, y in zip(a[order], b[order])]
+
+
+def fork_window(slack_m: np.ndarray, w_max: np.ndarray, A_max: np.ndarray) -> np.ndarray:
+    """The widest angle (rad) at which a fork's P3 radius ``max(w, sqrt(w_jk² + (A_jk / (2 sin(θ/2)))²))``
+    can still reach ``slack_m``, given ``w, w_jk <= w_max`` and ``A_jk <= A_max`` (π: at every angle).
+
+    ``sin(θ/2) <= A_max / (2 sqrt(slack² - w_max²))``, widened against rounding (the slack by 1e-9
+    relative, the angle by `STAR_SLACK_RAD`).
+    """
+    slack = slack_m - 1e-9 * (np.abs(slack_m) + 1.0)
+    room = np.sqrt(np.maximum(slack * slack - w_max * w_max, 0.0))
+    with np.errstate(divide="ignore"):
+        s = np.where((slack > w_max) & (room > 0), A_max / (2.0 * room), np.inf) * (1.0 + 1e-9)
+    return np.where(s < 1.0, 2.0 * np.arcsin(np.minimum(s, 1.0)) + STAR_SLACK_RAD, np.pi)
 
 
 # --------------------------------------------------------------------------- learned conflicts
 def learned_conflicts(built: Built, design, exact: bool = False) -> list:
-    """The failures of a built network's least design as conflicts of the chains they involve."""
-    binding = binding_pairs(design)
-    out = []
-    for rule, airways, nodes in failures(design, exact):
-        chains = set()
-        for e in airways:
-            chains.update(built.airway_chains[e])
-        for v in nodes:
-            for e in binding[v]:
-                chains.update(built.airway_chains[e])
-        if chains:
-            out.append(Conflict(tuple(sorted(chains)), rule))
-    return out
+    """The failures of a built network's least design as conflicts of the chains they involve, one
+    per failure, in the order of the checks."""
+    fail = failures(design, exact)
+    binding = binding_airways(design)
+    via_nodes = np.where((fail.nodes >= 0)[:, :, None], binding[np.maximum(fail.nodes, 0)], -1).reshape(-1, 4)
+    airways = np.concatenate([fail.airways, via_nodes], axis=1)
+    row, col = np.nonzero(airways >= 0)
+    e = airways[row, col]
+    count = np.fromiter((len(c) for c in built.airway_chains), dtype=np.int64, count=len(built.airway_chains))
+    flat = np.fromiter((x for c in built.airway_chains for x in c), dtype=np.int64, count=int(count.sum()))
+    q, pos = _ranges((np.cumsum(count) - count)[e], count[e])
+    if not len(q):
+        return []
+    row, chain = np.unique(np.stack([row[q], flat[pos]], axis=1), axis=0).T
+    cut = np.flatnonzero(np.diff(row)) + 1
+    return [Conflict(tuple(int(x) for x in cs), fail.rule[r[0]]) for r, cs in zip(np.split(row, cut), np.split(chain, cut))]

@@ -67,6 +67,51 @@ class Problem:
         c = self.cover.tocsr()
         return [c.indices[c.indptr[i]:c.indptr[i + 1]] for i in range(self.n_chains)]
 
+    @cached_property
+    def index(self) -> "ProblemIndex":
+        """The lookups the greedy selection needs, built once per problem (`ProblemIndex`)."""
+        return ProblemIndex.of(self)
+
+
+@dataclass(frozen=True, eq=False)
+class ProblemIndex:
+    """A `Problem`'s conflicts and coverage as flat arrays (CSR: row ``i`` is ``x[start[i]:start[i + 1]]``).
+
+    Attributes
+    ----------
+    conflicts_of, conflicts_start : per chain, the conflicts it is in (increasing).
+    members, members_start : per conflict, its chains.
+    size : (k,) chains per conflict.
+    covering, covering_start : per junction, the chains that cover it.
+    at : per intersection, the chains that end there.
+    """
+
+    conflicts_of: np.ndarray
+    conflicts_start: np.ndarray
+    members: np.ndarray
+    members_start: np.ndarray
+    size: np.ndarray
+    covering: np.ndarray
+    covering_start: np.ndarray
+    at: tuple
+
+    @classmethod
+    def of(cls, problem: "Problem") -> "ProblemIndex":
+        size = np.fromiter((len(s.chains) for s in problem.conflicts), dtype=np.int64, count=len(problem.conflicts))
+        members = np.fromiter((c for s in problem.conflicts for c in s.chains), dtype=np.int64, count=int(size.sum()))
+        owner = np.repeat(np.arange(len(size)), size)
+        order = np.lexsort((owner, members))
+        per_chain = np.bincount(members, minlength=problem.n_chains)
+        cover = problem.cover.tocsc()
+        at: list = [[] for _ in range(problem.n_nodes)]
+        for c, (a, b) in enumerate(problem.ends.tolist()):
+            at[a].append(c)
+            if b != a:
+                at[b].append(c)
+        return cls(conflicts_of=owner[order], conflicts_start=np.r_[0, np.cumsum(per_chain)], members=members,
+                   members_start=np.r_[0, np.cumsum(size)], size=size, covering=cover.indices.astype(np.int64),
+                   covering_start=cover.indptr.astype(np.int64), at=tuple(at))
+
 
 @dataclass(frozen=True)
 class Selection:
@@ -89,44 +134,64 @@ def covered_count(problem: Problem, chains) -> int:
 
 # --------------------------------------------------------------------------- greedy
 class _State:
+    """A selection being grown: its chains and nodes, the junctions covered, and per chain the
+    junctions it would newly cover (``gains``) and the first conflict keeping it would complete."""
+
+    #: ``armed`` of a chain no conflict blocks.
+    FREE = np.iinfo(np.int64).max
+
     def __init__(self, problem: Problem):
         self.p = problem
+        self.ix = problem.index
         self.sel: set = set()
+        self.kept = np.zeros(problem.n_chains, dtype=bool)
         self.in_node = np.zeros(problem.n_nodes, dtype=bool)
         self.covered = np.zeros(problem.cover.shape[1], dtype=bool)
-        self.conf_of = [[] for _ in range(problem.n_chains)]
-        for k, s in enumerate(problem.conflicts):
-            for c in s.chains:
-                self.conf_of[c].append(k)
+        self.gains = np.diff(problem.cover.tocsr().indptr).astype(np.int64)
         self.count = np.zeros(len(problem.conflicts), dtype=np.int64)
-        self.size = np.array([len(s.chains) for s in problem.conflicts], dtype=np.int64)
-        self.at = [[] for _ in range(problem.n_nodes)]
-        for c, (a, b) in enumerate(problem.ends.tolist()):
-            self.at[a].append(c)
-            if b != a:
-                self.at[b].append(c)
+        self.armed = np.full(problem.n_chains, self.FREE, dtype=np.int64)
+        self._arm(np.flatnonzero(self.ix.size == 1))
+        self.at = self.ix.at
+
+    def _arm(self, conflicts: np.ndarray) -> None:
+        """Conflicts whose chains but one are kept: that one (not kept) is blocked by the first of them."""
+        q, pos = _ranges(self.ix.members_start[conflicts], self.ix.size[conflicts])
+        chain = self.ix.members[pos]
+        free = ~self.kept[chain]
+        np.minimum.at(self.armed, chain[free], conflicts[q[free]])
 
     def blocker(self, c: int):
-        """The conflict set that keeping ``c`` would complete, or None."""
+        """The conflict set that keeping ``c`` would complete (the first in the problem's order), or None."""
         if c in self.p.banned:
             return Conflict((c,), self.p.banned[c])
-        for k in self.conf_of[c]:
-            if self.count[k] == self.size[k] - 1:
-                return self.p.conflicts[k]
-        return None
+        k = self.armed[c]
+        return None if k == self.FREE else self.p.conflicts[k]
 
     def gain(self, c: int) -> int:
-        return int(np.count_nonzero(~self.covered[self.p.rows[c]]))
+        return int(self.gains[c])
 
     def score(self, c: int) -> float:
         return (1.0 + self.gain(c)) * float(self.p.weight[c])
 
     def add(self, c: int) -> None:
         self.sel.add(c)
-        for k in self.conf_of[c]:
-            self.count[k] += 1
+        self.kept[c] = True
+        ix = self.ix
+        ks = ix.conflicts_of[ix.conflicts_start[c]:ix.conflicts_start[c + 1]]
+        self.count[ks] += 1
+        self._arm(ks[self.count[ks] == ix.size[ks] - 1])
         self.in_node[self.p.ends[c]] = True
-        self.covered[self.p.rows[c]] = True
+        rows = self.p.rows[c]
+        new = rows[~self.covered[rows]]
+        self.covered[new] = True
+        _, pos = _ranges(ix.covering_start[new], ix.covering_start[new + 1] - ix.covering_start[new])
+        np.subtract.at(self.gains, ix.covering[pos], 1)
+
+
+def _ranges(first: np.ndarray, count: np.ndarray):
+    """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query."""
+    q = np.repeat(np.arange(len(first)), count)
+    return q, np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
 
 
 def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:

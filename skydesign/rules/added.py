@@ -139,16 +139,17 @@ def c1_fit(design: Design) -> Check:
 
 
 # --------------------------------------------------------------------------- C2, C3
-def c2_candidates(design: Design):
+def c2_candidates(design: Design, pairs=None):
     """Intersection pairs (u, v) not joined by an airway that C2 could fail at this design's radii:
     their centres' horizontal distance and their cylinders' vertical gap.
 
-    Candidates: centres within ``r_IT_u + r_IT_v + r_a`` (each node's box grown by its own radius).
+    Candidates: centres within ``r_IT_u + r_IT_v + r_a`` (each node's box grown by its own radius), or
+    among the node pairs ``pairs`` (u, v) a caller found itself (a superset of the pairs that close).
     """
     net = design.network
     xy = net.xyz[:, :2]
     r_a = design.params.r_a
-    i, j = grown_box_pairs(xy, xy, design.r_IT + r_a / 2.0, xy, xy, None, same=True)
+    i, j = grown_box_pairs(xy, xy, design.r_IT + r_a / 2.0, xy, xy, None, same=True) if pairs is None else pairs
     d_xy = np.linalg.norm(xy[i] - xy[j], axis=1)
     near = d_xy <= design.r_IT[i] + design.r_IT[j] + r_a
     i, j, d_xy = i[near], j[near], d_xy[near]
@@ -160,25 +161,26 @@ def c2_candidates(design: Design):
     return i, j, d_xy, gap
 
 
-def c2_pairs(design: Design):
-    """Candidate intersection pairs (u, v) not joined by an airway, with their clearance."""
-    i, j, d_xy, gap = c2_candidates(design)
+def c2_pairs(design: Design, pairs=None):
+    """Candidate intersection pairs (u, v) not joined by an airway, with their clearance (``pairs``: as
+    `c2_candidates`)."""
+    i, j, d_xy, gap = c2_candidates(design, pairs)
     return i, j, prism_clearance(d_xy - design.r_IT[i] - design.r_IT[j], gap)
 
 
-def c2_intersections(design: Design) -> Check:
+def c2_intersections(design: Design, pairs=None) -> Check:
     """C2: two intersections that are not the ends of one airway are more than ``r_a`` apart.
 
     Clearance of two cylinders: ``sqrt(max(0, |o_u - o_v|_xy - r_IT_u - r_IT_v)**2 + gap_z**2)``.
     Only pairs with centres within ``r_IT_u + r_IT_v + r_a`` (from an STRtree) can fail; the others are
-    not listed.
+    not listed. ``pairs``: candidate node pairs found by the caller (`c2_candidates`).
     """
-    i, j, clearance = c2_pairs(design)
+    i, j, clearance = c2_pairs(design, pairs)
     k = len(i)
     return Check(RuleCode.C2, "clearance", np.full(k, design.params.r_a), clearance, True, i, no_index(k), node2=j)
 
 
-def c3_candidates(design: Design):
+def c3_candidates(design: Design, pairs=None):
     """(node, foreign airway) pairs that C3 could fail at this design's radii: the node's horizontal
     distance to the airway's centre line and the vertical gap between cylinder and airway.
 
@@ -186,14 +188,15 @@ def c3_candidates(design: Design):
     (`geometry.node_airway_pairs_near`: each grown by its own reach; the airways of a dense hub found
     by azimuth from the hub). At a dense hub, the far end of an airway is not paired with the airways
     it leaves the hub with in a run of `skydesign.rules.paper.coincident_links`: P3 fails there already
-    (one named problem).
+    (one named problem). ``pairs`` (node, airway not ending there), when given, are the candidates
+    instead: a superset, found by the caller, of the pairs within that distance.
     """
     net = design.network
     a, b = centre_line_ends_2d(design)
     xy = net.xyz[:, :2]
     r_a = design.params.r_a
     v, e = node_airway_pairs_near(net, design.r_IT + r_a / 2.0, design.reach + r_a / 2.0,
-                                  lambda stars: coincident_links(stars, r_a))
+                                  lambda stars: coincident_links(stars, r_a)) if pairs is None else pairs
     d_xy = point_segment_distance(xy[v], a[e], b[e])
     near = d_xy <= design.r_IT[v] + design.reach[e] + r_a
     v, e, d_xy = v[near], e[near], d_xy[near]
@@ -203,20 +206,22 @@ def c3_candidates(design: Design):
     return v, e, d_xy, gap
 
 
-def c3_pairs(design: Design):
-    """Candidate (node, foreign airway) pairs with a lower bound of their clearance."""
-    v, e, d_xy, gap = c3_candidates(design)
+def c3_pairs(design: Design, pairs=None):
+    """Candidate (node, foreign airway) pairs with a lower bound of their clearance (``pairs``: as
+    `c3_candidates`)."""
+    v, e, d_xy, gap = c3_candidates(design, pairs)
     return v, e, prism_clearance(d_xy - design.r_IT[v] - design.reach[e], gap)
 
 
-def c3_intersection_airway(design: Design) -> Check:
+def c3_intersection_airway(design: Design, pairs=None) -> Check:
     """C3: an intersection and an airway not incident to it are more than ``r_a`` apart.
 
     Lower bound of the clearance: the airway's volume lies within ``w_e`` (level) or ``D_e/2``
     (vertical) of its centre line horizontally, so
-    ``sqrt(max(0, d_xy(o_v, centre line) - r_IT_v - w_e)**2 + gap_z**2) > r_a``.
+    ``sqrt(max(0, d_xy(o_v, centre line) - r_IT_v - w_e)**2 + gap_z**2) > r_a``. ``pairs``: candidate
+    (node, airway) pairs found by the caller (`c3_candidates`).
     """
-    v, e, clearance = c3_pairs(design)
+    v, e, clearance = c3_pairs(design, pairs)
     return Check(RuleCode.C3, "clearance", np.full(len(v), design.params.r_a), clearance, True, v, e)
 
 

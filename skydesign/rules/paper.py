@@ -7,8 +7,9 @@ condition is ``>=``), in metres, with the node and airways it is about. Requirem
 functions of the strip widths so that sizing reuses them (``*_required``). Each rule's ``*_label``
 and ``*_message`` name a failed instance (`skydesign.rules.catalogue` holds them in its records).
 
-Angles: ``θ_jk`` is the angle at node ``v`` between airways ``j`` and ``k``; ``sin(θ/2)`` comes from
-`skydesign.network.NodePairs` (exact and well conditioned at both ends of (0, π]).
+Angles: ``θ_jk`` is the angle at node ``v`` between airways ``j`` and ``k``; ``sin(θ/2)`` is
+``‖u_j − u_k‖ / 2`` for the unit vectors from the node to the far ends (`AnglePairs`: exact and well
+conditioned at both ends of (0, π]).
 """
 
 from __future__ import annotations
@@ -315,15 +316,16 @@ def c4_turning(design: Design) -> Check:
 
 
 # --------------------------------------------------------------------------- P2
-def p2_pairs(design: Design):
+def p2_pairs(design: Design, pairs=None):
     """Candidate airway pairs sharing no node, with the distance between their centre lines.
 
     Candidates: centre lines within ``r_a + (D_i + D_j)/2`` (`geometry.airway_pairs_near`: each grown
-    by its own ``D/2``; the airways of a dense hub, which all share it, never paired with each other).
+    by its own ``D/2``; the airways of a dense hub, which all share it, never paired with each other),
+    or the airway pairs ``pairs`` (i, j) a caller found itself (a superset of those within that distance).
     """
     net = design.network
     r_a = design.params.r_a
-    i, j = airway_pairs_near(net, design.D / 2.0 + r_a / 2.0)
+    i, j = airway_pairs_near(net, design.D / 2.0 + r_a / 2.0) if pairs is None else pairs
     p0, p1 = net.xyz[net.edges[i, 0]], net.xyz[net.edges[i, 1]]
     q0, q1 = net.xyz[net.edges[j, 0]], net.xyz[net.edges[j, 1]]
     d = segment_distance(p0, p1, q0, q1)
@@ -331,13 +333,14 @@ def p2_pairs(design: Design):
     return i[near], j[near], d[near]
 
 
-def p2_airways(design: Design) -> Check:
+def p2_airways(design: Design, pairs=None) -> Check:
     """Proposition 2: airways that share no node are apart.
 
     ``d([o_u, o_v], [o_u', o_v']) > r_a + (D_i + D_j)/2``: each point of an airway lies within
-    ``D/2`` of its centre line. Candidate pairs come from an STRtree on the centre lines.
+    ``D/2`` of its centre line. Candidate pairs come from an STRtree on the centre lines (or are
+    ``pairs``, as `p2_pairs`).
     """
-    i, j, d = p2_pairs(design)
+    i, j, d = p2_pairs(design, pairs)
     req = design.params.r_a + (design.D[i] + design.D[j]) / 2.0
     return Check(RuleCode.P2, "distance", req, d, True, no_index(len(i)), i, airway2=j)
 

@@ -1,0 +1,200 @@
+"""The design's conflict analysis at hubs: the bounded searches (shared intersections as stars, forks by
+azimuth window, P3's binding pair from `p3_pairs`) against the all-pairs computations they replace, on
+small random hubs with near-coincident streets."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from skydesign.certify import paper_checks
+from skydesign.geometry import azimuth_window_pairs
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.plan.candidates import Candidates, least_w
+from skydesign.plan.conflicts import binding_airways, side_by_side, static_conflicts
+from skydesign.rules.paper import p3_required
+from skydesign.sizing import least_design
+
+PAPER = Params(r_a=3.0, r_AW=9.0, h_AW=9.0)
+
+
+# --------------------------------------------------------------------------- random hubs
+@st.composite
+def hubs(draw):
+    """Headings and lengths of a hub's streets: some in tight bundles (down to 1e-7 rad apart, and 0),
+    some bent halfway, a few joining two leaves, and a second hub close by."""
+    degree = draw(st.integers(3, 40))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    heading = rng.uniform(-math.pi, math.pi, degree)
+    bundle = rng.random(degree) < draw(st.sampled_from([0.0, 0.3, 0.7]))
+    spread = 10.0 ** rng.uniform(-7, -1, degree)
+    for i in np.flatnonzero(bundle)[1:]:  # each bundled street close to the one before it (or on it)
+        heading[i] = heading[i - 1] + (0.0 if rng.random() < 0.2 else spread[i] * rng.choice([-1, 1]))
+    length = rng.uniform(40.0, 600.0, degree)
+    return heading, length, rng.random(degree) < 0.2, rng.integers(0, degree, (degree // 8, 2)), rng.uniform(30, 200)
+
+
+def hub_candidates(heading, length, bent, links, second_m, to_second=3) -> Candidates:
+    """Candidate intersections and chains: hub 0 at the origin, hub 1 ``second_m`` east of it, every
+    street from hub 0 (bent ones with a vertex 15 m off their middle), a street to hub 1 from every
+    ``to_second``-th leaf (none: 0), and streets between the leaf pairs ``links``."""
+    d = len(heading)
+    leaf = np.stack([length * np.cos(heading), length * np.sin(heading)], axis=1)
+    node_xy = np.vstack([[0.0, 0.0], [second_m, 0.0], leaf])
+    ends, verts = [], []
+
+    def chain(a, b, bend=False):
+        p, q = node_xy[a], node_xy[b]
+        if np.hypot(*(q - p)) < 1.0:
+            return
+        mid = (p + q) / 2 + (np.array([-(q - p)[1], (q - p)[0]]) / np.hypot(*(q - p)) * 15.0 if bend else 0.0)
+        ends.append((a, b))
+        verts.append(np.array([p, mid, q]) if bend else np.array([p, q]))
+
+    for i in range(d):
+        chain(0, 2 + i, bool(bent[i]))
+        if to_second and i % to_second == 0:
+            chain(2 + i, 1)
+    for a, b in links:
+        if a != b:
+            chain(2 + int(a), 2 + int(b))
+    k = len(node_xy)
+    return Candidates(
+        node_xy=node_xy, node_street=np.arange(k), members=tuple((i,) for i in range(k)), forced=np.zeros(k, dtype=bool),
+        vertiport=("",) * k, ends=np.asarray(ends, dtype=np.int64).reshape(-1, 2), raw=tuple(verts), vertices=tuple(verts),
+        street_nodes=tuple((int(a), int(b)) for a, b in ends), rank=np.zeros(len(ends), dtype=np.int64),
+        name=("",) * len(ends), length_m=np.array([np.linalg.norm(np.diff(v, axis=0), axis=1).sum() for v in verts]),
+        dropped=(), merge_radius_m=0.0, corridor_m=15.0)
+
+
+# --------------------------------------------------------------------------- the all-pairs analysis
+def all_pairs_static(cands: Candidates, params: Params):
+    """Bans and conflicts by every pair: the paper's checks on the side-by-side network (pairs from
+    its STRtree, every copy of an intersection paired with every other), less the pairs that only meet
+    at a shared intersection, and every pair of chain ends at each intersection tested for a fork."""
+    net, a_chain, n_chain, n_cand = side_by_side(cands)
+    design, _, _ = least_design(net, params)
+    shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))
+    ends_of = [set(shared[net.edges[e]].tolist()) for e in range(net.n_airways)]
+    banned, conflicts = {}, {}
+    for ch in paper_checks(design):
+        for i in np.flatnonzero(~ch.passed):
+            airways = [int(x) for x in (ch.airway[i], ch.airway2[i]) if x >= 0]
+            nodes = [] if ch.rule == "C1" else [int(x) for x in (ch.node[i], ch.node2[i]) if x >= 0]
+            chains = {int(a_chain[e]) for e in airways} | {int(n_chain[v]) for v in nodes}
+            if len(chains) == 1:
+                banned.setdefault(chains.pop(), ch.rule)
+                continue
+            meet = {"P2": lambda: bool(ends_of[airways[0]] & ends_of[airways[1]]),
+                    "C2": lambda: shared[nodes[0]] == shared[nodes[1]],
+                    "C3": lambda: shared[nodes[0]] in ends_of[airways[0]]}.get(ch.rule, lambda: False)
+            if not meet():
+                conflicts.setdefault(tuple(sorted(chains)), ch.rule)
+    for pair in all_pairs_forks(cands, design, net, n_chain, params):
+        conflicts.setdefault(pair, "P3")
+    return banned, {c: r for c, r in conflicts.items() if not any(x in banned for x in c)}
+
+
+def all_pairs_forks(cands, design, net, n_chain, params):
+    first = {}
+    base = np.r_[0, np.cumsum([len(vs) for vs in cands.vertices])]
+    for e, (u, v) in enumerate(net.edges.tolist()):
+        c = int(n_chain[u])
+        for end, node, far in ((0, u, v), (1, v, u)):
+            if node - base[c] == (0 if end == 0 else len(cands.vertices[c]) - 1):
+                d = net.xyz[far, :2] - net.xyz[node, :2]
+                L = float(np.hypot(*d))
+                first[(c, end)] = (e, d / L, L, float(design.r_IT[far]))
+    at: dict = {}
+    for c in range(cands.n_chains):
+        for end in (0, 1):
+            at.setdefault(int(cands.ends[c, end]), []).append((c, end))
+    out = []
+    for items in at.values():
+        for i in range(len(items)):
+            for j in range(i + 1, len(items)):
+                (ci, ei), (cj, ej) = items[i], items[j]
+                a, b = first[(ci, ei)], first[(cj, ej)]
+                sin_half = np.linalg.norm(a[1] - b[1]) / 2.0
+                r = max(float(p3_required(params.r_a, design.w[a[0]], design.w[b[0]], design.D[a[0]], design.D[b[0]],
+                                          max(sin_half, 1e-9))), least_w(params))
+                if ci != cj and (a[2] <= r + a[3] + params.r_a or b[2] <= r + b[3] + params.r_a):
+                    out.append(tuple(sorted((ci, cj))))
+    return out
+
+
+# --------------------------------------------------------------------------- tests
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(hubs())
+def test_static_conflicts_equal_the_all_pairs_analysis(hub):
+    cands = hub_candidates(*hub)
+    banned, static = static_conflicts(cands, PAPER)
+    want_banned, want = all_pairs_static(cands, PAPER)
+    assert banned == want_banned
+    got = {c.chains: c.rule for c in static}
+    assert len(got) == len(static)  # each pair once
+    assert got == want
+
+
+def test_a_dense_hub_has_one_fork_conflict_and_no_pair_that_only_meets_there():
+    """30 streets of 300 m from one hub every 12°, and one 5° from the first. At r_a = 3, r_AW = h_AW = 9
+    the 5° fork needs a cylinder of sqrt(10.5² + (25.85 / (2 sin 2.5°))²) = 296.5 m, which with the far
+    end's 10.5 m and r_a leaves no room in 300 m (C1); the 7° and 12° forks need 211.8 m and 123.7 m.
+    Their far ends are 26.1 m from the other's airway, more than C3's 24.0 m: the one conflict is P3.
+    Every pair meets at the hub, which no conflict names."""
+    heading = np.radians(np.r_[np.arange(30) * 12.0, 5.0])
+    cands = hub_candidates(heading, np.full(31, 300.0), np.zeros(31, dtype=bool), np.zeros((0, 2), dtype=np.int64),
+                           5000.0, to_second=0)
+    banned, static = static_conflicts(cands, PAPER)
+    assert banned == {}
+    assert [(c.chains, c.rule) for c in static] == [((0, 30), "P3")]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(hubs())
+def test_binding_pair_holds_the_largest_p3_requirement_of_every_node(hub):
+    heading, length, _, _, _ = hub
+    d = len(heading)
+    xy = np.vstack([[0.0, 0.0], np.stack([length * np.cos(heading), length * np.sin(heading)], axis=1)])
+    net = from_arrays(xy, [(0, 1 + i) for i in range(d) if length[i] > 1.0 and np.hypot(*xy[1 + i]) > 1.0])
+    design, _, _ = least_design(net, PAPER)
+    binding = binding_airways(design)
+    he = net.half_edges
+    for v in range(net.n_nodes):
+        at = he.airway[he.start[v]:he.start[v + 1]]
+        if len(at) == 1:
+            assert binding[v].tolist() == [int(at[0]), -1]
+            continue
+        unit = he.unit[he.start[v]:he.start[v + 1]]
+        j, k = np.triu_indices(len(at), k=1)
+        s = np.linalg.norm(unit[j] - unit[k], axis=1) / 2.0
+        req = p3_required(PAPER.r_a, design.w[at[j]], design.w[at[k]], design.D[at[j]], design.D[at[k]], s)
+        e, f = binding[v]
+        pos = {int(x): i for i, x in enumerate(at)}
+        s_ef = np.linalg.norm(unit[pos[int(e)]] - unit[pos[int(f)]]) / 2.0
+        assert p3_required(PAPER.r_a, design.w[e], design.w[f], design.D[e], design.D[f], s_ef) == pytest.approx(req.max(), rel=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1))
+def test_azimuth_window_pairs_are_every_pair_within_either_window(k, seed):
+    rng = np.random.default_rng(seed)
+    group = rng.integers(0, 3, k)
+    azimuth = rng.uniform(-math.pi, math.pi, k)
+    azimuth[: k // 3] = azimuth[0] + rng.choice([0.0, 1e-9, -1e-7], k // 3)  # coincident and nearly so
+    azimuth = np.clip(azimuth, -math.pi, math.pi)
+    window = rng.uniform(0.0, 1.3 * math.pi, k) * (rng.random(k) < 0.8)
+    a, b = azimuth_window_pairs(group, azimuth, window)
+    want = set()
+    for i in range(k):
+        for j in range(i + 1, k):
+            gap = abs(azimuth[i] - azimuth[j])
+            if group[i] == group[j] and min(gap, 2 * math.pi - gap) <= max(window[i], window[j]):
+                want.add((i, j))
+    assert set(zip(a.tolist(), b.tolist())) == want
