@@ -62,9 +62,21 @@ def _run(keys, c, cy_lo, cy_hi, nx, ny):
     hi_c = min(cy_hi, ny - 1)
     if lo_c > hi_c:
         return 0, 0
-    lo = np.searchsorted(keys, c * ny + lo_c, side="left")
-    hi = np.searchsorted(keys, c * ny + hi_c, side="right")
-    return lo, hi
+    return _first_above(keys, c * ny + lo_c - 1), _first_above(keys, c * ny + hi_c)
+
+
+@njit(cache=True, inline="always")
+def _first_above(keys, key):
+    """The first position of the sorted ``keys`` holding more than ``key`` (a binary search)."""
+    lo = 0
+    hi = keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[mid] <= key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @njit(cache=True, inline="always")
@@ -132,13 +144,16 @@ def grid_pairs(pts, order, keys, nx, ny, cell, r):
             break
         cap = m
     out = np.empty((m, 2), dtype=np.int64)
-    out[:, 0] = a[:m]
-    out[:, 1] = b[:m]
+    for q in range(m):
+        out[q, 0] = a[q]
+        out[q, 1] = b[q]
     return out
 
 
 @njit(cache=True)
-def _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, out_a, out_b, fill):
+def _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, out_a, out_b):
+    """The number of (query, point) pairs within ``sqrt(r2)``, written to ``out_a, out_b`` unless they are empty."""
+    fill = out_a.shape[0] > 0
     m = 0
     for i in range(q.shape[0]):
         c = int(math.floor((q[i, 0] - x0) / cell))
@@ -161,10 +176,10 @@ def grid_cross(q, pts, order, keys, x0, y0, nx, ny, cell, r):
     k = max(1, int(math.ceil(r / cell)))
     r2 = r * r
     dummy = np.empty(0, dtype=np.int64)
-    m = _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, dummy, dummy, False)
+    m = _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, dummy, dummy)
     a = np.empty(m, dtype=np.int64)
     b = np.empty(m, dtype=np.int64)
-    _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, a, b, True)
+    _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, a, b)
     return a, b
 
 
@@ -172,5 +187,5 @@ def grid_cross(q, pts, order, keys, x0, y0, nx, ny, cell, r):
 def grid_closest(pts, order, keys, nx, ny, cell):
     """The least distance between two of the points, among pairs within ``cell``; ``inf`` if none."""
     none = np.empty(0, dtype=np.int64)
-    best = math.sqrt(_scan(pts, order, keys, nx, ny, 1, -1.0, none, none)[1])
+    best = math.sqrt(_scan(pts, order, keys, nx, ny, np.int64(1), -1.0, none, none)[1])  # not a literal 1: one compiled _scan
     return best if best <= cell else np.inf

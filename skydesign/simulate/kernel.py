@@ -163,7 +163,9 @@ def canonical_pairs(pairs: np.ndarray, key: np.ndarray) -> np.ndarray:
     swap = key[a] > key[b]
     lo, hi = np.where(swap, b, a), np.where(swap, a, b)
     order = np.argsort(key[lo] * (int(key.max()) + 1) + key[hi])  # unique keys
-    return np.column_stack([lo[order], hi[order]])
+    out = np.empty((len(order), 2), dtype=np.int64, order="F")  # contiguous columns: one layout for numba
+    out[:, 0], out[:, 1] = lo[order], hi[order]
+    return out
 
 
 def _index_numpy(pts: np.ndarray, cell_m: float):
