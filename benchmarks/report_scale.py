@@ -5,7 +5,7 @@
 Builds an infeasible jittered grid city (blocks too short for two intersections, so every airway fails
 C1 and many C2/C3), sizes it, writes its sizing report, and opens it in headless Chromium
 (``/usr/bin/chromium`` through Playwright) at 1280, 1024 and 800 px: it prints the file size, the page
-height, and every table wider than its box. With ``--shots`` it saves screenshots of the top, the
+height, and every table wider than its box (with every ``<details>`` opened, as a reader may). With ``--shots`` it saves screenshots of the top, the
 violations table, the causes table and the view after a click on the worst violation. The sweep report of
 ``cases/hub6x3.sweep.csv`` (rebuilt from the table) is measured the same way, with the overlaps of its
 chart labels.
@@ -28,9 +28,12 @@ from bench_core import grid_city  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
 MEASURE = """() => {
+  const closed = Array.from(document.querySelectorAll('details')).filter(d => !d.open);
+  closed.forEach(d => d.open = true);
   const page = document.documentElement.clientWidth;
   const wide = Array.from(document.querySelectorAll('table')).filter(t => {
-    const box = t.parentElement; return t.getBoundingClientRect().right > page + 1 || box.scrollWidth > box.clientWidth + 1; })
+    const box = t.parentElement;
+    return t.getBoundingClientRect().right > page + 1 || t.getBoundingClientRect().width > box.clientWidth + 1 || box.scrollWidth > box.clientWidth + 1; })
     .map(t => `${t.id || t.className}: ${Math.round(t.scrollWidth)} px in ${t.parentElement.clientWidth} px`);
   const boxes = Array.from(document.querySelectorAll('svg.chart text')).map(t => [t, t.getBoundingClientRect()]);
   let overlaps = 0;
@@ -38,6 +41,7 @@ MEASURE = """() => {
     const a = boxes[i][1], b = boxes[j][1];
     if (a.width && b.width && a.left < b.right && b.left < a.right && a.top < b.bottom && b.top < a.bottom) overlaps++;
   }
+  closed.forEach(d => d.open = false);
   return {height: document.documentElement.scrollHeight, wide, overlaps}; }"""
 
 
@@ -55,13 +59,14 @@ def sized_city(airways: int, spacing_m: float, folder: Path):
 
 
 def sweep_result(table: Path):
-    """The SweepResult of a sweep table (the rows as the CSV holds them, the design sized again)."""
+    """The SweepResult of a sweep table (the rows and columns as the CSV holds them, the design sized again)."""
     from skydesign import pipeline, sweep
 
     types = dict(sweep.columns())
     rows = []
     with open(table, newline="", encoding="utf-8") as f:
-        for raw in csv.DictReader(f):
+        reader = csv.DictReader(f)
+        for raw in reader:
             rows.append({k: (None if v == "" else types.get(k, str)(float(v)) if types.get(k) in (int, float) else v)
                          for k, v in raw.items()})
     network = table.parent / rows[0]["network"]
@@ -69,7 +74,8 @@ def sweep_result(table: Path):
     spec = sweep.SweepSpec(network=str(network), uavs=tuple(sorted({int(r["uavs"]) for r in rows})),
                            seeds=tuple(sorted({int(r["seed"]) for r in rows})), modes=tuple(dict.fromkeys(r["mode"] for r in rows)),
                            hubs=tuple(dict.fromkeys(r["hub"] for r in rows)))
-    return sweep.SweepResult(spec=spec, rows=tuple(rows), design=pipeline.size(net, params).design)
+    return sweep.SweepResult(spec=spec, rows=tuple(rows), design=pipeline.size(net, params).design,
+                             columns=tuple(reader.fieldnames or ()))
 
 
 def measure(browser, path: Path, shots: Path | None, click: str | None = None) -> None:

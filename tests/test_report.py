@@ -457,22 +457,81 @@ def test_browser_long_tables_show_one_page_at_a_time(browser, tmp_path, crowded)
         page.close()
 
 
-@pytest.mark.parametrize("width", [1280, 1024])
-def test_browser_every_table_fits_the_page(browser, tmp_path, crowded, width):
-    path = tmp_path / "crowded.html"
-    write_sizing_report(path, crowded)
+@pytest.fixture(scope="module")
+def every_report(tmp_path_factory, crowded, feasible):
+    """One report of each kind, each with a long id or file name (`LONG`): sizing and certificate
+    (the crowded grid), a feasible sizing with its simulation (the settings tables beside the chart),
+    design (the OSMnx street fixture) and sweep (a T, 2 levels x 2 flight modes x 2 hub modes)."""
+    from skydesign.plan.design import design_network
+    from skydesign.report import write_sweep_report
+    from skydesign.report.design import write_design_report
+    from skydesign.sweep import SweepSpec, run_sweep
+
+    folder = tmp_path_factory.mktemp("every-report")
+    paths = {kind: folder / f"{kind}.html" for kind in ("sizing", "simulated", "certificate", "design", "sweep")}
+    write_sizing_report(paths["sizing"], crowded)
+    from skydesign.simulate import SwarmSettings, simulate
+
+    write_sizing_report(paths["simulated"], feasible, simulation=simulate(feasible.design, SwarmSettings(uavs=3, seed=1)))
+    write_certificate_report(paths["certificate"], certify(crowded.design, "both"))
+    streets = folder / f"{LONG}.graphml"
+    shutil.copy(Path(__file__).parent / "fixtures" / "streets_osmnx_utm.graphml", streets)
+    write_design_report(paths["design"], design_network(str(streets), tradeoff=True))
+    tee = folder / f"{LONG}-tee.graphml"
+    nx.write_graphml(nx.Graph([("h", k) for k in "abc"]), tee)
+    G = nx.read_graphml(tee)
+    for n, (x, y) in {"h": (0, 0), "a": (60, 0), "b": (0, 60), "c": (-60, 0)}.items():
+        G.nodes[n].update(x=float(x), y=float(y))
+    nx.write_graphml(G, tee)
+    spec = SweepSpec(network=str(tee), uavs=(2, 4), seeds=(0,), modes=("highway", "waypoint"), hubs=("rotary", "direct"),
+                     duration_s=20)
+    write_sweep_report(paths["sweep"], run_sweep(size(build_network(G), Params()).design, spec, workers=1))
+    return paths
+
+
+@pytest.mark.parametrize("width", [1280, 1024, 800])
+@pytest.mark.parametrize("kind", ["sizing", "simulated", "certificate", "design", "sweep"])
+def test_browser_every_table_of_every_report_fits_the_page(browser, every_report, kind, width):
+    """With every <details> open, no table is wider than the box it is in (which would scroll sideways
+    or cover what is beside it) or reaches past the page's right edge, and the page does not scroll
+    sideways."""
     page = browser.new_page(viewport={"width": width, "height": 900})
     try:
-        page.goto(path.resolve().as_uri())
-        page.locator("#airways-section summary").click()
-        assert LONG in page.locator("#causes-table").inner_text() or LONG in page.locator("#violations-table").inner_text()
+        page.goto(every_report[kind].resolve().as_uri())
+        opened = page.evaluate("() => { const d = document.querySelectorAll('details'); d.forEach(x => x.open = true); return d.length; }")
+        tables = page.evaluate("() => document.querySelectorAll('table').length")
+        assert tables >= {"sizing": 5, "simulated": 6, "certificate": 5, "design": 3, "sweep": 2}[kind] and opened >= (kind != "design")
+        if kind == "sizing":
+            assert LONG in page.locator("#causes-table").inner_text() or LONG in page.locator("#violations-table").inner_text()
         wide = page.evaluate("""() => Array.from(document.querySelectorAll('table')).filter(t =>
-            t.parentElement.scrollWidth > t.parentElement.clientWidth + 1 ||
-            t.getBoundingClientRect().right > document.documentElement.clientWidth + 1).map(t => t.id)""")
+            t.getBoundingClientRect().width > t.parentElement.clientWidth + 1 || t.parentElement.scrollWidth > t.parentElement.clientWidth + 1 ||
+            t.getBoundingClientRect().right > document.documentElement.clientWidth + 1).map(t => t.id || t.className || 'table')""")
         assert wide == []
         assert page.evaluate("document.documentElement.scrollWidth") <= width
     finally:
         page.close()
+
+
+def test_sweep_runs_table_lists_shared_columns_once_and_the_rest_per_run(every_report):
+    """The runs table holds the columns that tell runs apart; a column with one value in every run is
+    listed once above it; every other column is in each run's details row: each value of every run
+    is on the page once."""
+    from skydesign.report.sweep import RUN_TABLE_COLUMNS
+    from skydesign.sweep.spec import columns
+
+    html = every_report["sweep"].read_text(encoding="utf-8")
+    runs = html[html.index('id="runs-section"'):]
+    head = runs[runs.index("<thead>"):runs.index("</thead>")]
+    table = [re.sub(r"<[^>]+>", "", th) for th in re.findall(r"<th>(.*?)</th>", head)]
+    shared = re.findall(r"<dt>(.*?)</dt>", runs[runs.index('id="runs-shared"'):runs.index("</dl>")])
+    shared = [re.sub(r"<[^>]+>", "", c) for c in shared]
+    details = runs[runs.index('class="more'):]
+    per_run = [re.sub(r"<[^>]+>", "", c) for c in re.findall(r"<dt>(.*?)</dt>", details[:details.index("</dl>")])]
+    names = [c for c, _ in columns()]
+    assert sorted(table + shared + per_run) == sorted(names) and len(set(table + shared + per_run)) == len(names)
+    assert table[0] == "run" and set(table) <= set(RUN_TABLE_COLUMNS) and {"mode", "hub", "level"} <= set(table)
+    assert {"network", "dt_s", "level_kind", "r_a_m"} <= set(shared) and "seed" in shared  # one seed in this sweep
+    assert runs.count('<tr class="more') == 8 and len(table) <= 12
 
 
 def test_browser_a_violation_opens_a_view_with_its_context(browser, tmp_path, crowded):

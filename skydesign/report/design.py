@@ -18,12 +18,13 @@ from skydesign.report.sweep import xy_chart
 MAP_WIDTH_PX = 900
 
 _CSS = """
-body{font-family:system-ui,sans-serif;margin:1.5em auto;max-width:1000px;color:#1f2933;line-height:1.4}
-h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #d5d9de}
+body{font-family:system-ui,sans-serif;margin:1.5em auto;max-width:1000px;padding:0 1em;box-sizing:border-box;color:#1f2933;line-height:1.4}
+h1{font-size:1.5em;overflow-wrap:anywhere}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #d5d9de}
 table{border-collapse:collapse;margin:.5em 0}td,th{padding:2px 10px;border-bottom:1px solid #eceff2;text-align:left;vertical-align:top}
 .num{text-align:right;font-variant-numeric:tabular-nums}.ok{color:#1f7a3f;font-weight:600}.bad{color:#b42318;font-weight:600}
 .legend span{display:inline-block;margin-right:1.2em}.sw{display:inline-block;width:14px;height:10px;margin-right:4px;vertical-align:middle}
-details{margin:.3em 0}svg{background:#fbfbfa;border:1px solid #e3e6ea}
+details{margin:.3em 0}svg{background:#fbfbfa;border:1px solid #e3e6ea;max-width:100%;height:auto;box-sizing:border-box}
+td{overflow-wrap:anywhere}
 """
 
 

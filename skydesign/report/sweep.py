@@ -31,6 +31,11 @@ CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 
 
 #: Runs listed in the page's table; the CSV/Parquet table has them all.
 MAX_RUN_ROWS = 5000
+#: The columns of the runs table itself (those that differ between runs): what a run is and what the
+#: charts and the levels table show of it. Every other column is in the run's details row, or listed
+#: once above the table when it is the same in every run: 38 columns side by side are over 2,800 px wide.
+RUN_TABLE_COLUMNS = ("run", "level", "seed", "mode", "hub", "status", "completed", "throughput_per_min",
+                     "density_per_km", "mean_speed_mps", "min_separation_m", "collisions")
 
 
 def _finite(v) -> bool:
@@ -239,6 +244,16 @@ def charts(result: SweepResult, modes=None) -> dict:
     }
 
 
+def run_columns(columns, rows) -> dict:
+    """How the runs table lays out ``columns`` over ``rows``: ``shared`` (column, value) for the
+    columns with one value in every row, ``table`` the `RUN_TABLE_COLUMNS` that differ (``run``
+    always), ``details`` the other columns that differ, shown per run under its row."""
+    shared = [c for c in columns if c != "run" and rows and all(r.get(c) == rows[0].get(c) for r in rows)]
+    table = [c for c in columns if c in RUN_TABLE_COLUMNS and c not in shared]
+    return {"shared": [(c, rows[0].get(c)) for c in shared], "table": table,
+            "details": [c for c in columns if c not in table and c not in shared]}
+
+
 def sweep_context(result: SweepResult, now=None) -> dict:
     """Everything the page shows (plain data; the template only lays it out)."""
     modes = summarise(result)
@@ -262,6 +277,7 @@ def sweep_context(result: SweepResult, now=None) -> dict:
         if all(m.at_highest_level for m in best):
             sentence += ", at the highest traffic level tried: the design is not saturated yet, try more traffic"
     kinds = dict(columns())
+    rows = list(result.rows[:MAX_RUN_ROWS])
     ctx.update(
         sentence=sentence + ".",
         runs=n, passed=passed, failed=n - passed,
@@ -269,7 +285,7 @@ def sweep_context(result: SweepResult, now=None) -> dict:
         spec=spec.to_dict(), level_kind=spec.level_kind,
         modes=modes, charts=charts(result, modes),
         columns=list(result.columns), numeric={c: kinds.get(c) in (int, float) for c in result.columns},
-        rows=list(result.rows[:MAX_RUN_ROWS]), max_rows=MAX_RUN_ROWS,
+        rows=rows, max_rows=MAX_RUN_ROWS, layout=run_columns(result.columns, rows),
         r_a=result.design.params.r_a,
     )
     return ctx
@@ -285,4 +301,4 @@ def write_sweep_report(path, result: SweepResult) -> None:
     write_text_atomic(path, render_sweep_html(result))
 
 
-__all__ = ["charts", "render_sweep_html", "sweep_context", "write_sweep_report", "xy_chart"]
+__all__ = ["RUN_TABLE_COLUMNS", "charts", "render_sweep_html", "run_columns", "sweep_context", "write_sweep_report", "xy_chart"]
