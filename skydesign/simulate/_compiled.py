@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from skydesign.simulate._grid import jit
 from skydesign.simulate.control import NORM_FLOOR_M, PUSH_CAP
 
 _FLOOR = NORM_FLOOR_M
@@ -22,12 +22,12 @@ _EPS = 1e-6
 _R2 = math.sqrt(2.0)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
 
-@njit(cache=True)
+@jit()
 def _barrier(x, r_in, r_a):
     """`control.barrier_push` for one distance (eps = eps_s = 1e-6)."""
     eps = _EPS
@@ -59,7 +59,7 @@ def _barrier(x, r_in, r_a):
     return min(push, _CAP)
 
 
-@njit(cache=True)
+@jit()
 def _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, vl, ck, lrate, r_s, r_a, rate, hand,
                waypoint, xi, u):
     """Per UAV: the filtered position ``xi``, the rotary frame, and the curb, cylinder-wall and line
@@ -126,7 +126,7 @@ def _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp
                 u[i, k] += T[i, k] * vl[i]
 
 
-@njit(cache=True)
+@jit()
 def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, acc_i, acc_j):
     """`control.avoidance` on the pairs ``IX, JX``, added to ``acc_i`` (on I) and ``acc_j`` (on J) in
     pair order, as ``np.bincount(I) + np.bincount(J)`` sums them."""
@@ -178,7 +178,7 @@ def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_ne
         acc_j[j, 2] += vj2
 
 
-@njit(cache=True)
+@jit()
 def _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j):
     """`control.lag_barrier` on the pairs ``IP, JP`` (true positions), summed like `_avoid_terms`."""
     for m in range(IP.shape[0]):
@@ -215,7 +215,7 @@ def _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j):
         acq_j[j, 2] += -cj * n2
 
 
-@njit(cache=True)
+@jit()
 def _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, acc_i, acc_j, acq_i,
                acq_j, dts, a_zoh, b_zoh, r_cap, waypoint, sp, fin):
     """Saturation, zero-order hold and the finishing lines; ``sp`` the new position along ``T``."""
@@ -260,7 +260,7 @@ def _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_
         fin[i] = f and live[i]
 
 
-@njit(cache=True)
+@jit()
 def _separations(p, live, cw, s_lo, s_hi, sp, IP, JP, r_s, r_a, hit):
     """The least distance of a live pair within ``r_a``, and of such a pair in different carriageways;
     ``hit`` the pairs closer than ``2 r_s``."""
@@ -289,7 +289,7 @@ def _separations(p, live, cw, s_lo, s_hi, sp, IP, JP, r_s, r_a, hit):
     return step_min, step_cross
 
 
-@njit(cache=True)
+@jit()
 def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,
                   exit_t, exit_n, exit_lo, exit_hi, cw, s_lo, s_hi, vm, vl, ck,
                   IX, JX, wf_i, wf_j, wn_i, wn_j, IP, JP, wq_i, wq_j, consts, waypoint, fin, hit):
@@ -314,7 +314,7 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     return _separations(p, live, cw, s_lo, s_hi, sp, IP, JP, r_s, r_a, hit)
 
 
-@njit(cache=True)
+@jit()
 def stale_numba(p, v, refx, refp, live, vm, lrate, half_skin, horizon):
     """`swarm` list check: some live UAV could leave ``half_skin`` of its reference within ``horizon``."""
     for i in range(p.shape[0]):
@@ -339,7 +339,7 @@ def stale_numba(p, v, refx, refp, live, vm, lrate, half_skin, horizon):
 
 # The helpers of the containment and lane passes take scalars, not arrays: a call with array
 # arguments, even inlined, costs more than the test itself.
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _in_box(r0, r1, r2, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, half_w, half_h, tol):
     s = r0 * t0 + r1 * t1 + r2 * t2
     y = r0 * n0 + r1 * n1 + r2 * n2
@@ -347,13 +347,13 @@ def _in_box(r0, r1, r2, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, half_w, half
     return s >= -tol and s <= length + tol and abs(y) <= half_w + tol and abs(z) <= half_h + tol
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _in_cyl(r0, r1, r2, r_IT, half_h_IT, tol):
     r = math.sqrt(r0 * r0 + r1 * r1)
     return r <= r_IT + tol and abs(r2) <= half_h_IT + tol
 
 
-@njit(cache=True)
+@jit()
 def outside_numba(p, live, airway, node2, node, airway2, O, t, n, b, length, half_w, half_h, centre, r_IT,
                   half_h_IT, tol):
     """`metrics.Volumes.outside`, one pass."""
@@ -380,7 +380,7 @@ def outside_numba(p, live, airway, node2, node, airway2, O, t, n, b, length, hal
     return out
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _in_leg(px, py, pz, A0, A1, A2, n0, n1, n2, b0, b1, b2, ring, cyl_R, cw, lat_lo, lat_hi, b_lo, b_hi, k, c0, c1, c2,
             r_IT, half_h_IT, tol):
     """`metrics.Volumes._in_leg` for one point and one leg (``k`` its node, ``c`` that node's centre,
@@ -421,7 +421,7 @@ def _in_leg(px, py, pz, A0, A1, A2, n0, n1, n2, b0, b1, b2, ring, cyl_R, cw, lat
     return ok, depth
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _in_carriageway(r0, r1, r2, side, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, lane_lo, lane_hi, half_h, tol):
     s = r0 * t0 + r1 * t1 + r2 * t2
     y = side * (r0 * n0 + r1 * n1 + r2 * n2)
@@ -429,7 +429,7 @@ def _in_carriageway(r0, r1, r2, side, t0, t1, t2, n0, n1, n2, b0, b1, b2, length
     return s >= -tol and s <= length + tol and y >= lane_lo - tol and y <= lane_hi + tol and abs(z) <= half_h + tol
 
 
-@njit(cache=True)
+@jit()
 def out_of_lane_numba(p, live, A, n, b, kind, cyl_R, cw, lat_lo, lat_hi, b_lo, b_hi, node, cw_in, cw_out, prev,
                       L_A, L_n, L_b, L_kind, L_cyl_R, L_cw, L_lat_lo, L_lat_hi, L_b_lo, L_b_hi, L_node,
                       O, t, en, eb, length, lane_lo, lane_hi, half_h, centre, r_IT, half_h_IT, hand, tol):
@@ -473,7 +473,7 @@ def out_of_lane_numba(p, live, A, n, b, kind, cyl_R, cw, lat_lo, lat_hi, b_lo, b
     return out, max(deepest, 0.0)
 
 
-@njit(cache=True)
+@jit()
 def opposite_numba(p, live, A, t, cw, s_lo, s_hi, cw_in, cw_out, opposed, I, J, r_a):
     """`metrics.opposite_separation`, one pass over the pairs."""
     best = np.inf
@@ -501,7 +501,7 @@ def opposite_numba(p, live, A, t, cw, s_lo, s_hi, cw_in, cw_out, opposed, I, J, 
     return best
 
 
-@njit(cache=True)
+@jit()
 def yielding_numba(p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary):
     """`yielding.yielding_numpy`, one pass over the UAVs and one over the pairs."""
     n = p.shape[0]
@@ -555,7 +555,7 @@ def yielding_numba(p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, 
     return local, vl
 
 
-@njit(cache=True)
+@jit()
 def pair_weights_numba(IX, JX, IP, JP, pr, local, ak):
     """`step.pair_weights`' gains ``(wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)``, one pass per list."""
     m = IX.shape[0]

@@ -14,12 +14,17 @@ lists are then put in the canonical order of `kernel.canonical_pairs`.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 from numba import njit
 
+#: Compiled, cached, and dividing like numpy: a float division by zero gives inf or nan (numba's
+#: default error model raises instead, and pays a zero test on every division: 10 % of a sub-step).
+jit = partial(njit, cache=True, error_model="numpy")
 
-@njit(cache=True)
+
+@jit()
 def _cell_keys(pts, cell):
     """The key of each point's cell and the grid: ``(keys, x0, y0, nx, ny)``."""
     n = pts.shape[0]
@@ -53,7 +58,7 @@ def grid_build(pts, cell):
     return order, keys[order], x0, y0, nx, ny
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _run(keys, c, cy_lo, cy_hi, nx, ny):
     """Sorted positions ``[lo, hi)`` of the cells ``(c, cy_lo .. cy_hi)`` (empty off the grid)."""
     if c < 0 or c >= nx:
@@ -65,7 +70,7 @@ def _run(keys, c, cy_lo, cy_hi, nx, ny):
     return _first_above(keys, c * ny + lo_c - 1), _first_above(keys, c * ny + hi_c)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _first_above(keys, key):
     """The first position of the sorted ``keys`` holding more than ``key`` (a binary search)."""
     lo = 0
@@ -79,12 +84,12 @@ def _first_above(keys, key):
     return lo
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _d2(c0, c1, c2):
     return c0 * c0 + c1 * c1 + c2 * c2
 
 
-@njit(cache=True)
+@jit()
 def _scan(pts, order, keys, nx, ny, k, r2, out_a, out_b):
     """The pairs within ``sqrt(r2)`` (half stencil): written while ``out_a`` has room; returns their
     number and the least squared distance of every pair scanned.
@@ -131,7 +136,7 @@ def _scan(pts, order, keys, nx, ny, k, r2, out_a, out_b):
     return m, best
 
 
-@njit(cache=True)
+@jit()
 def grid_pairs(pts, order, keys, nx, ny, cell, r):
     """(m, 2) index pairs of the points within ``r`` of each other (each pair once, any order)."""
     k = max(1, int(math.ceil(r / cell)))
@@ -150,7 +155,7 @@ def grid_pairs(pts, order, keys, nx, ny, cell, r):
     return out
 
 
-@njit(cache=True)
+@jit()
 def _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, out_a, out_b):
     """The number of (query, point) pairs within ``sqrt(r2)``, written to ``out_a, out_b`` unless they are empty."""
     fill = out_a.shape[0] > 0
@@ -170,7 +175,7 @@ def _cross(q, pts, order, keys, x0, y0, nx, ny, cell, k, r2, out_a, out_b):
     return m
 
 
-@njit(cache=True)
+@jit()
 def grid_cross(q, pts, order, keys, x0, y0, nx, ny, cell, r):
     """``(i, j)``: query point ``q[i]`` and grid point ``pts[j]`` within ``r`` of each other."""
     k = max(1, int(math.ceil(r / cell)))
@@ -183,7 +188,7 @@ def grid_cross(q, pts, order, keys, x0, y0, nx, ny, cell, r):
     return a, b
 
 
-@njit(cache=True)
+@jit()
 def grid_closest(pts, order, keys, nx, ny, cell):
     """The least distance between two of the points, among pairs within ``cell``; ``inf`` if none."""
     none = np.empty(0, dtype=np.int64)
