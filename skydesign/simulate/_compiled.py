@@ -413,12 +413,11 @@ def _in_leg(px, py, pz, A0, A1, A2, n0, n1, n2, b0, b1, b2, ring, cyl_R, cw, lat
         ok = ok and in_cyl
     if merge:
         ok = in_cyl
-    rc = math.hypot(px - c0, py - c1) - r_IT
+    if not (merge or chord):
+        return ok, wmax
+    rc = math.hypot(px - c0, py - c1) - r_IT  # how far out of the cylinder
     rz = abs(pz - c2) - half_h_IT
-    depth = max(rc, rz) if merge else wmax
-    if chord:
-        depth = max(depth, max(rc, rz))
-    return ok, depth
+    return ok, (max(rc, rz) if merge else max(wmax, max(rc, rz)))
 
 
 @jit(inline="always")
