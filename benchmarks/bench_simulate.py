@@ -19,7 +19,9 @@ positions, queried at r_a + skin and rebuilt every few periods), so "step / quer
 a whole control period against one bare neighbour query. "kernel" is the sub-step used (numba when
 installed and >= 500 UAVs, else numpy: same numbers).
 
-``--whole``: one 60 s run of `simulate` per size, timed from the call to its return: "whole x" is
+``--whole``: one 60 s run of `simulate` per size, after a short warm-up run (whose time is printed:
+the first time ever, numba compiles the kernel there, about 8 s; later it loads it from its cache),
+timed from the call to its return: "whole x" is
 simulated time over that wall time; "setup" is the wall time outside the control periods (traffic,
 route planning, legs, results); "ramp" the control periods before 95 % of the UAVs are in flight
 (departures); "steady x" the median real-time factor of the periods after; "whole/steady" their
@@ -30,6 +32,7 @@ time: on a loaded machine they show what the run costs, whatever else shares the
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -122,6 +125,10 @@ def bench_whole(design, n: int, duration_s: float = 60.0, seed: int = 0) -> dict
 
 def main_whole(sizes: list[int]) -> None:
     design = size(grid_city(), Params()).design
+    t0 = time.perf_counter()
+    simulate(design, SwarmSettings(uavs=600, seed=0, duration_s=0.5))  # the compiled kernel: loaded or compiled
+    print(f"warm-up run (600 UAVs, 0.5 s; numba compiles the kernel here the first time, then loads it from its "
+          f"cache): {time.perf_counter() - t0:.1f} s")
     print(f"whole runs of 60 s on a 20 x 20 grid city ({design.network.n_airways} airways), dt = 0.05 s")
     print(f"{'UAVs':>6} {'wall s':>7} {'whole x':>8} {'setup s':>8} {'ramp s (sim s)':>15} {'steady s':>9} "
           f"{'steady x':>9} {'whole/steady':>12} {'cpu s':>6} {'whole x cpu':>11} {'steady x cpu':>12}")
@@ -133,16 +140,17 @@ def main_whole(sizes: list[int]) -> None:
 
 
 def main(argv: list[str]) -> None:
-    if "--whole" in argv:
-        argv = [a for a in argv if a != "--whole"]
-        main_whole([int(a) for a in argv] or [10000])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    parser.add_argument("sizes", nargs="*", type=int, help="numbers of UAVs (default 100 1000 10000; --whole: 10000)")
+    parser.add_argument("--whole", action="store_true", help="one whole 60 s run of simulate per size")
+    parser.add_argument("--fraction", type=float, default=0.25, help="substep_band_fraction (default 0.25)")
+    args = parser.parse_args(argv)
+    if args.whole:
+        main_whole(args.sizes or [10000])
         return
-    fraction = 0.25
-    if "--fraction" in argv:
-        k = argv.index("--fraction")
-        fraction = float(argv[k + 1])
-        argv = argv[:k] + argv[k + 2:]
-    sizes = [int(a) for a in argv] or [100, 1000, 10000]
+    fraction = args.fraction
+    sizes = args.sizes or [100, 1000, 10000]
     print(f"dt = 0.05 s, substep_band_fraction = {fraction}")
     t0 = time.perf_counter()
     design = size(grid_city(), Params()).design
