@@ -1,20 +1,24 @@
-"""The design's conflict analysis at hubs: the bounded searches (shared intersections as stars, forks by
-azimuth window, P3's binding pair from `p3_pairs`) against the all-pairs computations they replace, on
-small random hubs with near-coincident streets."""
+"""The design's conflict analysis and selection at hubs: the bounded searches (shared intersections as
+stars, forks by azimuth window, P3's binding pair from `p3_pairs`) against the all-pairs computations they
+replace, on small random hubs with near-coincident streets; the greedy's incremental bookkeeping against
+recounting from scratch."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.sparse import csr_matrix
 
 from skydesign.certify import paper_checks
 from skydesign.geometry import azimuth_window_pairs
 from skydesign.network import from_arrays
 from skydesign.params import Params
+from skydesign.plan import select
 from skydesign.plan.candidates import Candidates, least_w
 from skydesign.plan.conflicts import binding_airways, side_by_side, static_conflicts
 from skydesign.rules.paper import p3_required
@@ -198,3 +202,52 @@ def test_azimuth_window_pairs_are_every_pair_within_either_window(k, seed):
             if group[i] == group[j] and min(gap, 2 * math.pi - gap) <= max(window[i], window[j]):
                 want.add((i, j))
     assert set(zip(a.tolist(), b.tolist())) == want
+
+
+# --------------------------------------------------------------------------- the greedy's bookkeeping
+class _NaiveState(select._State):
+    """The greedy's state recomputed from scratch at every question: gain by counting the uncovered
+    junctions of the chain, blocker by scanning its conflicts in order."""
+
+    def score(self, c):
+        return (1.0 + int(np.count_nonzero(~self.covered[self.p.rows[c]]))) * float(self.p.weight[c])
+
+    def blocker(self, c):
+        if c in self.p.banned:
+            return select.Conflict((c,), self.p.banned[c])
+        for k in self.p.conflicts:
+            if c in k.chains and all(x in self.sel for x in k.chains if x != c):
+                return k
+        return None
+
+
+def random_problem(seed: int) -> select.Problem:
+    rng = np.random.default_rng(seed)
+    nodes = int(rng.integers(3, 12))
+    chains = int(rng.integers(2, 30))
+    ends = rng.integers(0, nodes, (chains, 2))
+    junctions = int(rng.integers(1, 25))
+    cover = csr_matrix((rng.random((chains, junctions)) < 0.25).astype(float))
+    conflicts = tuple(select.Conflict(tuple(sorted(rng.choice(chains, int(rng.integers(1, min(chains, 3) + 1)), replace=False).tolist())),
+                                      str(rng.choice(["P2", "C3", "X"]))) for _ in range(int(rng.integers(0, 30))))
+    banned = {int(c): "C1" for c in rng.choice(chains, int(rng.integers(0, 3)), replace=False)}
+    return select.Problem(nodes, ends, rng.choice([1.0, 2.0, 3.0], chains), rng.uniform(50, 500, chains), cover,
+                          banned=banned, conflicts=conflicts)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 30))
+def test_greedy_bookkeeping_decides_as_recounting_everything(seed, split):
+    """The incremental gains and completed conflicts (and the index extended by `with_conflicts`) give the
+    selection, covered count and reasons that recounting from scratch gives."""
+    problem = random_problem(seed)
+    first = replace(problem, conflicts=problem.conflicts[:split])
+    extended = first.with_conflicts(problem.conflicts[split:])
+    got = select.greedy(extended)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(select, "_State", _NaiveState)
+        want = select.greedy(problem)
+    assert (got.chains, got.covered, got.reasons) == (want.chains, want.covered, want.reasons)
+    built = select.ProblemIndex.of(problem)
+    for name in ("conflicts_of", "conflicts_start", "members", "members_start", "size"):
+        assert np.array_equal(getattr(extended.index, name), getattr(built, name))

@@ -303,8 +303,9 @@ def _first_rows(rows: np.ndarray) -> np.ndarray:
     """Indices of the first occurrence of each distinct row, in the order of the rows."""
     if not len(rows):
         return np.zeros(0, dtype=np.int64)
-    _, first = np.unique(rows, axis=0, return_index=True)
-    return np.sort(first)
+    order = np.lexsort(rows.T[::-1])  # stable: each run of equal rows starts at its first occurrence
+    new = np.r_[True, (rows[order][1:] != rows[order][:-1]).any(axis=1)]
+    return np.sort(order[new])
 
 
 def apart_pairs(design, shared: np.ndarray) -> dict:
@@ -412,7 +413,8 @@ def _acute_forks(cands, design, net, n_chain, params, banned) -> list:
     first = np.full(at.max() + 1, len(gid))
     np.minimum.at(first, at, gid)  # the intersections in the order their first end appears
     order = np.lexsort((gid[b], gid[a], first[at[a]]))
-    return [tuple(sorted((int(chain[x]), int(chain[y])))) for x, y in zip(a[order], b[order])]
+    ca, cb = chain[a[order]], chain[b[order]]
+    return list(zip(np.minimum(ca, cb).tolist(), np.maximum(ca, cb).tolist()))
 
 
 def fork_window(slack_m: np.ndarray, w_max: np.ndarray, A_max: np.ndarray) -> np.ndarray:

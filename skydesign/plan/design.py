@@ -363,13 +363,13 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
     read-back design); when a failed round teaches nothing, the selected chain of lowest weight is
     given up. Returns (the last problem, (selection, built, graph, sizing, certificate), rounds).
     """
-    static = problem.conflicts
+    static = problem  # the static conflicts, indexed once
     learned: dict = {}
     runs_cache: dict = {}
     rounds = 0
     while rounds < MAX_ROUNDS:
         rounds += 1
-        problem = replace(problem, conflicts=static + tuple(learned.values()))
+        problem = static.with_conflicts(learned.values())
         sel = _select(problem, settings)
         if not sel.chains:
             break

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -46,6 +46,8 @@ class Problem:
     forced : intersections that must be in the network (vertiports).
     banned : chains that cannot be kept (chain -> rule).
     conflicts : conflict sets.
+    base : a problem whose conflicts are the first of these (`with_conflicts`): its index is extended,
+        not built again.
     """
 
     n_nodes: int
@@ -56,10 +58,15 @@ class Problem:
     forced: tuple = ()
     banned: dict = field(default_factory=dict)
     conflicts: tuple = ()
+    base: "Problem | None" = field(default=None, repr=False)
 
     @property
     def n_chains(self) -> int:
         return len(self.ends)
+
+    def with_conflicts(self, more) -> "Problem":
+        """This problem with the conflicts ``more`` after its own (its index is reused)."""
+        return replace(self, conflicts=self.conflicts + tuple(more), base=self)
 
     @cached_property
     def rows(self) -> list:
@@ -97,20 +104,42 @@ class ProblemIndex:
 
     @classmethod
     def of(cls, problem: "Problem") -> "ProblemIndex":
-        size = np.fromiter((len(s.chains) for s in problem.conflicts), dtype=np.int64, count=len(problem.conflicts))
-        members = np.fromiter((c for s in problem.conflicts for c in s.chains), dtype=np.int64, count=int(size.sum()))
-        owner = np.repeat(np.arange(len(size)), size)
-        order = np.lexsort((owner, members))
-        per_chain = np.bincount(members, minlength=problem.n_chains)
+        if problem.base is not None:
+            return problem.base.index.extended(problem.conflicts[len(problem.base.conflicts):], problem.n_chains)
+        size, members, conflicts_of, conflicts_start = _conflict_rows(problem.conflicts, 0, problem.n_chains)
         cover = problem.cover.tocsc()
         at: list = [[] for _ in range(problem.n_nodes)]
         for c, (a, b) in enumerate(problem.ends.tolist()):
             at[a].append(c)
             if b != a:
                 at[b].append(c)
-        return cls(conflicts_of=owner[order], conflicts_start=np.r_[0, np.cumsum(per_chain)], members=members,
+        return cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
                    members_start=np.r_[0, np.cumsum(size)], size=size, covering=cover.indices.astype(np.int64),
                    covering_start=cover.indptr.astype(np.int64), at=tuple(at))
+
+    def extended(self, more, n_chains: int) -> "ProblemIndex":
+        """The index with the conflicts ``more`` after this one's (each chain's new ones after its old)."""
+        size, members, of, start = _conflict_rows(more, len(self.size), n_chains)
+        old, new = np.diff(self.conflicts_start), np.diff(start)
+        merged = np.r_[0, np.cumsum(old + new)]
+        conflicts_of = np.empty(len(self.conflicts_of) + len(of), dtype=np.int64)
+        chain = np.repeat(np.arange(n_chains), old)
+        conflicts_of[np.arange(len(chain)) - self.conflicts_start[chain] + merged[chain]] = self.conflicts_of
+        chain = np.repeat(np.arange(n_chains), new)
+        conflicts_of[np.arange(len(chain)) - start[chain] + merged[chain] + old[chain]] = of
+        size = np.concatenate([self.size, size])
+        return replace(self, conflicts_of=conflicts_of, conflicts_start=merged, members=np.concatenate([self.members, members]),
+                       members_start=np.r_[0, np.cumsum(size)], size=size)
+
+
+def _conflict_rows(conflicts, offset: int, n_chains: int):
+    """(size, members) of each conflict and, per chain, the conflicts it is in (numbered from ``offset``,
+    increasing) as CSR (indices, start)."""
+    size = np.fromiter((len(s.chains) for s in conflicts), dtype=np.int64, count=len(conflicts))
+    members = np.fromiter((c for s in conflicts for c in s.chains), dtype=np.int64, count=int(size.sum()))
+    owner = np.repeat(np.arange(len(size)), size) + offset
+    order = np.argsort(members, kind="stable")  # owners are increasing: stable keeps them so per chain
+    return size, members, owner[order], np.r_[0, np.cumsum(np.bincount(members, minlength=n_chains))]
 
 
 @dataclass(frozen=True)
@@ -135,7 +164,8 @@ def covered_count(problem: Problem, chains) -> int:
 # --------------------------------------------------------------------------- greedy
 class _State:
     """A selection being grown: its chains and nodes, the junctions covered, and per chain the
-    junctions it would newly cover (``gains``) and the first conflict keeping it would complete."""
+    junctions it would newly cover (``gains``), its score ``(1 + gain) * weight`` and the first
+    conflict keeping it would complete (``armed``)."""
 
     #: ``armed`` of a chain no conflict blocks.
     FREE = np.iinfo(np.int64).max
@@ -148,6 +178,8 @@ class _State:
         self.in_node = np.zeros(problem.n_nodes, dtype=bool)
         self.covered = np.zeros(problem.cover.shape[1], dtype=bool)
         self.gains = np.diff(problem.cover.tocsr().indptr).astype(np.int64)
+        self.weight = np.asarray(problem.weight, dtype=float)
+        self.scores = (1.0 + self.gains) * self.weight
         self.count = np.zeros(len(problem.conflicts), dtype=np.int64)
         self.armed = np.full(problem.n_chains, self.FREE, dtype=np.int64)
         self._arm(np.flatnonzero(self.ix.size == 1))
@@ -155,8 +187,14 @@ class _State:
 
     def _arm(self, conflicts: np.ndarray) -> None:
         """Conflicts whose chains but one are kept: that one (not kept) is blocked by the first of them."""
-        q, pos = _ranges(self.ix.members_start[conflicts], self.ix.size[conflicts])
-        chain = self.ix.members[pos]
+        ix = self.ix
+        if (ix.size[conflicts] == 2).all():  # pairs, the common case: the member not kept
+            first = ix.members[ix.members_start[conflicts]]
+            chain = np.where(self.kept[first], ix.members[ix.members_start[conflicts] + 1], first)
+            np.minimum.at(self.armed, chain, conflicts)
+            return
+        q, pos = _ranges(ix.members_start[conflicts], ix.size[conflicts])
+        chain = ix.members[pos]
         free = ~self.kept[chain]
         np.minimum.at(self.armed, chain[free], conflicts[q[free]])
 
@@ -167,31 +205,39 @@ class _State:
         k = self.armed[c]
         return None if k == self.FREE else self.p.conflicts[k]
 
-    def gain(self, c: int) -> int:
-        return int(self.gains[c])
-
     def score(self, c: int) -> float:
-        return (1.0 + self.gain(c)) * float(self.p.weight[c])
+        return float(self.scores[c])
 
     def add(self, c: int) -> None:
         self.sel.add(c)
         self.kept[c] = True
         ix = self.ix
         ks = ix.conflicts_of[ix.conflicts_start[c]:ix.conflicts_start[c + 1]]
-        self.count[ks] += 1
-        self._arm(ks[self.count[ks] == ix.size[ks] - 1])
+        if len(ks):
+            self.count[ks] += 1
+            armed = ks[self.count[ks] == ix.size[ks] - 1]
+            if len(armed):
+                self._arm(armed)
         self.in_node[self.p.ends[c]] = True
         rows = self.p.rows[c]
         new = rows[~self.covered[rows]]
-        self.covered[new] = True
-        _, pos = _ranges(ix.covering_start[new], ix.covering_start[new + 1] - ix.covering_start[new])
-        np.subtract.at(self.gains, ix.covering[pos], 1)
+        if len(new) == 1:  # one junction: its chains are distinct
+            hit = ix.covering[ix.covering_start[new[0]]:ix.covering_start[new[0] + 1]]
+            self.gains[hit] -= 1
+        elif len(new):
+            cs = ix.covering_start
+            lost = np.bincount(np.concatenate([ix.covering[cs[j]:cs[j + 1]] for j in new.tolist()]), minlength=len(self.gains))
+            hit = np.flatnonzero(lost)
+            self.gains[hit] -= lost[hit]
+        if len(new):
+            self.covered[new] = True
+            self.scores[hit] = (1.0 + self.gains[hit]) * self.weight[hit]
 
 
 def _ranges(first: np.ndarray, count: np.ndarray):
     """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query."""
     q = np.repeat(np.arange(len(first)), count)
-    return q, np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    return q, np.arange(len(q)) + np.repeat(first - (np.cumsum(count) - count), count)
 
 
 def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
@@ -227,13 +273,14 @@ def _grow(problem: Problem, seed: int | None) -> Selection:
     heap = [(-st.score(c), c) for v in np.flatnonzero(st.in_node) for c in st.at[v] if c not in st.sel]
     heapq.heapify(heap)
     queued = {c for _, c in heap}
+    scores, pop, push = st.scores, heapq.heappop, heapq.heappush
     while heap:
-        _, c = heapq.heappop(heap)
+        _, c = pop(heap)
         if c in st.sel:
             continue
-        s = st.score(c)
+        s = float(scores[c])
         if heap and s < -heap[0][0] - 1e-12:
-            heapq.heappush(heap, (-s, c))
+            push(heap, (-s, c))
             continue
         b = st.blocker(c)
         if b is not None:
