@@ -145,3 +145,14 @@ def test_compiled_yielding_and_pair_gains_match_numpy_bit_for_bit(paper_rotary, 
         wb = grid.weights(I, J, J[::-1].copy(), I[::-1].copy(), pr, local_a, ak)
         assert all(np.array_equal(a, b) for a, b in zip(wa, wb, strict=True))
     assert gave_way == 0 if paper_rotary else gave_way > 100  # no right of way, nobody gives way
+
+
+def test_first_ready_uav_of_each_airport_is_what_unique_gives():
+    """The departures' O(n) choice of each airport's first ready UAV equals np.unique's first indices."""
+    from skydesign.simulate.departures import _first_of_each
+
+    rng = np.random.default_rng(3)
+    for n, ports in ((1, 1), (37, 400), (5000, 3), (10_000, 400)):
+        group = rng.integers(0, ports, n)
+        assert np.array_equal(_first_of_each(group, ports), np.unique(group, return_index=True)[1])
+

@@ -19,8 +19,7 @@ def depart(plan: Plan, fleet: Fleet, slots: Slots, t: float, n_live: int) -> np.
     ready = np.flatnonzero((fleet.status == WAITING_UAV) & (plan.depart_s <= t + 1e-12))
     if not len(ready):
         return np.zeros(0, dtype=np.int64)
-    _, first = np.unique(plan.port_of[ready], return_index=True)
-    cand = ready[first]
+    cand = ready[_first_of_each(plan.port_of[ready], int(plan.port_of.max()) + 1)]
     pts = plan.spawn_pt[cand]
     if n_live:
         ok = slots.clear_of(plan, pts)
@@ -32,3 +31,11 @@ def depart(plan: Plan, fleet: Fleet, slots: Slots, t: float, n_live: int) -> np.
     fleet.v[go] = 0.0
     fleet.t_spawn[go] = t + plan.dt_s
     return go
+
+
+def _first_of_each(group: np.ndarray, n_groups: int) -> np.ndarray:
+    """Position of the first element of each group present in ``group``, in group order (what
+    ``np.unique(group, return_index=True)[1]`` gives, without its sort: O(n))."""
+    first = np.full(n_groups, len(group))
+    np.minimum.at(first, group, np.arange(len(group)))
+    return first[first < len(group)]
