@@ -23,7 +23,6 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
-from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix, csr_matrix
 
 from skydesign.plan.conflicts import Conflict
@@ -354,6 +353,7 @@ def _shortest(st: _State, target: int, skip: set):
 # --------------------------------------------------------------------------- integer program
 def milp_select(problem: Problem, time_limit_s: float = 20.0, eps: float | None = None) -> Selection:
     """The integer program (module docstring), by HiGHS; a time limit keeps the best found."""
+    from scipy.optimize import Bounds, LinearConstraint, milp  # 0.2 s of imports the greedy does not need
     C, V, J = problem.n_chains, problem.n_nodes, problem.cover.shape[1]
     if C == 0:
         return Selection((), {}, "milp", 0, status="empty")
