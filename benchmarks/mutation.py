@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import os
 import shutil
 import subprocess
@@ -67,12 +68,21 @@ def _scale(mid, function, expr, factor):
     return Mutant(mid, function, expr, f"{factor} * ({expr})")
 
 
+@functools.cache
+def _defined_in() -> dict[str, list[str]]:
+    """Each top-level function or class name of the package: the modules (paths under skydesign/) defining it."""
+    where: dict[str, list[str]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for n in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(n, (ast.FunctionDef, ast.ClassDef)):
+                where.setdefault(n.name, []).append(str(path.relative_to(PACKAGE)))
+    return where
+
+
 def _module_of(function: str) -> str:
     """The module (path under skydesign/) that defines the top-level function or class of ``function``."""
     name = function.split(".")[0]
-    found = [str(path.relative_to(PACKAGE)) for path in sorted(PACKAGE.rglob("*.py"))
-             if any(isinstance(n, (ast.FunctionDef, ast.ClassDef)) and n.name == name
-                    for n in ast.parse(path.read_text(encoding="utf-8")).body)]
+    found = _defined_in().get(name, [])
     if len(found) != 1:
         raise LookupError(f"{name!r} is defined in {found or 'no module'}")
     return found[0]

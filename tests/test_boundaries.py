@@ -460,3 +460,25 @@ def test_strip_distance_just_past_the_cut_corner():
     assert d[0] == pytest.approx(3.0, abs=1e-12)
     # before the corner the nearest point is the arc's end, the corner itself
     assert d[1] == pytest.approx(math.hypot(0.1, 3.0), abs=1e-12)
+
+
+def test_every_mutant_of_the_mutation_run_still_applies_to_the_code(monkeypatch):
+    """`benchmarks/mutation.py` loosens each bound pinned here by 1 %; a mutant whose function or
+    expression moved would be reported stale there, not killed, so the list must follow the code."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "mutation.py"
+    spec = importlib.util.spec_from_file_location("mutation", path)
+    mutation = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "mutation", mutation)  # its dataclasses look their module up there
+    spec.loader.exec_module(mutation)
+    stale = []
+    for m in mutation._mutants():
+        source = (mutation.PACKAGE / m.module).read_text(encoding="utf-8")
+        try:
+            assert mutation.mutated_source(source, m) != source
+        except LookupError as exc:
+            stale.append(f"{m.id}: {exc}")
+    assert not stale, stale
