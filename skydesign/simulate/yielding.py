@@ -1,10 +1,10 @@
 """Who yields to whom: the local right of way at rotary islands, the give-way factor on the line
 term and the gains of the listed pairs.
 
-Both are evaluated once per control period, before the sub-steps (`skydesign.simulate.step`).
-`yielding_numpy` is the reference; the compiled kernel's ``yielding`` (`skydesign.simulate._compiled`)
-repeats it operation by operation (the dot products spelled out by `control.dot3`), so both give the
-same numbers bit for bit.
+All three are evaluated once per control period, before the sub-steps (`skydesign.simulate.step`).
+`yielding_numpy` and `weights_numpy` are the references; the compiled kernel's ``yielding`` and
+``weights`` (`skydesign.simulate._compiled`) repeat them operation by operation (the dot products
+spelled out by `control.dot3`), so both give the same numbers bit for bit.
 """
 
 from __future__ import annotations
