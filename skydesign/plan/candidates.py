@@ -29,6 +29,10 @@ from skydesign.rules.paper import p3_required
 SAMPLE_M = 1.0
 #: A straight piece is extended past this many failing vertices before the search from a vertex stops.
 LOOKAHEAD_FAILURES = 3
+#: Vertices whose pieces from one vertex are bounded at once (`max_deviation_m`).
+ROW_BLOCK = 64
+#: Slack of that bound, metres: far above the rounding of the sampled test's coordinates and distances.
+ROUNDING_M = 1e-6
 
 
 # --------------------------------------------------------------------------- closed forms
@@ -213,31 +217,51 @@ def street_chains(streets: Streets, is_end: np.ndarray) -> list[list[int]]:
 
 
 # --------------------------------------------------------------------------- straightening
-def straight_pieces(points: np.ndarray, corridor_m: float, exempt_m: float) -> dict:
-    """Which straight pieces ``points[i] -> points[j]`` (i < j) stay within the corridor.
+def piece_row(points: np.ndarray, line, i: int, limit_m: float, exempt_m: float) -> list[tuple[int, float]]:
+    """The straight pieces ``points[i] -> points[j]`` (j > i) that stay within the corridor, by j.
 
     A piece passes when every point of it farther than ``exempt_m`` from both its ends lies within
-    ``corridor_m`` of the polyline ``points`` (so of the street). Returns {(i, j): length_m}.
+    ``limit_m`` of ``line`` (the polyline ``points``, so of the street); the piece to the next vertex
+    always passes. The scan from ``i`` stops after `LOOKAHEAD_FAILURES` failing vertices in a row.
+    Where the polyline from ``i`` to ``j`` stays within ``limit_m - ROUNDING_M`` of the line through
+    its ends, the piece passes without sampling (`max_deviation_m`). Returns [(j, length_m)].
     """
-    line = shapely.linestrings(points)
-    k = len(points)
-    ok = {}
-    limit = corridor_m - SAMPLE_M / 2.0
-    for i in range(k - 1):
-        failures = 0
-        for j in range(i + 1, k):
+    row = []
+    failures = 0
+    for j0 in range(i + 1, len(points), ROW_BLOCK):
+        j1 = min(j0 + ROW_BLOCK, len(points))
+        near = max_deviation_m(points, i, j0, j1) <= limit_m - ROUNDING_M
+        for j in range(j0, j1):
             p, q = points[i], points[j]
             length = float(np.hypot(*(q - p)))
             if length <= 0:
                 continue
-            if j == i + 1 or _piece_within(line, p, q, length, limit, exempt_m):
-                ok[(i, j)] = length
+            if j == i + 1 or near[j - j0] or _piece_within(line, p, q, length, limit_m, exempt_m):
+                row.append((j, length))
                 failures = 0
             else:
                 failures += 1
                 if failures >= LOOKAHEAD_FAILURES:
-                    break
-    return ok
+                    return row
+    return row
+
+
+def max_deviation_m(points: np.ndarray, i: int, j0: int, j1: int) -> np.ndarray:
+    """(j1 - j0,) for each j, the largest distance of ``points[i + 1 : j]`` from the line through
+    ``points[i]`` and ``points[j]`` (0 with no vertex between; inf where the two coincide).
+
+    The polyline from ``i`` to ``j`` runs from one end of the piece to the other, so it passes every
+    point of the piece at most this far off (the distance to a line is convex along a segment):
+    a bound on the distance from the piece to the polyline.
+    """
+    d = points[j0:j1] - points[i]
+    length = np.hypot(d[:, 0], d[:, 1])
+    between = points[i + 1:j1 - 1] - points[i]
+    cross = np.abs(between[None, :, 0] * d[:, None, 1] - between[None, :, 1] * d[:, None, 0])
+    before = np.arange(i + 1, j1 - 1)[None, :] < np.arange(j0, j1)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dev = np.where(before, cross, 0.0).max(axis=1, initial=0.0) / length
+    return np.where(length > 0, dev, np.inf)
 
 
 def _piece_within(line, p, q, length, limit, exempt_m) -> bool:
@@ -251,10 +275,14 @@ def _piece_within(line, p, q, length, limit, exempt_m) -> bool:
 def straighten(points: np.ndarray, params: Params, corridor_m: float, end_radius_m: float | None = None) -> list[int] | None:
     """Fewest straight airways along a polyline within the corridor, each long enough for C1.
 
-    Dynamic programme over (previous vertex, vertex): a piece ``i -> j`` followed by ``j -> l`` makes
-    ``j`` a connection of angle θ at ``j``, whose least radius is `connection_radius`; the piece must be
-    longer than the radii at its two ends plus ``r_a`` (C1). The two ends of the polyline are taken at
-    ``end_radius_m`` (default the least ``w``). Returns the indices of the kept vertices, or None when
+    Shortest path over states (previous vertex, vertex), one airway a step: a piece ``i -> j``
+    (`piece_row`) followed by ``j -> l`` makes ``j`` a connection of angle θ at ``j``, whose least
+    radius is `connection_radius`; the piece must be longer than the radii at its two ends plus
+    ``r_a`` (C1). A state keeps its fewest airways, then its least radius at ``i``, then its least
+    ``i``. The two ends of the polyline are taken at ``end_radius_m`` (default the least ``w``).
+    The search goes by number of airways and stops at the first that reaches the end, so it tests
+    only the pieces that leave the vertices reached with fewer airways: a polyline one piece
+    covers costs one scan of its vertices. Returns the indices of the kept vertices, or None when
     no sequence passes.
     """
     k = len(points) - 1
@@ -262,33 +290,52 @@ def straighten(points: np.ndarray, params: Params, corridor_m: float, end_radius
         return None
     w = least_w(params)
     r_end = w if end_radius_m is None else end_radius_m
-    pieces = straight_pieces(points, corridor_m, w)
-    out_of: dict = {}
-    for (i, j), length in pieces.items():
-        out_of.setdefault(i, []).append((j, length))
-    best: dict = {}  # (i, j) -> (segments, radius at i, parent state)
-    for j, length in out_of.get(0, []):
-        best[(0, j)] = (1, r_end, None)
-    final = None
-    for j in range(1, k + 1):
-        for (i, jj) in [s for s in best if s[1] == j]:
-            cost, r_i, _ = best[(i, jj)]
-            length_ij = pieces[(i, j)]
-            if j == k:
-                if length_ij > r_i + r_end + params.r_a and (final is None or cost < best[final][0]):
-                    final = (i, j)
+    line = shapely.linestrings(points)
+    limit = corridor_m - SAMPLE_M / 2.0
+    rows: dict = {}
+
+    def out_of(i: int) -> list:
+        if i not in rows:
+            rows[i] = piece_row(points, line, i, limit, w)
+        return rows[i]
+
+    length = {(0, j): d for j, d in out_of(0)}
+    best: dict = {s: (1, r_end, None) for s in length}  # (i, j) -> (airways, radius at i, parent state)
+    level = sorted(best, key=lambda s: (s[1], s[0]))
+    while level:
+        ends = [s for s in level if s[1] == k and length[s] > best[s][1] + r_end + params.r_a]
+        if ends:
+            return _kept(best, ends[0], k)
+        level = _next_level(points, params, level, best, length, out_of, k)
+    return None
+
+
+def _next_level(points, params, level, best, length, out_of, k) -> list:
+    """The states first reached with one airway more than ``level`` (sorted by vertex, then by the
+    previous vertex, so that of equal candidates the least previous vertex is kept)."""
+    reached: dict = {}
+    for i, j in level:
+        if j == k:
+            continue
+        cost, r_i, _ = best[(i, j)]
+        length_ij = length[(i, j)]
+        u1 = _unit(points[i] - points[j])
+        for l, length_jl in out_of(j):
+            if (j, l) in best and (j, l) not in reached:
+                continue  # reached with fewer airways
+            u2 = _unit(points[l] - points[j])
+            r_j = float(connection_radius(params, np.linalg.norm(u1 - u2) / 2.0))
+            if length_ij <= r_i + r_j + params.r_a:
                 continue
-            u1 = _unit(points[i] - points[j])
-            for l, _ in out_of.get(j, []):
-                u2 = _unit(points[l] - points[j])
-                r_j = float(connection_radius(params, np.linalg.norm(u1 - u2) / 2.0))
-                if length_ij <= r_i + r_j + params.r_a:
-                    continue
-                cand = (cost + 1, r_j, (i, j))
-                if (j, l) not in best or cand[:2] < best[(j, l)][:2]:
-                    best[(j, l)] = cand
-    if final is None:
-        return None
+            cand = (cost + 1, r_j, (i, j))
+            if (j, l) not in reached or cand[:2] < best[(j, l)][:2]:
+                best[(j, l)] = cand
+                reached[(j, l)] = True
+                length[(j, l)] = length_jl
+    return sorted(reached, key=lambda s: (s[1], s[0]))
+
+
+def _kept(best: dict, final: tuple, k: int) -> list[int]:
     keep = [k]
     state = final
     while state is not None:
