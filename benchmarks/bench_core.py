@@ -12,7 +12,7 @@ only imports networkx and parses the file).
 
 ``--pathological`` runs every command (size, certify --method paper / exact / both on the sized file,
 size --maximize-width, size --method exact, size and certify with --json and --geojson, and with the
-HTML report; on the hubs also design, the hub read as a street graph) as a separate process, with its
+HTML report; on the hubs and the coincident airways also design, read as a street graph) as a separate process, with its
 address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
@@ -190,7 +190,7 @@ def pathological(args) -> None:
                                               str(Path(tmp) / "c.geojson")]),
                 ("certify (HTML report)", ["certify", str(sized), "--report", str(Path(tmp) / "c.html")]),
             ]
-            if name.startswith("hub"):  # the hub as a street graph: design a network over it
+            if name.startswith(("hub", "coincident")):  # as a street graph: design a network over it
                 commands.append(("design", ["design", str(path), "--no-report", "-o", str(Path(tmp) / "d.graphml")]))
             for label, cmd in commands:
                 if args.only and not any(label.startswith(word) for word in args.only):
