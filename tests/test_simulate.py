@@ -621,7 +621,7 @@ def test_paper_rotary_flies_the_ring_without_right_of_way(star, monkeypatch):
     from skydesign.simulate import yielding
 
     calls = []
-    monkeypatch.setattr(yielding, "right_of_way", lambda F, p: calls.append(1) or np.zeros(len(p), dtype=np.int64))
+    monkeypatch.setattr(yielding, "right_of_way", lambda p, *leg: calls.append(1) or np.zeros(len(p), dtype=np.int64))
     routes = (("1", "0", "3"),)
     sim = simulate(star, SwarmSettings(uavs=1, routes=routes, hub="rotary-paper"))
     assert sim.metrics["status"] == "pass" and np.any(sim.series["modes"] == ROTARY) and not calls

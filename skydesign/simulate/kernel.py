@@ -223,6 +223,10 @@ def _out_of_lane_numpy(volumes, p, live, F, legs, hand):
     return volumes.out_of_lane(p, live, F, legs, hand)
 
 
+#: The leg fields the compiled lane check reads, of each UAV's leg and of the leg table (the leg flown before).
+_LANE_FIELDS = ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")
+
+
 def _grid_passes():
     """``index, pairs, near, closest`` on the compiled cell grid."""
     from skydesign.simulate import _grid as grid
@@ -266,8 +270,8 @@ def choose(n_uavs: int) -> Kernel:
                                CONTAIN_TOL_M)
 
     def out_of_lane(vol, p, live, F, legs, hand):
-        own = [F[k] for k in ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")]
-        table = [getattr(legs, k) for k in ("A", "n", "b", "kind", "cyl_R", "cw", "lat_lo", "lat_hi", "b_lo", "b_hi", "node")]
+        own = [F[k] for k in _LANE_FIELDS]
+        table = [getattr(legs, k) for k in _LANE_FIELDS]
         return compiled.out_of_lane_numba(p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b,
                                    vol.length_m, vol.lane_lo_m, vol.lane_hi_m, float(vol.half_height_m), vol.centre,
                                    vol.r_IT, vol.half_h_IT, float(hand), CONTAIN_TOL_M)

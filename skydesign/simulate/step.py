@@ -18,13 +18,9 @@ from skydesign.simulate.state import ARRIVED_UAV, LEG_FIELDS, Fleet, Plan, Tally
 
 
 def pair_weights(slots: Slots, local: np.ndarray, kernel) -> tuple:
-    """The listed pairs and their gains: ``(IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)``.
-
-    On ``PX`` (filtered positions) a UAV yields in the whole avoidance band (``wf``) unless it has
-    priority or the local right of way (``local``, higher goes first), then it keeps only the inner
-    barrier up to ``r_near`` (``wn``): priorities decide who yields, never whether the safety
-    barrier applies. On ``PP`` (true positions) the lag barrier is mutual (``wq``).
-    """
+    """The listed pairs and their gains: ``(IX, JX, wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)``, the gains by
+    the kernel's ``weights`` (`skydesign.simulate.yielding.weights_numpy`) from the slots' priorities,
+    the local right of way ``local`` and the avoidance gains."""
     IX, JX = slots.PX[:, 0], slots.PX[:, 1]
     return (IX, JX) + tuple(kernel.weights(IX, JX, slots.PP[:, 0], slots.PP[:, 1], slots.pr, local, slots.ak))
 

@@ -15,8 +15,9 @@ from skydesign.simulate.control import NORM_FLOOR_M, bump, dot3
 from skydesign.simulate.legs import RING
 
 
-def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
-    """Local right of way at rotary islands (higher goes first).
+def right_of_way(p: np.ndarray, A: np.ndarray, t: np.ndarray, cw: np.ndarray, s_lo: np.ndarray,
+                 kind: np.ndarray) -> np.ndarray:
+    """Local right of way at rotary islands (higher goes first), from each UAV's position and leg.
 
     A UAV leaving the ring (on its next airway, still inside the cylinder) goes before the ring,
     and the ring goes before UAVs approaching it: entering traffic yields to circulating traffic,
@@ -26,10 +27,8 @@ def right_of_way(F: dict, p: np.ndarray) -> np.ndarray:
     has it keeps a shorter barrier (outer edge halfway through the band), so separation is mutual
     near ``2 r_s``.
     """
-    sp = dot3(p - F["A"], F["t"])
-    leaving = (F["cw"] >= 0) & (sp < F["s_lo"])
-    local = np.where(F["kind"] == RING, 1, np.where(leaving, 2, 0))
-    return local
+    leaving = (cw >= 0) & (dot3(p - A, t) < s_lo)
+    return np.where(kind == RING, 1, np.where(leaving, 2, 0))
 
 
 def give_way(xi: np.ndarray, t: np.ndarray, ring: np.ndarray, A: np.ndarray, local: np.ndarray, I: np.ndarray,
@@ -80,8 +79,7 @@ def yielding_numpy(p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, 
     """The local right of way of each UAV (`right_of_way`; all 0 with ``paper_rotary``) and the speed
     of its line term: ``vm`` times the give-way factor (`give_way`) on the filtered positions
     ``xi = p + v / lrate`` and the pairs ``I, J``."""
-    F = {"A": A, "t": t, "cw": cw, "s_lo": s_lo, "kind": kind}
-    local = np.zeros(len(p), dtype=np.int64) if paper_rotary else right_of_way(F, p)
+    local = np.zeros(len(p), dtype=np.int64) if paper_rotary else right_of_way(p, A, t, cw, s_lo, kind)
     xi = p + v / lrate
     return local, vm * give_way(xi, t, kind == RING, A, local, I, J, live, r_s, r_a, hand)
 
