@@ -284,7 +284,7 @@ def sweep_context(result: SweepResult, now=None) -> dict:
         engine=result.engine, engine_detail=result.engine_detail, wall_s=result.wall_s,
         spec=spec.to_dict(), level_kind=spec.level_kind,
         modes=modes, charts=charts(result, modes),
-        columns=list(result.columns), numeric={c: kinds.get(c) in (int, float) for c in result.columns},
+        numeric={c: kinds.get(c) in (int, float) for c in result.columns},
         rows=rows, max_rows=MAX_RUN_ROWS, layout=run_columns(result.columns, rows),
         r_a=result.design.params.r_a,
     )
