@@ -15,7 +15,7 @@ from skydesign import __version__
 from skydesign.certify import Certificate, instance_place
 from skydesign.export.outcome import worst_exit_code
 from skydesign.io import json_number
-from skydesign.prepare.places import places
+from skydesign.prepare.places import labelled, places
 from skydesign.rules.catalogue import RULE_DESCRIPTIONS, RULE_TITLES, check_label
 from skydesign.rules.check import reported
 from skydesign.rules.names import volume_where
@@ -208,7 +208,7 @@ def _sarif_result(v, net, rule_index: dict, artifact: dict, index: int, lines: d
     # GitHub code scanning places a result by its line: the element's, else the graph's, else the first
     physical["region"] = {"startLine": line if line is not None else lines.get(("graph",), 1)}
     place = places(net).of(v)
-    text = f"{v.label}{f' ({place})' if place else ''}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
+    text = f"{labelled(v.label, place)}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
     if not decides:
         text = "the paper's condition fails (sufficient, not necessary; the exact check decides): " + text
     location = {"physicalLocation": physical}

@@ -9,7 +9,7 @@ import math
 
 from skydesign.certify import Certificate
 from skydesign.export.outcome import EXIT_CODES, Outcome
-from skydesign.prepare.places import places
+from skydesign.prepare.places import labelled, places
 from skydesign.rules.check import MAX_PER_ELEMENT, MAX_PER_RULE
 from skydesign.terminal import shown, shown_lines
 
@@ -23,7 +23,7 @@ def violations_text(violations, limit: int = 20, indent: str = "  ", network=Non
     where = places(network) if network is not None and violations else None
     for v in violations[:limit]:
         short = "" if v.required is None or v.actual is None else f" (short by {v.required - v.actual:.3g} m)"
-        lines.append(f"{indent}{_labelled(v.label, where.of(v) if where is not None else '')}: {v.message}{short}")
+        lines.append(f"{indent}{labelled(v.label, where.of(v) if where is not None else '')}: {v.message}{short}")
         if v.fix:
             lines.append(f"{indent}  fix: {v.fix}")
     total = len(violations) if total is None else max(total, len(violations))
@@ -108,11 +108,6 @@ def _md_metres(x) -> str:
     return "—" if x is None or not math.isfinite(float(x)) else f"{float(x):.3f}"
 
 
-def _labelled(label: str, place: str) -> str:
-    """``label (place)``, or the label alone for a network without street names."""
-    return f"{label} ({place})" if place else label
-
-
 def outcomes_markdown(outcomes, limit: int = 5) -> str:
     """A Markdown summary: per file a table of its verdict and checks, and a table of its worst violations
     (each with its place in street names where the network has them)."""
@@ -136,6 +131,6 @@ def outcomes_markdown(outcomes, limit: int = 5) -> str:
             where = places(cert.design.network)
             lines += [f"Worst violations ({len(shown)} of {cert.n_failed}):", "",
                       "| rule | where | required (m) | actual (m) | fix |", "|---|---|---|---|---|"]
-            lines += [f"| {_md(v.rule)} | {_md(_labelled(v.label, where.of(v)))} | {_md_metres(v.required)} "
+            lines += [f"| {_md(v.rule)} | {_md(labelled(v.label, where.of(v)))} | {_md_metres(v.required)} "
                       f"| {_md_metres(v.actual)} | {_md(v.fix)} |" for v in shown] + [""]
     return "\n".join(lines) + "\n"

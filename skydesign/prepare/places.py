@@ -39,6 +39,11 @@ class Places:
         return " / ".join(dict.fromkeys(p for p in out if p))
 
 
+def labelled(label: str, place: str) -> str:
+    """``label (place)``, or the label alone for a network without street names."""
+    return f"{label} ({place})" if place else label
+
+
 def _names(value: str) -> list[str]:
     return [x.strip() for x in (value or "").split(";") if x.strip()]
 
