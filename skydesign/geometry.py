@@ -122,6 +122,13 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
 
 #: Nodes with more airways than this hold their level airways as a *star* in the pair searches
 #: (`airway_stars`): the pairs of one star share its hub and are never formed.
+def ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query
+    ``q``, by query then position (the rows of a CSR index, expanded)."""
+    q = np.repeat(np.arange(len(count)), count)
+    return q, np.arange(len(q)) + np.repeat(first - (np.cumsum(count) - count), count)
+
+
 STAR_DEGREE = 24
 
 #: Widening of every star search (`star_hits`): angles by this many radians, radii by this relative
@@ -258,9 +265,8 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
         s0, s1 = skip[0][qs], skip[1][qs]
         qs = np.concatenate([qs, qs])
         first, last = np.concatenate([first, np.maximum(first, s1)]), np.concatenate([np.minimum(last, s0), last])
-    count = np.maximum(last - first, 0)
-    q = np.repeat(qs, count)
-    pos = np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    k, pos = ranges(first, np.maximum(last - first, 0))
+    q = qs[k]
     keep = stars.length_m[pos] >= (dist - radius)[q]  # at least the hub's distance to the stadium
     return q[keep], stars.member[pos[keep]]
 
@@ -309,8 +315,7 @@ def azimuth_window_pairs(group: np.ndarray, azimuth: np.ndarray, window: np.ndar
     behind += np.clip(first + d - np.searchsorted(key, base + az - win + 2 * np.pi, side="left"), 0, d - 1 - pos)
     out_p, out_q = [], []
     for step, n in ((1, np.minimum(ahead, d - 1)), (-1, np.minimum(behind, d - 1))):
-        p = np.repeat(at, n)
-        offset = 1 + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+        p, offset = ranges(np.ones(k, dtype=np.int64), n)
         out_p.append(p)
         out_q.append(first[p] + (pos[p] + step * offset) % d[p])
     p, q = order[np.concatenate(out_p)], order[np.concatenate(out_q)]
@@ -800,9 +805,8 @@ def star_window_pairs(stars: Stars, sel: np.ndarray, window: np.ndarray, skip: i
     count = np.minimum(ahead + np.maximum(wrap, 0), d - 1)
     count = np.minimum(np.where(window[s] >= np.pi, d - 1, count), d - 1 - skip) - skip  # listed either way
     count = np.maximum(count, 0)
-    p = np.repeat(at, count)
-    o = skip + 1 + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
-    fs, ds = np.repeat(first, count), np.repeat(d, count)
+    q, o = ranges(np.full(len(at), skip + 1, dtype=np.int64), count)
+    p, fs, ds = at[q], first[q], d[q]
     b = fs + (p - fs + o) % ds
     pairs = np.unique(np.stack([np.minimum(p, b), np.maximum(p, b)], axis=1), axis=0)
     return pairs[:, 0], pairs[:, 1]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.certify import PAPER_CHECKS, exact_checks, paper_checks
-from skydesign.geometry import STAR_SLACK_RAD, airway_pairs_near, azimuth_window_pairs, grown_box_pairs, node_airway_pairs_near
+from skydesign.geometry import STAR_SLACK_RAD, airway_pairs_near, azimuth_window_pairs, grown_box_pairs, node_airway_pairs_near, ranges
 from skydesign.network import Network, from_arrays
 from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
@@ -354,14 +354,8 @@ def _shared_view(net: Network, shared: np.ndarray):
 
 def _expand(merged: np.ndarray, copies: np.ndarray, start: np.ndarray):
     """(query, node): each query's merged node replaced by every node merged into it."""
-    q, pos = _ranges(start[merged], start[merged + 1] - start[merged])
+    q, pos = ranges(start[merged], start[merged + 1] - start[merged])
     return q, copies[pos]
-
-
-def _ranges(first: np.ndarray, count: np.ndarray):
-    """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query."""
-    q = np.repeat(np.arange(len(first)), count)
-    return q, np.repeat(first, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
 
 
 def _chain_ends(cands, design, net, n_chain):
@@ -443,7 +437,7 @@ def learned_conflicts(built: Built, design, exact: bool = False) -> list:
     e = airways[row, col]
     count = np.fromiter((len(c) for c in built.airway_chains), dtype=np.int64, count=len(built.airway_chains))
     flat = np.fromiter((x for c in built.airway_chains for x in c), dtype=np.int64, count=int(count.sum()))
-    q, pos = _ranges((np.cumsum(count) - count)[e], count[e])
+    q, pos = ranges((np.cumsum(count) - count)[e], count[e])
     if not len(q):
         return []
     row, chain = np.unique(np.stack([row[q], flat[pos]], axis=1), axis=0).T

@@ -25,6 +25,7 @@ from functools import cached_property
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
+from skydesign.geometry import ranges
 from skydesign.plan.conflicts import Conflict
 
 #: Seeds the greedy selection grows a network from (the best chains by score); the best network is kept.
@@ -192,7 +193,7 @@ class _State:
             chain = np.where(self.kept[first], ix.members[ix.members_start[conflicts] + 1], first)
             np.minimum.at(self.armed, chain, conflicts)
             return
-        q, pos = _ranges(ix.members_start[conflicts], ix.size[conflicts])
+        q, pos = ranges(ix.members_start[conflicts], ix.size[conflicts])
         chain = ix.members[pos]
         free = ~self.kept[chain]
         np.minimum.at(self.armed, chain[free], conflicts[q[free]])
@@ -231,12 +232,6 @@ class _State:
         if len(new):
             self.covered[new] = True
             self.scores[hit] = (1.0 + self.gains[hit]) * self.weight[hit]
-
-
-def _ranges(first: np.ndarray, count: np.ndarray):
-    """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query."""
-    q = np.repeat(np.arange(len(first)), count)
-    return q, np.arange(len(q)) + np.repeat(first - (np.cumsum(count) - count), count)
 
 
 def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
