@@ -271,6 +271,15 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
     return q[keep], stars.member[pos[keep]]
 
 
+def _star_pair_members(stars: Stars, s1: np.ndarray, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(star, airway): for each pair of stars ``(s1, s2)``, the larger one with every airway of the
+    smaller (the queries of `star_hits` between two stars)."""
+    smaller = stars.size[s1] <= stars.size[s2]
+    small, large = np.where(smaller, s1, s2), np.where(smaller, s2, s1)
+    q, pos = ranges(stars.start[small], stars.size[small])
+    return large[q], stars.member[pos]
+
+
 def star_bundles(stars: Stars, close: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per member position ``p``, the run ``[first, end)`` of positions it belongs to: consecutive
     members of one star (not wrapping past its last) each ``close`` (a mask over positions) to the next."""
@@ -362,12 +371,9 @@ def airway_pairs_near(network, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray
         s_lo, s_hi, s_grow = stars.boxes(lo, hi, grow)
         qs, qf = grown_box_pairs(s_lo, s_hi, s_grow, lo[free], hi[free], grow[free])
         s1, s2 = grown_box_pairs(s_lo, s_hi, s_grow, None, None, None, same=True)
-        small = np.where(stars.size[s1] <= stars.size[s2], s1, s2)
-        large = np.where(stars.size[s1] <= stars.size[s2], s2, s1)
-        count = stars.size[small]
-        pos = np.repeat(stars.start[small], count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
-        star = np.concatenate([qs, np.repeat(large, count)])
-        other = np.concatenate([free[qf], stars.member[pos]])
+        large, k = _star_pair_members(stars, s1, s2)
+        star = np.concatenate([qs, large])
+        other = np.concatenate([free[qf], k])
         q, e = star_hits(stars, star, a[other], b[other], s_grow[star] + grow[other], network.xyz[:, :2])
         i.append(e)
         j.append(other[q])
@@ -876,12 +882,7 @@ def _star_candidates(design: Design, vol: Prisms, box: np.ndarray, live: np.ndar
     out_a = [np.concatenate([f[q], f[q]])]
     out_b = [np.concatenate([strips[hit, 0], strips[hit, 1]])]
     s1, s2 = grown_box_pairs(s_lo, s_hi, s_w + within / 2.0, None, None, None, same=True)
-    small = np.where(stars.size[s1] <= stars.size[s2], s1, s2)
-    large = np.where(stars.size[s1] <= stars.size[s2], s2, s1)
-    count = stars.size[small]
-    pos = np.repeat(stars.start[small], count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
-    k = stars.member[pos]
-    large = np.repeat(large, count)
+    large, k = _star_pair_members(stars, s1, s2)
     q, hit = star_hits(stars, large, a[k], b[k], w[k] + s_w[large] + within, xy)
     pa, pb = _airway_strip_pairs(strips, hit, k[q])
     out_a.append(pa)
