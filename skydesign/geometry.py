@@ -344,6 +344,16 @@ def member_position(stars: Stars, network, star: np.ndarray, node: np.ndarray) -
     return np.where(found, order[at], -1)
 
 
+def _bundle_skip(stars: Stars, network, close: np.ndarray, star: np.ndarray, node: np.ndarray):
+    """``skip`` of `star_hits` for the queries (``star[q]``, ``node[q]``): the run (`star_bundles` of
+    ``close``) of the airway from the star's hub to ``node`` (none where ``node`` is -1 or no airway of
+    the star ends there)."""
+    head, end = star_bundles(stars, close)
+    own = np.where(node >= 0, member_position(stars, network, star, np.maximum(node, 0)), -1)
+    at = np.maximum(own, 0)
+    return np.where(own >= 0, head[at], 0), np.where(own >= 0, end[at], 0)
+
+
 def _shares_node(edges: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     ei, ej = edges[i], edges[j]
     return (ei[:, :1] == ej).any(axis=1) | (ei[:, 1:] == ej).any(axis=1)
@@ -405,11 +415,7 @@ def node_airway_pairs_near(network, node_grow: np.ndarray, airway_grow: np.ndarr
         v, s = grown_box_pairs(xy, xy, node_grow, s_lo, s_hi, s_grow)
         keep = stars.centre[s] != v
         v, s = v[keep], s[keep]
-        skip = None
-        if bundled is not None:
-            head, end = star_bundles(stars, bundled(stars))
-            own = member_position(stars, network, s, v)
-            skip = (np.where(own >= 0, head[own], 0), np.where(own >= 0, end[own], 0))
+        skip = None if bundled is None else _bundle_skip(stars, network, bundled(stars), s, v)
         q, e = star_hits(stars, s, xy[v], xy[v], node_grow[v] + s_grow[s], xy, skip)
         nodes.append(v[q])
         airways.append(e)
@@ -875,9 +881,7 @@ def _star_candidates(design: Design, vol: Prisms, box: np.ndarray, live: np.ndar
     qa = np.where(strip[:, None], a[np.maximum(e, 0)], vol.centre_xy[f])
     qb = np.where(strip[:, None], b[np.maximum(e, 0)], vol.centre_xy[f])
     reach = np.where(strip, w[np.maximum(e, 0)], vol.radius[f])
-    head, end = star_bundles(stars, failed)
-    own = np.where(vol.owner_node[f] >= 0, member_position(stars, net, s, np.maximum(vol.owner_node[f], 0)), -1)
-    skip = (np.where(own >= 0, head[np.maximum(own, 0)], 0), np.where(own >= 0, end[np.maximum(own, 0)], 0))
+    skip = _bundle_skip(stars, net, failed, s, vol.owner_node[f])
     q, hit = star_hits(stars, s, qa, qb, reach + s_w[s] + within, xy, skip)
     out_a = [np.concatenate([f[q], f[q]])]
     out_b = [np.concatenate([strips[hit, 0], strips[hit, 1]])]
