@@ -843,12 +843,11 @@ def _star_windows(stars: Stars, design: Design, within: float) -> np.ndarray:
     return np.where(r > 0, window, np.inf)
 
 
-def _strips_of(design: Design) -> np.ndarray:
+def _strips_of(vol: Prisms, n_airways: int) -> np.ndarray:
     """(m, 2) the volume indices of each level airway's right and left carriageways (-1: vertical)."""
-    level = np.flatnonzero(~design.network.vertical)
-    out = np.full((design.network.n_airways, 2), -1, dtype=np.int64)
-    out[level, 0] = np.arange(len(level))
-    out[level, 1] = len(level) + np.arange(len(level))
+    strip = np.flatnonzero(vol.side >= 0)
+    out = np.full((n_airways, 2), -1, dtype=np.int64)
+    out[vol.owner_airway[strip], vol.side[strip]] = strip
     return out
 
 
@@ -860,17 +859,16 @@ def _airway_strip_pairs(strips: np.ndarray, i: np.ndarray, k: np.ndarray):
 
 
 def _star_candidates(design: Design, vol: Prisms, box: np.ndarray, live: np.ndarray, stars: Stars, within: float,
-                     failed: np.ndarray):
+                     failed: np.ndarray, strips: np.ndarray):
     """Volume pairs between a star's carriageways and the free volumes or another star's (`star_hits`).
 
     ``failed`` (a mask over member positions: the carriageways of the airway there and the next are
     within ``r_a``) links runs (`star_bundles`); the intersection at the far end of an airway of a run
-    is not paired with the carriageways of the run: X fails in the run already.
+    is not paired with the carriageways of the run: X fails in the run already. ``strips``: `_strips_of`.
     """
     net = design.network
     xy = net.xyz[:, :2]
     a, b = xy[net.edges[:, 0]], xy[net.edges[:, 1]]
-    strips = _strips_of(design)
     w = design.w
     s_lo, s_hi, s_w = stars.boxes(np.minimum(a, b), np.maximum(a, b), w)
     free = np.flatnonzero(live & ~_in_star(vol, stars))
@@ -936,7 +934,7 @@ def exact_clearances(design: Design, within: float | None = None) -> Clearances:
     i, j, c = _measure(design, vol, live, plain[qi], plain[qj], within)
     if not len(stars.centre):
         return Clearances(a=i, b=j, clearance=c, volumes=vol, within=within)
-    strips = _strips_of(design)
+    strips = _strips_of(vol, design.network.n_airways)
     pa, pb, span = star_neighbour_pairs(stars, STAR_NEIGHBOURS)
     na, nb = _airway_strip_pairs(strips, stars.member[pa], stars.member[pb])
     listed = _measure(design, vol, live, na, nb, within)
@@ -948,7 +946,7 @@ def exact_clearances(design: Design, within: float | None = None) -> Clearances:
     x, y = position[vol.owner_airway[listed[0][near]]], position[vol.owner_airway[listed[1][near]]]
     failed = np.zeros(len(stars.member), dtype=bool)
     failed[np.minimum(x, y)[np.abs(x - y) == 1]] = True  # the pair (p, p + 1) is within r_a
-    si, sj = _star_candidates(design, vol, box, live, stars, within, failed)
+    si, sj = _star_candidates(design, vol, box, live, stars, within, failed, strips)
     out = [(i, j, c), _measure(design, vol, live, si, sj, within), listed]
     window = _star_windows(stars, design, within)
     open_ = np.flatnonzero((span <= window) & ~fails)
