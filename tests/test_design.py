@@ -132,6 +132,22 @@ def test_of_two_parallel_streets_too_close_the_main_one_is_kept():
     assert "Main" in names and "Back" not in names
 
 
+def test_a_street_on_the_same_airway_as_another_is_one_group_and_the_main_one_is_kept():
+    """A service lane beside Row 0 (3 m off its middle, within the corridor) straightens onto Row 0's very
+    airway: the two are one group, Row 0 (primary) stands for it and the lane is dropped as coincident."""
+    G = grid_streets(3, 3, 200.0)
+    G.add_node("lane", x=100.0, y=3.0)
+    G.add_edge("0_0", "lane", highway="service", name="Lane")
+    G.add_edge("lane", "1_0", highway="service", name="Lane")
+    result = design_network(G, PAPER)
+    check_design(result, G)
+    assert result.coverage == 1.0
+    names = {n for _, _, d in result.graph.edges(data=True) for n in d.get("name", "").split("; ")}
+    assert "Row 0" in names and "Lane" not in names
+    dropped = {d["cause"]: d["streets"] for d in result.summary()["dropped"]}
+    assert dropped["the same airway as Row 0 (coincident streets: one kept at most)"] == ["Lane"]
+
+
 def test_vertiports_are_intersections_of_one_connected_design():
     G = grid_streets(3, 3, 250.0)
     vps = [Vertiport("north-west", (0.0, 500.0)), Vertiport("mid-block", (125.0, 5.0)), Vertiport("east", (500.0, 250.0))]

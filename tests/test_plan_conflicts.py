@@ -1,7 +1,8 @@
 """The design's conflict analysis and selection at hubs: the bounded searches (shared intersections as
 stars, forks by azimuth window, P3's binding pair from `p3_pairs`) against the all-pairs computations they
-replace, on small random hubs with near-coincident streets; the greedy's incremental bookkeeping against
-recounting from scratch."""
+replace, on small random hubs with near-coincident streets; coincident chains decided as one group against
+what the all-pairs analysis of every copy implies; the greedy's incremental bookkeeping against recounting
+from scratch."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from skydesign.network import from_arrays
 from skydesign.params import Params
 from skydesign.plan import select
 from skydesign.plan.candidates import Candidates, least_w
-from skydesign.plan.conflicts import binding_airways, side_by_side, static_conflicts
+from skydesign.plan.conflicts import COINCIDENT, binding_airways, coincident_chains, side_by_side, static_conflicts
 from skydesign.rules.paper import p3_required
 from skydesign.sizing import least_design
 
@@ -202,6 +203,70 @@ def test_azimuth_window_pairs_are_every_pair_within_either_window(k, seed):
             if group[i] == group[j] and min(gap, 2 * math.pi - gap) <= max(window[i], window[j]):
                 want.add((i, j))
     assert set(zip(a.tolist(), b.tolist())) == want
+
+
+def with_copies(cands: Candidates, seed: int) -> Candidates:
+    """The chains with copies in random order: exact ones (some reversed, of other classes) and near ones
+    (the same ends, a vertex 1e-6 m or 2 m off the straight line), which are other airways."""
+    rng = np.random.default_rng(seed)
+    ends, verts, rank = [], [], []
+    for c in range(cands.n_chains):
+        a, b = (int(x) for x in cands.ends[c])
+        v = cands.vertices[c]
+        for k in range(1 + int(rng.integers(1, 4)) * bool(rng.random() < 0.4)):
+            flip = k > 0 and rng.random() < 0.5
+            ends.append((b, a) if flip else (a, b))
+            verts.append(v[::-1].copy() if flip else v.copy())
+            rank.append(int(rng.integers(0, 3)))
+        if rng.random() < 0.15:
+            p, q = v[0], v[-1]
+            normal = np.array([-(q - p)[1], (q - p)[0]]) / np.hypot(*(q - p))
+            ends.append((a, b))
+            verts.append(np.array([p, (p + q) / 2 + normal * rng.choice([1e-6, 2.0]), q]))
+            rank.append(int(rng.integers(0, 3)))
+    order = rng.permutation(len(ends))
+    ends, verts = np.asarray(ends, dtype=np.int64)[order], tuple(verts[i] for i in order)
+    return replace(cands, ends=ends, raw=verts, vertices=verts, street_nodes=tuple((int(a), int(b)) for a, b in ends),
+                   rank=np.asarray(rank, dtype=np.int64)[order], name=("",) * len(ends),
+                   length_m=np.array([np.linalg.norm(np.diff(v, axis=0), axis=1).sum() for v in verts]))
+
+
+def brute_groups(cands: Candidates) -> list:
+    """Chains of the same two intersections and the same vertices (either way), by comparing every pair."""
+    n = cands.n_chains
+    same = [[j for j in range(n) if (cands.ends[i].tolist() == cands.ends[j].tolist() and np.array_equal(cands.vertices[i], cands.vertices[j]))
+             or (cands.ends[i].tolist() == cands.ends[j].tolist()[::-1] and np.array_equal(cands.vertices[i], cands.vertices[j][::-1]))]
+            for i in range(n)]
+    return sorted({tuple(g) for g in same})
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(hubs(), st.integers(0, 2**32 - 1))
+def test_coincident_chains_are_one_group_decided_as_the_all_pairs_analysis_implies(hub, seed):
+    """Every two copies of one airway conflict (or are banned alike) in the all-pairs analysis of all the
+    chains, and each has its copies' conflicts with every other chain: keeping the best of them (largest
+    class weight, then first) and banning the rest loses nothing. The group analysis gives exactly the
+    all-pairs bans and conflicts of the chains kept, and bans the others as coincident."""
+    cands = with_copies(hub_candidates(*hub), seed)
+    want_banned, want = all_pairs_static(cands, PAPER)
+    groups = brute_groups(cands)
+    stands = {c: min(g, key=lambda x: (-cands.weight[x], x)) for g in groups for c in g}
+    assert coincident_chains(cands).tolist() == [stands[c] for c in range(cands.n_chains)]
+    for g in groups:
+        r = stands[g[0]]
+        for c in g:
+            assert (c in want_banned) == (r in want_banned)
+            if c in want_banned:
+                continue
+            assert all(tuple(sorted((c, d))) in want for d in g if d != c)
+            mine = {(k[0] if k[1] == c else k[1]): rule for k, rule in want.items() if c in k}
+            theirs = {(k[0] if k[1] == r else k[1]): rule for k, rule in want.items() if r in k}
+            assert {d: x for d, x in mine.items() if d not in g} == {d: x for d, x in theirs.items() if d not in g}
+    banned, static = static_conflicts(cands, PAPER)
+    kept = {stands[c] for c in stands}
+    assert banned == {**{c: rule for c, rule in want_banned.items() if c in kept}, **{c: COINCIDENT for c in stands if c not in kept}}
+    assert {k.chains: k.rule for k in static} == {k: rule for k, rule in want.items() if set(k) <= kept}
+    assert len(static) == len({k.chains for k in static})
 
 
 # --------------------------------------------------------------------------- the greedy's bookkeeping

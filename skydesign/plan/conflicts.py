@@ -14,7 +14,7 @@ the paper's checks (`skydesign.certify.paper_checks`) and the exact check, run o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -267,8 +267,54 @@ def failures_of(checks, net, volumes=None) -> Failures:
 
 
 # --------------------------------------------------------------------------- static conflicts
+#: The ban of a chain that is the same airway as another (`coincident_chains`).
+COINCIDENT = "coincident"
+
+
+def coincident_chains(cands: Candidates) -> np.ndarray:
+    """Per chain, the chain analysed for it (itself, or the one it coincides with).
+
+    Chains between the same two intersections along the same straightened polyline (either way) are
+    one airway twice: each has the same conflicts with every other chain (a chain's least design on the
+    side-by-side network is its own), the same coverage, and any two of them are a 0° fork at both
+    ends (P3), so at most one is kept. The group is decided at once: the one the selection would keep
+    (largest class weight, then the first) stands for it; the others are banned (`COINCIDENT`).
+    Grouped by hashing the polylines, O(c) for c chains, however many coincide.
+    """
+    rep = np.arange(cands.n_chains)
+    seen: dict = {}
+    for c in np.lexsort((rep, -cands.weight)).tolist():
+        a, b = (int(x) for x in cands.ends[c])
+        verts = np.ascontiguousarray(cands.vertices[c], dtype=float)
+        key = (a, b, verts.tobytes()) if a <= b else (b, a, verts[::-1].tobytes())
+        rep[c] = seen.setdefault(key, c)
+    return rep
+
+
 def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
-    """Bans (chain -> rule) and pairwise conflicts of the candidate chains (see the module docstring)."""
+    """Bans (chain -> rule) and pairwise conflicts of the candidate chains (see the module docstring).
+
+    Each group of coincident chains is analysed once, by the chain that stands for it
+    (`coincident_chains`); the others are banned as `COINCIDENT`.
+    """
+    rep = coincident_chains(cands)
+    own = np.flatnonzero(rep == np.arange(cands.n_chains))
+    if len(own) < cands.n_chains:
+        cands = replace(cands, ends=cands.ends[own], raw=_pick(cands.raw, own), vertices=_pick(cands.vertices, own),
+                        street_nodes=_pick(cands.street_nodes, own), rank=cands.rank[own], name=_pick(cands.name, own),
+                        length_m=cands.length_m[own])
+    banned, found = _distinct_chain_conflicts(cands, params)
+    banned = {int(own[c]): rule for c, rule in banned.items()}
+    banned.update((int(c), COINCIDENT) for c in np.flatnonzero(rep != np.arange(len(rep))))
+    return banned, [Conflict(tuple(int(own[c]) for c in k.chains), k.rule) for k in found]
+
+
+def _pick(items: tuple, index: np.ndarray) -> tuple:
+    return tuple(items[i] for i in index.tolist())
+
+
+def _distinct_chain_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
+    """`static_conflicts` of chains no two of which coincide."""
     net, a_chain, n_chain, n_cand = side_by_side(cands)
     if net.n_airways == 0:
         return {}, []
