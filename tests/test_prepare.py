@@ -16,6 +16,8 @@ import networkx as nx
 import numpy as np
 import pytest
 import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 from pyproj import CRS, Geod, Transformer
 
 from skydesign.errors import InputError
@@ -395,6 +397,69 @@ def test_prune_bends_contract_snap_and_merge_points_by_hand():
     # two junctions 1 m apart stay apart (consolidation decides those); a bend 1 m off a junction merges
     assert merge_close_points(np.array([[0, 0], [1, 0]], float), np.array([False, False]), 5.0).tolist() == [0, 1]
     assert merge_close_points(np.array([[0, 0], [1, 0]], float), np.array([False, True]), 5.0).tolist() == [0, 0]
+
+
+def _snap_by_brute_force(xy: np.ndarray, edges: np.ndarray, tol: float):
+    """Every (node, airway) pair measured: a node's projection on a foreign airway farther than
+    ``tol`` from both ends and at most ``tol`` from the node; the nearest, lowest airway among ties."""
+    p, d = xy[edges[:, 0]][None], (xy[edges[:, 1]] - xy[edges[:, 0]])[None]
+    length = np.linalg.norm(d, axis=2)
+    t = np.einsum("ijk,ijk->ij", xy[:, None] - p, d) / np.maximum(length, 1e-6) ** 2
+    dist = np.linalg.norm(xy[:, None] - (p + t[..., None] * d), axis=2)
+    node_ids = np.arange(len(xy))[:, None]
+    ok = (edges[None, :, 0] != node_ids) & (edges[None, :, 1] != node_ids)
+    ok &= (t * length > tol) & ((1 - t) * length > tol) & (dist <= tol)
+    rows = []
+    for n in range(len(xy)):
+        cand = np.flatnonzero(ok[n])
+        if len(cand):
+            best = cand[np.lexsort((cand, dist[n, cand]))[0]]
+            rows.append((n, int(best), float(t[n, best])))
+    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows]
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(2, 60), m=hst.integers(1, 80), grid=hst.booleans(),
+       span=hst.sampled_from([20.0, 100.0, 400.0]), tol=hst.sampled_from([0.5, 3.0, 10.0, 16.65]),
+       star=hst.booleans())
+def test_snap_points_to_airways_equals_measuring_every_pair(seed, n, m, grid, span, tol, star):
+    # random nodes (on a 1 m grid, so that nodes lie on airways and distances tie, or anywhere) and
+    # airways between them, or a star: every airway from node 0
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-span, span, (n, 2))
+    if grid:
+        xy = np.round(xy / 5.0) * 5.0
+    a = np.zeros(m, dtype=np.int64) if star else rng.integers(0, n, m)
+    b = rng.integers(1, n, m) if star else rng.integers(0, n, m)
+    edges = np.unique(np.sort(np.column_stack([a, b])[a != b], axis=1), axis=0)
+    if not len(edges):
+        return
+    node, airway, t = snap_points_to_airways(xy, edges, tol)
+    want_node, want_airway, want_t = _snap_by_brute_force(xy, edges, tol)
+    assert node.tolist() == want_node
+    assert airway.tolist() == want_airway
+    assert t.tolist() == want_t
+
+
+def test_snap_points_to_airways_at_a_hub_and_on_coincident_airways():
+    # a hub of 400 airways: 200 of 400 m at headings 0.9 i degrees, 200 of 230 m at 0.9 i + 0.3;
+    # each short one's airport lies 230 sin(0.3 deg) = 1.2 m from the long airway i (2.4 m from
+    # i + 1, and inside the middle of both) and snaps onto it; a long one's airport projects past
+    # the middle (400 cos(0.9 deg) = 399.95 > 400 - 16.65) of every other airway
+    angle = np.radians(np.r_[np.arange(200) * 0.9, np.arange(200) * 0.9 + 0.3])
+    length = np.r_[np.full(200, 400.0), np.full(200, 230.0)]
+    xy = np.vstack([[0.0, 0.0], np.column_stack([length * np.cos(angle), length * np.sin(angle)])])
+    edges = np.column_stack([np.zeros(400, dtype=np.int64), np.arange(1, 401)])
+    node, airway, t = snap_points_to_airways(xy, edges, 16.65)
+    assert node.tolist() == list(range(201, 401))
+    assert airway.tolist() == list(range(200))
+    assert np.allclose(t, 230.0 * math.cos(math.radians(0.3)) / 400.0)
+    # 100 coincident airways from node 0 along the x axis to nodes 0.5 m apart: node i (at
+    # 99.5 + 0.5 i) lies on airway j - 1 (to node j), in its middle when 0.5 (j - i) > 16.65
+    line = np.column_stack([np.r_[0.0, 100.0 + 0.5 * np.arange(100)], np.zeros(101)])
+    node, airway, _ = snap_points_to_airways(line, np.column_stack([np.zeros(100, dtype=np.int64), np.arange(1, 101)]), 16.65)
+    assert node.tolist() == list(range(1, 67))
+    assert all(j + 1 >= i + 34 for i, j in zip(node, airway))
 
 
 # --------------------------------------------------------------------------- readers

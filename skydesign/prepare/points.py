@@ -45,38 +45,123 @@ def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float
     return relabel[labels]
 
 
+#: Nodes per STRtree query of `snap_points_to_airways`: bounds the candidate pairs held at once
+#: (a node lying on thousands of coincident airways has thousands).
+SNAP_CHUNK_NODES = 256
+
+#: The radii (fractions of the tolerance) at which `snap_points_to_airways` looks for airways, in
+#: turn: a node with an airway within one is settled there, the others look farther.
+SNAP_RUNGS = (1 / 64, 1 / 8, 1.0)
+
+
 def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nodes within ``tolerance_m`` of the middle of a foreign airway, to be made a node of it.
 
     A node that close to an airway it does not end lies inside that airway's intersection zone
     (C3 fails for every design): typically the far end of one carriageway a few metres beside the
     other, which leaves a fork of a fraction of a degree. The node is kept where it is and the
-    airway is split there. Only the middle of an airway counts (both ends farther than
-    ``tolerance_m`` from the node's projection); pairs from an STRtree ``dwithin`` query.
+    airway is split there. Only the middle of an airway counts: the node's projection ``t`` along it
+    is farther than ``tolerance_m`` from both ends, and the distance from the node to that
+    projection is at most ``tolerance_m``. Each node takes the nearest such airway, the lowest
+    index among equal distances.
+
+    An STRtree holds the airways' middles cut into `_middle_pieces`, each piece's bounding box at
+    most about ``tolerance_m`` across (a whole airway's box would hold every node of a hub's other
+    airways). Each node looks within the radii of `SNAP_RUNGS` in turn (the pieces whose boxes meet
+    the node's box of that radius) and stops at the first that holds a qualifying airway: every
+    airway nearer than that one is within it, so the nearest is found, and a node beside many
+    airways (at a hub) measures the few nearest, not all. The cost is O((n + p + k) log p) for n
+    nodes, p pieces and k pairs measured, of the order of n when the nodes are in general position
+    (airways at one distance from a node, such as coincident ones, are all measured).
 
     Returns
     -------
     (node, airway, t): each node's nearest foreign airway and the position of its projection along
-    it (0 at ``edges[airway, 0]``, 1 at the other end); one row per node at most.
+    it (0 at ``edges[airway, 0]``, 1 at the other end); one row per node at most, by node.
     """
     empty = np.zeros(0, dtype=np.int64)
     if not len(edges) or tolerance_m <= 0:
         return empty, empty, np.zeros(0)
-    segs = shapely.linestrings(np.stack([xy_m[edges[:, 0]], xy_m[edges[:, 1]]], axis=1))
-    node, airway = shapely.STRtree(segs).query(shapely.points(xy_m), predicate="dwithin", distance=tolerance_m)
-    foreign = (edges[airway, 0] != node) & (edges[airway, 1] != node)
-    node, airway = node[foreign], airway[foreign]
-    p, q = xy_m[edges[airway, 0]], xy_m[edges[airway, 1]]
-    d = q - p
-    length = np.linalg.norm(d, axis=1)
-    t = np.einsum("ij,ij->i", xy_m[node] - p, d) / np.maximum(length, SAME_POINT_M) ** 2
-    middle = (t * length > tolerance_m) & ((1 - t) * length > tolerance_m)
-    node, airway, t = node[middle], airway[middle], t[middle]
-    dist = np.linalg.norm(xy_m[node] - (p[middle] + t[:, None] * d[middle]), axis=1)
-    order = np.lexsort((dist, node))
-    first = np.r_[True, node[order][1:] != node[order][:-1]] if len(order) else np.zeros(0, dtype=bool)
-    pick = order[first]
-    return node[pick], airway[pick], t[pick]
+    seg = _Segments(xy_m, edges, tolerance_m)
+    piece_airway, pieces = _middle_pieces(seg)
+    tree = shapely.STRtree(pieces)
+    pending = np.arange(len(xy_m)) if len(pieces) else empty
+    found = []
+    for fraction in SNAP_RUNGS:
+        radius_m = tolerance_m * fraction
+        for lo in range(0, len(pending), SNAP_CHUNK_NODES):
+            ids = pending[lo:lo + SNAP_CHUNK_NODES]
+            reach = radius_m + seg.margin_m
+            x, y = xy_m[ids, 0], xy_m[ids, 1]
+            node, piece = tree.query(shapely.box(x - reach, y - reach, x + reach, y + reach))
+            found.append(_nearest_of_each(seg, ids[node], piece_airway[piece], radius_m))
+        pending = np.setdiff1d(pending, np.concatenate([f[0] for f in found]) if found else empty, assume_unique=True)
+    if not found:
+        return empty, empty, np.zeros(0)
+    node, airway, t = (np.concatenate(col) for col in zip(*found))
+    order = np.argsort(node, kind="stable")
+    return node[order], airway[order], t[order]
+
+
+class _Segments:
+    """The airways as segments ``p + t d`` (``length`` = |d|) beside the nodes ``xy_m``, and the
+    ``margin_m`` that covers the rounding of a projection (the pieces are widened by it)."""
+
+    def __init__(self, xy_m: np.ndarray, edges: np.ndarray, tolerance_m: float):
+        self.xy_m, self.edges, self.tolerance_m = xy_m, edges, tolerance_m
+        self.p = xy_m[edges[:, 0]]
+        self.d = xy_m[edges[:, 1]] - self.p
+        self.length = np.linalg.norm(self.d, axis=1)
+        self.margin_m = SAME_POINT_M + 1e-9 * float(np.max(np.abs(xy_m)))
+
+    def measure(self, node: np.ndarray, airway: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(ok, t, dist)`` of each (node, airway) pair: ``ok`` where the airway is foreign to the node
+        and the node's projection on its middle at most ``radius_m`` (≤ the tolerance) away; ``t`` the
+        projection, ``dist`` the distance to it."""
+        p, d, length = self.p[airway], self.d[airway], self.length[airway]
+        t = np.einsum("ij,ij->i", self.xy_m[node] - p, d) / np.maximum(length, SAME_POINT_M) ** 2
+        dist = np.linalg.norm(self.xy_m[node] - (p + t[:, None] * d), axis=1)
+        ok = (self.edges[airway, 0] != node) & (self.edges[airway, 1] != node)
+        ok &= (t * length > self.tolerance_m) & ((1 - t) * length > self.tolerance_m) & (dist <= radius_m)
+        return ok, t, dist
+
+
+def _middle_pieces(seg: _Segments) -> tuple[np.ndarray, np.ndarray]:
+    """Each airway's middle (farther than the tolerance from both ends, widened by the margin) cut
+    into pieces whose extent across the nearer axis is at most the tolerance.
+
+    Returns ``(airway, lines)``: the airway of each piece and the pieces as shapely segments.
+    """
+    inset_m = seg.tolerance_m - seg.margin_m
+    keep = np.flatnonzero(seg.length > 2 * inset_m)
+    middle_m = seg.length[keep] - 2 * inset_m
+    u = seg.d[keep] / seg.length[keep, None]
+    count = np.maximum(1, np.ceil(middle_m * np.min(np.abs(u), axis=1) / seg.tolerance_m)).astype(np.int64)
+    row = np.repeat(np.arange(len(keep)), count)
+    k = np.arange(len(row)) - np.repeat(np.cumsum(count) - count, count)
+    step_m = (middle_m / count)[row]
+    s0 = inset_m + k * step_m
+    p, u = seg.p[keep][row], u[row]
+    ends = np.stack([p + u * s0[:, None], p + u * (s0 + step_m)[:, None]], axis=1)
+    return keep[row], shapely.linestrings(ends)
+
+
+def _nearest_of_each(seg: _Segments, node: np.ndarray, airway: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Of candidate (node, airway) pairs (a pair may repeat): each node's nearest airway that
+    qualifies within ``radius_m``, the lowest index among equal distances, as ``(node, airway, t)``."""
+    order = np.argsort(node, kind="stable")
+    node, airway = node[order], airway[order]
+    ok, t, dist = seg.measure(node, airway, radius_m)
+    node, airway, t, dist = node[ok], airway[ok], t[ok], dist[ok]
+    if not len(node):
+        return node, airway, t
+    start = np.flatnonzero(np.r_[True, node[1:] != node[:-1]])
+    group = np.cumsum(np.r_[True, node[1:] != node[:-1]]) - 1
+    nearest = dist == np.minimum.reduceat(dist, start)[group]
+    lowest = np.minimum.reduceat(np.where(nearest, airway, len(seg.edges)), start)
+    row = np.flatnonzero(nearest & (airway == lowest[group]))
+    row = row[np.r_[True, node[row][1:] != node[row][:-1]]]
+    return node[row], airway[row], t[row]
 
 
 def contract_short_airways(xy_m: np.ndarray, edges: np.ndarray, min_length_m: float) -> tuple[np.ndarray, np.ndarray]:
