@@ -10,10 +10,10 @@ the time of each stage, the ratio of each to networkx's own parse of the same fi
 time and peak RSS of ``skydesign size`` run as a separate process (also against a process that
 only imports networkx and parses the file).
 
-``--pathological`` runs every command (size, certify --method paper / exact / both on the sized file,
-size --maximize-width, size --method exact, size and certify with --json and --geojson, and with the
-HTML report; on the hubs and the coincident airways also design, read as a street graph) as a separate process, with its
-address space capped
+``--pathological`` runs every command (prepare, reading the case as a street graph in metres; size,
+certify --method paper / exact / both on the sized file, size --maximize-width, size --method exact,
+size and certify with --json and --geojson, and with the HTML report; on the hubs and the coincident
+airways also design, read as a street graph) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
@@ -177,6 +177,7 @@ def pathological(args) -> None:
             nx.write_graphml(G, path)
             sized = Path(tmp) / f"{name}.sized.graphml"
             commands = [
+                ("prepare", ["prepare", str(path), "-o", str(Path(tmp) / "p.graphml")]),
                 ("size", ["size", str(path), "-o", str(sized)]),
                 ("certify --method paper", ["certify", str(sized), "--method", "paper"]),
                 ("certify --method exact", ["certify", str(sized), "--method", "exact"]),
