@@ -316,3 +316,21 @@ def test_greedy_bookkeeping_decides_as_recounting_everything(seed, split):
     built = select.ProblemIndex.of(problem)
     for name in ("conflicts_of", "conflicts_start", "members", "members_start", "size"):
         assert np.array_equal(getattr(extended.index, name), getattr(built, name))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_greedy_keeps_the_best_growth_of_all_its_seeds(seed):
+    """The seeds not grown once a selection covers every junction the keepable chains cover could not
+    have won: the greedy's choice is the first best of growing every one of its seeds."""
+    problem = random_problem(seed)
+    fresh = select._State(problem)
+    seeds = sorted((c for c in range(problem.n_chains) if fresh.blocker(c) is None),
+                   key=lambda c: (-fresh.score(c), -problem.length_m[c], c))[:select.GREEDY_STARTS]
+    got = select.greedy(problem)
+    if not seeds:
+        assert got.chains == ()
+        return
+    grown = [select._grow(problem, s) for s in seeds]
+    want = grown[int(np.argmax([g.covered for g in grown]))]
+    assert (got.chains, got.covered, got.reasons) == (want.chains, want.covered, want.reasons)

@@ -236,7 +236,9 @@ class _State:
 
 def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
     """The greedy selection (module docstring), from each of the ``starts`` best seeds; the one
-    covering most junctions is kept (ties: the first seed)."""
+    covering most junctions is kept (ties: the first seed). A selection that covers every junction
+    some keepable chain covers (one no ban and no single-chain conflict rules out) cannot be beaten:
+    the seeds after it are not grown."""
     if problem.n_chains == 0:
         return Selection((), {}, "greedy", 0)
     st = _State(problem)
@@ -246,11 +248,14 @@ def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
                    key=lambda c: (-st.score(c), -problem.length_m[c], c))
     if not seeds:
         return Selection((), {c: Conflict((c,), problem.banned.get(c, "")) for c in range(problem.n_chains)}, "greedy", 0)
+    bound = covered_count(problem, seeds)
     best = None
     for seed in seeds[:starts]:
         sel = _grow(problem, seed)
         if best is None or sel.covered > best.covered:
             best = sel
+        if best.covered == bound:
+            break
     return best
 
 
