@@ -2,8 +2,9 @@
 
 Every expression repeats the numpy reference (`kernel.substep_numpy` and the functions of
 `control`) operation by operation, in the same order, without fast-math (no reassociation, no
-fused multiply-add), so the numbers are the same bit for bit. Pair sums are accumulated in pair
-order, into one array over ``I`` and one over ``J``, exactly as ``np.bincount(I) + np.bincount(J)``.
+fused multiply-add), so the numbers are the same bit for bit. Pair terms are added to the UAVs'
+command in pair order (each pair's ``I`` term, then its ``J`` term), as `control.avoidance` and
+`control.lag_barrier` add them with ``np.add.at``.
 Every pass runs on one thread (`skydesign.simulate.kernel` says why).
 """
 
@@ -127,9 +128,8 @@ def _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp
 
 
 @jit()
-def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, acc_i, acc_j):
-    """`control.avoidance` on the pairs ``IX, JX``, added to ``acc_i`` (on I) and ``acc_j`` (on J) in
-    pair order, as ``np.bincount(I) + np.bincount(J)`` sums them."""
+def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, u):
+    """`control.avoidance` on the pairs ``IX, JX``, added to ``u`` in pair order."""
     for m in range(IX.shape[0]):
         i = IX[m]
         j = JX[m]
@@ -170,17 +170,17 @@ def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_ne
             vj0 -= sj * Nn[j, 0]
             vj1 -= sj * Nn[j, 1]
             vj2 -= sj * Nn[j, 2]
-        acc_i[i, 0] += vi0
-        acc_i[i, 1] += vi1
-        acc_i[i, 2] += vi2
-        acc_j[j, 0] += vj0
-        acc_j[j, 1] += vj1
-        acc_j[j, 2] += vj2
+        u[i, 0] += vi0
+        u[i, 1] += vi1
+        u[i, 2] += vi2
+        u[j, 0] += vj0
+        u[j, 1] += vj1
+        u[j, 2] += vj2
 
 
 @jit()
-def _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j):
-    """`control.lag_barrier` on the pairs ``IP, JP`` (true positions), summed like `_avoid_terms`."""
+def _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, u):
+    """`control.lag_barrier` on the pairs ``IP, JP`` (true positions), added to ``u`` like `_avoid_terms`."""
     for m in range(IP.shape[0]):
         i = IP[m]
         j = JP[m]
@@ -207,22 +207,23 @@ def _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j):
             n0 = c0 / x
             n1 = c1 / x
             n2 = c2 / x
-        acq_i[i, 0] += ci * n0
-        acq_i[i, 1] += ci * n1
-        acq_i[i, 2] += ci * n2
-        acq_j[j, 0] += -cj * n0
-        acq_j[j, 1] += -cj * n1
-        acq_j[j, 2] += -cj * n2
+        u[i, 0] += ci * n0
+        u[i, 1] += ci * n1
+        u[i, 2] += ci * n2
+        u[j, 0] += -cj * n0
+        u[j, 1] += -cj * n1
+        u[j, 2] += -cj * n2
 
 
 @jit()
-def _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, acc_i, acc_j, acq_i,
-               acq_j, dts, a_zoh, b_zoh, r_cap, waypoint, sp, fin):
-    """Saturation, zero-order hold and the finishing lines; ``sp`` the new position along ``T``."""
+def _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, dts, a_zoh, b_zoh, r_cap,
+               waypoint, sp, fin):
+    """Saturation of the command ``u``, zero-order hold and the finishing lines; ``sp`` the new
+    position along ``T``."""
     for i in range(p.shape[0]):
-        a0 = (u[i, 0] + (acc_i[i, 0] + acc_j[i, 0])) + (acq_i[i, 0] + acq_j[i, 0])
-        a1 = (u[i, 1] + (acc_i[i, 1] + acc_j[i, 1])) + (acq_i[i, 1] + acq_j[i, 1])
-        a2 = (u[i, 2] + (acc_i[i, 2] + acc_j[i, 2])) + (acq_i[i, 2] + acq_j[i, 2])
+        a0 = u[i, 0]
+        a1 = u[i, 1]
+        a2 = u[i, 2]
         norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
         scale = min(1.0, vm[i] / max(norm, _FLOOR))
         if live[i]:
@@ -302,15 +303,11 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     u = np.empty((n, 3))
     _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, vl, ck, lrate, r_s, r_a, rate, hand,
                waypoint, xi, u)
-    acc_i = np.zeros((n, 3))
-    acc_j = np.zeros((n, 3))
-    _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, acc_i, acc_j)
-    acq_i = np.zeros((n, 3))
-    acq_j = np.zeros((n, 3))
-    _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, acq_i, acq_j)
+    _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_near, share, u)
+    _lag_terms(p, xi, live, IP, JP, wq_i, wq_j, r_s, r_lag, u)
     sp = np.empty(n)
-    _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, acc_i, acc_j, acq_i, acq_j,
-               dts, a_zoh, b_zoh, r_cap, waypoint, sp, fin)
+    _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_hi, vm, u, dts, a_zoh, b_zoh, r_cap,
+               waypoint, sp, fin)
     return _separations(p, live, cw, s_lo, s_hi, sp, IP, JP, r_s, r_a, hit)
 
 

@@ -94,19 +94,19 @@ def _unit(diff: np.ndarray, x: np.ndarray) -> np.ndarray:
     return unit
 
 
-def _sum_pairs(I: np.ndarray, J: np.ndarray, vi: np.ndarray, vj: np.ndarray, n: int) -> np.ndarray:
-    """(n, 3) per-UAV sums of the pair terms vi (on I) and vj (on J), I sums then J sums."""
-    out = np.zeros((n, 3))
-    for k in range(3):
-        out[:, k] = np.bincount(I, weights=vi[:, k], minlength=n) + np.bincount(J, weights=vj[:, k], minlength=n)
+def _add_pairs(out: np.ndarray, I: np.ndarray, J: np.ndarray, vi: np.ndarray, vj: np.ndarray) -> np.ndarray:
+    """Add the pair terms ``vi`` (on I) and ``vj`` (on J) to the rows of ``out`` in pair order (pair 0's
+    I term, its J term, pair 1's I term, ...), the order the compiled kernel sums them in; ``out``."""
+    np.add.at(out, np.column_stack([I, J]).ravel(), np.stack([vi, vj], axis=1).reshape(-1, 3))
     return out
 
 
 def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray, weight_j: np.ndarray,
               r_s: float, r_a: float, near_i: np.ndarray | None = None, near_j: np.ndarray | None = None,
               r_near: float | None = None, t: np.ndarray | None = None, n_right: np.ndarray | None = None,
-              side_share: float = 0.0) -> np.ndarray:
-    """Avoidance velocity terms (N, 3) from candidate pairs ``(I, J)``.
+              side_share: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
+    """Avoidance velocity terms (N, 3) from candidate pairs ``(I, J)``, added to ``out`` (default zeros)
+    in pair order and returned.
 
     ``u_i = sum_j w_ij push(x_ij) (xi_i - xi_j) / x_ij``; ``weight_i`` (per pair) is the gain of
     UAV ``I`` in m/s, zero where ``I`` does not yield to ``J`` (higher priority) or either is gone.
@@ -120,8 +120,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     straight behind a slower one only queues (the push is collinear with the lane).
     Coincident filtered positions get a fixed direction (+x for ``I``) rather than a NaN.
     """
-    n = len(xi)
-    out = np.zeros((n, 3))
+    out = np.zeros((len(xi), 3)) if out is None else out
     if len(I) == 0:
         return out
     diff = np.take(xi, I, axis=0) - np.take(xi, J, axis=0)
@@ -146,11 +145,11 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
         cos_j = dot3(unit, np.take(t, J, axis=0))
         vi -= (side_share * ci * cos_i)[:, None] * np.take(n_right, I, axis=0)
         vj -= (side_share * cj * cos_j)[:, None] * np.take(n_right, J, axis=0)
-    return _sum_pairs(I, J, vi, vj, n)
+    return _add_pairs(out, I, J, vi, vj)
 
 
 def lag_barrier(p: np.ndarray, xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray,
-                weight_j: np.ndarray, r_s: float, r_near: float) -> np.ndarray:
+                weight_j: np.ndarray, r_s: float, r_near: float, out: np.ndarray | None = None) -> np.ndarray:
     """The barrier on true positions where the vehicle lag brings them closer than the filtered ones.
 
     The avoidance barrier acts on ``xi`` and keeps ``|xi_i - xi_j| >= 2 r_s``, but the vehicles are
@@ -167,10 +166,9 @@ def lag_barrier(p: np.ndarray, xi: np.ndarray, I: np.ndarray, J: np.ndarray, wei
     binds), so it changes nothing in steady lanes or while closing in; it is continuous, and grows
     without bound as ``|p_ij| -> 2 r_s`` while ``|xi_ij|`` stays above, so the true positions are
     kept apart too. It is mutual (weights are the UAVs' gains whatever their priorities): a safety
-    barrier, not a yielding rule.
+    barrier, not a yielding rule. The terms are added to ``out`` (default zeros) in pair order.
     """
-    n = len(p)
-    out = np.zeros((n, 3))
+    out = np.zeros((len(p), 3)) if out is None else out
     if len(I) == 0:
         return out
     dp = np.take(p, I, axis=0) - np.take(p, J, axis=0)
@@ -189,7 +187,7 @@ def lag_barrier(p: np.ndarray, xi: np.ndarray, I: np.ndarray, J: np.ndarray, wei
     ci = push * weight_i[near][hot]
     cj = push * weight_j[near][hot]
     unit = _unit(dp, xp)
-    return _sum_pairs(I, J, ci[:, None] * unit, -cj[:, None] * unit, n)
+    return _add_pairs(out, I, J, ci[:, None] * unit, -cj[:, None] * unit)
 
 
 def curb_terms(rel: np.ndarray, n: np.ndarray, b: np.ndarray, lat_lo: np.ndarray, lat_hi: np.ndarray,

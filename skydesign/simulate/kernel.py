@@ -83,12 +83,12 @@ def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
     if len(IX) and not live.all():
         lv = (live[IX] & live[JX]).astype(float)
         wf_i, wf_j, wn_i, wn_j = wf_i * lv, wf_j * lv, wn_i * lv, wn_j * lv
-    u += avoidance(xi, IX, JX, wf_i, wf_j, r_s, r_a, wn_i, wn_j, r_near, T, Nn, share)
+    avoidance(xi, IX, JX, wf_i, wf_j, r_s, r_a, wn_i, wn_j, r_near, T, Nn, share, out=u)
     if len(IP):
         if not live.all():
             lq = (live[IP] & live[JP]).astype(float)
             wq_i, wq_j = wq_i * lq, wq_j * lq
-        u += lag_barrier(p, xi, IP, JP, wq_i, wq_j, r_s, r_lag)
+        lag_barrier(p, xi, IP, JP, wq_i, wq_j, r_s, r_lag, out=u)
     vc = sat(u, vm)
     vc[~live] = 0.0
     p_new = p + vc * dts + (v - vc) * b_zoh
