@@ -37,7 +37,7 @@ def test_batched_route_legs_equal_route_by_route(city, hub, rotation, spacing):
     assert [seq[a:b].tolist() for a, b in zip(seq_start[:-1], seq_start[1:])] == expected
     assert batched.keys == one.keys  # the same legs, built in the same order: the same table
     a, b = one.table(), batched.table()
-    for name in a.__dataclass_fields__:
+    for name in a.__dataclass_fields__.keys() - {"rows"}:  # the fields are views of every column of rows
         np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), err_msg=name)
 
 

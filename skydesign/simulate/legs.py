@@ -47,9 +47,61 @@ EZ = np.array([0.0, 0.0, 1.0])
 EX = np.array([1.0, 0.0, 0.0])
 
 
+#: The fields of a leg by type: vectors (3 components), scalars, integers (``C`` is the centre of
+#: the leg's node, ``opposed`` 0 or 1).
+LEG_VECTORS = ("A", "t", "n", "b", "C", "wp", "exit_t", "exit_n")
+LEG_SCALARS = ("lat_lo", "lat_hi", "b_lo", "b_hi", "cyl_R", "s_end", "s_lo", "s_hi", "exit_lo", "exit_hi")
+LEG_INTS = ("kind", "cw", "mode", "airway", "airway2", "node", "node2", "cw_in", "cw_out", "opposed")
+
+
+@dataclass(frozen=True, eq=False)
+class LegRows:
+    """The fields of many legs (the leg table, or the legs the UAVs in flight fly), stacked by type:
+    ``vec`` (8, rows, 3) by `LEG_VECTORS`, ``sca`` (10, rows) by `LEG_SCALARS`, ``ints`` (10, rows)
+    by `LEG_INTS`.
+
+    `fields` gives each field as a contiguous view (written through): the sub-step's passes read them
+    as separate arrays, each in one stream, and a leg switch copies all of a UAV's fields in three
+    assignments instead of one per field.
+    """
+
+    vec: np.ndarray
+    sca: np.ndarray
+    ints: np.ndarray
+
+    def fields(self) -> dict:
+        """Every field by name, a view."""
+        out = {name: self.vec[k] for k, name in enumerate(LEG_VECTORS)}
+        out.update({name: self.sca[k] for k, name in enumerate(LEG_SCALARS)})
+        out.update({name: self.ints[k] for k, name in enumerate(LEG_INTS)})
+        return out
+
+    def take(self, rows: np.ndarray) -> "LegRows":
+        """A copy of the rows ``rows``."""
+        return LegRows(np.take(self.vec, rows, axis=1), np.take(self.sca, rows, axis=1),
+                       np.take(self.ints, rows, axis=1))
+
+    def put(self, rows: np.ndarray, other: "LegRows", other_rows: np.ndarray) -> None:
+        """Overwrite rows ``rows`` with the rows ``other_rows`` of ``other``."""
+        self.vec[:, rows] = other.vec[:, other_rows]
+        self.sca[:, rows] = other.sca[:, other_rows]
+        self.ints[:, rows] = other.ints[:, other_rows]
+
+    def concat(self, other: "LegRows") -> "LegRows":
+        return LegRows(np.concatenate([self.vec, other.vec], axis=1), np.concatenate([self.sca, other.sca], axis=1),
+                       np.concatenate([self.ints, other.ints], axis=1))
+
+    @classmethod
+    def zeros(cls, n: int = 0) -> "LegRows":
+        """``n`` rows of zeros (fill them through `fields`)."""
+        return cls(np.zeros((len(LEG_VECTORS), n, 3)), np.zeros((len(LEG_SCALARS), n)),
+                   np.zeros((len(LEG_INTS), n), dtype=np.int64))
+
+
 @dataclass(frozen=True, eq=False)
 class LegTable:
-    """Arrays of every leg used by the traffic, one row per leg (see the module docstring)."""
+    """Arrays of every leg used by the traffic, one row per leg (see the module docstring): views of
+    ``rows``."""
 
     kind: np.ndarray
     mode: np.ndarray
@@ -78,6 +130,8 @@ class LegTable:
     cw_in: np.ndarray
     cw_out: np.ndarray
     opposed: np.ndarray
+    C: np.ndarray
+    rows: LegRows
     label: tuple
 
 
@@ -338,16 +392,12 @@ class LegBuilder:
 
     def table(self) -> LegTable:
         rows = self.rows
-        def col(name, dtype=float):
-            return np.array([r[name] for r in rows], dtype=dtype)
-        return LegTable(
-            kind=col("kind", np.int8), mode=col("mode", np.int8),
-            A=col("A").reshape(-1, 3), t=col("t").reshape(-1, 3), n=col("n").reshape(-1, 3), b=col("b").reshape(-1, 3),
-            s_end=col("s_end"), lat_lo=col("lat_lo"), lat_hi=col("lat_hi"), b_lo=col("b_lo"), b_hi=col("b_hi"),
-            cyl_R=col("cyl_R"), exit_t=col("exit_t").reshape(-1, 3), exit_n=col("exit_n").reshape(-1, 3),
-            exit_lo=col("exit_lo"), exit_hi=col("exit_hi"), wp=col("wp").reshape(-1, 3),
-            cw=col("cw", np.int64), s_lo=col("s_lo"), s_hi=col("s_hi"),
-            airway=col("airway", np.int64), airway2=col("airway2", np.int64),
-            node=col("node", np.int64), node2=col("node2", np.int64), cw_in=col("cw_in", np.int64),
-            cw_out=col("cw_out", np.int64), opposed=col("opposed", bool), label=tuple(r["label"] for r in rows),
-        )
+        node = np.array([r["node"] for r in rows], dtype=np.int64)
+        packed = LegRows.zeros(len(rows))
+        for k, name in enumerate(LEG_VECTORS):
+            packed.vec[k] = self.net.xyz[node] if name == "C" else np.array([r[name] for r in rows]).reshape(-1, 3)
+        for k, name in enumerate(LEG_SCALARS):
+            packed.sca[k] = [r[name] for r in rows]
+        for k, name in enumerate(LEG_INTS):
+            packed.ints[k] = [r[name] for r in rows]
+        return LegTable(**packed.fields(), rows=packed, label=tuple(r["label"] for r in rows))

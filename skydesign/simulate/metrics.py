@@ -175,7 +175,7 @@ def opposite_separation(p: np.ndarray, live: np.ndarray, F: dict, I: np.ndarray,
         return np.inf
     d = np.take(p, I, axis=0) - np.take(p, J, axis=0)
     dist = np.sqrt(dot3(d, d))
-    m = live[I] & live[J] & (dist <= r_a) & F["opposed"][I] & F["opposed"][J]
+    m = live[I] & live[J] & (dist <= r_a) & (F["opposed"][I] != 0) & (F["opposed"][J] != 0)
     if not np.any(m):
         return np.inf
     I, J, dist = I[m], J[m], dist[m]

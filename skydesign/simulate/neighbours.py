@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skydesign.simulate.kernel import canonical_pairs
-from skydesign.simulate.state import LEG_FIELDS, Fleet, Plan
+from skydesign.simulate.legs import LegRows
+from skydesign.simulate.state import Fleet, Plan
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
 
@@ -37,8 +38,9 @@ class Slots:
     ----------
     idx : (k,) UAV of each slot; ``p, v`` its position and velocity; ``live`` False once arrived.
     vm, ak, ck, pr : per slot maximum speed, avoidance and curb gains, priority.
-    F : the fields of each slot's current leg (`state.LEG_FIELDS`, plus ``C`` the centre of its
-        node and ``prev`` the leg flown before, -1 for none).
+    legs : each slot's copy of its current leg's row (`legs.LegRows`; a ring leg's ``t`` and ``n``
+        are rewritten in flight); ``prev`` the leg flown before (-1 for none); ``F`` the fields
+        of ``legs`` by name (contiguous views) and ``prev``.
     refx, refp : reference filtered and true positions of the lists.
     mem : the slots live at the last build; ``index_x, index_p`` the kernel's index of their
         references (None when there were none); ``n_index`` the slots present at that build (those
@@ -55,7 +57,9 @@ class Slots:
     ak: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ck: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pr: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    F: dict | None = None
+    legs: LegRows = field(default_factory=LegRows.zeros)
+    prev: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    F: dict = field(default_factory=dict)
     refx: np.ndarray = field(default_factory=_rows3)
     refp: np.ndarray = field(default_factory=_rows3)
     mem: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -66,20 +70,19 @@ class Slots:
     PP: np.ndarray = field(default_factory=lambda: _NO_PAIRS)
     builds: int = 0
 
-    _ROWS = ("idx", "p", "v", "live", "vm", "ak", "ck", "pr")
+    _ROWS = ("idx", "p", "v", "live", "vm", "ak", "ck", "pr", "prev")
 
     def set(self, d: dict) -> None:
         for k in self._ROWS:
             setattr(self, k, d[k])
-        self.F = d["F"]
+        self.legs = d["legs"]
+        self.F = {**self.legs.fields(), "prev": self.prev}
 
     def extend(self, d: dict) -> None:
         for k in self._ROWS:
             setattr(self, k, np.concatenate([getattr(self, k), d[k]]))
-        if self.F is None:
-            self.F = d["F"]
-        else:
-            self.F = {k: np.concatenate([self.F[k], d["F"][k]]) for k in self.F}
+        self.legs = self.legs.concat(d["legs"])
+        self.F = {**self.legs.fields(), "prev": self.prev}
 
     def write_back(self, fleet: Fleet) -> None:
         """Copy the live slots' positions and velocities to the fleet's per-UAV arrays."""
@@ -127,12 +130,10 @@ class Slots:
 def gather(plan: Plan, fleet: Fleet, g: np.ndarray) -> dict:
     """The slot rows of UAVs ``g``: state, gains and the fields of their current legs."""
     ptr = fleet.ptr
-    leg = plan.seq[ptr[g]]
-    F = {k: np.take(getattr(plan.legs, k), leg, axis=0) for k in LEG_FIELDS}
-    F["C"] = plan.centre_of_node[F["node"]]
-    F["prev"] = np.where(ptr[g] > plan.seq_start[g], plan.seq[np.maximum(ptr[g] - 1, 0)], -1)
+    prev = np.where(ptr[g] > plan.seq_start[g], plan.seq[np.maximum(ptr[g] - 1, 0)], -1)
     return dict(idx=g, p=fleet.p[g].copy(), v=fleet.v[g].copy(), live=np.ones(len(g), dtype=bool),
-                vm=plan.vmax[g], ak=plan.avoid_k[g], ck=plan.curb_k[g], pr=plan.prio[g], F=F)
+                vm=plan.vmax[g], ak=plan.avoid_k[g], ck=plan.curb_k[g], pr=plan.prio[g], prev=prev,
+                legs=plan.legs.rows.take(plan.seq[ptr[g]]))
 
 
 def build_lists(slots: Slots, plan: Plan) -> None:

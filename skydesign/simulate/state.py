@@ -12,11 +12,6 @@ from skydesign.simulate.kernel import Kernel
 from skydesign.simulate.legs import LegTable
 from skydesign.simulate.metrics import Volumes
 
-#: The leg fields gathered per UAV in flight (`legs.LegTable` columns).
-LEG_FIELDS = ("A", "t", "n", "b", "exit_t", "exit_n", "wp", "kind", "mode", "s_end", "lat_lo", "lat_hi", "b_lo",
-              "b_hi", "cyl_R", "exit_lo", "exit_hi", "cw", "s_lo", "s_hi", "airway", "airway2", "node", "node2", "cw_in",
-              "cw_out", "opposed")
-
 #: UAV status codes of `Fleet.status`.
 WAITING_UAV, FLYING_UAV, ARRIVED_UAV = 0, 1, 2
 
@@ -31,7 +26,7 @@ class Plan:
         ``seq_start[g]`` to ``seq_start[g + 1]``.
     spawn_pt : (N, 3) departure points; ``port_of`` (N,) index of each UAV's airport;
         ``depart_s`` (N,) when each is ready to leave.
-    centre_of_node : (nodes, 3); ``volumes`` the airway cuboids and intersection cylinders.
+    volumes : the airway cuboids and intersection cylinders.
     vmax, avoid_k, curb_k, prio : per UAV maximum speed, avoidance and curb gains (m/s), priority.
     dt_s, dts, n_sub : control period, sub-step and sub-steps per period; ``lrate`` the lag rate l.
     r_a, r_s, hand : avoidance and safety radii; +1 rings turn counter-clockwise, -1 clockwise.
@@ -48,7 +43,6 @@ class Plan:
     spawn_pt: np.ndarray
     port_of: np.ndarray
     depart_s: np.ndarray
-    centre_of_node: np.ndarray
     volumes: Volumes
     vmax: np.ndarray
     avoid_k: np.ndarray

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from skydesign.simulate.neighbours import Slots, build_lists
-from skydesign.simulate.state import ARRIVED_UAV, LEG_FIELDS, Fleet, Plan, Tally
+from skydesign.simulate.state import ARRIVED_UAV, Fleet, Plan, Tally
 
 
 def pair_weights(slots: Slots, local: np.ndarray, kernel) -> tuple:
@@ -27,7 +27,6 @@ def pair_weights(slots: Slots, local: np.ndarray, kernel) -> tuple:
 
 def switch_legs(plan: Plan, fleet: Fleet, slots: Slots, rows: np.ndarray, now_s: float) -> None:
     """Slots ``rows`` finished their leg at ``now_s``: the next leg, or arrival (slot switched off)."""
-    F = slots.F
     g = slots.idx[rows]
     fleet.ptr[g] += 1
     done = fleet.ptr[g] >= plan.seq_start[g + 1]
@@ -39,11 +38,9 @@ def switch_legs(plan: Plan, fleet: Fleet, slots: Slots, rows: np.ndarray, now_s:
         fleet.p[gd] = np.nan
     keep = rows[~done]
     if len(keep):
-        newleg = plan.seq[fleet.ptr[slots.idx[keep]]]
-        for k in LEG_FIELDS:
-            F[k][keep] = getattr(plan.legs, k)[newleg]
-        F["C"][keep] = plan.centre_of_node[F["node"][keep]]
-        F["prev"][keep] = plan.seq[fleet.ptr[slots.idx[keep]] - 1]
+        ptr = fleet.ptr[slots.idx[keep]]
+        slots.legs.put(keep, plan.legs.rows, plan.seq[ptr])
+        slots.prev[keep] = plan.seq[ptr - 1]
 
 
 def _substep(plan: Plan, slots: Slots, vl: np.ndarray, W: tuple, fin: np.ndarray, hit: np.ndarray):
