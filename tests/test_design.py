@@ -20,7 +20,7 @@ from conftest import cli
 from skydesign.errors import InputError
 from skydesign.params import Params
 from skydesign.plan.conflicts import Conflict
-from skydesign.plan.design import DesignSettings, design_network
+from skydesign.plan.design import DesignSettings, coverage_matrix, design_network
 from skydesign.plan.select import Problem, greedy, milp_select
 from skydesign.plan.streets import Vertiport
 
@@ -146,6 +146,16 @@ def test_a_street_on_the_same_airway_as_another_is_one_group_and_the_main_one_is
     assert "Row 0" in names and "Lane" not in names
     dropped = {d["cause"]: d["streets"] for d in result.summary()["dropped"]}
     assert dropped["the same airway as Row 0 (coincident streets: one kept at most)"] == ["Lane"]
+
+
+def test_coverage_matrix_leaves_the_skipped_chains_empty_and_the_others_as_measured():
+    rng = np.random.default_rng(5)
+    junctions = rng.uniform(0, 1000, (60, 2))
+    polylines = [rng.uniform(0, 1000, (int(rng.integers(2, 5)), 2)) for _ in range(12)]
+    got = coverage_matrix(junctions, polylines, 150.0, skip=[3, 7, 8]).toarray()
+    for c, p in enumerate(polylines):
+        near = shapely.distance(shapely.points(junctions), shapely.LineString(p)) <= 150.0
+        assert got[c].tolist() == ([0.0] * 60 if c in (3, 7, 8) else near.astype(float).tolist())
 
 
 def test_vertiports_are_intersections_of_one_connected_design():

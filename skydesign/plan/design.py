@@ -217,13 +217,15 @@ def place_vertiports(streets: Streets, vertiports, corridor_m: float) -> tuple[S
 
 
 # --------------------------------------------------------------------------- model pieces
-def coverage_matrix(junction_xy: np.ndarray, polylines, radius_m: float):
-    """(c, J) sparse 0/1: polyline c passes within ``radius_m`` of junction j."""
-    if not len(polylines) or not len(junction_xy):
+def coverage_matrix(junction_xy: np.ndarray, polylines, radius_m: float, skip=()):
+    """(c, J) sparse 0/1: polyline c passes within ``radius_m`` of junction j; the rows ``skip``
+    (chains that are never kept) empty."""
+    live = np.setdiff1d(np.arange(len(polylines)), np.asarray(skip, dtype=np.int64))
+    if not len(live) or not len(junction_xy):
         return coo_matrix((len(polylines), len(junction_xy))).tocsr()
-    lines = np.array([shapely.LineString(p) for p in polylines], dtype=object)
+    lines = np.array([shapely.LineString(polylines[i]) for i in live.tolist()], dtype=object)
     j, c = shapely.STRtree(lines).query(shapely.points(junction_xy), predicate="dwithin", distance=radius_m)
-    return coo_matrix((np.ones(len(c)), (c, j)), shape=(len(polylines), len(junction_xy))).tocsr()
+    return coo_matrix((np.ones(len(c)), (live[c], j)), shape=(len(polylines), len(junction_xy))).tocsr()
 
 
 def covered_mask(junction_xy: np.ndarray, network: Network, radius_m: float) -> np.ndarray:
@@ -321,7 +323,8 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
     say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
     banned, static = conflicts.static_conflicts(cands, params)
     junction_xy = base.xy[base.junction]
-    cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m)
+    copies = [c for c, rule in banned.items() if rule == conflicts.COINCIDENT]  # each covers what its group's kept one does
+    cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
     forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
     problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
     problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports)
