@@ -154,6 +154,20 @@ def test_sizing_report_is_self_contained_with_csp(feasible):
     assert "unsafe-eval" not in csp and "connect-src" not in csp
 
 
+def test_the_sizing_report_loads_neither_the_sweep_nor_the_simulator():
+    # skydesign.sweep imports the simulator (and scipy's sparse solvers): 0.15 s of a `size --report`
+    # process that never runs either; the sweep report's functions are still there when asked for
+    import subprocess
+    import sys
+
+    code = ("import sys, skydesign.report as r\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('skydesign.sweep', 'skydesign.simulate'))))\n"
+            "print(callable(r.render_sweep_html), callable(r.write_sweep_report))\n"
+            "from skydesign.report import write_sweep_report\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.splitlines() == ["[]", "True True"]
+
+
 def test_untrusted_node_id_is_escaped(feasible):
     html = render_sizing_html(feasible, now=NOW)
     assert EVIL not in html

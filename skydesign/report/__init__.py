@@ -11,7 +11,6 @@ from skydesign.report.render import (
     write_simulation_report,
     write_sizing_report,
 )
-from skydesign.report.sweep import render_sweep_html, write_sweep_report
 
 __all__ = [
     "render_certificate_html",
@@ -23,3 +22,13 @@ __all__ = [
     "render_sweep_html",
     "write_sweep_report",
 ]
+
+
+def __getattr__(name: str):
+    """The sweep report's functions, imported when first asked for: `skydesign.report.sweep` loads
+    `skydesign.sweep` and with it the simulator, which the other reports do not need."""
+    if name in ("render_sweep_html", "write_sweep_report"):
+        from skydesign.report import sweep
+
+        return getattr(sweep, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

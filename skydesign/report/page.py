@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from jinja2 import Environment, PackageLoader, StrictUndefined
+from markupsafe import Markup
 
 from skydesign import __version__
 
@@ -18,7 +19,8 @@ OSM_ATTRIBUTION = "Contains data © OpenStreetMap contributors, ODbL"
 
 
 def environment() -> Environment:
-    """The reports' Jinja2 environment: autoescaping, strict undefined names, the ``m`` and ``num`` filters."""
+    """The reports' Jinja2 environment: autoescaping, strict undefined names, the ``m``, ``num``, ``focus``
+    and ``elements`` filters."""
     env = Environment(
         loader=PackageLoader("skydesign.report", "templates"),
         autoescape=True,
@@ -28,6 +30,8 @@ def environment() -> Environment:
     )
     env.filters["m"] = fmt_m
     env.filters["num"] = fmt_num
+    env.filters["focus"] = focus_attribute
+    env.filters["elements"] = elements_attribute
     return env
 
 
@@ -44,6 +48,19 @@ def fmt_m(x, digits: int = 3) -> str:
     if not math.isfinite(x):
         return "∞" if x > 0 else "—"
     return f"{x:.{digits}f}"
+
+
+def focus_attribute(focus) -> Markup:
+    """A table row's `` data-f="x,y,r"`` (where a click on it centres the map; metres), or nothing."""
+    return Markup(' data-f="%s"') % ("%.3f,%.3f,%.3f" % (focus[0], focus[1], focus[2])) if focus else Markup("")
+
+
+def elements_attribute(row) -> Markup:
+    """A table row's `` data-el="nodes|airways"`` (the indices the map outlines), or nothing."""
+    nodes, airways = row["el_nodes"], row["el_airways"]
+    if not (nodes or airways):
+        return Markup("")
+    return Markup(' data-el="%s|%s"') % (" ".join(map(str, nodes)), " ".join(map(str, airways)))
 
 
 def fmt_num(x) -> str:
