@@ -154,18 +154,21 @@ def test_sizing_report_is_self_contained_with_csp(feasible):
     assert "unsafe-eval" not in csp and "connect-src" not in csp
 
 
-def test_the_sizing_report_loads_neither_the_sweep_nor_the_simulator():
-    # skydesign.sweep imports the simulator (and scipy's sparse solvers): 0.15 s of a `size --report`
-    # process that never runs either; the sweep report's functions are still there when asked for
+def test_size_and_its_report_load_neither_the_sweep_nor_the_simulator_nor_prepare_steps():
+    # skydesign.sweep imports the simulator, and skydesign.prepare's steps scipy's sparse graphs
+    # (0.15 s each of a `size --report` process that runs none of them); what the outputs need of
+    # them (the sweep report, prepare.places) is still there when asked for
     import subprocess
     import sys
 
-    code = ("import sys, skydesign.report as r\n"
-            "print(sorted(m for m in sys.modules if m.startswith(('skydesign.sweep', 'skydesign.simulate'))))\n"
+    code = ("import sys, skydesign.pipeline, skydesign.cli, skydesign.report as r\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('skydesign.sweep', 'skydesign.simulate', 'scipy',\n"
+            "                                                     'skydesign.prepare.'))))\n"
             "print(callable(r.render_sweep_html), callable(r.write_sweep_report))\n"
-            "from skydesign.report import write_sweep_report\n")
+            "from skydesign.report import write_sweep_report\n"
+            "from skydesign.prepare import prepare, snap_points_to_airways\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert done.stdout.splitlines() == ["[]", "True True"]
+    assert done.stdout.splitlines() == ["['skydesign.prepare.places']", "True True"]
 
 
 def test_untrusted_node_id_is_escaped(feasible):

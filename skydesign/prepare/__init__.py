@@ -29,64 +29,42 @@ The default tolerances come from the design parameters (`tolerances`). `places` 
 node or an airway of a prepared network is, in street names.
 """
 
-from skydesign.prepare.bends import prune_bends
-from skydesign.prepare.carriageways import dual_carriageway_links
-from skydesign.prepare.chains import Chains, clip_stubs, merge_parallel
-from skydesign.prepare.consolidate import cluster_geometry, consolidate_labels, rewire
-from skydesign.prepare.output import (
-    PROVENANCE_ATTRS,
-    PreparedNetwork,
-    PrepareSummary,
-    airway_graph,
-    stable_order,
-    write_prepared,
-)
-from skydesign.prepare.pieces import Pieces
-from skydesign.prepare.points import (
-    contract_short_airways,
-    merge_close_points,
-    merge_duplicate_airways,
-    snap_points_to_airways,
-)
-from skydesign.prepare.run import prepare
-from skydesign.prepare.simplify import simplify_lines
-from skydesign.prepare.streets import Streets, parse_value, read_streets
-from skydesign.prepare.tolerances import (
-    LeastLengths,
-    Tolerances,
-    default_tolerances,
-    least_lengths,
-    resolve_tolerances,
-)
+import importlib
 
-__all__ = [
-    "PROVENANCE_ATTRS",
-    "Chains",
-    "LeastLengths",
-    "Pieces",
-    "PrepareSummary",
-    "PreparedNetwork",
-    "Streets",
-    "Tolerances",
-    "airway_graph",
-    "clip_stubs",
-    "cluster_geometry",
-    "consolidate_labels",
-    "contract_short_airways",
-    "default_tolerances",
-    "dual_carriageway_links",
-    "least_lengths",
-    "merge_close_points",
-    "merge_duplicate_airways",
-    "merge_parallel",
-    "parse_value",
-    "prepare",
-    "prune_bends",
-    "read_streets",
-    "resolve_tolerances",
-    "rewire",
-    "simplify_lines",
-    "snap_points_to_airways",
-    "stable_order",
-    "write_prepared",
-]
+#: The module of each public name: imported when the name is first asked for, so that `places`
+#: (which every output of size and certify reads) does not bring in the steps and the scipy they use.
+_MODULE_OF = {
+    "prune_bends": "bends",
+    "dual_carriageway_links": "carriageways",
+    "Chains": "chains", "clip_stubs": "chains", "merge_parallel": "chains",
+    "cluster_geometry": "consolidate", "consolidate_labels": "consolidate", "rewire": "consolidate",
+    "PROVENANCE_ATTRS": "output", "PreparedNetwork": "output", "PrepareSummary": "output", "airway_graph": "output",
+    "stable_order": "output", "write_prepared": "output",
+    "Pieces": "pieces",
+    "contract_short_airways": "points", "merge_close_points": "points", "merge_duplicate_airways": "points",
+    "snap_points_to_airways": "points",
+    "prepare": "run",
+    "simplify_lines": "simplify",
+    "Streets": "streets", "parse_value": "streets", "read_streets": "streets",
+    "LeastLengths": "tolerances", "Tolerances": "tolerances", "default_tolerances": "tolerances",
+    "least_lengths": "tolerances", "resolve_tolerances": "tolerances",
+}
+
+#: The step modules, also reachable as attributes of the package.
+_MODULES = ("bends", "carriageways", "chains", "consolidate", "output", "pieces", "places", "points", "run",
+            "simplify", "streets", "tolerances")
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str):
+    """A public name or a step module of the package, imported when first asked for."""
+    if name in _MODULE_OF:
+        return getattr(importlib.import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
+    if name in _MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_MODULE_OF, *_MODULES])

@@ -13,8 +13,6 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 #: Names shown at a junction, at most.
 MAX_NAMES = 3
@@ -67,6 +65,10 @@ def _street_places(network) -> Places:
     names = [_names(x) for x in airway_attribute(network, "name")]
     if not any(names):
         return Places(airway=("",) * m, node=("",) * n)
+    # imported here: scipy's sparse graphs are 0.1 s of imports that a network without street names never needs
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     street = [x[0] if x else "" for x in names]
     he = network.half_edges
     at_node: list[list[int]] = [he.airway[he.start[v]:he.start[v + 1]].tolist() for v in range(n)]
