@@ -49,6 +49,10 @@ def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float
 #: (a node lying on thousands of coincident airways has thousands).
 SNAP_CHUNK_NODES = 256
 
+#: Pieces of one airway's middle at most (`_middle_pieces`): keeps their number linear in the
+#: airways whatever the tolerance (at 0.5 m a 450 m diagonal airway would be 400 pieces).
+SNAP_MAX_PIECES = 8
+
 #: The radii (fractions of the tolerance) at which `snap_points_to_airways` looks for airways, in
 #: turn: a node with an airway within one is settled there, the others look farther.
 SNAP_RUNGS = (1 / 64, 1 / 8, 1.0)
@@ -66,13 +70,14 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     index among equal distances.
 
     An STRtree holds the airways' middles cut into `_middle_pieces`, each piece's bounding box at
-    most about ``tolerance_m`` across (a whole airway's box would hold every node of a hub's other
-    airways). Each node looks within the radii of `SNAP_RUNGS` in turn (the pieces whose boxes meet
-    the node's box of that radius) and stops at the first that holds a qualifying airway: every
-    airway nearer than that one is within it, so the nearest is found, and a node beside many
-    airways (at a hub) measures the few nearest, not all. The cost is O((n + p + k) log p) for n
-    nodes, p pieces and k pairs measured, of the order of n when the nodes are in general position
-    (airways at one distance from a node, such as coincident ones, are all measured).
+    most about ``tolerance_m`` across or an eighth of its airway (a whole airway's box would hold
+    every node of a hub's other airways). Each node looks within the radii of `SNAP_RUNGS` in turn
+    (the pieces whose boxes meet the node's box of that radius) and stops at the first that holds a
+    qualifying airway: every airway nearer than that one is within it, so the nearest is found. The
+    cost is O((n + p + c) log p) for n nodes, p ≤ 8 m pieces and c box candidates measured: of the
+    order of n where the airways are spread out. At a hub of d airways of all headings each airport
+    lies in the boxes of pieces of a share of them, so c grows as d² / 8 (400,000 at d = 10,000),
+    and airways at one distance from a node (coincident ones) are all measured.
 
     Returns
     -------
@@ -128,7 +133,7 @@ class _Segments:
 
 def _middle_pieces(seg: _Segments) -> tuple[np.ndarray, np.ndarray]:
     """Each airway's middle (farther than the tolerance from both ends, widened by the margin) cut
-    into pieces whose extent across the nearer axis is at most the tolerance.
+    into pieces whose extent across the nearer axis is at most the tolerance, `SNAP_MAX_PIECES` at most.
 
     Returns ``(airway, lines)``: the airway of each piece and the pieces as shapely segments.
     """
@@ -136,7 +141,7 @@ def _middle_pieces(seg: _Segments) -> tuple[np.ndarray, np.ndarray]:
     keep = np.flatnonzero(seg.length > 2 * inset_m)
     middle_m = seg.length[keep] - 2 * inset_m
     u = seg.d[keep] / seg.length[keep, None]
-    count = np.maximum(1, np.ceil(middle_m * np.min(np.abs(u), axis=1) / seg.tolerance_m)).astype(np.int64)
+    count = np.clip(np.ceil(middle_m * np.min(np.abs(u), axis=1) / seg.tolerance_m), 1, SNAP_MAX_PIECES).astype(np.int64)
     row = np.repeat(np.arange(len(keep)), count)
     k = np.arange(len(row)) - np.repeat(np.cumsum(count) - count, count)
     step_m = (middle_m / count)[row]
