@@ -48,7 +48,7 @@ def hubs(draw):
 def hub_candidates(heading, length, bent, links, second_m, to_second=3) -> Candidates:
     """Candidate intersections and chains: hub 0 at the origin, hub 1 ``second_m`` east of it, every
     street from hub 0 (bent ones with a vertex 15 m off their middle), a street to hub 1 from every
-    ``to_second``-th leaf (none: 0), and streets between the leaf pairs ``links``."""
+    ``to_second``-th leaf (none: 0), and streets between the leaf pairs ``links`` (each pair once)."""
     d = len(heading)
     leaf = np.stack([length * np.cos(heading), length * np.sin(heading)], axis=1)
     node_xy = np.vstack([[0.0, 0.0], [second_m, 0.0], leaf])
@@ -66,9 +66,8 @@ def hub_candidates(heading, length, bent, links, second_m, to_second=3) -> Candi
         chain(0, 2 + i, bool(bent[i]))
         if to_second and i % to_second == 0:
             chain(2 + i, 1)
-    for a, b in links:
-        if a != b:
-            chain(2 + int(a), 2 + int(b))
+    for a, b in sorted({(min(a, b), max(a, b)) for a, b in links.tolist() if a != b}):  # each pair once: no copies
+        chain(2 + a, 2 + b)
     k = len(node_xy)
     return Candidates(
         node_xy=node_xy, node_street=np.arange(k), members=tuple((i,) for i in range(k)), forced=np.zeros(k, dtype=bool),
