@@ -20,9 +20,10 @@ from conftest import cli
 from skydesign.errors import InputError
 from skydesign.params import Params
 from skydesign.plan.conflicts import Conflict
+from skydesign.plan import design as plan_design
 from skydesign.plan.design import DesignSettings, coverage_matrix, design_network
 from skydesign.plan.select import Problem, greedy, milp_select
-from skydesign.plan.streets import Vertiport
+from skydesign.plan.streets import Vertiport, read_streets
 
 PAPER = Params(r_a=3.0, r_AW=9.0, h_AW=9.0)
 
@@ -156,6 +157,26 @@ def test_coverage_matrix_leaves_the_skipped_chains_empty_and_the_others_as_measu
     for c, p in enumerate(polylines):
         near = shapely.distance(shapely.points(junctions), shapely.LineString(p)) <= 150.0
         assert got[c].tolist() == ([0.0] * 60 if c in (3, 7, 8) else near.astype(float).tolist())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_farthest_point_from_the_streets_is_the_largest_of_every_point_measured(seed):
+    """Runs of points along, over and beside a winding street: the largest distance to the nearest street
+    equals that of measuring every point (to CORRIDOR_SLACK_M, below it never above)."""
+    rng = np.random.default_rng(seed)
+    G = grid_streets(3, 3, 150.0, wiggle_m=float(rng.uniform(0, 12)))
+    streets = read_streets(G)
+    runs = []
+    for _ in range(40):
+        p, q = rng.uniform(-20, 320, 2), rng.uniform(-20, 320, 2)
+        if rng.random() < 0.3:  # exactly along a street piece: every distance 0
+            a, b = streets.edges[rng.integers(len(streets.edges))]
+            p, q = streets.xy[a], streets.xy[b]
+        n = int(rng.integers(2, 90))
+        runs.append(p + np.linspace(0, 1, n)[:, None] * (q - p))
+    got = plan_design._farthest_of_runs(streets, runs)
+    want = np.array([streets.distance_m(r).max() for r in runs])
+    assert np.all(got <= want + 1e-12) and np.all(got >= want - plan_design.CORRIDOR_SLACK_M)
 
 
 def test_vertiports_are_intersections_of_one_connected_design():

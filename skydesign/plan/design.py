@@ -241,9 +241,14 @@ def covered_mask(junction_xy: np.ndarray, network: Network, radius_m: float) -> 
 
 
 def corridor_per_airway(design, streets: Streets, step_m: float = MEASURE_STEP_M) -> np.ndarray:
-    """Farthest point of each airway's centre line, outside its two cylinders, from every street, metres."""
+    """Farthest point of each airway's centre line, outside its two cylinders, from every street, metres.
+
+    The centre line is measured at points ``step_m`` apart: the largest of their distances to the
+    nearest street (`_farthest_of_runs`, to within `CORRIDOR_SLACK_M`).
+    """
     net = design.network
     out = np.zeros(net.n_airways)
+    measured, points = [], []
     for e, (u, v) in enumerate(net.edges.tolist()):
         p, q = net.xyz[u, :2], net.xyz[v, :2]
         L = float(net.length_m[e])
@@ -251,8 +256,60 @@ def corridor_per_airway(design, streets: Streets, step_m: float = MEASURE_STEP_M
         if b <= a:
             continue
         t = np.linspace(a, b, max(2, int(math.ceil((b - a) / step_m)) + 1)) / L
-        out[e] = float(streets.distance_m(p[None, :] + t[:, None] * (q - p)[None, :]).max())
+        measured.append(e)
+        points.append(p[None, :] + t[:, None] * (q - p)[None, :])
+    for lo in range(0, len(points), CORRIDOR_BLOCK):
+        out[measured[lo:lo + CORRIDOR_BLOCK]] = _farthest_of_runs(streets, points[lo:lo + CORRIDOR_BLOCK])
     return out
+
+
+#: Points of an airway's centre line whose nearest street is searched first (one in this many, and the last).
+COARSE_STRIDE = 16
+#: Airways measured at once by `corridor_per_airway` (bounds the point geometries held).
+CORRIDOR_BLOCK = 256
+#: How far below the largest sampled distance `_farthest_of_runs` may answer, metres (the sampling's own
+#: error is up to half the sample spacing).
+CORRIDOR_SLACK_M = 1e-6
+
+
+def _farthest_of_runs(streets: Streets, runs: list) -> np.ndarray:
+    """Per run of points (k, 2), the largest distance of its points to the nearest street, or less by
+    at most `CORRIDOR_SLACK_M`.
+
+    The nearest street is searched at every `COARSE_STRIDE`-th point of a run (and its last); every
+    other point is measured against the nearest street pieces of the two searched points around it
+    (segments, in numpy), which bounds its distance from above. Only the points whose bound exceeds
+    their run's largest distance so far by more than the slack are searched too: the others cannot
+    raise it by more.
+    """
+    count = np.array([len(r) for r in runs])
+    start = np.r_[0, np.cumsum(count)[:-1]]
+    xy = np.vstack(runs)
+    run = np.repeat(np.arange(len(runs)), count)
+    local = np.arange(len(xy)) - start[run]
+    left = start[run] + local // COARSE_STRIDE * COARSE_STRIDE
+    right = np.minimum(left + COARSE_STRIDE, start[run] + count[run] - 1)
+    coarse = (left == np.arange(len(xy))) | (local == count[run] - 1)
+    near = np.full(len(xy), -1)
+    dist = np.full(len(xy), np.nan)
+    near[coarse], dist[coarse] = streets.nearest(xy[coarse])
+    best = np.full(len(runs), -np.inf)
+    np.maximum.at(best, run[coarse], dist[coarse])
+    rest = np.flatnonzero(~coarse)
+    bound = np.minimum(_segment_distance_m(xy[rest], streets, near[left[rest]]),
+                       _segment_distance_m(xy[rest], streets, near[right[rest]]))
+    fine = rest[bound > best[run[rest]] + CORRIDOR_SLACK_M]
+    _, dist[fine] = streets.nearest(xy[fine])
+    np.maximum.at(best, run[fine], dist[fine])
+    return best
+
+
+def _segment_distance_m(xy: np.ndarray, streets: Streets, piece: np.ndarray) -> np.ndarray:
+    """(k,) distance of each point to its street piece (a segment), metres."""
+    a, b = streets.xy[streets.edges[piece, 0]], streets.xy[streets.edges[piece, 1]]
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", xy - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+    return np.hypot(*(xy - a - t[:, None] * d).T)
 
 
 # --------------------------------------------------------------------------- the loop

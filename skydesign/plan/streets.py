@@ -94,9 +94,13 @@ class Streets:
 
     def distance_m(self, xy: np.ndarray) -> np.ndarray:
         """(k,) distance of each point to the nearest street centre line, metres."""
+        return self.nearest(xy)[1]
+
+    def nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(k,) the street piece nearest each point and (k,) the distance to its centre line, metres."""
         pts = shapely.points(xy)
         idx = self.tree.nearest(pts)
-        return shapely.distance(pts, self.lines[idx])
+        return idx, shapely.distance(pts, self.lines[idx])
 
     def from_lonlat(self, lonlat: np.ndarray) -> np.ndarray:
         """WGS 84 lon/lat to this frame's metres (`InputError` for a street file without a CRS)."""
