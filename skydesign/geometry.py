@@ -180,17 +180,20 @@ class Stars:
 def airway_stars(network) -> Stars:
     """The stars of a network: each level airway with an end of more than `STAR_DEGREE` airways
     belongs to the star of that end (of its end with more airways, the first on a tie)."""
-    edges = network.edges
-    deg = network.degree
-    xy = network.xyz[:, :2]
+    return stars_of(network.xyz[:, :2], network.edges, network.degree, ~network.vertical)
+
+
+def stars_of(xy: np.ndarray, edges: np.ndarray, degree: np.ndarray, level: np.ndarray) -> Stars:
+    """`airway_stars` on arrays: node positions ``xy`` (n, 2), airways ``edges`` (m, 2), each node's
+    number of airways ``degree`` and which airways are ``level`` (only those join a star)."""
     a, b = edges[:, 0], edges[:, 1]
-    to_b = deg[b] > deg[a]
+    to_b = degree[b] > degree[a]
     hub = np.where(to_b, b, a)
     vec = xy[np.where(to_b, a, b)] - xy[hub]
     length = np.hypot(vec[:, 0], vec[:, 1])
-    own = (deg[hub] > STAR_DEGREE) & ~network.vertical & (length > 0)
+    own = (degree[hub] > STAR_DEGREE) & level & (length > 0)
     centre = np.unique(hub[own])
-    star_of = np.full(network.n_nodes, -1, dtype=np.int64)
+    star_of = np.full(len(xy), -1, dtype=np.int64)
     star_of[centre] = np.arange(len(centre))
     owner = np.full(len(edges), -1, dtype=np.int64)
     owner[own] = star_of[hub[own]]

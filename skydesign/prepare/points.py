@@ -11,12 +11,14 @@ between two non-terminal nodes become one intersection; the airways all this mak
 from __future__ import annotations
 
 import heapq
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from skydesign.geometry import Stars, star_hits, stars_of
 from skydesign.prepare.tolerances import SAME_POINT_M
 
 
@@ -69,15 +71,15 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     projection is at most ``tolerance_m``. Each node takes the nearest such airway, the lowest
     index among equal distances.
 
-    An STRtree holds the airways' middles cut into `_middle_pieces`, each piece's bounding box at
-    most about ``tolerance_m`` across or an eighth of its airway (a whole airway's box would hold
-    every node of a hub's other airways). Each node looks within the radii of `SNAP_RUNGS` in turn
-    (the pieces whose boxes meet the node's box of that radius) and stops at the first that holds a
-    qualifying airway: every airway nearer than that one is within it, so the nearest is found. The
-    cost is O((n + p + c) log p) for n nodes, p ≤ 8 m pieces and c box candidates measured: of the
-    order of n where the airways are spread out. At a hub of d airways of all headings each airport
-    lies in the boxes of pieces of a share of them, so c grows as d² / 8 (400,000 at d = 10,000),
-    and airways at one distance from a node (coincident ones) are all measured.
+    Candidates: the airways of a star (a node of more than `skydesign.geometry.STAR_DEGREE`
+    airways, `skydesign.geometry.stars_of`) by azimuth from its hub (`skydesign.geometry.star_hits`),
+    the others from an STRtree of their middles cut into `_middle_pieces` (a whole airway's box,
+    or a hub's, would hold every node round it). Each node looks within the radii of `SNAP_RUNGS`
+    in turn and stops at the first that holds a qualifying airway: every airway nearer than that
+    one is within it, so the nearest is found. The cost is O((n + p + c) log p) for n nodes,
+    p ≤ 8 m pieces and c candidates measured, of the order of n for nodes in general position
+    (at a hub of 10,000 airways, 30,000 at the first radius, 10,000 of them the hub's own); airways
+    at one distance from a node, such as coincident ones, are all measured.
 
     Returns
     -------
@@ -88,21 +90,17 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     if not len(edges) or tolerance_m <= 0:
         return empty, empty, np.zeros(0)
     seg = _Segments(xy_m, edges, tolerance_m)
-    piece_airway, pieces = _middle_pieces(seg)
-    tree = shapely.STRtree(pieces)
-    pending = np.arange(len(xy_m)) if len(pieces) else empty
+    stars = stars_of(xy_m, edges, np.bincount(edges.ravel(), minlength=len(xy_m)), np.ones(len(edges), dtype=bool))
+    piece_airway, pieces = _middle_pieces(seg, np.flatnonzero(stars.owner < 0))
+    search = _Search(seg, stars, piece_airway, shapely.STRtree(pieces), _star_boxes(seg, stars))
+    pending = np.arange(len(xy_m))
     found = []
     for fraction in SNAP_RUNGS:
         radius_m = tolerance_m * fraction
         for lo in range(0, len(pending), SNAP_CHUNK_NODES):
             ids = pending[lo:lo + SNAP_CHUNK_NODES]
-            reach = radius_m + seg.margin_m
-            x, y = xy_m[ids, 0], xy_m[ids, 1]
-            node, piece = tree.query(shapely.box(x - reach, y - reach, x + reach, y + reach))
-            found.append(_nearest_of_each(seg, ids[node], piece_airway[piece], radius_m))
-        pending = np.setdiff1d(pending, np.concatenate([f[0] for f in found]) if found else empty, assume_unique=True)
-    if not found:
-        return empty, empty, np.zeros(0)
+            found.append(_nearest_of_each(seg, *search.candidates(ids, radius_m), radius_m))
+        pending = np.setdiff1d(pending, np.concatenate([f[0] for f in found]), assume_unique=True)
     node, airway, t = (np.concatenate(col) for col in zip(*found))
     order = np.argsort(node, kind="stable")
     return node[order], airway[order], t[order]
@@ -131,17 +129,22 @@ class _Segments:
         return ok, t, dist
 
 
-def _middle_pieces(seg: _Segments) -> tuple[np.ndarray, np.ndarray]:
-    """Each airway's middle (farther than the tolerance from both ends, widened by the margin) cut
-    into pieces whose extent across the nearer axis is at most the tolerance, `SNAP_MAX_PIECES` at most.
+def _middle_pieces(seg: _Segments, airways: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The middle of each of ``airways`` (farther than the tolerance from both ends, widened by the
+    margin) cut into pieces whose extent across the nearer axis is at most the tolerance or the
+    median length of ``airways``, whichever is larger (a piece's box no fatter than a typical
+    airway's), `SNAP_MAX_PIECES` at most.
 
     Returns ``(airway, lines)``: the airway of each piece and the pieces as shapely segments.
     """
     inset_m = seg.tolerance_m - seg.margin_m
-    keep = np.flatnonzero(seg.length > 2 * inset_m)
+    keep = airways[seg.length[airways] > 2 * inset_m]
+    if not len(keep):
+        return keep, shapely.linestrings(np.zeros((0, 2, 2)))
     middle_m = seg.length[keep] - 2 * inset_m
     u = seg.d[keep] / seg.length[keep, None]
-    count = np.clip(np.ceil(middle_m * np.min(np.abs(u), axis=1) / seg.tolerance_m), 1, SNAP_MAX_PIECES).astype(np.int64)
+    across_m = max(seg.tolerance_m, float(np.median(seg.length[airways])))
+    count = np.clip(np.ceil(middle_m * np.min(np.abs(u), axis=1) / across_m), 1, SNAP_MAX_PIECES).astype(np.int64)
     row = np.repeat(np.arange(len(keep)), count)
     k = np.arange(len(row)) - np.repeat(np.cumsum(count) - count, count)
     step_m = (middle_m / count)[row]
@@ -149,6 +152,38 @@ def _middle_pieces(seg: _Segments) -> tuple[np.ndarray, np.ndarray]:
     p, u = seg.p[keep][row], u[row]
     ends = np.stack([p + u * s0[:, None], p + u * (s0 + step_m)[:, None]], axis=1)
     return keep[row], shapely.linestrings(ends)
+
+
+def _star_boxes(seg: _Segments, stars: Stars) -> shapely.STRtree:
+    """An STRtree of the stars' bounding boxes (each the box of its airways)."""
+    lo = np.minimum(seg.p, seg.p + seg.d)
+    hi = np.maximum(seg.p, seg.p + seg.d)
+    box_lo, box_hi, _ = stars.boxes(lo, hi, np.zeros(len(lo)))
+    return shapely.STRtree(shapely.box(box_lo[:, 0], box_lo[:, 1], box_hi[:, 0], box_hi[:, 1]))
+
+
+@dataclass(frozen=True, eq=False)
+class _Search:
+    """Where `snap_points_to_airways` looks: the pieces of the free airways' middles in ``pieces``
+    (of ``piece_airway``), and the airways of each star by azimuth (`skydesign.geometry.star_hits`)."""
+
+    seg: _Segments
+    stars: Stars
+    piece_airway: np.ndarray
+    pieces: shapely.STRtree
+    star_boxes: shapely.STRtree
+
+    def candidates(self, ids: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(node, airway) pairs, a superset of the airways whose middles lie within ``radius_m`` of
+        the nodes ``ids`` (a pair may repeat)."""
+        reach = radius_m + self.seg.margin_m
+        x, y = self.seg.xy_m[ids, 0], self.seg.xy_m[ids, 1]
+        boxes = shapely.box(x - reach, y - reach, x + reach, y + reach)
+        node, piece = self.pieces.query(boxes)
+        q, star = self.star_boxes.query(boxes)
+        xy = self.seg.xy_m[ids[q]]
+        k, airway = star_hits(self.stars, star, xy, xy, np.full(len(q), reach), self.seg.xy_m)
+        return np.concatenate([ids[node], ids[q[k]]]), np.concatenate([self.piece_airway[piece], airway])
 
 
 def _nearest_of_each(seg: _Segments, node: np.ndarray, airway: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
