@@ -224,11 +224,10 @@ class _State:
         if len(new) == 1:  # one junction: its chains are distinct
             hit = ix.covering[ix.covering_start[new[0]]:ix.covering_start[new[0] + 1]]
             self.gains[hit] -= 1
-        elif len(new):
+        elif len(new):  # the chains covering them, with how many each (not a count over every chain)
             cs = ix.covering_start
-            lost = np.bincount(np.concatenate([ix.covering[cs[j]:cs[j + 1]] for j in new.tolist()]), minlength=len(self.gains))
-            hit = np.flatnonzero(lost)
-            self.gains[hit] -= lost[hit]
+            hit, lost = np.unique(np.concatenate([ix.covering[cs[j]:cs[j + 1]] for j in new.tolist()]), return_counts=True)
+            self.gains[hit] -= lost
         if len(new):
             self.covered[new] = True
             self.scores[hit] = (1.0 + self.gains[hit]) * self.weight[hit]
