@@ -18,7 +18,8 @@ from dataclasses import dataclass, field, replace
 import networkx as nx
 import numpy as np
 import shapely
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from skydesign import __version__
 from skydesign.certify import Certificate, certify
@@ -486,13 +487,18 @@ def _in_street_frame(built: conflicts.Built, sized: SizingResult):
 
 
 # --------------------------------------------------------------------------- detours
+#: Most distances `path_lengths_m` holds at once (it searches from the nodes in blocks of this many values).
+PATH_BLOCK_VALUES = 1 << 22
+
+
 def detour_ratios(built: conflicts.Built, streets: Streets, cands: Candidates, vp_nodes) -> np.ndarray:
     """Route length on the design over route length on the streets, between vertiport pairs (or,
-    without vertiports, between up to `DETOUR_NODES` intersections of the design spread over it)."""
+    without vertiports, between up to `DETOUR_NODES` intersections of the design spread over it).
+
+    A pair counts when both routes exist and the street route is longer than zero; pairs are in the
+    order of the picked nodes (each with those after it).
+    """
     net = built.network
-    D = nx.Graph()
-    for e, (u, v) in enumerate(net.edges.tolist()):
-        D.add_edge(u, v, length=float(net.length_m[e]))
     street_of = {}
     for i, k in enumerate(built.node_cand.tolist()):
         if k >= 0:
@@ -502,16 +508,56 @@ def detour_ratios(built: conflicts.Built, streets: Streets, cands: Candidates, v
         picks = [i for i, s in street_of.items() if s in want]
     else:
         picks = _spread([i for i in street_of if net.degree[i] != 2] or list(street_of), net.xyz[:, :2], DETOUR_NODES)
-    S = streets.graph
+    if len(picks) < 2:
+        return np.zeros(0)
+    picks_street = np.array([street_of[i] for i in picks], dtype=np.int64)
+    street_length_m = np.linalg.norm(streets.xy[streets.edges[:, 1]] - streets.xy[streets.edges[:, 0]], axis=1)
+    d_design = path_lengths_m(net.n_nodes, net.edges, net.length_m, np.asarray(picks, dtype=np.int64))
+    d_street = path_lengths_m(len(streets.xy), streets.edges, street_length_m, picks_street)
     out = []
-    for a_i, a in enumerate(picks):
-        d_design = nx.single_source_dijkstra_path_length(D, a, weight="length")
-        d_street = nx.single_source_dijkstra_path_length(S, street_of[a], weight="length")
-        for b in picks[a_i + 1:]:
-            ds, dd = d_street.get(street_of[b]), d_design.get(b)
-            if ds and dd is not None and ds > 0:
-                out.append(dd / ds)
-    return np.asarray(out)
+    for a in range(len(picks) - 1):
+        dd, ds = d_design[a, a + 1:], d_street[a, a + 1:]
+        keep = np.isfinite(dd) & np.isfinite(ds) & (ds > 0)
+        out.append(dd[keep] / ds[keep])
+    return np.concatenate(out)
+
+
+def path_lengths_m(n_nodes: int, edges: np.ndarray, length_m: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """(k, k) shortest route lengths between the ``nodes`` over an undirected graph, metres (row: from,
+    column: to; ``inf`` where no route exists).
+
+    Parameters
+    ----------
+    n_nodes : number of nodes; ``edges`` index them.
+    edges : (m, 2) the two nodes of each edge (parallel edges count by the shortest; loops are ignored).
+    length_m : (m,) non-negative length of each edge; an edge of length zero joins its nodes at no cost.
+    nodes : (k,) the nodes routes start from and end at.
+
+    Notes
+    -----
+    Dijkstra's search (`scipy.sparse.csgraph.dijkstra`) on a CSR matrix holding every edge in both
+    directions, zero lengths kept as explicit entries (stored entries are edges there, whatever their
+    value). A route's length is the sum of its edges' lengths from the source out, and the one reported
+    is the least such sum: floating-point addition is monotone, so it does not depend on the order in
+    which the search settles nodes of equal distance (any exact Dijkstra gives the same bits).
+    """
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    length_m = np.asarray(length_m, dtype=float)
+    loop = edges[:, 0] == edges[:, 1]
+    u = np.concatenate([edges[~loop, 0], edges[~loop, 1]])
+    v = np.concatenate([edges[~loop, 1], edges[~loop, 0]])
+    w = np.concatenate([length_m[~loop], length_m[~loop]])
+    order = np.lexsort((w, v, u))  # by (u, v), shortest first: keep the first of each pair
+    u, v, w = u[order], v[order], w[order]
+    first = np.ones(len(u), dtype=bool)
+    first[1:] = (u[1:] != u[:-1]) | (v[1:] != v[:-1])
+    graph = csr_matrix((w[first], (u[first], v[first])), shape=(n_nodes, n_nodes))
+    nodes = np.asarray(nodes, dtype=np.int64)
+    block = max(1, PATH_BLOCK_VALUES // max(n_nodes, 1))
+    out = np.empty((len(nodes), len(nodes)))
+    for lo in range(0, len(nodes), block):
+        out[lo:lo + block] = dijkstra(graph, directed=True, indices=nodes[lo:lo + block])[:, nodes]
+    return out
 
 
 def _spread(nodes: list, xy: np.ndarray, k: int) -> list:
