@@ -12,15 +12,16 @@ only imports networkx and parses the file).
 
 ``--pathological`` runs every command (prepare, reading the case as a street graph in metres; size,
 certify --method paper / exact / both on the sized file, size --maximize-width, size --method exact,
-size and certify with --json and --geojson, and with the HTML report; on the hubs and the coincident
-airways also design, read as a street graph) as a separate process, with its address space capped
+size and certify with --json and --geojson, and with the HTML report; design, reading the case as a
+street graph) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
 acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
 of each, and the fitted exponent of the CPU time over the sizes of each family given more than once.
 ``--only`` keeps the commands whose label starts with one of the words given (``--sizes`` and
 ``--coincident`` with no value leave those families out), e.g. the design on the hubs alone:
-``--pathological --sizes --coincident --hubs 1000 3000 10000 --only design``.
+``--pathological --sizes --coincident --hubs 1000 3000 10000 --only design``, or on the cities alone:
+``--pathological --hubs --coincident --only design``.
 """
 
 from __future__ import annotations
@@ -191,8 +192,7 @@ def pathological(args) -> None:
                                               str(Path(tmp) / "c.geojson")]),
                 ("certify (HTML report)", ["certify", str(sized), "--report", str(Path(tmp) / "c.html")]),
             ]
-            if name.startswith(("hub", "coincident")):  # as a street graph: design a network over it
-                commands.append(("design", ["design", str(path), "--no-report", "-o", str(Path(tmp) / "d.graphml")]))
+            commands.append(("design", ["design", str(path), "--no-report", "-o", str(Path(tmp) / "d.graphml")]))  # as streets
             for label, cmd in commands:
                 if args.only and not any(label.startswith(word) for word in args.only):
                     continue
