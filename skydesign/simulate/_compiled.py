@@ -574,3 +574,30 @@ def pair_weights_numba(IX, JX, IP, JP, pr, local, ak):
         wq_i[q] = ak[IP[q]]
         wq_j[q] = ak[JP[q]]
     return wf_i, wf_j, wn_i, wn_j, wq_i, wq_j
+
+
+@jit()
+def switch_numba(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, vec, sca, ints, L_vec, L_sca, L_ints,
+                 now_s, arrived):
+    """`kernel.switch_numpy`, one pass over the slots ``rows`` (their legs stacked as in `legs.LegRows`:
+    ``vec, sca, ints`` of the slots, ``L_*`` of the leg table)."""
+    for q in range(rows.shape[0]):
+        r = rows[q]
+        g = idx[r]
+        ptr[g] += 1
+        if ptr[g] >= seq_start[g + 1]:
+            status[g] = arrived
+            t_arrive[g] = now_s
+            live[r] = False
+            for k in range(3):
+                p[g, k] = np.nan
+            continue
+        leg = seq[ptr[g]]
+        for f in range(vec.shape[0]):
+            for k in range(3):
+                vec[f, r, k] = L_vec[f, leg, k]
+        for f in range(sca.shape[0]):
+            sca[f, r] = L_sca[f, leg]
+        for f in range(ints.shape[0]):
+            ints[f, r] = L_ints[f, leg]
+        prev[r] = seq[ptr[g] - 1]

@@ -26,21 +26,10 @@ def pair_weights(slots: Slots, local: np.ndarray, kernel) -> tuple:
 
 
 def switch_legs(plan: Plan, fleet: Fleet, slots: Slots, rows: np.ndarray, now_s: float) -> None:
-    """Slots ``rows`` finished their leg at ``now_s``: the next leg, or arrival (slot switched off)."""
-    g = slots.idx[rows]
-    fleet.ptr[g] += 1
-    done = fleet.ptr[g] >= plan.seq_start[g + 1]
-    if np.any(done):
-        gd = g[done]
-        fleet.status[gd] = ARRIVED_UAV
-        fleet.t_arrive[gd] = now_s
-        slots.live[rows[done]] = False
-        fleet.p[gd] = np.nan
-    keep = rows[~done]
-    if len(keep):
-        ptr = fleet.ptr[slots.idx[keep]]
-        slots.legs.put(keep, plan.legs.rows, plan.seq[ptr])
-        slots.prev[keep] = plan.seq[ptr - 1]
+    """Slots ``rows`` finished their leg at ``now_s``: the next leg, or arrival (slot switched off);
+    `skydesign.simulate.kernel.switch_numpy`."""
+    plan.kernel.switch(rows, slots.idx, fleet.ptr, plan.seq, plan.seq_start, fleet.status, fleet.t_arrive, fleet.p,
+                       slots.live, slots.prev, slots.legs, plan.legs.rows, now_s, ARRIVED_UAV)
 
 
 def _substep(plan: Plan, slots: Slots, vl: np.ndarray, W: tuple, fin: np.ndarray, hit: np.ndarray):
