@@ -577,10 +577,9 @@ def pair_weights_numba(IX, JX, IP, JP, pr, local, ak):
 
 
 @jit()
-def switch_numba(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, vec, sca, ints, L_vec, L_sca, L_ints,
-                 now_s, arrived):
-    """`kernel.switch_numpy`, one pass over the slots ``rows`` (their legs stacked as in `legs.LegRows`:
-    ``vec, sca, ints`` of the slots, ``L_*`` of the leg table)."""
+def switch_numba(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, vec, sca, ints, L_vec, L_sca,
+                 L_ints, arrived):
+    """`kernel.switch_numpy`, one pass over the slots ``rows``."""
     for q in range(rows.shape[0]):
         r = rows[q]
         g = idx[r]
@@ -601,3 +600,14 @@ def switch_numba(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev
         for f in range(ints.shape[0]):
             ints[f, r] = L_ints[f, leg]
         prev[r] = seq[ptr[g] - 1]
+
+
+@jit()
+def step_numba(sub, switch, now_s):
+    """`kernel.step_numpy`: `substep_numba` on the arguments ``sub``, then `switch_numba` for the UAVs
+    that finished their leg, in one call (a return to Python between them costs more than the switch)."""
+    step_min, step_cross = substep_numba(*sub)
+    rows = np.flatnonzero(sub[-2])
+    if rows.shape[0]:
+        switch_numba(rows, now_s, *switch)
+    return step_min, step_cross

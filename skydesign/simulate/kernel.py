@@ -40,7 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, curb_terms, dot3, lag_barrier, sat
-from skydesign.simulate.legs import RING
+from skydesign.simulate.legs import RING, LegRows
 from skydesign.simulate.metrics import opposite_separation
 from skydesign.simulate.yielding import weights_numpy, yielding_numpy
 
@@ -190,37 +190,39 @@ def _closest_numpy(pts: np.ndarray, cell_m: float) -> float:
 class Kernel:
     """The compiled or numpy versions of the per-sub-step and per-period passes.
 
-    Besides the sub-step: ``stale`` (the Verlet-list check), ``switch`` (leg switches and arrivals,
-    `switch_numpy`), ``outside``, ``out_of_lane`` and ``opposite`` (the containment and lane checks of
+    Besides the sub-step and the leg switches after it (``step``): ``stale`` (the Verlet-list
+    check), ``outside``, ``out_of_lane`` and ``opposite`` (the containment and lane checks of
     `skydesign.simulate.metrics.Volumes` and `skydesign.simulate.metrics.opposite_separation`),
     ``yielding`` and ``weights`` (the right of way, give-way factor and pair gains of
-    `skydesign.simulate.yielding`), and the neighbour search: ``index(pts, cell_m)`` indexes points, ``pairs(index, r_m)`` gives every pair of
-    them within ``r_m`` (rows into ``pts``, any order), ``near(index, q, r_m)`` every ``(i, j)`` with
-    ``|q_i - pts_j| <= r_m``, ``closest(pts, cell_m)`` the least distance between two points. The
+    `skydesign.simulate.yielding`), and the neighbour search: ``index(pts, cell_m)`` indexes
+    points, ``pairs(index, r_m)`` gives every pair of them within ``r_m`` (rows into ``pts``, any
+    order), ``near(index, q, r_m)`` every ``(i, j)`` with ``|q_i - pts_j| <= r_m``,
+    ``closest(pts, cell_m)`` the least distance between two points. The
     numpy versions use k-d trees, the compiled ones a cell grid (`skydesign.simulate._grid`): the
     same pairs.
     """
 
     name: str
-    substep: object
+    step: object  # (sub, switch, now_s) -> (step_min, step_cross): `step_numpy`
     stale: object
     outside: object  # (volumes, p, live, airway, node2, node, airway2) -> bool array
     out_of_lane: object  # (volumes, p, live, F, legs, hand) -> (bool array, depth)
     opposite: object  # (p, live, F, I, J, r_a) -> least distance
     yielding: object  # (p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary) -> (local, vl)
     weights: object  # (IX, JX, IP, JP, pr, local, ak) -> (wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)
-    switch: object  # the leg switches of `switch_numpy` (same arguments)
     index: object = _index_numpy
     pairs: object = _pairs_numpy
     near: object = _near_numpy
     closest: object = _closest_numpy
 
 
-def switch_numpy(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, legs, table, now_s, arrived):
+def switch_numpy(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, vec, sca, ints, L_vec, L_sca,
+                 L_ints, arrived):
     """Slots ``rows`` (of UAVs ``idx``) finished their leg at ``now_s``: each UAV's leg pointer ``ptr``
-    into ``seq`` moves on; past its last leg (``seq_start``) the UAV has arrived (``status``,
-    ``t_arrive``, its fleet position ``p`` NaN, its slot not ``live``), else its slot's ``legs`` row
-    becomes the next leg's row of ``table`` (`legs.LegRows`) and ``prev`` the leg it finished."""
+    into ``seq`` moves on; past its last leg (``seq_start``) the UAV has arrived (``status`` set to
+    ``arrived``, ``t_arrive``, its fleet position ``p`` NaN, its slot not ``live``), else its slot's leg
+    (``vec, sca, ints``, stacked as `legs.LegRows`) becomes the next leg's row of the leg table
+    (``L_vec, L_sca, L_ints``) and ``prev`` the leg it finished."""
     g = idx[rows]
     ptr[g] += 1
     done = ptr[g] >= seq_start[g + 1]
@@ -233,8 +235,18 @@ def switch_numpy(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev
     keep = rows[~done]
     if len(keep):
         at = ptr[idx[keep]]
-        legs.put(keep, table, seq[at])
+        LegRows(vec, sca, ints).put(keep, LegRows(L_vec, L_sca, L_ints), seq[at])
         prev[keep] = seq[at - 1]
+
+
+def step_numpy(sub, switch, now_s):
+    """One sub-step, `substep_numpy` on the arguments ``sub``, then `switch_numpy` (arguments
+    ``switch`` after ``rows, now_s``) for the UAVs that finished their leg; ``(step_min, step_cross)``."""
+    step_min, step_cross = substep_numpy(*sub)
+    rows = np.flatnonzero(sub[-2])
+    if len(rows):
+        switch_numpy(rows, now_s, *switch)
+    return step_min, step_cross
 
 
 def _outside_numpy(volumes, p, live, airway, node2, node, airway2):
@@ -281,8 +293,8 @@ def choose(n_uavs: int) -> Kernel:
     """
     want = os.environ.get(KERNEL_ENV, "auto").strip().lower() or "auto"
     if want == "numpy" or (want == "auto" and n_uavs < AUTO_MIN_UAVS) or not numba_available():
-        return Kernel("numpy", substep_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation,
-                      yielding_numpy, weights_numpy, switch_numpy)
+        return Kernel("numpy", step_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation,
+                      yielding_numpy, weights_numpy)
     from skydesign.simulate import _compiled as compiled
     from skydesign.simulate.metrics import CONTAIN_TOL_M
 
@@ -302,9 +314,5 @@ def choose(n_uavs: int) -> Kernel:
         return float(compiled.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],
                                       F["opposed"], I, J, float(r_a)))
 
-    def switch(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, legs, table, now_s, arrived):
-        compiled.switch_numba(rows, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, legs.vec, legs.sca,
-                              legs.ints, table.vec, table.sca, table.ints, float(now_s), int(arrived))
-
-    return Kernel("numba", compiled.substep_numba, compiled.stale_numba, outside, out_of_lane, opposite,
-                  compiled.yielding_numba, compiled.pair_weights_numba, switch, *_grid_passes())
+    return Kernel("numba", compiled.step_numba, compiled.stale_numba, outside, out_of_lane, opposite,
+                  compiled.yielding_numba, compiled.pair_weights_numba, *_grid_passes())
