@@ -188,3 +188,50 @@ def test_sized_graph_keeps_the_keys_of_a_graph_built_in_memory():
     ids = result.design.network.node_ids
     assert [H.nodes[int(i)]["r_IT"] for i in ids] == result.design.r_IT.tolist()
     assert "r_IT" not in G.nodes[0]  # the input graph is left as it was
+
+
+def test_gc_deferred_frees_the_cycles_of_its_step_and_leaves_the_collector_as_it_found_it():
+    import gc
+    import weakref
+
+    from skydesign.io import gc_deferred
+
+    class Node:
+        pass
+
+    assert gc.isenabled()
+    with pytest.raises(ValueError):
+        with gc_deferred():
+            assert not gc.isenabled()
+            a, b = Node(), Node()
+            a.other, b.other = b, a  # a cycle, unreachable once the step's names are gone
+            gone = weakref.ref(a)
+            del a, b
+            raise ValueError("a failing step")
+    assert gc.isenabled() and gone() is None  # collected at the step's end, even when it fails
+    gc.disable()
+    try:
+        with gc_deferred():
+            pass
+        assert not gc.isenabled()  # a paused collector stays paused
+    finally:
+        gc.enable()
+
+
+def test_gc_deferred_steps_free_the_cycles_of_results_dropped_by_later_steps():
+    import weakref
+
+    from skydesign.io import gc_deferred
+
+    class Result:
+        pass
+
+    first, kept = None, None
+    for _ in range(60):  # each step keeps a result in a cycle (as a networkx graph is) and drops the last one
+        with gc_deferred():
+            result = Result()
+            result.me, result.load = result, [[] for _ in range(20_000)]
+            first = first or weakref.ref(result)
+            kept = result
+            del result
+    assert kept is not None and first() is None  # the heap was collected along the way, not only the young steps

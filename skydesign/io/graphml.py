@@ -45,6 +45,39 @@ def gc_paused():
             gc.enable()
 
 
+#: Objects put in the oldest generation by `gc_deferred` since that generation was last collected, and
+#: its size then (CPython's own bookkeeping is not exposed).
+_DEFERRED = {"promoted": 0, "old": 0}
+
+
+@contextlib.contextmanager
+def gc_deferred():
+    """Pause the cyclic garbage collector for a step and collect once when it ends.
+
+    For steps that build (and drop) containers by the hundred thousand, some in cycles (a networkx
+    graph holds views of itself), beside a large long-lived heap: run by its thresholds, the collector
+    would traverse that whole heap each time the step's survivors grow by a quarter of it, several
+    times in one step. Here the young generations (what the step made and kept, and its cycles) are
+    collected at the end, and the whole heap too when the steps have moved more than a quarter of
+    the oldest generation's size into it since it was last collected (CPython's rule, which a paused
+    collector never applies), which frees the cycles of earlier steps' dropped results. Nested inside
+    a paused collector, it leaves it paused and collects nothing.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            _DEFERRED["promoted"] += len(gc.get_objects(generation=0)) + len(gc.get_objects(generation=1))
+            if 4 * _DEFERRED["promoted"] > _DEFERRED["old"]:
+                gc.collect()
+                _DEFERRED.update(promoted=0, old=len(gc.get_objects(generation=2)))
+            else:
+                gc.collect(1)
+            gc.enable()
+
+
 @dataclass(frozen=True)
 class RawGraph:
     """A parsed GraphML graph with where it came from.

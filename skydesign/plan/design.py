@@ -24,6 +24,7 @@ from scipy.sparse.csgraph import dijkstra
 from skydesign import __version__
 from skydesign.certify import Certificate, certify
 from skydesign.errors import InputError, SkydesignError
+from skydesign.io import gc_deferred
 from skydesign.network import Network, build_network
 from skydesign.params import Params
 from skydesign.plan import conflicts
@@ -375,22 +376,24 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
     if bad:
         raise InputError(bad)
     say = progress or (lambda msg: None)
-    base = streets if streets is not None else read_streets(source, crs)
-    base, vp_nodes = place_vertiports(base, list(vertiports), settings.corridor_m)
-    cands = _candidates(base, params, settings, vertiports, vp_nodes)
-    say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
-    banned, static = conflicts.static_conflicts(cands, params)
-    junction_xy = base.xy[base.junction]
-    copies = [c for c, rule in banned.items() if rule == conflicts.COINCIDENT]  # each covers what its group's kept one does
-    cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
-    forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
-    problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
+    with gc_deferred():  # each step builds ~10 containers per street beside the street base (`gc_deferred`)
+        base = streets if streets is not None else read_streets(source, crs)
+        base, vp_nodes = place_vertiports(base, list(vertiports), settings.corridor_m)
+        cands = _candidates(base, params, settings, vertiports, vp_nodes)
+        say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
+        banned, static = conflicts.static_conflicts(cands, params)
+        junction_xy = base.xy[base.junction]
+        copies = [c for c, rule in banned.items() if rule == conflicts.COINCIDENT]  # each covers what its group's kept one does
+        cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
+        forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
+        problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
     problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports)
     _check_vertiports_served(G, vertiports)
     say(f"design certified after {rounds} rounds: {sized.design.network.n_airways} airways")
-    covered = covered_mask(junction_xy, built.network, settings.coverage_radius_m)
-    corridor = corridor_per_airway(_in_street_frame(built, sized), base)
-    detours = detour_ratios(built, base, cands, vp_nodes)
+    with gc_deferred():
+        covered = covered_mask(junction_xy, built.network, settings.coverage_radius_m)
+        corridor = corridor_per_airway(_in_street_frame(built, sized), base)
+        detours = detour_ratios(built, base, cands, vp_nodes)
     result = DesignResult(
         streets=base, candidates=cands, built=built, selection=sel, sizing=sized, certificate=cert, graph=G,
         params=params, settings=settings, vertiports=tuple(vertiports), covered=covered, junctions=junction_xy,
@@ -429,24 +432,25 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
     runs_cache: dict = {}
     rounds = 0
     while rounds < MAX_ROUNDS:
-        rounds += 1
-        problem = static.with_conflicts(learned.values())
-        sel = _select(problem, settings)
-        if not sel.chains:
-            break
-        built = conflicts.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
-        least, _, _ = least_design(built.network, params)
-        new = [c for c in conflicts.learned_conflicts(built, least) if c.chains not in learned]
-        if not new:
-            G, _, sized, cert = _round_trip(built, cands, base, params, settings, vertiports)
-            if cert.certified and cert.paper_certified:
-                return problem, (sel, built, G, sized, cert), rounds
-            new = [c for c in _learn_from_final(built, sized) if c.chains not in learned]
-            if not new:  # nothing to learn from: give up the chain of lowest weight among the selected
-                worst = min(sel.chains, key=lambda c: (cands.weight[c], cands.length_m[c]))
-                new = [conflicts.Conflict((worst,), "X")]
-        for c in new:
-            learned[c.chains] = c
+        with gc_deferred():  # a round's networks and checks, collected when it ends
+            rounds += 1
+            problem = static.with_conflicts(learned.values())
+            sel = _select(problem, settings)
+            if not sel.chains:
+                break
+            built = conflicts.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
+            least, _, _ = least_design(built.network, params)
+            new = [c for c in conflicts.learned_conflicts(built, least) if c.chains not in learned]
+            if not new:
+                G, _, sized, cert = _round_trip(built, cands, base, params, settings, vertiports)
+                if cert.certified and cert.paper_certified:
+                    return problem, (sel, built, G, sized, cert), rounds
+                new = [c for c in _learn_from_final(built, sized) if c.chains not in learned]
+                if not new:  # nothing to learn from: give up the chain of lowest weight among the selected
+                    worst = min(sel.chains, key=lambda c: (cands.weight[c], cands.length_m[c]))
+                    new = [conflicts.Conflict((worst,), "X")]
+            for c in new:
+                learned[c.chains] = c
     raise NoDesignFound(f"no certified design was found in {rounds} rounds ({len(learned)} conflicts learned): "
                         "try a smaller --r-aw or a wider --corridor")
 
