@@ -64,18 +64,17 @@ def gc_deferred():
     a paused collector, it leaves it paused and collects nothing.
     """
     enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            _DEFERRED["promoted"] += len(gc.get_objects(generation=0)) + len(gc.get_objects(generation=1))
-            if 4 * _DEFERRED["promoted"] > _DEFERRED["old"]:
-                gc.collect()
-                _DEFERRED.update(promoted=0, old=len(gc.get_objects(generation=2)))
-            else:
-                gc.collect(1)
-            gc.enable()
+    with gc_paused():
+        try:
+            yield
+        finally:
+            if enabled:  # collected before the collector runs again
+                _DEFERRED["promoted"] += len(gc.get_objects(generation=0)) + len(gc.get_objects(generation=1))
+                if 4 * _DEFERRED["promoted"] > _DEFERRED["old"]:
+                    gc.collect()
+                    _DEFERRED.update(promoted=0, old=len(gc.get_objects(generation=2)))
+                else:
+                    gc.collect(1)
 
 
 @dataclass(frozen=True)
