@@ -120,8 +120,6 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
     return i.astype(np.int64), j.astype(np.int64)
 
 
-#: Nodes with more airways than this hold their level airways as a *star* in the pair searches
-#: (`airway_stars`): the pairs of one star share its hub and are never formed.
 def ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query
     ``q``, by query then position (the rows of a CSR index, expanded)."""
@@ -129,6 +127,8 @@ def ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return q, np.arange(len(q)) + np.repeat(first - (np.cumsum(count) - count), count)
 
 
+#: Nodes with more airways than this hold their level airways as a *star* in the pair searches
+#: (`airway_stars`): the pairs of one star share its hub and are never formed.
 STAR_DEGREE = 24
 
 #: Widening of every star search (`star_hits`): angles by this many radians, radii by this relative
