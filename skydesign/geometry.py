@@ -547,9 +547,7 @@ def _end_points(phi_lo, phi_hi, chords, cut, corner, r, n_in, n_out, reverse: bo
     """
     n_arc = chords + 1
     count = n_arc + corner
-    owner = np.repeat(np.arange(len(r)), count)
-    start = np.cumsum(count) - count
-    seq = np.arange(len(owner)) - start[owner]
+    owner, seq = ranges(np.zeros(len(count), dtype=np.int64), count)
     if reverse:
         seq = count[owner] - 1 - seq
     on_arc = seq < n_arc[owner]

@@ -24,6 +24,7 @@ from scipy.sparse.csgraph import dijkstra
 from skydesign import __version__
 from skydesign.certify import Certificate, certify
 from skydesign.errors import InputError, SkydesignError
+from skydesign.geometry import ranges
 from skydesign.io import gc_deferred
 from skydesign.network import Network, build_network
 from skydesign.params import Params
@@ -287,8 +288,7 @@ def _farthest_of_runs(streets: Streets, runs: list) -> np.ndarray:
     count = np.array([len(r) for r in runs])
     start = np.r_[0, np.cumsum(count)[:-1]]
     xy = np.vstack(runs)
-    run = np.repeat(np.arange(len(runs)), count)
-    local = np.arange(len(xy)) - start[run]
+    run, local = ranges(np.zeros(len(runs), dtype=np.int64), count)
     left = start[run] + local // COARSE_STRIDE * COARSE_STRIDE
     right = np.minimum(left + COARSE_STRIDE, start[run] + count[run] - 1)
     coarse = (left == np.arange(len(xy))) | (local == count[run] - 1)

@@ -18,7 +18,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from skydesign.geometry import Stars, star_hits, stars_of
+from skydesign.geometry import Stars, ranges, star_hits, stars_of
 from skydesign.prepare.tolerances import SAME_POINT_M
 
 
@@ -145,8 +145,7 @@ def _middle_pieces(seg: _Segments, airways: np.ndarray) -> tuple[np.ndarray, np.
     u = seg.d[keep] / seg.length[keep, None]
     across_m = max(seg.tolerance_m, float(np.median(seg.length[airways])))
     count = np.clip(np.ceil(middle_m * np.min(np.abs(u), axis=1) / across_m), 1, SNAP_MAX_PIECES).astype(np.int64)
-    row = np.repeat(np.arange(len(keep)), count)
-    k = np.arange(len(row)) - np.repeat(np.cumsum(count) - count, count)
+    row, k = ranges(np.zeros(len(keep), dtype=np.int64), count)
     step_m = (middle_m / count)[row]
     s0 = inset_m + k * step_m
     p, u = seg.p[keep][row], u[row]

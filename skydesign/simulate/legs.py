@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.design import Design
+from skydesign.geometry import ranges
 from skydesign.network import CONNECTION
 
 STRAIGHT, RING = 0, 1
@@ -371,8 +372,7 @@ class LegBuilder:
         inverse = inverse.ravel()
         count = size[inverse]
         seq_start = np.concatenate([[0], np.cumsum(np.add.reduceat(count, hop_start[:-1]))]) if n_routes else np.zeros(1, np.int64)
-        occ = np.repeat(np.arange(len(inverse)), count)
-        offset = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        occ, offset = ranges(np.zeros(len(count), dtype=np.int64), count)
         seq = flat[flat_start[inverse[occ]] + offset]
         return seq, seq_start.astype(np.int64)
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.design import Design
+from skydesign.geometry import ranges
 from skydesign.network import Network
 from skydesign.params import Params
 from skydesign.rules.added import c2_candidates, c3_candidates, least_h_IT, v_required
@@ -22,11 +23,7 @@ BISECTION_RTOL = 1e-10
 # --------------------------------------------------------------------------- capacity mode
 def _expand(start: np.ndarray, query_node: np.ndarray):
     """For each query, the indices ``start[node]:start[node+1]`` concatenated, and their query ids."""
-    counts = start[query_node + 1] - start[query_node]
-    q = np.repeat(np.arange(len(query_node)), counts)
-    offsets = np.cumsum(counts) - counts
-    idx = start[query_node][q] + (np.arange(counts.sum()) - offsets[q])
-    return q, idx
+    return ranges(start[query_node], start[query_node + 1] - start[query_node])
 
 
 def _csr(keys: np.ndarray, n: int):
