@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -111,6 +111,16 @@ class Candidates:
     @property
     def weight(self) -> np.ndarray:
         return np.asarray(CLASS_WEIGHT)[np.minimum(self.rank, len(CLASS_WEIGHT) - 1)]
+
+    def of_chains(self, index: np.ndarray) -> "Candidates":
+        """The candidates with the chains ``index`` only, in that order (the intersections and the
+        dropped streets as they are)."""
+        def pick(items: tuple) -> tuple:
+            return tuple(items[i] for i in index.tolist())
+
+        return replace(self, ends=self.ends[index], raw=pick(self.raw), vertices=pick(self.vertices),
+                       street_nodes=pick(self.street_nodes), rank=self.rank[index], name=pick(self.name),
+                       length_m=self.length_m[index])
 
 
 # --------------------------------------------------------------------------- clusters

@@ -14,7 +14,7 @@ the paper's checks (`skydesign.certify.paper_checks`) and the exact check, run o
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -300,17 +300,11 @@ def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
     rep = coincident_chains(cands)
     own = np.flatnonzero(rep == np.arange(cands.n_chains))
     if len(own) < cands.n_chains:
-        cands = replace(cands, ends=cands.ends[own], raw=_pick(cands.raw, own), vertices=_pick(cands.vertices, own),
-                        street_nodes=_pick(cands.street_nodes, own), rank=cands.rank[own], name=_pick(cands.name, own),
-                        length_m=cands.length_m[own])
+        cands = cands.of_chains(own)
     banned, found = _distinct_chain_conflicts(cands, params)
     banned = {int(own[c]): rule for c, rule in banned.items()}
     banned.update((int(c), COINCIDENT) for c in np.flatnonzero(rep != np.arange(len(rep))))
     return banned, [Conflict(tuple(int(own[c]) for c in k.chains), k.rule) for k in found]
-
-
-def _pick(items: tuple, index: np.ndarray) -> tuple:
-    return tuple(items[i] for i in index.tolist())
 
 
 def _distinct_chain_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
