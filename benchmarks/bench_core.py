@@ -2,7 +2,7 @@
 
     python benchmarks/bench_core.py [--sizes 1000 10000 100000] [--convex-max 10000]
     python benchmarks/bench_core.py --pathological [--sizes 1000 10000 100000] [--hubs 1000 10000]
-                                    [--coincident 3000] [--memory-cap-mb 8000] [--timeout 600]
+                                    [--coincident 3000] [--fans 3000] [--memory-cap-mb 8000] [--timeout 600]
                                     [--only design ...]
 
 For each city (a jittered square grid of blocks, deterministic) it writes a GraphML file and prints
@@ -15,13 +15,14 @@ certify --method paper / exact / both on the sized file, size --maximize-width, 
 size and certify with --json and --geojson, and with the HTML report; design, reading the case as a
 street graph) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
-acute forks down to 0.1°), hubs of high degree (`hub_star`) and coincident airways (`coincident_star`),
+acute forks down to 0.1°), hubs of high degree (`hub_star`), coincident airways (`coincident_star`) and
+distinct airways in one sub-degree fan (`fan_star`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
 of each, and the fitted exponent of the CPU time over the sizes of each family given more than once.
-``--only`` keeps the commands whose label starts with one of the words given (``--sizes`` and
-``--coincident`` with no value leave those families out), e.g. the design on the hubs alone:
-``--pathological --sizes --coincident --hubs 1000 3000 10000 --only design``, or on the cities alone:
-``--pathological --hubs --coincident --only design``.
+``--only`` keeps the commands whose label starts with one of the words given (``--sizes``,
+``--coincident`` and ``--fans`` with no value leave those families out), e.g. the design on the hubs alone:
+``--pathological --sizes --coincident --fans --hubs 1000 3000 10000 --only design``, or on the cities alone:
+``--pathological --hubs --coincident --fans --only design``.
 """
 
 from __future__ import annotations
@@ -116,6 +117,22 @@ def coincident_star(n: int) -> nx.Graph:
     return G
 
 
+def fan_star(n: int, spread_deg: float = 0.5, seed: int = 0) -> nx.Graph:
+    """``n`` distinct airways from one hub within ``spread_deg`` of each other (headings uniform in the
+    fan), to airports 300-600 m away at distinct distances: every pair is a sub-degree fork. Read as
+    streets (``design``), each airport within the street tolerance of a longer airway is a junction on it:
+    a braid of near-parallel streets between the hub and the merged junctions along the fan."""
+    rng = np.random.default_rng(seed)
+    G = nx.Graph()
+    G.add_node("h", x=0.0, y=0.0)
+    angle = np.radians(rng.uniform(0.0, spread_deg, n))
+    length = 300.0 + 300.0 * (np.arange(n) + rng.uniform(0.0, 1.0, n)) / n
+    for i in range(n):
+        G.add_node(str(i), x=float(length[i] * math.cos(angle[i])), y=float(length[i] * math.sin(angle[i])))
+        G.add_edge("h", str(i))
+    return G
+
+
 def timed(fn, *args, **kwargs):
     t = time.perf_counter()
     out = fn(*args, **kwargs)
@@ -168,6 +185,7 @@ def pathological(args) -> None:
     cases = [(f"city_{n}", street_city(n)) for n in args.sizes]
     cases += [(f"hub_{d}", hub_star(d)) for d in args.hubs]
     cases += [(f"coincident_{n}", coincident_star(n)) for n in args.coincident]
+    cases += [(f"fan_{n}", fan_star(n)) for n in args.fans]
     header = f"{'case':<16} {'airways':>8} {'command':<26} {'wall s':>8} {'CPU s':>8} {'peak MB':>8} {'exit':>5}"
     print(header)
     print("-" * len(header))
@@ -203,7 +221,7 @@ def pathological(args) -> None:
                 cpu = child_cpu_s() - cpu
                 print(f"{name:<16} {G.number_of_edges():>8} {label:<26} {wall:>8.2f} {cpu:>8.2f} {rss:>8.0f} {code:>5}", flush=True)
                 fits.setdefault((name.split("_")[0], label), []).append((G.number_of_edges(), cpu))
-    families = {"city": "infeasible cities", "hub": "hubs", "coincident": "coincident airways"}
+    families = {"city": "infeasible cities", "hub": "hubs", "coincident": "coincident airways", "fan": "sub-degree fans"}
     for (family, label), rows in fits.items():
         if len(rows) >= 2:
             slope = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
@@ -229,6 +247,7 @@ def main() -> None:
     ap.add_argument("--pathological", action="store_true", help="every command on the generated worst cases")
     ap.add_argument("--hubs", type=int, nargs="*", default=[1000, 10000], help="hub degrees (--pathological)")
     ap.add_argument("--coincident", type=int, nargs="*", default=[3000], help="coincident airways (--pathological)")
+    ap.add_argument("--fans", type=int, nargs="*", default=[3000], help="airways of a 0.5° fan (--pathological)")
     ap.add_argument("--memory-cap-mb", type=float, default=8000.0, help="address-space cap of each process (--pathological)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds before a process is stopped (--pathological)")
     ap.add_argument("--only", nargs="*", default=[], help="run only the commands whose label starts with one of these (--pathological)")
