@@ -15,13 +15,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csr_matrix
 
-from skydesign.certify import paper_checks
+from skydesign.certify import PAPER_CHECKS, paper_checks
 from skydesign.geometry import azimuth_window_pairs
 from skydesign.network import from_arrays
 from skydesign.params import Params
 from skydesign.plan import select
 from skydesign.plan.candidates import Candidates, least_w
-from skydesign.plan.conflicts import COINCIDENT, binding_airways, coincident_chains, side_by_side, static_conflicts
+from skydesign.plan import conflicts as K
+from skydesign.plan.conflicts import COINCIDENT, _first_rows, _packed, _row_tuples, binding_airways, coincident_chains, side_by_side, static_conflicts
 from skydesign.rules.paper import p3_required
 from skydesign.sizing import least_design
 
@@ -202,6 +203,73 @@ def test_azimuth_window_pairs_are_every_pair_within_either_window(k, seed):
             if group[i] == group[j] and min(gap, 2 * math.pi - gap) <= max(window[i], window[j]):
                 want.add((i, j))
     assert set(zip(a.tolist(), b.tolist())) == want
+
+
+def row_by_row_static(cands: Candidates, params: Params):
+    """Bans and conflicts of distinct chains by reading every failed row of every check on all of the
+    candidates the pair searches give, in order: each chain set's first row names its rule."""
+    net, a_chain, n_chain, n_cand = side_by_side(cands)
+    design, _, _ = least_design(net, params)
+    apart = K.apart_pairs(design, np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand))))
+    fail = K.failures_of(tuple(f(design, apart[f]) if f in apart else f(design) for f in PAPER_CHECKS), net)
+    banned, conflicts = {}, {}
+    for rule, airways, nodes in zip(fail.rule, fail.airways.tolist(), fail.nodes.tolist()):
+        chains = {int(a_chain[e]) for e in airways if e >= 0} | {int(n_chain[v]) for v in nodes if v >= 0 and rule != "C1"}
+        if len(chains) == 1:
+            banned.setdefault(chains.pop(), rule)
+        else:
+            conflicts.setdefault(tuple(sorted(chains)), rule)
+    names = np.arange(cands.n_chains)
+    for pair in zip(*(x.tolist() for x in K._acute_forks(cands, design, net, n_chain, params, banned, names))):
+        conflicts.setdefault(pair, "P3")
+    return banned, [(c, r) for c, r in conflicts.items() if not set(c) & set(banned)]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(hubs())
+def test_static_conflicts_come_in_the_order_of_their_first_failed_row(hub):
+    """The candidates left out of C2 and C3 (chains that already fail an earlier check) and the packed
+    first rows give the conflicts, rules and order of reading every row: the greedy names the first."""
+    cands = hub_candidates(*hub)
+    banned, static = static_conflicts(cands, PAPER)
+    want_banned, want = row_by_row_static(cands, PAPER)
+    assert banned == want_banned
+    assert [(c.chains, c.rule) for c in static] == want
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 60), st.integers(1, 5), st.sampled_from([2, 30, 2**20, 2**40, 2**62]), st.integers(0, 2**32 - 1))
+def test_first_rows_are_the_first_occurrence_of_every_distinct_row(n, k, top, seed):
+    """Rows packed into one key (small values), several (large ones) or one a column (values near 2^62)
+    give the first index of every distinct row, in the order of the rows, as a scan with a set does; each
+    kept row's values (but the -1) are its tuple."""
+    rng = np.random.default_rng(seed)
+    values = rng.integers(-1, min(top, 5), (n, k)) if rng.random() < 0.5 else rng.integers(-1, top, (n, k))
+    rows = np.vstack([values, values[rng.integers(0, max(n, 1), n // 2)]]) if n else values  # repeats
+    rows = -np.sort(-rows, axis=1)[:, ::-1]  # right-aligned as `_distinct` leaves them
+    seen, want = set(), []
+    for i, row in enumerate(rows.tolist()):
+        if tuple(row) not in seen:
+            seen.add(tuple(row))
+            want.append(i)
+    assert _first_rows(rows).tolist() == want
+    assert _row_tuples(rows[want]) == [tuple(x for x in row if x >= 0) for row in rows[want].tolist()]
+
+
+@pytest.mark.parametrize("base", [2, 3, 31, 2**13, 2**21, 2**22 - 1, 2**31, 2**40, 2**61])
+def test_packed_keys_hold_their_rows_exactly(base):
+    """Each key packs as many columns as stay below 2^62 (counted in exact integers), and is their value in
+    base ``base``: no key wraps."""
+    rows = np.array([[base - 1] * 7, [0] * 6 + [base - 1], list(range(7)) if base > 7 else [1] * 7], dtype=np.int64)
+    keys = _packed(rows, base)
+    per_key = max(p for p in range(1, 8) if p == 1 or base**p < 2**62)
+    assert len(keys) == -(-7 // per_key)
+    for r, row in enumerate(rows.tolist()):
+        for k, key in enumerate(keys):
+            want = 0
+            for v in row[k * per_key:(k + 1) * per_key]:
+                want = want * base + v
+            assert int(key[r]) == want < 2**62
 
 
 def with_copies(cands: Candidates, seed: int) -> Candidates:

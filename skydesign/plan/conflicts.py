@@ -14,6 +14,7 @@ the paper's checks (`skydesign.certify.paper_checks`) and the exact check, run o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +38,7 @@ RULE_CAUSE = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Conflict:
     """Chains that cannot all be kept, and the rule that says so."""
 
@@ -301,35 +302,68 @@ def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
     own = np.flatnonzero(rep == np.arange(cands.n_chains))
     if len(own) < cands.n_chains:
         cands = cands.of_chains(own)
-    banned, found = _distinct_chain_conflicts(cands, params)
-    banned = {int(own[c]): rule for c, rule in banned.items()}
+    banned, found = _distinct_chain_conflicts(cands, params, own)
     banned.update((int(c), COINCIDENT) for c in np.flatnonzero(rep != np.arange(len(rep))))
-    return banned, [Conflict(tuple(int(own[c]) for c in k.chains), k.rule) for k in found]
+    return banned, [Conflict(k, rule) for k, rule in found.items()]
 
 
-def _distinct_chain_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
-    """`static_conflicts` of chains no two of which coincide."""
+def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarray) -> tuple[dict, dict]:
+    """`static_conflicts` of chains no two of which coincide: bans and (chains -> rule), in order, of
+    the chains named ``name`` (increasing: each conflict's chains stay sorted)."""
     net, a_chain, n_chain, n_cand = side_by_side(cands)
     if net.n_airways == 0:
-        return {}, []
+        return {}, {}
     design, _, _ = least_design(net, params)
     shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))  # copies of one intersection share it
-    apart = apart_pairs(design, shared)
-    fail = failures_of(tuple(f(design, apart[f]) if f in apart else f(design) for f in PAPER_CHECKS), net)
-    own_nodes = np.where((fail.rule != "C1")[:, None] & (fail.nodes >= 0), n_chain[np.maximum(fail.nodes, 0)], -1)
-    chains = _distinct(np.concatenate([np.where(fail.airways >= 0, a_chain[np.maximum(fail.airways, 0)], -1), own_nodes], axis=1))
+    chains, rule = _failing_chains(design, apart_pairs(design, shared), a_chain, n_chain, cands.n_chains)
     distinct = (chains >= 0).sum(axis=1)
     banned: dict = {}
     single = np.flatnonzero(distinct == 1)
     for row in single[_first_rows(chains[single, -1:])]:
-        banned[int(chains[row, -1])] = fail.rule[row]
-    conflicts: dict = {}
+        banned[int(name[chains[row, -1]])] = rule[row]
     multi = np.flatnonzero(distinct >= 2)
-    for row in multi[_first_rows(chains[multi])]:
-        conflicts[tuple(int(c) for c in chains[row] if c >= 0)] = fail.rule[row]
-    for pair in _acute_forks(cands, design, net, n_chain, params, banned):
+    first = multi[_first_rows(chains[multi])]
+    conflicts = dict(zip(_row_tuples(np.where(chains[first] >= 0, name[chains[first]], -1)), rule[first].tolist()))
+    a, b = _acute_forks(cands, design, net, n_chain, params, banned, name)
+    for pair in zip(name[a].tolist(), name[b].tolist()):
         conflicts.setdefault(pair, "P3")
-    return banned, [Conflict(c, r) for c, r in conflicts.items() if not any(x in banned for x in c)]
+    if banned:
+        conflicts = {c: r for c, r in conflicts.items() if banned.keys().isdisjoint(c)}
+    return banned, conflicts
+
+
+def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarray, n_chains: int) -> tuple[np.ndarray, np.ndarray]:
+    """The failures of the paper's checks on a side-by-side design as the chains each involves (rows of
+    `_distinct`) and its rule, in the order of the checks. The candidates of P2, C2 and C3 (``apart``)
+    whose two chains already fail an earlier check are left out: such a row repeats a conflict, whose
+    rule is the earlier one."""
+    side = {p2_airways: (a_chain, a_chain), c2_intersections: (n_chain, n_chain), c3_intersection_airway: (n_chain, a_chain)}
+    seen = np.zeros(0, dtype=np.int64)  # the chain pairs failed so far, as lo * n_chains + hi, sorted
+    rows, rules = [], []
+    for f in PAPER_CHECKS:
+        if f in apart:
+            x, y = apart[f]
+            lo, hi = np.minimum(side[f][0][x], side[f][1][y]), np.maximum(side[f][0][x], side[f][1][y])
+            new = (lo == hi) | ~_sorted_member(lo * n_chains + hi, seen)
+            check = f(design, (x[new], y[new]))
+        else:
+            check = f(design)
+        fail = failures_of((check,), design.network)
+        own_nodes = np.where((fail.rule != "C1")[:, None] & (fail.nodes >= 0), n_chain[np.maximum(fail.nodes, 0)], -1)
+        chains = _distinct(np.concatenate([np.where(fail.airways >= 0, a_chain[np.maximum(fail.airways, 0)], -1), own_nodes], axis=1))
+        pair = (chains[:, -2] >= 0) & (chains[:, -3] < 0)
+        seen = np.union1d(seen, chains[pair, -2] * n_chains + chains[pair, -1])
+        rows.append(chains)
+        rules.append(fail.rule)
+    return np.concatenate(rows), np.concatenate(rules)
+
+
+def _sorted_member(values: np.ndarray, sorted_set: np.ndarray) -> np.ndarray:
+    """Whether each value is in ``sorted_set`` (sorted), by binary search."""
+    if not len(sorted_set):
+        return np.zeros(len(values), dtype=bool)
+    pos = np.minimum(np.searchsorted(sorted_set, values), len(sorted_set) - 1)
+    return sorted_set[pos] == values
 
 
 def _distinct(rows: np.ndarray) -> np.ndarray:
@@ -339,13 +373,41 @@ def _distinct(rows: np.ndarray) -> np.ndarray:
     return np.sort(rows, axis=1)
 
 
+def _row_tuples(rows: np.ndarray) -> list:
+    """Each row of `_distinct` as the tuple of its values (the -1 before them left out)."""
+    count = (rows >= 0).sum(axis=1)
+    k = rows.shape[1]
+    if len(rows) and count[0] > 0 and (count == count[0]).all():
+        return list(zip(*rows[:, k - count[0]:].T.tolist()))
+    return [tuple(x for x in row if x >= 0) for row in rows.tolist()]
+
+
 def _first_rows(rows: np.ndarray) -> np.ndarray:
-    """Indices of the first occurrence of each distinct row, in the order of the rows."""
+    """Indices of the first occurrence of each distinct row of non-negative integers or -1, in the
+    order of the rows: rows packed into as few int64 keys as their values allow, sorted stably."""
     if not len(rows):
         return np.zeros(0, dtype=np.int64)
-    order = np.lexsort(rows.T[::-1])  # stable: each run of equal rows starts at its first occurrence
-    new = np.r_[True, (rows[order][1:] != rows[order][:-1]).any(axis=1)]
+    keys = _packed(rows + 1, int(rows.max()) + 2)
+    if len(keys) == 1:
+        return np.sort(np.unique(keys[0], return_index=True)[1])  # the index of each value's first occurrence
+    order = np.lexsort(keys[::-1])  # stable: each run of equal rows starts at its first occurrence
+    new = np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
     return np.sort(order[new])
+
+
+def _packed(values: np.ndarray, base: int) -> list:
+    """The columns of ``values`` (each in ``[0, base)``) packed into int64 keys, left to right, as many
+    columns a key as ``base`` allows: rows are equal, and in the same lexicographic order, by their keys."""
+    per_key = max(1, int(math.floor(62 * math.log(2) / math.log(base)))) if base > 1 else values.shape[1]
+    while per_key > 1 and base ** per_key >= 2**62:  # against rounding in the logarithms
+        per_key -= 1
+    keys = []
+    for start in range(0, values.shape[1], per_key):
+        key = np.zeros(len(values), dtype=np.int64)
+        for col in range(start, min(start + per_key, values.shape[1])):
+            key = key * base + values[:, col]
+        keys.append(key)
+    return keys
 
 
 def apart_pairs(design, shared: np.ndarray) -> dict:
@@ -416,21 +478,22 @@ def _chain_ends(cands, design, net, n_chain):
     return chain, where, e, d / length[:, None], length, design.r_IT[far]
 
 
-def _acute_forks(cands, design, net, n_chain, params, banned) -> list:
-    """Chain pairs at a shared intersection whose fork's P3 cylinder leaves one first airway too short (C1).
+def _acute_forks(cands, design, net, n_chain, params, banned, name) -> tuple[np.ndarray, np.ndarray]:
+    """Chain pairs (a < b) at a shared intersection whose fork's P3 cylinder leaves one first airway too
+    short (C1).
 
     The pair's cylinder is ``r = max(P3's requirement, w)`` (`least_w`); it leaves the first airway of
     length ``L`` too short when ``L <= r + r_far + r_a``. P3's requirement falls as the angle opens, so
     each end is paired only with the ends within the angle at which the largest requirement there could
     still reach its ``L - r_far - r_a`` (`azimuth_window_pairs`): not every pair at a dense intersection.
-    Ends of banned chains are left out (their conflicts are dropped).
+    Ends of banned chains (``banned`` by ``name``) are left out (their conflicts are dropped).
     """
     chain, where, e, unit, length, r_far = _chain_ends(cands, design, net, n_chain)
-    keep = ~np.isin(chain, np.fromiter(banned, dtype=np.int64, count=len(banned)))
+    keep = ~np.isin(name[chain], np.fromiter(banned, dtype=np.int64, count=len(banned)))
     chain, where, e, unit, length, r_far = chain[keep], where[keep], e[keep], unit[keep], length[keep], r_far[keep]
     gid = np.flatnonzero(keep)
     if len(chain) < 2:
-        return []
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     r_a, w0 = params.r_a, least_w(params)
     w, D = design.w[e], design.D[e]
     _, at = np.unique(where, return_inverse=True)
@@ -448,7 +511,7 @@ def _acute_forks(cands, design, net, n_chain, params, banned) -> list:
     np.minimum.at(first, at, gid)  # the intersections in the order their first end appears
     order = np.lexsort((gid[b], gid[a], first[at[a]]))
     ca, cb = chain[a[order]], chain[b[order]]
-    return list(zip(np.minimum(ca, cb).tolist(), np.maximum(ca, cb).tolist()))
+    return np.minimum(ca, cb), np.maximum(ca, cb)
 
 
 def fork_window(slack_m: np.ndarray, w_max: np.ndarray, A_max: np.ndarray) -> np.ndarray:
