@@ -352,7 +352,8 @@ def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarra
         own_nodes = np.where((fail.rule != "C1")[:, None] & (fail.nodes >= 0), n_chain[np.maximum(fail.nodes, 0)], -1)
         chains = _distinct(np.concatenate([np.where(fail.airways >= 0, a_chain[np.maximum(fail.airways, 0)], -1), own_nodes], axis=1))
         pair = (chains[:, -2] >= 0) & (chains[:, -3] < 0)
-        seen = np.union1d(seen, chains[pair, -2] * n_chains + chains[pair, -1])
+        if pair.any():
+            seen = np.sort(np.concatenate([seen, chains[pair, -2] * n_chains + chains[pair, -1]]))
         rows.append(chains)
         rules.append(fail.rule)
     return np.concatenate(rows), np.concatenate(rules)

@@ -18,6 +18,7 @@ Two methods on the same model (`Problem`):
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -135,8 +136,9 @@ class ProblemIndex:
 def _conflict_rows(conflicts, offset: int, n_chains: int):
     """(size, members) of each conflict and, per chain, the conflicts it is in (numbered from ``offset``,
     increasing) as CSR (indices, start)."""
-    size = np.fromiter((len(s.chains) for s in conflicts), dtype=np.int64, count=len(conflicts))
-    members = np.fromiter((c for s in conflicts for c in s.chains), dtype=np.int64, count=int(size.sum()))
+    sets = [s.chains for s in conflicts]
+    size = np.fromiter(map(len, sets), dtype=np.int64, count=len(sets))
+    members = np.fromiter(itertools.chain.from_iterable(sets), dtype=np.int64, count=int(size.sum()))
     owner = np.repeat(np.arange(len(size)), size) + offset
     order = np.argsort(members, kind="stable")  # owners are increasing: stable keeps them so per chain
     return size, members, owner[order], np.r_[0, np.cumsum(np.bincount(members, minlength=n_chains))]
