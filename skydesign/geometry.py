@@ -260,18 +260,27 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
     if not len(star):
         e = np.zeros(0, dtype=np.int64)
         return e, e
+    qs, first, last, least_m = star_ranges(stars, star, a, b, radius, node_xy)
+    if skip is not None:  # each range less the skipped run: the part before it and the part after it
+        s0, s1 = skip[0][qs], skip[1][qs]
+        qs, least_m = np.concatenate([qs, qs]), np.concatenate([least_m, least_m])
+        first, last = np.concatenate([first, np.maximum(first, s1)]), np.concatenate([np.minimum(last, s0), last])
+    k, pos = ranges(first, np.maximum(last - first, 0))
+    keep = stars.length_m[pos] >= least_m[k]
+    return qs[k][keep], stars.member[pos[keep]]
+
+
+def star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,
+                node_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The searches of `star_hits` before they are expanded: ``(query, first, last, least_m)``, one row
+    per range of member positions ``first <= p < last`` of star ``star[query]`` (a query has one to
+    three), of which the members at least ``least_m`` long (the hub's distance to the query's stadium)
+    are the airways `star_hits` gives for the query. Radii widened as in `star_hits`."""
     radius = np.asarray(radius, dtype=float) * (1.0 + 1e-9) + STAR_SLACK_M
     hub_xy = node_xy[stars.centre[star]]
     dist = point_segment_distance(hub_xy, a, b)
     qs, first, last = _star_ranges(stars, star, a, b, radius, hub_xy, dist)
-    if skip is not None:  # each range less the skipped run: the part before it and the part after it
-        s0, s1 = skip[0][qs], skip[1][qs]
-        qs = np.concatenate([qs, qs])
-        first, last = np.concatenate([first, np.maximum(first, s1)]), np.concatenate([np.minimum(last, s0), last])
-    k, pos = ranges(first, np.maximum(last - first, 0))
-    q = qs[k]
-    keep = stars.length_m[pos] >= (dist - radius)[q]  # at least the hub's distance to the stadium
-    return q[keep], stars.member[pos[keep]]
+    return qs, first, last, (dist - radius)[qs]
 
 
 def _star_pair_members(stars: Stars, s1: np.ndarray, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

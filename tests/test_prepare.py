@@ -441,6 +441,31 @@ def test_snap_points_to_airways_equals_measuring_every_pair(seed, n, m, grid, sp
     assert t.tolist() == want_t
 
 
+@settings(max_examples=60, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), k=hst.integers(65, 160), heading=hst.floats(-math.pi, math.pi),
+       spacing=hst.sampled_from([0.0, 0.5, 1.0, 3.7]), tol=hst.sampled_from([3.0, 16.65]),
+       origin=hst.sampled_from([0.0, 385000.0]))
+def test_snap_points_to_airways_equals_measuring_every_pair_on_many_ties(seed, k, heading, spacing, tol, origin):
+    # k airways from one hub along one ray (collinear and overlapping; spacing 0: exact copies, to
+    # distinct airports at one place), in random order and orientation, and nodes on the ray and
+    # just beside it: each node lies on dozens of airways at distances that tie exactly (or differ
+    # by rounding, off the axes), the case where the search goes by airway index
+    rng = np.random.default_rng(seed)
+    u = np.array([math.cos(heading), math.sin(heading)])
+    reach = 100.0 + spacing * np.arange(k) + (rng.uniform(0, 300, k) if spacing == 0.0 else 0.0)
+    free = rng.uniform(0, reach.max() + 20, 40)
+    offset = np.r_[np.zeros(30), rng.uniform(-0.3, 0.3, 10)]
+    xy = np.vstack([[0.0, 0.0], reach[:, None] * u, free[:, None] * u + offset[:, None] * u[::-1] * [-1, 1]]) + origin
+    edges = np.column_stack([np.zeros(k, dtype=np.int64), np.arange(1, k + 1)])[rng.permutation(k)]
+    flip = rng.random(k) < 0.5
+    edges[flip] = edges[flip, ::-1]
+    node, airway, t = snap_points_to_airways(xy, edges, tol)
+    want_node, want_airway, want_t = _snap_by_brute_force(xy, edges, tol)
+    assert node.tolist() == want_node
+    assert airway.tolist() == want_airway
+    assert t.tolist() == want_t
+
+
 def test_snap_points_to_airways_at_a_hub_and_on_coincident_airways():
     # a hub of 400 airways: 200 of 400 m at headings 0.9 i degrees, 200 of 230 m at 0.9 i + 0.3;
     # each short one's airport lies 230 sin(0.3 deg) = 1.2 m from the long airway i (2.4 m from

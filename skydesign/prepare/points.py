@@ -18,7 +18,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from skydesign.geometry import Stars, ranges, star_hits, stars_of
+from skydesign.geometry import Stars, ranges, star_ranges, stars_of
 from skydesign.prepare.tolerances import SAME_POINT_M
 
 
@@ -59,6 +59,13 @@ SNAP_MAX_PIECES = 8
 #: turn: a node with an airway within one is settled there, the others look farther.
 SNAP_RUNGS = (1 / 64, 1 / 8, 1.0)
 
+#: A star's range of more members than this is searched in order of airway index (`_StarOrder`)
+#: for the first airway the node lies exactly on, not measured whole.
+SNAP_SCAN_MEMBERS = 64
+
+#: Airways of one range measured in order of index, at most, before the range is measured whole.
+SNAP_ORDERED_TRIES = 32
+
 
 def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nodes within ``tolerance_m`` of the middle of a foreign airway, to be made a node of it.
@@ -76,10 +83,14 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     the others from an STRtree of their middles cut into `_middle_pieces` (a whole airway's box,
     or a hub's, would hold every node round it). Each node looks within the radii of `SNAP_RUNGS`
     in turn and stops at the first that holds a qualifying airway: every airway nearer than that
-    one is within it, so the nearest is found. The cost is O((n + p + c) log p) for n nodes,
-    p ≤ 8 m pieces and c candidates measured, of the order of n for nodes in general position
-    (at a hub of 10,000 airways, 30,000 at the first radius, 10,000 of them the hub's own); airways
-    at one distance from a node, such as coincident ones, are all measured.
+    one is within it, so the nearest is found. A node on many airways of a star (coincident or
+    collinear ones, which all lie at distance 0 from it) measures them in order of index and stops
+    at the first that qualifies at distance 0 (`_Search.candidates`). The cost is
+    O((n + p + c) log p) for n nodes, p ≤ 8 m pieces and c candidates measured, of the order of n
+    for nodes in general position (at a hub of 10,000 airways, 30,000 at the first radius, 10,000
+    of them the hub's own) and on coincident airways of a star (60,000 for 10,000 of them along one
+    ray); many free airways or a star's airways near a node at distances above 0 (a fan of them at
+    a fraction of a degree) are all measured.
 
     Returns
     -------
@@ -92,7 +103,7 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     seg = _Segments(xy_m, edges, tolerance_m)
     stars = stars_of(xy_m, edges, np.bincount(edges.ravel(), minlength=len(xy_m)), np.ones(len(edges), dtype=bool))
     piece_airway, pieces = _middle_pieces(seg, np.flatnonzero(stars.owner < 0))
-    search = _Search(seg, stars, piece_airway, shapely.STRtree(pieces), _star_boxes(seg, stars))
+    search = _Search(seg, stars, piece_airway, shapely.STRtree(pieces), _star_boxes(seg, stars), _StarOrder.of(stars))
     pending = np.arange(len(xy_m))
     found = []
     for fraction in SNAP_RUNGS:
@@ -162,27 +173,136 @@ def _star_boxes(seg: _Segments, stars: Stars) -> shapely.STRtree:
 
 
 @dataclass(frozen=True, eq=False)
+class _StarOrder:
+    """The stars' members (positions ``0 .. M - 1`` of `skydesign.geometry.Stars.member`) arranged for
+    `lowest`: a segment tree over the positions whose level ``l`` holds each block of ``2**l``
+    positions sorted by length, longest first (``key[l]``: block ``* M +`` rank of the length from the
+    longest), with the lowest airway index of each prefix (``lowest_airway[l]``)."""
+
+    sorted_length_m: np.ndarray
+    key: tuple
+    lowest_airway: tuple
+    position_of: np.ndarray
+
+    @classmethod
+    def of(cls, stars: Stars) -> _StarOrder:
+        m = len(stars.member)
+        by_length = np.argsort(stars.length_m, kind="stable")
+        rank = np.empty(m, dtype=np.int64)
+        rank[by_length] = m - 1 - np.arange(m)  # 0: the longest
+        stride = int(stars.member.max()) + 1 if m else 1
+        position_of = np.zeros(stride, dtype=np.int64)
+        position_of[stars.member] = np.arange(m)
+        keys, lowest = [], []
+        for level in range(m.bit_length() + 1):
+            block = np.arange(m) >> level
+            order = np.lexsort((rank, block))
+            keys.append(block[order] * m + rank[order])
+            # the prefix minima within each block: a block's values lie below all earlier blocks'
+            shifted = stars.member[order] - block[order] * stride
+            lowest.append(np.minimum.accumulate(shifted) + block[order] * stride)
+        return cls(stars.length_m[by_length], tuple(keys), tuple(lowest), position_of)
+
+    def lowest(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(airway, position)``: per query the lowest-index member at positions ``first <= p < last``
+        at least ``least_m`` long (-1, -1 where there is none); O(log M) each."""
+        m = len(self.sorted_length_m)
+        # members at least least_m long are those of length rank (from the longest) at most this
+        most = m - 1 - np.searchsorted(self.sorted_length_m, least_m, side="left")
+        none = np.iinfo(np.int64).max
+        best = np.full(len(first), none)
+        lo, hi = np.array(first, dtype=np.int64), np.array(last, dtype=np.int64)
+        for level, (key, lowest) in enumerate(zip(self.key, self.lowest_airway)):
+            left = (lo < hi) & (lo & 1 == 1) & (most >= 0)
+            right = (lo < hi) & (hi & 1 == 1) & (most >= 0)
+            for q, block in ((np.flatnonzero(left), lo), (np.flatnonzero(right), hi - 1)):
+                start = block[q] << level
+                count = np.searchsorted(key, block[q] * m + most[q], side="right") - start
+                has = count > 0
+                best[q[has]] = np.minimum(best[q[has]], lowest[(start + count - 1)[has]])
+            lo, hi = (lo + left) >> 1, (hi - right) >> 1
+        found = best < none
+        airway = np.where(found, best, -1)
+        return airway, np.where(found, self.position_of[np.where(found, best, 0)], -1)
+
+
+@dataclass(frozen=True, eq=False)
 class _Search:
     """Where `snap_points_to_airways` looks: the pieces of the free airways' middles in ``pieces``
-    (of ``piece_airway``), and the airways of each star by azimuth (`skydesign.geometry.star_hits`)."""
+    (of ``piece_airway``), and the airways of each star by azimuth (`skydesign.geometry.star_ranges`),
+    a long range of them in order of index (``order``)."""
 
     seg: _Segments
     stars: Stars
     piece_airway: np.ndarray
     pieces: shapely.STRtree
     star_boxes: shapely.STRtree
+    order: _StarOrder
 
     def candidates(self, ids: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """(node, airway) pairs, a superset of the airways whose middles lie within ``radius_m`` of
-        the nodes ``ids`` (a pair may repeat)."""
+        """(node, airway) pairs that hold each of the nodes ``ids``' nearest airway among those whose
+        middles lie within ``radius_m`` (the lowest index among equal distances; a pair may repeat).
+
+        Every such airway is a candidate, except in a star's range of more than `SNAP_SCAN_MEMBERS`
+        members: there the members are measured in order of index (`_StarOrder.lowest`) until one
+        qualifies at distance 0, which stands for the whole range (the others are farther or of a
+        higher index); a range with none among its first `SNAP_ORDERED_TRIES` is given whole.
+        """
         reach = radius_m + self.seg.margin_m
         x, y = self.seg.xy_m[ids, 0], self.seg.xy_m[ids, 1]
         boxes = shapely.box(x - reach, y - reach, x + reach, y + reach)
         node, piece = self.pieces.query(boxes)
         q, star = self.star_boxes.query(boxes)
         xy = self.seg.xy_m[ids[q]]
-        k, airway = star_hits(self.stars, star, xy, xy, np.full(len(q), reach), self.seg.xy_m)
-        return np.concatenate([ids[node], ids[q[k]]]), np.concatenate([self.piece_airway[piece], airway])
+        k, first, last, least_m = star_ranges(self.stars, star, xy, xy, np.full(len(q), reach), self.seg.xy_m)
+        # a middle within reach of a node ρ from the hub reaches farther than ρ - reach + the tolerance
+        least_m = least_m + self.seg.tolerance_m - self.seg.margin_m
+        long = last - first > SNAP_SCAN_MEMBERS
+        on, airway_on = self._on_airway(ids[q[k[long]]], first[long], last[long], least_m[long], radius_m)
+        whole = np.flatnonzero(~long)
+        whole = np.concatenate([whole, np.flatnonzero(long)[airway_on < 0]])
+        r, pos = ranges(first[whole], np.maximum(last - first, 0)[whole])
+        keep = self.stars.length_m[pos] >= least_m[whole][r]
+        node_star = ids[q[k[whole][r][keep]]]
+        return (np.concatenate([ids[node], node_star, on[airway_on >= 0]]),
+                np.concatenate([self.piece_airway[piece], self.stars.member[pos[keep]], airway_on[airway_on >= 0]]))
+
+    def _on_airway(self, node: np.ndarray, first: np.ndarray, last: np.ndarray, least_m: np.ndarray,
+                   radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(node, airway)`` per star range: the lowest-index member at least ``least_m`` long whose
+        middle holds the node at distance exactly 0 (-1: none among the first `SNAP_ORDERED_TRIES`
+        members in order of index, or none at all).
+
+        Each range is a frontier of sub-ranges, each with its lowest member (`_StarOrder.lowest`);
+        a round measures each range's lowest over its frontier and, where it does not qualify,
+        replaces its sub-range by the two sides of it.
+        """
+        found = np.full(len(node), -1, dtype=np.int64)
+        owner = np.arange(len(node))
+        lo, hi = first, last
+        airway, pos = self.order.lowest(lo, hi, least_m)
+        for _ in range(SNAP_ORDERED_TRIES):
+            live = airway >= 0
+            owner, lo, hi, airway, pos = owner[live], lo[live], hi[live], airway[live], pos[live]
+            if not len(owner):
+                break
+            by = np.lexsort((airway, owner))
+            head = by[np.r_[True, owner[by][1:] != owner[by][:-1]]]
+            ok, _, dist = self.seg.measure(node[owner[head]], airway[head], radius_m)
+            hit = ok & (dist == 0.0)
+            found[owner[head[hit]]] = airway[head[hit]]
+            miss = head[~hit]
+            rest = np.ones(len(owner), dtype=bool)
+            rest[head] = False
+            rest &= found[owner] < 0
+            new_owner = np.concatenate([owner[miss], owner[miss]])
+            new_lo = np.concatenate([lo[miss], pos[miss] + 1])
+            new_hi = np.concatenate([pos[miss], hi[miss]])
+            new_airway, new_pos = self.order.lowest(new_lo, new_hi, least_m[new_owner])
+            owner = np.concatenate([owner[rest], new_owner])
+            lo, hi = np.concatenate([lo[rest], new_lo]), np.concatenate([hi[rest], new_hi])
+            airway, pos = np.concatenate([airway[rest], new_airway]), np.concatenate([pos[rest], new_pos])
+        return node, found
 
 
 def _nearest_of_each(seg: _Segments, node: np.ndarray, airway: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
