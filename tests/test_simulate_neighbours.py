@@ -85,25 +85,72 @@ def test_compiled_checks_match_numpy_on_perturbed_flights(small_city, monkeypatc
     seen = {"states": 0, "off_lane": 0}
     real = swarm.check_volumes
 
-    def check(plan, fleet, slots, tally):
+    def check(plan, fleet, slots, tally, now_s):
         K, F = plan.kernel, slots.F
         for scale in (0.0, 2.0, 6.0):
             p = slots.p + rng.normal(size=slots.p.shape) * scale
             off_a, depth_a = _out_of_lane_numpy(plan.volumes, p, slots.live, F, plan.legs, plan.hand)
-            off_b, depth_b = K.out_of_lane(plan.volumes, p, slots.live, F, plan.legs, plan.hand)
+            unknown = np.full(len(p), -np.inf)  # no margin known: every UAV checked
+            off_b, depth_b = K.out_of_lane(plan.volumes, p, slots.live, F, plan.legs, plan.hand, slots.vm, unknown, now_s)
             assert np.array_equal(off_a, off_b) and depth_a == depth_b
             I, J = np.triu_indices(len(p), 1)
             r = plan.r_a + 5 * scale
             assert opposite_separation(p, slots.live, F, I, J, r) == K.opposite(p, slots.live, F, I, J, r)
             seen["states"] += 1
             seen["off_lane"] += int(off_a.sum())
-        return real(plan, fleet, slots, tally)
+        return real(plan, fleet, slots, tally, now_s)
 
     monkeypatch.setattr(swarm, "check_volumes", check)
     monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", "numba")
     for hub in ("rotary", "direct"):
         simulate(small_city, SwarmSettings(uavs=30, seed=1, duration_s=20, hub=hub))
     assert seen["states"] > 100 and seen["off_lane"] > 1000
+
+
+def test_compiled_checks_skip_only_the_uavs_their_margin_proves_inside(small_city, monkeypatch):
+    """The compiled containment and lane checks skip a UAV until its margin at an earlier check, flown
+    at its maximum speed, is used up. On the legs of a real run, UAVs flying straight at their
+    maximum speed (a third sideways along their leg's ``n``, a third along ``b``, a third at random,
+    either way) are flagged at every period end exactly as by checking every UAV; many leave their
+    lane and volume, and many checks are skipped (a margin 1 % too generous fails this)."""
+    pytest.importorskip("numba")
+    import skydesign.simulate.swarm as swarm
+
+    states = []
+    real = swarm.check_volumes
+
+    def capture(plan, fleet, slots, tally, now_s):
+        states.append((plan, slots.p.copy(), slots.live.copy(), {k: v.copy() for k, v in slots.F.items()},
+                       slots.vm.copy(), now_s))
+        return real(plan, fleet, slots, tally, now_s)
+
+    monkeypatch.setattr(swarm, "check_volumes", capture)
+    monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", "numba")
+    for hub in ("rotary", "direct"):
+        simulate(small_city, SwarmSettings(uavs=30, seed=3, duration_s=20, hub=hub))
+    rng = np.random.default_rng(5)
+    flipped = skipped = checked = 0
+    for plan, p0, live, F, vm, t0 in states[::10]:
+        K, vol, n = plan.kernel, plan.volumes, len(p0)
+        way = rng.choice([-1.0, 1.0], n)[:, None]
+        d = np.where((np.arange(n) % 3 == 0)[:, None], F["n"], np.where((np.arange(n) % 3 == 1)[:, None], F["b"],
+                                                                           rng.normal(size=(n, 3)))) * way
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        until_vol, until_lane = np.full(n, -np.inf), np.full(n, -np.inf)
+        was_out = np.zeros(n, dtype=bool)
+        for k in range(40):
+            now = t0 + k * plan.dt_s
+            p = p0 + d * (vm * (now - t0))[:, None]
+            skipped += int(np.sum(live & (now < until_vol))) + int(np.sum(live & (now < until_lane)))
+            checked += 2 * int(live.sum())
+            out_a = vol.outside(p, live, F["airway"], F["node2"], F["node"], F["airway2"])
+            out_b = K.outside(vol, p, live, F["airway"], F["node2"], F["node"], F["airway2"], vm, until_vol, now)
+            off_a, depth_a = vol.out_of_lane(p, live, F, plan.legs, plan.hand)
+            off_b, depth_b = K.out_of_lane(vol, p, live, F, plan.legs, plan.hand, vm, until_lane, now)
+            assert np.array_equal(out_a, out_b) and np.array_equal(off_a, off_b) and depth_a == depth_b
+            flipped += int(np.sum(off_a & ~was_out))
+            was_out |= off_a
+    assert flipped > 50 and skipped > 0.3 * checked
 
 
 def _crowd(rng, n: int, m: int):

@@ -16,6 +16,7 @@ import numpy as np
 
 from skydesign.simulate._grid import jit
 from skydesign.simulate.control import NORM_FLOOR_M, PUSH_CAP
+from skydesign.simulate.metrics import MARGIN_M, MARGIN_REL
 
 _FLOOR = NORM_FLOOR_M
 _CAP = PUSH_CAP
@@ -350,31 +351,59 @@ def _in_cyl(r0, r1, r2, r_IT, half_h_IT, tol):
     return r <= r_IT + tol and abs(r2) <= half_h_IT + tol
 
 
+@jit(inline="always")
+def _until(now_s, margin_m, vm):
+    """Until when a UAV ``margin_m`` inside a volume at ``now_s`` stays inside (`metrics.MARGIN_M`)."""
+    m = margin_m * (1.0 - MARGIN_REL) - MARGIN_M
+    return now_s + m / vm if m > 0.0 else -np.inf
+
+
 @jit()
 def outside_numba(p, live, airway, node2, node, airway2, O, t, n, b, length, half_w, half_h, centre, r_IT,
-                  half_h_IT, tol):
-    """`metrics.Volumes.outside`, one pass."""
+                  half_h_IT, tol, vm, until, now_s):
+    """`metrics.Volumes.outside`, one pass, skipping the UAVs still inside until after ``now_s`` (``until``,
+    updated from the margin of the volume each checked UAV is in)."""
     out = np.zeros(p.shape[0], dtype=np.bool_)
     for i in range(p.shape[0]):
-        if not live[i]:
+        if not live[i] or now_s < until[i]:
             continue
         inside = False
+        margin = 0.0
         for q in range(4):
             if q == 0 or q == 3:
                 e = airway[i] if q == 0 else airway2[i]
                 if e >= 0:
-                    inside = _in_box(p[i, 0] - O[e, 0], p[i, 1] - O[e, 1], p[i, 2] - O[e, 2], t[e, 0], t[e, 1], t[e, 2],
-                                     n[e, 0], n[e, 1], n[e, 2], b[e, 0], b[e, 1], b[e, 2], length[e], half_w[e], half_h,
-                                     tol)
+                    r0 = p[i, 0] - O[e, 0]
+                    r1 = p[i, 1] - O[e, 1]
+                    r2 = p[i, 2] - O[e, 2]
+                    inside = _in_box(r0, r1, r2, t[e, 0], t[e, 1], t[e, 2], n[e, 0], n[e, 1], n[e, 2], b[e, 0], b[e, 1],
+                                     b[e, 2], length[e], half_w[e], half_h, tol)
+                    if inside:
+                        margin = _box_margin(r0, r1, r2, t[e, 0], t[e, 1], t[e, 2], n[e, 0], n[e, 1], n[e, 2], b[e, 0],
+                                             b[e, 1], b[e, 2], length[e], half_w[e], half_h, tol)
             else:
                 k = node2[i] if q == 1 else node[i]
                 if k >= 0:
-                    inside = _in_cyl(p[i, 0] - centre[k, 0], p[i, 1] - centre[k, 1], p[i, 2] - centre[k, 2], r_IT[k],
-                                     half_h_IT[k], tol)
+                    r0 = p[i, 0] - centre[k, 0]
+                    r1 = p[i, 1] - centre[k, 1]
+                    r2 = p[i, 2] - centre[k, 2]
+                    inside = _in_cyl(r0, r1, r2, r_IT[k], half_h_IT[k], tol)
+                    if inside:
+                        margin = min(r_IT[k] + tol - math.sqrt(r0 * r0 + r1 * r1), half_h_IT[k] + tol - abs(r2))
             if inside:
                 break
         out[i] = not inside
+        until[i] = _until(now_s, margin, vm[i]) if inside else -np.inf
     return out
+
+
+@jit(inline="always")
+def _box_margin(r0, r1, r2, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, half_w, half_h, tol):
+    """How far inside the box of `_in_box` the point is (the least distance to a face, tolerance included)."""
+    s = r0 * t0 + r1 * t1 + r2 * t2
+    y = r0 * n0 + r1 * n1 + r2 * n2
+    z = r0 * b0 + r1 * b1 + r2 * b2
+    return min(min(s + tol, length + tol - s), min(half_w + tol - abs(y), half_h + tol - abs(z)))
 
 
 @jit(inline="always")
@@ -428,13 +457,16 @@ def _in_carriageway(r0, r1, r2, side, t0, t1, t2, n0, n1, n2, b0, b1, b2, length
 @jit()
 def out_of_lane_numba(p, live, A, n, b, kind, cyl_R, cw, lat_lo, lat_hi, b_lo, b_hi, node, cw_in, cw_out, prev,
                       L_A, L_n, L_b, L_kind, L_cyl_R, L_cw, L_lat_lo, L_lat_hi, L_b_lo, L_b_hi, L_node,
-                      O, t, en, eb, length, lane_lo, lane_hi, half_h, centre, r_IT, half_h_IT, hand, tol):
+                      O, t, en, eb, length, lane_lo, lane_hi, half_h, centre, r_IT, half_h_IT, hand, tol, vm, until,
+                      now_s):
     """`metrics.Volumes.out_of_lane`, one pass: (out, deepest excursion, 0 if none). The fields of
-    each UAV's leg come first, then the leg table (``L_*``, for the leg flown before)."""
+    each UAV's leg come first, then the leg table (``L_*``, for the leg flown before). The UAVs still
+    inside their own leg's volume until after ``now_s`` (``until``) are skipped; ``until`` is updated
+    from the margin of each checked UAV inside it (its walls' ``tol - depth``)."""
     out = np.zeros(p.shape[0], dtype=np.bool_)
     deepest = -np.inf
     for i in range(p.shape[0]):
-        if not live[i]:
+        if not live[i] or now_s < until[i]:
             continue
         px = p[i, 0]
         py = p[i, 1]
@@ -444,6 +476,7 @@ def out_of_lane_numba(p, live, A, n, b, kind, cyl_R, cw, lat_lo, lat_hi, b_lo, b
         ok, depth = _in_leg(px, py, pz, A[i, 0], A[i, 1], A[i, 2], n[i, 0], n[i, 1], n[i, 2], b[i, 0], b[i, 1], b[i, 2],
                             kind[i] == 1, cyl_R[i], cw[i], lat_lo[i], lat_hi[i], b_lo[i], b_hi[i], k, centre[v, 0],
                             centre[v, 1], centre[v, 2], r_IT[v], half_h_IT[v], tol)
+        until[i] = _until(now_s, tol - depth, vm[i]) if ok else -np.inf
         if ok:
             continue
         if cw[i] < 0:
@@ -577,12 +610,14 @@ def pair_weights_numba(IX, JX, IP, JP, pr, local, ak):
 
 
 @jit()
-def switch_numba(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, vec, sca, ints, L_vec, L_sca,
-                 L_ints, arrived):
+def switch_numba(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, until_vol, until_lane, vec,
+                 sca, ints, L_vec, L_sca, L_ints, arrived):
     """`kernel.switch_numpy`, one pass over the slots ``rows``."""
     for q in range(rows.shape[0]):
         r = rows[q]
         g = idx[r]
+        until_vol[r] = -np.inf
+        until_lane[r] = -np.inf
         ptr[g] += 1
         if ptr[g] >= seq_start[g + 1]:
             status[g] = arrived

@@ -199,14 +199,16 @@ class Kernel:
     order), ``near(index, q, r_m)`` every ``(i, j)`` with ``|q_i - pts_j| <= r_m``,
     ``closest(pts, cell_m)`` the least distance between two points. The
     numpy versions use k-d trees, the compiled ones a cell grid (`skydesign.simulate._grid`): the
-    same pairs.
+    same pairs. The compiled containment and lane checks skip the UAVs that a margin measured at an
+    earlier check proves still inside (``until``, per slot, `metrics.MARGIN_M`; reset when the leg
+    changes); the numpy ones check every UAV: the same flags.
     """
 
     name: str
     step: object  # (sub, switch, now_s) -> (step_min, step_cross): `step_numpy`
     stale: object
-    outside: object  # (volumes, p, live, airway, node2, node, airway2) -> bool array
-    out_of_lane: object  # (volumes, p, live, F, legs, hand) -> (bool array, depth)
+    outside: object  # (volumes, p, live, airway, node2, node, airway2, vm, until, now_s) -> bool array
+    out_of_lane: object  # (volumes, p, live, F, legs, hand, vm, until, now_s) -> (bool array, depth)
     opposite: object  # (p, live, F, I, J, r_a) -> least distance
     yielding: object  # (p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary) -> (local, vl)
     weights: object  # (IX, JX, IP, JP, pr, local, ak) -> (wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)
@@ -216,13 +218,16 @@ class Kernel:
     closest: object = _closest_numpy
 
 
-def switch_numpy(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, vec, sca, ints, L_vec, L_sca,
-                 L_ints, arrived):
+def switch_numpy(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, until_vol, until_lane, vec, sca,
+                 ints, L_vec, L_sca, L_ints, arrived):
     """Slots ``rows`` (of UAVs ``idx``) finished their leg at ``now_s``: each UAV's leg pointer ``ptr``
     into ``seq`` moves on; past its last leg (``seq_start``) the UAV has arrived (``status`` set to
     ``arrived``, ``t_arrive``, its fleet position ``p`` NaN, its slot not ``live``), else its slot's leg
     (``vec, sca, ints``, stacked as `legs.LegRows`) becomes the next leg's row of the leg table
-    (``L_vec, L_sca, L_ints``) and ``prev`` the leg it finished."""
+    (``L_vec, L_sca, L_ints``) and ``prev`` the leg it finished. The slots' ``until_vol, until_lane``
+    (the checks' margins, `Kernel`) are reset."""
+    until_vol[rows] = -np.inf
+    until_lane[rows] = -np.inf
     g = idx[rows]
     ptr[g] += 1
     done = ptr[g] >= seq_start[g + 1]
@@ -249,11 +254,13 @@ def step_numpy(sub, switch, now_s):
     return step_min, step_cross
 
 
-def _outside_numpy(volumes, p, live, airway, node2, node, airway2):
+def _outside_numpy(volumes, p, live, airway, node2, node, airway2, vm=None, until=None, now_s=None):
+    """Every live UAV checked (no margins: ``vm, until, now_s`` are the compiled pass's)."""
     return volumes.outside(p, live, airway, node2, node, airway2)
 
 
-def _out_of_lane_numpy(volumes, p, live, F, legs, hand):
+def _out_of_lane_numpy(volumes, p, live, F, legs, hand, vm=None, until=None, now_s=None):
+    """Every live UAV checked (no margins: ``vm, until, now_s`` are the compiled pass's)."""
     return volumes.out_of_lane(p, live, F, legs, hand)
 
 
@@ -298,17 +305,17 @@ def choose(n_uavs: int) -> Kernel:
     from skydesign.simulate import _compiled as compiled
     from skydesign.simulate.metrics import CONTAIN_TOL_M
 
-    def outside(vol, p, live, airway, node2, node, airway2):
+    def outside(vol, p, live, airway, node2, node, airway2, vm, until, now_s):
         return compiled.outside_numba(p, live, airway, node2, node, airway2, vol.O, vol.t, vol.n, vol.b, vol.length_m,
                                vol.half_width_m, float(vol.half_height_m), vol.centre, vol.r_IT, vol.half_h_IT,
-                               CONTAIN_TOL_M)
+                               CONTAIN_TOL_M, vm, until, float(now_s))
 
-    def out_of_lane(vol, p, live, F, legs, hand):
+    def out_of_lane(vol, p, live, F, legs, hand, vm, until, now_s):
         own = [F[k] for k in _LANE_FIELDS]
         table = [getattr(legs, k) for k in _LANE_FIELDS]
         return compiled.out_of_lane_numba(p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b,
                                    vol.length_m, vol.lane_lo_m, vol.lane_hi_m, float(vol.half_height_m), vol.centre,
-                                   vol.r_IT, vol.half_h_IT, float(hand), CONTAIN_TOL_M)
+                                   vol.r_IT, vol.half_h_IT, float(hand), CONTAIN_TOL_M, vm, until, float(now_s))
 
     def opposite(p, live, F, I, J, r_a):
         return float(compiled.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],

@@ -32,6 +32,13 @@ from skydesign.simulate.legs import EX, EZ, RING
 #: Positions this close outside a volume still count as inside (floating-point slack), metres.
 CONTAIN_TOL_M = 1e-9
 
+#: A UAV found ``m`` metres inside its volume (or lane) at a check stays inside while it has flown less
+#: than ``m``, and it flies at most ``v_max`` per second (``|p'| = |v| <= v_max``): the compiled
+#: checks skip it until ``m (1 - MARGIN_REL) - MARGIN_M`` metres at ``v_max`` have passed (the
+#: slack covers the rounding of the margin), or its leg changes. Same flags as checking every UAV.
+MARGIN_M = 1e-6
+MARGIN_REL = 1e-9
+
 #: The docs/interface.md keys of the "simulation" block, in order.
 METRIC_KEYS = ("status", "uavs", "completed", "duration_s", "min_separation_m", "min_separation_cross_m",
                "collisions", "containment_violations", "throughput_per_min", "mean_travel_time_s", "steps", "wall_s")

@@ -41,6 +41,8 @@ class Slots:
     legs : each slot's copy of its current leg's row (`legs.LegRows`; a ring leg's ``t`` and ``n``
         are rewritten in flight); ``prev`` the leg flown before (-1 for none); ``F`` the fields
         of ``legs`` by name (contiguous views) and ``prev``.
+    until_vol, until_lane : per slot, the time until which its UAV is certainly still inside its
+        volumes and its lane (the compiled checks' margins, `kernel.Kernel`); -inf: check it.
     refx, refp : reference filtered and true positions of the lists.
     mem : the slots live at the last build; ``index_x, index_p`` the kernel's index of their
         references (None when there were none); ``n_index`` the slots present at that build (those
@@ -59,6 +61,8 @@ class Slots:
     pr: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     legs: LegRows = field(default_factory=LegRows.zeros)
     prev: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    until_vol: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    until_lane: np.ndarray = field(default_factory=lambda: np.zeros(0))
     F: dict = field(default_factory=dict)
     refx: np.ndarray = field(default_factory=_rows3)
     refp: np.ndarray = field(default_factory=_rows3)
@@ -70,7 +74,7 @@ class Slots:
     PP: np.ndarray = field(default_factory=lambda: _NO_PAIRS)
     builds: int = 0
 
-    _ROWS = ("idx", "p", "v", "live", "vm", "ak", "ck", "pr", "prev")
+    _ROWS = ("idx", "p", "v", "live", "vm", "ak", "ck", "pr", "prev", "until_vol", "until_lane")
 
     def set(self, d: dict) -> None:
         for k in self._ROWS:
@@ -86,10 +90,11 @@ class Slots:
 
     def write_back(self, fleet: Fleet) -> None:
         """Copy the live slots' positions and velocities to the fleet's per-UAV arrays."""
-        lv = self.live
-        if np.any(lv):
-            fleet.p[self.idx[lv]] = self.p[lv]
-            fleet.v[self.idx[lv]] = self.v[lv]
+        rows = np.flatnonzero(self.live)
+        if len(rows):  # np.take and flat rows: a third of the time of boolean-mask indexing
+            g = self.idx[rows]
+            fleet.p[g] = np.take(self.p, rows, axis=0)
+            fleet.v[g] = np.take(self.v, rows, axis=0)
 
     def dead_share(self) -> float:
         return 1.0 - float(self.live.mean()) if len(self.live) else 0.0
@@ -133,6 +138,7 @@ def gather(plan: Plan, fleet: Fleet, g: np.ndarray) -> dict:
     prev = np.where(ptr[g] > plan.seq_start[g], plan.seq[np.maximum(ptr[g] - 1, 0)], -1)
     return dict(idx=g, p=fleet.p[g].copy(), v=fleet.v[g].copy(), live=np.ones(len(g), dtype=bool),
                 vm=plan.vmax[g], ak=plan.avoid_k[g], ck=plan.curb_k[g], pr=plan.prio[g], prev=prev,
+                until_vol=np.full(len(g), -np.inf), until_lane=np.full(len(g), -np.inf),
                 legs=plan.legs.rows.take(plan.seq[ptr[g]]))
 
 

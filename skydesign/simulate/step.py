@@ -39,7 +39,7 @@ def _switch_args(plan: Plan, fleet: Fleet, slots: Slots) -> tuple:
     """The arguments of `skydesign.simulate.kernel.switch_numpy` after ``rows, now_s``."""
     legs, table = slots.legs, plan.legs.rows
     return (slots.idx, fleet.ptr, plan.seq, plan.seq_start, fleet.status, fleet.t_arrive, fleet.p, slots.live, slots.prev,
-            legs.vec, legs.sca, legs.ints, table.vec, table.sca, table.ints, ARRIVED_UAV)
+            slots.until_vol, slots.until_lane, legs.vec, legs.sca, legs.ints, table.vec, table.sca, table.ints, ARRIVED_UAV)
 
 
 def fly_period(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally, t: float, local: np.ndarray,
@@ -75,13 +75,15 @@ def fly_period(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally, t: float, l
     return step_min, step_cross
 
 
-def check_volumes(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally) -> None:
-    """End of a period, on the true positions: containment, the lane check and the opposite clearance."""
+def check_volumes(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally, now_s: float) -> None:
+    """End of a period (at ``now_s``), on the true positions: containment, the lane check and the
+    opposite clearance."""
     F, p, live = slots.F, slots.p, slots.live
-    out = plan.kernel.outside(plan.volumes, p, live, F["airway"], F["node2"], F["node"], F["airway2"])
+    out = plan.kernel.outside(plan.volumes, p, live, F["airway"], F["node2"], F["node"], F["airway2"], slots.vm,
+                              slots.until_vol, now_s)
     if np.any(out):
         fleet.ever_out[slots.idx[out]] = True
-    off, depth = plan.kernel.out_of_lane(plan.volumes, p, live, F, plan.legs, plan.hand)
+    off, depth = plan.kernel.out_of_lane(plan.volumes, p, live, F, plan.legs, plan.hand, slots.vm, slots.until_lane, now_s)
     if np.any(off):
         fleet.ever_off_lane[slots.idx[off]] = True
         tally.lane_depth = max(tally.lane_depth, depth)

@@ -159,7 +159,7 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
         if n_live:
             local, vl = _yielding(plan, slots)
             step_min, step_cross = fly_period(plan, fleet, slots, tally, t, local, vl)
-            check_volumes(plan, fleet, slots, tally)
+            check_volumes(plan, fleet, slots, tally, (step + 1) * plan.dt_s)
             tally.min_sep = min(tally.min_sep, step_min)
             tally.min_cross = min(tally.min_cross, step_cross)
         t = (step + 1) * plan.dt_s
