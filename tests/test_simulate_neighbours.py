@@ -14,7 +14,7 @@ import pytest
 from skydesign.network import from_arrays
 from skydesign.params import Params
 from skydesign.simulate import SwarmSettings, simulate
-from skydesign.simulate.kernel import canonical_pairs, choose
+from skydesign.simulate.kernel import choose
 from skydesign.sizing import size
 
 
@@ -34,20 +34,20 @@ def _clouds(rng):
 
 @pytest.mark.parametrize("r_m, cell_m", [(0.5, 0.5), (3.0, 3.0), (3.0, 8.0), (8.0, 3.0), (20.0, 8.0)])
 def test_grid_finds_the_pairs_the_kd_tree_finds(r_m, cell_m):
-    """Every pair within r (each once), every query hit within r, and the closest pair's exact
-    distance, whatever the cell size against r."""
+    """Every pair within r (each once, in the canonical order by the compiled sort and by numpy's),
+    every query hit within r, and the closest pair's exact distance, whatever the cell size against r."""
     pytest.importorskip("numba")
     grid, tree = choose(10_000), choose(1)
     assert grid.name == "numba" and tree.name == "numpy"
     rng = np.random.default_rng(7)
     for pts in _clouds(rng):
-        key = rng.permutation(len(pts))
-        a = canonical_pairs(grid.pairs(grid.index(pts, cell_m), r_m), key)
-        b = canonical_pairs(tree.pairs(tree.index(pts, cell_m), r_m), key)
+        key = rng.choice(50 * len(pts), len(pts), replace=False)  # UAV ids: unique, with gaps
+        a = grid.canonical(grid.pairs(grid.index(pts, cell_m), r_m), key)
+        b = tree.canonical(tree.pairs(tree.index(pts, cell_m), r_m), key)
         assert np.array_equal(a, b)
         if len(a):
             assert np.all(key[a[:, 0]] < key[a[:, 1]])  # canonical: oriented and sorted by key
-            k = key[a[:, 0]] * len(pts) + key[a[:, 1]]
+            k = key[a[:, 0]] * (int(key.max()) + 1) + key[a[:, 1]]
             assert np.all(np.diff(k) > 0)
         q = rng.uniform(pts.min(axis=0) - 10, pts.max(axis=0) + 10, (60, 3))
         hits_grid = sorted(zip(*grid.near(grid.index(pts, cell_m), q, r_m)))

@@ -47,15 +47,73 @@ def _cell_keys(pts, cell):
     return keys, x0, y0, nx, ny
 
 
+@jit()
 def grid_build(pts, cell):
-    """Sort the points by cell: returns ``(order, keys, x0, y0, nx, ny)`` (``keys`` sorted).
-
-    The keys are computed compiled and sorted by numpy, whose integer argsort (vectorised) is about
-    6x faster than the compiled one; the order of points within a cell does not matter.
-    """
-    keys, x0, y0, nx, ny = _cell_keys(pts, float(cell))
-    order = np.argsort(keys)
+    """Sort the points by cell: returns ``(order, keys, x0, y0, nx, ny)`` (``keys`` sorted; the order
+    of points within a cell does not matter)."""
+    keys, x0, y0, nx, ny = _cell_keys(pts, cell)
+    order = radix_order(keys)
     return order, keys[order], x0, y0, nx, ny
+
+
+#: Bits of the key sorted per pass of `radix_order`.
+RADIX_BITS = 11
+
+
+@jit()
+def radix_order(keys):
+    """The stable order of the non-negative integer ``keys``: a least-significant-digit radix sort,
+    ``RADIX_BITS`` per pass, O(n) per pass, as many passes as the largest key needs (faster than
+    numpy's argsort on the cell keys and pair keys here, and compiled with its callers)."""
+    n = keys.shape[0]
+    order = np.arange(n)
+    top = 0
+    for i in range(n):
+        top = max(top, keys[i])
+    size = 1 << RADIX_BITS
+    count = np.empty(size + 1, dtype=np.int64)
+    spare = np.empty(n, dtype=np.int64)
+    shift = 0
+    while (top >> shift) > 0:
+        count[:] = 0
+        for i in range(n):
+            count[((keys[i] >> shift) & (size - 1)) + 1] += 1
+        for d in range(size):
+            count[d + 1] += count[d]
+        for s in range(n):
+            i = order[s]
+            d = (keys[i] >> shift) & (size - 1)
+            spare[count[d]] = i
+            count[d] += 1
+        order, spare = spare, order
+        shift += RADIX_BITS
+    return order
+
+
+@jit()
+def canonical_pairs_numba(pairs, key):
+    """`kernel.canonical_pairs`, compiled: the same pairs in the same order (their keys are unique)."""
+    m = pairs.shape[0]
+    lo = np.empty(m, dtype=np.int64)
+    hi = np.empty(m, dtype=np.int64)
+    stride = 1
+    for i in range(key.shape[0]):
+        stride = max(stride, key[i] + 1)
+    both = np.empty(m, dtype=np.int64)
+    for q in range(m):
+        a = pairs[q, 0]
+        b = pairs[q, 1]
+        if key[a] > key[b]:
+            a, b = b, a
+        lo[q] = a
+        hi[q] = b
+        both[q] = key[a] * stride + key[b]
+    order = radix_order(both)
+    out = np.empty((2, m), dtype=np.int64)  # returned transposed: contiguous columns, as canonical_pairs gives
+    for q in range(m):
+        out[0, q] = lo[order[q]]
+        out[1, q] = hi[order[q]]
+    return out.T
 
 
 @jit(inline="always")

@@ -197,7 +197,8 @@ class Kernel:
     `skydesign.simulate.yielding`), and the neighbour search: ``index(pts, cell_m)`` indexes
     points, ``pairs(index, r_m)`` gives every pair of them within ``r_m`` (rows into ``pts``, any
     order), ``near(index, q, r_m)`` every ``(i, j)`` with ``|q_i - pts_j| <= r_m``,
-    ``closest(pts, cell_m)`` the least distance between two points. The
+    ``closest(pts, cell_m)`` the least distance between two points, ``canonical`` is
+    `canonical_pairs`. The
     numpy versions use k-d trees, the compiled ones a cell grid (`skydesign.simulate._grid`): the
     same pairs. The compiled containment and lane checks skip the UAVs that a margin measured at an
     earlier check proves still inside (``until``, per slot, `metrics.MARGIN_M`; reset when the leg
@@ -216,6 +217,7 @@ class Kernel:
     pairs: object = _pairs_numpy
     near: object = _near_numpy
     closest: object = _closest_numpy
+    canonical: object = canonical_pairs
 
 
 def switch_numpy(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, until_vol, until_lane, vec, sca,
@@ -273,7 +275,7 @@ def _grid_passes():
     from skydesign.simulate import _grid as grid
 
     def index(pts, cell_m):
-        return (pts,) + tuple(grid.grid_build(pts, cell_m)) + (float(cell_m),)
+        return (pts,) + tuple(grid.grid_build(pts, float(cell_m))) + (float(cell_m),)
 
     def pairs(ix, r_m):
         pts, order, keys, _, _, nx, ny, cell = ix
@@ -284,11 +286,11 @@ def _grid_passes():
         return grid.grid_cross(np.ascontiguousarray(q, dtype=float), pts, order, keys, x0, y0, nx, ny, cell, float(r_m))
 
     def closest(pts, cell_m):
-        order, keys, _, _, nx, ny = grid.grid_build(pts, cell_m)
+        order, keys, _, _, nx, ny = grid.grid_build(pts, float(cell_m))
         d = float(grid.grid_closest(pts, order, keys, nx, ny, float(cell_m)))
         return d if np.isfinite(d) else _closest_numpy(pts, cell_m)  # no pair within a cell: the tree
 
-    return index, pairs, near, closest
+    return index, pairs, near, closest, grid.canonical_pairs_numba
 
 
 def choose(n_uavs: int) -> Kernel:

@@ -3,7 +3,7 @@
 The lists hold every pair within ``list_r = r_a + skin`` of the reference positions (filtered
 positions ``xi`` in ``PX``, true positions ``p`` in ``PP``), found by the kernel's neighbour search
 (`kernel.Kernel`: a cell grid when compiled, k-d trees otherwise) and put in the canonical order of
-`kernel.canonical_pairs`. They are kept until some UAV could have moved ``skin / 2`` from its
+`kernel.canonical_pairs` (the kernel's ``canonical``). They are kept until some UAV could have moved ``skin / 2`` from its
 reference (`Slots.stale`, checked with the distance it can still fly before the next check: ``|p'| =
 |v| <= v_max`` and ``|xi'| = |v_c| <= v_max``). Until then a pair not listed is farther apart than
 ``list_r - skin = r_a`` in both ``xi`` and ``p``, so no avoidance term and no separation below
@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from skydesign.simulate.kernel import canonical_pairs
 from skydesign.simulate.legs import LegRows
 from skydesign.simulate.state import Fleet, Plan
 
@@ -156,8 +155,8 @@ def build_lists(slots: Slots, plan: Plan) -> None:
     K, r = plan.kernel, plan.list_r
     slots.index_x, slots.index_p = K.index(slots.refx[mem], r), K.index(slots.refp[mem], r)
     if len(mem) >= 2:
-        slots.PX = canonical_pairs(mem[K.pairs(slots.index_x, r)], slots.idx)
-        slots.PP = canonical_pairs(mem[K.pairs(slots.index_p, r)], slots.idx)
+        slots.PX = K.canonical(mem[K.pairs(slots.index_x, r)], slots.idx)
+        slots.PP = K.canonical(mem[K.pairs(slots.index_p, r)], slots.idx)
 
 
 def rebuild(slots: Slots, plan: Plan, fleet: Fleet, new: np.ndarray) -> None:
@@ -194,8 +193,8 @@ def append(slots: Slots, plan: Plan, fleet: Fleet, new: np.ndarray) -> None:
     a, b = newslot[i], late[j]
     keep = b < a  # each pair once (new vs earlier slot)
     pairs = np.column_stack([b[keep], a[keep]])
-    slots.PX = canonical_pairs(np.concatenate(add_x + [pairs]), slots.idx)
-    slots.PP = canonical_pairs(np.concatenate(add_p + [pairs]), slots.idx)
+    slots.PX = K.canonical(np.concatenate(add_x + [pairs]), slots.idx)
+    slots.PP = K.canonical(np.concatenate(add_p + [pairs]), slots.idx)
 
 
 def refresh(slots: Slots, plan: Plan, fleet: Fleet, pending: np.ndarray) -> None:
