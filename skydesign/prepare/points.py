@@ -57,7 +57,7 @@ SNAP_MAX_PIECES = 8
 
 #: The radii (fractions of the tolerance) at which `snap_points_to_airways` looks for airways, in
 #: turn: a node with an airway within one is settled there, the others look farther.
-SNAP_RUNGS = (1 / 64, 1 / 8, 1.0)
+SNAP_RUNGS = (1 / 2048, 1 / 64, 1 / 8, 1.0)
 
 #: A star's range of more members than this is searched in order of airway index (`_StarOrder`)
 #: for the first airway the node lies exactly on, not measured whole.
@@ -79,7 +79,7 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     index among equal distances.
 
     Candidates: the airways of a star (a node of more than `skydesign.geometry.STAR_DEGREE`
-    airways, `skydesign.geometry.stars_of`) by azimuth from its hub (`skydesign.geometry.star_hits`),
+    airways, `skydesign.geometry.stars_of`) by azimuth from its hub (`skydesign.geometry.star_ranges`),
     the others from an STRtree of their middles cut into `_middle_pieces` (a whole airway's box,
     or a hub's, would hold every node round it). Each node looks within the radii of `SNAP_RUNGS`
     in turn and stops at the first that holds a qualifying airway: every airway nearer than that
@@ -87,10 +87,10 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     collinear ones, which all lie at distance 0 from it) measures them in order of index and stops
     at the first that qualifies at distance 0 (`_Search.candidates`). The cost is
     O((n + p + c) log p) for n nodes, p ≤ 8 m pieces and c candidates measured, of the order of n
-    for nodes in general position (at a hub of 10,000 airways, 30,000 at the first radius, 10,000
-    of them the hub's own) and on coincident airways of a star (60,000 for 10,000 of them along one
+    for nodes in general position (53,000 at a hub of 10,000 airways, whose hub is never measured
+    against its own star) and on coincident airways of a star (21,000 for 10,000 of them along one
     ray); many free airways or a star's airways near a node at distances above 0 (a fan of them at
-    a fraction of a degree) are all measured.
+    a fraction of a degree) are all measured at the least radius that holds one.
 
     Returns
     -------
@@ -253,6 +253,8 @@ class _Search:
         boxes = shapely.box(x - reach, y - reach, x + reach, y + reach)
         node, piece = self.pieces.query(boxes)
         q, star = self.star_boxes.query(boxes)
+        foreign = ids[q] != self.stars.centre[star]  # a hub ends every airway of its star
+        q, star = q[foreign], star[foreign]
         xy = self.seg.xy_m[ids[q]]
         k, first, last, least_m = star_ranges(self.stars, star, xy, xy, np.full(len(q), reach), self.seg.xy_m)
         # a middle within reach of a node ρ from the hub reaches farther than ρ - reach + the tolerance
