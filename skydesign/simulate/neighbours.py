@@ -82,10 +82,7 @@ class Slots:
         self.F = {**self.legs.fields(), "prev": self.prev}
 
     def extend(self, d: dict) -> None:
-        for k in self._ROWS:
-            setattr(self, k, np.concatenate([getattr(self, k), d[k]]))
-        self.legs = self.legs.concat(d["legs"])
-        self.F = {**self.legs.fields(), "prev": self.prev}
+        self.set({**{k: np.concatenate([getattr(self, k), d[k]]) for k in self._ROWS}, "legs": self.legs.concat(d["legs"])})
 
     def write_back(self, fleet: Fleet) -> None:
         """Copy the live slots' positions and velocities to the fleet's per-UAV arrays."""
