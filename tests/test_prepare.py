@@ -24,6 +24,7 @@ from skydesign.errors import InputError
 from skydesign.io import read_graph
 from skydesign.network import build_network
 from skydesign.params import Params
+from skydesign.prepare.consolidate import proximity_pairs
 from skydesign.prepare import (
     clip_stubs,
     consolidate_labels,
@@ -202,6 +203,90 @@ def test_merge_parallel_compares_only_edges_of_one_pair():
     other = shapely.linestrings([[0, 0], [100, 0]])  # same shape, different pair
     rep = merge_parallel(np.array([line, far, near, other]), np.array([0, 0, 0, 5]), np.array([1, 1, 1, 6]), 2.0)
     assert rep.tolist() == [0, 1, 0, 3]
+
+
+def _merge_parallel_all_pairs(lines, a, b, tol):
+    """Every pair of edges of one pair of intersections compared by Hausdorff distance."""
+    m = len(lines)
+    i, j = np.triu_indices(m, k=1)
+    same = (a[i] == a[j]) & (b[i] == b[j])
+    i, j = i[same], j[same]
+    close = shapely.hausdorff_distance(lines[i], lines[j]) <= tol
+    g = nx.Graph()
+    g.add_nodes_from(range(m))
+    g.add_edges_from(zip(i[close].tolist(), j[close].tolist()))
+    rep = np.zeros(m, dtype=np.int64)
+    for comp in nx.connected_components(g):
+        rep[list(comp)] = min(comp)
+    return rep.tolist()
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), m=hst.integers(1, 40), copies=hst.integers(0, 30), tol=hst.sampled_from([0.0, 1.0, 5.0]))
+def test_merge_parallel_with_copies_equals_comparing_every_pair(seed, m, copies, tol):
+    # streets between a few pairs of intersections, bent by 0-8 m, some of them repeated exactly
+    # (the same coordinates: compared once, `_same_lines`)
+    rng = np.random.default_rng(seed)
+    a = rng.integers(0, 3, m)
+    b = a + 1 + rng.integers(0, 2, m)
+    bend = np.round(rng.uniform(0, 8, m))
+    lines = np.array([shapely.linestrings([[0, 0], [50, bend[e]], [100, 0]]) for e in range(m)])
+    pick = rng.integers(0, m, copies)
+    lines, a, b = np.r_[lines, lines[pick]], np.r_[a, a[pick]], np.r_[b, b[pick]]
+    order = rng.permutation(len(a))
+    lines, a, b = lines[order], a[order], b[order]
+    assert merge_parallel(lines, a, b, tol).tolist() == _merge_parallel_all_pairs(lines, a, b, tol)
+
+
+def _components(n, i, j):
+    """Each point's component (its smallest member) over the pairs (i, j)."""
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from(zip(np.asarray(i).tolist(), np.asarray(j).tolist()))
+    out = np.zeros(n, dtype=np.int64)
+    for comp in nx.connected_components(g):
+        out[list(comp)] = min(comp)
+    return out.tolist()
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(1, 120), layout=hst.sampled_from(["uniform", "grid", "line", "clumps"]),
+       distance=hst.sampled_from([0.0, 1e-6, 2.0, 5.0, 16.65]), origin=hst.sampled_from([0.0, 385000.0]))
+def test_proximity_pairs_join_what_every_pair_within_the_distance_joins(seed, n, layout, distance, origin):
+    # random points, on a grid (cocircular quadruples, exact distances), on one line (no
+    # triangulation) or in clumps with repeated points and points 1e-9 m apart (left out of it)
+    rng = np.random.default_rng(seed)
+    if layout == "uniform":
+        xy = rng.uniform(0, 60, (n, 2))
+    elif layout == "grid":
+        xy = rng.integers(0, 8, (n, 2)) * 2.0
+    elif layout == "line":
+        xy = rng.uniform(0, 60, n)[:, None] * np.array([[0.6, 0.8]])
+    else:
+        centres = rng.uniform(0, 60, (4, 2))
+        xy = centres[rng.integers(0, 4, n)] + rng.choice([0.0, 1e-9, 1.5], (n, 2))
+    xy = xy + origin
+    i, j = proximity_pairs(xy, distance)
+    points = shapely.points(xy)
+    assert shapely.dwithin(points[i], points[j], distance).all()
+    all_i, all_j = shapely.STRtree(points).query(points, predicate="dwithin", distance=distance)
+    assert _components(n, i, j) == _components(n, all_i, all_j)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(1, 80), tol=hst.sampled_from([0.0, 3.0, 16.65]))
+def test_merge_close_points_equals_measuring_every_pair(seed, n, tol):
+    rng = np.random.default_rng(seed)
+    xy = np.round(rng.uniform(0, 80, (n, 2)) / 2.0) * 2.0
+    is_bend = rng.random(n) < 0.5
+    points = shapely.points(xy)
+    i, j = shapely.STRtree(points).query(points, predicate="dwithin", distance=max(tol, 1e-6))
+    sel = (i != j) & (is_bend[i] | is_bend[j])
+    want = np.unique(_components(n, i[sel], j[sel]), return_inverse=True)[1]
+    _, first = np.unique(want, return_index=True)
+    relabel = np.empty(len(first), dtype=np.int64)
+    relabel[np.argsort(first)] = np.arange(len(first))
+    assert merge_close_points(xy, is_bend, tol).tolist() == relabel[want].tolist()
 
 
 # --------------------------------------------------------------------------- consolidation, stubs, loops

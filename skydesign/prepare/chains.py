@@ -58,30 +58,45 @@ def merge_parallel(lines: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance_m:
     Returns
     -------
     (m,) index of the representative (the first in input order) of each edge's chain. Only edges
-    of one pair of intersections are compared (groups from a sort, never all pairs).
+    of one pair of intersections are compared (groups from a sort, never all pairs), and of edges
+    with one centre line (the same coordinates) only the first (`_same_lines`).
     """
     m = len(lines)
     if m == 0:
         return np.zeros(0, dtype=np.int64)
-    order = np.lexsort((np.arange(m), b, a))
+    first = _same_lines(lines, a, b)
+    copy = np.arange(m)
+    distinct = np.flatnonzero(copy == first)
+    order = distinct[np.lexsort((distinct, b[distinct], a[distinct]))]
     key = a[order] * (int(b.max()) + 1) + b[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    sizes = np.diff(np.r_[starts, m])
-    ii, jj = [], []
+    sizes = np.diff(np.r_[starts, len(order)])
+    ii, jj = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
     for g in np.unique(sizes[sizes > 1]):  # all groups of one size at once
         p, q = np.triu_indices(g, k=1)
         base = starts[sizes == g][:, None]
         ii.append(order[(base + p).ravel()])
         jj.append(order[(base + q).ravel()])
-    if not ii:
-        return np.arange(m)
     ii = np.concatenate(ii)
     jj = np.concatenate(jj)
     close = shapely.hausdorff_distance(lines[ii], lines[jj]) <= tolerance_m
-    _, comp = connected_components(coo_matrix((np.ones(int(close.sum())), (ii[close], jj[close])), shape=(m, m)), directed=False)
+    ii = np.concatenate([ii[close], copy[copy != first]])
+    jj = np.concatenate([jj[close], first[copy != first]])
+    if not len(ii):
+        return np.arange(m)
+    _, comp = connected_components(coo_matrix((np.ones(len(ii)), (ii, jj)), shape=(m, m)), directed=False)
     rep = np.full(comp.max() + 1, m)
     np.minimum.at(rep, comp, np.arange(m))
     return rep[comp]
+
+
+def _same_lines(lines: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m,) the first edge of each edge's pair of intersections whose centre line has the same
+    coordinates (the edge itself for most): such copies are one chain whatever the tolerance, and
+    are compared with the other lines once."""
+    seen: dict = {}
+    return np.array([seen.setdefault(k, e) for e, k in enumerate(zip(a.tolist(), b.tolist(), shapely.to_wkb(lines)))],
+                    dtype=np.int64)
 
 
 def clip_stubs(a: np.ndarray, b: np.ndarray, length_m: np.ndarray, min_stub_m: float) -> np.ndarray:

@@ -10,6 +10,7 @@ import numpy as np
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import Delaunay, QhullError
 
 from skydesign.prepare.tolerances import SAME_POINT_M
 
@@ -18,9 +19,9 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
                        links: np.ndarray | None = None) -> np.ndarray:
     """Cluster label of each node: junctions closer than ``tolerance_m`` form one intersection.
 
-    Nodes within ``tolerance_m`` of each other are joined (single linkage, pairs from an STRtree
-    ``dwithin`` query; the same as buffering each node by ``tolerance_m / 2`` and taking the union,
-    so osmnx's ``tolerance`` is half of this). As in osmnx, a cluster whose nodes are not joined to
+    Nodes within ``tolerance_m`` of each other are joined (single linkage over `proximity_pairs`;
+    the same as buffering each node by ``tolerance_m / 2`` and taking the union, so osmnx's
+    ``tolerance`` is half of this). As in osmnx, a cluster whose nodes are not joined to
     each other by streets is split into its street-connected parts.
 
     Parameters
@@ -37,8 +38,7 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
     n = len(xy_m)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    points = shapely.points(xy_m)
-    i, j = shapely.STRtree(points).query(points, predicate="dwithin", distance=max(tolerance_m, 0.0))
+    i, j = proximity_pairs(xy_m, max(tolerance_m, 0.0))
     _, proximity = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
     inside = proximity[u] == proximity[v]
     streets = coo_matrix((np.ones(int(inside.sum())), (u[inside], v[inside])), shape=(n, n))
@@ -53,6 +53,44 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
     relabel = np.empty(len(first), dtype=np.int64)
     relabel[np.argsort(first)] = np.arange(len(first))
     return relabel[labels]
+
+
+def proximity_pairs(xy_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs ``(i, j)`` of points within ``distance_m`` whose connected components are those of all
+    such pairs (single linkage), in O(n log n) however dense the points.
+
+    The pairs of the Delaunay triangulation of the distinct points that lie within the distance
+    (the Euclidean minimum spanning tree is a subgraph of the triangulation, so its edges within
+    the distance join what all pairs within it join), each repeated point paired with the first of
+    its place, and, for points the triangulation leaves out (within rounding of another, or all on
+    one line), every pair within the distance from an STRtree. Within: GEOS ``dwithin``, as
+    ``STRtree.query(predicate="dwithin")``.
+    """
+    n = len(xy_m)
+    points = shapely.points(xy_m)
+    place, first, of = np.unique(xy_m, axis=0, return_index=True, return_inverse=True)
+    of = of.ravel()
+    repeat = np.flatnonzero(first[of] != np.arange(n))
+    pairs = [(repeat, first[of[repeat]])]
+    try:
+        tri = Delaunay(place) if len(place) > 2 else None
+    except QhullError:  # every place on one line
+        tri = None
+    if tri is None:
+        left_out = np.arange(len(place))
+    else:
+        corners = tri.simplices
+        a = np.concatenate([corners[:, 0], corners[:, 1], corners[:, 2]])
+        b = np.concatenate([corners[:, 1], corners[:, 2], corners[:, 0]])
+        edges = np.unique(np.column_stack([np.minimum(a, b), np.maximum(a, b)]), axis=0)
+        a, b = first[edges[:, 0]], first[edges[:, 1]]
+        near = shapely.dwithin(points[a], points[b], distance_m)
+        pairs.append((a[near], b[near]))
+        left_out = np.unique(tri.coplanar[:, 0]) if len(tri.coplanar) else np.zeros(0, dtype=np.int64)
+    if len(left_out):
+        k, j = shapely.STRtree(points).query(points[first[left_out]], predicate="dwithin", distance=distance_m)
+        pairs.append((first[left_out][k], j))
+    return np.concatenate([p[0] for p in pairs]).astype(np.int64), np.concatenate([p[1] for p in pairs]).astype(np.int64)
 
 
 def cluster_geometry(xy_m: np.ndarray, labels: np.ndarray, tolerance_m: float):

@@ -28,7 +28,7 @@ def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float
     Two bends at one place (two streets that share their first metres) would be two airways at
     0°; a bend within an intersection's reach of a junction or of another street's bend is part of
     that intersection. Junction pairs are left to `consolidate_labels` (which keeps junctions apart
-    unless a street joins them). Single linkage over STRtree ``dwithin`` pairs.
+    unless a street joins them). Single linkage over the STRtree ``dwithin`` pairs of the bends.
 
     Returns
     -------
@@ -38,9 +38,10 @@ def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     points = shapely.points(xy_m)
-    i, j = shapely.STRtree(points).query(points, predicate="dwithin", distance=max(tolerance_m, SAME_POINT_M))
-    sel = (i != j) & (is_bend[i] | is_bend[j])
-    _, labels = connected_components(coo_matrix((np.ones(int(sel.sum())), (i[sel], j[sel])), shape=(n, n)), directed=False)
+    bends = np.flatnonzero(is_bend)
+    k, j = shapely.STRtree(points).query(points[bends], predicate="dwithin", distance=max(tolerance_m, SAME_POINT_M))
+    i = bends[k]
+    _, labels = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
     _, first = np.unique(labels, return_index=True)
     relabel = np.empty(len(first), dtype=np.int64)
     relabel[np.argsort(first)] = np.arange(len(first))
