@@ -2,8 +2,8 @@
 
     python benchmarks/bench_core.py [--sizes 1000 10000 100000] [--convex-max 10000]
     python benchmarks/bench_core.py --pathological [--sizes 1000 10000 100000] [--hubs 1000 10000]
-                                    [--coincident 3000] [--fans 3000] [--memory-cap-mb 8000] [--timeout 600]
-                                    [--only design ...]
+                                    [--coincident 3000] [--fans 3000] [--copies 3000] [--spokes 1000]
+                                    [--memory-cap-mb 8000] [--timeout 600] [--only design ...]
 
 For each city (a jittered square grid of blocks, deterministic) it writes a GraphML file and prints
 the time of each stage, the ratio of each to networkx's own parse of the same file, and the wall
@@ -15,8 +15,9 @@ certify --method paper / exact / both on the sized file, size --maximize-width, 
 size and certify with --json and --geojson, and with the HTML report; design, reading the case as a
 street graph) as a separate process, with its address space capped
 (``ulimit -v``), on generated worst cases: infeasible street-like cities (`street_city`: short blocks,
-acute forks down to 0.1°), hubs of high degree (`hub_star`), coincident airways (`coincident_star`) and
-distinct airways in one sub-degree fan (`fan_star`),
+acute forks down to 0.1°), hubs of high degree (`hub_star`), coincident airways (`coincident_star`),
+distinct airways in one sub-degree fan (`fan_star`), and (none by default) copies of one street between
+distinct junctions (`street_copies`) and hubs of streets shorter than the least airway (`short_spokes`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
 of each, and the fitted exponent of the CPU time over the sizes of each family given more than once.
 ``--only`` keeps the commands whose label starts with one of the words given (``--sizes``,
@@ -133,6 +134,42 @@ def fan_star(n: int, spread_deg: float = 0.5, seed: int = 0) -> nx.Graph:
     return G
 
 
+def street_copies(k: int) -> nx.Graph:
+    """``k`` copies of one 1 km street, each between its own two junctions (the junctions of all copies
+    at the same two places, each with a side street), and ``k`` junctions 3 m beside the street's
+    middle, each with a street away from it: one place holds k junctions and one pair of places k
+    identical streets."""
+    G = nx.Graph()
+    for i in range(k):
+        G.add_node(f"a{i}", x=0.0, y=0.0)
+        G.add_node(f"b{i}", x=1000.0, y=0.0)
+        G.add_node(f"c{i}", x=-100.0, y=100.0 + i)
+        G.add_node(f"d{i}", x=1100.0, y=100.0 + i)
+        G.add_edges_from([(f"a{i}", f"b{i}"), (f"a{i}", f"c{i}"), (f"b{i}", f"d{i}")])
+    for j in range(k):
+        x = 100.0 + 800.0 * j / k
+        G.add_node(f"e{j}", x=x, y=3.0)
+        G.add_node(f"f{j}", x=x, y=300.0)
+        G.add_node(f"g{j}", x=x + 50.0, y=300.0)
+        G.add_edges_from([(f"e{j}", f"f{j}"), (f"f{j}", f"g{j}")])
+    return G
+
+
+def short_spokes(degree: int) -> nx.Graph:
+    """A hub with ``degree`` streets 20 m long (shorter than the least airway: each is contracted) to
+    junctions evenly round it, each forking into two 300 m streets."""
+    G = nx.Graph()
+    G.add_node("h", x=0.0, y=0.0)
+    for i in range(degree):
+        a = 2 * math.pi * i / degree
+        G.add_node(f"s{i}", x=20.0 * math.cos(a), y=20.0 * math.sin(a))
+        G.add_edge("h", f"s{i}")
+        for k, turn in enumerate((-0.03, 0.03)):
+            G.add_node(f"t{i}_{k}", x=300.0 * math.cos(a + turn), y=300.0 * math.sin(a + turn))
+            G.add_edge(f"s{i}", f"t{i}_{k}")
+    return G
+
+
 def timed(fn, *args, **kwargs):
     t = time.perf_counter()
     out = fn(*args, **kwargs)
@@ -186,6 +223,8 @@ def pathological(args) -> None:
     cases += [(f"hub_{d}", hub_star(d)) for d in args.hubs]
     cases += [(f"coincident_{n}", coincident_star(n)) for n in args.coincident]
     cases += [(f"fan_{n}", fan_star(n)) for n in args.fans]
+    cases += [(f"copies_{k}", street_copies(k)) for k in args.copies]
+    cases += [(f"spokes_{d}", short_spokes(d)) for d in args.spokes]
     header = f"{'case':<16} {'airways':>8} {'command':<26} {'wall s':>8} {'CPU s':>8} {'peak MB':>8} {'exit':>5}"
     print(header)
     print("-" * len(header))
@@ -221,7 +260,8 @@ def pathological(args) -> None:
                 cpu = child_cpu_s() - cpu
                 print(f"{name:<16} {G.number_of_edges():>8} {label:<26} {wall:>8.2f} {cpu:>8.2f} {rss:>8.0f} {code:>5}", flush=True)
                 fits.setdefault((name.split("_")[0], label), []).append((G.number_of_edges(), cpu))
-    families = {"city": "infeasible cities", "hub": "hubs", "coincident": "coincident airways", "fan": "sub-degree fans"}
+    families = {"city": "infeasible cities", "hub": "hubs", "coincident": "coincident airways", "fan": "sub-degree fans",
+                "copies": "copies of a street", "spokes": "hubs of short spokes"}
     for (family, label), rows in fits.items():
         if len(rows) >= 2:
             slope = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
@@ -248,6 +288,8 @@ def main() -> None:
     ap.add_argument("--hubs", type=int, nargs="*", default=[1000, 10000], help="hub degrees (--pathological)")
     ap.add_argument("--coincident", type=int, nargs="*", default=[3000], help="coincident airways (--pathological)")
     ap.add_argument("--fans", type=int, nargs="*", default=[3000], help="airways of a 0.5° fan (--pathological)")
+    ap.add_argument("--copies", type=int, nargs="*", default=[], help="copies of one street (--pathological)")
+    ap.add_argument("--spokes", type=int, nargs="*", default=[], help="degree of a hub of 20 m streets (--pathological)")
     ap.add_argument("--memory-cap-mb", type=float, default=8000.0, help="address-space cap of each process (--pathological)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds before a process is stopped (--pathological)")
     ap.add_argument("--only", nargs="*", default=[], help="run only the commands whose label starts with one of these (--pathological)")

@@ -273,6 +273,17 @@ def test_proximity_pairs_join_what_every_pair_within_the_distance_joins(seed, n,
     assert _components(n, i, j) == _components(n, all_i, all_j)
 
 
+def test_proximity_pairs_pair_every_point_the_triangulation_leaves_out(monkeypatch):
+    # a triangulation that has lost the first place (0, 0): its pairs come from the STRtree, so the
+    # points 1 m from it are still one cluster with it
+    triangulate = shapely.delaunay_triangles
+    monkeypatch.setattr(shapely, "delaunay_triangles",
+                        lambda points, **kw: triangulate(shapely.multipoints(shapely.get_coordinates(points)[1:]), **kw))
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [50.0, 50.0], [50.0, 52.0]])
+    i, j = proximity_pairs(xy, 1.5)
+    assert _components(5, i, j) == [0, 0, 0, 3, 4]
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(1, 80), tol=hst.sampled_from([0.0, 3.0, 16.65]))
 def test_merge_close_points_equals_measuring_every_pair(seed, n, tol):

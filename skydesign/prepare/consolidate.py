@@ -10,7 +10,6 @@ import numpy as np
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import Delaunay, QhullError
 
 from skydesign.prepare.tolerances import SAME_POINT_M
 
@@ -59,12 +58,11 @@ def proximity_pairs(xy_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np
     """Pairs ``(i, j)`` of points within ``distance_m`` whose connected components are those of all
     such pairs (single linkage), in O(n log n) however dense the points.
 
-    The pairs of the Delaunay triangulation of the distinct points that lie within the distance
-    (the Euclidean minimum spanning tree is a subgraph of the triangulation, so its edges within
-    the distance join what all pairs within it join), each repeated point paired with the first of
-    its place, and, for points the triangulation leaves out (within rounding of another, or all on
-    one line), every pair within the distance from an STRtree. Within: GEOS ``dwithin``, as
-    ``STRtree.query(predicate="dwithin")``.
+    The edges of the Delaunay triangulation of the distinct points (GEOS) that lie within the
+    distance (the Euclidean minimum spanning tree is a subgraph of the triangulation, so its edges
+    within the distance join what all pairs within it join), each repeated point paired with the
+    first of its place, and, for any point the triangulation leaves out, every pair within the
+    distance from an STRtree. Within: GEOS ``dwithin``, as ``STRtree.query(predicate="dwithin")``.
     """
     n = len(xy_m)
     points = shapely.points(xy_m)
@@ -72,24 +70,19 @@ def proximity_pairs(xy_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np
     of = of.ravel()
     repeat = np.flatnonzero(first[of] != np.arange(n))
     pairs = [(repeat, first[of[repeat]])]
-    try:
-        tri = Delaunay(place) if len(place) > 2 else None
-    except QhullError:  # every place on one line
-        tri = None
-    if tri is None:
-        left_out = np.arange(len(place))
-    else:
-        corners = tri.simplices
-        a = np.concatenate([corners[:, 0], corners[:, 1], corners[:, 2]])
-        b = np.concatenate([corners[:, 1], corners[:, 2], corners[:, 0]])
-        edges = np.unique(np.column_stack([np.minimum(a, b), np.maximum(a, b)]), axis=0)
-        a, b = first[edges[:, 0]], first[edges[:, 1]]
-        near = shapely.dwithin(points[a], points[b], distance_m)
-        pairs.append((a[near], b[near]))
-        left_out = np.unique(tri.coplanar[:, 0]) if len(tri.coplanar) else np.zeros(0, dtype=np.int64)
+    key = place[:, 0] + 1j * place[:, 1]  # sorted as the rows are (x, then y)
+    ends = shapely.get_coordinates(shapely.get_parts(shapely.delaunay_triangles(shapely.multipoints(place), only_edges=True)))
+    at = np.minimum(np.searchsorted(key, ends[:, 0] + 1j * ends[:, 1]), len(place) - 1)
+    found = (place[at] == ends).all(axis=1)
+    a, b, known = first[at[0::2]], first[at[1::2]], found[0::2] & found[1::2]
+    near = shapely.dwithin(points[a[known]], points[b[known]], distance_m)
+    pairs.append((a[known][near], b[known][near]))
+    seen = np.zeros(len(place), dtype=bool)
+    seen[at[0::2][known]] = seen[at[1::2][known]] = True
+    left_out = first[~seen] if len(place) > 1 else np.zeros(0, dtype=np.int64)
     if len(left_out):
-        k, j = shapely.STRtree(points).query(points[first[left_out]], predicate="dwithin", distance=distance_m)
-        pairs.append((first[left_out][k], j))
+        k, j = shapely.STRtree(points).query(points[left_out], predicate="dwithin", distance=distance_m)
+        pairs.append((left_out[k], j))
     return np.concatenate([p[0] for p in pairs]).astype(np.int64), np.concatenate([p[1] for p in pairs]).astype(np.int64)
 
 

@@ -65,7 +65,7 @@ SNAP_RUNGS = (1 / 2048, 1 / 64, 1 / 8, 1.0)
 SNAP_SCAN_MEMBERS = 64
 
 #: Airways of one range measured in order of index, at most, before the range is measured whole.
-SNAP_ORDERED_TRIES = 32
+SNAP_ORDERED_TRIES = 256
 
 
 def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,12 +85,12 @@ def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: flo
     or a hub's, would hold every node round it). Each node looks within the radii of `SNAP_RUNGS`
     in turn and stops at the first that holds a qualifying airway: every airway nearer than that
     one is within it, so the nearest is found. A node on many airways of a star (coincident or
-    collinear ones, which all lie at distance 0 from it) measures them in order of index and stops
-    at the first that qualifies at distance 0 (`_Search.candidates`). The cost is
+    collinear ones, which all lie at distance 0 from it, up to rounding) measures them in order of
+    index and stops at the first that qualifies at distance 0 (`_Search.candidates`). The cost is
     O((n + p + c) log p) for n nodes, p ≤ 8 m pieces and c candidates measured, of the order of n
-    for nodes in general position (53,000 at a hub of 10,000 airways, whose hub is never measured
+    for nodes in general position (41,000 at a hub of 10,000 airways, whose hub is never measured
     against its own star) and on coincident airways of a star (21,000 for 10,000 of them along one
-    ray); many free airways or a star's airways near a node at distances above 0 (a fan of them at
+    ray, 42,000 along a ray off the axes); many free airways or a star's airways near a node at distances above 0 (a fan of them at
     a fraction of a degree) are all measured at the least radius that holds one.
 
     Returns
@@ -244,10 +244,11 @@ class _Search:
         """(node, airway) pairs that hold each of the nodes ``ids``' nearest airway among those whose
         middles lie within ``radius_m`` (the lowest index among equal distances; a pair may repeat).
 
-        Every such airway is a candidate, except in a star's range of more than `SNAP_SCAN_MEMBERS`
-        members: there the members are measured in order of index (`_StarOrder.lowest`) until one
-        qualifies at distance 0, which stands for the whole range (the others are farther or of a
-        higher index); a range with none among its first `SNAP_ORDERED_TRIES` is given whole.
+        Every such airway is a candidate, except where more than `SNAP_SCAN_MEMBERS` airways of a
+        star pass within the margin of a node (in one range of azimuths): those are measured in
+        order of index (`_on_airway`) until one qualifies at distance 0, which stands for the star
+        (the others are farther or of a higher index); none among the first `SNAP_ORDERED_TRIES`:
+        the star's airways near the node are given whole.
         """
         reach = radius_m + self.seg.margin_m
         x, y = self.seg.xy_m[ids, 0], self.seg.xy_m[ids, 1]
@@ -256,56 +257,56 @@ class _Search:
         q, star = self.star_boxes.query(boxes)
         foreign = ids[q] != self.stars.centre[star]  # a hub ends every airway of its star
         q, star = q[foreign], star[foreign]
-        xy = self.seg.xy_m[ids[q]]
-        k, first, last, least_m = star_ranges(self.stars, star, xy, xy, np.full(len(q), reach), self.seg.xy_m)
-        # a middle within reach of a node ρ from the hub reaches farther than ρ - reach + the tolerance
-        least_m = least_m + self.seg.tolerance_m - self.seg.margin_m
-        long = last - first > SNAP_SCAN_MEMBERS
-        on, airway_on = self._on_airway(ids[q[k[long]]], first[long], last[long], least_m[long], radius_m)
-        whole = np.flatnonzero(~long)
-        whole = np.concatenate([whole, np.flatnonzero(long)[airway_on < 0]])
+        k, first, last, least_m = self._star_ranges(star, ids[q], reach)
+        k0, first0, last0, least0_m = self._star_ranges(star, ids[q], self.seg.margin_m)  # those it may lie on
+        tied = (np.bincount(k0, minlength=len(q)) == 1)[k0] & (last0 - first0 > SNAP_SCAN_MEMBERS)
+        on = self._on_airway(ids[q[k0[tied]]], first0[tied], last0[tied], least0_m[tied], radius_m)
+        settled = np.zeros(len(q), dtype=bool)
+        settled[k0[tied][on >= 0]] = True
+        whole = np.flatnonzero(~settled[k])
         r, pos = ranges(first[whole], np.maximum(last - first, 0)[whole])
         keep = self.stars.length_m[pos] >= least_m[whole][r]
-        node_star = ids[q[k[whole][r][keep]]]
-        return (np.concatenate([ids[node], node_star, on[airway_on >= 0]]),
-                np.concatenate([self.piece_airway[piece], self.stars.member[pos[keep]], airway_on[airway_on >= 0]]))
+        return (np.concatenate([ids[node], ids[q[k[whole][r][keep]]], ids[q[k0[tied][on >= 0]]]]),
+                np.concatenate([self.piece_airway[piece], self.stars.member[pos[keep]], on[on >= 0]]))
+
+    def _star_ranges(self, star: np.ndarray, node: np.ndarray, reach_m: float):
+        """`skydesign.geometry.star_ranges` of each node in its star within ``reach_m``, the least
+        length asking for the tolerance past the node (a middle within reach of a node ρ from the
+        hub reaches farther than ρ - reach + the tolerance)."""
+        xy = self.seg.xy_m[node]
+        k, first, last, least_m = star_ranges(self.stars, star, xy, xy, np.full(len(node), reach_m), self.seg.xy_m)
+        return k, first, last, least_m + self.seg.tolerance_m - self.seg.margin_m
 
     def _on_airway(self, node: np.ndarray, first: np.ndarray, last: np.ndarray, least_m: np.ndarray,
-                   radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(node, airway)`` per star range: the lowest-index member at least ``least_m`` long whose
-        middle holds the node at distance exactly 0 (-1: none among the first `SNAP_ORDERED_TRIES`
-        members in order of index, or none at all).
+                   radius_m: float) -> np.ndarray:
+        """Per star range, the lowest-index member at least ``least_m`` long whose middle holds the
+        node at distance exactly 0 (-1: none, or more than `SNAP_ORDERED_TRIES` members measured).
 
-        Each range is a frontier of sub-ranges, each with its lowest member (`_StarOrder.lowest`);
-        a round measures each range's lowest over its frontier and, where it does not qualify,
-        replaces its sub-range by the two sides of it.
+        Each range is a frontier of sub-ranges, each with its lowest member (`_StarOrder.lowest`).
+        A round measures every sub-range's lowest member that is below the lowest found so far and
+        replaces the sub-range of each that does not qualify by the two sides of it; a range is
+        done when none is left below its lowest found.
         """
-        found = np.full(len(node), -1, dtype=np.int64)
+        none = np.iinfo(np.int64).max
+        best = np.full(len(node), none)
+        measured = np.zeros(len(node), dtype=np.int64)
         owner = np.arange(len(node))
         lo, hi = first, last
         airway, pos = self.order.lowest(lo, hi, least_m)
-        for _ in range(SNAP_ORDERED_TRIES):
-            live = airway >= 0
+        while True:
+            live = (airway >= 0) & (airway < best[owner]) & (measured[owner] <= SNAP_ORDERED_TRIES)
             owner, lo, hi, airway, pos = owner[live], lo[live], hi[live], airway[live], pos[live]
             if not len(owner):
                 break
-            by = np.lexsort((airway, owner))
-            head = by[np.r_[True, owner[by][1:] != owner[by][:-1]]]
-            ok, _, dist = self.seg.measure(node[owner[head]], airway[head], radius_m)
+            ok, _, dist = self.seg.measure(node[owner], airway, radius_m)
             hit = ok & (dist == 0.0)
-            found[owner[head[hit]]] = airway[head[hit]]
-            miss = head[~hit]
-            rest = np.ones(len(owner), dtype=bool)
-            rest[head] = False
-            rest &= found[owner] < 0
-            new_owner = np.concatenate([owner[miss], owner[miss]])
-            new_lo = np.concatenate([lo[miss], pos[miss] + 1])
-            new_hi = np.concatenate([pos[miss], hi[miss]])
-            new_airway, new_pos = self.order.lowest(new_lo, new_hi, least_m[new_owner])
-            owner = np.concatenate([owner[rest], new_owner])
-            lo, hi = np.concatenate([lo[rest], new_lo]), np.concatenate([hi[rest], new_hi])
-            airway, pos = np.concatenate([airway[rest], new_airway]), np.concatenate([pos[rest], new_pos])
-        return node, found
+            np.minimum.at(best, owner[hit], airway[hit])
+            np.add.at(measured, owner, 1)
+            miss = ~hit
+            owner = np.concatenate([owner[miss], owner[miss]])
+            lo, hi = np.concatenate([lo[miss], pos[miss] + 1]), np.concatenate([pos[miss], hi[miss]])
+            airway, pos = self.order.lowest(lo, hi, least_m[owner])
+        return np.where((best < none) & (measured <= SNAP_ORDERED_TRIES), best, -1)
 
 
 def _nearest_of_each(seg: _Segments, node: np.ndarray, airway: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
