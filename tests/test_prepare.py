@@ -24,6 +24,7 @@ from skydesign.errors import InputError
 from skydesign.io import read_graph
 from skydesign.network import build_network
 from skydesign.params import Params
+from skydesign.prepare import consolidate
 from skydesign.prepare.consolidate import proximity_pairs
 from skydesign.prepare import (
     clip_stubs,
@@ -266,16 +267,30 @@ def test_proximity_pairs_join_what_every_pair_within_the_distance_joins(seed, n,
         centres = rng.uniform(0, 60, (4, 2))
         xy = centres[rng.integers(0, 4, n)] + rng.choice([0.0, 1e-9, 1.5], (n, 2))
     xy = xy + origin
-    i, j = proximity_pairs(xy, distance)
     points = shapely.points(xy)
-    assert shapely.dwithin(points[i], points[j], distance).all()
     all_i, all_j = shapely.STRtree(points).query(points, predicate="dwithin", distance=distance)
+    listed = consolidate.PROXIMITY_PAIRS_PER_POINT
+    try:
+        consolidate.PROXIMITY_PAIRS_PER_POINT = 0  # triangulated whatever the pairs
+        i, j = proximity_pairs(xy, distance)
+    finally:
+        consolidate.PROXIMITY_PAIRS_PER_POINT = listed
+    assert shapely.dwithin(points[i], points[j], distance).all()
     assert _components(n, i, j) == _components(n, all_i, all_j)
+    if len(all_i) <= consolidate.PROXIMITY_PAIRS_PER_POINT * n:  # few pairs: every one of them, listed
+        chunk = consolidate.PROXIMITY_CHUNK
+        try:
+            consolidate.PROXIMITY_CHUNK = 7  # queried 7 points at a time
+            i, j = proximity_pairs(xy, distance)
+        finally:
+            consolidate.PROXIMITY_CHUNK = chunk
+        assert (i.tolist(), j.tolist()) == (all_i.tolist(), all_j.tolist())
 
 
 def test_proximity_pairs_pair_every_point_the_triangulation_leaves_out(monkeypatch):
     # a triangulation that has lost the first place (0, 0): its pairs come from the STRtree, so the
     # points 1 m from it are still one cluster with it
+    monkeypatch.setattr(consolidate, "PROXIMITY_PAIRS_PER_POINT", 0)
     triangulate = shapely.delaunay_triangles
     monkeypatch.setattr(shapely, "delaunay_triangles",
                         lambda points, **kw: triangulate(shapely.multipoints(shapely.get_coordinates(points)[1:]), **kw))

@@ -64,8 +64,11 @@ def merge_parallel(lines: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance_m:
     m = len(lines)
     if m == 0:
         return np.zeros(0, dtype=np.int64)
-    first = _same_lines(lines, a, b)
     copy = np.arange(m)
+    group = np.unique(a * (int(b.max()) + 1) + b, return_inverse=True)[1].ravel()
+    shared = np.flatnonzero(np.bincount(group)[group] > 1)  # edges of a pair of intersections with others
+    first = copy.copy()
+    first[shared] = shared[_same_lines(lines[shared], a[shared], b[shared])]
     distinct = np.flatnonzero(copy == first)
     order = distinct[np.lexsort((distinct, b[distinct], a[distinct]))]
     key = a[order] * (int(b.max()) + 1) + b[order]
@@ -92,8 +95,8 @@ def merge_parallel(lines: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance_m:
 
 def _same_lines(lines: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(m,) the first edge of each edge's pair of intersections whose centre line has the same
-    coordinates (the edge itself for most): such copies are one chain whatever the tolerance, and
-    are compared with the other lines once."""
+    coordinates (the edge itself where there is none before it): such copies are one chain
+    whatever the tolerance, and are compared with the other lines once."""
     seen: dict = {}
     return np.array([seen.setdefault(k, e) for e, k in enumerate(zip(a.tolist(), b.tolist(), shapely.to_wkb(lines)))],
                     dtype=np.int64)

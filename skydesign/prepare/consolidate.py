@@ -54,24 +54,48 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
     return relabel[labels]
 
 
+#: Pairs per point above which `proximity_pairs` stops listing every pair within the distance and
+#: triangulates (a cluster of many points at one place: every pair of them is within it).
+PROXIMITY_PAIRS_PER_POINT = 32
+
+#: Points per STRtree query of `proximity_pairs` (the pairs listed before it may stop).
+PROXIMITY_CHUNK = 4096
+
+
 def proximity_pairs(xy_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Pairs ``(i, j)`` of points within ``distance_m`` whose connected components are those of all
     such pairs (single linkage), in O(n log n) however dense the points.
 
-    The edges of the Delaunay triangulation of the distinct points (GEOS) that lie within the
-    distance (the Euclidean minimum spanning tree is a subgraph of the triangulation, so its edges
-    within the distance join what all pairs within it join), each repeated point paired with the
-    first of its place, and, for any point the triangulation leaves out, every pair within the
-    distance from an STRtree. Within: GEOS ``dwithin``, as ``STRtree.query(predicate="dwithin")``.
+    Every pair within the distance from an STRtree (GEOS ``dwithin``), while they are at most
+    `PROXIMITY_PAIRS_PER_POINT` per point; more, and it gives `_triangulated_pairs` instead.
     """
-    n = len(xy_m)
     points = shapely.points(xy_m)
+    tree = shapely.STRtree(points)
+    found, total = [], 0
+    for lo in range(0, len(points), PROXIMITY_CHUNK):
+        k, j = tree.query(points[lo:lo + PROXIMITY_CHUNK], predicate="dwithin", distance=distance_m)
+        found.append((k + lo, j))
+        total += len(k)
+        if total > PROXIMITY_PAIRS_PER_POINT * len(points):
+            return _triangulated_pairs(xy_m, points, tree, distance_m)
+    if not found:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate([f[0] for f in found]).astype(np.int64), np.concatenate([f[1] for f in found]).astype(np.int64)
+
+
+def _triangulated_pairs(xy_m: np.ndarray, points: np.ndarray, tree: shapely.STRtree, distance_m: float):
+    """`proximity_pairs` from the Delaunay triangulation of the distinct points (GEOS): its edges
+    within the distance (the Euclidean minimum spanning tree is a subgraph of the triangulation, so
+    its edges within the distance join what all pairs within it join), each repeated point paired
+    with the first of its place, and, for any point the triangulation leaves out, every pair within
+    the distance from the STRtree."""
+    n = len(xy_m)
     place, first, of = np.unique(xy_m, axis=0, return_index=True, return_inverse=True)
     of = of.ravel()
     repeat = np.flatnonzero(first[of] != np.arange(n))
     pairs = [(repeat, first[of[repeat]])]
     key = place[:, 0] + 1j * place[:, 1]  # sorted as the rows are (x, then y)
-    ends = shapely.get_coordinates(shapely.get_parts(shapely.delaunay_triangles(shapely.multipoints(place), only_edges=True)))
+    ends = shapely.get_coordinates(shapely.delaunay_triangles(shapely.multipoints(place), only_edges=True))
     at = np.minimum(np.searchsorted(key, ends[:, 0] + 1j * ends[:, 1]), len(place) - 1)
     found = (place[at] == ends).all(axis=1)
     a, b, known = first[at[0::2]], first[at[1::2]], found[0::2] & found[1::2]
@@ -81,7 +105,7 @@ def proximity_pairs(xy_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np
     seen[at[0::2][known]] = seen[at[1::2][known]] = True
     left_out = first[~seen] if len(place) > 1 else np.zeros(0, dtype=np.int64)
     if len(left_out):
-        k, j = shapely.STRtree(points).query(points[left_out], predicate="dwithin", distance=distance_m)
+        k, j = tree.query(points[left_out], predicate="dwithin", distance=distance_m)
         pairs.append((left_out[k], j))
     return np.concatenate([p[0] for p in pairs]).astype(np.int64), np.concatenate([p[1] for p in pairs]).astype(np.int64)
 

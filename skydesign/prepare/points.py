@@ -257,10 +257,12 @@ class _Search:
         q, star = self.star_boxes.query(boxes)
         foreign = ids[q] != self.stars.centre[star]  # a hub ends every airway of its star
         q, star = q[foreign], star[foreign]
+        if not len(q):
+            return ids[node], self.piece_airway[piece]
         k, first, last, least_m = self._star_ranges(star, ids[q], reach)
         k0, first0, last0, least0_m = self._star_ranges(star, ids[q], self.seg.margin_m)  # those it may lie on
         tied = (np.bincount(k0, minlength=len(q)) == 1)[k0] & (last0 - first0 > SNAP_SCAN_MEMBERS)
-        on = self._on_airway(ids[q[k0[tied]]], first0[tied], last0[tied], least0_m[tied], radius_m)
+        on = self._on_airway(ids[q[k0[tied]]], first0[tied], last0[tied], least0_m[tied], radius_m) if tied.any() else k0[:0]
         settled = np.zeros(len(q), dtype=bool)
         settled[k0[tied][on >= 0]] = True
         whole = np.flatnonzero(~settled[k])
