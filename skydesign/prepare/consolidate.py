@@ -59,7 +59,7 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
 PROXIMITY_PAIRS_PER_POINT = 32
 
 #: Points per STRtree query of `proximity_pairs` (the pairs listed before it may stop).
-PROXIMITY_CHUNK = 4096
+PROXIMITY_CHUNK = 256
 
 
 def proximity_pairs(xy_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np.ndarray]:
