@@ -133,6 +133,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     ci = push * weight_i[near]
     cj = push * weight_j[near]
     if near_i is not None:
+        assert near_j is not None and r_near is not None, "near_i, near_j and r_near come together"
         push2 = barrier_push(x, 2.0 * r_s, r_near)
         ci = ci + push2 * near_i[near]
         cj = cj + push2 * near_j[near]
@@ -140,6 +141,7 @@ def avoidance(xi: np.ndarray, I: np.ndarray, J: np.ndarray, weight_i: np.ndarray
     vi = ci[:, None] * unit
     vj = -cj[:, None] * unit
     if t is not None and side_share:
+        assert n_right is not None, "the side share needs the right normals"
         # unit points from J to I: J is ahead of I where unit . t_I < 0
         cos_i = -dot3(unit, np.take(t, I, axis=0))
         cos_j = dot3(unit, np.take(t, J, axis=0))

@@ -34,7 +34,9 @@ in different carriageways) among the distances ``<= r_a``, ``inf`` if none.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -206,18 +208,18 @@ class Kernel:
     """
 
     name: str
-    step: object  # (sub, switch, now_s) -> (step_min, step_cross): `step_numpy`
-    stale: object
-    outside: object  # (volumes, p, live, airway, node2, node, airway2, vm, until, now_s) -> bool array
-    out_of_lane: object  # (volumes, p, live, F, legs, hand, vm, until, now_s) -> (bool array, depth)
-    opposite: object  # (p, live, F, I, J, r_a) -> least distance
-    yielding: object  # (p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary) -> (local, vl)
-    weights: object  # (IX, JX, IP, JP, pr, local, ak) -> (wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)
-    index: object = _index_numpy
-    pairs: object = _pairs_numpy
-    near: object = _near_numpy
-    closest: object = _closest_numpy
-    canonical: object = canonical_pairs
+    step: Callable[..., tuple[float, float]]  # (sub, switch, now_s) -> (step_min, step_cross): `step_numpy`
+    stale: Callable[..., bool]
+    outside: Callable[..., np.ndarray]  # (volumes, p, live, airway, node2, node, airway2, vm, until, now_s) -> bool array
+    out_of_lane: Callable[..., tuple[np.ndarray, float]]  # (volumes, p, live, F, legs, hand, vm, until, now_s) -> (bool array, depth)
+    opposite: Callable[..., float]  # (p, live, F, I, J, r_a) -> least distance
+    yielding: Callable[..., tuple[np.ndarray, np.ndarray]]  # (p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, hand, paper_rotary) -> (local, vl)
+    weights: Callable[..., tuple]  # (IX, JX, IP, JP, pr, local, ak) -> (wf_i, wf_j, wn_i, wn_j, wq_i, wq_j)
+    index: Callable[..., Any] = _index_numpy
+    pairs: Callable[..., np.ndarray] = _pairs_numpy
+    near: Callable[..., tuple[np.ndarray, np.ndarray]] = _near_numpy
+    closest: Callable[..., float] = _closest_numpy
+    canonical: Callable[..., np.ndarray] = canonical_pairs
 
 
 def switch_numpy(rows, now_s, idx, ptr, seq, seq_start, status, t_arrive, p, live, prev, until_vol, until_lane, vec, sca,

@@ -184,7 +184,7 @@ class LegBuilder:
     def keep_normal(self, t: np.ndarray) -> np.ndarray:
         """The horizontal unit normal to ``t`` on the keep side (right counter-clockwise, left clockwise)."""
         n = np.cross(t, EZ)
-        return self.hand * n / max(np.linalg.norm(n), 1e-12)
+        return self.hand * n / max(float(np.linalg.norm(n)), 1e-12)
 
     def centre_offset(self, e: int) -> float:
         d = self.design
@@ -320,7 +320,8 @@ class LegBuilder:
 
     def last_legs(self, step: tuple) -> list[int]:
         """Legs of a route's last airway ``step = (e, d)``, to its airport."""
-        return self.lane(*step, "term")
+        e, d = step
+        return self.lane(e, d, "term")
 
     def route_legs(self, route: np.ndarray) -> list[int]:
         """Leg indices of a route (node indices, airport to airport)."""

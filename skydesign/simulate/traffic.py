@@ -100,13 +100,13 @@ def shortest_routes(ports: np.ndarray, pred: np.ndarray, pick: np.ndarray) -> tu
     a, b = codes // len(ports), codes % len(ports)
     start = ports[a]
     cur = ports[b].astype(np.int64)
-    walk = [cur]
+    steps = [cur]
     open_ = cur != start
     while np.any(open_):
         cur = np.where(open_, pred[a, cur], cur)
-        walk.append(cur)
+        steps.append(cur)
         open_ = cur != start
-    walk = np.stack(walk, axis=1)  # (pairs, longest): arrival first, then the departure repeated
+    walk = np.stack(steps, axis=1)  # (pairs, longest): arrival first, then the departure repeated
     length = 1 + np.argmax(walk == start[:, None], axis=1)
     paths = [walk[i, length[i] - 1::-1].copy() for i in range(len(codes))]
     return tuple(paths[i] for i in inverse.ravel())
