@@ -339,16 +339,20 @@ def stale_numba(p, v, refx, refp, live, vm, lrate, half_skin, horizon):
 # arguments, even inlined, costs more than the test itself.
 @jit(inline="always")
 def _in_box(r0, r1, r2, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, half_w, half_h, tol):
+    """Whether the point ``r`` (from the box's origin) is in the box, and how far inside it is (the
+    least distance to a face, tolerance included)."""
     s = r0 * t0 + r1 * t1 + r2 * t2
     y = r0 * n0 + r1 * n1 + r2 * n2
     z = r0 * b0 + r1 * b1 + r2 * b2
-    return s >= -tol and s <= length + tol and abs(y) <= half_w + tol and abs(z) <= half_h + tol
+    inside = s >= -tol and s <= length + tol and abs(y) <= half_w + tol and abs(z) <= half_h + tol
+    return inside, min(min(s + tol, length + tol - s), min(half_w + tol - abs(y), half_h + tol - abs(z)))
 
 
 @jit(inline="always")
 def _in_cyl(r0, r1, r2, r_IT, half_h_IT, tol):
+    """Whether the point ``r`` (from the cylinder's centre) is in the cylinder, and how far inside it is."""
     r = math.sqrt(r0 * r0 + r1 * r1)
-    return r <= r_IT + tol and abs(r2) <= half_h_IT + tol
+    return r <= r_IT + tol and abs(r2) <= half_h_IT + tol, min(r_IT + tol - r, half_h_IT + tol - abs(r2))
 
 
 @jit(inline="always")
@@ -373,37 +377,19 @@ def outside_numba(p, live, airway, node2, node, airway2, O, t, n, b, length, hal
             if q == 0 or q == 3:
                 e = airway[i] if q == 0 else airway2[i]
                 if e >= 0:
-                    r0 = p[i, 0] - O[e, 0]
-                    r1 = p[i, 1] - O[e, 1]
-                    r2 = p[i, 2] - O[e, 2]
-                    inside = _in_box(r0, r1, r2, t[e, 0], t[e, 1], t[e, 2], n[e, 0], n[e, 1], n[e, 2], b[e, 0], b[e, 1],
-                                     b[e, 2], length[e], half_w[e], half_h, tol)
-                    if inside:
-                        margin = _box_margin(r0, r1, r2, t[e, 0], t[e, 1], t[e, 2], n[e, 0], n[e, 1], n[e, 2], b[e, 0],
-                                             b[e, 1], b[e, 2], length[e], half_w[e], half_h, tol)
+                    inside, margin = _in_box(p[i, 0] - O[e, 0], p[i, 1] - O[e, 1], p[i, 2] - O[e, 2], t[e, 0], t[e, 1],
+                                             t[e, 2], n[e, 0], n[e, 1], n[e, 2], b[e, 0], b[e, 1], b[e, 2], length[e],
+                                             half_w[e], half_h, tol)
             else:
                 k = node2[i] if q == 1 else node[i]
                 if k >= 0:
-                    r0 = p[i, 0] - centre[k, 0]
-                    r1 = p[i, 1] - centre[k, 1]
-                    r2 = p[i, 2] - centre[k, 2]
-                    inside = _in_cyl(r0, r1, r2, r_IT[k], half_h_IT[k], tol)
-                    if inside:
-                        margin = min(r_IT[k] + tol - math.sqrt(r0 * r0 + r1 * r1), half_h_IT[k] + tol - abs(r2))
+                    inside, margin = _in_cyl(p[i, 0] - centre[k, 0], p[i, 1] - centre[k, 1], p[i, 2] - centre[k, 2],
+                                             r_IT[k], half_h_IT[k], tol)
             if inside:
                 break
         out[i] = not inside
         until[i] = _until(now_s, margin, vm[i]) if inside else -np.inf
     return out
-
-
-@jit(inline="always")
-def _box_margin(r0, r1, r2, t0, t1, t2, n0, n1, n2, b0, b1, b2, length, half_w, half_h, tol):
-    """How far inside the box of `_in_box` the point is (the least distance to a face, tolerance included)."""
-    s = r0 * t0 + r1 * t1 + r2 * t2
-    y = r0 * n0 + r1 * n1 + r2 * n2
-    z = r0 * b0 + r1 * b1 + r2 * b2
-    return min(min(s + tol, length + tol - s), min(half_w + tol - abs(y), half_h + tol - abs(z)))
 
 
 @jit(inline="always")
@@ -434,7 +420,7 @@ def _in_leg(px, py, pz, A0, A1, A2, n0, n1, n2, b0, b1, b2, ring, cyl_R, cw, lat
             d = -np.inf
         ok = ok and d <= tol
         wmax = max(wmax, d)
-    in_cyl = transit and k >= 0 and _in_cyl(px - c0, py - c1, pz - c2, r_IT, half_h_IT, tol)
+    in_cyl = transit and k >= 0 and _in_cyl(px - c0, py - c1, pz - c2, r_IT, half_h_IT, tol)[0]
     if chord:
         ok = ok and in_cyl
     if merge:
