@@ -265,9 +265,16 @@ def star_hits(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radi
         s0, s1 = skip[0][qs], skip[1][qs]
         qs, least_m = np.concatenate([qs, qs]), np.concatenate([least_m, least_m])
         first, last = np.concatenate([first, np.maximum(first, s1)]), np.concatenate([np.minimum(last, s0), last])
+    k, airway = star_range_members(stars, first, last, least_m)
+    return qs[k], airway
+
+
+def star_range_members(stars: Stars, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(range, airway): the members at positions ``first[k] <= p < last[k]`` at least ``least_m[k]``
+    long, per range ``k`` (the rows of `star_ranges`)."""
     k, pos = ranges(first, np.maximum(last - first, 0))
     keep = stars.length_m[pos] >= least_m[k]
-    return qs[k][keep], stars.member[pos[keep]]
+    return k[keep], stars.member[pos[keep]]
 
 
 def star_ranges(stars: Stars, star: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,

@@ -18,7 +18,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from skydesign.geometry import Stars, ranges, star_ranges, stars_of
+from skydesign.geometry import Stars, ranges, star_range_members, star_ranges, stars_of
 from skydesign.prepare.tolerances import SAME_POINT_M
 
 
@@ -266,10 +266,9 @@ class _Search:
         settled = np.zeros(len(q), dtype=bool)
         settled[k0[tied][on >= 0]] = True
         whole = np.flatnonzero(~settled[k])
-        r, pos = ranges(first[whole], np.maximum(last - first, 0)[whole])
-        keep = self.stars.length_m[pos] >= least_m[whole][r]
-        return (np.concatenate([ids[node], ids[q[k[whole][r][keep]]], ids[q[k0[tied][on >= 0]]]]),
-                np.concatenate([self.piece_airway[piece], self.stars.member[pos[keep]], on[on >= 0]]))
+        r, airway = star_range_members(self.stars, first[whole], last[whole], least_m[whole])
+        return (np.concatenate([ids[node], ids[q[k[whole][r]]], ids[q[k0[tied][on >= 0]]]]),
+                np.concatenate([self.piece_airway[piece], airway, on[on >= 0]]))
 
     def _star_ranges(self, star: np.ndarray, node: np.ndarray, reach_m: float):
         """`skydesign.geometry.star_ranges` of each node in its star within ``reach_m``, the least
