@@ -515,9 +515,8 @@ def detour_ratios(built: conflicts.Built, streets: Streets, cands: Candidates, v
     if len(picks) < 2:
         return np.zeros(0)
     picks_street = np.array([street_of[i] for i in picks], dtype=np.int64)
-    street_length_m = np.linalg.norm(streets.xy[streets.edges[:, 1]] - streets.xy[streets.edges[:, 0]], axis=1)
     d_design = path_lengths_m(net.n_nodes, net.edges, net.length_m, np.asarray(picks, dtype=np.int64))
-    d_street = path_lengths_m(len(streets.xy), streets.edges, street_length_m, picks_street)
+    d_street = path_lengths_m(len(streets.xy), streets.edges, streets.length_m, picks_street)
     out = []
     for a in range(len(picks) - 1):
         dd, ds = d_design[a, a + 1:], d_street[a, a + 1:]

@@ -82,11 +82,16 @@ class Streets:
         return shapely.STRtree(self.lines)
 
     @cached_property
+    def length_m(self) -> np.ndarray:
+        """(m,) length of each street piece, metres."""
+        return np.linalg.norm(self.xy[self.edges[:, 1]] - self.xy[self.edges[:, 0]], axis=1)
+
+    @cached_property
     def graph(self) -> nx.Graph:
         """Undirected street graph on node indices, edge ``length`` in metres."""
         G = nx.Graph()
         G.add_nodes_from(range(len(self.xy)))
-        length = np.linalg.norm(self.xy[self.edges[:, 1]] - self.xy[self.edges[:, 0]], axis=1)
+        length = self.length_m
         for e, (a, b) in enumerate(self.edges.tolist()):
             if not G.has_edge(a, b) or G[a][b]["length"] > length[e]:
                 G.add_edge(a, b, length=float(length[e]), piece=e)
