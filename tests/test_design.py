@@ -7,6 +7,7 @@ measured against the streets with shapely, its coverage recounted with shapely, 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import networkx as nx
 import numpy as np
@@ -19,7 +20,7 @@ from conftest import cli
 
 from skydesign.errors import InputError
 from skydesign.params import Params
-from skydesign.plan.conflicts import Conflict
+from skydesign.plan.conflicts import Conflict, ConflictRows
 from skydesign.plan import design as plan_design
 from skydesign.plan.design import DesignSettings, coverage_matrix, design_network
 from skydesign.plan.select import Problem, greedy, milp_select
@@ -258,11 +259,14 @@ def _problem(conflicts, banned=None):
     return Problem(6, ends, np.ones(6), np.full(6, 100.0), cover, (), dict(banned or {}), tuple(conflicts))
 
 
-def test_milp_optimum_by_hand_conflicts_and_connectivity():
+@pytest.mark.parametrize("held", [0, 1, 2])
+def test_milp_optimum_by_hand_conflicts_and_connectivity(held):
     # chains 1 and 2 conflict, and so do 4 and 5: chain 4 (4 junctions) is reachable only through 5.
     # Connected choices: {0, 2, 3, 5} covers {0, 1, 3, 4, 5} = 5; {4} covers 4; {0, 1, 3, 5} covers 4.
-    # Without connectivity {0, 2, 3, 4} would cover 9.
+    # Without connectivity {0, 2, 3, 4} would cover 9. The first ``held`` conflicts held as arrays.
     p = _problem([Conflict((1, 2), "P2"), Conflict((4, 5), "P2")])
+    p = replace(p, conflicts=p.conflicts[held:], static=ConflictRows(np.array([[1, 2], [4, 5]][:held], dtype=np.int64).reshape(-1, 2),
+                                                                     np.array(["P2"] * held, dtype=object)))
     sel = milp_select(p, time_limit_s=10)
     assert sel.covered == 5
     assert {0, 2, 3} <= set(sel.chains) and not {1, 4} & set(sel.chains)

@@ -256,6 +256,18 @@ def test_first_rows_are_the_first_occurrence_of_every_distinct_row(n, k, top, se
     assert _row_tuples(rows[want]) == [tuple(x for x in row if x >= 0) for row in rows[want].tolist()]
 
 
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 40), st.integers(0, 40), st.integers(1, 4), st.sampled_from([3, 50, 2**40]), st.integers(0, 2**32 - 1))
+def test_rows_in_finds_each_row_in_the_table_as_a_set_does(n, m, k, top, seed):
+    rng = np.random.default_rng(seed)
+    table = rng.integers(-1, top, (m, k))
+    rows = rng.integers(-1, top, (n, k))
+    if m and n:
+        rows[: n // 2] = table[rng.integers(0, m, n // 2)]  # some of them in the table
+    want = [tuple(r) in {tuple(t) for t in table.tolist()} for r in rows.tolist()]
+    assert K._rows_in(rows, table).tolist() == want
+
+
 @pytest.mark.parametrize("base", [2, 3, 31, 2**13, 2**21, 2**22 - 1, 2**31, 2**40, 2**61])
 def test_packed_keys_hold_their_rows_exactly(base):
     """Each key packs as many columns as stay below 2^62 (counted in exact integers), and is their value in
@@ -347,7 +359,7 @@ class _NaiveState(select._State):
     def blocker(self, c):
         if c in self.p.banned:
             return select.Conflict((c,), self.p.banned[c])
-        for k in self.p.conflicts:
+        for k in self.p.conflict_sets():
             if c in k.chains and all(x in self.sel for x in k.chains if x != c):
                 return k
         return None
@@ -363,8 +375,15 @@ def random_problem(seed: int) -> select.Problem:
     conflicts = tuple(select.Conflict(tuple(sorted(rng.choice(chains, int(rng.integers(1, min(chains, 3) + 1)), replace=False).tolist())),
                                       str(rng.choice(["P2", "C3", "X"]))) for _ in range(int(rng.integers(0, 30))))
     banned = {int(c): "C1" for c in rng.choice(chains, int(rng.integers(0, 3)), replace=False)}
+    held = int(rng.integers(0, len(conflicts) + 1))  # the first ones held as arrays, as the static conflicts are
+    rows = np.full((held, 3), -1, dtype=np.int64)
+    for row, k in zip(rows, conflicts[:held]):
+        row[3 - len(k.chains):] = k.chains
+    static = K.ConflictRows(rows, np.array([k.rule for k in conflicts[:held]], dtype=object))
+    assert [(k.chains, k.rule) for k in static] == [(k.chains, k.rule) for k in conflicts[:held]]
+    assert [static[i] for i in range(held)] == list(conflicts[:held])
     return select.Problem(nodes, ends, rng.choice([1.0, 2.0, 3.0], chains), rng.uniform(50, 500, chains), cover,
-                          banned=banned, conflicts=conflicts)
+                          banned=banned, conflicts=conflicts[held:], static=static)
 
 
 @settings(max_examples=150, deadline=None)

@@ -47,6 +47,34 @@ class Conflict:
 
 
 @dataclass(frozen=True, eq=False)
+class ConflictRows:
+    """Conflicts held as arrays, read as a sequence of `Conflict` (one made for each item asked for).
+
+    Attributes
+    ----------
+    members : (k, w) the chains of each conflict, increasing and right-aligned, -1 before them.
+    rule : (k,) the rule of each.
+    """
+
+    members: np.ndarray
+    rule: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "ConflictRows":
+        return cls(np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=object))
+
+    def __len__(self) -> int:
+        return len(self.rule)
+
+    def __getitem__(self, k: int) -> Conflict:
+        return Conflict(tuple(int(x) for x in self.members[k] if x >= 0), self.rule[k])
+
+    def __iter__(self):
+        for row, rule in zip(_row_tuples(self.members), self.rule.tolist()):
+            yield Conflict(row, rule)
+
+
+@dataclass(frozen=True, eq=False)
 class Built:
     """Selected chains as one network.
 
@@ -292,8 +320,9 @@ def coincident_chains(cands: Candidates) -> np.ndarray:
     return rep
 
 
-def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
-    """Bans (chain -> rule) and pairwise conflicts of the candidate chains (see the module docstring).
+def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, ConflictRows]:
+    """Bans (chain -> rule) and pairwise conflicts of the candidate chains (see the module docstring),
+    in the order of their first failed row (`ConflictRows`).
 
     Each group of coincident chains is analysed once, by the chain that stands for it
     (`coincident_chains`); the others are banned as `COINCIDENT`.
@@ -304,15 +333,15 @@ def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, list]:
         cands = cands.of_chains(own)
     banned, found = _distinct_chain_conflicts(cands, params, own)
     banned.update((int(c), COINCIDENT) for c in np.flatnonzero(rep != np.arange(len(rep))))
-    return banned, [Conflict(k, rule) for k, rule in found.items()]
+    return banned, found
 
 
-def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarray) -> tuple[dict, dict]:
-    """`static_conflicts` of chains no two of which coincide: bans and (chains -> rule), in order, of
-    the chains named ``name`` (increasing: each conflict's chains stay sorted)."""
+def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarray) -> tuple[dict, ConflictRows]:
+    """`static_conflicts` of chains no two of which coincide: bans and conflicts, in order, of the
+    chains named ``name`` (increasing: each conflict's chains stay sorted)."""
     net, a_chain, n_chain, n_cand = side_by_side(cands)
     if net.n_airways == 0:
-        return {}, {}
+        return {}, ConflictRows.empty()
     design, _, _ = least_design(net, params)
     shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))  # copies of one intersection share it
     chains, rule = _failing_chains(design, apart_pairs(design, shared), a_chain, n_chain, cands.n_chains)
@@ -323,13 +352,32 @@ def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarra
         banned[int(name[chains[row, -1]])] = rule[row]
     multi = np.flatnonzero(distinct >= 2)
     first = multi[_first_rows(chains[multi])]
-    conflicts = dict(zip(_row_tuples(np.where(chains[first] >= 0, name[chains[first]], -1)), rule[first].tolist()))
+    width = int(distinct[first].max(initial=2))
+    members = np.where(chains[first, -width:] >= 0, name[chains[first, -width:]], -1)
+    rules = rule[first]
     a, b = _acute_forks(cands, design, net, n_chain, params, banned, name)
-    for pair in zip(name[a].tolist(), name[b].tolist()):
-        conflicts.setdefault(pair, "P3")
+    forks = np.full((len(a), width), -1, dtype=np.int64)
+    forks[:, -2], forks[:, -1] = name[a], name[b]
+    fresh = _first_rows(forks)  # each fork pair once, and none that is already a conflict
+    fresh = fresh[~_rows_in(forks[fresh], members)]
+    members = np.concatenate([members, forks[fresh]])
+    rules = np.concatenate([rules, np.full(len(fresh), "P3", dtype=object)])
     if banned:
-        conflicts = {c: r for c, r in conflicts.items() if banned.keys().isdisjoint(c)}
-    return banned, conflicts
+        keep = ~np.isin(members, np.fromiter(banned, dtype=np.int64, count=len(banned))).any(axis=1)
+        members, rules = members[keep], rules[keep]
+    return banned, ConflictRows(members, rules)
+
+
+def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Whether each row (non-negative integers or -1) is a row of ``table`` (the same width)."""
+    if not len(rows) or not len(table):
+        return np.zeros(len(rows), dtype=bool)
+    both = np.concatenate([table, rows])
+    keys = _packed(both + 1, int(both.max()) + 2)
+    order = np.lexsort(keys[::-1])  # stable: a row of the table comes before an equal row asked about
+    new = np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
+    head = np.maximum.accumulate(np.where(new, np.arange(len(order)), 0))  # the first of each run of equal rows
+    return (order[head] < len(table))[np.argsort(order)][len(table):]
 
 
 def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarray, n_chains: int) -> tuple[np.ndarray, np.ndarray]:

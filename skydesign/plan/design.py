@@ -386,7 +386,7 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
         copies = [c for c, rule in banned.items() if rule == conflicts.COINCIDENT]  # each covers what its group's kept one does
         cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
         forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
-        problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), tuple(static))
+        problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), static=static)
     problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports)
     _check_vertiports_served(G, vertiports)
     say(f"design certified after {rounds} rounds: {sized.design.network.n_airways} airways")

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
 from skydesign.geometry import ranges
-from skydesign.plan.conflicts import Conflict
+from skydesign.plan.conflicts import Conflict, ConflictRows
 
 #: Seeds the greedy selection grows a network from (the best chains by score); the best network is kept.
 GREEDY_STARTS = 6
@@ -47,6 +47,7 @@ class Problem:
     forced : intersections that must be in the network (vertiports).
     banned : chains that cannot be kept (chain -> rule).
     conflicts : conflict sets.
+    static : conflict sets held as arrays (`ConflictRows`), numbered before ``conflicts``.
     base : a problem whose conflicts are the first of these (`with_conflicts`): its index is extended,
         not built again.
     """
@@ -59,11 +60,24 @@ class Problem:
     forced: tuple = ()
     banned: dict = field(default_factory=dict)
     conflicts: tuple = ()
+    static: ConflictRows = field(default_factory=ConflictRows.empty)
     base: "Problem | None" = field(default=None, repr=False)
 
     @property
     def n_chains(self) -> int:
         return len(self.ends)
+
+    @property
+    def n_conflicts(self) -> int:
+        return len(self.static) + len(self.conflicts)
+
+    def conflict(self, k: int) -> Conflict:
+        """The ``k``-th conflict set: of ``static``, then of ``conflicts``."""
+        return self.static[k] if k < len(self.static) else self.conflicts[k - len(self.static)]
+
+    def conflict_sets(self):
+        """Every conflict set in order (``static``, then ``conflicts``)."""
+        return itertools.chain(self.static, self.conflicts)
 
     def with_conflicts(self, more) -> "Problem":
         """This problem with the conflicts ``more`` after its own (its index is reused)."""
@@ -107,16 +121,17 @@ class ProblemIndex:
     def of(cls, problem: "Problem") -> "ProblemIndex":
         if problem.base is not None:
             return problem.base.index.extended(problem.conflicts[len(problem.base.conflicts):], problem.n_chains)
-        size, members, conflicts_of, conflicts_start = _conflict_rows(problem.conflicts, 0, problem.n_chains)
+        size, members, conflicts_of, conflicts_start = _static_rows(problem.static.members, problem.n_chains)
         cover = problem.cover.tocsc()
         at: list = [[] for _ in range(problem.n_nodes)]
         for c, (a, b) in enumerate(problem.ends.tolist()):
             at[a].append(c)
             if b != a:
                 at[b].append(c)
-        return cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
-                   members_start=np.r_[0, np.cumsum(size)], size=size, covering=cover.indices.astype(np.int64),
-                   covering_start=cover.indptr.astype(np.int64), at=tuple(at))
+        static = cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
+                     members_start=np.r_[0, np.cumsum(size)], size=size, covering=cover.indices.astype(np.int64),
+                     covering_start=cover.indptr.astype(np.int64), at=tuple(at))
+        return static.extended(problem.conflicts, problem.n_chains) if problem.conflicts else static
 
     def extended(self, more, n_chains: int) -> "ProblemIndex":
         """The index with the conflicts ``more`` after this one's (each chain's new ones after its old)."""
@@ -139,6 +154,17 @@ def _conflict_rows(conflicts, offset: int, n_chains: int):
     sets = [s.chains for s in conflicts]
     size = np.fromiter(map(len, sets), dtype=np.int64, count=len(sets))
     members = np.fromiter(itertools.chain.from_iterable(sets), dtype=np.int64, count=int(size.sum()))
+    return _rows_index(size, members, offset, n_chains)
+
+
+def _static_rows(rows: np.ndarray, n_chains: int):
+    """`_conflict_rows` of `ConflictRows.members` (numbered from 0)."""
+    live = rows >= 0
+    return _rows_index(live.sum(axis=1), rows[live], 0, n_chains)
+
+
+def _rows_index(size: np.ndarray, members: np.ndarray, offset: int, n_chains: int):
+    """`_conflict_rows` of the conflicts' sizes and their members one after another."""
     owner = np.repeat(np.arange(len(size)), size) + offset
     order = np.argsort(members, kind="stable")  # owners are increasing: stable keeps them so per chain
     return size, members, owner[order], np.r_[0, np.cumsum(np.bincount(members, minlength=n_chains))]
@@ -182,7 +208,7 @@ class _State:
         self.gains = np.diff(problem.cover.tocsr().indptr).astype(np.int64)
         self.weight = np.asarray(problem.weight, dtype=float)
         self.scores = (1.0 + self.gains) * self.weight
-        self.count = np.zeros(len(problem.conflicts), dtype=np.int64)
+        self.count = np.zeros(problem.n_conflicts, dtype=np.int64)
         self.armed = np.full(problem.n_chains, self.FREE, dtype=np.int64)
         self._arm(np.flatnonzero(self.ix.size == 1))
         self.at = self.ix.at
@@ -205,7 +231,7 @@ class _State:
         if c in self.p.banned:
             return Conflict((c,), self.p.banned[c])
         k = self.armed[c]
-        return None if k == self.FREE else self.p.conflicts[k]
+        return None if k == self.FREE else self.p.conflict(int(k))
 
     def score(self, c: int) -> float:
         return float(self.scores[c])
@@ -380,7 +406,7 @@ def milp_select(problem: Problem, time_limit_s: float = 20.0, eps: float | None 
     for j in range(J):  # y_j - sum x_c <= 0
         cs = cover.indices[cover.indptr[j]:cover.indptr[j + 1]]
         row([(oy + j, 1.0)] + [(ox + int(c), -1.0) for c in cs], -np.inf, 0.0)
-    for s in problem.conflicts:
+    for s in problem.conflict_sets():
         row([(ox + c, 1.0) for c in s.chains], -np.inf, len(s.chains) - 1)
     at = [[] for _ in range(V)]
     for c, (a, b) in enumerate(problem.ends.tolist()):
