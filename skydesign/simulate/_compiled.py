@@ -145,9 +145,10 @@ def _avoid_terms(xi, live, T, Nn, IX, JX, wf_i, wf_j, wn_i, wn_j, r_s, r_a, r_ne
         push = _barrier(x, 2.0 * r_s, r_a)
         ci = push * wf_i[m]
         cj = push * wf_j[m]
-        push2 = _barrier(x, 2.0 * r_s, r_near)
-        ci = ci + push2 * wn_i[m]
-        cj = cj + push2 * wn_j[m]
+        if x < r_near:  # from r_near on the inner barrier is -0.0 (gains >= 0): adding it changes no bit
+            push2 = _barrier(x, 2.0 * r_s, r_near)
+            ci = ci + push2 * wn_i[m]
+            cj = cj + push2 * wn_j[m]
         if x < _FLOOR:
             n0, n1, n2 = 1.0, 0.0, 0.0
         else:
