@@ -183,7 +183,7 @@ def _mutants() -> list[Mutant]:
         s("cap-C1-bound", "_c1_limits.c1_ok", "radius.at(u[s], r) + radius.at(v[s], r) + params.r_a", lo),
         s("cap-P2-bound", "_spacing_limits.p2_ok",
           "params.r_a + (np.hypot(params.h_AW, 2 * r + r_IS[i[s]]) + np.hypot(params.h_AW, 2 * r + r_IS[j[s]])) / 2", lo),
-        s("cap-C2-bound", "_spacing_limits.c2_ok", "params.r_a", lo),
+        s("cap-C2-bound", "_c2_clear", "params.r_a", lo),
         s("cap-C3-bound", "_spacing_limits.c3_ok", "params.r_a", lo),
         s("cap-C3-reach", "_spacing_limits.c3_ok", "np.where(vertical[e], np.hypot(params.h_AW, 2 * r + r_IS[e]) / 2, r + r_IS[e] / 2)", lo),
         # --- exact sizing: least radius with clearance r_a + margin

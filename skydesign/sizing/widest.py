@@ -261,6 +261,65 @@ def _c1_limits(network: Network, params: Params, radius: "_RadiusAt", h_IT: np.n
     found.take(vert[bad_v], np.zeros(int(bad_v.sum())), RuleCode.C1)
 
 
+def _c2_clear(params: Params, radius: "_RadiusAt", a, b, d_ab, gap, r) -> np.ndarray:
+    """C2 at widths ``r``: the cylinders of nodes ``a`` and ``b`` (centres ``d_ab`` apart, vertical gap
+    ``gap``) are more than ``r_a`` apart."""
+    return np.hypot(np.maximum(0.0, d_ab - radius.at(a, r) - radius.at(b, r)), gap) > params.r_a
+
+
+#: Neighbours of each node, on each side in the order of x and in that of y, tried for a C2 pair that
+#: fails as r_AW -> 0 (see `_c2_pairs`).
+SETTLE_NEIGHBOURS = 4
+
+
+def _c2_pairs(trial: Design, radius: "_RadiusAt") -> tuple[np.ndarray, np.ndarray]:
+    """Node pairs (u < v) that decide every node's C2 limit below the trial width: for each node that
+    a pair with one of its neighbours in x or y order (`SETTLE_NEIGHBOURS` on each side) fails as
+    r_AW -> 0 (its limit is 0, whatever its other pairs), those failing pairs; for every other node,
+    all its candidate pairs at the trial radii (those of `c2_candidates`).
+
+    A pair of two such settled nodes cannot lower either limit, and is not listed: where airports
+    lie centimetres apart (a sub-degree fan), the pairs grow with the nodes, not with their square.
+    """
+    from shapely import STRtree, box
+
+    net = trial.network
+    n = net.n_nodes
+    xy = net.xyz[:, :2]
+    u, v = _sorted_neighbours(xy, SETTLE_NEIGHBOURS)
+    a, b, d_ab, gap = c2_candidates(trial, _unique_pairs(u, v, n))
+    zero = np.zeros(len(a))
+    fail = ~_c2_clear(trial.params, radius, a, b, d_ab, gap, zero)
+    settled = np.zeros(n, dtype=bool)
+    settled[a[fail]] = settled[b[fail]] = True
+    open_ = np.flatnonzero(~settled)
+    grow = (trial.r_IT + trial.params.r_a / 2.0)[:, None]
+    boxes = box(*(xy - grow).T, *(xy + grow).T)
+    q, other = STRtree(boxes).query(boxes[open_])
+    u, v = open_[q].astype(np.int64), other.astype(np.int64)
+    keep = u != v
+    u, v = np.minimum(u, v)[keep], np.maximum(u, v)[keep]
+    return _unique_pairs(np.concatenate([a[fail], u]), np.concatenate([b[fail], v]), n)
+
+
+def _sorted_neighbours(xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (u < v) of points at most ``k`` apart in the order of x, or in that of y."""
+    us, vs = [], []
+    for axis in (0, 1):
+        order = np.argsort(xy[:, axis], kind="stable")
+        for step in range(1, min(k, len(order) - 1) + 1):
+            us.append(order[:-step])
+            vs.append(order[step:])
+    u, v = np.concatenate([np.zeros(0, dtype=np.int64), *us]), np.concatenate([np.zeros(0, dtype=np.int64), *vs])
+    return np.minimum(u, v), np.maximum(u, v)
+
+
+def _unique_pairs(u: np.ndarray, v: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct pairs (u, v) in increasing order of ``u * n + v``."""
+    key = np.unique(u * n + v)
+    return key // n, key % n
+
+
 def _spacing_limits(network: Network, params: Params, radius: "_RadiusAt", r_IS: np.ndarray, found: _Limits) -> None:
     """P2, C2 and C3 on the candidate pairs at the capped radii of the trial width ``found.cap`` (a
     superset of those at any width below)."""
@@ -277,10 +336,10 @@ def _spacing_limits(network: Network, params: Params, radius: "_RadiusAt", r_IS:
     found.take(i, lim, RuleCode.P2)
     found.take(j, lim, RuleCode.P2)
     # C2 pairs of intersections
-    a, b, d_ab, gap = c2_candidates(trial)
+    a, b, d_ab, gap = c2_candidates(trial, _c2_pairs(trial, radius))
 
     def c2_ok(r, s):
-        return np.hypot(np.maximum(0.0, d_ab[s] - radius.at(a[s], r) - radius.at(b[s], r)), gap[s]) > params.r_a
+        return _c2_clear(params, radius, a[s], b[s], d_ab[s], gap[s], r)
 
     lim = _limits(c2_ok, len(a), cap, owners=((a, n), (b, n)))
     found.take_nodes(a, lim)

@@ -1,0 +1,117 @@
+"""Capacity mode on crowded places: the C2 pairs it settles early (`widest._c2_pairs`) give the same
+limits as measuring every pair of nodes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from skydesign.errors import InputError
+from skydesign.network import from_arrays
+from skydesign.params import Params
+from skydesign.sizing import capacity, size
+from skydesign.sizing import widest
+
+
+def _every_pair(trial, radius):
+    """Reference: every node pair (u < v), for `c2_candidates` to filter."""
+    n = trial.network.n_nodes
+    u, v = np.triu_indices(n, k=1)
+    return u.astype(np.int64), v.astype(np.int64)
+
+
+def _fan(rng, xy, z):
+    """A hub with airways within a fraction of a degree to airports 300-600 m out, some centimetres apart."""
+    k = int(rng.integers(2, 25))
+    spread = math.radians(rng.uniform(0.05, 2.0))
+    heading = rng.uniform(0, 2 * math.pi)
+    length = 300.0 + 300.0 * (np.arange(k) + rng.uniform(0, 1, k)) / k * rng.uniform(0.001, 1.0)
+    angle = heading + rng.uniform(0, spread, k)
+    ends = xy + np.column_stack([length * np.cos(angle), length * np.sin(angle)])
+    return [(*xy, z)] + [(*p, z) for p in ends], [(0, i + 1) for i in range(k)]
+
+
+def _crowd(rng, xy, z):
+    """Airports within a few metres of each other, each on its own airway out of the crowd."""
+    k = int(rng.integers(2, 12))
+    at = xy + rng.uniform(-1, 1, (k, 2)) * rng.uniform(0.05, 15.0)
+    angle = rng.uniform(0, 2 * math.pi, k)
+    far = at + np.column_stack([np.cos(angle), np.sin(angle)]) * rng.uniform(150, 400, (k, 1))
+    zs = z + rng.choice([0.0, 0.0, 4.0, 30.0], k)  # some at another altitude: a vertical gap
+    nodes = [(*p, h) for p, h in zip(at, zs)] + [(*p, h) for p, h in zip(far, zs)]
+    return nodes, [(i, i + k) for i in range(k)]
+
+
+def _fork(rng, xy, z):
+    """An ordinary junction: three or four streets at 25° or more."""
+    k = int(rng.integers(3, 5))
+    angle = np.radians(rng.uniform(0, 360) + np.cumsum(rng.uniform(25, 360 / k, k)))
+    far = xy + np.column_stack([np.cos(angle), np.sin(angle)]) * rng.uniform(60, 400, (k, 1))
+    return [(*xy, z)] + [(*p, z) for p in far], [(0, i + 1) for i in range(k)]
+
+
+def _place(seed: int, kinds: list[int]):
+    """Components (fan, crowd or fork by ``kinds``) scattered over a few hundred metres, often overlapping."""
+    rng = np.random.default_rng(seed)
+    nodes: list = []
+    edges: list = []
+    for kind in kinds:
+        part_nodes, part_edges = (_fan, _crowd, _fork)[kind](rng, rng.uniform(-150, 150, 2), float(rng.choice([0.0, 0.0, 12.0])))
+        edges += [(u + len(nodes), v + len(nodes)) for u, v in part_edges]
+        nodes += part_nodes
+    return from_arrays(nodes, edges)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), kinds=st.lists(st.integers(0, 2), min_size=1, max_size=4),
+       r_AW=st.sampled_from([0.5, 2.0, 9.0]))
+def test_capacity_on_crowded_places_matches_every_pair(seed, kinds, r_AW):
+    """Per node and per airway the same widest width, limiting rule and network limit as with every
+    node pair measured; and the same diagnosis (violations and their hints) in ``size``."""
+    try:
+        net = _place(seed, kinds)
+    except InputError:
+        return  # two airports generated at one place: not a network
+    p = Params(r_AW=r_AW)
+    got = capacity(net, p)
+    got_size = size(net, p)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(widest, "_c2_pairs", _every_pair)
+        want = capacity(net, p)
+        want_size = size(net, p)
+    assert got.max_r_AW == want.max_r_AW and got.cap == want.cap
+    np.testing.assert_array_equal(got.per_node, want.per_node)
+    np.testing.assert_array_equal(got.per_airway, want.per_airway)
+    assert list(got.limit_rule) == list(want.limit_rule)
+    assert got_size.certificate.n_failed == want_size.certificate.n_failed
+    assert [(v.label, v.fix) for v in got_size.violations] == [(v.label, v.fix) for v in want_size.violations]
+
+
+def test_fan_airports_settle_at_width_zero():
+    """A 0.3° fan of 40 airways to airports 0.2 m apart along it: each airport's nearest neighbour
+    overlaps it at any width (C2 fails as r_AW -> 0), so every airport's limit is 0, and the pairs
+    listed for C2 are a few per airport, not all 780 of them."""
+    k = 40
+    length = 400.0 + 0.2 * np.arange(k)
+    angle = np.radians(np.linspace(0.0, 0.3, k))
+    xy = [(0.0, 0.0)] + list(zip(length * np.cos(angle), length * np.sin(angle)))
+    net = from_arrays(xy, [(0, i + 1) for i in range(k)])
+    listed = []
+
+    def spy(trial, radius):
+        u, v = widest_c2_pairs(trial, radius)
+        listed.append(len(u))
+        return u, v
+
+    widest_c2_pairs = widest._c2_pairs
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(widest, "_c2_pairs", spy)
+        got = capacity(net, Params())
+    assert got.max_r_AW == 0.0
+    np.testing.assert_array_equal(got.per_node[1:], 0.0)
+    # the hub's pairs (all joined to it, then dropped) and a few per airport, of 780 airport pairs
+    assert listed and max(listed) <= (k + 1) * (1 + 2 * widest.SETTLE_NEIGHBOURS) < k * (k - 1) // 2
