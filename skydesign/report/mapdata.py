@@ -51,8 +51,8 @@ def focus_of(nodes: list, airways: list, design) -> tuple[float, float, float] |
         rad.append(float(design.w[e]))
     if not pts:
         return None
-    pts = np.asarray(pts)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    xy = np.asarray(pts)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
     centre = (lo + hi) / 2
     span = float(np.max(hi - lo)) / 2
     finite = [x for x in rad if math.isfinite(x)]

@@ -37,7 +37,7 @@ def environment() -> Environment:
 
 def asset(name: str) -> str:
     """The text of a file in the reports' templates folder (CSS, the script)."""
-    return resources.files("skydesign.report").joinpath("templates", name).read_text(encoding="utf-8")
+    return resources.files("skydesign.report").joinpath("templates").joinpath(name).read_text(encoding="utf-8")
 
 
 def fmt_m(x, digits: int = 3) -> str:

@@ -191,12 +191,14 @@ def simulation_context(sim, design) -> dict | None:
     series = _get(sim, "series")
     r_a = design.params.r_a
     t = _get(series, "t_s", "t")
-    charts, replay, replay_legend = {}, None, []
+    charts, replay = {}, None
+    replay_legend: list = []
     if t is not None:
         t = np.asarray(t, dtype=float)
         charts = _simulation_charts(sim, series, t, r_a)
         replay, replay_legend = _replay(sim, series, t, design)
-    rows, extra = [], []
+    rows: list = []
+    extra: list = []
     for key, value in metrics.items():
         if isinstance(value, (dict, list, tuple)):
             continue

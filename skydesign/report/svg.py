@@ -75,7 +75,8 @@ def place_labels(items, area, taken=()) -> list[tuple[float, float, str]]:
             for dy in ((-9 - LABEL_H * step), (18 + LABEL_H * step)):
                 for dx, anchor in ((9, "start"), (-9, "end")):
                     slots.append((abs(dy) + 0.5 * (anchor == "end"), x + dx, y + dy, anchor))
-        best, best_cost = None, math.inf
+        best: tuple | None = None
+        best_cost = math.inf
         for _, tx, ty, anchor in sorted(slots):
             box = label_box(tx, ty, text, anchor)
             outside = box[0] < area[0] or box[1] < area[1] or box[2] > area[2] or box[3] > area[3]
@@ -84,6 +85,7 @@ def place_labels(items, area, taken=()) -> list[tuple[float, float, str]]:
                 best, best_cost = (tx, ty, anchor, box), cost
             if cost == 0:
                 break
+        assert best is not None  # every cost is finite: the first slot is always taken
         tx, ty, anchor, box = best
         placed.append(box)
         out.append((tx, ty, anchor))

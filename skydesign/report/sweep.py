@@ -102,7 +102,7 @@ def xy_chart(series, xlabel: str, ylabel: str, title: str, hlines=(), marks=(), 
                      f'<text x="{f.sx(v):.1f}" y="{mt + ph + 16}" text-anchor="middle">{svg._fmt(v)}</text>')
     for s in series:
         parts += _series_svg(f, s)
-    taken = []  # label boxes and mark rings placed so far: no label may cover them
+    taken: list[tuple] = []  # label boxes and mark rings placed so far: no label may cover them
     parts += _hlines_svg(f, hlines, taken)
     parts += _marks_svg(f, marks, taken)
     parts.append(f'<text x="{ml + pw / 2}" y="{height - 6}" text-anchor="middle">{escape(xlabel)}</text>')
@@ -220,7 +220,7 @@ def charts(result: SweepResult, modes=None) -> dict:
             speed_marks.append({"x": m.max_flux_density_per_km, "y": best.mean_speed_mps[0], "colour": colour,
                                 "key": f"max-flux-speed-{_slug(m)}", "label": f"at max flux: {best.mean_speed_mps[0]:.3g} m/s"})
     r_a = result.design.params.r_a
-    sep_series = []
+    sep_series: list[dict] = []
     for k, m in enumerate(modes):
         colour = svg.MODE_COLOURS[k % len(svg.MODE_COLOURS)]
         levels = [s.level for s in m.levels]
@@ -271,7 +271,7 @@ def sweep_context(result: SweepResult, now=None) -> dict:
                      f"{sum((r['containment_violations'] or 0) > 0 for r in bad)})")
     best = [m for m in modes if m.max_flux_per_min is not None]
     if best:
-        top = max(best, key=lambda m: m.max_flux_per_min)
+        top = max(best, key=lambda m: m.max_flux_per_min or 0.0)  # None filtered out above
         dens = "" if top.max_flux_density_per_km is None else f" at {top.max_flux_density_per_km:.3g} UAVs/km"
         sentence += f"; the highest mean flux is {top.max_flux_per_min:.3g} UAVs/min{dens} ({top.label})"
         if all(m.at_highest_level for m in best):
