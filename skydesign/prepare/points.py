@@ -337,6 +337,15 @@ def contract_short_airways(xy_m: np.ndarray, edges: np.ndarray, min_length_m: fl
     again, so a street of short blocks shrinks block by block, not into one point. An airway with a
     dead end (a node of one airway) is left to `clip_stubs`.
 
+    The order is that of the key ``(length, a, b)``: an airway's length between its ends' current
+    positions, ``a`` the end that moved last (the first of ``edges``' row while neither has moved),
+    ``b`` the other; ``b`` is merged into ``a``. After a merge only the merged node's nearest short
+    airway is queued (`_Contraction.nearest`), not each of its airways: the others' lengths do not
+    change until one of their ends moves again, and the next one is looked for when the queued one
+    is taken or has gone. The cost is one pass over a node's airways per merge at it and per loss of
+    its queued airway, not a heap entry per airway per merge (d² of them at a hub of d short
+    airways).
+
     Parameters
     ----------
     xy_m : (n, 2) node positions, metres.
@@ -347,59 +356,128 @@ def contract_short_airways(xy_m: np.ndarray, edges: np.ndarray, min_length_m: fl
     -------
     (labels, xy_m): (n,) group of each node, 0 .. k-1 in order of first node; (k, 2) group positions.
     """
-    n = len(xy_m)
-    parent = np.arange(n)
-    pos = np.array(xy_m, dtype=float).reshape(n, 2)
-    weight = np.ones(n)
-    adj: list[set] = [set() for _ in range(n)]
-    for p, q in edges:
-        if p != q:
-            adj[p].add(int(q))
-            adj[q].add(int(p))
-
-    def find(x: int) -> int:
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = int(parent[x])
-        return x
-
-    def length(p: int, q: int) -> float:
-        return float(np.hypot(*(pos[p] - pos[q])))
-
-    heap = [(length(int(p), int(q)), int(p), int(q)) for p, q in edges if p != q and min_length_m > 0]
-    heap = [h for h in heap if h[0] < min_length_m]
-    heapq.heapify(heap)
-    while heap:
-        d, p, q = heapq.heappop(heap)
-        p, q = find(p), find(q)
-        if p == q or q not in adj[p]:
-            continue
-        if abs(length(p, q) - d) > 1e-9:
-            heapq.heappush(heap, (length(p, q), p, q))
-            continue
-        if d >= min_length_m or len(adj[p]) < 2 or len(adj[q]) < 2:
-            continue
-        pos[p] = (weight[p] * pos[p] + weight[q] * pos[q]) / (weight[p] + weight[q])
-        weight[p] += weight[q]
-        parent[q] = p
-        for w in adj[q]:
-            adj[w].discard(q)
-            if w != p:
-                adj[w].add(p)
-                adj[p].add(w)
-        adj[p].discard(q)
-        adj[q] = set()
-        for w in adj[p]:
-            if length(p, w) < min_length_m:
-                heapq.heappush(heap, (length(p, w), p, w))
-    roots = np.array([find(i) for i in range(n)], dtype=np.int64)
+    state = _Contraction(xy_m, edges, min_length_m)
+    state.run()
+    roots = np.array([state.find(i) for i in range(len(state.pos))], dtype=np.int64)
     _, first, labels = np.unique(roots, return_index=True, return_inverse=True)
     relabel = np.empty(len(first), dtype=np.int64)
     relabel[np.argsort(first)] = np.arange(len(first))
     labels = relabel[labels.ravel()]
     out = np.zeros((len(first), 2))
-    out[labels] = pos[roots]
+    out[labels] = state.pos[roots]
     return labels, out
+
+
+class _Contraction:
+    """The state of `contract_short_airways`: groups (``parent``, a root per group, at ``pos`` with
+    ``weight`` nodes), the airways between roots (``adj``, ``degree``), the merge after which each
+    root last moved (``moved``, 0: never) and the queue of ``(length, a, b, kind, moved[a])``: kind 0
+    an airway as given (valid while neither end has moved), kind 1 the nearest of ``a``'s airways
+    after its last move."""
+
+    def __init__(self, xy_m: np.ndarray, edges: np.ndarray, min_length_m: float):
+        n = len(xy_m)
+        self.min_length_m = min_length_m
+        self.parent = list(range(n))
+        self.pos = np.array(xy_m, dtype=float).reshape(n, 2)
+        self.weight = np.ones(n)
+        self.adj: list[set] = [set() for _ in range(n)]
+        for p, q in edges:
+            if p != q:
+                self.adj[p].add(int(q))
+                self.adj[q].add(int(p))
+        self.degree = np.array([len(a) for a in self.adj], dtype=np.int64)
+        self.moved = np.zeros(n, dtype=np.int64)
+        self.merges = 0
+        heap = [(self.length(int(p), int(q)), int(p), int(q), 0, 0) for p, q in edges if p != q and min_length_m > 0]
+        self.heap = [h for h in heap if h[0] < min_length_m]
+        heapq.heapify(self.heap)
+
+    def find(self, x: int) -> int:
+        parent = self.parent
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    def length(self, p: int, q: int) -> float:
+        return float(np.hypot(*(self.pos[p] - self.pos[q])))
+
+    def run(self) -> None:
+        """Take the queue in order of key; merge where an entry is still an airway between two nodes
+        of two airways or more, at the length it was queued with."""
+        parent, moved, degree = self.parent, self.moved, self.degree
+        while self.heap:
+            d, a, b, kind, version = heapq.heappop(self.heap)
+            if kind == 0:
+                a, b = self.find(a), self.find(b)
+                if a == b:
+                    continue
+                length_m = self.length(a, b)
+                if abs(length_m - d) > 1e-9:
+                    self.requeue(length_m, a, b)
+                    continue
+            elif parent[a] != a or moved[a] != version:
+                continue  # a has moved again (its new nearest is queued) or is merged
+            elif parent[b] != b or moved[b] >= moved[a] or degree[b] < 2:
+                self.queue_nearest(a)  # b has moved or is a dead end: a's next nearest
+                continue
+            if d < self.min_length_m and degree[a] >= 2 and degree[b] >= 2:
+                self.merge(a, b)
+
+    def requeue(self, length_m: float, a: int, b: int) -> None:
+        """Queue airway ``a``-``b`` again as ``(length_m, a, b)`` unless that entry is ``a``'s own
+        (``a`` moved last: the airway is among ``a``'s nearest) or the airway is not short."""
+        if length_m < self.min_length_m and self.moved[a] <= self.moved[b]:
+            heapq.heappush(self.heap, (length_m, a, b, 0, 0))
+
+    def merge(self, p: int, q: int) -> None:
+        """``q`` into ``p``, at their centroid; ``p``'s nearest short airway queued, and the airways
+        at ``p`` or ``q`` whose other end moved last queued as they stand (its nearest no more)."""
+        pos, weight, adj = self.pos, self.weight, self.adj
+        for x in (p, q):
+            ids = np.fromiter(adj[x], dtype=np.int64, count=len(adj[x]))
+            for w in ids[(self.moved[ids] > self.moved[x]) & (ids != p) & (ids != q)].tolist():
+                length_m = self.length(w, x)
+                if length_m < self.min_length_m:
+                    heapq.heappush(self.heap, (length_m, w, x, 0, 0))
+        pos[p] = (weight[p] * pos[p] + weight[q] * pos[q]) / (weight[p] + weight[q])
+        weight[p] += weight[q]
+        self.parent[q] = p
+        for w in adj[q]:
+            adj[w].discard(q)
+            if w != p:
+                adj[w].add(p)
+                adj[p].add(w)
+            self.degree[w] = len(adj[w])
+        adj[p].discard(q)
+        adj[q] = set()
+        self.degree[p], self.degree[q] = len(adj[p]), 0
+        self.merges += 1
+        self.moved[p] = self.merges
+        self.queue_nearest(p)
+
+    def queue_nearest(self, x: int) -> None:
+        """Queue ``x``'s nearest airway shorter than the least, the lowest node among equal lengths,
+        among those to nodes that have not moved since ``x`` did and are not dead ends."""
+        found = self.nearest(x)
+        if found is not None:
+            heapq.heappush(self.heap, (found[0], x, found[1], 1, int(self.moved[x])))
+
+    def nearest(self, x: int) -> tuple[float, int] | None:
+        """``(length, node)`` of `queue_nearest`'s airway at ``x``, None where there is none."""
+        if self.degree[x] < 2:
+            return None
+        ids = np.fromiter(self.adj[x], dtype=np.int64, count=len(self.adj[x]))
+        ids = ids[(self.moved[ids] < self.moved[x]) & (self.degree[ids] >= 2)]
+        d = self.pos[x] - self.pos[ids]
+        length_m = np.hypot(d[:, 0], d[:, 1])
+        short = length_m < self.min_length_m
+        if not short.any():
+            return None
+        ids, length_m = ids[short], length_m[short]
+        least = length_m.min()
+        return float(least), int(ids[length_m == least].min())
 
 
 def merge_duplicate_airways(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
