@@ -115,3 +115,39 @@ def test_fan_airports_settle_at_width_zero():
     np.testing.assert_array_equal(got.per_node[1:], 0.0)
     # the hub's pairs (all joined to it, then dropped) and a few per airport, of 780 airport pairs
     assert listed and max(listed) <= (k + 1) * (1 + 2 * widest.SETTLE_NEIGHBOURS) < k * (k - 1) // 2
+
+
+def _listed_by_full_sort(check, per_element, per_rule):
+    """Reference for `reported`: every failure sorted, worst first (ties by index), ranked per element."""
+    bad = [i for i in range(len(check)) if not check.passed[i]]
+    short = {i: (math.inf if math.isnan(check.shortfall[i]) else check.shortfall[i]) for i in bad}
+    order = sorted(bad, key=lambda i: (-short[i], i))
+    seen: dict = {}
+    out = []
+    for i in order:
+        places = [(c, int(col[i])) for c, col in enumerate((check.node, check.node2, check.airway, check.airway2)) if col[i] >= 0]
+        if all(seen.get(place, 0) < per_element for place in places):
+            out.append(i)
+        for place in places:
+            seen[place] = seen.get(place, 0) + 1
+    return out[:per_rule]
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 3000), elements=st.integers(1, 400),
+       per_element=st.integers(1, 4), per_rule=st.sampled_from([1, 5, 50, 1000]), first=st.sampled_from([1, 3, 64]))
+def test_reported_matches_a_full_sort(seed, k, elements, per_element, per_rule, first):
+    """The listed failures (ranked on the first few in order, all only when too few are listed) are
+    those of sorting every failure: ties (many equal shortfalls, as at a fan) kept in index order."""
+    from skydesign.rules.check import Check, no_index, reported
+    from skydesign.rules import check as check_module
+
+    rng = np.random.default_rng(seed)
+    actual = rng.choice([0.0, 0.0, 1.0, 2.5, 3.0, 4.0, np.nan], k) if seed % 2 else rng.uniform(0, 4, k)
+    node2 = rng.integers(0, elements, k) if seed % 3 else no_index(k)
+    airway = rng.integers(-1, elements, k) if seed % 5 == 0 else no_index(k)
+    check = Check("C2", "clearance", np.full(k, 3.0), actual, bool(seed % 4), rng.integers(-1, elements, k), airway, node2=node2)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(check_module, "FIRST_RANKED", first)
+        got = list(reported(check, per_element, per_rule))
+    assert got == _listed_by_full_sort(check, per_element, per_rule)

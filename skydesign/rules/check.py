@@ -145,19 +145,54 @@ def volume_ref(volumes, k: int) -> VolumeRef:
 
 def reported(check: Check, per_element: int = MAX_PER_ELEMENT, per_rule: int = MAX_PER_RULE) -> np.ndarray:
     """Indices of the failed instances to list, worst (largest shortfall) first: at most ``per_element``
-    for each node, airway or volume they name (in each of their columns), ``per_rule`` in all."""
+    for each node, airway or volume they name (in each of their columns), ``per_rule`` in all.
+
+    Ties keep the order of the instances. Computed once per check and limits (a read-only array).
+    """
+    cache = check.__dict__.setdefault("_reported", {})
+    if (per_element, per_rule) not in cache:
+        listed = _worst_listed(check, per_element, per_rule)
+        listed.setflags(write=False)
+        cache[per_element, per_rule] = listed
+    return cache[per_element, per_rule]
+
+
+#: `reported` ranks the first this many failures in order first, and all of them only when fewer
+#: than ``per_rule`` of those are listed (whether a failure is listed depends only on those before it).
+FIRST_RANKED = 16384
+
+
+def _worst_listed(check: Check, per_element: int, per_rule: int) -> np.ndarray:
     bad = np.flatnonzero(~check.passed)
-    short = np.nan_to_num(check.shortfall[bad], nan=np.inf)
-    order = bad[np.argsort(-short, kind="stable")]
-    keep = np.ones(len(order), dtype=bool)
-    for col in (check.node, check.node2, check.airway, check.airway2):
-        key = col[order]
-        if (key < 0).all():
-            continue
-        by = np.argsort(key, kind="stable")  # stable: worst first within each element
-        sk = key[by]
-        first = np.searchsorted(sk, sk, side="left")
-        rank = np.empty(len(order), dtype=np.int64)
-        rank[by] = np.arange(len(order)) - first
-        keep &= (key < 0) | (rank < per_element)
-    return order[keep][:per_rule]
+    key = -np.nan_to_num(check.shortfall[bad], nan=np.inf)
+    columns = [col[bad] for col in (check.node, check.node2, check.airway, check.airway2) if (col[bad] >= 0).any()]
+    for count in (FIRST_RANKED, len(key)):
+        ahead = _first_in_order(key, count)
+        keep = np.ones(len(ahead), dtype=bool)
+        for col in columns:
+            keep &= (col[ahead] < 0) | (_rank_in_groups(col[ahead]) < per_element)
+        listed = ahead[keep]
+        if len(listed) >= per_rule or len(ahead) == len(key):
+            break
+    return bad[listed[:per_rule]]
+
+
+def _first_in_order(key: np.ndarray, count: int) -> np.ndarray:
+    """Positions of the ``count`` smallest ``key`` (ties by position), in that order: the first
+    ``count`` of a stable argsort, without sorting the rest."""
+    if count >= len(key):
+        return np.argsort(key, kind="stable")
+    bound = np.partition(key, count - 1)[count - 1]
+    below = np.flatnonzero(key < bound)
+    at = np.flatnonzero(key == bound)[: count - len(below)]
+    ahead = np.sort(np.concatenate([below, at]))
+    return ahead[np.argsort(key[ahead], kind="stable")]
+
+
+def _rank_in_groups(group: np.ndarray) -> np.ndarray:
+    """Per entry, how many entries before it have the same ``group``."""
+    by = np.argsort(group, kind="stable")
+    sk = group[by]
+    rank = np.empty(len(group), dtype=np.int64)
+    rank[by] = np.arange(len(group)) - np.searchsorted(sk, sk, side="left")
+    return rank
