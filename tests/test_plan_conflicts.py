@@ -404,6 +404,16 @@ def test_greedy_bookkeeping_decides_as_recounting_everything(seed, split):
         assert np.array_equal(getattr(extended.index, name), getattr(built, name))
 
 
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_covered_count_is_the_junctions_some_chain_covers(seed):
+    problem = random_problem(seed)
+    rng = np.random.default_rng(seed)
+    chains = rng.choice(problem.n_chains, int(rng.integers(0, problem.n_chains + 1)), replace=True).tolist()
+    want = {int(j) for c in chains for j in problem.rows[c]}
+    assert select.covered_count(problem, chains) == len(want)
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_greedy_keeps_the_best_growth_of_all_its_seeds(seed):

@@ -186,7 +186,9 @@ def covered_count(problem: Problem, chains) -> int:
     """Junctions covered by the chains."""
     if not len(chains) or problem.cover.shape[1] == 0:
         return 0
-    return int((np.asarray(problem.cover[list(chains)].sum(axis=0)).ravel() > 0).sum())
+    kept = np.zeros(problem.n_chains)
+    kept[list(chains)] = 1.0
+    return int(np.count_nonzero(problem.cover.T @ kept))  # entries are positive: a junction's sum is 0 only uncovered
 
 
 # --------------------------------------------------------------------------- greedy
