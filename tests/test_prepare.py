@@ -12,6 +12,7 @@ import heapq
 import json
 import math
 from pathlib import Path
+from unittest import mock
 
 import networkx as nx
 import numpy as np
@@ -25,7 +26,7 @@ from skydesign.errors import InputError
 from skydesign.io import read_graph
 from skydesign.network import build_network
 from skydesign.params import Params
-from skydesign.prepare import consolidate
+from skydesign.prepare import consolidate, points
 from skydesign.prepare.consolidate import proximity_pairs
 from skydesign.prepare import (
     clip_stubs,
@@ -614,22 +615,43 @@ def _short_airway_graph(rng: np.random.Generator, layout: str, n: int, step_m: f
 @settings(max_examples=250, deadline=None)
 @given(seed=hst.integers(0, 2**32 - 1), layout=hst.sampled_from(["grid", "hub", "random", "coincident"]),
        n=hst.integers(2, 40), step_m=hst.sampled_from([5.0, 10.0, 20.0, 30.0]), sorted_pairs=hst.booleans(),
-       min_length_m=hst.sampled_from([10.0, 25.0, 36.3]))
-def test_contract_short_airways_equals_the_reference(seed, layout, n, step_m, sorted_pairs, min_length_m):
+       min_length_m=hst.sampled_from([10.0, 25.0, 36.3]), tree=hst.sampled_from([(4, 2), (8, 3), (64, 16)]))
+def test_contract_short_airways_equals_the_reference(seed, layout, n, step_m, sorted_pairs, min_length_m, tree):
     # the same groups and bit for bit the same positions (so the same merges in the same order:
     # each centroid is rounded in order) as the heap of every short airway after every merge, on
     # airways as prepare gives them (distinct pairs, smaller node first) or as they come; except
     # where the reference merged with (or queued again for the other end) an entry left from before
     # its node moved again, whose length ties exactly with today's (a third of these runs, mostly on
-    # whole metres; 13 of 4,000 differ, all of them such runs)
+    # whole metres; 13 of 4,000 differ, all of them such runs). Nodes of more than 4 or 8 airways
+    # (with 2 or 3 points a leaf) look for their nearest in a k-d tree, to test it on small graphs
     xy, edges = _short_airway_graph(np.random.default_rng(seed), layout, n, step_m)
     if sorted_pairs:
         edges = np.unique(np.sort(edges, axis=1), axis=0)
         edges = edges[edges[:, 0] != edges[:, 1]]
-    labels, pos = contract_short_airways(xy, edges, min_length_m)
+    with mock.patch.object(points, "TREE_DEGREE", tree[0]), mock.patch.object(points, "TREE_LEAF", tree[1]):
+        labels, pos = contract_short_airways(xy, edges, min_length_m)
     want_labels, want_pos, leftover = _contract_by_reference(xy, edges, min_length_m)
     same = labels.tolist() == want_labels.tolist() and pos.tobytes() == want_pos.tobytes()
     assert same or leftover
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), layout=hst.sampled_from(["grid", "hub", "random", "coincident"]),
+       n=hst.integers(2, 60), step_m=hst.sampled_from([5.0, 10.0, 20.0, 30.0]),
+       min_length_m=hst.sampled_from([10.0, 25.0, 36.3]), tree=hst.sampled_from([(4, 2), (4, 8), (8, 3)]))
+def test_contract_short_airways_nearest_by_tree_equals_a_scan(seed, layout, n, step_m, min_length_m, tree):
+    # the nearest short airway of a node of many airways found in its k-d tree (here from 5 or 9
+    # airways on, 2 to 8 points a leaf) is the one a pass over all its airways finds: the same
+    # groups, bit for bit the same positions
+    xy, edges = _short_airway_graph(np.random.default_rng(seed), layout, n, step_m)
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    edges = edges[edges[:, 0] != edges[:, 1]]
+    with mock.patch.object(points, "TREE_DEGREE", tree[0]), mock.patch.object(points, "TREE_LEAF", tree[1]):
+        labels, pos = contract_short_airways(xy, edges, min_length_m)
+    with mock.patch.object(points, "TREE_DEGREE", len(xy) + 1):
+        want_labels, want_pos = contract_short_airways(xy, edges, min_length_m)
+    assert labels.tolist() == want_labels.tolist()
+    assert pos.tobytes() == want_pos.tobytes()
 
 
 def _snap_by_brute_force(xy: np.ndarray, edges: np.ndarray, tol: float):

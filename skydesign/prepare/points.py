@@ -342,9 +342,9 @@ def contract_short_airways(xy_m: np.ndarray, edges: np.ndarray, min_length_m: fl
     ``b`` the other; ``b`` is merged into ``a``. After a merge only the merged node's nearest short
     airway is queued (`_Contraction.nearest`), not each of its airways: the others' lengths do not
     change until one of their ends moves again, and the next one is looked for when the queued one
-    is taken or has gone. The cost is one pass over a node's airways per merge at it and per loss of
-    its queued airway, not a heap entry per airway per merge (d² of them at a hub of d short
-    airways).
+    is taken or has gone: in a pass over the node's airways, or at a node of more than
+    `TREE_DEGREE` in its `_NearestTree`, whose search opens the few boxes near the nearest (at a
+    hub of d short airways, not d heap entries per merge).
 
     Parameters
     ----------
@@ -389,6 +389,8 @@ class _Contraction:
         self.degree = np.array([len(a) for a in self.adj], dtype=np.int64)
         self.moved = np.zeros(n, dtype=np.int64)
         self.merges = 0
+        self.log: list[int] = []  # the node that moved at each merge
+        self.trees: dict[int, _NearestTree] = {}
         heap = [(self.length(int(p), int(q)), int(p), int(q), 0, 0) for p, q in edges if p != q and min_length_m > 0]
         self.heap = [h for h in heap if h[0] < min_length_m]
         heapq.heapify(self.heap)
@@ -435,27 +437,57 @@ class _Contraction:
         """``q`` into ``p``, at their centroid; ``p``'s nearest short airway queued, and the airways
         at ``p`` or ``q`` whose other end moved last queued as they stand (its nearest no more)."""
         pos, weight, adj = self.pos, self.weight, self.adj
-        for x in (p, q):
-            ids = np.fromiter(adj[x], dtype=np.int64, count=len(adj[x]))
-            for w in ids[(self.moved[ids] > self.moved[x]) & (ids != p) & (ids != q)].tolist():
-                length_m = self.length(w, x)
-                if length_m < self.min_length_m:
-                    heapq.heappush(self.heap, (length_m, w, x, 0, 0))
+        movers = [w for x in (p, q) for w in self.movers(x) if w != p and w != q]
+        for w in movers:
+            for x in (p, q):
+                if w in adj[x] and self.moved[w] > self.moved[x]:
+                    length_m = self.length(w, x)
+                    if length_m < self.min_length_m:
+                        heapq.heappush(self.heap, (length_m, w, x, 0, 0))
         pos[p] = (weight[p] * pos[p] + weight[q] * pos[q]) / (weight[p] + weight[q])
         weight[p] += weight[q]
         self.parent[q] = p
+        joined = []
         for w in adj[q]:
             adj[w].discard(q)
             if w != p:
                 adj[w].add(p)
-                adj[p].add(w)
+                if w not in adj[p]:
+                    adj[p].add(w)
+                    joined.append(w)
             self.degree[w] = len(adj[w])
         adj[p].discard(q)
         adj[q] = set()
         self.degree[p], self.degree[q] = len(adj[p]), 0
         self.merges += 1
         self.moved[p] = self.merges
+        self.log.append(p)
+        self.regrow(p, q, joined + movers)
         self.queue_nearest(p)
+
+    def movers(self, x: int) -> list[int]:
+        """The nodes at ``x`` that moved after it did: from the merges since (or ``x``'s airways,
+        where they are fewer)."""
+        first = int(self.moved[x])
+        since = self.log[first:] if len(self.log) - first <= self.degree[x] else self.adj[x]
+        return [w for w in set(since) if self.parent[w] == w and self.moved[w] > self.moved[x] and w in self.adj[x]]
+
+    def regrow(self, p: int, q: int, fresh: list[int]) -> None:
+        """``p``'s `_NearestTree` after ``q`` merged into it: ``fresh`` (its airways' new or moved
+        ends) added, or built from all its airways once it has more than `TREE_DEGREE`."""
+        self.trees.pop(q, None)
+        tree = self.trees.get(p)
+        if self.degree[p] < TREE_DEGREE // 2:
+            self.trees.pop(p, None)
+        elif tree is not None:
+            tree.add([w for w in fresh if w in self.adj[p]], self)
+        elif self.degree[p] > TREE_DEGREE:
+            self.trees[p] = _NearestTree(p, list(self.adj[p]), self)
+
+    def valid(self, x: int, w: int, stamp: int) -> bool:
+        """Whether node ``w``, put in ``x``'s tree after its move ``stamp``, is still one of ``x``'s
+        nearest candidates (not moved since, not a dead end)."""
+        return self.parent[w] == w and self.moved[w] == stamp and self.degree[w] >= 2 and stamp < self.moved[x]
 
     def queue_nearest(self, x: int) -> None:
         """Queue ``x``'s nearest airway shorter than the least, the lowest node among equal lengths,
@@ -468,6 +500,8 @@ class _Contraction:
         """``(length, node)`` of `queue_nearest`'s airway at ``x``, None where there is none."""
         if self.degree[x] < 2:
             return None
+        if x in self.trees:
+            return self.trees[x].nearest(self)
         ids = np.fromiter(self.adj[x], dtype=np.int64, count=len(self.adj[x]))
         ids = ids[(self.moved[ids] < self.moved[x]) & (self.degree[ids] >= 2)]
         d = self.pos[x] - self.pos[ids]
@@ -478,6 +512,142 @@ class _Contraction:
         ids, length_m = ids[short], length_m[short]
         least = length_m.min()
         return float(least), int(ids[length_m == least].min())
+
+
+#: A node of more airways than this keeps its airways' other ends in a `_NearestTree`.
+TREE_DEGREE = 64
+
+#: Points of one leaf of a `_NearestTree`.
+TREE_LEAF = 16
+
+
+class _NearestTree:
+    """The other ends of node ``x``'s airways for `_Contraction.nearest`: those within twice the
+    least length of ``x`` in a k-d tree (boxes, with a count of live points under each node, so
+    that a search skips the merged and moved), the ones added since in ``extra``, the farther in
+    ``far`` (looked at again once ``x`` has moved the least length from ``far_at``)."""
+
+    def __init__(self, x: int, ends: list[int], state: _Contraction):
+        self.x = x
+        self.far: list[tuple[int, int]] = []
+        self.far_at = state.pos[x].copy()
+        self.build([(w, int(state.moved[w])) for w in ends], state)
+
+    def build(self, points: list[tuple[int, int]], state: _Contraction) -> None:
+        """The tree of ``points`` ``(node, stamp)`` still valid and near; the others to ``far``.
+
+        Each tree node's points are a run of the arrays (``span``); a node of more than `TREE_LEAF`
+        is halved at the median of its box's longer side; ``box`` is ``(x0, y0, x1, y1)``, ``live``
+        the valid points under a node, ``kids`` and ``up`` the links."""
+        reach_m = 2.0 * state.min_length_m
+        near: list[tuple[int, int]] = []
+        for w, stamp in points:
+            if state.valid(self.x, w, stamp):
+                (near if np.hypot(*(state.pos[w] - self.far_at)) < reach_m else self.far).append((w, stamp))
+        self.extra: list[tuple[int, int]] = []
+        ids = np.array([w for w, _ in near], dtype=np.int64)
+        xy = state.pos[ids].reshape(-1, 2)
+        order = np.arange(len(near))
+        self.span: list[tuple[int, int]] = []
+        self.box: list[tuple[float, ...]] = []
+        self.kids: list[list[int]] = []
+        self.up: list[int] = []
+        todo = [(0, len(near), -1)]
+        while todo:
+            start, end, up = todo.pop()
+            k = len(self.span)
+            if up >= 0:
+                self.kids[up].append(k)
+            piece = xy[order[start:end]]
+            lo, hi = (piece.min(axis=0), piece.max(axis=0)) if end > start else (np.zeros(2), np.zeros(2))
+            self.span.append((start, end))
+            self.box.append(tuple(float(v) for v in (*lo, *hi)))
+            self.kids.append([])
+            self.up.append(up)
+            if end - start > TREE_LEAF:
+                order[start:end] = order[start:end][np.argsort(piece[:, int(np.argmax(hi - lo))], kind="stable")]
+                todo += [(start, (start + end) // 2, k), ((start + end) // 2, end, k)]
+        self.ids = ids[order]
+        self.stamp = np.array([s for _, s in near], dtype=np.int64)[order]
+        self.alive = np.ones(len(near), dtype=np.bool_)
+        self.leaf_of = np.zeros(len(near), dtype=np.int64)
+        for k, (start, end) in enumerate(self.span):
+            if not self.kids[k]:
+                self.leaf_of[start:end] = k
+        self.live = [end - start for start, end in self.span]
+
+    def add(self, ends: list[int], state: _Contraction) -> None:
+        """Ends new at ``x`` or moved (the near ones to ``extra``); the tree built again once
+        ``extra`` holds many."""
+        reach_m = 2.0 * state.min_length_m
+        for w in ends:
+            near = np.hypot(*(state.pos[w] - self.far_at)) < reach_m
+            (self.extra if near else self.far).append((w, int(state.moved[w])))
+        if len(self.extra) > TREE_LEAF + self.live[0] // 8:
+            self.rebuild(state)
+
+    def rebuild(self, state: _Contraction) -> None:
+        kept = [(int(w), int(s)) for w, s in zip(self.ids[self.alive], self.stamp[self.alive])]
+        self.build(kept + self.extra, state)
+
+    def kill(self, i: int) -> None:
+        self.alive[i] = False
+        k = int(self.leaf_of[i])
+        while k >= 0:
+            self.live[k] -= 1
+            k = self.up[k]
+
+    def nearest(self, state: _Contraction) -> tuple[float, int] | None:
+        """``(length, node)``: the nearest valid end shorter than the least, lowest node among ties."""
+        x = self.x
+        if np.hypot(*(state.pos[x] - self.far_at)) > state.min_length_m:
+            self.far_at = state.pos[x].copy()
+            far, self.far = self.far, []
+            kept = [(int(w), int(s)) for w, s in zip(self.ids[self.alive], self.stamp[self.alive])]
+            self.build(kept + self.extra + far, state)
+        best = (state.min_length_m, -1)
+        for w, stamp in self.extra:
+            if state.valid(x, w, stamp):
+                best = min(best, (state.length(x, w), w))
+        return self.search(state, best)
+
+    def search(self, state: _Contraction, best: tuple[float, int]) -> tuple[float, int] | None:
+        """Best first over the boxes; a box at least ``best``'s length away (beyond rounding) is left."""
+        qx, qy = float(state.pos[self.x, 0]), float(state.pos[self.x, 1])
+        live, kids, box = self.live, self.kids, self.box
+        todo = [(0.0, 0)] if live and live[0] > 0 else []
+        while todo:
+            gap2, k = heapq.heappop(todo)
+            if gap2 > (best[0] * (1 + 1e-12) + 1e-12) ** 2:
+                break
+            if not live[k]:
+                continue
+            if kids[k]:
+                for c in kids[k]:
+                    if live[c]:
+                        x0, y0, x1, y1 = box[c]
+                        dx = x0 - qx if qx < x0 else (qx - x1 if qx > x1 else 0.0)
+                        dy = y0 - qy if qy < y0 else (qy - y1 if qy > y1 else 0.0)
+                        heapq.heappush(todo, (dx * dx + dy * dy, c))
+                continue
+            best = self.leaf_best(state, k, best)
+        return best if best[1] >= 0 else None
+
+    def leaf_best(self, state: _Contraction, k: int, best: tuple[float, int]) -> tuple[float, int]:
+        """``best`` or the nearest valid end of leaf ``k`` if nearer; the invalid met on the way
+        killed."""
+        start, end = self.span[k]
+        rows = np.flatnonzero(self.alive[start:end]) + start
+        d = state.pos[self.x] - state.pos[self.ids[rows]]
+        length_m = np.hypot(d[:, 0], d[:, 1])
+        for j in np.lexsort((self.ids[rows], length_m)).tolist():
+            here = (float(length_m[j]), int(self.ids[rows[j]]))
+            if here >= best:
+                break
+            if state.valid(self.x, here[1], int(self.stamp[rows[j]])):
+                return here
+            self.kill(int(rows[j]))
+        return best
 
 
 def merge_duplicate_airways(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
