@@ -151,3 +151,25 @@ def test_reported_matches_a_full_sort(seed, k, elements, per_element, per_rule, 
         mp.setattr(check_module, "FIRST_RANKED", first)
         got = list(reported(check, per_element, per_rule))
     assert got == _listed_by_full_sort(check, per_element, per_rule)
+
+
+@settings(max_examples=5, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 2500))
+def test_crowded_counts_like_one_query_of_the_whole_sample(seed, n):
+    """`_crowded` stops counting once the bound is passed: the same answer as counting every hit of the
+    sample at once (the plain count, against an STRtree of every node's box), at radii from none to
+    every node reaching hundreds of others."""
+    from shapely import STRtree, box
+
+    rng = np.random.default_rng(seed)
+    net = from_arrays(np.column_stack([rng.uniform(0, 1000, (n, 2)), np.zeros(n)]), [(i, i + 1) for i in range(n - 1)])
+    xy, pick = net.xyz[:, :2], np.random.default_rng(0).permutation(n)[:2000]
+    answers = set()
+    for scale in np.linspace(0.0, 150.0, 41):
+        r_IT = scale * rng.uniform(0.5, 1.5, n)
+        grow = (r_IT + 1.5)[:, None]
+        boxes = box(*(xy - grow).T, *(xy + grow).T)
+        crowded = STRtree(boxes).query(boxes[pick]).shape[1] / len(pick) > widest.CROWDED_NEIGHBOURS + 1
+        assert widest._crowded(net, r_IT, 3.0) == crowded
+        answers.add(crowded)
+    assert answers == {False, True} or n < 200

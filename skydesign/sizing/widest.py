@@ -179,7 +179,11 @@ CROWDED_NEIGHBOURS = 64
 def _crowded(network: Network, r_IT: np.ndarray, r_a: float, sample: int = 2000) -> bool:
     """True when cylinders of radii ``r_IT`` reach, on average over a fixed sample of nodes, more than
     `CROWDED_NEIGHBOURS` others (within ``r_IT_u + r_IT_v + r_a``): the candidate pairs at that trial
-    width would grow with the square of the network, not with the network."""
+    width would grow with the square of the network, not with the network.
+
+    The sample is queried in batches of growing size (8, 32, ...) and the count stops once it passes
+    the bound: where every node reaches every other, a few nodes tell.
+    """
     from shapely import STRtree, box
 
     n = network.n_nodes
@@ -189,8 +193,13 @@ def _crowded(network: Network, r_IT: np.ndarray, r_a: float, sample: int = 2000)
     grow = (r_IT + r_a / 2.0)[:, None]
     boxes = box(*(xy - grow).T, *(xy + grow).T)
     pick = np.random.default_rng(0).permutation(n)[:sample]
-    hits, _ = STRtree(boxes).query(boxes[pick])
-    return len(hits) / len(pick) > CROWDED_NEIGHBOURS + 1
+    tree = STRtree(boxes)
+    bound = (CROWDED_NEIGHBOURS + 1) * len(pick)
+    hits, start, batch = 0, 0, 8
+    while start < len(pick) and hits <= bound:
+        hits += tree.query(boxes[pick[start:start + batch]]).shape[1]
+        start, batch = start + batch, 4 * batch
+    return hits > bound
 
 
 def capacity(network: Network, params: Params, progress=None) -> Capacity:
