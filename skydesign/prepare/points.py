@@ -272,11 +272,16 @@ class _Search:
 
     def _star_ranges(self, star: np.ndarray, node: np.ndarray, reach_m: float):
         """`skydesign.geometry.star_ranges` of each node in its star within ``reach_m``, the least
-        length asking for the tolerance past the node (a middle within reach of a node ρ from the
-        hub reaches farther than ρ - reach + the tolerance)."""
+        length asking for the tolerance past the node: an airway from the hub whose middle holds the
+        projection of a node ρ from the hub, within r of it, is longer than that projection
+        (at least √(ρ² - r²)) by the tolerance, r the reach as `skydesign.geometry.star_ranges`
+        widens it (ρ less its ``least_m``)."""
         xy = self.seg.xy_m[node]
         k, first, last, least_m = star_ranges(self.stars, star, xy, xy, np.full(len(node), reach_m), self.seg.xy_m)
-        return k, first, last, least_m + self.seg.tolerance_m - self.seg.margin_m
+        rho_m = np.linalg.norm(xy[k] - self.seg.xy_m[self.stars.centre[star[k]]], axis=1)
+        wide_m = rho_m - least_m
+        along_m = np.sqrt(np.maximum(rho_m ** 2 - wide_m ** 2, 0.0))
+        return k, first, last, np.maximum(least_m, along_m - self.seg.margin_m) + self.seg.tolerance_m - self.seg.margin_m
 
     def _on_airway(self, node: np.ndarray, first: np.ndarray, last: np.ndarray, least_m: np.ndarray,
                    radius_m: float) -> np.ndarray:
