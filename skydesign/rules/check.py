@@ -165,12 +165,12 @@ FIRST_RANKED = 16384
 def _worst_listed(check: Check, per_element: int, per_rule: int) -> np.ndarray:
     bad = np.flatnonzero(~check.passed)
     key = -np.nan_to_num(check.shortfall[bad], nan=np.inf)
-    columns = [col[bad] for col in (check.node, check.node2, check.airway, check.airway2) if (col[bad] >= 0).any()]
+    columns = [col for col in (check.node, check.node2, check.airway, check.airway2) if (col[bad] >= 0).any()]
     if len(key) > FIRST_RANKED:
-        listed = _listed_among(key, columns, _leading(key, FIRST_RANKED), per_element)
+        listed = _listed_among(key, bad, columns, _leading(key, FIRST_RANKED), per_element)
         if len(listed) >= per_rule:
-            return bad[listed[:per_rule]]
-    return bad[_listed_among(key, columns, None, per_element)[:per_rule]]
+            return listed[:per_rule]
+    return _listed_among(key, bad, columns, None, per_element)[:per_rule]
 
 
 def _leading(key: np.ndarray, count: int) -> np.ndarray:
@@ -182,34 +182,24 @@ def _leading(key: np.ndarray, count: int) -> np.ndarray:
     return np.sort(np.concatenate([below, at]))
 
 
-def _listed_among(key: np.ndarray, columns: list, sel: np.ndarray | None, per_element: int) -> np.ndarray:
-    """The positions ``sel`` (ascending, every entry before one of them in order among them; None: all)
-    that are among the first ``per_element`` of their element in each column, in order of ``key``
-    (ties by position)."""
-    sub = key if sel is None else key[sel]
-    keep = np.ones(len(sub), dtype=bool)
+def _listed_among(key: np.ndarray, bad: np.ndarray, columns: list, sel: np.ndarray | None, per_element: int) -> np.ndarray:
+    """The instances ``bad[sel]`` (``sel`` ascending, every entry before one of them in order among
+    them; None: all) that are among the first ``per_element`` of their element in each column, in
+    order of ``key`` (ties by position)."""
+    order = np.argsort(key if sel is None else key[sel], kind="stable")
+    ranked = bad[order] if sel is None else bad[sel[order]]
+    del order
+    keep = np.ones(len(ranked), dtype=bool)
     for col in columns:
-        group = col if sel is None else col[sel]
-        keep &= (group < 0) | _first_per_group(sub, group, per_element)
-    out = np.flatnonzero(keep) if sel is None else sel[keep]
-    return out[np.argsort(key[out], kind="stable")]
+        group = col[ranked]
+        keep &= (group < 0) | (_rank_in_groups(group) < per_element)
+    return ranked[keep]
 
 
-def _first_per_group(key: np.ndarray, group: np.ndarray, count: int) -> np.ndarray:
-    """Mask of the first ``count`` entries of each ``group`` >= 0 in the order of ``key`` (ties by
-    position): ``count`` rounds of taking each group's least remaining entry, no sort."""
-    taken = np.zeros(len(key), dtype=bool)
-    live = np.flatnonzero(group >= 0)
-    size = int(group.max(initial=-1)) + 1
-    for _ in range(count):
-        if not len(live):
-            break
-        g, k = group[live], key[live]
-        least = np.full(size, np.inf)
-        np.minimum.at(least, g, k)
-        tied = live[k == least[g]]
-        first = np.full(size, len(key))
-        np.minimum.at(first, group[tied], tied)
-        taken[first[first < len(key)]] = True
-        live = live[~taken[live]]
-    return taken
+def _rank_in_groups(group: np.ndarray) -> np.ndarray:
+    """Per entry, how many entries before it have the same ``group``."""
+    by = np.argsort(group, kind="stable")
+    sk = group[by]
+    rank = np.empty(len(group), dtype=np.int64)
+    rank[by] = np.arange(len(group)) - np.searchsorted(sk, sk, side="left")
+    return rank
