@@ -162,7 +162,8 @@ def test_crowded_counts_like_one_query_of_the_whole_sample(seed, n):
     from shapely import STRtree, box
 
     rng = np.random.default_rng(seed)
-    net = from_arrays(np.column_stack([rng.uniform(0, 1000, (n, 2)), np.zeros(n)]), [(i, i + 1) for i in range(n - 1)])
+    side = 1000.0 * math.sqrt(n / 2500)  # 2,500 nodes a square kilometre
+    net = from_arrays(np.column_stack([rng.uniform(0, side, (n, 2)), np.zeros(n)]), [(i, i + 1) for i in range(n - 1)])
     xy, pick = net.xyz[:, :2], np.random.default_rng(0).permutation(n)[:2000]
     answers = set()
     for scale in np.linspace(0.0, 150.0, 41):
