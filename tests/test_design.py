@@ -175,7 +175,7 @@ def test_farthest_point_from_the_streets_is_the_largest_of_every_point_measured(
             p, q = streets.xy[a], streets.xy[b]
         n = int(rng.integers(2, 90))
         runs.append(p + np.linspace(0, 1, n)[:, None] * (q - p))
-    got = plan_design._farthest_of_runs(streets, runs)
+    got = plan_design._farthest_of_runs(streets, np.vstack(runs), np.array([len(r) for r in runs]))
     want = np.array([streets.distance_m(r).max() for r in runs])
     assert np.all(got <= want + 1e-12) and np.all(got >= want - plan_design.CORRIDOR_SLACK_M)
 

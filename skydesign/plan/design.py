@@ -250,20 +250,29 @@ def corridor_per_airway(design, streets: Streets, step_m: float = MEASURE_STEP_M
     nearest street (`_farthest_of_runs`, to within `CORRIDOR_SLACK_M`).
     """
     net = design.network
+    u, v = net.edges[:, 0], net.edges[:, 1]
+    start_m, end_m = design.r_IT[u], net.length_m - design.r_IT[v]
+    measured = np.flatnonzero(~(end_m <= start_m))
+    count = np.zeros(net.n_airways, dtype=np.int64)
+    count[measured] = np.maximum(2, np.ceil((end_m[measured] - start_m[measured]) / step_m).astype(np.int64) + 1)
     out = np.zeros(net.n_airways)
-    measured, points = [], []
-    for e, (u, v) in enumerate(net.edges.tolist()):
-        p, q = net.xyz[u, :2], net.xyz[v, :2]
-        L = float(net.length_m[e])
-        a, b = float(design.r_IT[u]), L - float(design.r_IT[v])
-        if b <= a:
-            continue
-        t = np.linspace(a, b, max(2, int(math.ceil((b - a) / step_m)) + 1)) / L
-        measured.append(e)
-        points.append(p[None, :] + t[:, None] * (q - p)[None, :])
-    for lo in range(0, len(points), CORRIDOR_BLOCK):
-        out[measured[lo:lo + CORRIDOR_BLOCK]] = _farthest_of_runs(streets, points[lo:lo + CORRIDOR_BLOCK])
+    for lo in range(0, len(measured), CORRIDOR_BLOCK):
+        e = measured[lo:lo + CORRIDOR_BLOCK]
+        out[e] = _farthest_of_runs(streets, _centre_line_points(net, e, start_m[e], end_m[e], count[e]), count[e])
     return out
+
+
+def _centre_line_points(net: Network, e: np.ndarray, start_m: np.ndarray, end_m: np.ndarray,
+                        count: np.ndarray) -> np.ndarray:
+    """The ``count[k]`` points of airway ``e[k]``'s centre line evenly from ``start_m[k]`` to ``end_m[k]``
+    along it, one run after another: ``np.linspace``'s numbers, bit for bit (k steps plus the start,
+    the end exact), for all the runs at once."""
+    run, local = ranges(np.zeros(len(e), dtype=np.int64), count)
+    along = local * ((end_m - start_m) / (count - 1))[run] + start_m[run]
+    along[np.cumsum(count) - 1] = end_m
+    t = along / net.length_m[e][run]
+    p, q = net.xyz[net.edges[e, 0], :2], net.xyz[net.edges[e, 1], :2]
+    return p[run] + t[:, None] * (q - p)[run]
 
 
 #: Points of an airway's centre line whose nearest street is searched first (one in this many, and the last).
@@ -275,35 +284,55 @@ CORRIDOR_BLOCK = 256
 CORRIDOR_SLACK_M = 1e-6
 
 
-def _farthest_of_runs(streets: Streets, runs: list) -> np.ndarray:
-    """Per run of points (k, 2), the largest distance of its points to the nearest street, or less by
-    at most `CORRIDOR_SLACK_M`.
+def _farthest_of_runs(streets: Streets, xy: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Per run of points (``count[k]`` rows of ``xy`` (n, 2), one run after another), the largest
+    distance of its points to the nearest street, or less by at most `CORRIDOR_SLACK_M`.
 
     The nearest street is searched at every `COARSE_STRIDE`-th point of a run (and its last); every
     other point is measured against the nearest street pieces of the two searched points around it
     (segments, in numpy), which bounds its distance from above. Only the points whose bound exceeds
     their run's largest distance so far by more than the slack are searched too: the others cannot
-    raise it by more.
+    raise it by more. Stretches between two searched points whose bounds all stay within it are left
+    out before any of their points is measured (`_open_intervals`).
     """
-    count = np.array([len(r) for r in runs])
     start = np.r_[0, np.cumsum(count)[:-1]]
-    xy = np.vstack(runs)
-    run, local = ranges(np.zeros(len(runs), dtype=np.int64), count)
+    run, local = ranges(np.zeros(len(count), dtype=np.int64), count)
     left = start[run] + local // COARSE_STRIDE * COARSE_STRIDE
     right = np.minimum(left + COARSE_STRIDE, start[run] + count[run] - 1)
     coarse = (left == np.arange(len(xy))) | (local == count[run] - 1)
     near = np.full(len(xy), -1)
     dist = np.full(len(xy), np.nan)
     near[coarse], dist[coarse] = streets.nearest(xy[coarse])
-    best = np.full(len(runs), -np.inf)
+    best = np.full(len(count), -np.inf)
     np.maximum.at(best, run[coarse], dist[coarse])
     rest = np.flatnonzero(~coarse)
+    rest = rest[_open_intervals(xy, streets, near, dist, best, run, left, right, coarse)[left[rest]]]
     bound = np.minimum(_segment_distance_m(xy[rest], streets, near[left[rest]]),
                        _segment_distance_m(xy[rest], streets, near[right[rest]]))
     fine = rest[bound > best[run[rest]] + CORRIDOR_SLACK_M]
     _, dist[fine] = streets.nearest(xy[fine])
     np.maximum.at(best, run[fine], dist[fine])
     return best
+
+
+def _open_intervals(xy, streets: Streets, near, dist, best, run, left, right, coarse) -> np.ndarray:
+    """Per point, True where it starts a stretch between two searched points (``left`` to ``right``)
+    whose inner points' bound (`_farthest_of_runs`) may exceed their run's largest distance so far.
+
+    Along a straight run the distance to one street piece is convex, so on a stretch it is largest at
+    an end: ``min`` over the two ends' nearest pieces of the larger of their two ends' distances bounds
+    every inner point's bound from above. A stretch it keeps within the slack (less a rounding margin)
+    holds no point that `_farthest_of_runs` would search: leaving it out gives the same answer.
+    """
+    lo = np.flatnonzero(coarse & (left == np.arange(len(xy))))
+    hi = right[lo]
+    lo, hi = lo[hi > lo + 1], hi[hi > lo + 1]  # stretches with inner points
+    upper = np.minimum(np.maximum(dist[lo], _segment_distance_m(xy[hi], streets, near[lo])),
+                       np.maximum(_segment_distance_m(xy[lo], streets, near[hi]), dist[hi]))
+    margin = 1e-9 + 1e-14 * float(np.abs(xy).max(initial=0.0))  # the rounding of a distance, metres
+    open_ = np.zeros(len(xy), dtype=bool)
+    open_[lo[upper + margin > best[run[lo]] + CORRIDOR_SLACK_M]] = True
+    return open_
 
 
 def _segment_distance_m(xy: np.ndarray, streets: Streets, piece: np.ndarray) -> np.ndarray:
