@@ -633,6 +633,17 @@ def test_contract_short_airways_equals_the_reference(seed, layout, n, step_m, so
     want_labels, want_pos, leftover = _contract_by_reference(xy, edges, min_length_m)
     same = labels.tolist() == want_labels.tolist() and pos.tobytes() == want_pos.tobytes()
     assert same or leftover
+    assert _short_between_junctions(edges, labels, pos, min_length_m) == 0  # in every run, the marked ones too
+
+
+def _short_between_junctions(edges: np.ndarray, labels: np.ndarray, pos: np.ndarray, min_length_m: float) -> int:
+    """Airways of the contracted graph shorter than ``min_length_m`` whose two ends each have two
+    airways or more (what `contract_short_airways` must leave none of; dead ends are `clip_stubs`')."""
+    e = labels[np.asarray(edges, dtype=np.int64).reshape(-1, 2)]
+    e = np.unique(np.sort(e[e[:, 0] != e[:, 1]], axis=1), axis=0)
+    degree = np.bincount(e.ravel(), minlength=len(pos))
+    short = np.hypot(*(pos[e[:, 0]] - pos[e[:, 1]]).T) < min_length_m
+    return int(np.sum(short & (degree[e[:, 0]] >= 2) & (degree[e[:, 1]] >= 2)))
 
 
 @settings(max_examples=200, deadline=None)
