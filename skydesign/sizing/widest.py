@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.design import Design
-from skydesign.geometry import ranges
+from skydesign.geometry import grown_box_pairs, ranges
 from skydesign.network import Network
 from skydesign.params import Params
 from skydesign.rules.added import c2_candidates, c3_candidates, least_h_IT, v_required
@@ -290,8 +290,6 @@ def _c2_pairs(trial: Design, radius: "_RadiusAt") -> tuple[np.ndarray, np.ndarra
     A pair of two such settled nodes cannot lower either limit, and is not listed: where airports
     lie centimetres apart (a sub-degree fan), the pairs grow with the nodes, not with their square.
     """
-    from shapely import STRtree, box
-
     net = trial.network
     n = net.n_nodes
     xy = net.xyz[:, :2]
@@ -302,10 +300,9 @@ def _c2_pairs(trial: Design, radius: "_RadiusAt") -> tuple[np.ndarray, np.ndarra
     settled = np.zeros(n, dtype=bool)
     settled[a[fail]] = settled[b[fail]] = True
     open_ = np.flatnonzero(~settled)
-    grow = (trial.r_IT + trial.params.r_a / 2.0)[:, None]
-    boxes = box(*(xy - grow).T, *(xy + grow).T)
-    q, other = STRtree(boxes).query(boxes[open_])
-    u, v = open_[q].astype(np.int64), other.astype(np.int64)
+    grow = trial.r_IT + trial.params.r_a / 2.0  # as c2_candidates grows them
+    q, v = grown_box_pairs(xy[open_], xy[open_], grow[open_], xy, xy, grow)
+    u = open_[q]
     keep = u != v
     u, v = np.minimum(u, v)[keep], np.maximum(u, v)[keep]
     return _unique_pairs(np.concatenate([a[fail], u]), np.concatenate([b[fail], v]), n)
