@@ -48,10 +48,15 @@ def consolidate_labels(xy_m: np.ndarray, u: np.ndarray, v: np.ndarray, tolerance
     links = np.zeros((0, 2), dtype=np.int64) if links is None else np.asarray(links, dtype=np.int64).reshape(-1, 2)
     linked = coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(n, n))
     _, labels = connected_components(streets + coincident + linked, directed=False)
-    _, first = np.unique(labels, return_index=True)
+    return labels_by_first(labels)
+
+
+def labels_by_first(group: np.ndarray) -> np.ndarray:
+    """(n,) the groups of ``group`` (any integers) numbered 0 .. k-1 in order of their first member."""
+    _, first, inverse = np.unique(group, return_index=True, return_inverse=True)
     relabel = np.empty(len(first), dtype=np.int64)
     relabel[np.argsort(first)] = np.arange(len(first))
-    return relabel[labels]
+    return relabel[inverse.ravel()]
 
 
 #: Pairs per point above which `proximity_pairs` stops listing every pair within the distance and

@@ -19,6 +19,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from skydesign.geometry import Stars, ranges, star_range_members, star_ranges, stars_of
+from skydesign.prepare.consolidate import labels_by_first
 from skydesign.prepare.tolerances import SAME_POINT_M
 
 
@@ -42,10 +43,7 @@ def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float
     k, j = shapely.STRtree(points).query(points[bends], predicate="dwithin", distance=max(tolerance_m, SAME_POINT_M))
     i = bends[k]
     _, labels = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
-    _, first = np.unique(labels, return_index=True)
-    relabel = np.empty(len(first), dtype=np.int64)
-    relabel[np.argsort(first)] = np.arange(len(first))
-    return relabel[labels]
+    return labels_by_first(labels)
 
 
 #: Nodes per STRtree query of `snap_points_to_airways`: bounds the candidate pairs held at once
@@ -364,11 +362,8 @@ def contract_short_airways(xy_m: np.ndarray, edges: np.ndarray, min_length_m: fl
     state = _Contraction(xy_m, edges, min_length_m)
     state.run()
     roots = np.array([state.find(i) for i in range(len(state.pos))], dtype=np.int64)
-    _, first, labels = np.unique(roots, return_index=True, return_inverse=True)
-    relabel = np.empty(len(first), dtype=np.int64)
-    relabel[np.argsort(first)] = np.arange(len(first))
-    labels = relabel[labels.ravel()]
-    out = np.zeros((len(first), 2))
+    labels = labels_by_first(roots)
+    out = np.zeros((int(labels.max(initial=-1)) + 1, 2))
     out[labels] = state.pos[roots]
     return labels, out
 
