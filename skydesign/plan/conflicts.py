@@ -373,9 +373,7 @@ def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
     if not len(rows) or not len(table):
         return np.zeros(len(rows), dtype=bool)
     both = np.concatenate([table, rows])
-    keys = _packed(both + 1, int(both.max()) + 2)
-    order = np.lexsort(keys[::-1])  # stable: a row of the table comes before an equal row asked about
-    new = np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
+    order, new = _equal_runs(_packed(both + 1, int(both.max()) + 2))  # a table's row before an equal row asked about
     head = np.maximum.accumulate(np.where(new, np.arange(len(order)), 0))  # the first of each run of equal rows
     return (order[head] < len(table))[np.argsort(order)][len(table):]
 
@@ -439,9 +437,15 @@ def _first_rows(rows: np.ndarray) -> np.ndarray:
     keys = _packed(rows + 1, int(rows.max()) + 2)
     if len(keys) == 1:
         return np.sort(np.unique(keys[0], return_index=True)[1])  # the index of each value's first occurrence
-    order = np.lexsort(keys[::-1])  # stable: each run of equal rows starts at its first occurrence
-    new = np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
+    order, new = _equal_runs(keys)
     return np.sort(order[new])
+
+
+def _equal_runs(keys: list) -> tuple[np.ndarray, np.ndarray]:
+    """The rows in the order of their keys (`_packed`), stable (each run of equal rows in the order of
+    the rows), and where along it each run starts."""
+    order = np.lexsort(keys[::-1])
+    return order, np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
 
 
 def _packed(values: np.ndarray, base: int) -> list:
