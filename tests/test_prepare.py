@@ -252,53 +252,94 @@ def _components(n, i, j):
     return out.tolist()
 
 
-@settings(max_examples=100, deadline=None)
-@given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(1, 120), layout=hst.sampled_from(["uniform", "grid", "line", "clumps"]),
-       distance=hst.sampled_from([0.0, 1e-6, 2.0, 5.0, 16.65]), origin=hst.sampled_from([0.0, 385000.0]))
-def test_proximity_pairs_join_what_every_pair_within_the_distance_joins(seed, n, layout, distance, origin):
-    # random points, on a grid (cocircular quadruples, exact distances), on one line (no
-    # triangulation) or in clumps with repeated points and points 1e-9 m apart (left out of it)
-    rng = np.random.default_rng(seed)
-    if layout == "uniform":
-        xy = rng.uniform(0, 60, (n, 2))
+def _points(rng, n, layout, origin):
+    """Random points: uniform (over 60 m or, dense, 25 m); on a 2 m grid (cocircular quadruples, distances of exactly 2 and 4 m);
+    on one line; in clumps with repeated points and points 1e-9 m apart; on two cocircular rings
+    (a hub of many spokes: 20 m and 300 m, some points repeated)."""
+    if layout in ("uniform", "dense"):
+        xy = rng.uniform(0, 60 if layout == "uniform" else 25, (n, 2))
     elif layout == "grid":
         xy = rng.integers(0, 8, (n, 2)) * 2.0
     elif layout == "line":
         xy = rng.uniform(0, 60, n)[:, None] * np.array([[0.6, 0.8]])
-    else:
+    elif layout == "clumps":
         centres = rng.uniform(0, 60, (4, 2))
         xy = centres[rng.integers(0, 4, n)] + rng.choice([0.0, 1e-9, 1.5], (n, 2))
-    xy = xy + origin
+    else:
+        k = max(n // 2, 1)
+        a = 2 * np.pi * rng.integers(0, k, n) / k
+        xy = rng.choice([20.0, 300.0], n)[:, None] * np.column_stack([np.cos(a), np.sin(a)])
+    return xy + origin
+
+
+class _FarthestTree(consolidate.cKDTree):
+    """A k-d tree whose nearest point is the farthest within the bound: as if it rounded the
+    distances otherwise than GEOS does."""
+
+    def query(self, x, k=1, distance_upper_bound=np.inf):
+        far = np.full(len(x), self.n)
+        for r, near in enumerate(self.query_ball_point(x, distance_upper_bound)):
+            if near:
+                far[r] = max(near, key=lambda q: (np.sum((self.data[q] - x[r]) ** 2), q))
+        return None, far
+
+
+@settings(max_examples=400, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(1, 120),
+       layout=hst.sampled_from(["uniform", "dense", "grid", "line", "clumps", "rings"]),
+       distance=hst.sampled_from([0.0, 1e-6, 2.0, 2.7, 5.0, 16.65]), origin=hst.sampled_from([0.0, 385000.0]),
+       farthest=hst.booleans())
+def test_proximity_pairs_join_what_every_pair_within_the_distance_joins(seed, n, layout, distance, origin, farthest):
+    # the grid's pairs (forced whatever the count; with the "nearest" point of each search the
+    # farthest within a widening of 30 %) against every pair within the distance; 2.7 m on the 2 m
+    # grid: 2 x 2 of its points in a cell, 2.83 m apart across
+    xy = _points(np.random.default_rng(seed), n, layout, origin)
     points = shapely.points(xy)
     all_i, all_j = shapely.STRtree(points).query(points, predicate="dwithin", distance=distance)
-    listed = consolidate.PROXIMITY_PAIRS_PER_POINT
-    try:
-        consolidate.PROXIMITY_PAIRS_PER_POINT = 0  # triangulated whatever the pairs
-        i, j = proximity_pairs(xy, distance)
-    finally:
-        consolidate.PROXIMITY_PAIRS_PER_POINT = listed
+    with mock.patch.object(consolidate, "PROXIMITY_PAIRS_PER_POINT", 0):  # gridded whatever the pairs
+        if farthest:
+            with mock.patch.object(consolidate, "cKDTree", _FarthestTree), mock.patch.object(consolidate, "GRID_SLACK", 0.3):
+                i, j = proximity_pairs(xy, distance)
+        else:
+            i, j = proximity_pairs(xy, distance)
     assert shapely.dwithin(points[i], points[j], distance).all()
     assert _components(n, i, j) == _components(n, all_i, all_j)
     if len(all_i) <= consolidate.PROXIMITY_PAIRS_PER_POINT * n:  # few pairs: every one of them, listed
-        chunk = consolidate.PROXIMITY_CHUNK
-        try:
-            consolidate.PROXIMITY_CHUNK = 7  # queried 7 points at a time
+        with mock.patch.object(consolidate, "PROXIMITY_CHUNK", 7):  # queried 7 points at a time
             i, j = proximity_pairs(xy, distance)
-        finally:
-            consolidate.PROXIMITY_CHUNK = chunk
         assert (i.tolist(), j.tolist()) == (all_i.tolist(), all_j.tolist())
 
 
-def test_proximity_pairs_pair_every_point_the_triangulation_leaves_out(monkeypatch):
-    # a triangulation that has lost the first place (0, 0): its pairs come from the STRtree, so the
-    # points 1 m from it are still one cluster with it
-    monkeypatch.setattr(consolidate, "PROXIMITY_PAIRS_PER_POINT", 0)
-    triangulate = shapely.delaunay_triangles
-    monkeypatch.setattr(shapely, "delaunay_triangles",
-                        lambda points, **kw: triangulate(shapely.multipoints(shapely.get_coordinates(points)[1:]), **kw))
-    xy = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [50.0, 50.0], [50.0, 52.0]])
-    i, j = proximity_pairs(xy, 1.5)
-    assert _components(5, i, j) == [0, 0, 0, 3, 4]
+def _consolidate_labels_all_pairs(xy, u, v, tolerance_m, links):
+    """`consolidate_labels` from every pair of points: clusters of the pairs within the tolerance,
+    split into the parts joined by streets inside a cluster, pairs within SAME_POINT_M (and within
+    the tolerance) or links; numbered in order of first node."""
+    points = shapely.points(xy)
+    i, j = shapely.STRtree(points).query(points, predicate="dwithin", distance=tolerance_m)
+    cluster = _components(len(xy), i, j)
+    same = shapely.dwithin(points[i], points[j], min(tolerance_m, 1e-6))
+    inside = [(a, b) for a, b in zip(u.tolist(), v.tolist()) if cluster[a] == cluster[b]]
+    joined = inside + list(zip(i[same].tolist(), j[same].tolist())) + [tuple(r) for r in links.tolist()]
+    root = _components(len(xy), [a for a, _ in joined], [b for _, b in joined])
+    number: dict = {}
+    return [number.setdefault(r, len(number)) for r in root]
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(1, 100),
+       layout=hst.sampled_from(["grid", "clumps", "rings"]), tol=hst.sampled_from([0.0, 2.0, 16.65]),
+       gridded=hst.booleans())
+def test_consolidate_labels_equal_those_from_every_pair(seed, n, layout, tol, gridded):
+    # both distances consolidation reads (the tolerance and SAME_POINT_M) from the grid or from
+    # every pair listed: the clusters of every pair, cut by the streets, coincident points joined
+    rng = np.random.default_rng(seed)
+    xy = _points(rng, n, layout, 385000.0)
+    m = int(rng.integers(0, 2 * n + 1))
+    u, v = rng.integers(0, n, m), rng.integers(0, n, m)
+    links = rng.integers(0, n, (int(rng.integers(0, 3)), 2))
+    with mock.patch.object(consolidate, "PROXIMITY_PAIRS_PER_POINT", 0 if gridded else 10**9):
+        labels = consolidate_labels(xy, u, v, tol, links)
+    assert labels.tolist() == _consolidate_labels_all_pairs(xy, u, v, tol, links)
 
 
 @settings(max_examples=60, deadline=None)
