@@ -372,7 +372,8 @@ def _airways(G: nx.Graph, index: dict, node_ids: tuple, source: str, problems: _
     edge_iter = G.edges(keys=True, data=True) if multi else ((u, v, None, d) for u, v, d in G.edges(data=True))
     for u, v, key, data in edge_iter:
         if u == v:
-            problems.add("self-loop", f"edge {u}-{v} is a self-loop: an airway joins two different nodes; remove it (for a street network, run skydesign prepare first)")
+            which = f"edge {u}-{v} (key {key})" if multi and G.number_of_edges(u, v) > 1 else f"edge {u}-{v}"
+            problems.add("self-loop", f"{which} is a self-loop: an airway joins two different nodes; remove it (for a street network, run skydesign prepare first)")
             continue
         iu, iv = index[u], index[v]
         pair = (min(iu, iv), max(iu, iv))

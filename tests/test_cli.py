@@ -56,6 +56,15 @@ def test_bad_networks_exit_2_with_message(tmp_path, body, message):
         assert "Traceback" not in err
 
 
+def test_each_of_two_self_loops_at_one_node_is_named_by_its_key(tmp_path):
+    body = ('<graph edgedefault="directed"><node id="a"><data key="x">0</data><data key="y">0</data></node>'
+            '<node id="b"><data key="x">50</data><data key="y">0</data></node><edge source="a" target="b"/>'
+            '<edge id="0" source="a" target="a"/><edge id="1" source="a" target="a"/></graph>')
+    code, _, err = cli("certify", graphml(tmp_path, HEAD + KEYS + body + "</graphml>"))
+    assert code == 2
+    assert "edge a-a (key 0) is a self-loop" in err and "edge a-a (key 1) is a self-loop" in err
+
+
 def test_every_problem_reported_at_once(tmp_path):
     body = ('<graph edgedefault="undirected"><node id="a"><data key="x">0</data></node><node id="b"><data key="x">0</data><data key="y">0</data></node>'
             '<edge source="b" target="b"/><edge source="a" target="b"/></graph>')
