@@ -725,13 +725,14 @@ def _snap_by_brute_force(xy: np.ndarray, edges: np.ndarray, tol: float):
     return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows]
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(seed=hst.integers(0, 2**32 - 1), n=hst.integers(2, 60), m=hst.integers(1, 80), grid=hst.booleans(),
        span=hst.sampled_from([20.0, 100.0, 400.0]), tol=hst.sampled_from([0.5, 3.0, 10.0, 16.65]),
-       star=hst.booleans())
-def test_snap_points_to_airways_equals_measuring_every_pair(seed, n, m, grid, span, tol, star):
+       star=hst.booleans(), blocks=hst.sampled_from([points.SNAP_BLOCK_MEMBERS, 0, 3]))
+def test_snap_points_to_airways_equals_measuring_every_pair(seed, n, m, grid, span, tol, star, blocks):
     # random nodes (on a 1 m grid, so that nodes lie on airways and distances tie, or anywhere) and
-    # airways between them, or a star: every airway from node 0
+    # airways between them, or a star: every airway from node 0, its ranges of more than 0 or 3
+    # airways taken from the blocks of the star's tree
     rng = np.random.default_rng(seed)
     xy = rng.uniform(-span, span, (n, 2))
     if grid:
@@ -741,7 +742,8 @@ def test_snap_points_to_airways_equals_measuring_every_pair(seed, n, m, grid, sp
     edges = np.unique(np.sort(np.column_stack([a, b])[a != b], axis=1), axis=0)
     if not len(edges):
         return
-    node, airway, t = snap_points_to_airways(xy, edges, tol)
+    with mock.patch.object(points, "SNAP_BLOCK_MEMBERS", blocks):
+        node, airway, t = snap_points_to_airways(xy, edges, tol)
     want_node, want_airway, want_t = _snap_by_brute_force(xy, edges, tol)
     assert node.tolist() == want_node
     assert airway.tolist() == want_airway

@@ -65,6 +65,10 @@ SNAP_SCAN_MEMBERS = 64
 #: Airways of one range measured in order of index, at most, before the range is measured whole.
 SNAP_ORDERED_TRIES = 256
 
+#: A star's range of more members than this gives its members long enough to qualify from the
+#: blocks of `_StarOrder` (`_StarOrder.members`), not from a pass over the range.
+SNAP_BLOCK_MEMBERS = 64
+
 
 def snap_points_to_airways(xy_m: np.ndarray, edges: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nodes within ``tolerance_m`` of the middle of a foreign airway, to be made a node of it.
@@ -174,12 +178,14 @@ def _star_boxes(seg: _Segments, stars: Stars) -> shapely.STRtree:
 @dataclass(frozen=True, eq=False)
 class _StarOrder:
     """The stars' members (positions ``0 .. M - 1`` of `skydesign.geometry.Stars.member`) arranged for
-    `lowest`: a segment tree over the positions whose level ``l`` holds each block of ``2**l``
-    positions sorted by length, longest first (``key[l]``: block ``* M +`` rank of the length from the
-    longest), with the lowest airway index of each prefix (``lowest_airway[l]``)."""
+    `lowest` and `members`: a segment tree over the positions whose level ``l`` holds each block of
+    ``2**l`` positions sorted by length, longest first (``key[l]``: block ``* M +`` rank of the length
+    from the longest; ``airway[l]``: the members in that order), with the lowest airway index of each
+    prefix (``lowest_airway[l]``)."""
 
     sorted_length_m: np.ndarray
     key: tuple
+    airway: tuple
     lowest_airway: tuple
     position_of: np.ndarray
 
@@ -192,15 +198,48 @@ class _StarOrder:
         stride = int(stars.member.max()) + 1 if m else 1
         position_of = np.zeros(stride, dtype=np.int64)
         position_of[stars.member] = np.arange(m)
-        keys, lowest = [], []
+        keys, airways, lowest = [], [], []
         for level in range(m.bit_length() + 1):
             block = np.arange(m) >> level
             order = np.lexsort((rank, block))
             keys.append(block[order] * m + rank[order])
+            airways.append(stars.member[order])
             # the prefix minima within each block: a block's values lie below all earlier blocks'
             shifted = stars.member[order] - block[order] * stride
             lowest.append(np.minimum.accumulate(shifted) + block[order] * stride)
-        return cls(stars.length_m[by_length], tuple(keys), tuple(lowest), position_of)
+        return cls(stars.length_m[by_length], tuple(keys), tuple(airways), tuple(lowest), position_of)
+
+    def members(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray, stars: Stars) -> tuple[np.ndarray, np.ndarray]:
+        """``(range, airway)``: per range ``k`` the members at positions ``first[k] <= p < last[k]`` at
+        least ``least_m[k]`` long (those of `skydesign.geometry.star_range_members`, in another
+        order). A range of more than `SNAP_BLOCK_MEMBERS` takes, in each of the O(log M) blocks that
+        make it up, the longest members, a prefix of the block's order: O(log M) a range and O(1) a
+        member given, not one per position (a node just beyond the reach of thousands of a star's
+        short airways); a shorter one is measured whole."""
+        long = last - first > SNAP_BLOCK_MEMBERS
+        k, airway = star_range_members(stars, first[~long], last[~long], least_m[~long])
+        k = np.flatnonzero(~long)[k]
+        if not long.any():
+            return k, airway
+        q, airway_q = self._long_members(first[long], last[long], least_m[long])
+        return np.concatenate([k, np.flatnonzero(long)[q]]), np.concatenate([airway, airway_q])
+
+    def _long_members(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`members` through the blocks of the tree."""
+        m = len(self.sorted_length_m)
+        most = m - 1 - np.searchsorted(self.sorted_length_m, least_m, side="left")  # rank of the shortest kept
+        lo, hi = np.array(first, dtype=np.int64), np.array(last, dtype=np.int64)
+        found: list[tuple[np.ndarray, np.ndarray]] = []
+        for level, (key, airway) in enumerate(zip(self.key, self.airway)):
+            left = (lo < hi) & (lo & 1 == 1) & (most >= 0)
+            right = (lo < hi) & (hi & 1 == 1) & (most >= 0)
+            for q, block in ((np.flatnonzero(left), lo), (np.flatnonzero(right), hi - 1)):
+                start = block[q] << level
+                count = np.searchsorted(key, block[q] * m + most[q], side="right") - start
+                k, position = ranges(start, count)
+                found.append((q[k], airway[position]))
+            lo, hi = (lo + left) >> 1, (hi - right) >> 1
+        return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
 
     def lowest(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(airway, position)``: per query the lowest-index member at positions ``first <= p < last``
@@ -251,7 +290,7 @@ class _Search:
         reach = radius_m + self.seg.margin_m
         x, y = self.seg.xy_m[ids, 0], self.seg.xy_m[ids, 1]
         boxes = shapely.box(x - reach, y - reach, x + reach, y + reach)
-        node, piece = self.pieces.query(boxes)
+        node, piece = self.pieces.query(shapely.points(x, y), predicate="dwithin", distance=reach)
         q, star = self.star_boxes.query(boxes)
         foreign = ids[q] != self.stars.centre[star]  # a hub ends every airway of its star
         q, star = q[foreign], star[foreign]
@@ -264,7 +303,7 @@ class _Search:
         settled = np.zeros(len(q), dtype=bool)
         settled[k0[tied][on >= 0]] = True
         whole = np.flatnonzero(~settled[k])
-        r, airway = star_range_members(self.stars, first[whole], last[whole], least_m[whole])
+        r, airway = self.order.members(first[whole], last[whole], least_m[whole], self.stars)
         return (np.concatenate([ids[node], ids[q[k[whole][r]]], ids[q[k0[tied][on >= 0]]]]),
                 np.concatenate([self.piece_airway[piece], airway, on[on >= 0]]))
 
