@@ -158,8 +158,8 @@ def _mutants() -> list[Mutant]:
         s("disk-strip-distance", "footprint_distance", "d - vol.radius[disk]", hi),
         s("strip-strip-distance", "footprint_distance", "shapely.distance(vol.polygon[i[none]], vol.polygon[j[none]])", hi),
         # --- rule X and the exact method's own checks
-        s("X-bound", "x_check", "design.params.r_a", lo),
-        Mutant("X-strict", "x_check", "strict", "False"),
+        s("X-bound", "x_rows", "design.params.r_a", lo),
+        Mutant("X-strict", "x_rows", "strict", "False"),
         s("exact-T-bound", "t_all_mouths", "design.w[airway]", lo),
         s("exact-V-fit-bound", "v_fit", "design.D[airway] / 2.0", lo),
         # --- sizing: the least design sits at bound + margin

@@ -18,11 +18,12 @@ import numpy as np
 
 from skydesign.design import Design
 from skydesign.errors import InputError
-from skydesign.rules.added import c1_fit, c2_intersections, c3_intersection_airway, t_mouth, v_connector, v_stacked
+from skydesign.geometry import clearance_cutoff_m, volumes
+from skydesign.rules.added import c1_fit, c2_intersections, c2_pieces, c3_intersection_airway, t_mouth, v_connector, v_stacked
 from skydesign.rules.catalogue import check_label, check_message
-from skydesign.rules.check import MAX_PER_ELEMENT, Check, Violation, reported, volume_ref
+from skydesign.rules.check import MAX_PER_ELEMENT, Check, Violation, bounded_check, reported, volume_ref
 from skydesign.rules.codes import Method, RuleCode, Status
-from skydesign.rules.exact import degenerate_fork, t_all_mouths, v_fit, x_check
+from skydesign.rules.exact import degenerate_fork, t_all_mouths, v_fit, x_check, x_pieces
 from skydesign.rules.paper import c4_turning, p1_isolation_strip, p2_airways, p3_intersection, p4_connection
 
 #: The checks of the paper method, in the order they are listed.
@@ -104,7 +105,7 @@ class Certificate:
 
 def failed_count(checks) -> int:
     """Failed instances of all the checks."""
-    return int(sum(int((~c.passed).sum()) for c in checks))
+    return int(sum(c.n_failed for c in checks))
 
 
 # --------------------------------------------------------------------------- violations
@@ -164,15 +165,33 @@ def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
 
 
 # --------------------------------------------------------------------------- the checks of each method
-def paper_checks(design: Design) -> tuple:
-    """Every paper condition P1–P4 and added condition C1–C4, T, V."""
-    return tuple(f(design) for f in PAPER_CHECKS)
+#: The checks whose instances certify builds in pieces (`skydesign.rules.check.bounded_check`: a
+#: crowded place can fail them millions of times).
+PIECES = {c2_intersections: c2_pieces}
+
+
+def paper_checks(design: Design, bounded: bool = False) -> tuple:
+    """Every paper condition P1–P4 and added condition C1–C4, T, V (``bounded``: those of `PIECES`
+    as bounded checks, holding only the failures they can list beside their counts)."""
+    return tuple(bounded_check(PIECES[f](design)) if bounded and f in PIECES else f(design) for f in PAPER_CHECKS)
 
 
 def exact_checks(design: Design):
     """Rule X plus P1, P4, C4, T (every mouth) and V (connector fits); returns (checks, clearances)."""
     x, cl = x_check(design)
-    return (p1_isolation_strip(design), p4_connection(design), c4_turning(design), t_all_mouths(design), v_fit(design), x), cl
+    return _with_x(design, x), cl
+
+
+def bounded_exact_checks(design: Design):
+    """`exact_checks` with rule X as a bounded check (`skydesign.rules.check.bounded_check`); returns
+    (checks, the volumes X's indices name)."""
+    vol = volumes(design)
+    return _with_x(design, bounded_check(x_pieces(design, vol))), vol
+
+
+def _with_x(design: Design, x: Check) -> tuple:
+    """P1, P4, C4, T (every mouth), V (connector fits) and ``x``."""
+    return (p1_isolation_strip(design), p4_connection(design), c4_turning(design), t_all_mouths(design), v_fit(design), x)
 
 
 def certify(design: Design, method: str = "both") -> Certificate:
@@ -180,19 +199,18 @@ def certify(design: Design, method: str = "both") -> Certificate:
     if method not in tuple(Method):
         raise InputError(f"method must be one of {', '.join(Method)}, not {method!r}")
     method = Method(method)
-    paper = paper_checks(design) if method in (Method.PAPER, Method.BOTH) else ()
+    paper = paper_checks(design, bounded=True) if method in (Method.PAPER, Method.BOTH) else ()
     paper_v = tuple(violations_of(paper, design)) if paper else ()
     if method == Method.PAPER:
         return Certificate(design, method, paper, paper_v)
-    exact, cl = exact_checks(design)
-    exact_v = tuple(violations_of(exact, design, cl.volumes))
-    min_cl = float(cl.clearance.min()) if len(cl.clearance) else None
+    exact, vol = bounded_exact_checks(design)
+    exact_v = tuple(violations_of(exact, design, vol))
     return Certificate(
         design, method, exact, exact_v,
         paper_checks=paper if method == Method.BOTH else (),
         paper_violations=paper_v if method == Method.BOTH else (),
-        min_clearance_m=min_cl,
-        clearance_cutoff_m=cl.within,
+        min_clearance_m=exact[-1].least_actual,
+        clearance_cutoff_m=clearance_cutoff_m(design.params),
     )
 
 

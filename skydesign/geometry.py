@@ -79,26 +79,6 @@ def prism_clearance(d_2d: np.ndarray, gap_z: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- spatial candidates
-def box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, distance: float,
-              same: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Index pairs (i, j) of 2-D boxes ``[lo, hi]`` less than ``distance`` apart along each axis.
-
-    A superset of the pairs of shapes within ``distance`` of each other (the Euclidean distance is at
-    least the per-axis one), from an STRtree of the boxes queried with boxes grown by ``distance``:
-    no distance is computed. With ``same=True`` the two sets are one and each unordered pair is given
-    once (i < j).
-    """
-    d = float(distance)
-    if same:  # one set: boxes grown by d/2 each intersect exactly when grown by d and not grown do
-        boxes = shapely.box(lo_a[:, 0] - d / 2, lo_a[:, 1] - d / 2, hi_a[:, 0] + d / 2, hi_a[:, 1] + d / 2)
-        i, j = STRtree(boxes).query(boxes)
-        keep = i < j
-        return i[keep].astype(np.int64), j[keep].astype(np.int64)
-    tree = STRtree(shapely.box(lo_b[:, 0], lo_b[:, 1], hi_b[:, 0], hi_b[:, 1]))
-    i, j = tree.query(shapely.box(lo_a[:, 0] - d, lo_a[:, 1] - d, hi_a[:, 0] + d, hi_a[:, 1] + d))
-    return i.astype(np.int64), j.astype(np.int64)
-
-
 def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray,
                     grow_b: np.ndarray | None, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j) of 2-D boxes ``[lo_a - grow_a, hi_a + grow_a]``, ``[lo_b - grow_b, hi_b + grow_b]``
@@ -108,8 +88,7 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
     Each element reaches only as far as it needs (its own radius), so one large radius does not make
     every query large: the candidates grow with the pairs that are near, not with the largest radius.
     """
-    ga = np.asarray(grow_a, dtype=float)[:, None]
-    boxes_a = shapely.box(*(lo_a - ga).T, *(hi_a + ga).T)
+    boxes_a = _grown_boxes(lo_a, hi_a, grow_a)
     if same:
         i, j = STRtree(boxes_a).query(boxes_a)
         keep = i < j
@@ -118,6 +97,41 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
     tree = STRtree(shapely.box(*(lo_b - gb).T, *(hi_b + gb).T))
     i, j = tree.query(boxes_a)
     return i.astype(np.int64), j.astype(np.int64)
+
+
+def _grown_boxes(lo: np.ndarray, hi: np.ndarray, grow: np.ndarray) -> np.ndarray:
+    """The boxes ``[lo - grow, hi + grow]``, each grown by its own margin."""
+    g = np.asarray(grow, dtype=float)[:, None]
+    return shapely.box(*(lo - g).T, *(hi + g).T)
+
+
+#: `grown_box_pair_pieces` aims at pieces of about this many candidate pairs.
+PIECE_PAIRS = 1 << 19
+
+
+def grown_box_pair_pieces(lo: np.ndarray, hi: np.ndarray, grow: np.ndarray, pairs: int | None = None):
+    """`grown_box_pairs` of one set of boxes (``same=True``) in consecutive pieces (one at least), each
+    of about ``pairs`` (default `PIECE_PAIRS`) candidate pairs: their concatenation is its answer, in
+    its order.
+
+    The tree is queried with runs of boxes in order, each run sized from the pairs per box of the last
+    (at most four times longer than it), so that memory stays that of one piece however many pairs
+    there are.
+    """
+    pairs = PIECE_PAIRS if pairs is None else pairs
+    boxes = _grown_boxes(lo, hi, grow)
+    tree = STRtree(boxes)
+    start, run = 0, max(1, min(1024, pairs))  # the first run: 1,024 boxes, or as many as the pairs wanted
+    while True:
+        stop = min(start + run, len(boxes))
+        i, j = tree.query(boxes[start:stop])
+        i = i + start
+        keep = i < j
+        yield i[keep].astype(np.int64), j[keep].astype(np.int64)
+        if stop >= len(boxes):
+            return
+        run = int(min(4 * run, max(1.0, pairs / max(len(i) / (stop - start), 1.0))))
+        start = stop
 
 
 def ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -929,6 +943,11 @@ def _measure(design: Design, vol: Prisms, live: np.ndarray, i: np.ndarray, j: np
     return i[keep], j[keep], prism_clearance(d2[keep], gap[keep])
 
 
+def clearance_cutoff_m(params) -> float:
+    """The default cut-off of `exact_clearances`: 2 r_a."""
+    return 2.0 * params.r_a
+
+
 def exact_clearances(design: Design, within: float | None = None) -> Clearances:
     """Exact distances between every foreign pair of volumes closer than ``within`` (default 2 r_a).
 
@@ -941,16 +960,25 @@ def exact_clearances(design: Design, within: float | None = None) -> Clearances:
     nor are the intersections at the far ends of a run of airways whose carriageways are within
     ``r_a`` of the next one's (coincident airways) paired with the run's carriageways.
     """
-    within = 2.0 * design.params.r_a if within is None else float(within)
+    within = clearance_cutoff_m(design.params) if within is None else float(within)
     vol = volumes(design)
+    out = list(clearance_pieces(design, vol, within))
+    return Clearances(a=np.concatenate([o[0] for o in out]), b=np.concatenate([o[1] for o in out]),
+                      clearance=np.concatenate([o[2] for o in out]), volumes=vol, within=within)
+
+
+def clearance_pieces(design: Design, vol: Prisms, within: float):
+    """The (a, b, clearance) of `exact_clearances` in consecutive pieces (one at least: their
+    concatenation is its answer, in its order), the pairs of free volumes in pieces of about
+    `PIECE_PAIRS` candidates (`grown_box_pair_pieces`); ``vol`` the design's `volumes`."""
     box = _envelopes(vol)
     live = ~(np.isnan(box[:, 0]) | (vol.z_hi < vol.z_lo))
     stars = airway_stars(design.network)
     plain = np.flatnonzero(live & ~_in_star(vol, stars))
-    qi, qj = box_pairs(box[plain, :2], box[plain, 2:], box[plain, :2], box[plain, 2:], within, same=True)
-    i, j, c = _measure(design, vol, live, plain[qi], plain[qj], within)
+    for qi, qj in grown_box_pair_pieces(box[plain, :2], box[plain, 2:], np.full(len(plain), within / 2.0)):
+        yield _measure(design, vol, live, plain[qi], plain[qj], within)
     if not len(stars.centre):
-        return Clearances(a=i, b=j, clearance=c, volumes=vol, within=within)
+        return
     strips = _strips_of(vol, design.network.n_airways)
     pa, pb, span = star_neighbour_pairs(stars, STAR_NEIGHBOURS)
     na, nb = _airway_strip_pairs(strips, stars.member[pa], stars.member[pb])
@@ -964,11 +992,10 @@ def exact_clearances(design: Design, within: float | None = None) -> Clearances:
     failed = np.zeros(len(stars.member), dtype=bool)
     failed[np.minimum(x, y)[np.abs(x - y) == 1]] = True  # the pair (p, p + 1) is within r_a
     si, sj = _star_candidates(design, vol, box, live, stars, within, failed, strips)
-    out = [(i, j, c), _measure(design, vol, live, si, sj, within), listed]
+    yield _measure(design, vol, live, si, sj, within)
+    yield listed
     window = _star_windows(stars, design, within)
     open_ = np.flatnonzero((span <= window) & ~fails)
     if len(open_):
         wa, wb = star_window_pairs(stars, open_, window, STAR_NEIGHBOURS)
-        out.append(_measure(design, vol, live, *_airway_strip_pairs(strips, stars.member[wa], stars.member[wb]), within))
-    return Clearances(a=np.concatenate([o[0] for o in out]), b=np.concatenate([o[1] for o in out]),
-                      clearance=np.concatenate([o[2] for o in out]), volumes=vol, within=within)
+        yield _measure(design, vol, live, *_airway_strip_pairs(strips, stars.member[wa], stars.member[wb]), within)

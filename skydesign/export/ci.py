@@ -60,7 +60,7 @@ def _junit_suite(cert: Certificate) -> list[str]:
             from skydesign.geometry import volumes
 
             vol = volumes(cert.design)
-        if len(check) <= JUNIT_CASES_PER_RULE:
+        if check.complete and len(check) <= JUNIT_CASES_PER_RULE:
             passed = check.passed
             for i in range(len(check)):
                 label = check_label(check, i, net, vol)
@@ -77,7 +77,7 @@ def _junit_suite(cert: Certificate) -> list[str]:
             label = check_label(check, int(i), net, vol)
             n_failures += label in failures
             case(check.rule, label, failures.get(label))
-        bad = int((~check.passed).sum())
+        bad = check.n_failed
         case(check.rule, f"{check.rule}[{len(check) - bad} instances that pass]")
         if bad > len(listed):
             n_failures += 1

@@ -134,7 +134,7 @@ def _counts_by_rule(checks) -> dict:
     for c in checks:
         row = out.setdefault(c.rule, {"count": 0, "failed": 0})
         row["count"] += len(c)
-        row["failed"] += int((~c.passed).sum())
+        row["failed"] += c.n_failed
     return out
 
 

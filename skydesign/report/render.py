@@ -61,7 +61,7 @@ def _rule_table(checks) -> list[dict]:
     for c in checks:
         row = rows.setdefault(c.rule, {"rule": c.rule, "title": RULE_TITLES.get(c.rule, c.rule), "count": 0, "failed": 0})
         row["count"] += len(c)
-        row["failed"] += int((~c.passed).sum())
+        row["failed"] += c.n_failed
     return list(rows.values())
 
 

@@ -14,6 +14,7 @@ from skydesign.design import Design
 from skydesign.geometry import (
     airway_z_range,
     centre_line_ends_2d,
+    grown_box_pair_pieces,
     grown_box_pairs,
     interval_gap,
     node_airway_pairs_near,
@@ -223,6 +224,14 @@ def c3_intersection_airway(design: Design, pairs=None) -> Check:
     """
     v, e, clearance = c3_pairs(design, pairs)
     return Check(RuleCode.C3, "clearance", np.full(len(v), design.params.r_a), clearance, True, v, e)
+
+
+def c2_pieces(design: Design):
+    """`c2_intersections(design)` in consecutive pieces (`geometry.grown_box_pair_pieces` of the boxes
+    `c2_candidates` grows): their instances, in order, are its."""
+    xy = design.network.xyz[:, :2]
+    for pairs in grown_box_pair_pieces(xy, xy, design.r_IT + design.params.r_a / 2.0):
+        yield c2_intersections(design, pairs)
 
 
 # --------------------------------------------------------------------------- labels and messages

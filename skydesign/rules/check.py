@@ -1,9 +1,11 @@
 """What a check returns and what a failure of it is: `Check` (every instance of one rule, as arrays)
-and `Violation` (one failed instance, its place as indices), and which failures are listed."""
+and `Violation` (one failed instance, its place as indices), which failures are listed, and a check
+built from pieces that keeps only those it can list (`bounded_check`)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -26,6 +28,12 @@ class Check:
     ``distance``, ``clearance``). ``node``/``node2`` and ``airway``/``airway2`` are indices (-1 = none;
     ``node2`` and ``airway2`` default to none). ``strict`` is one flag for every instance or one per
     instance.
+
+    The arrays hold every instance, unless ``bound`` is given (`bounded_check`): then they hold the
+    failed instances `reported` may list (in their order among all instances), ``len`` is the number
+    of instances, `n_failed` and `least_actual` are those of every instance, and ``bound`` is
+    (instances, failed, least actual, per_element, per_rule): the limits up to which `reported` is
+    that of every instance.
     """
 
     rule: RuleCode
@@ -37,21 +45,41 @@ class Check:
     airway: np.ndarray
     node2: np.ndarray
     airway2: np.ndarray
+    bound: tuple | None
 
     def __init__(self, rule: RuleCode, quantity: str, required: np.ndarray, actual: np.ndarray,
                  strict: bool | np.ndarray, node: np.ndarray, airway: np.ndarray,
-                 node2: np.ndarray | None = None, airway2: np.ndarray | None = None):
+                 node2: np.ndarray | None = None, airway2: np.ndarray | None = None, bound: tuple | None = None):
         k = len(required)
         values = {
             "rule": rule, "quantity": quantity, "required": required, "actual": actual,
             "strict": np.broadcast_to(np.asarray(strict, dtype=bool), (k,)), "node": node, "airway": airway,
             "node2": no_index(k) if node2 is None else node2, "airway2": no_index(k) if airway2 is None else airway2,
+            "bound": bound,
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)
 
     def __len__(self) -> int:
-        return len(self.required)
+        """How many instances the check has (a bounded check holds fewer rows)."""
+        return len(self.required) if self.bound is None else self.bound[0]
+
+    @property
+    def complete(self) -> bool:
+        """The arrays hold every instance."""
+        return self.bound is None
+
+    @property
+    def n_failed(self) -> int:
+        """How many instances fail."""
+        return int((~self.passed).sum()) if self.bound is None else self.bound[1]
+
+    @property
+    def least_actual(self) -> float | None:
+        """The least ``actual`` over every instance (NaN if one is NaN; None without instances)."""
+        if self.bound is not None:
+            return self.bound[2]
+        return float(self.actual.min()) if len(self.actual) else None
 
     @property
     def passed(self) -> np.ndarray:
@@ -148,7 +176,11 @@ def reported(check: Check, per_element: int = MAX_PER_ELEMENT, per_rule: int = M
     for each node, airway or volume they name (in each of their columns), ``per_rule`` in all.
 
     Ties keep the order of the instances. Computed once per check and limits (a read-only array).
+    A bounded check (`bounded_check`) answers up to the limits it was built for.
     """
+    if check.bound is not None and (per_element > check.bound[3] or per_rule > check.bound[4]):
+        raise ValueError(f"{check.rule}: built to list {check.bound[3]} per element and {check.bound[4]} in all, "
+                         f"not {per_element} and {per_rule}")
     cache = check.__dict__.setdefault("_reported", {})
     if (per_element, per_rule) not in cache:
         listed = _worst_listed(check, per_element, per_rule)
@@ -203,3 +235,84 @@ def _rank_in_groups(group: np.ndarray) -> np.ndarray:
     rank = np.empty(len(group), dtype=np.int64)
     rank[by] = np.arange(len(group)) - np.searchsorted(sk, sk, side="left")
     return rank
+
+
+# --------------------------------------------------------------------------- checks built in pieces
+#: `bounded_check` keeps every row of a check of at most this many instances.
+FULL_ROWS = 1 << 16
+
+_ROWS = ("required", "actual", "strict", "node", "airway", "node2", "airway2")
+
+
+def bounded_check(pieces: Iterable[Check], full_rows: int | None = None, per_element: int = MAX_PER_ELEMENT,
+                  per_rule: int = MAX_PER_RULE) -> Check:
+    """One check from consecutive pieces of it (one at least; their instances, in order, are the check's).
+
+    While they hold at most ``full_rows`` (default `FULL_ROWS`) instances, every row (their concatenation). Beyond, a bounded
+    check (`Check`): the counts of every instance, and the failed instances `reported` may list up to
+    ``per_element`` and ``per_rule`` (`listable`), reduced after each piece, so that it holds
+    O(elements + piece) rows however many instances fail. Time is that of the pieces plus a sort of the
+    rows held at each piece.
+    """
+    full_rows = FULL_ROWS if full_rows is None else full_rows
+    held, bounded = None, False
+    instances, failed, least = 0, 0, []
+    for piece in pieces:
+        instances += len(piece)
+        failed += piece.n_failed
+        if len(piece):
+            least.append(piece.actual.min())
+        if bounded:
+            piece = _rows(piece, ~piece.passed)
+        held = piece if held is None else _joined(held, piece)
+        if instances > full_rows:
+            if not bounded:
+                held, bounded = _rows(held, ~held.passed), True
+            keep = listable(held, per_element, per_rule)
+            held = _made(held, {name: getattr(held, name)[keep] for name in _ROWS},
+                         (instances, failed, float(np.min(least)), per_element, per_rule))
+    if held is None:
+        raise ValueError("bounded_check needs one piece at least")
+    return held
+
+
+def _joined(a: Check, b: Check) -> Check:
+    """The rows of ``a`` then those of ``b``."""
+    return _made(a, {name: np.concatenate([getattr(a, name), getattr(b, name)]) for name in _ROWS})
+
+
+def _rows(check: Check, keep: np.ndarray) -> Check:
+    """The rows ``keep`` (a mask) of ``check``, in order."""
+    return _made(check, {name: getattr(check, name)[keep] for name in _ROWS})
+
+
+def _made(check: Check, rows: dict, bound: tuple | None = None) -> Check:
+    """A check of ``check``'s rule and quantity with the arrays ``rows`` (by field name)."""
+    return Check(check.rule, check.quantity, rows["required"], rows["actual"], rows["strict"], rows["node"], rows["airway"],
+                 node2=rows["node2"], airway2=rows["airway2"], bound=bound)
+
+
+def listable(check: Check, per_element: int, per_rule: int) -> np.ndarray:
+    """Mask of the failed rows ``reported(check, per_element, per_rule)`` of a check holding these rows
+    and more after them may list, and of those that decide it: in the order `reported` ranks them, the
+    first ``per_element`` of each element in each column, and the first ``per_rule`` of those that
+    name no element.
+
+    Whether a failure is listed depends only on the failures ranked before it, and in a column only on
+    the first ``per_element`` of its element there; so `reported` of the rows kept is that of all of
+    them, and keeping these after each piece of a check gives those of the whole check.
+    """
+    bad = ~check.passed
+    key = np.where(bad, -np.nan_to_num(check.shortfall, nan=np.inf), np.inf)
+    order = np.argsort(key, kind="stable")
+    order = order[bad[order]]
+    keep = np.zeros(len(key), dtype=bool)
+    unnamed = np.ones(len(order), dtype=bool)
+    for col in (check.node, check.node2, check.airway, check.airway2):
+        group = col[order]
+        named = group >= 0
+        if named.any():
+            keep[order[named & (_rank_in_groups(group) < per_element)]] = True
+            unnamed &= ~named
+    keep[order[unnamed][:per_rule]] = True
+    return keep

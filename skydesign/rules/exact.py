@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from skydesign.design import Design
-from skydesign.geometry import exact_clearances
+from skydesign.geometry import clearance_cutoff_m, clearance_pieces, exact_clearances
 from skydesign.rules.added import level_ends, vertical_ends
 from skydesign.rules.check import Check, volume_ref
 from skydesign.rules.codes import RuleCode
@@ -25,10 +25,21 @@ def x_check(design: Design):
     Returns (check, clearances); the check's ``node`` and ``node2`` are volume indices.
     """
     cl = exact_clearances(design)
-    k = len(cl.a)
+    return x_rows(design, cl.a, cl.b, cl.clearance), cl
+
+
+def x_pieces(design: Design, vol):
+    """`x_check`'s check in consecutive pieces (`skydesign.geometry.clearance_pieces` of the volumes
+    ``vol`` at the cut-off 2 r_a): their instances, in order, are its."""
+    for a, b, clearance in clearance_pieces(design, vol, clearance_cutoff_m(design.params)):
+        yield x_rows(design, a, b, clearance)
+
+
+def x_rows(design: Design, a: np.ndarray, b: np.ndarray, clearance: np.ndarray) -> Check:
+    """The X instances of the volume pairs (a, b) at their exact ``clearance``."""
+    k = len(a)
     required = design.params.r_a + design.network.frame.slack_m(design.r_IT.max(initial=0.0))
-    check = Check(RuleCode.X, "clearance", np.full(k, required), cl.clearance, True, cl.a, np.full(k, -1), node2=cl.b)
-    return check, cl
+    return Check(RuleCode.X, "clearance", np.full(k, required), clearance, True, a, np.full(k, -1), node2=b)
 
 
 def t_all_mouths(design: Design) -> Check:
