@@ -22,7 +22,8 @@ from skydesign.errors import InputError
 from skydesign.params import Params
 from skydesign.plan.conflicts import Conflict, ConflictRows
 from skydesign.plan import design as plan_design
-from skydesign.plan.design import DesignSettings, coverage_matrix, design_network
+from skydesign.plan.coverage import chain_coverage
+from skydesign.plan.design import DesignSettings, design_network
 from skydesign.plan.select import Problem, greedy, milp_select
 from skydesign.plan.streets import Vertiport, read_streets
 
@@ -150,11 +151,11 @@ def test_a_street_on_the_same_airway_as_another_is_one_group_and_the_main_one_is
     assert dropped["the same airway as Row 0 (coincident streets: one kept at most)"] == ["Lane"]
 
 
-def test_coverage_matrix_leaves_the_skipped_chains_empty_and_the_others_as_measured():
+def test_coverage_leaves_the_skipped_chains_empty_and_the_others_as_measured():
     rng = np.random.default_rng(5)
     junctions = rng.uniform(0, 1000, (60, 2))
     polylines = [rng.uniform(0, 1000, (int(rng.integers(2, 5)), 2)) for _ in range(12)]
-    got = coverage_matrix(junctions, polylines, 150.0, skip=[3, 7, 8]).toarray()
+    got = chain_coverage(junctions, polylines, 150.0, skip=[3, 7, 8]).to_csr().toarray()
     for c, p in enumerate(polylines):
         near = shapely.distance(shapely.points(junctions), shapely.LineString(p)) <= 150.0
         assert got[c].tolist() == ([0.0] * 60 if c in (3, 7, 8) else near.astype(float).tolist())

@@ -354,7 +354,7 @@ class _NaiveState(select._State):
     junctions of the chain, blocker by scanning its conflicts in order."""
 
     def score(self, c):
-        return (1.0 + int(np.count_nonzero(~self.covered[self.p.rows[c]]))) * float(self.p.weight[c])
+        return (1.0 + int(np.count_nonzero(~self.covered[self.p.coverage.positions(c)]))) * float(self.p.weight[c])
 
     def blocker(self, c):
         if c in self.p.banned:
@@ -410,7 +410,7 @@ def test_covered_count_is_the_junctions_some_chain_covers(seed):
     problem = random_problem(seed)
     rng = np.random.default_rng(seed)
     chains = rng.choice(problem.n_chains, int(rng.integers(0, problem.n_chains + 1)), replace=True).tolist()
-    want = {int(j) for c in chains for j in problem.rows[c]}
+    want = {int(j) for c in chains for j in problem.cover[c].indices}
     assert select.covered_count(problem, chains) == len(want)
 
 

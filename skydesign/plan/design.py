@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 import networkx as nx
 import numpy as np
 import shapely
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from skydesign import __version__
@@ -30,6 +30,7 @@ from skydesign.network import Network, build_network
 from skydesign.params import Params
 from skydesign.plan import conflicts
 from skydesign.plan.candidates import Candidates, candidates
+from skydesign.plan.coverage import chain_coverage
 from skydesign.plan.select import Problem, Selection, greedy, milp_select
 from skydesign.plan.streets import HIGHWAY_RANK, Streets, read_streets
 from skydesign.sizing import SizingResult, least_design, size
@@ -220,17 +221,6 @@ def place_vertiports(streets: Streets, vertiports, corridor_m: float) -> tuple[S
 
 
 # --------------------------------------------------------------------------- model pieces
-def coverage_matrix(junction_xy: np.ndarray, polylines, radius_m: float, skip=()):
-    """(c, J) sparse 0/1: polyline c passes within ``radius_m`` of junction j; the rows ``skip``
-    (chains that are never kept) empty."""
-    live = np.setdiff1d(np.arange(len(polylines)), np.asarray(skip, dtype=np.int64))
-    if not len(live) or not len(junction_xy):
-        return coo_matrix((len(polylines), len(junction_xy))).tocsr()
-    lines = np.array([shapely.LineString(polylines[i]) for i in live.tolist()], dtype=object)
-    j, c = shapely.STRtree(lines).query(shapely.points(junction_xy), predicate="dwithin", distance=radius_m)
-    return coo_matrix((np.ones(len(c)), (live[c], j)), shape=(len(polylines), len(junction_xy))).tocsr()
-
-
 def covered_mask(junction_xy: np.ndarray, network: Network, radius_m: float) -> np.ndarray:
     """Junctions within ``radius_m`` horizontally of an airway centre line or intersection."""
     if not len(junction_xy):
@@ -413,7 +403,7 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
         banned, static = conflicts.static_conflicts(cands, params)
         junction_xy = base.xy[base.junction]
         copies = [c for c, rule in banned.items() if rule == conflicts.COINCIDENT]  # each covers what its group's kept one does
-        cover = coverage_matrix(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
+        cover = chain_coverage(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
         forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
         problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), static=static)
     problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports)

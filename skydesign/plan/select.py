@@ -28,6 +28,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 
 from skydesign.geometry import ranges
 from skydesign.plan.conflicts import Conflict, ConflictRows
+from skydesign.plan.coverage import Coverage
 
 #: Seeds the greedy selection grows a network from (the best chains by score); the best network is kept.
 GREEDY_STARTS = 6
@@ -43,7 +44,8 @@ class Problem:
     ends : (c, 2) intersections at the ends of each chain.
     weight : (c,) class weight of each chain.
     length_m : (c,) length of each chain.
-    cover : (c, J) sparse 0/1: chain c covers junction j.
+    cover : which chains cover which junctions: a `Coverage`, or a (c, J) sparse 0/1 matrix (chain c
+        covers junction j).
     forced : intersections that must be in the network (vertiports).
     banned : chains that cannot be kept (chain -> rule).
     conflicts : conflict sets.
@@ -56,7 +58,7 @@ class Problem:
     ends: np.ndarray
     weight: np.ndarray
     length_m: np.ndarray
-    cover: csr_matrix
+    cover: "Coverage | csr_matrix"
     forced: tuple = ()
     banned: dict = field(default_factory=dict)
     conflicts: tuple = ()
@@ -84,10 +86,13 @@ class Problem:
         return replace(self, conflicts=self.conflicts + tuple(more), base=self)
 
     @cached_property
-    def rows(self) -> list:
-        """Per chain, the junctions it covers (index arrays)."""
-        c = self.cover.tocsr()
-        return [c.indices[c.indptr[i]:c.indptr[i + 1]] for i in range(self.n_chains)]
+    def coverage(self) -> Coverage:
+        """``cover`` as a `Coverage`."""
+        return self.cover if isinstance(self.cover, Coverage) else Coverage.of_matrix(self.cover)
+
+    @property
+    def n_junctions(self) -> int:
+        return self.cover.shape[1]
 
     @cached_property
     def index(self) -> "ProblemIndex":
@@ -104,7 +109,6 @@ class ProblemIndex:
     conflicts_of, conflicts_start : per chain, the conflicts it is in (increasing).
     members, members_start : per conflict, its chains.
     size : (k,) chains per conflict.
-    covering, covering_start : per junction, the chains that cover it.
     at : per intersection, the chains that end there.
     """
 
@@ -113,8 +117,6 @@ class ProblemIndex:
     members: np.ndarray
     members_start: np.ndarray
     size: np.ndarray
-    covering: np.ndarray
-    covering_start: np.ndarray
     at: tuple
 
     @classmethod
@@ -122,15 +124,13 @@ class ProblemIndex:
         if problem.base is not None:
             return problem.base.index.extended(problem.conflicts[len(problem.base.conflicts):], problem.n_chains)
         size, members, conflicts_of, conflicts_start = _static_rows(problem.static.members, problem.n_chains)
-        cover = problem.cover.tocsc()
         at: list = [[] for _ in range(problem.n_nodes)]
         for c, (a, b) in enumerate(problem.ends.tolist()):
             at[a].append(c)
             if b != a:
                 at[b].append(c)
         static = cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
-                     members_start=np.r_[0, np.cumsum(size)], size=size, covering=cover.indices.astype(np.int64),
-                     covering_start=cover.indptr.astype(np.int64), at=tuple(at))
+                     members_start=np.r_[0, np.cumsum(size)], size=size, at=tuple(at))
         return static.extended(problem.conflicts, problem.n_chains) if problem.conflicts else static
 
     def extended(self, more, n_chains: int) -> "ProblemIndex":
@@ -184,11 +184,9 @@ class Selection:
 
 def covered_count(problem: Problem, chains) -> int:
     """Junctions covered by the chains."""
-    if not len(chains) or problem.cover.shape[1] == 0:
+    if not len(chains) or problem.n_junctions == 0:
         return 0
-    kept = np.zeros(problem.n_chains)
-    kept[list(chains)] = 1.0
-    return int(np.count_nonzero(problem.cover.T @ kept))  # entries are positive: a junction's sum is 0 only uncovered
+    return int(np.count_nonzero(problem.coverage.covered_by(list(chains))))
 
 
 # --------------------------------------------------------------------------- greedy
@@ -206,8 +204,9 @@ class _State:
         self.sel: set = set()
         self.kept = np.zeros(problem.n_chains, dtype=bool)
         self.in_node = np.zeros(problem.n_nodes, dtype=bool)
-        self.covered = np.zeros(problem.cover.shape[1], dtype=bool)
-        self.gains = np.diff(problem.cover.tocsr().indptr).astype(np.int64)
+        self.cov = problem.coverage
+        self.covered = np.zeros(problem.n_junctions, dtype=bool)  # by position of the coverage's order
+        self.gains = self.cov.counts()
         self.weight = np.asarray(problem.weight, dtype=float)
         self.scores = (1.0 + self.gains) * self.weight
         self.count = np.zeros(problem.n_conflicts, dtype=np.int64)
@@ -249,16 +248,11 @@ class _State:
             if len(armed):
                 self._arm(armed)
         self.in_node[self.p.ends[c]] = True
-        rows = self.p.rows[c]
-        new = rows[~self.covered[rows]]
-        if len(new) == 1:  # one junction: its chains are distinct
-            hit = ix.covering[ix.covering_start[new[0]]:ix.covering_start[new[0] + 1]]
-            self.gains[hit] -= 1
-        elif len(new):  # the chains covering them, with how many each (not a count over every chain)
-            cs = ix.covering_start
-            hit, lost = np.unique(np.concatenate([ix.covering[cs[j]:cs[j + 1]] for j in new.tolist()]), return_counts=True)
+        pos = self.cov.positions(c)
+        new = pos[~self.covered[pos]]
+        if len(new):  # the chains covering them, with how many each (not a count over every chain)
+            hit, lost = self.cov.covering(new)
             self.gains[hit] -= lost
-        if len(new):
             self.covered[new] = True
             self.scores[hit] = (1.0 + self.gains[hit]) * self.weight[hit]
 
@@ -383,7 +377,7 @@ def _shortest(st: _State, target: int, skip: set):
 def milp_select(problem: Problem, time_limit_s: float = 20.0, eps: float | None = None) -> Selection:
     """The integer program (module docstring), by HiGHS; a time limit keeps the best found."""
     from scipy.optimize import Bounds, LinearConstraint, milp  # 0.2 s of imports the greedy does not need
-    C, V, J = problem.n_chains, problem.n_nodes, problem.cover.shape[1]
+    C, V, J = problem.n_chains, problem.n_nodes, problem.n_junctions
     if C == 0:
         return Selection((), {}, "milp", 0, status="empty")
     eps = 1.0 / (2.0 * (float(problem.weight.sum()) + 1.0)) if eps is None else eps
@@ -404,7 +398,7 @@ def milp_select(problem: Problem, time_limit_s: float = 20.0, eps: float | None 
         hi.append(ub)
         r += 1
 
-    cover = problem.cover.tocsc()
+    cover = problem.coverage.to_csr().tocsc()
     for j in range(J):  # y_j - sum x_c <= 0
         cs = cover.indices[cover.indptr[j]:cover.indptr[j + 1]]
         row([(oy + j, 1.0)] + [(ox + int(c), -1.0) for c in cs], -np.inf, 0.0)
