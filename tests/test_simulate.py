@@ -537,6 +537,45 @@ def _connection(theta_deg, arm_m=150.0):
     return from_arrays(xyz, [[0, 1], [1, 2]])
 
 
+@pytest.mark.parametrize("rotation", ["cw", "ccw"])
+@pytest.mark.parametrize("theta_deg", [20.0, 35.0, 50.0])
+def test_acute_connection_hands_off_into_the_lane_not_the_strip(theta_deg, rotation):
+    """Through a connection of 20-50 degrees, one direction leaves its chord heading into the next
+    airway's isolation strip (at up to 80 degrees to it). Finishing the chord when the filtered
+    position could reach the strip's edge keeps both UAVs, at the fastest speed drawn (10 m/s), in
+    their lanes; with the chord finished at the strip's edge they entered the strip by 0.09-0.6 m."""
+    design = size(_connection(theta_deg), Params()).design
+    settings = SwarmSettings(uavs=2, routes=(("0", "1", "2"), ("2", "1", "0")), speeds_mps=(10.0, 10.0),
+                             rotation=rotation)
+    m = simulate(design, settings).metrics
+    assert m["lane_violations"] == 0 and m["lane_excursion_max_m"] == 0.0
+    assert m["completed"] == 2 and m["status"] == "pass"
+
+
+def test_network_without_airports_is_refused_with_what_to_add():
+    ring = size(from_arrays([[0, 0, 0], [200, 0, 0], [100, 170, 0]], [[0, 1], [1, 2], [2, 0]]), Params()).design
+    with pytest.raises(InputError) as err:
+        simulate(ring, SwarmSettings(uavs=4))
+    assert "has 0 airport(s)" in str(err.value) and "add a node with one airway" in str(err.value)
+
+
+def test_chord_heading_into_the_strip_finishes_by_the_filtered_lead(star):
+    """A strip chord finishes ``handoff_lead_m`` early exactly when it leaves heading into its next
+    airway's strip; there its finishing line plus the lead is the strip's edge on the cylinder
+    wall (the chord's end)."""
+    lead = 2.5
+    early, plain = LegBuilder(star, hub_mode="direct", handoff_lead_m=lead), LegBuilder(star, hub_mode="direct")
+    for e1, e2 in [(0, 1), (1, 0), (0, 2), (2, 0), (1, 3), (3, 1)]:
+        for b in (early, plain):
+            b.transit_leg(0, e1, 1, e2, 0)
+    T1, T0 = early.table(), plain.table()
+    _, _, _, _, n_out, _, _ = zip(*(early.frame(int(e2), 0) for e2 in T1.airway2))
+    into = np.einsum("ij,ij->i", T1.t, np.array(n_out)) < 0
+    assert into.any() and (~into).any()
+    np.testing.assert_allclose(T1.s_end[into], T0.s_end[into] - lead, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(T1.s_end[~into], T0.s_end[~into])
+
+
 def test_opposite_clearance_sees_a_connection_that_breaks_proposition_4():
     """At a 60 degree connection P4 needs r_IS > r_a / sin 30 = 6 m; with r_IS = 3.001 m (P1 only) the
     two chords are r_IS sin 30 = 1.5 m apart, and UAVs on 2 m wide lanes pass about

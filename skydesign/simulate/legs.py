@@ -10,7 +10,10 @@ A route (node sequence) becomes a sequence of legs:
 
   - *strip chord* (connections, and hubs in ``direct`` mode): the straight chord joining the ends of
     the isolation strips on the cylinder wall (Prop. 4), left curb on that chord, right curb on the
-    parallel line through the outer carriageway edges (cut so that it stays in the cylinder);
+    parallel line through the outer carriageway edges (cut so that it stays in the cylinder). A
+    chord that leaves heading into its next airway's isolation strip finishes ``handoff_lead_m``
+    early (`LegBuilder`), so that a UAV hands off with its filtered position already in its next
+    lane, where that lane's curb holds it;
   - *ring* (hubs in ``rotary`` mode): the annulus between an island of radius ``r_in`` (the largest
     carriageway-centre offset ``r_IS/2 + r_AW/2`` of the hub's airways) and the cylinder, travelled
     in the rotation's sense; it is left when the UAV is at the mouth of its next carriageway (ahead
@@ -140,8 +143,11 @@ class LegBuilder:
     """Builds legs on demand (shared between UAVs) and turns routes into leg sequences."""
 
     def __init__(self, design: Design, hub_mode: str = "rotary", rotation: str = "cw",
-                 waypoint_spacing_m: float | None = None):
+                 waypoint_spacing_m: float | None = None, handoff_lead_m: float = 0.0):
         self.design = design
+        #: how far a UAV's filtered position can be ahead of its finishing line when it hands off,
+        #: ``v_max (1 / l + dt_sub)`` (`transit_leg`)
+        self.handoff_lead_m = handoff_lead_m
         self.net = design.network
         self.hub_mode = hub_mode
         #: +1: counter-clockwise rings, carriageways right of the direction; -1: clockwise, left
@@ -255,6 +261,20 @@ class LegBuilder:
                    label=f"airway {self.net.node_ids[a]}->{self.net.node_ids[z]}")
         return self._add(key, row)
 
+    def _chord_finish(self, s_end: float, t: np.ndarray, n_out: np.ndarray) -> float:
+        """The finishing line of a strip chord of length ``s_end`` and direction ``t`` whose next
+        lane lies on the ``+n_out`` side of the strip edge it ends at.
+
+        A chord leaving heading into the strip (``t . n_out < 0``, at an angle ``phi`` to its next
+        airway) finishes ``handoff_lead_m`` early, at most half way: a point ``a >= 0`` inside the
+        chord's curb, ``s`` along it, lies ``(s_end - s) sin(phi) + a cos(phi)`` inside the next
+        lane's curb, and a UAV hands off at most ``v_max dt_sub`` past the finishing line with its
+        filtered position at most ``v_max / l`` ahead, so that position is already in the lane.
+        """
+        if float(t @ n_out) >= 0.0:
+            return s_end
+        return max(s_end - self.handoff_lead_m, 0.5 * s_end)
+
     def transit_leg(self, node: int, e1: int, d1: int, e2: int, d2: int) -> int:
         key = ("tr", node, e1, d1, e2, d2)
         if key in self.keys:
@@ -288,7 +308,8 @@ class LegBuilder:
             t = chord / s_end if s_end > 1e-12 else t_out
             n = self.keep_normal(t)
             lat_hi = min(float((Q_in - P_in) @ n), float((Q_out - P_in) @ n), float((o - P_in) @ n) + R)
-            row = dict(kind=STRAIGHT, mode=TRANSIT, A=P_in, t=t, n=n, b=EZ, s_end=s_end, lat_lo=0.0, lat_hi=lat_hi,
+            row = dict(kind=STRAIGHT, mode=TRANSIT, A=P_in, t=t, n=n, b=EZ, s_end=self._chord_finish(s_end, t, n_out),
+                       lat_lo=0.0, lat_hi=lat_hi,
                        b_lo=-des.params.h_AW / 2.0, b_hi=des.params.h_AW / 2.0, cyl_R=np.inf,
                        wp=P_in + s_end * t + lat_hi / 2.0 * n, label=f"chord {name}", **common)
             row["opposed"] = net.kind[node] == CONNECTION  # Proposition 4 separates the two chords

@@ -60,12 +60,6 @@ def _plan(design: Design, settings: SwarmSettings, traffic: Traffic, r_s: float)
     r_a = float(design.params.r_a)
     waypoint = settings.mode == "waypoint"
     spacing = (settings.waypoint_spacing_m or 10.0 * r_a) if waypoint else None
-    builder = LegBuilder(design, settings.hub, settings.rotation, spacing)
-    seq, seq_start = builder.routes_legs(traffic.routes)
-    legs = builder.table()
-    first_legs, first_of = np.unique(seq[seq_start[:-1]], return_inverse=True)
-    spawn_pt = np.array([builder.spawn_point(int(leg)) for leg in first_legs]).reshape(-1, 3)[first_of.ravel()]
-    origin = np.array([r[0] for r in traffic.routes], dtype=np.int64)
     vmax = traffic.speed_max_mps
     v_top = float(vmax.max())
     dt = float(settings.dt_s)
@@ -74,6 +68,12 @@ def _plan(design: Design, settings: SwarmSettings, traffic: Traffic, r_s: float)
     if n_sub > MAX_SUBSTEPS:
         raise InputError(substep_problem(settings, v_top, r_a, r_s))
     dts = dt / n_sub
+    builder = LegBuilder(design, settings.hub, settings.rotation, spacing, handoff_lead_m=v_top * (1.0 / lrate + dts))
+    seq, seq_start = builder.routes_legs(traffic.routes)
+    legs = builder.table()
+    first_legs, first_of = np.unique(seq[seq_start[:-1]], return_inverse=True)
+    spawn_pt = np.array([builder.spawn_point(int(leg)) for leg in first_legs]).reshape(-1, 3)[first_of.ravel()]
+    origin = np.array([r[0] for r in traffic.routes], dtype=np.int64)
     a_zoh = math.exp(-lrate * dts)
     b_zoh = -math.expm1(-lrate * dts) / lrate  # (1 - a) / l without cancellation when l dt_sub is tiny
     # Verlet lists: pairs within r_a + skin of the reference positions, rebuilt before any UAV can

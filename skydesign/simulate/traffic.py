@@ -54,7 +54,8 @@ def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.
         if len(ports) < 2:
             raise InputError(
                 f"{network.source}: the network has {len(ports)} airport(s) (termination nodes with one airway); "
-                "UAVs fly between airports, so it needs at least two"
+                "UAVs fly between airports, so it needs at least two: add a node with one airway where UAVs take off "
+                "and land (a designed network has one only where its streets end)"
             )
         w = csr_matrix((np.r_[network.length_m, network.length_m],
                         (np.r_[network.edges[:, 0], network.edges[:, 1]], np.r_[network.edges[:, 1], network.edges[:, 0]])),
