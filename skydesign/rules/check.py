@@ -229,11 +229,25 @@ def _listed_among(key: np.ndarray, bad: np.ndarray, columns: list, sel: np.ndarr
 
 
 def _rank_in_groups(group: np.ndarray) -> np.ndarray:
-    """Per entry, how many entries before it have the same ``group``."""
-    by = np.argsort(group, kind="stable")
+    """Per entry, how many entries before it have the same ``group``.
+
+    The entries in order of (group, position): one sort of distinct integer keys where they fit in
+    int64 (faster than a stable sort of the groups), then each run of a group counted from its start.
+    """
+    k = len(group)
+    pos = np.arange(k)
+    if not k:
+        return pos
+    lo = int(group.min())
+    if (int(group.max()) - lo + 1) * k < 2**62:
+        by = np.argsort((group.astype(np.int64) - lo) * k + pos)
+    else:
+        by = np.argsort(group, kind="stable")
     sk = group[by]
-    rank = np.empty(len(group), dtype=np.int64)
-    rank[by] = np.arange(len(group)) - np.searchsorted(sk, sk, side="left")
+    new = np.ones(k, dtype=bool)
+    np.not_equal(sk[1:], sk[:-1], out=new[1:])
+    rank = np.empty(k, dtype=np.int64)
+    rank[by] = pos - np.maximum.accumulate(np.where(new, pos, 0))
     return rank
 
 
