@@ -224,41 +224,38 @@ class _StarOrder:
         q, airway_q = self._long_members(first[long], last[long], least_m[long])
         return np.concatenate([k, np.flatnonzero(long)[q]]), np.concatenate([airway, airway_q])
 
-    def _long_members(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`members` through the blocks of the tree."""
+    def _blocks(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray):
+        """Per level ``l`` and side of the tree walk, ``(l, q, start, count)``: the queries ``q`` that
+        take a block at this level, where the block's order starts (``start``) and how many of its
+        longest members are at least ``least_m[q]`` long (``count``); O(log M) blocks a query."""
         m = len(self.sorted_length_m)
-        most = m - 1 - np.searchsorted(self.sorted_length_m, least_m, side="left")  # rank of the shortest kept
+        # members at least least_m long are those of length rank (from the longest) at most this
+        most = m - 1 - np.searchsorted(self.sorted_length_m, least_m, side="left")
         lo, hi = np.array(first, dtype=np.int64), np.array(last, dtype=np.int64)
-        found: list[tuple[np.ndarray, np.ndarray]] = []
-        for level, (key, airway) in enumerate(zip(self.key, self.airway)):
+        for level, key in enumerate(self.key):
             left = (lo < hi) & (lo & 1 == 1) & (most >= 0)
             right = (lo < hi) & (hi & 1 == 1) & (most >= 0)
             for q, block in ((np.flatnonzero(left), lo), (np.flatnonzero(right), hi - 1)):
                 start = block[q] << level
-                count = np.searchsorted(key, block[q] * m + most[q], side="right") - start
-                k, position = ranges(start, count)
-                found.append((q[k], airway[position]))
+                yield level, q, start, np.searchsorted(key, block[q] * m + most[q], side="right") - start
             lo, hi = (lo + left) >> 1, (hi - right) >> 1
+
+    def _long_members(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`members` through the blocks of the tree."""
+        found: list[tuple[np.ndarray, np.ndarray]] = []
+        for level, q, start, count in self._blocks(first, last, least_m):
+            k, position = ranges(start, count)
+            found.append((q[k], self.airway[level][position]))
         return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
 
     def lowest(self, first: np.ndarray, last: np.ndarray, least_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(airway, position)``: per query the lowest-index member at positions ``first <= p < last``
         at least ``least_m`` long (-1, -1 where there is none); O(log M) each."""
-        m = len(self.sorted_length_m)
-        # members at least least_m long are those of length rank (from the longest) at most this
-        most = m - 1 - np.searchsorted(self.sorted_length_m, least_m, side="left")
         none = np.iinfo(np.int64).max
         best = np.full(len(first), none)
-        lo, hi = np.array(first, dtype=np.int64), np.array(last, dtype=np.int64)
-        for level, (key, lowest) in enumerate(zip(self.key, self.lowest_airway)):
-            left = (lo < hi) & (lo & 1 == 1) & (most >= 0)
-            right = (lo < hi) & (hi & 1 == 1) & (most >= 0)
-            for q, block in ((np.flatnonzero(left), lo), (np.flatnonzero(right), hi - 1)):
-                start = block[q] << level
-                count = np.searchsorted(key, block[q] * m + most[q], side="right") - start
-                has = count > 0
-                best[q[has]] = np.minimum(best[q[has]], lowest[(start + count - 1)[has]])
-            lo, hi = (lo + left) >> 1, (hi - right) >> 1
+        for level, q, start, count in self._blocks(first, last, least_m):
+            has = count > 0
+            best[q[has]] = np.minimum(best[q[has]], self.lowest_airway[level][(start + count - 1)[has]])
         found = best < none
         airway = np.where(found, best, -1)
         return airway, np.where(found, self.position_of[np.where(found, best, 0)], -1)
