@@ -56,13 +56,14 @@ def all_pairs(polylines, xy, radius, skip) -> np.ndarray:
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(streets(), st.sampled_from([1, 3, 16]), st.sampled_from([0, 0, 40]))
-def test_blocks_and_single_junctions_are_the_pairs_measured_one_by_one(case, leaf, sparse):
+@given(streets(), st.sampled_from([1, 3, 16]), st.sampled_from([0, 0, 40]), st.sampled_from([5, 1 << 18]))
+def test_blocks_and_single_junctions_are_the_pairs_measured_one_by_one(case, leaf, sparse, piece):
     polylines, xy, radius, skip, _ = case
     want = all_pairs(polylines, xy, radius, skip)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(cov, "LEAF_JUNCTIONS", leaf)
         mp.setattr(cov, "SPARSE_JUNCTIONS", sparse)  # 0: every chain near a junction through the tree
+        mp.setattr(cov, "SINGLES_PIECE", piece)  # the leaves' junctions measured a few at a time, or at once
         got = chain_coverage(xy, polylines, radius, skip=skip)
     assert got.shape == want.shape
     assert np.array_equal(got.to_csr().toarray() > 0, want)

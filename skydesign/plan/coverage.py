@@ -30,6 +30,8 @@ DEPTH = 20
 #: Chains whose grown bounding box meets tree nodes of at most this many junctions in all are measured
 #: against each of those junctions (an STRtree), not through the tree's blocks.
 SPARSE_JUNCTIONS = 256
+#: Junctions of the leaves measured at once against their chains (bounds the arrays held).
+SINGLES_PIECE = 1 << 18
 #: Margin of the block and far tests against rounding, metres (plus 1e-12 of the coordinates' size).
 MARGIN_M = 1e-6
 
@@ -281,16 +283,27 @@ def chain_coverage(junction_xy: np.ndarray, polylines, radius_m: float, skip=())
         chain, node = chain[~leaf][q], kid
     bc, bn = (np.concatenate(x) for x in zip(*blocks))
     lc, ln = (np.concatenate(x) for x in zip(*leaves))
-    q, pos = ranges(tree.lo[ln], tree.hi[ln] - tree.lo[ln])
-    chain = lc[q]
+    size = tree.hi[ln] - tree.lo[ln]
+    cut = np.r_[0, np.flatnonzero(np.diff(np.cumsum(size) // SINGLES_PIECE)) + 1, len(ln)]  # pieces of the leaf pairs
+    hits = [_leaf_singles(lc[a:b], ln[a:b], tree, junction_xy, (seg_start, seg_a, seg_b), lines, points, radius_m, margin)
+            for a, b in zip(cut[:-1], cut[1:]) if b > a]
+    chain, pos = (np.concatenate(x) for x in zip(*hits)) if hits else (empty, empty)
+    singles = (live[np.concatenate([sparse[k], chain])], np.concatenate([position[j], pos]))
+    return Coverage.build(C, J, tree.order, tree.lo, tree.hi, (live[bc], bn), singles)
+
+
+def _leaf_singles(chain, leaf, tree: Tree, junction_xy, segments, lines, points, radius_m: float, margin: float):
+    """(chain, position) of the junctions of each pair's leaf within ``radius_m`` of its chain: measured
+    in numpy, and by shapely's ``dwithin`` where within ``margin`` (rounding) of the radius."""
+    q, pos = ranges(tree.lo[leaf], tree.hi[leaf] - tree.lo[leaf])
+    chain = chain[q]
     xy = junction_xy[tree.order[pos]]
-    near = _point_polyline(xy, chain, seg_start, seg_a, seg_b)
+    near = _point_polyline(xy, chain, *segments)
     hit = near <= radius_m - margin
-    unsure = np.flatnonzero(~hit & (near <= radius_m + margin))  # within rounding of the radius: as shapely says
+    unsure = np.flatnonzero(~hit & (near <= radius_m + margin))
     if len(unsure):
         hit[unsure] = shapely.dwithin(lines[chain[unsure]], points[tree.order[pos[unsure]]], radius_m)
-    singles = (live[np.concatenate([sparse[k], chain[hit]])], np.concatenate([position[j], pos[hit]]))
-    return Coverage.build(C, J, tree.order, tree.lo, tree.hi, (live[bc], bn), singles)
+    return chain[hit], pos[hit]
 
 
 def _first_nodes(tree: Tree, flat: np.ndarray, n_pts: np.ndarray, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
