@@ -88,18 +88,16 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
     Each element reaches only as far as it needs (its own radius), so one large radius does not make
     every query large: the candidates grow with the pairs that are near, not with the largest radius.
     """
-    boxes_a = _grown_boxes(lo_a, hi_a, grow_a)
+    boxes_a = grown_boxes(lo_a, hi_a, grow_a)
     if same:
         i, j = STRtree(boxes_a).query(boxes_a)
         keep = i < j
         return i[keep].astype(np.int64), j[keep].astype(np.int64)
-    gb = np.asarray(grow_b, dtype=float)[:, None]
-    tree = STRtree(shapely.box(*(lo_b - gb).T, *(hi_b + gb).T))
-    i, j = tree.query(boxes_a)
+    i, j = STRtree(grown_boxes(lo_b, hi_b, grow_b)).query(boxes_a)
     return i.astype(np.int64), j.astype(np.int64)
 
 
-def _grown_boxes(lo: np.ndarray, hi: np.ndarray, grow: np.ndarray) -> np.ndarray:
+def grown_boxes(lo: np.ndarray, hi: np.ndarray, grow: np.ndarray) -> np.ndarray:
     """The boxes ``[lo - grow, hi + grow]``, each grown by its own margin."""
     g = np.asarray(grow, dtype=float)[:, None]
     return shapely.box(*(lo - g).T, *(hi + g).T)
@@ -119,7 +117,7 @@ def grown_box_pair_pieces(lo: np.ndarray, hi: np.ndarray, grow: np.ndarray, pair
     there are.
     """
     pairs = PIECE_PAIRS if pairs is None else pairs
-    boxes = _grown_boxes(lo, hi, grow)
+    boxes = grown_boxes(lo, hi, grow)
     tree = STRtree(boxes)
     start, run = 0, max(1, min(1024, pairs))  # the first run: 1,024 boxes, or as many as the pairs wanted
     while True:

@@ -140,6 +140,12 @@ def c1_fit(design: Design) -> Check:
 
 
 # --------------------------------------------------------------------------- C2, C3
+def c2_reach(design: Design) -> np.ndarray:
+    """How far C2's candidate search grows each node's box: ``r_IT + r_a / 2`` (two boxes meet when
+    the centres are within ``r_IT_u + r_IT_v + r_a`` along each axis)."""
+    return design.r_IT + design.params.r_a / 2.0
+
+
 def c2_candidates(design: Design, pairs=None):
     """Intersection pairs (u, v) not joined by an airway that C2 could fail at this design's radii:
     their centres' horizontal distance and their cylinders' vertical gap.
@@ -150,7 +156,7 @@ def c2_candidates(design: Design, pairs=None):
     net = design.network
     xy = net.xyz[:, :2]
     r_a = design.params.r_a
-    i, j = grown_box_pairs(xy, xy, design.r_IT + r_a / 2.0, xy, xy, None, same=True) if pairs is None else pairs
+    i, j = grown_box_pairs(xy, xy, c2_reach(design), xy, xy, None, same=True) if pairs is None else pairs
     d_xy = np.linalg.norm(xy[i] - xy[j], axis=1)
     near = d_xy <= design.r_IT[i] + design.r_IT[j] + r_a
     i, j, d_xy = i[near], j[near], d_xy[near]
@@ -230,7 +236,7 @@ def c2_pieces(design: Design):
     """`c2_intersections(design)` in consecutive pieces (`geometry.grown_box_pair_pieces` of the boxes
     `c2_candidates` grows): their instances, in order, are its."""
     xy = design.network.xyz[:, :2]
-    for pairs in grown_box_pair_pieces(xy, xy, design.r_IT + design.params.r_a / 2.0):
+    for pairs in grown_box_pair_pieces(xy, xy, c2_reach(design)):
         yield c2_intersections(design, pairs)
 
 

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.design import Design
-from skydesign.geometry import grown_box_pairs, ranges
+from skydesign.geometry import grown_box_pairs, grown_boxes, ranges
 from skydesign.network import Network
 from skydesign.params import Params
-from skydesign.rules.added import c2_candidates, c3_candidates, least_h_IT, v_required
+from skydesign.rules.added import c2_candidates, c2_reach, c3_candidates, least_h_IT, v_required
 from skydesign.rules.codes import RuleCode
 from skydesign.rules.paper import p2_pairs, p3_required
 from skydesign.sizing.closed_form import least_design, least_strips, node_rules
@@ -184,14 +184,13 @@ def _crowded(network: Network, r_IT: np.ndarray, r_a: float, sample: int = 2000)
     The sample is queried in batches of growing size (8, 32, ...) and the count stops once it passes
     the bound: where every node reaches every other, a few nodes tell.
     """
-    from shapely import STRtree, box
+    from shapely import STRtree
 
     n = network.n_nodes
     if n < 2:
         return False
     xy = network.xyz[:, :2]
-    grow = (r_IT + r_a / 2.0)[:, None]
-    boxes = box(*(xy - grow).T, *(xy + grow).T)
+    boxes = grown_boxes(xy, xy, r_IT + r_a / 2.0)
     pick = np.random.default_rng(0).permutation(n)[:sample]
     tree = STRtree(boxes)
     bound = (CROWDED_NEIGHBOURS + 1) * len(pick)
@@ -300,7 +299,7 @@ def _c2_pairs(trial: Design, radius: "_RadiusAt") -> tuple[np.ndarray, np.ndarra
     settled = np.zeros(n, dtype=bool)
     settled[a[fail]] = settled[b[fail]] = True
     open_ = np.flatnonzero(~settled)
-    grow = trial.r_IT + trial.params.r_a / 2.0  # as c2_candidates grows them
+    grow = c2_reach(trial)
     q, v = grown_box_pairs(xy[open_], xy[open_], grow[open_], xy, xy, grow)
     u = open_[q]
     keep = u != v
