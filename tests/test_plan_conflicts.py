@@ -256,18 +256,6 @@ def test_first_rows_are_the_first_occurrence_of_every_distinct_row(n, k, top, se
     assert _row_tuples(rows[want]) == [tuple(x for x in row if x >= 0) for row in rows[want].tolist()]
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.integers(0, 40), st.integers(0, 40), st.integers(1, 4), st.sampled_from([3, 50, 2**40]), st.integers(0, 2**32 - 1))
-def test_rows_in_finds_each_row_in_the_table_as_a_set_does(n, m, k, top, seed):
-    rng = np.random.default_rng(seed)
-    table = rng.integers(-1, top, (m, k))
-    rows = rng.integers(-1, top, (n, k))
-    if m and n:
-        rows[: n // 2] = table[rng.integers(0, m, n // 2)]  # some of them in the table
-    want = [tuple(r) in {tuple(t) for t in table.tolist()} for r in rows.tolist()]
-    assert K._rows_in(rows, table).tolist() == want
-
-
 @pytest.mark.parametrize("base", [2, 3, 31, 2**13, 2**21, 2**22 - 1, 2**31, 2**40, 2**61])
 def test_packed_keys_hold_their_rows_exactly(base):
     """Each key packs as many columns as stay below 2^62 (counted in exact integers), and is their value in

@@ -358,24 +358,15 @@ def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarra
     a, b = _acute_forks(cands, design, net, n_chain, params, banned, name)
     forks = np.full((len(a), width), -1, dtype=np.int64)
     forks[:, -2], forks[:, -1] = name[a], name[b]
-    fresh = _first_rows(forks)  # each fork pair once, and none that is already a conflict
-    fresh = fresh[~_rows_in(forks[fresh], members)]
+    # each fork pair once, and none that is already a conflict (the members are distinct rows: each is a first)
+    fresh = _first_rows(np.concatenate([members, forks]))
+    fresh = fresh[fresh >= len(members)] - len(members)
     members = np.concatenate([members, forks[fresh]])
     rules = np.concatenate([rules, np.full(len(fresh), "P3", dtype=object)])
     if banned:
         keep = ~np.isin(members, np.fromiter(banned, dtype=np.int64, count=len(banned))).any(axis=1)
         members, rules = members[keep], rules[keep]
     return banned, ConflictRows(members, rules)
-
-
-def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """Whether each row (non-negative integers or -1) is a row of ``table`` (the same width)."""
-    if not len(rows) or not len(table):
-        return np.zeros(len(rows), dtype=bool)
-    both = np.concatenate([table, rows])
-    order, new = _equal_runs(_packed(both + 1, int(both.max()) + 2))  # a table's row before an equal row asked about
-    head = np.maximum.accumulate(np.where(new, np.arange(len(order)), 0))  # the first of each run of equal rows
-    return (order[head] < len(table))[np.argsort(order)][len(table):]
 
 
 def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarray, n_chains: int) -> tuple[np.ndarray, np.ndarray]:
@@ -437,15 +428,9 @@ def _first_rows(rows: np.ndarray) -> np.ndarray:
     keys = _packed(rows + 1, int(rows.max()) + 2)
     if len(keys) == 1:
         return np.sort(np.unique(keys[0], return_index=True)[1])  # the index of each value's first occurrence
-    order, new = _equal_runs(keys)
+    order = np.lexsort(keys[::-1])  # stable: each run of equal rows in the order of the rows
+    new = np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
     return np.sort(order[new])
-
-
-def _equal_runs(keys: list) -> tuple[np.ndarray, np.ndarray]:
-    """The rows in the order of their keys (`_packed`), stable (each run of equal rows in the order of
-    the rows), and where along it each run starts."""
-    order = np.lexsort(keys[::-1])
-    return order, np.r_[True, np.any([key[order][1:] != key[order][:-1] for key in keys], axis=0)]
 
 
 def _packed(values: np.ndarray, base: int) -> list:
