@@ -169,9 +169,8 @@ def _starts(key: np.ndarray, n: int) -> np.ndarray:
 
 def _holding(blocked: np.ndarray, node_lo: np.ndarray, node_hi: np.ndarray):
     """(position, node) for every position and every node in ``blocked`` that holds it."""
-    _, pos = ranges(node_lo[blocked], node_hi[blocked] - node_lo[blocked])
-    node = np.repeat(blocked, node_hi[blocked] - node_lo[blocked])
-    return pos, node
+    q, pos = ranges(node_lo[blocked], node_hi[blocked] - node_lo[blocked])
+    return pos, blocked[q]
 
 
 # --------------------------------------------------------------------------- the tree
@@ -324,16 +323,15 @@ def _against_boxes(chain, node, seg_start, seg_a, seg_b, tree: Tree, radius_m: f
     """Per (chain, node): whether the node's box may come within ``radius_m`` of the chain (a lower
     bound of their distance within it, plus ``margin``), and whether the whole box lies within it of one
     of the chain's segments (every corner closer than ``radius_m - margin``)."""
-    q, s = ranges(seg_start[chain], seg_start[chain + 1] - seg_start[chain])
+    q, s, starts = _chain_segments(chain, seg_start)
     lo, hi = tree.box_lo[node[q]], tree.box_hi[node[q]]
     a, b = seg_a[s], seg_b[s]
     gap = np.maximum(np.maximum(lo - np.maximum(a, b), np.minimum(a, b) - hi), 0.0)  # box to the segment's box
     centre, half = (lo + hi) / 2.0, np.hypot(*((hi - lo) / 2.0).T)
-    lower = np.maximum(np.hypot(gap[:, 0], gap[:, 1]), _point_segment(centre, a, b) - half)
+    lower = np.maximum(np.hypot(gap[:, 0], gap[:, 1]), segment_distance_m(centre, a, b) - half)
     far = np.zeros(len(q))
     for corner in (lo, hi, np.stack([lo[:, 0], hi[:, 1]], axis=1), np.stack([hi[:, 0], lo[:, 1]], axis=1)):
-        far = np.maximum(far, _point_segment(corner, a, b))
-    starts = np.r_[0, np.cumsum(seg_start[chain + 1] - seg_start[chain])[:-1]]
+        far = np.maximum(far, segment_distance_m(corner, a, b))
     near = np.minimum.reduceat(lower, starts) <= radius_m + margin
     full = np.minimum.reduceat(far, starts) <= radius_m - margin
     return near, full
@@ -341,13 +339,21 @@ def _against_boxes(chain, node, seg_start, seg_a, seg_b, tree: Tree, radius_m: f
 
 def _point_polyline(xy: np.ndarray, chain: np.ndarray, seg_start: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> np.ndarray:
     """(k,) distance of each point to its chain's polyline (the least over the chain's segments)."""
-    q, s = ranges(seg_start[chain], seg_start[chain + 1] - seg_start[chain])
-    d = _point_segment(xy[q], seg_a[s], seg_b[s])
-    return np.minimum.reduceat(d, np.r_[0, np.cumsum(seg_start[chain + 1] - seg_start[chain])[:-1]]) if len(d) else d
+    q, s, starts = _chain_segments(chain, seg_start)
+    d = segment_distance_m(xy[q], seg_a[s], seg_b[s])
+    return np.minimum.reduceat(d, starts) if len(d) else d
 
 
-def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(k,) distance of each point to its segment."""
+def _chain_segments(chain: np.ndarray, seg_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(q, s, starts)``: per entry ``q`` of ``chain`` each of its chain's segments ``s``, by entry, and
+    where each entry's run of segments starts (for ``reduceat``)."""
+    count = seg_start[chain + 1] - seg_start[chain]
+    q, s = ranges(seg_start[chain], count)
+    return q, s, np.r_[0, np.cumsum(count)[:-1]]
+
+
+def segment_distance_m(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) distance of each point to its segment (2-D), metres."""
     d = b - a
     t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
     return np.hypot(*(p - a - t[:, None] * d).T)

@@ -30,7 +30,7 @@ from skydesign.network import Network, build_network
 from skydesign.params import Params
 from skydesign.plan import conflicts
 from skydesign.plan.candidates import Candidates, candidates
-from skydesign.plan.coverage import chain_coverage
+from skydesign.plan.coverage import chain_coverage, segment_distance_m
 from skydesign.plan.select import Problem, Selection, greedy, milp_select
 from skydesign.plan.streets import HIGHWAY_RANK, Streets, read_streets
 from skydesign.sizing import SizingResult, least_design, size
@@ -289,14 +289,15 @@ def _farthest_of_runs(streets: Streets, xy: np.ndarray, count: np.ndarray) -> np
     run, local = ranges(np.zeros(len(count), dtype=np.int64), count)
     left = start[run] + local // COARSE_STRIDE * COARSE_STRIDE
     right = np.minimum(left + COARSE_STRIDE, start[run] + count[run] - 1)
-    coarse = (left == np.arange(len(xy))) | (local == count[run] - 1)
+    first = left == np.arange(len(xy))  # each stretch's first point
+    coarse = first | (local == count[run] - 1)
     near = np.full(len(xy), -1)
     dist = np.full(len(xy), np.nan)
     near[coarse], dist[coarse] = streets.nearest(xy[coarse])
     best = np.full(len(count), -np.inf)
     np.maximum.at(best, run[coarse], dist[coarse])
     rest = np.flatnonzero(~coarse)
-    rest = rest[_open_intervals(xy, streets, near, dist, best, run, left, right, coarse)[left[rest]]]
+    rest = rest[_open_intervals(xy, streets, near, dist, best, run, first, right)[left[rest]]]
     bound = np.minimum(_segment_distance_m(xy[rest], streets, near[left[rest]]),
                        _segment_distance_m(xy[rest], streets, near[right[rest]]))
     fine = rest[bound > best[run[rest]] + CORRIDOR_SLACK_M]
@@ -305,8 +306,8 @@ def _farthest_of_runs(streets: Streets, xy: np.ndarray, count: np.ndarray) -> np
     return best
 
 
-def _open_intervals(xy, streets: Streets, near, dist, best, run, left, right, coarse) -> np.ndarray:
-    """Per point, True where it starts a stretch between two searched points (``left`` to ``right``)
+def _open_intervals(xy, streets: Streets, near, dist, best, run, first, right) -> np.ndarray:
+    """Per point, True where it starts a stretch between two searched points (``first``, to ``right``)
     whose inner points' bound (`_farthest_of_runs`) may exceed their run's largest distance so far.
 
     Along a straight run the distance to one street piece is convex, so on a stretch it is largest at
@@ -314,7 +315,7 @@ def _open_intervals(xy, streets: Streets, near, dist, best, run, left, right, co
     every inner point's bound from above. A stretch it keeps within the slack (less a rounding margin)
     holds no point that `_farthest_of_runs` would search: leaving it out gives the same answer.
     """
-    lo = np.flatnonzero(coarse & (left == np.arange(len(xy))))
+    lo = np.flatnonzero(first)
     hi = right[lo]
     lo, hi = lo[hi > lo + 1], hi[hi > lo + 1]  # stretches with inner points
     upper = np.minimum(np.maximum(dist[lo], _segment_distance_m(xy[hi], streets, near[lo])),
@@ -327,10 +328,7 @@ def _open_intervals(xy, streets: Streets, near, dist, best, run, left, right, co
 
 def _segment_distance_m(xy: np.ndarray, streets: Streets, piece: np.ndarray) -> np.ndarray:
     """(k,) distance of each point to its street piece (a segment), metres."""
-    a, b = streets.xy[streets.edges[piece, 0]], streets.xy[streets.edges[piece, 1]]
-    d = b - a
-    t = np.clip(np.einsum("ij,ij->i", xy - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
-    return np.hypot(*(xy - a - t[:, None] * d).T)
+    return segment_distance_m(xy, streets.xy[streets.edges[piece, 0]], streets.xy[streets.edges[piece, 1]])
 
 
 # --------------------------------------------------------------------------- the loop
