@@ -639,8 +639,8 @@ class _NearestTree:
         if np.hypot(*(state.pos[x] - self.far_at)) > state.min_length_m:
             self.far_at = state.pos[x].copy()
             far, self.far = self.far, []
-            kept = [(int(w), int(s)) for w, s in zip(self.ids[self.alive], self.stamp[self.alive])]
-            self.build(kept + self.extra + far, state)
+            self.extra += far
+            self.rebuild(state)
         best = (state.min_length_m, -1)
         for w, stamp in self.extra:
             if state.valid(x, w, stamp):
