@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from skydesign.geometry import STAR_SLACK_RAD, airway_pairs_near, azimuth_window
 from skydesign.network import Network, from_arrays
 from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
+from skydesign.plan.windows import Strips, border_pairs, strip_other_pairs, strips
 from skydesign.rules.added import c2_intersections, c3_intersection_airway
 from skydesign.rules.paper import p2_airways, p3_pairs, p3_required
 from skydesign.sizing import least_design
@@ -47,30 +49,123 @@ class Conflict:
 
 
 @dataclass(frozen=True, eq=False)
-class ConflictRows:
-    """Conflicts held as arrays, read as a sequence of `Conflict` (one made for each item asked for).
+class WindowPairs:
+    """P2 conflicts held as the windows of strips (`skydesign.plan.windows.Strips`), not as pairs.
 
     Attributes
     ----------
-    members : (k, w) the chains of each conflict, increasing and right-aligned, -1 before them.
+    strips : the strips, over the side-by-side network's airways (one chain each).
+    chain : (p,) the chain of each member (its name).
+    alive : (p,) members whose chain is not banned (the others' conflicts are dropped).
+    n_airways : airways of the side-by-side network: the order of a pair is ``lo * n_airways + hi``
+        of its airways, as its row among P2's failures.
+    """
+
+    strips: Strips
+    chain: np.ndarray
+    alive: np.ndarray
+    n_airways: int
+
+    @cached_property
+    def _position_of_airway(self) -> np.ndarray:
+        out = np.full(self.n_airways, -1, dtype=np.int64)
+        out[self.strips.members] = np.arange(len(self.strips))
+        return out
+
+    @cached_property
+    def _position_of_chain(self) -> dict:
+        return {int(c): p for p, c in enumerate(self.chain.tolist())}
+
+    def keys(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        a, b = self.strips.members[p], self.strips.members[q]
+        return np.minimum(a, b) * self.n_airways + np.maximum(a, b)
+
+    def partners(self, c: int) -> tuple[np.ndarray, np.ndarray]:
+        """The chains in a held conflict with chain ``c`` and the order key of each conflict."""
+        p = self._position_of_chain.get(int(c))
+        if p is None or not self.alive[p]:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        q = self.strips.partners(p)
+        q = q[self.alive[q]]
+        return self.chain[q], self.keys(np.full(len(q), p), q)
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every held conflict: (k, 2) chains (increasing) and (k,) order keys."""
+        p, q = self.strips.window_pairs()
+        live = self.alive[p] & self.alive[q]
+        p, q = p[live], q[live]
+        a, b = self.chain[p], self.chain[q]
+        return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1), self.keys(p, q)
+
+    def conflict(self, key: int) -> Conflict:
+        """The held conflict of order key ``key``."""
+        i, j = divmod(int(key), self.n_airways)
+        a, b = (int(self.chain[self._position_of_airway[x]]) for x in (i, j))
+        return Conflict((min(a, b), max(a, b)), "P2")
+
+
+@dataclass(frozen=True, eq=False)
+class ConflictRows:
+    """Conflicts held as arrays, read as a sequence of `Conflict` (one made for each item asked for), in
+    the order of their keys: the rows, and the P2 conflicts ``windows`` holds.
+
+    Attributes
+    ----------
+    members : (k, w) the chains of each row, increasing and right-aligned, -1 before them.
     rule : (k,) the rule of each.
+    key : (k,) the order of each (increasing; by default its row number).
+    key_end : a bound above every key (rows' and windows').
+    windows : the conflicts held as windows (`WindowPairs`), or None.
     """
 
     members: np.ndarray
     rule: np.ndarray
+    key: np.ndarray | None = None
+    key_end: int | None = None
+    windows: WindowPairs | None = None
+
+    def __post_init__(self):
+        if self.key is None:
+            object.__setattr__(self, "key", np.arange(len(self.rule), dtype=np.int64))
+        if self.key_end is None:
+            object.__setattr__(self, "key_end", int(self.key[-1]) + 1 if len(self.key) else 0)
 
     @classmethod
     def empty(cls) -> "ConflictRows":
         return cls(np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=object))
 
-    def __len__(self) -> int:
+    @property
+    def n_rows(self) -> int:
         return len(self.rule)
 
-    def __getitem__(self, k: int) -> Conflict:
+    def row(self, k: int) -> Conflict:
+        """The ``k``-th row as a `Conflict`."""
         return Conflict(tuple(int(x) for x in self.members[k] if x >= 0), self.rule[k])
 
+    @cached_property
+    def _merged(self) -> tuple:
+        """Rows and windows' conflicts in the order of their keys: (members as tuples, rules)."""
+        rows, rules = _row_tuples(self.members), self.rule.tolist()
+        if self.windows is None:
+            return rows, rules
+        pairs, keys = self.windows.pairs()
+        order = np.argsort(np.concatenate([self.key, keys]), kind="stable")
+        rows = rows + [tuple(p) for p in pairs.tolist()]
+        rules = rules + ["P2"] * len(keys)
+        return [rows[k] for k in order.tolist()], [rules[k] for k in order.tolist()]
+
+    def __len__(self) -> int:
+        return self.n_rows if self.windows is None else len(self._merged[1])
+
+    def __getitem__(self, k: int) -> Conflict:
+        if self.windows is None:
+            return self.row(k)
+        rows, rules = self._merged
+        return Conflict(rows[k], rules[k])
+
     def __iter__(self):
-        for row, rule in zip(_row_tuples(self.members), self.rule.tolist()):
+        rows, rules = (_row_tuples(self.members), self.rule.tolist()) if self.windows is None else self._merged
+        for row, rule in zip(rows, rules):
             yield Conflict(row, rule)
 
 
@@ -338,13 +433,18 @@ def static_conflicts(cands: Candidates, params: Params) -> tuple[dict, ConflictR
 
 def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarray) -> tuple[dict, ConflictRows]:
     """`static_conflicts` of chains no two of which coincide: bans and conflicts, in order, of the
-    chains named ``name`` (increasing: each conflict's chains stay sorted)."""
+    chains named ``name`` (increasing: each conflict's chains stay sorted). The P2 conflicts of chains
+    of one airway in one strip (`p2_strips`) are held as windows."""
     net, a_chain, n_chain, n_cand = side_by_side(cands)
     if net.n_airways == 0:
         return {}, ConflictRows.empty()
     design, _, _ = least_design(net, params)
     shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))  # copies of one intersection share it
-    chains, rule = _failing_chains(design, apart_pairs(design, shared), a_chain, n_chain, cands.n_chains)
+    st = p2_strips(design, shared, np.bincount(a_chain, minlength=cands.n_chains)[a_chain] == 1)
+    position = np.full(cands.n_chains, -1, dtype=np.int64)
+    position[a_chain[st.members]] = np.arange(len(st))
+    chains, rule, key = _failing_chains(design, apart_pairs(design, shared, st), a_chain, n_chain, cands.n_chains,
+                                        lambda lo, hi: st.holds(position[lo], position[hi]))
     distinct = (chains >= 0).sum(axis=1)
     banned: dict = {}
     single = np.flatnonzero(distinct == 1)
@@ -354,34 +454,48 @@ def _distinct_chain_conflicts(cands: Candidates, params: Params, name: np.ndarra
     first = multi[_first_rows(chains[multi])]
     width = int(distinct[first].max(initial=2))
     members = np.where(chains[first, -width:] >= 0, name[chains[first, -width:]], -1)
-    rules = rule[first]
+    rules, keys = rule[first], key[first]
     a, b = _acute_forks(cands, design, net, n_chain, params, banned, name)
     forks = np.full((len(a), width), -1, dtype=np.int64)
     forks[:, -2], forks[:, -1] = name[a], name[b]
     # each fork pair once, and none that is already a conflict (the members are distinct rows: each is a first)
     fresh = _first_rows(np.concatenate([members, forks]))
     fresh = fresh[fresh >= len(members)] - len(members)
+    key_end = net.n_airways**2 + len(chains)  # past every row's key and every pair's of the windows
     members = np.concatenate([members, forks[fresh]])
     rules = np.concatenate([rules, np.full(len(fresh), "P3", dtype=object)])
+    keys = np.concatenate([keys, key_end + np.arange(len(fresh))])
+    key_end += len(fresh)
+    banned_chains = np.fromiter(banned, dtype=np.int64, count=len(banned))
     if banned:
-        keep = ~np.isin(members, np.fromiter(banned, dtype=np.int64, count=len(banned))).any(axis=1)
-        members, rules = members[keep], rules[keep]
-    return banned, ConflictRows(members, rules)
+        keep = ~np.isin(members, banned_chains).any(axis=1)
+        members, rules, keys = members[keep], rules[keep], keys[keep]
+    windows = None
+    if len(st):
+        named = name[a_chain[st.members]]
+        windows = WindowPairs(st, named, ~np.isin(named, banned_chains), net.n_airways)
+    return banned, ConflictRows(members, rules, keys, key_end, windows)
 
 
-def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarray, n_chains: int) -> tuple[np.ndarray, np.ndarray]:
+def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarray, n_chains: int, held=None) -> tuple:
     """The failures of the paper's checks on a side-by-side design as the chains each involves (rows of
-    `_distinct`) and its rule, in the order of the checks. The candidates of P2, C2 and C3 (``apart``)
-    whose two chains already fail an earlier check are left out: such a row repeats a conflict, whose
-    rule is the earlier one."""
+    `_distinct`), its rule and its order key, in the order of the checks. The candidates of P2, C2 and
+    C3 (``apart``) whose two chains already fail an earlier check (a row, or ``held(lo, hi)``: the
+    windows' P2) are left out: such a row repeats a conflict, whose rule is the earlier one. A P2
+    row's key is ``i * m + j`` of its airways (m airways), a later row's ``m * m`` plus its number."""
     side = {p2_airways: (a_chain, a_chain), c2_intersections: (n_chain, n_chain), c3_intersection_airway: (n_chain, a_chain)}
+    m = design.network.n_airways
     seen = np.zeros(0, dtype=np.int64)  # the chain pairs failed so far, as lo * n_chains + hi, sorted
-    rows, rules = [], []
+    rows, rules, keys = [], [], []
+    done = 0
     for f in PAPER_CHECKS:
         if f in apart:
             x, y = apart[f]
             lo, hi = np.minimum(side[f][0][x], side[f][1][y]), np.maximum(side[f][0][x], side[f][1][y])
-            new = (lo == hi) | ~_sorted_member(lo * n_chains + hi, seen)
+            old = _sorted_member(lo * n_chains + hi, seen)
+            if held is not None:
+                old |= held(lo, hi)
+            new = (lo == hi) | ~old
             check = f(design, (x[new], y[new]))
         else:
             check = f(design)
@@ -393,7 +507,12 @@ def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarra
             seen = np.sort(np.concatenate([seen, chains[pair, -2] * n_chains + chains[pair, -1]]))
         rows.append(chains)
         rules.append(fail.rule)
-    return np.concatenate(rows), np.concatenate(rules)
+        if f is p2_airways:
+            keys.append(fail.airways[:, 0] * m + fail.airways[:, 1])
+        else:
+            keys.append(m * m + done + np.arange(len(chains)))
+        done += len(chains)
+    return np.concatenate(rows), np.concatenate(rules), np.concatenate(keys).astype(np.int64)
 
 
 def _sorted_member(values: np.ndarray, sorted_set: np.ndarray) -> np.ndarray:
@@ -448,7 +567,7 @@ def _packed(values: np.ndarray, base: int) -> list:
     return keys
 
 
-def apart_pairs(design, shared: np.ndarray) -> dict:
+def apart_pairs(design, shared: np.ndarray, strips_held: Strips | None = None) -> dict:
     """The candidates of P2, C2 and C3 (check function -> pairs) on a side-by-side network that do not
     meet at a shared intersection: nodes of one ``shared`` value are copies of one intersection.
 
@@ -457,7 +576,8 @@ def apart_pairs(design, shared: np.ndarray) -> dict:
     `skydesign.geometry.airway_pairs_near`), nor is it with its own airways or its other copies. The
     nodes found on the view are mapped back to every copy (each searched at the largest copy's radius):
     a superset of each check's failing pairs but for those of chains that only meet there, in the
-    order of the checks' own searches (sorted).
+    order of the checks' own searches (sorted). With ``strips_held`` (`p2_strips`), P2's candidates
+    leave out the pairs its windows hold (every one of which fails P2).
     """
     view, copies, start, of = _shared_view(design.network, shared)
     r_a = design.params.r_a
@@ -472,9 +592,35 @@ def apart_pairs(design, shared: np.ndarray) -> dict:
     r, b = _expand(w[q2], copies, start)
     i, j = np.minimum(a[r], b), np.maximum(a[r], b)
     by_pair = np.lexsort((j, i))
-    return {p2_airways: airway_pairs_near(view, design.D / 2.0 + r_a / 2.0),
+    return {p2_airways: _p2_candidates(view, design.D / 2.0 + r_a / 2.0, strips_held),
             c2_intersections: (i[by_pair], j[by_pair]),
             c3_intersection_airway: (node[order], e[q][order])}
+
+
+def p2_strips(design, shared: np.ndarray, eligible: np.ndarray) -> Strips:
+    """The strips (`skydesign.plan.windows.strips`) of the ``eligible`` airways of a side-by-side design,
+    on the view where the copies of one intersection are one node (so that airways at one intersection
+    share a node)."""
+    view, _, _, _ = _shared_view(design.network, shared)
+    return strips(view.xyz[:, :2], view.edges, eligible, design.D, design.params.r_a)
+
+
+def _p2_candidates(view: Network, grow: np.ndarray, held: Strips | None) -> tuple[np.ndarray, np.ndarray]:
+    """P2's candidates on the view (`skydesign.geometry.airway_pairs_near`, sorted), but for the pairs
+    the strips ``held`` hold: the airways in no strip paired among themselves, each strip's members
+    with the others (`strip_other_pairs`) and among themselves beyond the windows (`border_pairs`)."""
+    if held is None or not len(held):
+        return airway_pairs_near(view, grow)
+    rest = np.setdiff1d(np.arange(view.n_airways), held.members)
+    sub = Network(node_ids=view.node_ids, xyz=view.xyz, edges=view.edges[rest], kind=view.kind, r_IT=view.r_IT,
+                  h_IT=view.h_IT, r_IS=view.r_IS[rest])
+    i, j = airway_pairs_near(sub, grow[rest])
+    e, f = strip_other_pairs(held, view.xyz[:, :2], view.edges, grow)
+    g, h = border_pairs(held)
+    i, j = np.concatenate([rest[i], e, g]), np.concatenate([rest[j], f, h])
+    i, j = np.minimum(i, j), np.maximum(i, j)
+    order = np.lexsort((j, i))
+    return i[order], j[order]
 
 
 def _shared_view(net: Network, shared: np.ndarray):

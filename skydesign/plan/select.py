@@ -71,11 +71,12 @@ class Problem:
 
     @property
     def n_conflicts(self) -> int:
-        return len(self.static) + len(self.conflicts)
+        """Conflict sets held as rows: ``static``'s (its windows' left out), then ``conflicts``."""
+        return self.static.n_rows + len(self.conflicts)
 
     def conflict(self, k: int) -> Conflict:
-        """The ``k``-th conflict set: of ``static``, then of ``conflicts``."""
-        return self.static[k] if k < len(self.static) else self.conflicts[k - len(self.static)]
+        """The ``k``-th conflict set held as a row: of ``static``, then of ``conflicts``."""
+        return self.static.row(k) if k < self.static.n_rows else self.conflicts[k - self.static.n_rows]
 
     def conflict_sets(self):
         """Every conflict set in order (``static``, then ``conflicts``)."""
@@ -102,13 +103,17 @@ class Problem:
 
 @dataclass(frozen=True, eq=False)
 class ProblemIndex:
-    """A `Problem`'s conflicts and coverage as flat arrays (CSR: row ``i`` is ``x[start[i]:start[i + 1]]``).
+    """A `Problem`'s conflicts held as rows and its intersections as flat arrays (CSR: row ``i`` is
+    ``x[start[i]:start[i + 1]]``).
 
     Attributes
     ----------
     conflicts_of, conflicts_start : per chain, the conflicts it is in (increasing).
     members, members_start : per conflict, its chains.
     size : (k,) chains per conflict.
+    key : (k,) the order of each among every conflict, increasing: the static rows' keys (the
+        windows' among them, `ConflictRows`), then ``next_key`` on.
+    next_key : the key of a conflict added next (`extended`).
     at : per intersection, the chains that end there.
     """
 
@@ -117,6 +122,8 @@ class ProblemIndex:
     members: np.ndarray
     members_start: np.ndarray
     size: np.ndarray
+    key: np.ndarray
+    next_key: int
     at: tuple
 
     @classmethod
@@ -130,11 +137,13 @@ class ProblemIndex:
             if b != a:
                 at[b].append(c)
         static = cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
-                     members_start=np.r_[0, np.cumsum(size)], size=size, at=tuple(at))
+                     members_start=np.r_[0, np.cumsum(size)], size=size, key=problem.static.key,
+                     next_key=problem.static.key_end, at=tuple(at))
         return static.extended(problem.conflicts, problem.n_chains) if problem.conflicts else static
 
     def extended(self, more, n_chains: int) -> "ProblemIndex":
         """The index with the conflicts ``more`` after this one's (each chain's new ones after its old)."""
+        more = tuple(more)
         size, members, of, start = _conflict_rows(more, len(self.size), n_chains)
         old, new = np.diff(self.conflicts_start), np.diff(start)
         merged = np.r_[0, np.cumsum(old + new)]
@@ -143,9 +152,10 @@ class ProblemIndex:
         conflicts_of[np.arange(len(chain)) - self.conflicts_start[chain] + merged[chain]] = self.conflicts_of
         chain = np.repeat(np.arange(n_chains), new)
         conflicts_of[np.arange(len(chain)) - start[chain] + merged[chain] + old[chain]] = of
+        key = np.r_[self.key, self.next_key + np.arange(len(more))]
         size = np.concatenate([self.size, size])
         return replace(self, conflicts_of=conflicts_of, conflicts_start=merged, members=np.concatenate([self.members, members]),
-                       members_start=np.r_[0, np.cumsum(size)], size=size)
+                       members_start=np.r_[0, np.cumsum(size)], size=size, key=key, next_key=self.next_key + len(more))
 
 
 def _conflict_rows(conflicts, offset: int, n_chains: int):
@@ -192,8 +202,8 @@ def covered_count(problem: Problem, chains) -> int:
 # --------------------------------------------------------------------------- greedy
 class _State:
     """A selection being grown: its chains and nodes, the junctions covered, and per chain the
-    junctions it would newly cover (``gains``), its score ``(1 + gain) * weight`` and the first
-    conflict keeping it would complete (``armed``)."""
+    junctions it would newly cover (``gains``), its score ``(1 + gain) * weight`` and the key of the
+    first conflict keeping it would complete (``armed``: of a row, or of a pair the static windows hold)."""
 
     #: ``armed`` of a chain no conflict blocks.
     FREE = np.iinfo(np.int64).max
@@ -220,19 +230,24 @@ class _State:
         if (ix.size[conflicts] == 2).all():  # pairs, the common case: the member not kept
             first = ix.members[ix.members_start[conflicts]]
             chain = np.where(self.kept[first], ix.members[ix.members_start[conflicts] + 1], first)
-            np.minimum.at(self.armed, chain, conflicts)
+            np.minimum.at(self.armed, chain, ix.key[conflicts])
             return
         q, pos = ranges(ix.members_start[conflicts], ix.size[conflicts])
         chain = ix.members[pos]
         free = ~self.kept[chain]
-        np.minimum.at(self.armed, chain[free], conflicts[q[free]])
+        np.minimum.at(self.armed, chain[free], ix.key[conflicts[q[free]]])
 
     def blocker(self, c: int):
         """The conflict set that keeping ``c`` would complete (the first in the problem's order), or None."""
         if c in self.p.banned:
             return Conflict((c,), self.p.banned[c])
-        k = self.armed[c]
-        return None if k == self.FREE else self.p.conflict(int(k))
+        key = self.armed[c]
+        if key == self.FREE:
+            return None
+        k = int(np.searchsorted(self.ix.key, key))
+        if k < len(self.ix.key) and self.ix.key[k] == key:
+            return self.p.conflict(k)
+        return self.p.static.windows.conflict(int(key))
 
     def score(self, c: int) -> float:
         return float(self.scores[c])
@@ -247,6 +262,10 @@ class _State:
             armed = ks[self.count[ks] == ix.size[ks] - 1]
             if len(armed):
                 self._arm(armed)
+        if self.p.static.windows is not None:
+            partners, keys = self.p.static.windows.partners(c)
+            free = ~self.kept[partners]
+            np.minimum.at(self.armed, partners[free], keys[free])
         self.in_node[self.p.ends[c]] = True
         pos = self.cov.positions(c)
         new = pos[~self.covered[pos]]

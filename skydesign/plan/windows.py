@@ -1,0 +1,236 @@
+"""P2 between near-parallel airways held as windows along a strip, not as pairs.
+
+Airways that lie in one thin *strip* (an axis ``u``; every end within a band of width ``W`` across it)
+are each an interval ``[s, t]`` of their projection on ``u``. Two of them whose intervals are at most
+``g`` apart (overlapping: ``g <= 0``) have ends, or points at one abscissa, within
+``sqrt(max(g, 0)² + W²)`` of each other, and no two points closer than ``g``. So P2 (``d <= r_a +
+(D_i + D_j)/2`` fails) certainly fails for every pair of the strip that shares no node with
+``g <= reach = sqrt((r_a + D_min - margin)² - W²)``: an interval graph over the airways sorted by
+``s`` (each interval ``[s, t + reach]``), held as those arrays (`Strips`); only the pairs with
+``reach < g <= r_a + D_max + margin`` are measured one by one (`border_pairs`), and no pair farther
+apart than that can fail. A sub-degree fan of thousands of airways is one strip.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydesign.geometry import grown_box_pairs, ranges
+
+#: Airway directions (mod π) grouped into one strip's axis span at most this (rad).
+GROUP_SPAN_RAD = math.radians(1.0)
+#: A strip is at most this fraction of P2's least distance wide (wider ones are split).
+WIDTH_FRACTION = 0.5
+#: Strips of fewer airways are left to the pair searches.
+MIN_STRIP_AIRWAYS = 32
+#: Margin (m, and relative to the coordinates) against rounding in the bounds above.
+MARGIN = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class Strips:
+    """Airways grouped in strips, each strip sorted by ``s`` (``members[start[k]:start[k + 1]]``).
+
+    Attributes
+    ----------
+    members : (p,) airways of the strips.
+    start : (k + 1,) first member of each strip.
+    strip : (p,) strip of each member.
+    s, t : (p,) each member's interval along its strip's axis (m).
+    reach : (p,) its strip's ``reach``: every pair ``g <= reach`` apart fails P2 (m).
+    border : (p,) its strip's ``r_a + D_max + margin``: no pair farther apart fails P2 (m).
+    axis : (k, 2) unit axis of each strip.
+    ends : (p, 2) each member's end nodes (those of the network it was built on).
+    """
+
+    members: np.ndarray
+    start: np.ndarray
+    strip: np.ndarray
+    s: np.ndarray
+    t: np.ndarray
+    reach: np.ndarray
+    border: np.ndarray
+    axis: np.ndarray
+    ends: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "Strips":
+        z = np.zeros(0, dtype=np.int64)
+        return cls(z, np.zeros(1, dtype=np.int64), z, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
+                   np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64))
+
+    def __len__(self) -> int:
+        return len(self.members)
+
+    def window_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every pair (positions p < q) the windows hold: ``s_q <= t_p + reach``, sharing no node."""
+        stop = self.find(self.strip, self.t + self.reach)
+        first = np.arange(len(self)) + 1
+        q, pos = ranges(first, np.maximum(stop - first, 0))
+        keep = ~_share(self.ends[q], self.ends[pos])
+        return q[keep], pos[keep]
+
+    def partners(self, p: int) -> np.ndarray:
+        """The positions paired with position ``p`` by the windows."""
+        k = int(self.strip[p])
+        lo, hi = int(self.start[k]), int(self.start[k + 1])
+        stop = lo + int(np.searchsorted(self.s[lo:hi], self.t[p] + self.reach[p], side="right"))
+        q = np.arange(lo, stop)
+        q = q[(self.t[q] + self.reach[q] >= self.s[p]) & (q != p)]
+        return q[~_share(self.ends[q], np.broadcast_to(self.ends[p], (len(q), 2)))]
+
+    def find(self, strip: np.ndarray, value: np.ndarray) -> np.ndarray:
+        """Per query, the first position of strip ``strip`` whose ``s`` exceeds ``value``."""
+        out = np.zeros(len(strip), dtype=np.int64)
+        order = np.argsort(strip, kind="stable")
+        cut = np.flatnonzero(np.diff(strip[order])) + 1
+        for run in np.split(order, cut) if len(order) else []:
+            k = int(strip[run[0]])
+            lo, hi = int(self.start[k]), int(self.start[k + 1])
+            out[run] = lo + np.searchsorted(self.s[lo:hi], value[run], side="right")
+        return out
+
+    def holds(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Whether the windows hold each pair of positions (p, q) (-1: not a member)."""
+        ok = (p >= 0) & (q >= 0)
+        p, q = np.where(ok, p, 0), np.where(ok, q, 0)
+        if not len(self):
+            return np.zeros(len(p), dtype=bool)
+        return (ok & (self.strip[p] == self.strip[q]) & (p != q) & (self.s[q] <= self.t[p] + self.reach[p])
+                & (self.s[p] <= self.t[q] + self.reach[q]) & ~_share(self.ends[p], self.ends[q]))
+
+
+def _share(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether the rows of end nodes ``a`` and ``b`` share a node."""
+    return (a[:, :1] == b).any(axis=1) | (a[:, 1:] == b).any(axis=1)
+
+
+def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarray, r_a: float) -> Strips:
+    """The strips of the ``eligible`` airways (``edges`` into ``xy``, widths ``D``): directions grouped
+    (mod π, spans of `GROUP_SPAN_RAD`), each group cut across its mean axis into bands no wider than
+    `WIDTH_FRACTION` of its least P2 distance; bands of `MIN_STRIP_AIRWAYS` airways or more are kept."""
+    cand = np.flatnonzero(eligible)
+    a, b = xy[edges[cand, 0]], xy[edges[cand, 1]]
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    cand, a, b, d = cand[length > 0], a[length > 0], b[length > 0], d[length > 0]
+    if len(cand) < MIN_STRIP_AIRWAYS:
+        return Strips.empty()
+    theta = np.arctan2(d[:, 1], d[:, 0]) % math.pi
+    order = np.argsort(theta, kind="stable")
+    th = theta[order]
+    gaps = np.r_[np.diff(th), th[0] + math.pi - th[-1]]
+    cut = (int(np.argmax(gaps)) + 1) % len(th)  # start after the widest gap between directions
+    order = np.r_[order[cut:], order[:cut]]
+    th = np.r_[th[cut:], th[:cut] + math.pi]
+    bands = []
+    i = 0
+    while i < len(order):
+        stop = int(np.searchsorted(th, th[i] + GROUP_SPAN_RAD, side="right"))
+        if stop - i >= MIN_STRIP_AIRWAYS:
+            bands.extend(_bands(order[i:stop], float(th[i:stop].mean()), a, b, D[cand], r_a))
+        i = stop
+    if not bands:
+        return Strips.empty()
+    return _strips_of(bands, cand, a, b, edges, D, r_a)
+
+
+def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.ndarray, r_a: float) -> list:
+    """The group's airways cut into bands across the axis at ``theta``: (axis, members) each."""
+    u = np.array([math.cos(theta), math.sin(theta)])
+    normal = np.array([-u[1], u[0]])
+    la, lb = a[group] @ normal, b[group] @ normal
+    lo, hi = np.minimum(la, lb), np.maximum(la, lb)
+    width = WIDTH_FRACTION * (r_a + float(D[group].min()))
+    order = np.argsort(lo, kind="stable")
+    out, members, floor = [], [], -math.inf
+    for k in order.tolist():
+        if hi[k] - lo[k] > width:
+            continue
+        if hi[k] > floor + width:
+            if len(members) >= MIN_STRIP_AIRWAYS:
+                out.append((u, group[members]))
+            members, floor = [], float(lo[k])
+        members.append(k)
+    if len(members) >= MIN_STRIP_AIRWAYS:
+        out.append((u, group[members]))
+    return out
+
+
+def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edges: np.ndarray, D: np.ndarray, r_a: float) -> Strips:
+    """`Strips` of the bands (members as positions into ``cand``), each sorted by ``s``."""
+    members, strip, s, t, reach, border, axis = [], [], [], [], [], [], []
+    for k, (u, m) in enumerate(bands):
+        normal = np.array([-u[1], u[0]])
+        sa, sb = a[m] @ u, b[m] @ u
+        lat = np.r_[a[m] @ normal, b[m] @ normal]
+        W = float(lat.max() - lat.min())
+        scale = float(np.abs(np.r_[a[m].ravel(), b[m].ravel()]).max())
+        margin = MARGIN * (1.0 + scale + r_a + float(D[cand[m]].max()))
+        least = r_a + float(D[cand[m]].min()) - margin
+        if least <= W:
+            continue
+        lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
+        order = np.argsort(lo, kind="stable")
+        members.append(cand[m[order]])
+        strip.append(np.full(len(m), len(axis)))
+        s.append(lo[order])
+        t.append(hi[order])
+        reach.append(np.full(len(m), math.sqrt(least * least - W * W)))
+        border.append(np.full(len(m), r_a + float(D[cand[m]].max()) + margin))
+        axis.append(u)
+    if not members:
+        return Strips.empty()
+    members = np.concatenate(members)
+    strip = np.concatenate(strip)
+    start = np.r_[0, np.cumsum(np.bincount(strip))]
+    return Strips(members, start, strip, np.concatenate(s), np.concatenate(t), np.concatenate(reach), np.concatenate(border),
+                  np.asarray(axis), edges[members])
+
+
+def border_pairs(st: Strips) -> tuple[np.ndarray, np.ndarray]:
+    """Airway pairs of one strip that the windows do not hold but that may fail P2: ``reach < g <= border``,
+    sharing no node (each once)."""
+    first = st.find(st.strip, st.t + st.reach)
+    stop = st.find(st.strip, st.t + st.border)
+    q, pos = ranges(first, np.maximum(stop - first, 0))
+    keep = ~_share(st.ends[q], st.ends[pos])
+    return st.members[q[keep]], st.members[pos[keep]]
+
+
+def strip_other_pairs(st: Strips, xy: np.ndarray, edges: np.ndarray, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Airway pairs of a strip's member and an airway outside that strip (in no strip, or a later one) that
+    may fail P2: their gap along the strip's axis at most ``grow_e + grow_f`` (the P2 distance), sharing no
+    node (each once). The strips' boxes (grown by their largest ``grow``) find the airways near each."""
+    if not len(st):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    a, b = xy[edges[:, 0]], xy[edges[:, 1]]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    k = len(st.start) - 1
+    s_lo = np.full((k, 2), np.inf)
+    s_hi = np.full((k, 2), -np.inf)
+    np.minimum.at(s_lo, st.strip, lo[st.members])
+    np.maximum.at(s_hi, st.strip, hi[st.members])
+    s_grow = np.zeros(k)
+    np.maximum.at(s_grow, st.strip, grow[st.members])
+    strip_of = np.full(len(edges), -1)
+    strip_of[st.members] = st.strip
+    sk, f = grown_box_pairs(s_lo, s_hi, s_grow, lo, hi, grow)
+    keep = (strip_of[f] < 0) | (strip_of[f] > sk)
+    sk, f = sk[keep], f[keep]
+    u = st.axis[sk]
+    pa, pb = np.einsum("ij,ij->i", a[f], u), np.einsum("ij,ij->i", b[f], u)
+    f_lo, f_hi = np.minimum(pa, pb), np.maximum(pa, pb)
+    reach = grow[f] + s_grow[sk]
+    reach = reach + MARGIN * (1.0 + np.abs(f_lo) + np.abs(f_hi) + reach)
+    first = st.start[sk]
+    stop = st.find(sk, f_hi + reach)
+    q, pos = ranges(first, stop - first)
+    near = st.t[pos] >= f_lo[q] - reach[q]
+    q, pos = q[near], pos[near]
+    e, g = st.members[pos], f[q]
+    keep = ~_share(edges[e], edges[g])
+    return e[keep], g[keep]

@@ -1,0 +1,111 @@
+"""P2 between near-parallel chains held as windows along strips (`skydesign.plan.windows`): on small
+random fans and hubs (sub-degree and ordinary forks, braids of streets between the leaves, mixed
+lengths) the conflicts they imply, with the pairs still listed, are those of the all-pairs analysis,
+in the order of reading every failed row; the greedy keeps the same chains for the same reasons as on
+every pair listed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.sparse import csr_matrix
+
+from skydesign.plan import select
+from skydesign.plan import windows as W
+from skydesign.plan.conflicts import ConflictRows, static_conflicts
+from test_plan_conflicts import PAPER, all_pairs_static, hub_candidates, row_by_row_static
+
+
+@st.composite
+def fans(draw):
+    """A hub's streets: most in one fan (0.0001°, 0.5° or 3° wide), the others at any heading; leaves
+    300-600 m out or anywhere from 40 m; streets between leaves of the fan ``h`` apart in order of
+    length (a braid along the fan); some bent; a second hub close by."""
+    degree = draw(st.integers(3, 40))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    spread = math.radians(draw(st.sampled_from([1e-4, 0.5, 3.0])))
+    heading = rng.uniform(-math.pi, math.pi) + rng.uniform(0.0, spread, degree)
+    ordinary = rng.random(degree) < draw(st.sampled_from([0.0, 0.2]))
+    heading[ordinary] = rng.uniform(-math.pi, math.pi, int(ordinary.sum()))
+    length = rng.uniform(300.0, 600.0, degree) if draw(st.booleans()) else rng.uniform(40.0, 600.0, degree)
+    bent = rng.random(degree) < draw(st.sampled_from([0.0, 0.1]))
+    fan = np.flatnonzero(~ordinary)
+    by_length = fan[np.argsort(length[fan])]
+    h = max(1, len(fan) // draw(st.sampled_from([2, 3, 40])))
+    braid = np.stack([by_length[:-h], by_length[h:]], axis=1)
+    braid = braid[rng.random(len(braid)) < draw(st.sampled_from([0.0, 0.5, 1.0]))]
+    return heading, length, bent, braid.reshape(-1, 2), rng.uniform(30, 200), draw(st.sampled_from([0, 3]))
+
+
+def windowed(mp, min_airways=2, span_deg=1.0, fraction=0.5):
+    mp.setattr(W, "MIN_STRIP_AIRWAYS", min_airways)
+    mp.setattr(W, "GROUP_SPAN_RAD", math.radians(span_deg))
+    mp.setattr(W, "WIDTH_FRACTION", fraction)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fans(), st.sampled_from([2, 4]), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
+def test_windows_and_listed_pairs_are_the_all_pairs_conflicts_in_order(fan, min_airways, span_deg, fraction):
+    *hub, to_second = fan
+    cands = hub_candidates(*hub, to_second=to_second)
+    with pytest.MonkeyPatch.context() as mp:
+        windowed(mp, min_airways, span_deg, fraction)
+        banned, static = static_conflicts(cands, PAPER)
+    want_banned, want = all_pairs_static(cands, PAPER)
+    assert banned == want_banned
+    got = [(c.chains, c.rule) for c in static]
+    assert dict(got) == want and len(got) == len(want) == len(static)
+    assert got == row_by_row_static(cands, PAPER)[1]
+    if static.windows is not None:  # each held pair is a P2 conflict no row repeats
+        pairs, keys = static.windows.pairs()
+        assert not set(map(tuple, pairs.tolist())) & {static.row(k).chains for k in range(static.n_rows)}
+        assert all(static.windows.conflict(k) == select.Conflict(tuple(p), "P2") for p, k in zip(pairs.tolist(), keys.tolist()))
+
+
+def test_a_fan_holds_most_of_its_p2_conflicts_as_windows():
+    """200 streets in a 0.5° fan, 100-600 m long, and 100 between leaves 100 apart in order of length:
+    those overlap along the fan (P2 fails) but at the hub's streets' ends; the windows hold most of
+    their pairs (the braid's streets, up to 1.2° off the fan, make other strips), the rows list the rest."""
+    rng = np.random.default_rng(4)
+    heading = np.radians(rng.uniform(0.0, 0.5, 200))
+    length = np.sort(rng.uniform(100.0, 600.0, 200))
+    braid = np.stack([np.arange(100), np.arange(100, 200)], axis=1)
+    cands = hub_candidates(heading, length, np.zeros(200, dtype=bool), braid, 5000.0, to_second=0)
+    banned, static = static_conflicts(cands, PAPER)
+    assert static.windows is not None
+    held = len(static.windows.pairs()[1])
+    p2 = sum(c.rule == "P2" for c in static)
+    assert held > 0.7 * p2 > 3_000
+    assert static.n_rows < len(static) - held + 1
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fans(), st.integers(0, 2**32 - 1))
+def test_the_greedy_on_windows_selects_as_on_every_pair_listed(fan, seed):
+    """The same chains, covered count and drop reasons (which name the first conflict keeping a chain
+    would complete) with the windows as with every conflict of the all-pairs reading listed as rows."""
+    *hub, to_second = fan
+    cands = hub_candidates(*hub, to_second=to_second)
+    with pytest.MonkeyPatch.context() as mp:
+        windowed(mp)
+        banned, static = static_conflicts(cands, PAPER)
+    _, want = row_by_row_static(cands, PAPER)
+    rows = np.full((len(want), 2), -1, dtype=np.int64)
+    for row, (chains, _) in zip(rows, want):
+        row[2 - len(chains):] = chains
+    listed = ConflictRows(rows, np.array([r for _, r in want], dtype=object))
+    rng = np.random.default_rng(seed)
+    cover = csr_matrix((rng.random((cands.n_chains, 30)) < 0.3).astype(float))
+    learned = tuple(select.Conflict(tuple(sorted(rng.choice(cands.n_chains, 2, replace=False).tolist())), "X")
+                    for _ in range(int(rng.integers(0, 4)))) if cands.n_chains > 1 else ()
+    weight = rng.choice([1.0, 2.0, 3.0], cands.n_chains)
+    problems = [select.Problem(cands.n_nodes, cands.ends, weight, cands.length_m, cover, banned=dict(banned), static=s)
+                for s in (static, listed)]
+    for starts in (1, select.GREEDY_STARTS):
+        got, exp = (select.greedy(p.with_conflicts(learned), starts) for p in problems)
+        assert (got.chains, got.covered, got.reasons) == (exp.chains, exp.covered, exp.reasons)
+    assert [(c.chains, c.rule) for c in problems[0].conflict_sets()] == [(c.chains, c.rule) for c in problems[1].conflict_sets()]
