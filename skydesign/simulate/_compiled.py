@@ -62,13 +62,23 @@ def _barrier(x, r_in, r_a):
 
 
 @jit()
+def _filtered(p, v, lrate, xi):
+    """The filtered positions ``xi = p + v / l``, as one flat loop: LLVM vectorises it (the same
+    divisions, so the same bits), where the divisions inside the per-UAV loop ran one by one."""
+    pf = p.ravel()
+    vf = v.ravel()
+    xf = xi.ravel()  # xi is C-contiguous: a view
+    for k in range(xf.shape[0]):
+        xf[k] = pf[k] + vf[k] / lrate
+
+
+@jit()
 def _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, vl, ck, lrate, r_s, r_a, rate, hand,
                waypoint, xi, u):
     """Per UAV: the filtered position ``xi``, the rotary frame, and the curb, cylinder-wall and line
     terms in ``u``."""
+    _filtered(p, v, lrate, xi)
     for i in range(p.shape[0]):
-        for k in range(3):
-            xi[i, k] = p[i, k] + v[i, k] / lrate
         r0 = xi[i, 0] - A[i, 0]
         r1 = xi[i, 1] - A[i, 1]
         r2 = xi[i, 2] - A[i, 2]
@@ -96,14 +106,15 @@ def _own_terms(p, v, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp
         q3 = _barrier(d3, r_s, r_a) * g if d3 < r_a else 0.0
         f_n = q0 - q1
         f_b = q2 - q3
+        # the midline cap; _clip returns a zero push (+0.0 or -0.0) unchanged whatever the cap
         lo = lat_lo[i]
         hi = lat_hi[i]
-        if math.isfinite(lo) and math.isfinite(hi):
+        if f_n != 0.0 and math.isfinite(lo) and math.isfinite(hi):
             cap = rate * abs(y - (lo + hi) / 2.0)
             f_n = _clip(f_n, -cap, cap)
         lo = b_lo[i]
         hi = b_hi[i]
-        if math.isfinite(lo) and math.isfinite(hi):
+        if f_b != 0.0 and math.isfinite(lo) and math.isfinite(hi):
             cap = rate * abs(z - (lo + hi) / 2.0)
             f_b = _clip(f_b, -cap, cap)
         for k in range(3):
@@ -227,7 +238,11 @@ def _integrate(p, v, live, kind, A, T, wp, s_end, exit_t, exit_n, exit_lo, exit_
         a1 = u[i, 1]
         a2 = u[i, 2]
         norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-        scale = min(1.0, vm[i] / max(norm, _FLOOR))
+        v_max = vm[i]
+        if norm <= v_max and v_max >= _FLOOR:  # min(1, v_max / max(norm, floor)) is 1.0: no division
+            scale = 1.0
+        else:
+            scale = min(1.0, v_max / max(norm, _FLOOR))
         if live[i]:
             w0 = a0 * scale
             w1 = a1 * scale
@@ -316,16 +331,16 @@ def substep_numba(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl
 @jit()
 def stale_numba(p, v, refx, refp, live, vm, lrate, half_skin, horizon):
     """`swarm` list check: some live UAV could leave ``half_skin`` of its reference within ``horizon``."""
+    xi = np.empty(p.shape)
+    _filtered(p, v, lrate, xi)
     for i in range(p.shape[0]):
         if not live[i]:
             continue
         reach = half_skin - vm[i] * horizon
         lim = reach * reach if reach > 0 else -1.0
-        fx = 0.0
-        fp = 0.0
-        dx0 = p[i, 0] + v[i, 0] / lrate - refx[i, 0]
-        dx1 = p[i, 1] + v[i, 1] / lrate - refx[i, 1]
-        dx2 = p[i, 2] + v[i, 2] / lrate - refx[i, 2]
+        dx0 = xi[i, 0] - refx[i, 0]
+        dx1 = xi[i, 1] - refx[i, 1]
+        dx2 = xi[i, 2] - refx[i, 2]
         fx = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
         d0 = p[i, 0] - refp[i, 0]
         d1 = p[i, 1] - refp[i, 1]
@@ -522,10 +537,9 @@ def yielding_numba(p, v, A, t, cw, s_lo, kind, live, vm, I, J, lrate, r_s, r_a, 
     """`yielding.yielding_numpy`, one pass over the UAVs and one over the pairs."""
     n = p.shape[0]
     xi = np.empty((n, 3))
+    _filtered(p, v, lrate, xi)
     local = np.zeros(n, dtype=np.int64)
     for i in range(n):
-        for k in range(3):
-            xi[i, k] = p[i, k] + v[i, k] / lrate
         if paper_rotary:
             continue
         if kind[i] == 1:

@@ -93,7 +93,7 @@ class Slots:
             fleet.v[g] = np.take(self.v, rows, axis=0)
 
     def dead_share(self) -> float:
-        return 1.0 - float(self.live.mean()) if len(self.live) else 0.0
+        return 1.0 - np.count_nonzero(self.live) / len(self.live) if len(self.live) else 0.0
 
     def stale(self, plan: Plan, horizon_s: float) -> bool:
         """Whether some UAV could move beyond ``skin / 2`` of its reference within ``horizon_s``."""

@@ -150,10 +150,10 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     fleet, tally, slots, rec = Fleet.start(plan), Tally(), Slots(), Recorder(settings.record_trajectory)
     pending = np.zeros(0, dtype=np.int64)  # departed last period: they join now
     t, step, last_report = 0.0, 0, -1.0
-    while step < n_steps_max and not np.all(fleet.status == ARRIVED_UAV):
+    while step < n_steps_max and np.count_nonzero(fleet.status != ARRIVED_UAV):
         step_wall0, step_cpu0 = time.perf_counter(), time.process_time()
         refresh(slots, plan, fleet, pending)
-        n_live = int(slots.live.sum())
+        n_live = int(np.count_nonzero(slots.live))
         pending = depart(plan, fleet, slots, t, n_live)
         step_min = step_cross = math.inf
         if n_live:
@@ -163,14 +163,14 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
             tally.min_sep = min(tally.min_sep, step_min)
             tally.min_cross = min(tally.min_cross, step_cross)
         t = (step + 1) * plan.dt_s
-        rec.period(t, step_min, step_cross, int(np.sum(fleet.status == FLYING_UAV)), time.perf_counter() - step_wall0,
+        rec.period(t, step_min, step_cross, int(np.count_nonzero(fleet.status == FLYING_UAV)), time.perf_counter() - step_wall0,
                    time.process_time() - step_cpu0)
         if step % sample_every == 0:
             rec.sample(t, plan, fleet, slots, tally)
         step += 1
         if progress is not None and (t / duration - last_report >= 0.02):
             last_report = t / duration
-            progress(min(1.0, t / duration), f"t = {t:.1f} s, {int(np.sum(fleet.status == ARRIVED_UAV))}/{plan.n} arrived")
+            progress(min(1.0, t / duration), f"t = {t:.1f} s, {int(np.count_nonzero(fleet.status == ARRIVED_UAV))}/{plan.n} arrived")
     wall = time.perf_counter() - wall0
     metrics = _metrics(settings, plan, traffic, fleet, tally, slots, t=t, steps=step, wall_s=wall, duration_s=duration)
     log.info("simulate: %d UAVs, %d arrived, min separation %s, %d collisions, %d containment violations, "
