@@ -72,6 +72,40 @@ def test_flight_does_not_depend_on_the_skin(small_city, monkeypatch):
     assert np.array_equal(base.series["positions"], tight.series["positions"], equal_nan=True)
 
 
+@pytest.mark.parametrize("uavs, kernel", [(60, "numpy"), (600, "numba")])
+def test_staleness_bound_from_the_time_flown_skips_only_lists_the_pass_finds_fresh(small_city, monkeypatch, uavs,
+                                                                                    kernel):
+    """`Slots.stale` answers "fresh" without its pass while no UAV can have left its half skin: the
+    pass, run at every check, agrees each time the bound answers, the bound answers at most checks
+    (lists last about the skin time), and the flight and its list builds are those of the pass alone."""
+    if kernel == "numba":
+        pytest.importorskip("numba")
+    from skydesign.simulate import neighbours
+
+    monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", kernel)
+    settings = SwarmSettings(uavs=uavs, seed=3, sample_hz=20, duration_s=20)
+    bounded = simulate(small_city, settings)
+    answered = []
+    stale = neighbours.Slots.stale
+
+    def checked(self, plan, horizon_s):
+        full = bool(plan.kernel.stale(self.p, self.v, self.refx, self.refp, self.live, self.vm, plan.lrate,
+                                      plan.half_skin, horizon_s))
+        fast = plan.v_top * (self.flown_s + horizon_s) < plan.half_skin * (1.0 - neighbours.STALE_SLACK)
+        assert stale(self, plan, horizon_s) == full
+        assert not (fast and full)
+        answered.append(fast)
+        return full
+
+    monkeypatch.setattr(neighbours.Slots, "stale", checked)
+    full = simulate(small_city, settings)
+    assert 0.5 < np.mean(answered) < 1.0
+    assert bounded.metrics["list_builds"] == full.metrics["list_builds"]
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_s", "real_time_factor")}
+    assert strip(bounded.metrics) == strip(full.metrics)
+    assert np.array_equal(bounded.series["positions"], full.series["positions"], equal_nan=True)
+
+
 def test_compiled_checks_match_numpy_on_perturbed_flights(small_city, monkeypatch):
     """The compiled lane check and opposite clearance give the numpy numbers (flags, deepest
     excursion, least distance) on the states of a real run, moved off their lanes by noise of

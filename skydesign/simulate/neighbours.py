@@ -24,6 +24,10 @@ from skydesign.simulate.state import Fleet, Plan
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
 
+#: Relative slack of `Slots.stale`'s bound from the time flown: far above the rounding of positions
+#: of a few kilometres, far below any skin.
+STALE_SLACK = 1e-9
+
 
 def _rows3() -> np.ndarray:
     return np.zeros((0, 3))
@@ -47,6 +51,7 @@ class Slots:
         references (None when there were none); ``n_index`` the slots present at that build (those
         after it were appended since).
     PX, PP : (m, 2) listed slot pairs on filtered and true positions.
+    flown_s : time flown since the last build (appended UAVs have flown less since their reference).
     builds : number of list builds so far.
     """
 
@@ -71,6 +76,7 @@ class Slots:
     n_index: int = 0
     PX: np.ndarray = field(default_factory=lambda: _NO_PAIRS)
     PP: np.ndarray = field(default_factory=lambda: _NO_PAIRS)
+    flown_s: float = 0.0
     builds: int = 0
 
     _ROWS = ("idx", "p", "v", "live", "vm", "ak", "ck", "pr", "prev", "until_vol", "until_lane")
@@ -96,7 +102,14 @@ class Slots:
         return 1.0 - np.count_nonzero(self.live) / len(self.live) if len(self.live) else 0.0
 
     def stale(self, plan: Plan, horizon_s: float) -> bool:
-        """Whether some UAV could move beyond ``skin / 2`` of its reference within ``horizon_s``."""
+        """Whether some UAV could move beyond ``skin / 2`` of its reference within ``horizon_s``.
+
+        No UAV has moved more than ``v_max flown_s`` from its reference (``|p'|, |xi'| <= v_max``), so
+        while ``v_top (flown_s + horizon_s)`` is short of the half skin (with a relative slack for
+        the rounding of the positions) the answer is no without the pass over the slots.
+        """
+        if plan.v_top * (self.flown_s + horizon_s) < plan.half_skin * (1.0 - STALE_SLACK):
+            return False
         return bool(plan.kernel.stale(self.p, self.v, self.refx, self.refp, self.live, self.vm, plan.lrate,
                                       plan.half_skin, horizon_s))
 
@@ -141,6 +154,7 @@ def gather(plan: Plan, fleet: Fleet, g: np.ndarray) -> dict:
 def build_lists(slots: Slots, plan: Plan) -> None:
     """Build both pair lists on the current positions of the live slots (same slots)."""
     slots.builds += 1
+    slots.flown_s = 0.0
     slots.refx = slots.p + slots.v / plan.lrate
     slots.refp = slots.p.copy()
     mem = np.flatnonzero(slots.live)

@@ -27,7 +27,8 @@ class Plan:
     spawn_pt : (N, 3) departure points; ``port_of`` (N,) index of each UAV's airport;
         ``depart_s`` (N,) when each is ready to leave.
     volumes : the airway cuboids and intersection cylinders.
-    vmax, avoid_k, curb_k, prio : per UAV maximum speed, avoidance and curb gains (m/s), priority.
+    vmax, avoid_k, curb_k, prio : per UAV maximum speed, avoidance and curb gains (m/s), priority;
+        ``v_top`` the largest maximum speed.
     dt_s, dts, n_sub : control period, sub-step and sub-steps per period; ``lrate`` the lag rate l.
     r_a, r_s, hand : avoidance and safety radii; +1 rings turn counter-clockwise, -1 clockwise.
     waypoint : waypoint flight (else highway); ``paper_rotary``: no local right of way.
@@ -45,6 +46,7 @@ class Plan:
     depart_s: np.ndarray
     volumes: Volumes
     vmax: np.ndarray
+    v_top: float
     avoid_k: np.ndarray
     curb_k: np.ndarray
     prio: np.ndarray

@@ -66,6 +66,7 @@ def fly_period(plan: Plan, fleet: Fleet, slots: Slots, tally: Tally, t: float, l
             hit = np.zeros(len(slots.PP), dtype=bool)
             sub_args = _substep_args(plan, slots, vl, pair_weights(slots, local, plan.kernel), fin, hit)
         m, mc = plan.kernel.step(sub_args, switch_args, t + (sub + 1) * plan.dts)
+        slots.flown_s += plan.dts
         step_min = min(step_min, m)
         step_cross = min(step_cross, mc)
         if m < 2.0 * plan.r_s:

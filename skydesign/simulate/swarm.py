@@ -88,7 +88,7 @@ def _plan(design: Design, settings: SwarmSettings, traffic: Traffic, r_s: float)
     consts = np.array([lrate, dts, a_zoh, b_zoh, r_s, r_a, r_near, OVERTAKE_SHARE, 0.5 / dts, r_lag, r_capture,
                        builder.hand])
     return Plan(legs=legs, seq=seq, seq_start=seq_start, spawn_pt=spawn_pt, port_of=np.unique(origin, return_inverse=True)[1],
-                depart_s=traffic.depart_s, volumes=Volumes.of(design), vmax=vmax,
+                depart_s=traffic.depart_s, volumes=Volumes.of(design), vmax=vmax, v_top=v_top,
                 avoid_k=settings.avoid_gain * vmax, curb_k=settings.curb_gain * vmax, prio=traffic.priority, dt_s=dt,
                 dts=dts, n_sub=n_sub, lrate=lrate, r_a=r_a, r_s=r_s, hand=builder.hand, waypoint=waypoint,
                 paper_rotary=settings.hub == "rotary-paper", half_skin=half_skin, list_r=r_a + 2.0 * half_skin,
