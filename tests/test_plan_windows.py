@@ -1,8 +1,8 @@
 """P2 between near-parallel chains held as windows along strips (`skydesign.plan.windows`): on small
 random fans and hubs (sub-degree and ordinary forks, braids of streets between the leaves, mixed
 lengths) the conflicts they imply, with the pairs still listed, are those of the all-pairs analysis,
-in the order of reading every failed row; the greedy keeps the same chains for the same reasons as on
-every pair listed."""
+in the order of reading every failed row; the copies the C2 and C3 searches skip are those the windows
+hold; the greedy keeps the same chains for the same reasons as on every pair listed."""
 
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ from scipy.sparse import csr_matrix
 
 from skydesign.plan import select
 from skydesign.plan import windows as W
-from skydesign.plan.conflicts import ConflictRows, static_conflicts
+from skydesign.plan.conflicts import ConflictRows, _shared_view, p2_strips, side_by_side, static_conflicts
+from skydesign.sizing import least_design
 from test_plan_conflicts import PAPER, all_pairs_static, hub_candidates, row_by_row_static
 
 
@@ -109,3 +110,34 @@ def test_the_greedy_on_windows_selects_as_on_every_pair_listed(fan, seed):
         got, exp = (select.greedy(p.with_conflicts(learned), starts) for p in problems)
         assert (got.chains, got.covered, got.reasons) == (exp.chains, exp.covered, exp.reasons)
     assert [(c.chains, c.rule) for c in problems[0].conflict_sets()] == [(c.chains, c.rule) for c in problems[1].conflict_sets()]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
+def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction):
+    """For every view node and every member (or none), `HeldCopies.unheld` gives exactly the copies at
+    the node whose member the windows do not hold with it (`Strips.holds`, pair by pair)."""
+    *hub, to_second = fan
+    cands = hub_candidates(*hub, to_second=to_second)
+    net, a_chain, n_chain, n_cand = side_by_side(cands)
+    design, _, _ = least_design(net, PAPER)
+    shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))
+    with pytest.MonkeyPatch.context() as mp:
+        windowed(mp, 2, span_deg, fraction)
+        strips = p2_strips(design, shared, np.bincount(a_chain, minlength=cands.n_chains)[a_chain] == 1)
+    if not len(strips):
+        return
+    view, copies, start, of = _shared_view(net, shared)
+    held = W.HeldCopies(strips, net.edges, of, view.n_nodes)
+    v, q = (x.ravel() for x in np.meshgrid(np.arange(view.n_nodes), np.arange(-1, len(strips)), indexing="ij"))
+    ends = np.where(q[:, None] >= 0, strips.ends[np.maximum(q, 0)], -1)
+    got_q, got_copy = held.unheld(v, q, ends)
+    got = set(zip(got_q.tolist(), got_copy.tolist()))
+    assert len(got) == len(got_q)
+    want = set()
+    for k, (node, m) in enumerate(zip(v.tolist(), q.tolist())):
+        for c in copies[start[node]:start[node + 1]].tolist():
+            p = held.member[c]
+            if m < 0 or p < 0 or not strips.holds(np.array([p]), np.array([m]))[0]:
+                want.add((k, c))
+    assert got == want

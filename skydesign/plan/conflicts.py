@@ -25,7 +25,7 @@ from skydesign.geometry import STAR_SLACK_RAD, airway_pairs_near, azimuth_window
 from skydesign.network import Network, from_arrays
 from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
-from skydesign.plan.windows import Strips, border_pairs, strip_other_pairs, strips
+from skydesign.plan.windows import HeldCopies, Strips, border_pairs, strip_other_pairs, strips
 from skydesign.rules.added import c2_intersections, c3_intersection_airway
 from skydesign.rules.paper import p2_airways, p3_pairs, p3_required
 from skydesign.sizing import least_design
@@ -576,20 +576,32 @@ def apart_pairs(design, shared: np.ndarray, strips_held: Strips | None = None) -
     `skydesign.geometry.airway_pairs_near`), nor is it with its own airways or its other copies. The
     nodes found on the view are mapped back to every copy (each searched at the largest copy's radius):
     a superset of each check's failing pairs but for those of chains that only meet there, in the
-    order of the checks' own searches (sorted). With ``strips_held`` (`p2_strips`), P2's candidates
-    leave out the pairs its windows hold (every one of which fails P2).
+    order of the checks' own searches (sorted). With ``strips_held`` (`p2_strips`), the candidates
+    leave out the pairs of chains its windows hold (every one of which fails P2), without listing
+    them (`skydesign.plan.windows.HeldCopies`).
     """
     view, copies, start, of = _shared_view(design.network, shared)
     r_a = design.params.r_a
     grow = np.zeros(view.n_nodes)
     np.maximum.at(grow, of, design.r_IT + r_a / 2.0)
     v, e = node_airway_pairs_near(view, grow, design.reach + r_a / 2.0)
-    q, node = _expand(v, copies, start)
-    order = np.lexsort((e[q], node))
     xy = view.xyz[:, :2]
     u, w = grown_box_pairs(xy, xy, grow, xy, xy, None, same=True)
-    q2, a = _expand(u, copies, start)
-    r, b = _expand(w[q2], copies, start)
+    if strips_held is None or not len(strips_held):
+        q, node = _expand(v, copies, start)
+        q2, a = _expand(u, copies, start)
+        r, b = _expand(w[q2], copies, start)
+    else:  # the copies whose chain the windows hold with the other side's are left out
+        held = HeldCopies(strips_held, design.network.edges, of, view.n_nodes)
+        member = np.full(view.n_airways, -1, dtype=np.int64)
+        member[strips_held.members] = np.arange(len(strips_held))
+        q, node = held.unheld(v, member[e], view.edges[e])
+        few = np.diff(start)[u] <= np.diff(start)[w]  # the view node of fewer copies listed, the other searched
+        u, w = np.where(few, u, w), np.where(few, w, u)
+        q2, a = _expand(u, copies, start)
+        other = np.where(held.member[a] >= 0, held.other_end(a), -1)
+        r, b = held.unheld(w[q2], held.member[a], np.stack([of[a], other], axis=1))
+    order = np.lexsort((e[q], node))
     i, j = np.minimum(a[r], b), np.maximum(a[r], b)
     by_pair = np.lexsort((j, i))
     return {p2_airways: _p2_candidates(view, design.D / 2.0 + r_a / 2.0, strips_held),

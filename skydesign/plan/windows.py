@@ -44,6 +44,7 @@ class Strips:
     border : (p,) its strip's ``r_a + D_max + margin``: no pair farther apart fails P2 (m).
     axis : (k, 2) unit axis of each strip.
     ends : (p, 2) each member's end nodes (those of the network it was built on).
+    first_at_s : (p,) whether the member's first end is the one at ``s``.
     """
 
     members: np.ndarray
@@ -55,12 +56,13 @@ class Strips:
     border: np.ndarray
     axis: np.ndarray
     ends: np.ndarray
+    first_at_s: np.ndarray
 
     @classmethod
     def empty(cls) -> "Strips":
         z = np.zeros(0, dtype=np.int64)
         return cls(z, np.zeros(1, dtype=np.int64), z, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
-                   np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64))
+                   np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=bool))
 
     def __len__(self) -> int:
         return len(self.members)
@@ -162,11 +164,11 @@ def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.
 
 def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edges: np.ndarray, D: np.ndarray, r_a: float) -> Strips:
     """`Strips` of the bands (members as positions into ``cand``), each sorted by ``s``."""
-    members, strip, s, t, reach, border, axis = [], [], [], [], [], [], []
+    members, strip, s, t, reach, border, axis, first_at_s = [], [], [], [], [], [], [], []
     for k, (u, m) in enumerate(bands):
         normal = np.array([-u[1], u[0]])
-        sa, sb = a[m] @ u, b[m] @ u
-        lat = np.r_[a[m] @ normal, b[m] @ normal]
+        sa, sb = _dot(a[m], u), _dot(b[m], u)  # elementwise: the ends at one node project alike
+        lat = np.r_[_dot(a[m], normal), _dot(b[m], normal)]
         W = float(lat.max() - lat.min())
         scale = float(np.abs(np.r_[a[m].ravel(), b[m].ravel()]).max())
         margin = MARGIN * (1.0 + scale + r_a + float(D[cand[m]].max()))
@@ -176,6 +178,7 @@ def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edge
         lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
         order = np.argsort(lo, kind="stable")
         members.append(cand[m[order]])
+        first_at_s.append((sa <= sb)[order])
         strip.append(np.full(len(m), len(axis)))
         s.append(lo[order])
         t.append(hi[order])
@@ -188,7 +191,12 @@ def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edge
     strip = np.concatenate(strip)
     start = np.r_[0, np.cumsum(np.bincount(strip))]
     return Strips(members, start, strip, np.concatenate(s), np.concatenate(t), np.concatenate(reach), np.concatenate(border),
-                  np.asarray(axis), edges[members])
+                  np.asarray(axis), edges[members], np.concatenate(first_at_s))
+
+
+def _dot(p: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Each row of ``p`` dotted with ``u``, element by element (the same value for equal rows)."""
+    return p[:, 0] * u[0] + p[:, 1] * u[1]
 
 
 def border_pairs(st: Strips) -> tuple[np.ndarray, np.ndarray]:
@@ -234,3 +242,96 @@ def strip_other_pairs(st: Strips, xy: np.ndarray, edges: np.ndarray, grow: np.nd
     e, g = st.members[pos], f[q]
     keep = ~_share(edges[e], edges[g])
     return e[keep], g[keep]
+
+
+class HeldCopies:
+    """The copies of each node of a view (nodes merged into one, `skydesign.plan.conflicts`) ordered so
+    that, for one member ``q`` of the strips, the copies whose airway the windows hold with ``q`` are
+    two runs: per view node, by (strip, end, key), the copies at their airway's ``s`` end keyed by
+    ``t + reach`` and those at its ``t`` end by ``-s``. ``unheld`` gives the others without listing them.
+
+    ``edges`` are the members' network (each copy the end of at most one member), ``of`` the view node
+    of each of its nodes, ``n_view`` the view's nodes.
+    """
+
+    def __init__(self, st: Strips, edges: np.ndarray, of: np.ndarray, n_view: int):
+        n, p = len(of), len(st)
+        member = np.full(n, -1, dtype=np.int64)
+        at_s = np.zeros(n, dtype=bool)
+        other = np.full(n, -1, dtype=np.int64)
+        for end in (0, 1):
+            node = edges[st.members, end]
+            member[node] = np.arange(p)
+            at_s[node] = st.first_at_s if end == 0 else ~st.first_at_s
+            other[node] = of[edges[st.members, 1 - end]]
+        m = np.maximum(member, 0)
+        self.st, self.of, self.n_view, self.member, self._other = st, of, n_view, member, other
+        self.blocks = 2 * (len(st.start) - 1) + 2
+        strip = np.where(member >= 0, st.strip[m], -1)
+        block = of * self.blocks + (strip + 1) * 2 + np.where(at_s, 0, 1)
+        value = np.where(member < 0, 0.0, np.where(at_s, st.t[m] + st.reach[m], -st.s[m]))
+        self.order = np.lexsort((value, block))
+        self.block, self.value = block[self.order], value[self.order]
+        # per copy the bound its whole block shares: s (at s) or t + reach (at t)
+        self.fixed = np.where(member < 0, 0.0, np.where(at_s, st.s[m], st.t[m] + st.reach[m]))[self.order]
+        self.position = np.empty(n, dtype=np.int64)
+        self.position[self.order] = np.arange(n)
+        pair = np.where(member >= 0, of * n_view + other, -1)
+        self.by_pair = np.argsort(pair, kind="stable")
+        self.pair = pair[self.by_pair]
+
+    def other_end(self, copy: np.ndarray) -> np.ndarray:
+        """The view node at the other end of each copy's member (-1: none)."""
+        return self._other[copy]
+
+    def unheld(self, v: np.ndarray, q: np.ndarray, q_ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(query, copy), by query: the copies of view node ``v`` whose member the windows do not hold
+        with member ``q`` (-1: none) whose view end nodes are ``q_ends``."""
+        st, B = self.st, self.blocks
+        v_lo = np.searchsorted(self.block, v * B, side="left")
+        v_hi = np.searchsorted(self.block, (v + 1) * B, side="left")
+        live = (q >= 0) & (q_ends[:, 0] != v) & (q_ends[:, 1] != v)
+        k = np.where(q >= 0, st.strip[np.maximum(q, 0)], 0)
+        qm = np.maximum(q, 0)
+        at_s = v * B + (k + 1) * 2
+        f_lo = np.searchsorted(self.block, at_s, side="left")
+        f_hi = np.searchsorted(self.block, at_s, side="right")
+        b_hi = np.searchsorted(self.block, at_s + 1, side="right")
+        bound = st.t[qm] + st.reach[qm]
+        f_on = live & (f_hi > f_lo) & (self.fixed[np.minimum(f_lo, len(self.fixed) - 1)] <= bound)
+        b_on = live & (b_hi > f_hi) & (st.s[qm] <= self.fixed[np.minimum(f_hi, len(self.fixed) - 1)])
+        f_cut = np.where(f_on, self._first_at_least(f_lo, f_hi, st.s[qm]), f_hi)
+        b_cut = np.where(b_on, self._first_at_least(f_hi, b_hi, -bound), b_hi)
+        qs, pos = [], []
+        for lo, hi in ((v_lo, np.where(live, f_cut, v_hi)), (np.where(live, f_hi, v_hi), np.where(live, b_cut, v_hi)),
+                       (np.where(live, b_hi, v_hi), v_hi)):
+            a, b = ranges(lo, np.maximum(hi - lo, 0))
+            qs.append(a)
+            pos.append(b)
+        for end in (0, 1):  # the held runs' copies that share a node with q are not held
+            key = v * self.n_view + q_ends[:, end]
+            lo = np.searchsorted(self.pair, key, side="left")
+            hi = np.searchsorted(self.pair, key, side="right")
+            a, b = ranges(lo, np.where(live, hi - lo, 0))
+            at = self.position[self.by_pair[b]]
+            keep = ((at >= f_cut[a]) & (at < f_hi[a])) | ((at >= b_cut[a]) & (at < b_hi[a]))
+            if end == 1:  # once, where both of q's ends are the copy's other end
+                keep &= q_ends[a, 0] != q_ends[a, 1]
+            qs.append(a[keep])
+            pos.append(at[keep])
+        qs, pos = np.concatenate(qs), np.concatenate(pos)
+        order = np.lexsort((pos, qs))
+        return qs[order], self.order[pos[order]]
+
+    def _first_at_least(self, lo: np.ndarray, hi: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Per query, the first position in ``[lo, hi)`` whose value is at least ``x`` (``hi``: none);
+        the values are sorted within each range."""
+        lo, hi = lo.copy(), hi.copy()
+        while True:
+            open_ = lo < hi
+            if not open_.any():
+                return lo
+            mid = (lo + hi) // 2
+            below = open_ & (self.value[np.minimum(mid, len(self.value) - 1)] < x)
+            lo = np.where(below, mid + 1, lo)
+            hi = np.where(open_ & ~below, mid, hi)
