@@ -116,7 +116,7 @@ def test_the_greedy_on_windows_selects_as_on_every_pair_listed(fan, seed):
 @given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
 def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction):
     """For every view node and every member (or none), `HeldCopies.unheld` gives exactly the copies at
-    the node whose member the windows do not hold with it (`Strips.holds`, pair by pair)."""
+    the node whose member the windows do not hold with it (`P2Strips.holds`, pair by pair)."""
     *hub, to_second = fan
     cands = hub_candidates(*hub, to_second=to_second)
     net, a_chain, n_chain, n_cand = side_by_side(cands)

@@ -25,7 +25,7 @@ from skydesign.geometry import STAR_SLACK_RAD, airway_pairs_near, azimuth_window
 from skydesign.network import Network, from_arrays
 from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
-from skydesign.plan.windows import HeldCopies, Strips, border_pairs, strip_other_pairs, strips
+from skydesign.plan.windows import HeldCopies, P2Strips, border_pairs, strip_other_pairs, strips
 from skydesign.rules.added import c2_intersections, c3_intersection_airway
 from skydesign.rules.paper import p2_airways, p3_pairs, p3_required
 from skydesign.sizing import least_design
@@ -50,7 +50,7 @@ class Conflict:
 
 @dataclass(frozen=True, eq=False)
 class WindowPairs:
-    """P2 conflicts held as the windows of strips (`skydesign.plan.windows.Strips`), not as pairs.
+    """P2 conflicts held as the windows of strips (`skydesign.plan.windows.P2Strips`), not as pairs.
 
     Attributes
     ----------
@@ -61,7 +61,7 @@ class WindowPairs:
         of its airways, as its row among P2's failures.
     """
 
-    strips: Strips
+    strips: P2Strips
     chain: np.ndarray
     alive: np.ndarray
     n_airways: int
@@ -567,7 +567,7 @@ def _packed(values: np.ndarray, base: int) -> list:
     return keys
 
 
-def apart_pairs(design, shared: np.ndarray, strips_held: Strips | None = None) -> dict:
+def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None) -> dict:
     """The candidates of P2, C2 and C3 (check function -> pairs) on a side-by-side network that do not
     meet at a shared intersection: nodes of one ``shared`` value are copies of one intersection.
 
@@ -609,7 +609,7 @@ def apart_pairs(design, shared: np.ndarray, strips_held: Strips | None = None) -
             c3_intersection_airway: (node[order], e[q][order])}
 
 
-def p2_strips(design, shared: np.ndarray, eligible: np.ndarray) -> Strips:
+def p2_strips(design, shared: np.ndarray, eligible: np.ndarray) -> P2Strips:
     """The strips (`skydesign.plan.windows.strips`) of the ``eligible`` airways of a side-by-side design,
     on the view where the copies of one intersection are one node (so that airways at one intersection
     share a node)."""
@@ -617,7 +617,7 @@ def p2_strips(design, shared: np.ndarray, eligible: np.ndarray) -> Strips:
     return strips(view.xyz[:, :2], view.edges, eligible, design.D, design.params.r_a)
 
 
-def _p2_candidates(view: Network, grow: np.ndarray, held: Strips | None) -> tuple[np.ndarray, np.ndarray]:
+def _p2_candidates(view: Network, grow: np.ndarray, held: P2Strips | None) -> tuple[np.ndarray, np.ndarray]:
     """P2's candidates on the view (`skydesign.geometry.airway_pairs_near`, sorted), but for the pairs
     the strips ``held`` hold: the airways in no strip paired among themselves, each strip's members
     with the others (`strip_other_pairs`) and among themselves beyond the windows (`border_pairs`)."""

@@ -6,7 +6,7 @@ are each an interval ``[s, t]`` of their projection on ``u``. Two of them whose 
 ``sqrt(max(g, 0)² + W²)`` of each other, and no two points closer than ``g``. So P2 (``d <= r_a +
 (D_i + D_j)/2`` fails) certainly fails for every pair of the strip that shares no node with
 ``g <= reach = sqrt((r_a + D_min - margin)² - W²)``: an interval graph over the airways sorted by
-``s`` (each interval ``[s, t + reach]``), held as those arrays (`Strips`); only the pairs with
+``s`` (each interval ``[s, t + reach]``), held as those arrays (`P2Strips`); only the pairs with
 ``reach < g <= r_a + D_max + margin`` are measured one by one (`border_pairs`), and no pair farther
 apart than that can fail. A sub-degree fan of thousands of airways is one strip.
 """
@@ -31,7 +31,7 @@ MARGIN = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
-class Strips:
+class P2Strips:
     """Airways grouped in strips, each strip sorted by ``s`` (``members[start[k]:start[k + 1]]``).
 
     Attributes
@@ -59,7 +59,7 @@ class Strips:
     first_at_s: np.ndarray
 
     @classmethod
-    def empty(cls) -> "Strips":
+    def empty(cls) -> "P2Strips":
         z = np.zeros(0, dtype=np.int64)
         return cls(z, np.zeros(1, dtype=np.int64), z, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
                    np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=bool))
@@ -110,7 +110,7 @@ def _share(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a[:, :1] == b).any(axis=1) | (a[:, 1:] == b).any(axis=1)
 
 
-def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarray, r_a: float) -> Strips:
+def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarray, r_a: float) -> P2Strips:
     """The strips of the ``eligible`` airways (``edges`` into ``xy``, widths ``D``): directions grouped
     (mod π, spans of `GROUP_SPAN_RAD`), each group cut across its mean axis into bands no wider than
     `WIDTH_FRACTION` of its least P2 distance; bands of `MIN_STRIP_AIRWAYS` airways or more are kept."""
@@ -120,7 +120,7 @@ def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarra
     length = np.hypot(d[:, 0], d[:, 1])
     cand, a, b, d = cand[length > 0], a[length > 0], b[length > 0], d[length > 0]
     if len(cand) < MIN_STRIP_AIRWAYS:
-        return Strips.empty()
+        return P2Strips.empty()
     theta = np.arctan2(d[:, 1], d[:, 0]) % math.pi
     order = np.argsort(theta, kind="stable")
     th = theta[order]
@@ -136,7 +136,7 @@ def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarra
             bands.extend(_bands(order[i:stop], float(th[i:stop].mean()), a, b, D[cand], r_a))
         i = stop
     if not bands:
-        return Strips.empty()
+        return P2Strips.empty()
     return _strips_of(bands, cand, a, b, edges, D, r_a)
 
 
@@ -162,8 +162,8 @@ def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.
     return out
 
 
-def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edges: np.ndarray, D: np.ndarray, r_a: float) -> Strips:
-    """`Strips` of the bands (members as positions into ``cand``), each sorted by ``s``."""
+def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edges: np.ndarray, D: np.ndarray, r_a: float) -> P2Strips:
+    """`P2Strips` of the bands (members as positions into ``cand``), each sorted by ``s``."""
     members, strip, s, t, reach, border, axis, first_at_s = [], [], [], [], [], [], [], []
     for k, (u, m) in enumerate(bands):
         normal = np.array([-u[1], u[0]])
@@ -186,11 +186,11 @@ def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edge
         border.append(np.full(len(m), r_a + float(D[cand[m]].max()) + margin))
         axis.append(u)
     if not members:
-        return Strips.empty()
+        return P2Strips.empty()
     members = np.concatenate(members)
     strip = np.concatenate(strip)
     start = np.r_[0, np.cumsum(np.bincount(strip))]
-    return Strips(members, start, strip, np.concatenate(s), np.concatenate(t), np.concatenate(reach), np.concatenate(border),
+    return P2Strips(members, start, strip, np.concatenate(s), np.concatenate(t), np.concatenate(reach), np.concatenate(border),
                   np.asarray(axis), edges[members], np.concatenate(first_at_s))
 
 
@@ -199,7 +199,7 @@ def _dot(p: np.ndarray, u: np.ndarray) -> np.ndarray:
     return p[:, 0] * u[0] + p[:, 1] * u[1]
 
 
-def border_pairs(st: Strips) -> tuple[np.ndarray, np.ndarray]:
+def border_pairs(st: P2Strips) -> tuple[np.ndarray, np.ndarray]:
     """Airway pairs of one strip that the windows do not hold but that may fail P2: ``reach < g <= border``,
     sharing no node (each once)."""
     first = st.find(st.strip, st.t + st.reach)
@@ -209,7 +209,7 @@ def border_pairs(st: Strips) -> tuple[np.ndarray, np.ndarray]:
     return st.members[q[keep]], st.members[pos[keep]]
 
 
-def strip_other_pairs(st: Strips, xy: np.ndarray, edges: np.ndarray, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def strip_other_pairs(st: P2Strips, xy: np.ndarray, edges: np.ndarray, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Airway pairs of a strip's member and an airway outside that strip (in no strip, or a later one) that
     may fail P2: their gap along the strip's axis at most ``grow_e + grow_f`` (the P2 distance), sharing no
     node (each once). The strips' boxes (grown by their largest ``grow``) find the airways near each."""
@@ -254,7 +254,7 @@ class HeldCopies:
     of each of its nodes, ``n_view`` the view's nodes.
     """
 
-    def __init__(self, st: Strips, edges: np.ndarray, of: np.ndarray, n_view: int):
+    def __init__(self, st: P2Strips, edges: np.ndarray, of: np.ndarray, n_view: int):
         n, p = len(of), len(st)
         member = np.full(n, -1, dtype=np.int64)
         at_s = np.zeros(n, dtype=bool)
