@@ -72,11 +72,13 @@ class Certificate:
     @property
     def n_failed(self) -> int:
         """Every failed instance of the checks that decide (``violations_total``)."""
+        assert self.violations_total is not None  # __post_init__ counts it when it is not given
         return self.violations_total
 
     @property
     def paper_n_failed(self) -> int:
         """Every failed instance of the paper's checks (``paper_violations_total``)."""
+        assert self.paper_violations_total is not None  # __post_init__ counts it when it is not given
         return self.paper_violations_total
 
     @property

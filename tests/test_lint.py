@@ -1,5 +1,5 @@
 """The project's own lint settings hold: ruff (pyproject ``[tool.ruff]``) over the whole tree, mypy
-(``[tool.mypy]``) over the rules, the sizing, the simulator and the reports, and no function over `MAX_FUNCTION_LINES` lines."""
+(``[tool.mypy]``) over the modules its ``files`` lists, and no function over `MAX_FUNCTION_LINES` lines."""
 
 from __future__ import annotations
 

@@ -97,11 +97,13 @@ def github_annotations(cert: Certificate) -> str:
     no id or file name can end a property, start another command or hide the ones after it.
     """
     path = github_property(cert.design.network.source)
-    where = places(cert.design.network) if cert.violations else None
-    lines = [
-        f"::error file={path},title={github_property(v.label)}::{github_data(_at(where.of(v)) + v.message + '. fix: ' + v.fix)}"
-        for v in cert.violations
-    ]
+    lines: list[str] = []
+    if cert.violations:  # the street places are looked up only when there is a violation to place
+        where = places(cert.design.network)
+        lines = [
+            f"::error file={path},title={github_property(v.label)}::{github_data(_at(where.of(v)) + v.message + '. fix: ' + v.fix)}"
+            for v in cert.violations
+        ]
     more = f" ({cert.violations_truncated} not annotated: the worst are)" if cert.violations_truncated else ""
     lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {cert.n_failed} failed{more}")
     return "\n".join(lines) + "\n"
@@ -211,7 +213,7 @@ def _sarif_result(v, net, rule_index: dict, artifact: dict, index: int, lines: d
     text = f"{labelled(v.label, place)}: {v.message}" + (f". Fix: {v.fix}" if v.fix else "")
     if not decides:
         text = "the paper's condition fails (sufficient, not necessary; the exact check decides): " + text
-    location = {"physicalLocation": physical}
+    location: dict[str, object] = {"physicalLocation": physical}
     if logical:
         location["logicalLocations"] = logical
     return {

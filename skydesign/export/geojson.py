@@ -133,8 +133,10 @@ def airway_pieces(design, level, rings) -> tuple[np.ndarray, np.ndarray, np.ndar
     level = np.asarray(level, dtype=np.int64)
     blocks = [_pieces_block(design, level[i:i + PIECES_BLOCK], rings) for i in range(0, len(level), PIECES_BLOCK)]
     if not blocks:
-        return tuple(np.zeros(0, dtype=object) for _ in range(3))
-    return tuple(np.concatenate([b[k] for b in blocks]) for k in range(3))
+        right, left, strips = (np.zeros(0, dtype=object) for _ in range(3))
+    else:
+        right, left, strips = (np.concatenate([b[k] for b in blocks]) for k in range(3))
+    return right, left, strips
 
 
 def _pieces_block(design, level, rings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -149,8 +151,9 @@ def _pieces_block(design, level, rings) -> tuple[np.ndarray, np.ndarray, np.ndar
     outer = half + design.r_AW[level]
     cross = {name: [end.crossing(lv) for end in ends] for name, lv in (("-o", -outer), ("-h", -half), ("+h", half), ("+o", outer))}
     bands = (("+h", "+o", half, outer), ("-o", "-h", -outer, -half), ("-h", "+h", -half, half))
-    return tuple(_band(design, u, v, a, b, nrm, rings, ends, cross[lo_key], cross[hi_key], lo, hi)
-                 for lo_key, hi_key, lo, hi in bands)
+    right, left, strips = (_band(design, u, v, a, b, nrm, rings, ends, cross[lo_key], cross[hi_key], lo, hi)
+                           for lo_key, hi_key, lo, hi in bands)
+    return right, left, strips
 
 
 def _band(design, u, v, a, b, nrm, rings, ends, c_lo, c_hi, lo, hi) -> np.ndarray:
@@ -294,7 +297,7 @@ def _bools(values) -> _Column:
 def _edge_attrs(network) -> list[dict]:
     """Per airway, the street ids the prepared network carries (first input edge)."""
     G = network.graph
-    out = [{} for _ in range(network.n_airways)]
+    out: list[dict] = [{} for _ in range(network.n_airways)]
     if G is None:
         return out
     multi = G.is_multigraph()
@@ -307,7 +310,7 @@ def _edge_attrs(network) -> list[dict]:
 
 def _node_attrs(network) -> list[dict]:
     G = network.graph
-    out = [{} for _ in range(network.n_nodes)]
+    out: list[dict] = [{} for _ in range(network.n_nodes)]
     if G is None:
         return out
     by_str = None
@@ -373,7 +376,7 @@ def _violation_places(violations, airway_lines, node_points, inter_polys, cw_pol
 class _Layers:
     """The layers of the export: (geometries, {property: column}, per-row street ids or None) each."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.layers: list = []
 
     def add(self, name, geoms, columns, extras=None) -> int:
@@ -502,7 +505,7 @@ def _meta(design, certificate, target, needs_member: bool, empty_cw: int, empty_
         coordinates = f"input CRS {net.crs}"
     else:
         coordinates = "WGS 84 longitude/latitude (RFC 7946)"
-    meta = {
+    meta: dict[str, object] = {
         "type": "FeatureCollection",
         "name": Path(net.source).name if net.source else "skydesign",
     }

@@ -74,14 +74,14 @@ def merge_parallel(lines: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance_m:
     key = a[order] * (int(b.max()) + 1) + b[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     sizes = np.diff(np.r_[starts, len(order)])
-    ii, jj = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    ii_parts, jj_parts = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
     for g in np.unique(sizes[sizes > 1]):  # all groups of one size at once
         p, q = np.triu_indices(g, k=1)
         base = starts[sizes == g][:, None]
-        ii.append(order[(base + p).ravel()])
-        jj.append(order[(base + q).ravel()])
-    ii = np.concatenate(ii)
-    jj = np.concatenate(jj)
+        ii_parts.append(order[(base + p).ravel()])
+        jj_parts.append(order[(base + q).ravel()])
+    ii = np.concatenate(ii_parts)
+    jj = np.concatenate(jj_parts)
     close = shapely.hausdorff_distance(lines[ii], lines[jj]) <= tolerance_m
     ii = np.concatenate([ii[close], copy[copy != first]])
     jj = np.concatenate([jj[close], first[copy != first]])

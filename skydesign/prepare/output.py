@@ -192,7 +192,8 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
         for i in seq[1:-1]:
             bend_streets.setdefault(i, json.dumps(chain_attrs[c]["source_edges"], default=str))
     for i in np.argsort(rank, kind="stable"):
-        attrs = {k: str(v) for k, v in pieces.node_attrs[i].items() if k not in _NODE_ATTRS_DROPPED and v is not None}
+        attrs: dict[str, str | float] = {k: str(v) for k, v in pieces.node_attrs[i].items()
+                                         if k not in _NODE_ATTRS_DROPPED and v is not None}
         x, y = pieces.node_xy_in[i]
         attrs.update(x=float(x), y=float(y), role="bend" if pieces.is_bend[i] and degree[i] == 2 else "junction",
                      source_nodes=json.dumps(pieces.node_sources[i], default=str))
@@ -205,15 +206,17 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
         if len(pieces.edges) else np.zeros(0)
     for k, row in enumerate(order):
         p, q = pieces.edges[row]
-        attrs = _airway_attrs([chain_attrs[c] for c in pieces.chains_of[row]])
-        G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **attrs, length_m=float(length_m[row]))
+        edge_attrs = _airway_attrs([chain_attrs[c] for c in pieces.chains_of[row]])
+        G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **edge_attrs, length_m=float(length_m[row]))
     return G, length_m
 
 
 def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces) -> dict:
     """Street attributes of chain ``c``: its source edges, ids, names, classes and direction."""
     src = chains.members[c]
-    names, osmids, highways = [], [], []
+    names: list[object] = []
+    osmids: list[object] = []
+    highways: list[object] = []
     for i in src:
         d = st.edge_attrs[i]
         for target, attr in ((names, "name"), (osmids, "osmid"), (highways, "highway")):

@@ -51,10 +51,10 @@ def airway_pieces(st: Streets, chains: Chains, labels: np.ndarray, centre: np.nd
     used = np.unique(np.concatenate([chains.a, chains.b])) if len(chains.a) else np.zeros(0, dtype=np.int64)
     where = np.full(len(centre), -1, dtype=np.int64)
     where[used] = np.arange(len(used))
-    members_of = [[] for _ in range(len(centre))]
+    members_of: list[list[int]] = [[] for _ in range(len(centre))]
     for i, lab in enumerate(labels):
         members_of[lab].append(i)
-    xy_m = [centre[used]]
+    xy_parts = [centre[used]]
     sources = [[st.node_ids[i] for i in members_of[c]] for c in used]
     attrs = [dict(st.node_attrs[members_of[c][0]]) if len(members_of[c]) == 1 else {} for c in used]
     n = len(used)
@@ -64,10 +64,10 @@ def airway_pieces(st: Streets, chains: Chains, labels: np.ndarray, centre: np.nd
         kept = prune_bends(coords, tol.min_airway_m)
         pruned += len(coords) - len(kept)
         inner = kept[1:-1]
-        xy_m.append(inner)
+        xy_parts.append(inner)
         seqs.append([int(where[ca]), *range(n, n + len(inner)), int(where[cb])])
         n += len(inner)
-    xy_m = np.concatenate(xy_m) if xy_m else np.zeros((0, 2))
+    xy_m = np.concatenate(xy_parts)
     is_bend = np.arange(n) >= len(used)
     sources += [[] for _ in range(n - len(used))]
     attrs += [{} for _ in range(n - len(used))]

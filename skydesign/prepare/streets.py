@@ -163,7 +163,12 @@ def _edge_records(G) -> tuple:
     index = {n: i for i, n in enumerate(G.nodes)}
     multi = G.is_multigraph()
     edge_iter = G.edges(keys=True, data=True) if multi else ((p, q, None, d) for p, q, d in G.edges(data=True))
-    u_list, v_list, refs, attrs, wkt, geoms = [], [], [], [], [], []
+    u_list: list[int] = []
+    v_list: list[int] = []
+    refs: list[list] = []
+    attrs: list[dict] = []
+    wkt: list[str | None] = []
+    geoms: list[shapely.Geometry | None] = []
     for p, q, key, data in edge_iter:
         u_list.append(index[p])
         v_list.append(index[q])
@@ -195,10 +200,10 @@ def _edge_lines(source, xy_m, u, v, refs, wkt, geoms, frame, warnings) -> np.nda
     has_wkt = np.flatnonzero([w is not None for w in wkt])
     if len(has_wkt):
         parsed = shapely.from_wkt(np.array([wkt[e] for e in has_wkt], dtype=object), on_invalid="ignore")
-        for e, g in zip(has_wkt, parsed):
-            geoms[e] = g
+        for k, g in zip(has_wkt, parsed):
+            geoms[k] = g
             if g is None:
-                problems.append(f"edge {edge_name(refs[e])} has geometry {wkt[e][:60]!r}, which is not WKT: give a LINESTRING or remove the attribute")
+                problems.append(f"edge {edge_name(refs[k])} has geometry {wkt[k][:60]!r}, which is not WKT: give a LINESTRING or remove the attribute")
     for e, g in enumerate(geoms):
         if g is None:
             continue
