@@ -119,10 +119,11 @@ class Coverage:
         return self.order[self.positions(c)]
 
     def covering(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The chains covering any of the distinct positions ``pos``, and how many of them each covers."""
+        """The chains (increasing) covering any of the distinct positions ``pos``, and how many of them each
+        covers."""
         start = self.pos_chains_start
         if len(pos) == 1 and self.pos_blocks_start[pos[0]] == self.pos_blocks_start[pos[0] + 1]:
-            hit = self.pos_chains[start[pos[0]]:start[pos[0] + 1]]  # one position's chains are distinct
+            hit = np.sort(self.pos_chains[start[pos[0]]:start[pos[0] + 1]])  # one position's chains are distinct
             return hit, np.ones(len(hit), dtype=np.int64)
         _, k = ranges(start[pos], start[pos + 1] - start[pos])
         chains = self.pos_chains[k]
