@@ -16,7 +16,8 @@ from scipy.sparse import csr_matrix
 
 from skydesign.plan import select
 from skydesign.plan import windows as W
-from skydesign.plan.conflicts import ConflictRows, _shared_view, p2_strips, side_by_side, static_conflicts
+from skydesign.plan.conflicts import ConflictRows, _shared_view, apart_pairs, p2_strips, side_by_side, static_conflicts
+from skydesign.rules.added import c2_intersections, c3_intersection_airway
 from skydesign.sizing import least_design
 from test_plan_conflicts import PAPER, all_pairs_static, hub_candidates, row_by_row_static
 
@@ -141,3 +142,27 @@ def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction
             if m < 0 or p < 0 or not strips.holds(np.array([p]), np.array([m]))[0]:
                 want.add((k, c))
     assert got == want
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
+def test_c2_and_c3_keep_every_failing_candidate_the_windows_do_not_hold(fan, span_deg, fraction):
+    """Of the candidates of C2 and C3 listed without strips, every failing pair whose two chains the
+    windows do not hold (or of one chain) is among those listed with them, which skip copies unasked."""
+    *hub, to_second = fan
+    cands = hub_candidates(*hub, to_second=to_second)
+    net, a_chain, n_chain, n_cand = side_by_side(cands)
+    design, _, _ = least_design(net, PAPER)
+    shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))
+    with pytest.MonkeyPatch.context() as mp:
+        windowed(mp, 2, span_deg, fraction)
+        strips = p2_strips(design, shared, np.bincount(a_chain, minlength=cands.n_chains)[a_chain] == 1)
+    full, cut = apart_pairs(design, shared), apart_pairs(design, shared, strips)
+    position = np.full(cands.n_chains, -1, dtype=np.int64)
+    position[a_chain[strips.members]] = np.arange(len(strips))
+    for check, other, second in ((c2_intersections, n_chain, "node2"), (c3_intersection_airway, a_chain, "airway")):
+        ch = check(design, full[check])
+        x, y = ch.node[~ch.passed], getattr(ch, second)[~ch.passed]
+        lo, hi = np.minimum(n_chain[x], other[y]), np.maximum(n_chain[x], other[y])
+        need = (lo == hi) | ~strips.holds(position[lo], position[hi])
+        assert set(zip(x[need].tolist(), y[need].tolist())) <= set(zip(*(z.tolist() for z in cut[check])))

@@ -595,7 +595,15 @@ def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None)
         held = HeldCopies(strips_held, design.network.edges, of, view.n_nodes)
         member = np.full(view.n_airways, -1, dtype=np.int64)
         member[strips_held.members] = np.arange(len(strips_held))
-        q, node = held.unheld(v, member[e], view.edges[e])
+        airway_grow = design.reach + r_a / 2.0
+        plain = held.plain(grow, airway_grow)
+        strip = np.where(member[e] >= 0, strips_held.strip[np.maximum(member[e], 0)], -2)
+        ask = plain[v] != strip  # a node all of whose copies the windows hold with its airway but by a shared node: not asked
+        q, node = held.unheld(v[ask], member[e[ask]], view.edges[e[ask]])
+        own = np.flatnonzero(member >= 0)
+        c, f = held.sharing(plain, own, view.edges)
+        q, node = np.r_[np.flatnonzero(ask)[q], len(v) + np.arange(len(c))], np.r_[node, c]
+        e = np.r_[e, f]
         few = np.diff(start)[u] <= np.diff(start)[w]  # the view node of fewer copies listed, the other searched
         u, w = np.where(few, u, w), np.where(few, w, u)
         q2, a = _expand(u, copies, start)

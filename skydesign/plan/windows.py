@@ -259,13 +259,15 @@ class HeldCopies:
         member = np.full(n, -1, dtype=np.int64)
         at_s = np.zeros(n, dtype=bool)
         other = np.full(n, -1, dtype=np.int64)
+        far = np.full(n, -1, dtype=np.int64)
         for end in (0, 1):
             node = edges[st.members, end]
             member[node] = np.arange(p)
             at_s[node] = st.first_at_s if end == 0 else ~st.first_at_s
             other[node] = of[edges[st.members, 1 - end]]
+            far[node] = edges[st.members, 1 - end]
         m = np.maximum(member, 0)
-        self.st, self.of, self.n_view, self.member, self._other = st, of, n_view, member, other
+        self.st, self.of, self.n_view, self.member, self._other, self._far = st, of, n_view, member, other, far
         self.blocks = 2 * (len(st.start) - 1) + 2
         strip = np.where(member >= 0, st.strip[m], -1)
         block = of * self.blocks + (strip + 1) * 2 + np.where(at_s, 0, 1)
@@ -279,6 +281,57 @@ class HeldCopies:
         pair = np.where(member >= 0, of * n_view + other, -1)
         self.by_pair = np.argsort(pair, kind="stable")
         self.pair = pair[self.by_pair]
+
+    def plain(self, node_grow: np.ndarray, airway_grow: np.ndarray) -> np.ndarray:
+        """Per view node, the strip every copy of it is a member of where the windows hold each of them
+        with each airway of that strip within ``node_grow + airway_grow`` of the node but those sharing
+        a node with it (-1: none).
+
+        Within ``G <= reach`` of an airway ``[s_e, t_e]`` a node's projection lies in
+        ``[s_e - G, t_e + G]``, and a member interval ending there meets ``[s_e - reach, t_e + reach]``.
+        """
+        st = self.st
+        m = np.maximum(self.member, 0)
+        strip = np.where(self.member >= 0, st.strip[m], -1)
+        lo = np.full(self.n_view, len(st.start))
+        hi = np.full(self.n_view, -1)
+        np.minimum.at(lo, self.of, strip)
+        np.maximum.at(hi, self.of, strip)
+        one = (lo == hi) & (lo >= 0)
+        k = np.maximum(lo, 0)
+        reach = np.zeros(len(st.start) - 1)
+        np.maximum.at(reach, st.strip, airway_grow[st.members])
+        scale = np.zeros(len(st.start) - 1)
+        np.maximum.at(scale, st.strip, np.maximum(np.abs(st.s), np.abs(st.t)))
+        window = st.reach[st.start[:-1]]
+        G = node_grow + reach[k]
+        one &= G + MARGIN * (1.0 + scale[k] + G) <= window[k]
+        return np.where(one, lo, -1)
+
+    def sharing(self, plain: np.ndarray, airways: np.ndarray, view_edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(copy, airway): the copies at the nodes ``plain`` names a strip (`plain`) of a member whose
+        other end is an end of one of the ``airways`` (members) of that strip, the airway not ending at
+        the copy's node."""
+        st = self.st
+        position = np.full(int(view_edges.shape[0]), -1, dtype=np.int64)
+        position[st.members] = np.arange(len(st))
+        q = position[airways]
+        out_c, out_e = [], []
+        B = self.blocks
+        for end in (0, 1):
+            n = view_edges[airways, end]
+            lo = np.searchsorted(self.block, n * B, side="left")
+            hi = np.searchsorted(self.block, (n + 1) * B, side="left")
+            a, pos = ranges(lo, hi - lo)
+            c = self.order[pos]
+            f = self._far[c]
+            v = self.of[np.maximum(f, 0)]
+            e = airways[a]
+            keep = ((self.member[c] >= 0) & (plain[v] >= 0) & (plain[v] == st.strip[q[a]])
+                    & (view_edges[e, 0] != v) & (view_edges[e, 1] != v))
+            out_c.append(f[keep])
+            out_e.append(e[keep])
+        return np.concatenate(out_c), np.concatenate(out_e)
 
     def other_end(self, copy: np.ndarray) -> np.ndarray:
         """The view node at the other end of each copy's member (-1: none)."""
