@@ -98,13 +98,21 @@ class LocalFrame:
         beyond the ground disk's image: ``scale_error · radius_m`` (0 in a linear frame)."""
         return self.scale_error * float(radius_m)
 
+    @property
+    def _datum(self) -> CRS:
+        """Longitude/latitude on the input CRS's own datum (of a frame with ``tm``)."""
+        # local_frame makes a frame with tm only from a CRS whose geodetic CRS it has checked
+        assert self._source is not None and self._source.geodetic_crs is not None
+        return self._source.geodetic_crs
+
     @cached_property
     def _to_lonlat(self) -> Transformer:
         """The input CRS -> longitude/latitude on its own datum (no datum shift)."""
-        return Transformer.from_crs(self._source, self._source.geodetic_crs, always_xy=True)
+        return Transformer.from_crs(self._source, self._datum, always_xy=True)
 
     @cached_property
     def _tm(self) -> Transformer:
+        assert self.tm is not None  # asked for only after the linear frame (tm None) has returned
         return Transformer.from_pipeline(self.tm)
 
     def to_m(self, xy) -> np.ndarray:
@@ -138,7 +146,7 @@ class LocalFrame:
             return self.from_m(xy_m)
         else:
             lon, lat = self._lonlat(xy_m)
-            x, y = Transformer.from_crs(self._source.geodetic_crs, target, always_xy=True).transform(lon, lat)
+            x, y = Transformer.from_crs(self._datum, target, always_xy=True).transform(lon, lat)
         return np.stack([x, y], axis=-1)
 
     def from_crs(self, xy, source) -> np.ndarray:
@@ -149,7 +157,7 @@ class LocalFrame:
             if self._source is not None and source != self._source:
                 xy = np.column_stack(Transformer.from_crs(source, self._source, always_xy=True).transform(xy[:, 0], xy[:, 1]))
             return self.to_m(xy)
-        lon, lat = Transformer.from_crs(source, self._source.geodetic_crs, always_xy=True).transform(xy[:, 0], xy[:, 1])
+        lon, lat = Transformer.from_crs(source, self._datum, always_xy=True).transform(xy[:, 0], xy[:, 1])
         x, y = self._tm.transform(lon, lat)
         return np.column_stack([x, y]) * self.k0
 
@@ -243,23 +251,23 @@ def local_frame(crs_text, xy, lonlat: bool = False) -> LocalFrame:
     if crs is None or not (crs.is_geographic or crs.is_projected):
         return _linear_frame(crs, finite, crs_text)
     text = str(crs_text)
-    if crs.geodetic_crs is None:
+    ell = crs.ellipsoid
+    if crs.geodetic_crs is None or ell is None:
         raise InputError(f"the CRS {_short(text)} has no geodetic datum, so its x/y cannot be placed on the ground: "
                          "give a CRS with one (an EPSG code), or no crs for metres in a local frame")
     if crs.is_geographic:
         if len(finite) and not (np.all(np.abs(finite[:, 1]) <= 90) and np.all(np.abs(finite[:, 0]) <= 360)):
             raise InputError(f"coordinates are outside longitude/latitude ranges but the CRS {_short(text)} is geographic: check the crs attribute or --crs")
-        lonlat = finite
+        lonlat_deg = finite
     else:
         with np.errstate(all="ignore"):
-            lonlat = np.column_stack(Transformer.from_crs(crs, crs.geodetic_crs, always_xy=True).transform(finite[:, 0], finite[:, 1]))
-        _refuse_untransformable(finite, lonlat, text)
-    lon0, lat0 = _centre(lonlat)
-    ell = crs.ellipsoid
+            lonlat_deg = np.column_stack(Transformer.from_crs(crs, crs.geodetic_crs, always_xy=True).transform(finite[:, 0], finite[:, 1]))
+        _refuse_untransformable(finite, lonlat_deg, text)
+    lon0, lat0 = _centre(lonlat_deg)
     tm = (f"+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step +proj=tmerc +lat_0={lat0!r} +lon_0={lon0!r} "
           f"+k=1 +x_0=0 +y_0=0 +a={ell.semi_major_metre!r} +b={ell.semi_minor_metre!r}")
     with np.errstate(all="ignore"):
-        x, y = Transformer.from_pipeline(tm).transform(lonlat[:, 0], lonlat[:, 1])
+        x, y = Transformer.from_pipeline(tm).transform(lonlat_deg[:, 0], lonlat_deg[:, 1])
     xy_tm = np.column_stack([x, y])
     _refuse_untransformable(finite, xy_tm, text)
     _refuse_far(xy_tm)

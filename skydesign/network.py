@@ -267,6 +267,7 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
         _check_shapes(xyz_m, edges, placed, node_ids, problems)
     kind = _node_kinds(edges, kind_attr, node_ids, problems)
     problems.raise_if_any()
+    assert frame is not None  # _to_frame gives none only after adding the CRS's problems, raised just above
     for w in warnings:
         log.warning(w)
     return Network(
