@@ -79,11 +79,12 @@ def prism_clearance(d_2d: np.ndarray, gap_z: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- spatial candidates
-def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray,
-                    grow_b: np.ndarray | None, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b: np.ndarray | None,
+                    hi_b: np.ndarray | None, grow_b: np.ndarray | None, same: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j) of 2-D boxes ``[lo_a - grow_a, hi_a + grow_a]``, ``[lo_b - grow_b, hi_b + grow_b]``
     that intersect (each box grown by its own margin: the per-axis gap of the boxes is at most
-    ``grow_a_i + grow_b_j``). With ``same=True`` the two sets are one and each pair is given once (i < j).
+    ``grow_a_i + grow_b_j``). With ``same=True`` the two sets are one and each pair is given once (i < j);
+    the boxes b are then not read (they may be None).
 
     Each element reaches only as far as it needs (its own radius), so one large radius does not make
     every query large: the candidates grow with the pairs that are near, not with the largest radius.
@@ -93,6 +94,8 @@ def grown_box_pairs(lo_a: np.ndarray, hi_a: np.ndarray, grow_a: np.ndarray, lo_b
         i, j = STRtree(boxes_a).query(boxes_a)
         keep = i < j
         return i[keep].astype(np.int64), j[keep].astype(np.int64)
+    if lo_b is None or hi_b is None or grow_b is None:
+        raise ValueError("grown_box_pairs needs lo_b, hi_b and grow_b unless same=True")
     i, j = STRtree(grown_boxes(lo_b, hi_b, grow_b)).query(boxes_a)
     return i.astype(np.int64), j.astype(np.int64)
 
@@ -407,7 +410,7 @@ def airway_pairs_near(network, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray
     stars = airway_stars(network)
     free = np.flatnonzero(stars.owner < 0)
     fi, fj = grown_box_pairs(lo[free], hi[free], grow[free], None, None, None, same=True)
-    i, j = [free[fi]], [free[fj]]
+    i_parts, j_parts = [free[fi]], [free[fj]]
     if len(stars.centre):
         s_lo, s_hi, s_grow = stars.boxes(lo, hi, grow)
         qs, qf = grown_box_pairs(s_lo, s_hi, s_grow, lo[free], hi[free], grow[free])
@@ -416,9 +419,9 @@ def airway_pairs_near(network, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray
         star = np.concatenate([qs, large])
         other = np.concatenate([free[qf], k])
         q, e = star_hits(stars, star, a[other], b[other], s_grow[star] + grow[other], network.xyz[:, :2])
-        i.append(e)
-        j.append(other[q])
-    i, j = np.concatenate(i), np.concatenate(j)
+        i_parts.append(e)
+        j_parts.append(other[q])
+    i, j = np.concatenate(i_parts), np.concatenate(j_parts)
     keep = ~_shares_node(network.edges, i, j)
     i, j = np.minimum(i[keep], j[keep]), np.maximum(i[keep], j[keep])
     order = np.lexsort((j, i))
@@ -552,7 +555,8 @@ def carriageway_rectangles(design: Design) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
-def _arc_end(r: np.ndarray, n_in: np.ndarray, n_out: np.ndarray):
+def _arc_end(r: np.ndarray, n_in: np.ndarray,
+             n_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Where a disk of radius r round an end of a strip {n_in ≤ n ≤ n_out} cuts it.
 
     Returns the polar angles (from the airway's axis) of the arc's ends, the number of chords, whether
@@ -880,7 +884,7 @@ def _strips_of(vol: Prisms, n_airways: int) -> np.ndarray:
     return out
 
 
-def _airway_strip_pairs(strips: np.ndarray, i: np.ndarray, k: np.ndarray):
+def _airway_strip_pairs(strips: np.ndarray, i: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The four carriageway pairs of each airway pair (i, k)."""
     a = np.concatenate([strips[i, x] for x in (0, 0, 1, 1)])
     b = np.concatenate([strips[k, y] for y in (0, 1, 0, 1)])
