@@ -109,7 +109,7 @@ def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
     """
     d = result.design
     net = d.network
-    G = net.graph
+    G = _input_graph(net)
     nodes = {}
     raw = None  # the graph's own node keys by their string ids, for graphs whose keys are not strings
     for node, r_IT, h_IT, kind in zip(net.node_ids, d.r_IT.tolist(), d.h_IT.tolist(), net.kind.tolist()):
@@ -128,16 +128,25 @@ def sized_attributes(result: SizingResult) -> tuple[dict, dict, dict]:
     return {**d.params.to_dict(), "method": result.method}, nodes, edges
 
 
+def _input_graph(net: Network) -> nx.Graph:
+    """The graph ``net`` was built from, which the sized outputs extend; `InputError` for a network
+    made without one."""
+    if net.graph is None:
+        raise InputError(f"{net.source}: the network has no input graph (Network.graph is None), so "
+                         "there is no graph to add the design to: build it with build_network, read_network or from_arrays")
+    return net.graph
+
+
 def sized_graph(result: SizingResult) -> nx.Graph:
     """The input graph with every attribute kept, plus the design (docs/interface.md)."""
-    return with_attributes(result.design.network.graph, *sized_attributes(result), drop_defaults=True)
+    return with_attributes(_input_graph(result.design.network), *sized_attributes(result), drop_defaults=True)
 
 
 def write_sized(path, result: SizingResult) -> None:
     """The sized GraphML (`sized_graph`), written without copying the input graph."""
     refuse_overwriting_input(path, result.design.network.source)
     graph_extra, node_extra, edge_extra = sized_attributes(result)
-    G = result.design.network.graph
+    G = _input_graph(result.design.network)
     write_text_atomic(path, graphml_text(G, graph_extra, node_extra, edge_extra, drop_defaults=True))
 
 

@@ -190,6 +190,26 @@ def test_sized_graph_keeps_the_keys_of_a_graph_built_in_memory():
     assert "r_IT" not in G.nodes[0]  # the input graph is left as it was
 
 
+def test_sized_outputs_of_a_network_without_its_input_graph_say_so(tmp_path):
+    # a Network made directly (graph None by default) has no graph to extend: an InputError, not a TypeError
+    import dataclasses
+
+    from skydesign.errors import InputError
+    from skydesign.network import from_arrays
+    from skydesign.params import Params
+    from skydesign.pipeline import sized_graph, write_sized
+    from skydesign.sizing import size
+
+    net = dataclasses.replace(from_arrays([(0, 0), (300, 0), (0, 300)], [(0, 1), (0, 2)]), graph=None)
+    result = size(net, Params())
+    with pytest.raises(InputError, match=r"no input graph .* build it with build_network"):
+        sized_graph(result)
+    out = tmp_path / "sized.graphml"
+    with pytest.raises(InputError, match="no input graph"):
+        write_sized(out, result)
+    assert not out.exists()
+
+
 def test_gc_deferred_frees_the_cycles_of_its_step_and_leaves_the_collector_as_it_found_it():
     import gc
     import weakref
