@@ -82,6 +82,10 @@ def run_task(design: Design, task: SweepTask) -> dict:
     return task_row(design, task, result)
 
 
+#: The design a worker process runs its tasks on (set once by `_init_worker`, the pool's initializer).
+_WORKER_DESIGN: Design | None = None
+
+
 def _init_worker(design: Design) -> None:
     global _WORKER_DESIGN
     _WORKER_DESIGN = design
@@ -98,6 +102,7 @@ def _init_worker(design: Design) -> None:
 
 
 def _run_in_worker(task: SweepTask) -> dict:
+    assert _WORKER_DESIGN is not None  # the pool runs _init_worker in each process before any task
     return run_task(_WORKER_DESIGN, task)
 
 

@@ -169,7 +169,7 @@ class SweepSpec:
 
     def tasks(self, name: str | None = None) -> tuple["SweepTask", ...]:
         """One task per (level, seed, mode, hub), numbered in that order (``name``: the network column)."""
-        out = []
+        out: list[SweepTask] = []
         name = name or (Path(str(self.network)).name if self.network else "<memory>")
         for level in self.levels:
             for seed in self.seeds:

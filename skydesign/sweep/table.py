@@ -7,15 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from skydesign.design import Design
 from skydesign.errors import InputError
 from skydesign.io import network_stem
 from skydesign.sweep.engines import INSTALL_HINT, SweepResult
 from skydesign.sweep.spec import columns
-
-# --------------------------------------------------------------------------- engines
-_WORKER_DESIGN: Design | None = None
-
 
 # --------------------------------------------------------------------------- summaries
 @dataclass(frozen=True)
