@@ -180,7 +180,7 @@ def uniform_radii(r_IT=None, r_IS=None, config: dict | None = None, config_sourc
     """
     config = config or {}
     problems: list[str] = []
-    out = []
+    out: list[float | None] = []
     for name, key, flag, value, least in (("r_IT", "r_it", "--r-it", r_IT, "> 0"), ("r_IS", "r_is", "--r-is", r_IS, ">= 0")):
         where = flag
         if value is None and config.get(key) is not None:
