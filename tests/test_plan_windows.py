@@ -45,6 +45,7 @@ def fans(draw):
 
 def windowed(mp, min_airways=2, span_deg=1.0, fraction=0.5):
     mp.setattr(W, "MIN_STRIP_AIRWAYS", min_airways)
+    mp.setattr(W, "MIN_HELD_PER_AIRWAY", 0)
     mp.setattr(W, "GROUP_SPAN_RAD", math.radians(span_deg))
     mp.setattr(W, "WIDTH_FRACTION", fraction)
 

@@ -26,6 +26,8 @@ GROUP_SPAN_RAD = math.radians(1.0)
 WIDTH_FRACTION = 0.5
 #: Strips of fewer airways are left to the pair searches.
 MIN_STRIP_AIRWAYS = 32
+#: Strips whose windows would hold fewer pairs than this per airway are left to the pair searches.
+MIN_HELD_PER_AIRWAY = 16
 #: Margin (m, and relative to the coordinates) against rounding in the bounds above.
 MARGIN = 1e-6
 
@@ -177,12 +179,15 @@ def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edge
             continue
         lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
         order = np.argsort(lo, kind="stable")
+        window = math.sqrt(least * least - W * W)
+        if _held_pairs(lo[order], hi[order] + window, edges[cand[m]]) < MIN_HELD_PER_AIRWAY * len(m):
+            continue  # too few pairs held to pay for the windows (the airways of a hub's star all share it)
         members.append(cand[m[order]])
         first_at_s.append((sa <= sb)[order])
         strip.append(np.full(len(m), len(axis)))
         s.append(lo[order])
         t.append(hi[order])
-        reach.append(np.full(len(m), math.sqrt(least * least - W * W)))
+        reach.append(np.full(len(m), window))
         border.append(np.full(len(m), r_a + float(D[cand[m]].max()) + margin))
         axis.append(u)
     if not members:
@@ -192,6 +197,16 @@ def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edge
     start = np.r_[0, np.cumsum(np.bincount(strip))]
     return P2Strips(members, start, strip, np.concatenate(s), np.concatenate(t), np.concatenate(reach), np.concatenate(border),
                   np.asarray(axis), edges[members], np.concatenate(first_at_s))
+
+
+def _held_pairs(s: np.ndarray, reach_end: np.ndarray, ends: np.ndarray) -> int:
+    """How many pairs of one strip's members (sorted by ``s``; ``reach_end`` each one's ``t + reach``)
+    the windows would hold, near enough: the pairs whose intervals meet, less those of members at one
+    node (whose intervals all hold it)."""
+    stop = np.searchsorted(s, reach_end, side="right")
+    meet = int(np.maximum(stop - np.arange(1, len(s) + 1), 0).sum())
+    d = np.unique(ends.ravel(), return_counts=True)[1]
+    return meet - int((d * (d - 1) // 2).sum())
 
 
 def _dot(p: np.ndarray, u: np.ndarray) -> np.ndarray:
