@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csr_matrix
 
+from skydesign.plan import conflicts as K
 from skydesign.plan import select
 from skydesign.plan import windows as W
 from skydesign.plan.conflicts import ConflictRows, _shared_view, apart_pairs, p2_strips, side_by_side, static_conflicts
@@ -43,7 +44,8 @@ def fans(draw):
     return heading, length, bent, braid.reshape(-1, 2), rng.uniform(30, 200), draw(st.sampled_from([0, 3]))
 
 
-def windowed(mp, min_airways=2, span_deg=1.0, fraction=0.5):
+def windowed(mp, min_airways=2, span_deg=1.0, fraction=0.5, search_strips=16):
+    mp.setattr(K, "PLAIN_SEARCH_STRIPS", search_strips)  # 0: C3's view pairs in one search, masked
     mp.setattr(W, "MIN_STRIP_AIRWAYS", min_airways)
     mp.setattr(W, "MIN_HELD_PER_AIRWAY", 0)
     mp.setattr(W, "GROUP_SPAN_RAD", math.radians(span_deg))
@@ -51,12 +53,12 @@ def windowed(mp, min_airways=2, span_deg=1.0, fraction=0.5):
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(fans(), st.sampled_from([2, 4]), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
-def test_windows_and_listed_pairs_are_the_all_pairs_conflicts_in_order(fan, min_airways, span_deg, fraction):
+@given(fans(), st.sampled_from([2, 4]), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]), st.sampled_from([0, 16]))
+def test_windows_and_listed_pairs_are_the_all_pairs_conflicts_in_order(fan, min_airways, span_deg, fraction, search_strips):
     *hub, to_second = fan
     cands = hub_candidates(*hub, to_second=to_second)
     with pytest.MonkeyPatch.context() as mp:
-        windowed(mp, min_airways, span_deg, fraction)
+        windowed(mp, min_airways, span_deg, fraction, search_strips)
         banned, static = static_conflicts(cands, PAPER)
     want_banned, want = all_pairs_static(cands, PAPER)
     assert banned == want_banned
@@ -146,8 +148,8 @@ def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
-def test_c2_and_c3_keep_every_failing_candidate_the_windows_do_not_hold(fan, span_deg, fraction):
+@given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]), st.sampled_from([0, 16]))
+def test_c2_and_c3_keep_every_failing_candidate_the_windows_do_not_hold(fan, span_deg, fraction, search_strips):
     """Of the candidates of C2 and C3 listed without strips, every failing pair whose two chains the
     windows do not hold (or of one chain) is among those listed with them, which skip copies unasked."""
     *hub, to_second = fan
@@ -158,7 +160,9 @@ def test_c2_and_c3_keep_every_failing_candidate_the_windows_do_not_hold(fan, spa
     with pytest.MonkeyPatch.context() as mp:
         windowed(mp, 2, span_deg, fraction)
         strips = p2_strips(design, shared, np.bincount(a_chain, minlength=cands.n_chains)[a_chain] == 1)
-    full, cut = apart_pairs(design, shared), apart_pairs(design, shared, strips)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(K, "PLAIN_SEARCH_STRIPS", search_strips)
+        full, cut = apart_pairs(design, shared), apart_pairs(design, shared, strips)
     position = np.full(cands.n_chains, -1, dtype=np.int64)
     position[a_chain[strips.members]] = np.arange(len(strips))
     for check, other, second in ((c2_intersections, n_chain, "node2"), (c3_intersection_airway, a_chain, "airway")):

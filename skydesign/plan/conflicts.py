@@ -584,10 +584,11 @@ def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None)
     r_a = design.params.r_a
     grow = np.zeros(view.n_nodes)
     np.maximum.at(grow, of, design.r_IT + r_a / 2.0)
-    v, e = node_airway_pairs_near(view, grow, design.reach + r_a / 2.0)
+    airway_grow = design.reach + r_a / 2.0
     xy = view.xyz[:, :2]
     u, w = grown_box_pairs(xy, xy, grow, xy, xy, None, same=True)
     if strips_held is None or not len(strips_held):
+        v, e = node_airway_pairs_near(view, grow, airway_grow)
         q, node = _expand(v, copies, start)
         q2, a = _expand(u, copies, start)
         r, b = _expand(w[q2], copies, start)
@@ -595,14 +596,11 @@ def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None)
         held = HeldCopies(strips_held, design.network.edges, of, view.n_nodes)
         member = np.full(view.n_airways, -1, dtype=np.int64)
         member[strips_held.members] = np.arange(len(strips_held))
-        airway_grow = design.reach + r_a / 2.0
         plain = held.plain(grow, airway_grow)
-        strip = np.where(member[e] >= 0, strips_held.strip[np.maximum(member[e], 0)], -2)
-        ask = plain[v] != strip  # a node all of whose copies the windows hold with its airway but by a shared node: not asked
-        q, node = held.unheld(v[ask], member[e[ask]], view.edges[e[ask]])
-        own = np.flatnonzero(member >= 0)
-        c, f = held.sharing(plain, own, view.edges)
-        q, node = np.r_[np.flatnonzero(ask)[q], len(v) + np.arange(len(c))], np.r_[node, c]
+        v, e = _c3_view_pairs(view, grow, airway_grow, strips_held, member, plain)
+        q, node = held.unheld(v, member[e], view.edges[e])
+        c, f = held.sharing(plain, np.flatnonzero(member >= 0), view.edges)
+        q, node = np.r_[q, len(v) + np.arange(len(c))], np.r_[node, c]
         e = np.r_[e, f]
         few = np.diff(start)[u] <= np.diff(start)[w]  # the view node of fewer copies listed, the other searched
         u, w = np.where(few, u, w), np.where(few, w, u)
@@ -615,6 +613,42 @@ def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None)
     return {p2_airways: _p2_candidates(view, design.D / 2.0 + r_a / 2.0, strips_held),
             c2_intersections: (i[by_pair], j[by_pair]),
             c3_intersection_airway: (node[order], e[q][order])}
+
+
+#: With more strips than this, C3's view pairs are found in one search and those of plain nodes masked out.
+PLAIN_SEARCH_STRIPS = 16
+
+
+def _c3_view_pairs(view: Network, node_grow: np.ndarray, airway_grow: np.ndarray, st: P2Strips, member: np.ndarray,
+                   plain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """C3's (view node, airway) candidates (`skydesign.geometry.node_airway_pairs_near`) but those of a
+    member airway and a node plain for its strip (`HeldCopies.plain`), not listed: the airways in no
+    strip against every node, each strip's against the nodes not plain for it (by their grown boxes)."""
+    n_strips = len(st.start) - 1
+    if n_strips > PLAIN_SEARCH_STRIPS:
+        v, e = node_airway_pairs_near(view, node_grow, airway_grow)
+        keep = plain[v] != np.where(member[e] >= 0, st.strip[np.maximum(member[e], 0)], -2)
+        return v[keep], e[keep]
+    rest = np.flatnonzero(member < 0)
+    v, e = node_airway_pairs_near(_with_airways(view, rest), node_grow, airway_grow[rest])
+    nodes, airways = [v], [rest[e]]
+    xy = view.xyz[:, :2]
+    for k in range(n_strips):
+        near = np.flatnonzero(plain != k)
+        ak = st.members[st.start[k]:st.start[k + 1]]
+        a, b = xy[view.edges[ak, 0]], xy[view.edges[ak, 1]]
+        i, j = grown_box_pairs(xy[near], xy[near], node_grow[near], np.minimum(a, b), np.maximum(a, b), airway_grow[ak])
+        v, e = near[i], ak[j]
+        keep = (view.edges[e, 0] != v) & (view.edges[e, 1] != v)
+        nodes.append(v[keep])
+        airways.append(e[keep])
+    return np.concatenate(nodes), np.concatenate(airways)
+
+
+def _with_airways(view: Network, airways: np.ndarray) -> Network:
+    """The view with only the ``airways`` (its nodes all kept)."""
+    return Network(node_ids=view.node_ids, xyz=view.xyz, edges=view.edges[airways], kind=view.kind, r_IT=view.r_IT,
+                   h_IT=view.h_IT, r_IS=view.r_IS[airways])
 
 
 def p2_strips(design, shared: np.ndarray, eligible: np.ndarray) -> P2Strips:
@@ -632,9 +666,7 @@ def _p2_candidates(view: Network, grow: np.ndarray, held: P2Strips | None) -> tu
     if held is None or not len(held):
         return airway_pairs_near(view, grow)
     rest = np.setdiff1d(np.arange(view.n_airways), held.members)
-    sub = Network(node_ids=view.node_ids, xyz=view.xyz, edges=view.edges[rest], kind=view.kind, r_IT=view.r_IT,
-                  h_IT=view.h_IT, r_IS=view.r_IS[rest])
-    i, j = airway_pairs_near(sub, grow[rest])
+    i, j = airway_pairs_near(_with_airways(view, rest), grow[rest])
     e, f = strip_other_pairs(held, view.xyz[:, :2], view.edges, grow)
     g, h = border_pairs(held)
     i, j = np.concatenate([rest[i], e, g]), np.concatenate([rest[j], f, h])
