@@ -106,6 +106,37 @@ def test_staleness_bound_from_the_time_flown_skips_only_lists_the_pass_finds_fre
     assert np.array_equal(bounded.series["positions"], full.series["positions"], equal_nan=True)
 
 
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_flight_does_not_depend_on_the_order_of_the_slots(small_city, monkeypatch, kernel):
+    """Slots grouped by leg mode (the default), in id order or in reverse id order fly the same
+    traffic bit for bit, and the default groups the slots by mode after each compaction."""
+    if kernel == "numba":
+        pytest.importorskip("numba")
+    from skydesign.simulate import neighbours
+
+    monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", kernel)
+    settings = SwarmSettings(uavs=120, seed=4, sample_hz=20, duration_s=40)
+    grouped = []
+    default = neighbours.slot_order
+
+    def recorded(plan, fleet, g):
+        out = default(plan, fleet, g)
+        grouped.append(np.all(np.diff(plan.legs.mode[plan.seq[fleet.ptr[out]]]) >= 0))
+        return out
+
+    monkeypatch.setattr(neighbours, "slot_order", recorded)
+    runs = [simulate(small_city, settings)]
+    for order in (lambda plan, fleet, g: g, lambda plan, fleet, g: g[::-1]):
+        monkeypatch.setattr(neighbours, "slot_order", order)
+        runs.append(simulate(small_city, settings))
+    assert len(grouped) >= 3 and all(grouped)  # compactions, each reordering the slots
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_s", "real_time_factor")}
+    for other in runs[1:]:
+        assert strip(other.metrics) == strip(runs[0].metrics)
+        assert np.array_equal(other.series["positions"], runs[0].series["positions"], equal_nan=True)
+        assert np.array_equal(other.traffic["arrive_s"], runs[0].traffic["arrive_s"], equal_nan=True)
+
+
 def test_compiled_checks_match_numpy_on_perturbed_flights(small_city, monkeypatch):
     """The compiled lane check and opposite clearance give the numpy numbers (flags, deepest
     excursion, least distance) on the states of a real run, moved off their lanes by noise of

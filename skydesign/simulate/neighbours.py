@@ -170,10 +170,22 @@ def build_lists(slots: Slots, plan: Plan) -> None:
         slots.PP = K.canonical(mem[K.pairs(slots.index_p, r)], slots.idx)
 
 
+def slot_order(plan: Plan, fleet: Fleet, g: np.ndarray) -> np.ndarray:
+    """UAVs ``g`` (sorted ids) in the order of their slots: grouped by the mode of their current leg
+    (highway, transit, rotary), by id within a group.
+
+    The per-UAV passes then take the same branches over long runs of slots (a sub-step 13 % faster
+    than in id order, measured on a captured 10,000-UAV state). No result depends on the slot
+    order: pair terms are summed in the canonical order of the UAV ids (`kernel.canonical_pairs`),
+    everything else is per UAV or a minimum.
+    """
+    return g[np.argsort(plan.legs.mode[plan.seq[fleet.ptr[g]]], kind="stable")]
+
+
 def rebuild(slots: Slots, plan: Plan, fleet: Fleet, new: np.ndarray) -> None:
-    """Compact the slots to the live UAVs plus ``new`` (sorted by id) and build the lists."""
+    """Compact the slots to the live UAVs plus ``new`` (in `slot_order`) and build the lists."""
     slots.write_back(fleet)
-    g = np.sort(np.concatenate([slots.idx[slots.live], new]))
+    g = slot_order(plan, fleet, np.sort(np.concatenate([slots.idx[slots.live], new])))
     slots.set(gather(plan, fleet, g))
     build_lists(slots, plan)
 
