@@ -116,11 +116,9 @@ def test_the_greedy_on_windows_selects_as_on_every_pair_listed(fan, seed):
     assert [(c.chains, c.rule) for c in problems[0].conflict_sets()] == [(c.chains, c.rule) for c in problems[1].conflict_sets()]
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
-def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction):
-    """For every view node and every member (or none), `HeldCopies.unheld` gives exactly the copies at
-    the node whose member the windows do not hold with it (`P2Strips.holds`, pair by pair)."""
+def _fan_strips(fan, span_deg, fraction):
+    """A drawn fan's candidates, their side-by-side network (airway and node chains), its least design,
+    the shared node of each of its nodes and the strips of its one-airway chains."""
     *hub, to_second = fan
     cands = hub_candidates(*hub, to_second=to_second)
     net, a_chain, n_chain, n_cand = side_by_side(cands)
@@ -129,6 +127,15 @@ def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction
     with pytest.MonkeyPatch.context() as mp:
         windowed(mp, 2, span_deg, fraction)
         strips = p2_strips(design, shared, np.bincount(a_chain, minlength=cands.n_chains)[a_chain] == 1)
+    return cands, net, a_chain, n_chain, design, shared, strips
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fans(), st.sampled_from([1.0, 5.0]), st.sampled_from([0.5, 0.95]))
+def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction):
+    """For every view node and every member (or none), `HeldCopies.unheld` gives exactly the copies at
+    the node whose member the windows do not hold with it (`P2Strips.holds`, pair by pair)."""
+    cands, net, a_chain, n_chain, design, shared, strips = _fan_strips(fan, span_deg, fraction)
     if not len(strips):
         return
     view, copies, start, of = _shared_view(net, shared)
@@ -152,14 +159,7 @@ def test_unheld_copies_are_those_the_windows_do_not_hold(fan, span_deg, fraction
 def test_c2_and_c3_keep_every_failing_candidate_the_windows_do_not_hold(fan, span_deg, fraction, search_strips):
     """Of the candidates of C2 and C3 listed without strips, every failing pair whose two chains the
     windows do not hold (or of one chain) is among those listed with them, which skip copies unasked."""
-    *hub, to_second = fan
-    cands = hub_candidates(*hub, to_second=to_second)
-    net, a_chain, n_chain, n_cand = side_by_side(cands)
-    design, _, _ = least_design(net, PAPER)
-    shared = np.where(n_cand >= 0, n_cand, -1 - np.arange(len(n_cand)))
-    with pytest.MonkeyPatch.context() as mp:
-        windowed(mp, 2, span_deg, fraction)
-        strips = p2_strips(design, shared, np.bincount(a_chain, minlength=cands.n_chains)[a_chain] == 1)
+    cands, net, a_chain, n_chain, design, shared, strips = _fan_strips(fan, span_deg, fraction)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(K, "PLAIN_SEARCH_STRIPS", search_strips)
         full, cut = apart_pairs(design, shared), apart_pairs(design, shared, strips)
