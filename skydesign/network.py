@@ -116,6 +116,11 @@ class Network:
         return np.bincount(self.edges.ravel(), minlength=self.n_nodes)
 
     @cached_property
+    def airports(self) -> np.ndarray:
+        """Node indices of the airports, where UAVs take off and land: terminations with exactly one airway."""
+        return np.flatnonzero((self.kind == TERMINATION) & (self.degree == 1))
+
+    @cached_property
     def half_edges(self) -> "HalfEdges":
         """Each airway seen from each of its two ends, grouped by node."""
         m = self.n_airways

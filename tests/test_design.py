@@ -359,10 +359,31 @@ def test_summary_text_accounts_for_every_dropped_street():
     dropped = [{"cause": f"cause {k}", "streets": ["s"] * n, "count": n} for k, n in enumerate((5, 4, 3, 2, 2, 1))]
     summary = {"detour": {"pairs": 0}, "coverage": 1.0, "junctions": 10, "coverage_radius_m": 100, "airways": 3,
                "airway_km": 1.0, "intersections": 4, "corridor_max_m": 1.0, "corridor_m": 15, "vertiports": 0,
-               "kept": [], "merged": [], "straightened": [], "dropped": dropped}
+               "airports": 2, "kept": [], "merged": [], "straightened": [], "dropped": dropped}
     result = SimpleNamespace(summary=lambda: summary, certified=True, params=Params())
     lines = summary_text(result).splitlines()
-    assert lines[3].endswith("17 dropped")
-    per_cause = [int(line.split()[1].rstrip(":")) for line in lines[4:]]
+    assert lines[3] == "  2 airports (terminations with one airway)"
+    assert lines[4].endswith("17 dropped")
+    per_cause = [int(line.split()[1].rstrip(":")) for line in lines[5:]]
     assert per_cause == [5, 4, 3, 2, 3] and sum(per_cause) == 17
     assert lines[-1].strip() == "dropped 3 more for 2 other causes (see the report)"
+
+
+def test_summary_counts_the_airports_and_says_when_simulate_has_too_few():
+    """A grid's design has no dead end, so no airport: the summary says `simulate` needs two (and why);
+    the same grid with two streets leaving it has two airports and no such line. Counted against the
+    degree-1 nodes of the design graph."""
+    from skydesign.plan.output import AIRPORTS_NOTE, summary_text
+
+    closed = grid_streets()
+    open_ = grid_streets()
+    for name, (x, y), at in (("w", (-200.0, 200.0), "0_1"), ("e", (800.0, 400.0), "3_2")):
+        open_.add_node(name, x=x, y=y)
+        open_.add_edge(name, at, highway="primary", name=f"Spur {name}")
+    for G, want in ((closed, 0), (open_, 2)):
+        result = design_network(G, PAPER)
+        ends = sum(1 for n in result.graph if result.graph.degree(n) == 1)
+        assert result.summary()["airports"] == ends == want
+        text = summary_text(result)
+        assert f"  {want} airports (terminations with one airway)" in text
+        assert (AIRPORTS_NOTE in text) == (want < 2)

@@ -12,7 +12,7 @@ from skydesign.params import Params
 from skydesign.simulate import SwarmSettings
 from skydesign.simulate.legs import LegBuilder
 from skydesign.simulate.swarm import route_lengths
-from skydesign.simulate.traffic import airports, make_traffic
+from skydesign.simulate.traffic import make_traffic
 from skydesign.sizing import size
 
 
@@ -47,7 +47,7 @@ def test_routes_are_shortest_paths_between_airports(city):
     traffic = make_traffic(net, settings, 3.0, np.random.default_rng(1))
     G = nx.Graph()
     G.add_weighted_edges_from((int(u), int(v), float(w)) for (u, v), w in zip(net.edges, net.length_m))
-    ports = set(airports(net).tolist())
+    ports = set(net.airports.tolist())
     lengths = route_lengths(net.xyz, traffic.routes)
     for r, length in zip(traffic.routes, lengths):
         assert r[0] in ports and r[-1] in ports and r[0] != r[-1]

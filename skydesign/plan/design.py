@@ -151,6 +151,7 @@ class DesignResult:
             "airway_km": _r(self.airway_km),
             "airways": int(net.n_airways),
             "intersections": int(net.n_nodes),
+            "airports": len(net.airports),
             "r_AW": self.params.r_AW,
             "vertiports": len(self.vertiports),
             "vertiports_connected": self.vertiports_connected,

@@ -8,6 +8,11 @@ from skydesign.pipeline import size_json, write_sized
 from skydesign.plan.design import DesignResult
 
 
+#: Why a design with fewer than two airports says so (`skydesign simulate` flies between airports).
+AIRPORTS_NOTE = ("skydesign simulate needs two; a design has them only where its streets end "
+                 "(vertiports become intersections)")
+
+
 def design_json(result: DesignResult, input_path: str | None = None, sha256: str = "") -> dict:
     """The JSON of `size` for the final design, with ``input`` naming the street file and a ``design`` block."""
     data = size_json(result.sizing)
@@ -49,6 +54,8 @@ def summary_text(result: DesignResult) -> str:
         lines.append(f"  detour over the streets: median {det['median']:.2f}, worst {det['worst']:.2f} ({det['pairs']} pairs)")
     if s["vertiports"]:
         lines.append(f"  vertiports connected: {s['vertiports_connected']} of {s['vertiports']}")
+    n = s["airports"]
+    lines.append(f"  {n} airport{'' if n == 1 else 's'} (terminations with one airway)" + ("" if n >= 2 else f": {AIRPORTS_NOTE}"))
     lines.append(f"  {len(s['kept'])} streets kept, {len(s['merged'])} junction clusters merged, "
                  f"{len(s['straightened'])} streets straightened, {sum(d['count'] for d in s['dropped'])} dropped")
     for d in s["dropped"][:4]:

@@ -107,6 +107,7 @@ def render_design_html(result, now=None) -> str:
         ("intersections", f"{s['intersections']} (junctions closer than {s['merge_radius_m']:.1f} m along the streets merged)"),
         ("corridor", f"farthest {s['corridor_max_m']:.2f} m from a street (allowed {s['corridor_m']:g} m)"),
         ("vertiports connected", f"{s['vertiports_connected']} of {s['vertiports']}"),
+        ("airports", f"{s['airports']} (terminations with one airway, where simulated UAVs take off and land)"),
         ("detour (design / streets)", f"median {_fmt(s['detour']['median'])}, worst {_fmt(s['detour']['worst'])} "
                                       f"over {s['detour']['pairs']} pairs"),
         ("selection", f"{s['selection']}, {s['rounds']} rounds, {s['elapsed_s']:.1f} s"),

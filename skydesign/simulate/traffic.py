@@ -9,7 +9,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from skydesign.errors import InputError
-from skydesign.network import TERMINATION, Network
+from skydesign.network import Network
 from skydesign.simulate.settings import SwarmSettings, default_speeds
 
 
@@ -35,11 +35,6 @@ class Traffic:
         return len(self.routes)
 
 
-def airports(network: Network) -> np.ndarray:
-    """Node indices of the airports: terminations with exactly one airway."""
-    return np.flatnonzero((network.kind == TERMINATION) & (network.degree == 1))
-
-
 def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.random.Generator) -> Traffic:
     """Draw routes, departures, speeds and priorities for ``settings.uavs`` UAVs.
 
@@ -47,7 +42,7 @@ def make_traffic(network: Network, settings: SwarmSettings, r_a: float, rng: np.
     Draws happen in a fixed order (routes, departures, speeds, priorities), so a seed fixes all.
     """
     n = settings.uavs
-    ports = airports(network)
+    ports = network.airports
     if settings.routes is not None:
         routes = tuple(_explicit_route(network, r, k) for k, r in enumerate(settings.routes))
     else:
@@ -121,7 +116,7 @@ def _explicit_route(network: Network, route, k: int) -> np.ndarray:
         raise InputError(f"route {k}: node {exc.args[0]!r} is not in the network")
     if len(nodes) < 2:
         raise InputError(f"route {k}: a route needs at least two nodes")
-    ports = set(airports(network).tolist())
+    ports = set(network.airports.tolist())
     if nodes[0] not in ports or nodes[-1] not in ports:
         raise InputError(f"route {k}: a route starts and ends at an airport (a termination with one airway)")
     edge_set = {(int(u), int(v)) for u, v in network.edges} | {(int(v), int(u)) for u, v in network.edges}
