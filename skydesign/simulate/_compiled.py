@@ -63,8 +63,8 @@ def _barrier(x, r_in, r_a):
 
 @jit()
 def _filtered(p, v, lrate, xi):
-    """The filtered positions ``xi = p + v / l``, as one flat loop: LLVM vectorises it (the same
-    divisions, so the same bits), where the divisions inside the per-UAV loop ran one by one."""
+    """The filtered positions ``xi = p + v / l``, as one flat loop over the coordinates, which LLVM
+    vectorises: the divisions run in vector lanes, exactly rounded as one by one (the same bits)."""
     pf = p.ravel()
     vf = v.ravel()
     xf = xi.ravel()  # xi is C-contiguous: a view
