@@ -388,7 +388,8 @@ def _bundle_skip(stars: Stars, network, close: np.ndarray, star: np.ndarray, nod
     return np.where(own >= 0, head[at], 0), np.where(own >= 0, end[at], 0)
 
 
-def _shares_node(edges: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+def shares_node(edges: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Whether airways ``i`` and ``j`` (rows of ``edges``, pair by pair) share an end node."""
     ei, ej = edges[i], edges[j]
     return (ei[:, :1] == ej).any(axis=1) | (ei[:, 1:] == ej).any(axis=1)
 
@@ -422,7 +423,7 @@ def airway_pairs_near(network, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray
         i_parts.append(e)
         j_parts.append(other[q])
     i, j = np.concatenate(i_parts), np.concatenate(j_parts)
-    keep = ~_shares_node(network.edges, i, j)
+    keep = ~shares_node(network.edges, i, j)
     i, j = np.minimum(i[keep], j[keep]), np.maximum(i[keep], j[keep])
     order = np.lexsort((j, i))
     return i[order], j[order]

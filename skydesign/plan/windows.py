@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skydesign.geometry import grown_box_pairs, ranges
+from skydesign.geometry import grown_box_pairs, ranges, shares_node
 
 #: Airway directions (mod π) grouped into one strip's axis span at most this (rad).
 GROUP_SPAN_RAD = math.radians(1.0)
@@ -74,7 +74,7 @@ class P2Strips:
         stop = self.find(self.strip, self.t + self.reach)
         first = np.arange(len(self)) + 1
         q, pos = ranges(first, np.maximum(stop - first, 0))
-        keep = ~_share(self.ends[q], self.ends[pos])
+        keep = ~shares_node(self.ends, q, pos)
         return q[keep], pos[keep]
 
     def partners(self, p: int) -> np.ndarray:
@@ -84,7 +84,7 @@ class P2Strips:
         stop = lo + int(np.searchsorted(self.s[lo:hi], self.t[p] + self.reach[p], side="right"))
         q = np.arange(lo, stop)
         q = q[(self.t[q] + self.reach[q] >= self.s[p]) & (q != p)]
-        return q[~_share(self.ends[q], np.broadcast_to(self.ends[p], (len(q), 2)))]
+        return q[~shares_node(self.ends, q, np.full(len(q), p))]
 
     def find(self, strip: np.ndarray, value: np.ndarray) -> np.ndarray:
         """Per query, the first position of strip ``strip`` whose ``s`` exceeds ``value``."""
@@ -104,12 +104,7 @@ class P2Strips:
         if not len(self):
             return np.zeros(len(p), dtype=bool)
         return (ok & (self.strip[p] == self.strip[q]) & (p != q) & (self.s[q] <= self.t[p] + self.reach[p])
-                & (self.s[p] <= self.t[q] + self.reach[q]) & ~_share(self.ends[p], self.ends[q]))
-
-
-def _share(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Whether the rows of end nodes ``a`` and ``b`` share a node."""
-    return (a[:, :1] == b).any(axis=1) | (a[:, 1:] == b).any(axis=1)
+                & (self.s[p] <= self.t[q] + self.reach[q]) & ~shares_node(self.ends, p, q))
 
 
 def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarray, r_a: float) -> P2Strips:
@@ -220,7 +215,7 @@ def border_pairs(st: P2Strips) -> tuple[np.ndarray, np.ndarray]:
     first = st.find(st.strip, st.t + st.reach)
     stop = st.find(st.strip, st.t + st.border)
     q, pos = ranges(first, np.maximum(stop - first, 0))
-    keep = ~_share(st.ends[q], st.ends[pos])
+    keep = ~shares_node(st.ends, q, pos)
     return st.members[q[keep]], st.members[pos[keep]]
 
 
@@ -255,7 +250,7 @@ def strip_other_pairs(st: P2Strips, xy: np.ndarray, edges: np.ndarray, grow: np.
     near = st.t[pos] >= f_lo[q] - reach[q]
     q, pos = q[near], pos[near]
     e, g = st.members[pos], f[q]
-    keep = ~_share(edges[e], edges[g])
+    keep = ~shares_node(edges, e, g)
     return e[keep], g[keep]
 
 
