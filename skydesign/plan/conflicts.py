@@ -599,14 +599,13 @@ def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None)
         plain = held.plain(grow, airway_grow)
         v, e = _c3_view_pairs(view, grow, airway_grow, strips_held, member, plain)
         q, node = held.unheld(v, member[e], view.edges[e])
-        c, f = held.sharing(plain, np.flatnonzero(member >= 0), view.edges)
+        c, f = held.sharing(plain, member, view.edges)
         q, node = np.r_[q, len(v) + np.arange(len(c))], np.r_[node, c]
         e = np.r_[e, f]
         few = np.diff(start)[u] <= np.diff(start)[w]  # the view node of fewer copies listed, the other searched
         u, w = np.where(few, u, w), np.where(few, w, u)
         q2, a = _expand(u, copies, start)
-        other = np.where(held.member[a] >= 0, held.other_end(a), -1)
-        r, b = held.unheld(w[q2], held.member[a], np.stack([of[a], other], axis=1))
+        r, b = held.unheld(w[q2], held.member[a], np.stack([of[a], held.other_end(a)], axis=1))
     order = np.lexsort((e[q], node))
     i, j = np.minimum(a[r], b), np.maximum(a[r], b)
     by_pair = np.lexsort((j, i))

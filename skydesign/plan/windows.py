@@ -318,20 +318,16 @@ class HeldCopies:
         one &= G + MARGIN * (1.0 + scale[k] + G) <= window[k]
         return np.where(one, lo, -1)
 
-    def sharing(self, plain: np.ndarray, airways: np.ndarray, view_edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sharing(self, plain: np.ndarray, position: np.ndarray, view_edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(copy, airway): the copies at the nodes ``plain`` names a strip (`plain`) of a member whose
-        other end is an end of one of the ``airways`` (members) of that strip, the airway not ending at
-        the copy's node."""
+        other end is an end of one of the members of that strip (``position``: each view airway's
+        position among the members, -1: none), the airway not ending at the copy's node."""
         st = self.st
-        position = np.full(int(view_edges.shape[0]), -1, dtype=np.int64)
-        position[st.members] = np.arange(len(st))
+        airways = np.flatnonzero(position >= 0)
         q = position[airways]
         out_c, out_e = [], []
-        B = self.blocks
         for end in (0, 1):
-            n = view_edges[airways, end]
-            lo = np.searchsorted(self.block, n * B, side="left")
-            hi = np.searchsorted(self.block, (n + 1) * B, side="left")
+            lo, hi = self._copies_at(view_edges[airways, end])
             a, pos = ranges(lo, hi - lo)
             c = self.order[pos]
             f = self._far[c]
@@ -351,8 +347,7 @@ class HeldCopies:
         """(query, copy), by query: the copies of view node ``v`` whose member the windows do not hold
         with member ``q`` (-1: none) whose view end nodes are ``q_ends``."""
         st, B = self.st, self.blocks
-        v_lo = np.searchsorted(self.block, v * B, side="left")
-        v_hi = np.searchsorted(self.block, (v + 1) * B, side="left")
+        v_lo, v_hi = self._copies_at(v)
         live = (q >= 0) & (q_ends[:, 0] != v) & (q_ends[:, 1] != v)
         k = np.where(q >= 0, st.strip[np.maximum(q, 0)], 0)
         qm = np.maximum(q, 0)
@@ -385,6 +380,11 @@ class HeldCopies:
         qs, pos = np.concatenate(qs), np.concatenate(pos)
         order = np.lexsort((pos, qs))
         return qs[order], self.order[pos[order]]
+
+    def _copies_at(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per view node of ``v``, the range ``[lo, hi)`` of its copies in ``order``."""
+        return (np.searchsorted(self.block, v * self.blocks, side="left"),
+                np.searchsorted(self.block, (v + 1) * self.blocks, side="left"))
 
     def _first_at_least(self, lo: np.ndarray, hi: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Per query, the first position in ``[lo, hi)`` whose value is at least ``x`` (``hi``: none);
