@@ -71,8 +71,10 @@ class P2Strips:
 
     def window_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Every pair (positions p < q) the windows hold: ``s_q <= t_p + reach``, sharing no node."""
-        stop = self.find(self.strip, self.t + self.reach)
-        first = np.arange(len(self)) + 1
+        return self.unshared_runs(np.arange(len(self)) + 1, self.find(self.strip, self.t + self.reach))
+
+    def unshared_runs(self, first: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(p, q): each position ``p`` with the positions ``q`` in ``[first_p, stop_p)`` sharing no node with it."""
         q, pos = ranges(first, np.maximum(stop - first, 0))
         keep = ~shares_node(self.ends, q, pos)
         return q[keep], pos[keep]
@@ -212,11 +214,8 @@ def _dot(p: np.ndarray, u: np.ndarray) -> np.ndarray:
 def border_pairs(st: P2Strips) -> tuple[np.ndarray, np.ndarray]:
     """Airway pairs of one strip that the windows do not hold but that may fail P2: ``reach < g <= border``,
     sharing no node (each once)."""
-    first = st.find(st.strip, st.t + st.reach)
-    stop = st.find(st.strip, st.t + st.border)
-    q, pos = ranges(first, np.maximum(stop - first, 0))
-    keep = ~shares_node(st.ends, q, pos)
-    return st.members[q[keep]], st.members[pos[keep]]
+    q, pos = st.unshared_runs(st.find(st.strip, st.t + st.reach), st.find(st.strip, st.t + st.border))
+    return st.members[q], st.members[pos]
 
 
 def strip_other_pairs(st: P2Strips, xy: np.ndarray, edges: np.ndarray, grow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
