@@ -280,6 +280,12 @@ def test_milp_and_greedy_agree_without_conflicts_and_respect_bans():
         assert set(sel.chains) == {0, 1, 2, 3}
 
 
+def test_greedy_asked_to_grow_no_seed_says_so():
+    # with no seed grown there is no selection to return
+    with pytest.raises(ValueError, match="at least one seed"):
+        greedy(_problem([]), starts=0)
+
+
 def test_milp_selection_gives_a_certified_design():
     G = grid_streets(3, 3, 250.0)
     result = design_network(G, PAPER, DesignSettings(selection="milp", milp_time_s=10))

@@ -154,9 +154,9 @@ def cluster_junctions(streets: Streets, forced: np.ndarray, radius_m: float) -> 
     return label, centres
 
 
-def _adjacency(streets: Streets) -> list:
+def _adjacency(streets: Streets) -> list[list[tuple[int, float]]]:
     length = np.linalg.norm(streets.xy[streets.edges[:, 1]] - streets.xy[streets.edges[:, 0]], axis=1)
-    adj = [[] for _ in range(len(streets.xy))]
+    adj: list[list[tuple[int, float]]] = [[] for _ in range(len(streets.xy))]
     for (a, b), d in zip(streets.edges.tolist(), length.tolist()):
         adj[a].append((b, d))
         adj[b].append((a, d))
@@ -202,7 +202,7 @@ def _path_to(adj: list, source: int, target: int, cutoff: float) -> list:
 
 def street_chains(streets: Streets, is_end: np.ndarray) -> list[list[int]]:
     """Street node sequences between end nodes (junctions and forced nodes), each street piece once."""
-    adj = [[] for _ in range(len(streets.xy))]
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(len(streets.xy))]  # (neighbour, street piece)
     for e, (a, b) in enumerate(streets.edges.tolist()):
         adj[a].append((b, e))
         adj[b].append((a, e))
@@ -368,8 +368,8 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
     label, centres = cluster_junctions(streets, forced, radius)
     adj = _adjacency(streets)
     chains = street_chains(streets, streets.junction | forced)
-    rank_of = {}
-    name_of = {}
+    rank_of: dict[tuple[int, int], int] = {}
+    name_of: dict[tuple[int, int], str] = {}
     for e, (a, b) in enumerate(streets.edges.tolist()):
         key = (min(a, b), max(a, b))
         rank_of[key] = min(rank_of.get(key, 99), int(streets.rank[e]))

@@ -15,6 +15,7 @@ the paper's checks (`skydesign.certify.paper_checks`) and the exact check, run o
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -27,6 +28,7 @@ from skydesign.params import Params
 from skydesign.plan.candidates import Candidates, least_w, straighten
 from skydesign.plan.windows import HeldCopies, P2Strips, border_pairs, strip_other_pairs, strips
 from skydesign.rules.added import c2_intersections, c3_intersection_airway
+from skydesign.rules.check import Check
 from skydesign.rules.paper import p2_airways, p3_pairs, p3_required
 from skydesign.sizing import least_design
 
@@ -196,9 +198,9 @@ def _network(xy: list, edges: list, ids: list) -> tuple[Network, np.ndarray]:
     xyz = np.zeros((len(xy), 3))
     if xy:
         xyz[:, :2] = np.asarray(xy)
-    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    net = from_arrays(xyz, edges, node_ids=ids)
-    key = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(edges.tolist())}
+    edge_ends = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    net = from_arrays(xyz, edge_ends, node_ids=ids)
+    key = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(edge_ends.tolist())}
     order = np.array([key[(min(a, b), max(a, b))] for a, b in net.edges.tolist()], dtype=np.int64)
     return net, order
 
@@ -206,7 +208,8 @@ def _network(xy: list, edges: list, ids: list) -> tuple[Network, np.ndarray]:
 def side_by_side(cands: Candidates) -> tuple[Network, np.ndarray, np.ndarray, np.ndarray]:
     """Every chain with its own copies of its end intersections: (network, airway chain, node chain,
     node candidate intersection or -1)."""
-    xy, edges, ids, a_chain, n_chain, n_cand = [], [], [], [], [], []
+    xy: list[np.ndarray] = []
+    edges, ids, a_chain, n_chain, n_cand = [], [], [], [], []
     for c, verts in enumerate(cands.vertices):
         base = len(xy)
         for i, p in enumerate(verts):
@@ -238,7 +241,8 @@ def build(cands: Candidates, selected, params: Params, corridor_m: float, cache:
         if len(set(at[int(v)])) < 2:
             through[v] = False
     runs = _runs(cands, selected, at, through)
-    xy, edges, ids, node_cand, airway_chains = [], [], [], [], []
+    xy: list[np.ndarray] = []
+    edges, ids, node_cand, airway_chains = [], [], [], []
     index: dict = {}
 
     def cand_node(v: int) -> int:
@@ -483,12 +487,15 @@ def _failing_chains(design, apart: dict, a_chain: np.ndarray, n_chain: np.ndarra
     C3 (``apart``) whose two chains already fail an earlier check (a row, or ``held(lo, hi)``: the
     windows' P2) are left out: such a row repeats a conflict, whose rule is the earlier one. A P2
     row's key is ``i * m + j`` of its airways (m airways), a later row's ``m * m`` plus its number."""
-    side = {p2_airways: (a_chain, a_chain), c2_intersections: (n_chain, n_chain), c3_intersection_airway: (n_chain, a_chain)}
+    # each check takes the design; those in ``apart`` (the keys of ``side``) also take candidate pairs
+    checks: tuple[Callable[..., Check], ...] = PAPER_CHECKS
+    side: dict[Callable[..., Check], tuple[np.ndarray, np.ndarray]] = {
+        p2_airways: (a_chain, a_chain), c2_intersections: (n_chain, n_chain), c3_intersection_airway: (n_chain, a_chain)}
     m = design.network.n_airways
     seen = np.zeros(0, dtype=np.int64)  # the chain pairs failed so far, as lo * n_chains + hi, sorted
     rows, rules, keys = [], [], []
     done = 0
-    for f in PAPER_CHECKS:
+    for f in checks:
         if f in apart:
             x, y = apart[f]
             lo, hi = np.minimum(side[f][0][x], side[f][1][y]), np.maximum(side[f][0][x], side[f][1][y])

@@ -230,7 +230,7 @@ def junction_tree(xy: np.ndarray) -> Tree:
         count += len(at)
         grow = (c_hi - c_lo > LEAF_JUNCTIONS) & (level < DEPTH)
         split, split_lo, split_hi = ids[grow], c_lo[grow], c_hi[grow]
-    node_lo, node_hi, level = (np.concatenate(x).astype(np.int64) for x in (lo, hi, levels))
+    node_lo, node_hi, node_level = (np.concatenate(x).astype(np.int64) for x in (lo, hi, levels))
     first_child = np.full(count, -1, dtype=np.int64)
     children = np.zeros(count, dtype=np.int64)
     for parent, ids in parents:  # the children of one parent are consecutive ids
@@ -239,7 +239,7 @@ def junction_tree(xy: np.ndarray) -> Tree:
         np.add.at(children, parent, 1)
     sxy = np.vstack([xy[order], xy[order][-1:]])
     idx = np.stack([node_lo, node_hi], axis=1).ravel()
-    return Tree(order, node_lo, node_hi, level, first_child, children,
+    return Tree(order, node_lo, node_hi, node_level, first_child, children,
                 np.minimum.reduceat(sxy, idx, axis=0)[::2], np.maximum.reduceat(sxy, idx, axis=0)[::2])
 
 

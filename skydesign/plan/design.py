@@ -616,7 +616,7 @@ def output_graph(built: conflicts.Built, cands: Candidates, streets: Streets, pa
                    coverage_radius_m=float(settings.coverage_radius_m))
     for i, nid in enumerate(net.node_ids):
         k = int(built.node_cand[i])
-        attrs = {"x": float(xy_in[i, 0]), "y": float(xy_in[i, 1])}
+        attrs: dict[str, float | str] = {"x": float(xy_in[i, 0]), "y": float(xy_in[i, 1])}
         if k >= 0:
             attrs["role"] = "intersection"
             attrs["street_node"] = _street_id(streets, int(cands.node_street[k]))
@@ -726,26 +726,25 @@ def widest_design(streets: Streets, params: Params, settings: DesignSettings, ve
 
     cap = settings.corridor_m
     r = min(params.r_AW, cap)
-    if ok(r):
-        lo, hi = r, None
-        while hi is None and lo < cap:
+    if ok(r):  # widen until a width fails (hi) or the corridor is reached
+        lo, hi = r, cap
+        while lo < cap:
             nxt = min(lo * 1.5, cap)
-            if ok(nxt):
-                lo = nxt
-            else:
+            if not ok(nxt):
                 hi = nxt
-        hi = cap if hi is None else hi
-    else:
-        lo, hi = None, r
-        while lo is None and hi > WIDTH_RESOLUTION_M:
+                break
+            lo = nxt
+    else:  # narrow until a width passes (lo)
+        hi = r
+        while True:
+            if hi <= WIDTH_RESOLUTION_M:
+                raise NoDesignFound(f"no carriageway width down to {hi:.2f} m gives a design covering "
+                                    f"{100 * coverage_floor:.0f} % of the junctions")
             nxt = hi / 1.5
             if ok(nxt):
                 lo = nxt
-            else:
-                hi = nxt
-        if lo is None:
-            raise NoDesignFound(f"no carriageway width down to {hi:.2f} m gives a design covering "
-                                f"{100 * coverage_floor:.0f} % of the junctions")
+                break
+            hi = nxt
     while hi - lo > WIDTH_RESOLUTION_M:
         mid = (lo + hi) / 2.0
         if ok(mid):

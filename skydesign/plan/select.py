@@ -136,9 +136,10 @@ class ProblemIndex:
             at[a].append(c)
             if b != a:
                 at[b].append(c)
+        key, key_end = problem.static.key, problem.static.key_end
+        assert key is not None and key_end is not None  # ConflictRows.__post_init__ fills those not given
         static = cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
-                     members_start=np.r_[0, np.cumsum(size)], size=size, key=problem.static.key,
-                     next_key=problem.static.key_end, at=tuple(at))
+                     members_start=np.r_[0, np.cumsum(size)], size=size, key=key, next_key=key_end, at=tuple(at))
         return static.extended(problem.conflicts, problem.n_chains) if problem.conflicts else static
 
     def extended(self, more, n_chains: int) -> "ProblemIndex":
@@ -247,7 +248,9 @@ class _State:
         k = int(np.searchsorted(self.ix.key, key))
         if k < len(self.ix.key) and self.ix.key[k] == key:
             return self.p.conflict(k)
-        return self.p.static.windows.conflict(int(key))
+        windows = self.p.static.windows
+        assert windows is not None  # a key that is no row's was armed by windows.partners in `add`
+        return windows.conflict(int(key))
 
     def score(self, c: int) -> float:
         return float(self.scores[c])
@@ -280,7 +283,9 @@ def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
     """The greedy selection (module docstring), from each of the ``starts`` best seeds; the one
     covering most junctions is kept (ties: the first seed). A selection that covers every junction
     some keepable chain covers (one no ban and no single-chain conflict rules out) cannot be beaten:
-    the seeds after it are not grown."""
+    the seeds after it are not grown. ``starts`` must be at least 1 (ValueError)."""
+    if starts < 1:
+        raise ValueError(f"greedy needs at least one seed to grow (starts = {starts})")
     if problem.n_chains == 0:
         return Selection((), {}, "greedy", 0)
     st = _State(problem)
@@ -291,13 +296,13 @@ def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
     if not seeds:
         return Selection((), {c: Conflict((c,), problem.banned.get(c, "")) for c in range(problem.n_chains)}, "greedy", 0)
     bound = covered_count(problem, seeds)
-    best = None
-    for seed in seeds[:starts]:
-        sel = _grow(problem, seed)
-        if best is None or sel.covered > best.covered:
-            best = sel
+    best = _grow(problem, seeds[0])
+    for seed in seeds[1:starts]:
         if best.covered == bound:
             break
+        sel = _grow(problem, seed)
+        if sel.covered > best.covered:
+            best = sel
     return best
 
 
@@ -423,7 +428,7 @@ def milp_select(problem: Problem, time_limit_s: float = 20.0, eps: float | None 
         row([(oy + j, 1.0)] + [(ox + int(c), -1.0) for c in cs], -np.inf, 0.0)
     for s in problem.conflict_sets():
         row([(ox + c, 1.0) for c in s.chains], -np.inf, len(s.chains) - 1)
-    at = [[] for _ in range(V)]
+    at: list[list[int]] = [[] for _ in range(V)]  # per intersection, the chains that end there
     for c, (a, b) in enumerate(problem.ends.tolist()):
         at[a].append(c)
         at[b].append(c)

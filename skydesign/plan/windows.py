@@ -139,7 +139,8 @@ def strips(xy: np.ndarray, edges: np.ndarray, eligible: np.ndarray, D: np.ndarra
     return _strips_of(bands, cand, a, b, edges, D, r_a)
 
 
-def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.ndarray, r_a: float) -> list:
+def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.ndarray,
+           r_a: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """The group's airways cut into bands across the axis at ``theta``: (axis, members) each."""
     u = np.array([math.cos(theta), math.sin(theta)])
     normal = np.array([-u[1], u[0]])
@@ -147,7 +148,9 @@ def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     width = WIDTH_FRACTION * (r_a + float(D[group].min()))
     order = np.argsort(lo, kind="stable")
-    out, members, floor = [], [], -math.inf
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    members: list[int] = []
+    floor = -math.inf
     for k in order.tolist():
         if hi[k] - lo[k] > width:
             continue
@@ -161,9 +164,16 @@ def _bands(group: np.ndarray, theta: float, a: np.ndarray, b: np.ndarray, D: np.
     return out
 
 
-def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edges: np.ndarray, D: np.ndarray, r_a: float) -> P2Strips:
+def _strips_of(bands: list[tuple[np.ndarray, np.ndarray]], cand: np.ndarray, a: np.ndarray, b: np.ndarray, edges: np.ndarray, D: np.ndarray, r_a: float) -> P2Strips:
     """`P2Strips` of the bands (members as positions into ``cand``), each sorted by ``s``."""
-    members, strip, s, t, reach, border, axis, first_at_s = [], [], [], [], [], [], [], []
+    member_parts: list[np.ndarray] = []
+    strip_parts: list[np.ndarray] = []
+    s: list[np.ndarray] = []
+    t: list[np.ndarray] = []
+    reach: list[np.ndarray] = []
+    border: list[np.ndarray] = []
+    axis: list[np.ndarray] = []
+    first_at_s: list[np.ndarray] = []
     for k, (u, m) in enumerate(bands):
         normal = np.array([-u[1], u[0]])
         sa, sb = _dot(a[m], u), _dot(b[m], u)  # elementwise: the ends at one node project alike
@@ -179,18 +189,18 @@ def _strips_of(bands: list, cand: np.ndarray, a: np.ndarray, b: np.ndarray, edge
         window = math.sqrt(least * least - W * W)
         if _held_pairs(lo[order], hi[order] + window, edges[cand[m]]) < MIN_HELD_PER_AIRWAY * len(m):
             continue  # too few pairs held to pay for the windows (the airways of a hub's star all share it)
-        members.append(cand[m[order]])
+        member_parts.append(cand[m[order]])
         first_at_s.append((sa <= sb)[order])
-        strip.append(np.full(len(m), len(axis)))
+        strip_parts.append(np.full(len(m), len(axis)))
         s.append(lo[order])
         t.append(hi[order])
         reach.append(np.full(len(m), window))
         border.append(np.full(len(m), r_a + float(D[cand[m]].max()) + margin))
         axis.append(u)
-    if not members:
+    if not member_parts:
         return P2Strips.empty()
-    members = np.concatenate(members)
-    strip = np.concatenate(strip)
+    members = np.concatenate(member_parts)
+    strip = np.concatenate(strip_parts)
     start = np.r_[0, np.cumsum(np.bincount(strip))]
     return P2Strips(members, start, strip, np.concatenate(s), np.concatenate(t), np.concatenate(reach), np.concatenate(border),
                   np.asarray(axis), edges[members], np.concatenate(first_at_s))
@@ -359,12 +369,13 @@ class HeldCopies:
         b_on = live & (b_hi > f_hi) & (st.s[qm] <= self.fixed[np.minimum(f_hi, len(self.fixed) - 1)])
         f_cut = np.where(f_on, self._first_at_least(f_lo, f_hi, st.s[qm]), f_hi)
         b_cut = np.where(b_on, self._first_at_least(f_hi, b_hi, -bound), b_hi)
-        qs, pos = [], []
+        qs_parts: list[np.ndarray] = []
+        pos_parts: list[np.ndarray] = []
         for lo, hi in ((v_lo, np.where(live, f_cut, v_hi)), (np.where(live, f_hi, v_hi), np.where(live, b_cut, v_hi)),
                        (np.where(live, b_hi, v_hi), v_hi)):
             a, b = ranges(lo, np.maximum(hi - lo, 0))
-            qs.append(a)
-            pos.append(b)
+            qs_parts.append(a)
+            pos_parts.append(b)
         for end in (0, 1):  # the held runs' copies that share a node with q are not held
             key = v * self.n_view + q_ends[:, end]
             lo = np.searchsorted(self.pair, key, side="left")
@@ -374,9 +385,9 @@ class HeldCopies:
             keep = ((at >= f_cut[a]) & (at < f_hi[a])) | ((at >= b_cut[a]) & (at < b_hi[a]))
             if end == 1:  # once, where both of q's ends are the copy's other end
                 keep &= q_ends[a, 0] != q_ends[a, 1]
-            qs.append(a[keep])
-            pos.append(at[keep])
-        qs, pos = np.concatenate(qs), np.concatenate(pos)
+            qs_parts.append(a[keep])
+            pos_parts.append(at[keep])
+        qs, pos = np.concatenate(qs_parts), np.concatenate(pos_parts)
         order = np.lexsort((pos, qs))
         return qs[order], self.order[pos[order]]
 
