@@ -651,7 +651,9 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
 
     _setup_logging(quiet)
     flags = _flags(kwargs)
-    problems, table, config_file = [], {}, config_path
+    problems: list[str] = []
+    table: dict = {}
+    config_file = config_path
     try:
         if spec_path:
             table, has_params = sweep.read_spec_file(spec_path)
@@ -676,6 +678,7 @@ def sweep(network, spec_path, uavs, spawn_rates, seeds, modes, hubs, rotation, h
         problems.append(f"--scheduler-timeout {scheduler_timeout_s:g}: give a positive number of seconds")
     if problems:
         raise InputError(problems)
+    assert spec is not None  # spec_from_sources either gave a spec or added its problems above
     config_file = _found_config(config_file)
     table_file, report_file = sweep.default_outputs(spec.network, output, report_path)
     _check_outputs([("-o/--output", table_file), ("--report", None if no_report else report_file), ("--json", json_path)],

@@ -337,7 +337,7 @@ def _violation_places(violations, airway_lines, node_points, inter_polys, cw_pol
         poly = cw_polys[ref.side].get(ref.airway)
         return airway_lines[ref.airway] if poly is None or shapely.is_empty(poly) else poly
 
-    first, second = [], []
+    firsts, seconds = [], []
     for v in violations:
         node = v.nodes[0] if len(v.nodes) == 1 else None
         e = v.airways[0] if len(v.airways) == 1 else None
@@ -357,10 +357,10 @@ def _violation_places(violations, airway_lines, node_points, inter_polys, cw_pol
             a = b = airway_lines[v.airways[0]]
         else:
             a = b = empty
-        first.append(a)
-        second.append(b)
-    first = np.array(first, dtype=object)
-    second = np.array(second, dtype=object)
+        firsts.append(a)
+        seconds.append(b)
+    first = np.array(firsts, dtype=object)
+    second = np.array(seconds, dtype=object)
     pair = np.array([a is not b for a, b in zip(first, second)], dtype=bool)
     out = first.copy()
     if pair.any():
