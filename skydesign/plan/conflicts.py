@@ -127,10 +127,10 @@ class ConflictRows:
     windows: WindowPairs | None = None
 
     def __post_init__(self):
-        if self.key is None:
-            object.__setattr__(self, "key", np.arange(len(self.rule), dtype=np.int64))
+        key = self.key if self.key is not None else np.arange(len(self.rule), dtype=np.int64)
+        object.__setattr__(self, "key", key)
         if self.key_end is None:
-            object.__setattr__(self, "key_end", int(self.key[-1]) + 1 if len(self.key) else 0)
+            object.__setattr__(self, "key_end", int(key[-1]) + 1 if len(key) else 0)
 
     @classmethod
     def empty(cls) -> "ConflictRows":
@@ -314,7 +314,8 @@ def _runs(cands, selected, at, through) -> list:
 
 def _run_polyline(cands, run, nodes):
     """The raw street polyline of a run and the concatenation of its chains' straightened vertices."""
-    raw, pieces = [], []
+    raw: list[np.ndarray] = []
+    pieces: list[np.ndarray] = []
     for c, v in zip(run, nodes[:-1]):
         r, s = cands.raw[c], cands.vertices[c]
         if int(cands.ends[c, 0]) != v:

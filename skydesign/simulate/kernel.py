@@ -315,11 +315,12 @@ def choose(n_uavs: int) -> Kernel:
                                CONTAIN_TOL_M, vm, until, float(now_s))
 
     def out_of_lane(vol, p, live, F, legs, hand, vm, until, now_s):
-        own = [F[k] for k in _LANE_FIELDS]
-        table = [getattr(legs, k) for k in _LANE_FIELDS]
-        return compiled.out_of_lane_numba(p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b,
-                                   vol.length_m, vol.lane_lo_m, vol.lane_hi_m, float(vol.half_height_m), vol.centre,
-                                   vol.r_IT, vol.half_h_IT, float(hand), CONTAIN_TOL_M, vm, until, float(now_s))
+        own = tuple(F[k] for k in _LANE_FIELDS)
+        table = tuple(getattr(legs, k) for k in _LANE_FIELDS)
+        args = (p, live, *own, F["cw_in"], F["cw_out"], F["prev"], *table, vol.O, vol.t, vol.n, vol.b, vol.length_m,
+                vol.lane_lo_m, vol.lane_hi_m, float(vol.half_height_m), vol.centre, vol.r_IT, vol.half_h_IT, float(hand),
+                CONTAIN_TOL_M, vm, until, float(now_s))
+        return compiled.out_of_lane_numba(*args)
 
     def opposite(p, live, F, I, J, r_a):
         return float(compiled.opposite_numba(p, live, F["A"], F["t"], F["cw"], F["s_lo"], F["s_hi"], F["cw_in"], F["cw_out"],
