@@ -172,10 +172,12 @@ def violations_of(checks, design: Design, volumes=None) -> list[Violation]:
 PIECES = {c2_intersections: c2_pieces}
 
 
-def paper_checks(design: Design, bounded: bool = False) -> tuple:
+def paper_checks(design: Design, bounded: bool = False, progress=None) -> tuple:
     """Every paper condition P1–P4 and added condition C1–C4, T, V (``bounded``: those of `PIECES`
-    as bounded checks, holding only the failures they can list beside their counts)."""
-    return tuple(bounded_check(PIECES[f](design)) if bounded and f in PIECES else f(design) for f in PAPER_CHECKS)
+    as bounded checks, holding only the failures they can list beside their counts, and telling
+    ``progress`` how far they are on long runs)."""
+    return tuple(bounded_check(PIECES[f](design), progress=progress) if bounded and f in PIECES else f(design)
+                 for f in PAPER_CHECKS)
 
 
 def exact_checks(design: Design):
@@ -184,11 +186,11 @@ def exact_checks(design: Design):
     return _with_x(design, x), cl
 
 
-def bounded_exact_checks(design: Design):
-    """`exact_checks` with rule X as a bounded check (`skydesign.rules.check.bounded_check`); returns
-    (checks, the volumes X's indices name)."""
+def bounded_exact_checks(design: Design, progress=None):
+    """`exact_checks` with rule X as a bounded check (`skydesign.rules.check.bounded_check`, telling
+    ``progress`` how far it is on long runs); returns (checks, the volumes X's indices name)."""
     vol = volumes(design)
-    return _with_x(design, bounded_check(x_pieces(design, vol))), vol
+    return _with_x(design, bounded_check(x_pieces(design, vol), progress=progress)), vol
 
 
 def _with_x(design: Design, x: Check) -> tuple:
@@ -196,16 +198,22 @@ def _with_x(design: Design, x: Check) -> tuple:
     return (p1_isolation_strip(design), p4_connection(design), c4_turning(design), t_all_mouths(design), v_fit(design), x)
 
 
-def certify(design: Design, method: str = "both") -> Certificate:
-    """Judge a design (see the module docstring for the methods)."""
+def certify(design: Design, method: str = "both", progress=None) -> Certificate:
+    """Judge a design (see the module docstring for the methods). ``progress(message)``, when given,
+    hears each stage as it starts and, on long runs, the counts of the checks built in pieces."""
     if method not in tuple(Method):
         raise InputError(f"method must be one of {', '.join(Method)}, not {method!r}")
     method = Method(method)
-    paper = paper_checks(design, bounded=True) if method in (Method.PAPER, Method.BOTH) else ()
+    say = progress or (lambda message: None)
+    paper: tuple = ()
+    if method in (Method.PAPER, Method.BOTH):
+        say("certify: the paper's checks (P1–P4, C1–C4, T, V)")
+        paper = paper_checks(design, bounded=True, progress=progress)
     paper_v = tuple(violations_of(paper, design)) if paper else ()
     if method == Method.PAPER:
         return Certificate(design, method, paper, paper_v)
-    exact, vol = bounded_exact_checks(design)
+    say("certify: the exact clearance between the volumes (X)")
+    exact, vol = bounded_exact_checks(design, progress)
     exact_v = tuple(violations_of(exact, design, vol))
     return Certificate(
         design, method, exact, exact_v,

@@ -286,7 +286,7 @@ def _certify_one(path, several: bool, **options):
     from skydesign.pipeline import certify_file
 
     try:
-        return Outcome(path, certify_file(path, **options))
+        return Outcome(path, certify_file(path, progress=lambda msg: log.info("%s", msg), **options))
     except InputError as exc:
         if not several:
             raise

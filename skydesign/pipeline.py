@@ -59,11 +59,12 @@ def load(path, crs=None, flags: dict | None = None, config_path=None) -> tuple[N
     return network, params, config
 
 
-def certify_file(path, method="both", crs=None, flags=None, config_path=None, r_IT=None, r_IS=None) -> Certificate:
+def certify_file(path, method="both", crs=None, flags=None, config_path=None, r_IT=None, r_IS=None,
+                 progress=None) -> Certificate:
     network, params, config = load(path, crs, flags, config_path)
     r_IT, r_IS = uniform_radii(r_IT, r_IS, config, config_path)
     design = design_from_network(network, params, r_IT=r_IT, r_IS=r_IS)
-    return certify(design, method)
+    return certify(design, method, progress)
 
 
 # --------------------------------------------------------------------------- sizing outputs

@@ -188,3 +188,75 @@ def test_a_crowded_fan_holds_a_few_rows_per_airport():
     listed = [v for v in got.violations if v.rule == "C2"]
     assert listed == violations_of((c2_intersections(design),), design)
     assert listed and all(sum(v.nodes[c] == w.nodes[c] for w in listed) <= 3 for v in listed for c in (0, 1))
+
+
+def _c2_parts(sizes, seed=3):
+    """Pieces of a C2 check of ``sizes`` instances each, clearances uniform in 0..6 m against 3 m."""
+    rng = np.random.default_rng(seed)
+    return [Check("C2", "clearance", np.full(k, 3.0), rng.uniform(0.0, 6.0, k), np.zeros(k, dtype=bool), no_index(k),
+                  no_index(k)) for k in sizes]
+
+
+def test_bounded_check_tells_progress_the_counts_of_the_pieces_before(monkeypatch):
+    """Once `PROGRESS_EVERY_S` has passed (0 here), each piece starts by telling ``progress`` how many
+    instances the pieces before it held and how many of them failed (counted here from the pieces)."""
+    monkeypatch.setattr(check_module, "PROGRESS_EVERY_S", 0.0)
+    sizes = [5, 0, 7, 4]
+    parts = _c2_parts(sizes)
+    heard: list = []
+    got = bounded_check(parts, full_rows=0, progress=heard.append)
+    before = [(sum(sizes[:i]), sum(int(np.sum(~p.passed)) for p in parts[:i])) for i in range(len(parts))]
+    assert heard == [f"C2: {n:,} instances checked so far, {f:,} failed" for n, f in before]
+    assert got.n_failed == sum(int(np.sum(~p.passed)) for p in parts)
+
+
+def test_bounded_check_is_silent_until_progress_is_due(monkeypatch):
+    monkeypatch.setattr(check_module, "PROGRESS_EVERY_S", 1e9)
+    heard: list = []
+    bounded_check(_c2_parts([5, 7, 4]), full_rows=0, progress=heard.append)
+    assert heard == []
+
+
+@pytest.mark.parametrize("method, stages", [
+    ("paper", ["certify: the paper's checks (P1–P4, C1–C4, T, V)"]),
+    ("exact", ["certify: the exact clearance between the volumes (X)"]),
+    ("both", ["certify: the paper's checks (P1–P4, C1–C4, T, V)", "certify: the exact clearance between the volumes (X)"]),
+])
+def test_certify_tells_progress_each_stage_it_runs(method, stages):
+    design = least_design(_place(5, [0, 1, 2]), Params())[0]
+    heard: list = []
+    cert = certify(design, method, progress=heard.append)
+    assert heard == stages
+    assert cert.n_failed == certify(design, method).n_failed  # progress changes nothing it finds
+
+
+def test_certify_passes_progress_to_the_checks_built_in_pieces(monkeypatch):
+    """With `PROGRESS_EVERY_S` at 0, the pieces of C2 (paper) and X (exact) report as they go."""
+    monkeypatch.setattr(check_module, "PROGRESS_EVERY_S", 0.0)
+    design = least_design(_place(5, [0, 1, 2]), Params())[0]
+    heard: list = []
+    certify(design, "both", progress=heard.append)
+    assert [m.split(":")[0] for m in heard] == ["certify", "C2", "certify", "X"]
+
+
+def test_the_certify_command_says_each_stage_on_stderr_unless_quiet(tmp_path):
+    from conftest import cli, write_graphml
+
+    path = tmp_path / "net.graphml"
+    write_graphml(path, {"h": (0, 0), "a": (300, 0), "b": (0, 300), "c": (-300, 0)}, [("h", "a"), ("h", "b"), ("h", "c")])
+    code, _, err = cli("certify", path, "--r-it", "20", "--r-is", "5")
+    assert code == 0, err
+    assert "certify: the paper's checks (P1–P4, C1–C4, T, V)" in err
+    assert "certify: the exact clearance between the volumes (X)" in err
+    code_quiet, _, err_quiet = cli("certify", path, "--r-it", "20", "--r-is", "5", "--quiet")
+    assert code_quiet == 0 and "certify:" not in err_quiet
+
+
+def test_the_size_command_says_the_certification_stage_too(tmp_path):
+    from conftest import cli, write_graphml
+
+    path = tmp_path / "net.graphml"
+    write_graphml(path, {"h": (0, 0), "a": (300, 0), "b": (0, 300), "c": (-300, 0)}, [("h", "a"), ("h", "b"), ("h", "c")])
+    code, _, err = cli("size", path, "--no-report", "--no-simulate")
+    assert code == 0, err
+    assert "certify: the paper's checks (P1–P4, C1–C4, T, V)" in err

@@ -5,7 +5,8 @@ built from pieces that keeps only those it can list (`bounded_check`)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -255,23 +256,32 @@ def _rank_in_groups(group: np.ndarray) -> np.ndarray:
 #: `bounded_check` keeps every row of a check of at most this many instances.
 FULL_ROWS = 1 << 16
 
+#: `bounded_check` says how far it is (its ``progress``) after a piece once this many seconds have passed
+#: since it began or last said so.
+PROGRESS_EVERY_S = 2.0
+
 _ROWS = ("required", "actual", "strict", "node", "airway", "node2", "airway2")
 
 
 def bounded_check(pieces: Iterable[Check], full_rows: int | None = None, per_element: int = MAX_PER_ELEMENT,
-                  per_rule: int = MAX_PER_RULE) -> Check:
+                  per_rule: int = MAX_PER_RULE, progress: Callable[[str], None] | None = None) -> Check:
     """One check from consecutive pieces of it (one at least; their instances, in order, are the check's).
 
     While they hold at most ``full_rows`` (default `FULL_ROWS`) instances, every row (their concatenation). Beyond, a bounded
     check (`Check`): the counts of every instance, and the failed instances `reported` may list up to
     ``per_element`` and ``per_rule`` (`listable`), reduced after each piece, so that it holds
     O(elements + piece) rows however many instances fail. Time is that of the pieces plus a sort of the
-    rows held at each piece.
+    rows held at each piece. ``progress(message)``, when given, hears the counts so far every
+    `PROGRESS_EVERY_S` seconds.
     """
     full_rows = FULL_ROWS if full_rows is None else full_rows
     held, bounded = None, False
     instances, failed, least = 0, 0, []
+    said_s = time.monotonic()
     for piece in pieces:
+        if progress is not None and time.monotonic() - said_s >= PROGRESS_EVERY_S:
+            progress(f"{piece.rule}: {instances:,} instances checked so far, {failed:,} failed")
+            said_s = time.monotonic()
         instances += len(piece)
         failed += piece.n_failed
         if len(piece):

@@ -132,7 +132,7 @@ def size(
     paper_r_IT = design.r_IT.copy()
     if method == Method.EXACT:
         design, bind_it = _exact(design, bind_it, progress)
-    cert = certify(design, Method.PAPER if method == Method.PAPER else Method.EXACT)
+    cert = certify(design, Method.PAPER if method == Method.PAPER else Method.EXACT, progress)
     if not cert.certified and not maximize_width:
         cert, note, cap = _diagnose(network, params, cert)
         notes.append(note)
