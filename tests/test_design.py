@@ -393,3 +393,21 @@ def test_summary_counts_the_airports_and_says_when_simulate_has_too_few():
         text = summary_text(result)
         assert f"  {want} airports (terminations with one airway)" in text
         assert (AIRPORTS_NOTE in text) == (want < 2)
+
+
+def test_design_says_its_stages_and_every_round_when_due(monkeypatch):
+    """``progress`` hears the candidates, the conflict stage and the end; with `PROGRESS_EVERY_S` at 0,
+    each round too, and with it far off no round."""
+    monkeypatch.setattr(plan_design, "PROGRESS_EVERY_S", 0.0)
+    heard: list = []
+    result = design_network(_parallel_streets(), PAPER, progress=heard.append)
+    rounds = [m for m in heard if m.startswith("round ")]
+    stages = [m for m in heard if not m.startswith("round ")]
+    assert stages[0].endswith("intersections") and stages[0].split()[1:3] == ["candidate", "streets"]
+    assert stages[1] == "the conflicts between candidate streets: the paper's checks on them side by side"
+    assert stages[-1] == f"design certified after {result.rounds} rounds: {result.sizing.design.network.n_airways} airways"
+    assert [m.split(":")[0] for m in rounds] == [f"round {k}" for k in range(1, result.rounds + 1)]
+    monkeypatch.setattr(plan_design, "PROGRESS_EVERY_S", 1e9)
+    heard.clear()
+    design_network(_parallel_streets(), PAPER, progress=heard.append)
+    assert not any(m.startswith("round ") for m in heard)

@@ -33,6 +33,7 @@ from skydesign.plan.candidates import Candidates, candidates
 from skydesign.plan.coverage import chain_coverage, segment_distance_m
 from skydesign.plan.select import Problem, Selection, greedy, milp_select
 from skydesign.plan.streets import HIGHWAY_RANK, Streets, read_streets
+from skydesign.rules.check import PROGRESS_EVERY_S
 from skydesign.sizing import SizingResult, least_design, size
 
 log = logging.getLogger("skydesign")
@@ -399,13 +400,14 @@ def design_network(source, params: Params | None = None, settings: DesignSetting
         base, vp_nodes = place_vertiports(base, list(vertiports), settings.corridor_m)
         cands = _candidates(base, params, settings, vertiports, vp_nodes)
         say(f"{cands.n_chains} candidate streets between {cands.n_nodes} intersections")
+        say("the conflicts between candidate streets: the paper's checks on them side by side")
         banned, static = conflicts.static_conflicts(cands, params)
         junction_xy = base.xy[base.junction]
         copies = [c for c, rule in banned.items() if rule == conflicts.COINCIDENT]  # each covers what its group's kept one does
         cover = chain_coverage(junction_xy, cands.vertices, settings.coverage_radius_m, skip=copies)
         forced = tuple(int(v) for v in np.flatnonzero(cands.forced))
         problem = Problem(cands.n_nodes, cands.ends, cands.weight, cands.length_m, cover, forced, dict(banned), static=static)
-    problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports)
+    problem, (sel, built, G, sized, cert), rounds = _certify_loop(problem, cands, base, params, settings, vertiports, say)
     _check_vertiports_served(G, vertiports)
     say(f"design certified after {rounds} rounds: {sized.design.network.n_airways} airways")
     with gc_deferred():
@@ -438,17 +440,19 @@ def _candidates(base: Streets, params: Params, settings: DesignSettings, vertipo
 
 
 def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Params, settings: DesignSettings,
-                  vertiports) -> tuple:
+                  vertiports, say=lambda message: None) -> tuple:
     """Select, build and check until a selection certifies (paper and exact) after its round trip.
 
     Each round adds the conflicts its failures teach (by the least design first, then by the
     read-back design); when a failed round teaches nothing, the selected chain of lowest weight is
     given up. Returns (the last problem, (selection, built, graph, sizing, certificate), rounds).
+    Every `PROGRESS_EVERY_S` seconds ``say`` hears the round, its selection and the conflicts learned.
     """
     static = problem  # the static conflicts, indexed once
     learned: dict = {}
     runs_cache: dict = {}
     rounds = 0
+    said_s = time.monotonic()
     while rounds < MAX_ROUNDS:
         with gc_deferred():  # a round's networks and checks, collected when it ends
             rounds += 1
@@ -456,6 +460,9 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
             sel = _select(problem, settings)
             if not sel.chains:
                 break
+            if time.monotonic() - said_s >= PROGRESS_EVERY_S:
+                say(f"round {rounds}: {len(sel.chains)} candidate streets selected, {len(learned)} conflicts learned so far")
+                said_s = time.monotonic()
             built = conflicts.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
             least, _, _ = least_design(built.network, params)
             new = [c for c in conflicts.learned_conflicts(built, least) if c.chains not in learned]

@@ -95,6 +95,7 @@ def run_design(network, flags, config_path, crs, method, vertiports_path, corrid
     log = logging.getLogger("skydesign")
     config = read_config(config_path) if config_path else {}
     raw = read_graph(network)
+    log.info("design: reading the streets of %s and preparing them", network)
     streets = read_streets(raw, crs if crs is not None else config.get("crs"))
     params = resolve_params(flags, config, streets.network.graph_attrs, config_source=str(config_path or "config"))
     settings = DesignSettings(corridor_m=corridor_m, coverage_radius_m=coverage_radius_m, method=method, selection=selection)
