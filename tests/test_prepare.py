@@ -878,6 +878,18 @@ def test_no_crs_degree_like_values_warn():
         prepare(G)  # read as metres, the 0.01-degree street is shorter than any tolerance: no airway is left
 
 
+@pytest.mark.parametrize("nodes", [0, 2])
+def test_a_graph_without_edges_is_said_to_have_none(nodes):
+    """An empty extract: the message says there is no street, not to check the crs or the tolerances."""
+    G = nx.Graph()
+    for k in range(nodes):
+        G.add_node(str(k), x=100.0 * k, y=0.0)
+    with pytest.raises(InputError) as err:
+        prepare(G, crs="EPSG:3067")
+    assert err.value.problems == [f"<graph> has no edges ({nodes} node(s)): a street graph needs at least one street "
+                                  "between two nodes; is it the whole file, or an empty extract?"]
+
+
 # --------------------------------------------------------------------------- writing
 def test_write_prepared_round_trips_and_never_overwrites_its_input(tmp_path):
     src = tmp_path / "city.graphml"

@@ -103,6 +103,9 @@ def _summary(st: Streets, tol: Tolerances, counts: dict, graph: nx.Graph, airway
 
 def _nothing_left(source: str, st, edges_in: int) -> str:
     """Why ``prepare`` has no airway to write, and what to try."""
+    if edges_in == 0:
+        return (f"{source} has no edges ({len(st.xy_in)} node(s)): a street graph needs at least one street "
+                "between two nodes; is it the whole file, or an empty extract?")
     if st.frame.crs is None and frames.looks_like_lonlat(st.xy_in):
         hint = ("x and y look like longitude/latitude but the file has no crs, so they were read as metres "
                 "and every junction is within the consolidation tolerance of the others: pass --crs EPSG:4326")
