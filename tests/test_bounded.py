@@ -19,6 +19,7 @@ from skydesign.export import ci
 from skydesign.export.json import certificate_json
 from skydesign.export.text import certificate_text
 from skydesign.geometry import grown_box_pair_pieces, grown_box_pairs, prism_clearance
+from skydesign import progress as progress_module
 from skydesign.params import Params
 from skydesign.rules import check as check_module
 from skydesign.rules.added import c2_intersections
@@ -198,9 +199,9 @@ def _c2_parts(sizes, seed=3):
 
 
 def test_bounded_check_tells_progress_the_counts_of_the_pieces_before(monkeypatch):
-    """Once `PROGRESS_EVERY_S` has passed (0 here), each piece starts by telling ``progress`` how many
+    """Once `skydesign.progress.EVERY_S` has passed (0 here), each piece starts by telling ``progress`` how many
     instances the pieces before it held and how many of them failed (counted here from the pieces)."""
-    monkeypatch.setattr(check_module, "PROGRESS_EVERY_S", 0.0)
+    monkeypatch.setattr(progress_module, "EVERY_S", 0.0)
     sizes = [5, 0, 7, 4]
     parts = _c2_parts(sizes)
     heard: list = []
@@ -211,7 +212,7 @@ def test_bounded_check_tells_progress_the_counts_of_the_pieces_before(monkeypatc
 
 
 def test_bounded_check_is_silent_until_progress_is_due(monkeypatch):
-    monkeypatch.setattr(check_module, "PROGRESS_EVERY_S", 1e9)
+    monkeypatch.setattr(progress_module, "EVERY_S", 1e9)
     heard: list = []
     bounded_check(_c2_parts([5, 7, 4]), full_rows=0, progress=heard.append)
     assert heard == []
@@ -231,8 +232,8 @@ def test_certify_tells_progress_each_stage_it_runs(method, stages):
 
 
 def test_certify_passes_progress_to_the_checks_built_in_pieces(monkeypatch):
-    """With `PROGRESS_EVERY_S` at 0, the pieces of C2 (paper) and X (exact) report as they go."""
-    monkeypatch.setattr(check_module, "PROGRESS_EVERY_S", 0.0)
+    """With `skydesign.progress.EVERY_S` at 0, the pieces of C2 (paper) and X (exact) report as they go."""
+    monkeypatch.setattr(progress_module, "EVERY_S", 0.0)
     design = least_design(_place(5, [0, 1, 2]), Params())[0]
     heard: list = []
     certify(design, "both", progress=heard.append)

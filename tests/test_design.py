@@ -19,6 +19,7 @@ import oracle
 from conftest import cli
 
 from skydesign.errors import InputError
+from skydesign import progress as progress_module
 from skydesign.params import Params
 from skydesign.plan.conflicts import Conflict, ConflictRows
 from skydesign.plan import design as plan_design
@@ -396,9 +397,9 @@ def test_summary_counts_the_airports_and_says_when_simulate_has_too_few():
 
 
 def test_design_says_its_stages_and_every_round_when_due(monkeypatch):
-    """``progress`` hears the candidates, the conflict stage and the end; with `PROGRESS_EVERY_S` at 0,
+    """``progress`` hears the candidates, the conflict stage and the end; with `skydesign.progress.EVERY_S` at 0,
     each round too, and with it far off no round."""
-    monkeypatch.setattr(plan_design, "PROGRESS_EVERY_S", 0.0)
+    monkeypatch.setattr(progress_module, "EVERY_S", 0.0)
     heard: list = []
     result = design_network(_parallel_streets(), PAPER, progress=heard.append)
     rounds = [m for m in heard if m.startswith("round ")]
@@ -407,7 +408,7 @@ def test_design_says_its_stages_and_every_round_when_due(monkeypatch):
     assert stages[1] == "the conflicts between candidate streets: the paper's checks on them side by side"
     assert stages[-1] == f"design certified after {result.rounds} rounds: {result.sizing.design.network.n_airways} airways"
     assert [m.split(":")[0] for m in rounds] == [f"round {k}" for k in range(1, result.rounds + 1)]
-    monkeypatch.setattr(plan_design, "PROGRESS_EVERY_S", 1e9)
+    monkeypatch.setattr(progress_module, "EVERY_S", 1e9)
     heard.clear()
     design_network(_parallel_streets(), PAPER, progress=heard.append)
     assert not any(m.startswith("round ") for m in heard)

@@ -878,6 +878,27 @@ def test_no_crs_degree_like_values_warn():
         prepare(G)  # read as metres, the 0.01-degree street is shorter than any tolerance: no airway is left
 
 
+@pytest.mark.parametrize("every_s, said", [(0.0, 3), (1e9, 0)])
+def test_prepare_says_each_stage_once_one_is_due(monkeypatch, caplog, every_s, said):
+    """With `skydesign.progress.EVERY_S` at 0 each of the three stages after the read is said, in order;
+    with it far off none is (a run of a second says nothing)."""
+    from skydesign import progress
+
+    monkeypatch.setattr(progress, "EVERY_S", every_s)
+    G = nx.Graph()
+    for k in range(4):
+        G.add_node(str(k), x=300.0 * k, y=0.0)
+        if k:
+            G.add_edge(str(k - 1), str(k))
+    with caplog.at_level("INFO", logger="skydesign"):
+        prepare(G, crs="EPSG:3067")
+    stages = [r.getMessage() for r in caplog.records if r.getMessage().startswith("prepare: ")]
+    assert [m.split(" (")[0] for m in stages] == [
+        "prepare: the street chains: junctions consolidated, parallel edges merged, stubs clipped",
+        "prepare: the airway pieces: bends split, close points and twice-made airways merged",
+        "prepare: the airway graph"][:said]
+
+
 @pytest.mark.parametrize("nodes", [0, 2])
 def test_a_graph_without_edges_is_said_to_have_none(nodes):
     """An empty extract: the message says there is no street, not to check the crs or the tolerances."""

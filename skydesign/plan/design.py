@@ -33,7 +33,7 @@ from skydesign.plan.candidates import Candidates, candidates
 from skydesign.plan.coverage import chain_coverage, segment_distance_m
 from skydesign.plan.select import Problem, Selection, greedy, milp_select
 from skydesign.plan.streets import HIGHWAY_RANK, Streets, read_streets
-from skydesign.rules.check import PROGRESS_EVERY_S
+from skydesign.progress import Every
 from skydesign.sizing import SizingResult, least_design, size
 
 log = logging.getLogger("skydesign")
@@ -446,13 +446,14 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
     Each round adds the conflicts its failures teach (by the least design first, then by the
     read-back design); when a failed round teaches nothing, the selected chain of lowest weight is
     given up. Returns (the last problem, (selection, built, graph, sizing, certificate), rounds).
-    Every `PROGRESS_EVERY_S` seconds ``say`` hears the round, its selection and the conflicts learned.
+    ``say`` hears the round, its selection and the conflicts learned when a message is due
+    (`skydesign.progress.Every`).
     """
     static = problem  # the static conflicts, indexed once
     learned: dict = {}
     runs_cache: dict = {}
     rounds = 0
-    said_s = time.monotonic()
+    clock = Every()
     while rounds < MAX_ROUNDS:
         with gc_deferred():  # a round's networks and checks, collected when it ends
             rounds += 1
@@ -460,9 +461,8 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
             sel = _select(problem, settings)
             if not sel.chains:
                 break
-            if time.monotonic() - said_s >= PROGRESS_EVERY_S:
+            if clock.due():
                 say(f"round {rounds}: {len(sel.chains)} candidate streets selected, {len(learned)} conflicts learned so far")
-                said_s = time.monotonic()
             built = conflicts.build(cands, sel.chains, params, settings.corridor_m, runs_cache)
             least, _, _ = least_design(built.network, params)
             new = [c for c in conflicts.learned_conflicts(built, least) if c.chains not in learned]

@@ -18,6 +18,7 @@ from skydesign.prepare.output import PreparedNetwork, PrepareSummary, airway_gra
 from skydesign.prepare.pieces import Pieces, airway_pieces
 from skydesign.prepare.streets import Streets, read_streets
 from skydesign.prepare.tolerances import Tolerances, resolve_tolerances
+from skydesign.progress import Every
 
 log = logging.getLogger("skydesign")
 
@@ -62,12 +63,21 @@ def prepare(
                              merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
+    clock = Every()
+
+    def stage(name: str) -> None:
+        if clock.due():
+            log.info("prepare: %s (%.1f s so far)", name, time.perf_counter() - t0)
+
     with gc_paused():  # a few small containers per street edge, none in a cycle: the collector would rescan them all
         st = read_streets(raw, crs)
         warnings = list(st.warnings)
         counts: dict = {}
+        stage("the street chains: junctions consolidated, parallel edges merged, stubs clipped")
         chains, labels, centre = street_chains(st, tol, counts, warnings, raw.path)
+        stage("the airway pieces: bends split, close points and twice-made airways merged")
         pieces = airway_pieces(st, chains, labels, centre, tol, counts)
+        stage("the airway graph")
         graph, airway_m = airway_graph(st, chains, pieces)
     graph.graph.update(provenance(raw, tol, params))
     summary = _summary(st, tol, counts, graph, airway_m, _max_offset(chains, pieces), t0)

@@ -5,13 +5,13 @@ built from pieces that keeps only those it can list (`bounded_check`)."""
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from skydesign.progress import Every
 from skydesign.rules.codes import RuleCode
 from skydesign.rules.names import volume_where
 
@@ -256,10 +256,6 @@ def _rank_in_groups(group: np.ndarray) -> np.ndarray:
 #: `bounded_check` keeps every row of a check of at most this many instances.
 FULL_ROWS = 1 << 16
 
-#: `bounded_check` says how far it is (its ``progress``) after a piece once this many seconds have passed
-#: since it began or last said so.
-PROGRESS_EVERY_S = 2.0
-
 _ROWS = ("required", "actual", "strict", "node", "airway", "node2", "airway2")
 
 
@@ -271,17 +267,16 @@ def bounded_check(pieces: Iterable[Check], full_rows: int | None = None, per_ele
     check (`Check`): the counts of every instance, and the failed instances `reported` may list up to
     ``per_element`` and ``per_rule`` (`listable`), reduced after each piece, so that it holds
     O(elements + piece) rows however many instances fail. Time is that of the pieces plus a sort of the
-    rows held at each piece. ``progress(message)``, when given, hears the counts so far every
-    `PROGRESS_EVERY_S` seconds.
+    rows held at each piece. ``progress(message)``, when given, hears the counts so far before a piece
+    when one is due (`skydesign.progress.Every`).
     """
     full_rows = FULL_ROWS if full_rows is None else full_rows
     held, bounded = None, False
     instances, failed, least = 0, 0, []
-    said_s = time.monotonic()
+    clock = Every()
     for piece in pieces:
-        if progress is not None and time.monotonic() - said_s >= PROGRESS_EVERY_S:
+        if progress is not None and clock.due():
             progress(f"{piece.rule}: {instances:,} instances checked so far, {failed:,} failed")
-            said_s = time.monotonic()
         instances += len(piece)
         failed += piece.n_failed
         if len(piece):
