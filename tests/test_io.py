@@ -255,3 +255,18 @@ def test_gc_deferred_steps_free_the_cycles_of_results_dropped_by_later_steps():
             kept = result
             del result
     assert kept is not None and first() is None  # the heap was collected along the way, not only the young steps
+
+
+def test_a_key_without_attr_type_is_read_as_text_without_a_warning():
+    """GraphML's default attr.type is string: networkx reads such a key as text and warns; the reader
+    reads it alike and says nothing (a warning of a library is not the user's)."""
+    import warnings
+
+    text = ('<?xml version="1.0"?><graphml xmlns="http://graphml.graphdrawing.org/xmlns">'
+            '<key id="x" for="node" attr.name="x"/><key id="y" for="node" attr.name="y" attr.type="double"/>'
+            '<graph edgedefault="undirected"><node id="a"><data key="x">0</data><data key="y">1.5</data></node></graph>'
+            '</graphml>')
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        raw = parse_graph(text, source="t.graphml")
+    assert raw.graph.nodes["a"] == {"x": "0", "y": 1.5}

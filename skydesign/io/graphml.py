@@ -6,6 +6,7 @@ import contextlib
 import gc
 import hashlib
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
@@ -199,7 +200,9 @@ def _parse_graph(data: bytes, source: str, sha256: str) -> RawGraph:
     declared = _unique_ids(source, root, graphs[0], ns)
     try:
         reader.xml = root
-        keys, defaults = reader.find_graphml_keys(root)
+        with warnings.catch_warnings():  # a <key> without attr.type is a string, GraphML's default: nothing to warn of
+            warnings.filterwarnings("ignore", message="No key type for id", category=UserWarning)
+            keys, defaults = reader.find_graphml_keys(root)
         graph = _make_graph(reader, graphs[0], keys, defaults)
     except (nx.NetworkXError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{source}: invalid GraphML: {exc}")
