@@ -70,9 +70,7 @@ class WindowPairs:
 
     @cached_property
     def _position_of_airway(self) -> np.ndarray:
-        out = np.full(self.n_airways, -1, dtype=np.int64)
-        out[self.strips.members] = np.arange(len(self.strips))
-        return out
+        return self.strips.positions(self.n_airways)
 
     @cached_property
     def _position_of_chain(self) -> dict:
@@ -602,8 +600,7 @@ def apart_pairs(design, shared: np.ndarray, strips_held: P2Strips | None = None)
         r, b = _expand(w[q2], copies, start)
     else:  # the copies whose chain the windows hold with the other side's are left out
         held = HeldCopies(strips_held, design.network.edges, of, view.n_nodes)
-        member = np.full(view.n_airways, -1, dtype=np.int64)
-        member[strips_held.members] = np.arange(len(strips_held))
+        member = strips_held.positions(view.n_airways)
         plain = held.plain(grow, airway_grow)
         v, e = _c3_view_pairs(view, grow, airway_grow, strips_held, member, plain)
         q, node = held.unheld(v, member[e], view.edges[e])

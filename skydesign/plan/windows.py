@@ -69,6 +69,12 @@ class P2Strips:
     def __len__(self) -> int:
         return len(self.members)
 
+    def positions(self, n_airways: int) -> np.ndarray:
+        """(n_airways,) each airway's position among the members (-1: in no strip)."""
+        out = np.full(n_airways, -1, dtype=np.int64)
+        out[self.members] = np.arange(len(self))
+        return out
+
     def window_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Every pair (positions p < q) the windows hold: ``s_q <= t_p + reach``, sharing no node."""
         return self.unshared_runs(np.arange(len(self)) + 1, self.find(self.strip, self.t + self.reach))
