@@ -240,11 +240,19 @@ def test_certify_passes_progress_to_the_checks_built_in_pieces(monkeypatch):
     assert [m.split(":")[0] for m in heard] == ["certify", "C2", "certify", "X"]
 
 
-def test_the_certify_command_says_each_stage_on_stderr_unless_quiet(tmp_path):
-    from conftest import cli, write_graphml
+def _three_arm_hub(tmp_path):
+    """A GraphML file of one hub with three 300 m airways at right angles."""
+    from conftest import write_graphml
 
     path = tmp_path / "net.graphml"
     write_graphml(path, {"h": (0, 0), "a": (300, 0), "b": (0, 300), "c": (-300, 0)}, [("h", "a"), ("h", "b"), ("h", "c")])
+    return path
+
+
+def test_the_certify_command_says_each_stage_on_stderr_unless_quiet(tmp_path):
+    from conftest import cli
+
+    path = _three_arm_hub(tmp_path)
     code, _, err = cli("certify", path, "--r-it", "20", "--r-is", "5")
     assert code == 0, err
     assert "certify: the paper's checks (P1–P4, C1–C4, T, V)" in err
@@ -254,10 +262,9 @@ def test_the_certify_command_says_each_stage_on_stderr_unless_quiet(tmp_path):
 
 
 def test_the_size_command_says_the_certification_stage_too(tmp_path):
-    from conftest import cli, write_graphml
+    from conftest import cli
 
-    path = tmp_path / "net.graphml"
-    write_graphml(path, {"h": (0, 0), "a": (300, 0), "b": (0, 300), "c": (-300, 0)}, [("h", "a"), ("h", "b"), ("h", "c")])
+    path = _three_arm_hub(tmp_path)
     code, _, err = cli("size", path, "--no-report", "--no-simulate")
     assert code == 0, err
     assert "certify: the paper's checks (P1–P4, C1–C4, T, V)" in err
