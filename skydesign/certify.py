@@ -49,7 +49,9 @@ class Certificate:
     ``violations`` are the failures of the checks that decide (worst first), at most
     `skydesign.rules.check.MAX_PER_ELEMENT` per element and `skydesign.rules.check.MAX_PER_RULE` per rule; ``violations_total`` counts every
     failed instance (the verdict). With method ``both`` the paper's failures are in
-    ``paper_violations`` (``paper_violations_total`` in all) and do not decide.
+    ``paper_violations`` (``paper_violations_total`` in all) and do not decide. Where a check stopped
+    counting (`counted_all` False: `skydesign.rules.check.MAX_FAILED` failures of one rule), the totals
+    are lower bounds and ``min_clearance_m`` is the least clearance among the pairs checked.
     """
 
     design: Design
@@ -80,6 +82,17 @@ class Certificate:
         """Every failed instance of the paper's checks (``paper_violations_total``)."""
         assert self.paper_violations_total is not None  # __post_init__ counts it when it is not given
         return self.paper_violations_total
+
+    @property
+    def counted_all(self) -> bool:
+        """Every instance of the checks that decide was checked: ``violations_total`` is exact (else a
+        lower bound)."""
+        return all(c.counted_all for c in self.checks)
+
+    @property
+    def paper_counted_all(self) -> bool:
+        """As `counted_all`, for the paper's checks."""
+        return all(c.counted_all for c in self.paper_checks)
 
     @property
     def certified(self) -> bool:

@@ -396,7 +396,8 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
     log.info("sized %s: %s (method %s)", network, result.status.upper(), method)
     if json_path != "-" or not quiet:
         _out(_size_summary(result) + shown_lines(violations_text(result.violations, network=result.design.network,
-                                                                  total=result.certificate.n_failed)),
+                                                                  total=result.certificate.n_failed,
+                                                                  counted_all=result.certificate.counted_all)),
              err=json_path == "-")
     pipeline.write_sized(output_file, result)
     log.info("wrote %s", output_file)
@@ -416,7 +417,7 @@ def size(network, method, maximize_width, engine, output, report_path, no_report
 def _size_summary(result) -> str:
     import numpy as np
 
-    from skydesign.export import header_lines
+    from skydesign.export import count_text, header_lines, stopped_text
 
     d = result.design
     lines = header_lines("size", d, result.method) + [
@@ -427,7 +428,10 @@ def _size_summary(result) -> str:
         lines.append(f"  exact radii / paper radii: median {np.median(ratio):.3f}, smallest {ratio.min():.3f}")
     if result.max_r_AW is not None:
         lines.append(f"  capacity: widest uniform carriageway r_AW = {result.max_r_AW:.4g} m")
-    lines.append(f"  {result.status.upper()}: {result.certificate.n_failed} violation(s)")
+    cert = result.certificate
+    lines.append(f"  {result.status.upper()}: {count_text(cert.n_failed, cert.counted_all)} violation(s)")
+    if not cert.counted_all:
+        lines.append(f"  note: {stopped_text(cert.checks)}")
     lines += [f"  note: {note}" for note in result.notes]
     from skydesign.sizing.diagnosis import summary_lines
 

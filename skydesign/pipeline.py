@@ -18,7 +18,7 @@ from skydesign.certify import Certificate, certify
 from skydesign.crs import check_margin
 from skydesign.design import Design, design_from_network
 from skydesign.errors import InputError
-from skydesign.export import airway_rows, base_json, node_rows, violation_dicts
+from skydesign.export import airway_rows, base_json, node_rows, violation_counts, violation_dicts
 from skydesign.io import (
     graphml_text,
     json_number,
@@ -86,8 +86,7 @@ def size_json(result: SizingResult, simulation=None) -> dict:
         for row, lim in zip(out["airways"], result.max_r_AW_local):
             row["max_r_AW"] = json_number(lim)
     out["violations"] = violation_dicts(result.violations, net)
-    out["violations_total"] = cert.n_failed
-    out["violations_truncated"] = cert.violations_truncated
+    out.update(violation_counts(cert))
     if result.max_r_AW is not None:
         out["max_r_AW"] = json_number(result.max_r_AW)
     if result.method == "exact":

@@ -172,12 +172,7 @@ def test_a_crowded_fan_holds_a_few_rows_per_airport():
     """300 airports 2 cm apart in a 0.1° fan: C2 fails for each of their 44,850 pairs; the bounded check
     counts every one, holds a few per airport, and lists what the check of every pair lists."""
     k = 300
-    length = 400.0 + 0.02 * np.arange(k)
-    angle = np.radians(np.linspace(0.0, 0.1, k))
-    xy = [(0.0, 0.0)] + list(zip(length * np.cos(angle), length * np.sin(angle)))
-    from skydesign.network import from_arrays
-
-    design = least_design(from_arrays(xy, [(0, i + 1) for i in range(k)]), Params())[0]
+    design = _crowded_fan(k)
     _, failing = _every_c2_pair(design)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(check_module, "FULL_ROWS", 1000)
@@ -189,6 +184,123 @@ def test_a_crowded_fan_holds_a_few_rows_per_airport():
     listed = [v for v in got.violations if v.rule == "C2"]
     assert listed == violations_of((c2_intersections(design),), design)
     assert listed and all(sum(v.nodes[c] == w.nodes[c] for w in listed) <= 3 for v in listed for c in (0, 1))
+
+
+def _crowded_fan(k: int = 300):
+    """A design of ``k`` airports 2 cm apart in a 0.1° fan: C2 fails for every pair of them."""
+    from skydesign.network import from_arrays
+
+    length = 400.0 + 0.02 * np.arange(k)
+    angle = np.radians(np.linspace(0.0, 0.1, k))
+    xy = [(0.0, 0.0)] + list(zip(length * np.cos(angle), length * np.sin(angle)))
+    return least_design(from_arrays(xy, [(0, i + 1) for i in range(k)]), Params())[0]
+
+
+def _pieces_of(check, cuts):
+    """``check`` (every row) cut into consecutive pieces at ``cuts``."""
+    bounds = np.r_[0, cuts, len(check.required)]
+    return [Check(check.rule, check.quantity, check.required[a:b], check.actual[a:b], check.strict[a:b], check.node[a:b],
+                  check.airway[a:b], node2=check.node2[a:b], airway2=check.airway2[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 800), elements=st.integers(1, 60), pieces=st.integers(1, 10),
+       max_failed=st.integers(0, 600), full_rows=st.sampled_from([0, 50, 5000]))
+def test_bounded_check_stops_after_the_piece_that_reaches_max_failed(seed, k, elements, pieces, max_failed, full_rows):
+    """Once ``max_failed`` instances have failed, no further piece is checked: the counts, the least
+    actual value and the failures listed are those of the pieces up to that one (sorting all their
+    failures), and `counted_all` says whether a piece was left unchecked."""
+    rng = np.random.default_rng(seed)
+    whole = Check("C2", "clearance", np.full(k, 3.0), rng.choice([0.0, 1.0, 2.5, 3.0, 4.0], k), rng.random(k) < 0.5,
+                  rng.integers(-1, elements, k), no_index(k), node2=rng.integers(0, elements, k))
+    parts = _pieces_of(whole, np.sort(rng.integers(0, k + 1, pieces - 1)))
+    failed = np.cumsum([p.n_failed for p in parts])
+    reached = np.flatnonzero(failed >= max_failed)
+    used = len(parts) if not len(reached) else int(reached[0]) + 1
+    got = bounded_check(parts, full_rows=full_rows, max_failed=max_failed)
+    assert got.counted_all == (used == len(parts))
+    checked = sum(len(p) for p in parts[:used])
+    assert len(got) == checked and got.n_failed == int(failed[used - 1])
+    want_least = float(np.min(whole.actual[:checked])) if checked else None
+    assert got.least_actual == want_least
+    rows = [(not bool(whole.passed[i]), float(whole.shortfall[i]), int(whole.node[i]), int(whole.node2[i]), -1, -1)
+            for i in range(checked)]
+    assert [_row(got, i) for i in reported(got)] == [_row(whole, i) for i in _listed_by_full_sort(rows, 3, 1000)]
+
+
+@pytest.mark.parametrize("max_failed, counted_all, n_failed", [
+    (4, False, 5),   # the second piece reaches 4 and a third is left: it is not checked
+    (5, False, 5),   # reaching the limit exactly stops as well
+    (6, True, 9),    # the third piece is checked, and it is the last
+    (9, True, 9),
+    (10, True, 9),
+])
+def test_bounded_check_counts_on_until_max_failed_have_failed(max_failed, counted_all, n_failed):
+    """Pieces failing 3, 2 and 4 times: the limit is reached when the failures so far are at least it."""
+    parts = [Check("C2", "clearance", np.full(n, 3.0), np.zeros(n), True, no_index(n), no_index(n)) for n in (3, 2, 4)]
+    got = bounded_check(parts, full_rows=0, max_failed=max_failed)
+    assert (got.counted_all, got.n_failed, len(got)) == (counted_all, n_failed, n_failed)
+
+
+def test_certify_of_a_crowded_fan_stops_counting_and_says_so(monkeypatch):
+    """With `check.MAX_FAILED` at 10,000, certify of the 300-airport fan (44,850 C2 failures) checks C2's
+    pieces until 10,000 have failed; the verdict stays "not certified", and JSON, text, JUnit and
+    GitHub give the totals as lower bounds with the rule that stopped."""
+    design = _crowded_fan()
+    monkeypatch.setattr(geometry, "PIECE_PAIRS", 50)  # the first piece: 50 airports' pairs
+    monkeypatch.setattr(check_module, "MAX_FAILED", 10_000)
+    from skydesign.rules.added import c2_pieces
+
+    failed = np.cumsum([p.n_failed for p in c2_pieces(design)])
+    want = int(failed[np.flatnonzero(failed >= 10_000)[0]])
+    assert 10_000 <= want < failed[-1] == 300 * 299 // 2
+    cert = certify(design, "paper")
+    c2 = next(c for c in cert.checks if c.rule == "C2")
+    assert not c2.counted_all and c2.n_failed == want and not cert.certified and not cert.counted_all
+    out = certificate_json(cert)
+    assert out["violations_counted_all"] is False and out["checks"]["by_rule"]["C2"]["counted_all"] is False
+    assert out["checks"]["by_rule"]["P1"]["counted_all"] is True
+    assert out["violations_total"] == cert.n_failed >= want
+    text = certificate_text(cert)
+    assert f"at least {cert.n_failed} failed" in text
+    assert f"counting stopped after 10000 failures of a rule (C2 at {want})" in text
+    assert f"at least {cert.n_failed} failed" in ci.github_annotations(cert)
+    assert "at least" in ci.junit_xml(cert) and f"C2 at {want}" in ci.junit_xml(cert)
+    from skydesign.report.render import render_certificate_html
+
+    html = render_certificate_html(cert)
+    assert f"violations at least (counting stopped after 10000 failures of a rule (C2 at {want})" in html
+    assert f"Not certified: at least {cert.n_failed} of at least {cert.n_checks} checks" in html
+
+
+def test_certify_counts_every_failure_below_max_failed():
+    """The same fan under the default limit: every one of its 44,850 C2 failures is counted."""
+    cert = certify(_crowded_fan(), "paper")
+    c2 = next(c for c in cert.checks if c.rule == "C2")
+    assert c2.counted_all and c2.n_failed == 300 * 299 // 2 and cert.counted_all
+    out = certificate_json(cert)
+    assert out["violations_counted_all"] is True and "at least" not in certificate_text(cert)
+
+
+def test_the_certify_command_exits_1_with_lower_bounds_when_counting_stops(tmp_path, monkeypatch):
+    from conftest import cli, write_graphml
+
+    k = 120
+    length = 400.0 + 0.02 * np.arange(k)
+    angle = np.radians(np.linspace(0.0, 0.1, k))
+    nodes = {"h": (0.0, 0.0)} | {f"a{i}": (float(length[i] * np.cos(angle[i])), float(length[i] * np.sin(angle[i])))
+                                 for i in range(k)}
+    path = tmp_path / "fan.graphml"
+    write_graphml(path, nodes, [("h", f"a{i}") for i in range(k)])
+    monkeypatch.setattr(check_module, "MAX_FAILED", 1000)
+    monkeypatch.setattr(geometry, "PIECE_PAIRS", 20)
+    code, out, err = cli("certify", path, "--method", "paper", "--r-it", "9", "--r-is", "5", "--format", "json")
+    import json
+
+    data = json.loads(out)
+    assert code == 1, err
+    assert data["violations_counted_all"] is False and data["checks"]["by_rule"]["C2"]["counted_all"] is False
+    assert 1000 <= data["checks"]["by_rule"]["C2"]["failed"] < k * (k - 1) // 2
 
 
 def _c2_parts(sizes, seed=3):

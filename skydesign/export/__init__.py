@@ -22,16 +22,19 @@ from skydesign.export.json import (
     input_block,
     node_rows,
     outcomes_json,
+    violation_counts,
     violation_dicts,
     violation_places,
 )
 from skydesign.export.outcome import EXIT_CODES, Outcome, worst_exit_code
 from skydesign.export.text import (
     certificate_text,
+    count_text,
     header_lines,
     outcome_line,
     outcomes_markdown,
     outcomes_text,
+    stopped_text,
     violations_text,
 )
 
@@ -45,6 +48,7 @@ __all__ = [
     "base_json",
     "certificate_json",
     "certificate_text",
+    "count_text",
     "github_annotations",
     "graphml_lines",
     "header_lines",
@@ -58,6 +62,8 @@ __all__ = [
     "outcomes_markdown",
     "outcomes_sarif",
     "outcomes_text",
+    "stopped_text",
+    "violation_counts",
     "violation_dicts",
     "violation_places",
     "violations_text",

@@ -14,6 +14,7 @@ from xml.sax.saxutils import escape, quoteattr, unescape
 from skydesign import __version__
 from skydesign.certify import Certificate, instance_place
 from skydesign.export.outcome import worst_exit_code
+from skydesign.export.text import count_text, stopped_text
 from skydesign.io import json_number
 from skydesign.prepare.places import labelled, places
 from skydesign.rules.catalogue import RULE_DESCRIPTIONS, RULE_TITLES, check_label
@@ -78,11 +79,13 @@ def _junit_suite(cert: Certificate) -> list[str]:
             n_failures += label in failures
             case(check.rule, label, failures.get(label))
         bad = check.n_failed
-        case(check.rule, f"{check.rule}[{len(check) - bad} instances that pass]")
+        every = check.counted_all
+        case(check.rule, f"{check.rule}[{count_text(len(check) - bad, every)} instances that pass]")
         if bad > len(listed):
             n_failures += 1
-            case(check.rule, f"{check.rule}[{bad - len(listed)} failures not listed]",
-                 text=f"{bad - len(listed)} more instances of {check.rule} fail; the worst are listed")
+            more = "" if every else f" (it stopped counting there: {stopped_text([check])})"
+            case(check.rule, f"{check.rule}[{count_text(bad - len(listed), every)} failures not listed]",
+                 text=f"{count_text(bad - len(listed), every)} more instances of {check.rule} fail; the worst are listed{more}")
     name = shown(f"skydesign certify {net.source} ({cert.method})")
     head = f'  <testsuite name={quoteattr(name)} tests="{len(cases)}" failures="{n_failures}" errors="0">'
     return [head, *cases, "  </testsuite>"]
@@ -104,8 +107,11 @@ def github_annotations(cert: Certificate) -> str:
             f"::error file={path},title={github_property(v.label)}::{github_data(_at(where.of(v)) + v.message + '. fix: ' + v.fix)}"
             for v in cert.violations
         ]
-    more = f" ({cert.violations_truncated} not annotated: the worst are)" if cert.violations_truncated else ""
-    lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {cert.n_checks} checks, {cert.n_failed} failed{more}")
+    every = cert.counted_all
+    more = f" ({count_text(cert.violations_truncated, every)} not annotated: the worst are)" if cert.violations_truncated else ""
+    stopped = "" if every else f"; {stopped_text(cert.checks)}"
+    lines.append(f"::notice file={path},title=skydesign certify::{cert.status}: {count_text(cert.n_checks, every)} checks, "
+                 f"{count_text(cert.n_failed, every)} failed{more}{stopped}")
     return "\n".join(lines) + "\n"
 
 

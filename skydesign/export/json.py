@@ -94,8 +94,7 @@ def certificate_json(cert: Certificate) -> dict:
     out["nodes"] = node_rows(net, d.r_IT, table_checks)
     out["airways"] = airway_rows(net, d.r_IS, table_checks)
     out["violations"] = violation_dicts(cert.violations, net)
-    out["violations_total"] = cert.n_failed
-    out["violations_truncated"] = cert.violations_truncated
+    out.update(violation_counts(cert))
     out["checks"] = {
         "count": cert.n_checks,
         "failed": cert.n_failed,
@@ -111,6 +110,7 @@ def certificate_json(cert: Certificate) -> dict:
             "violations": violation_dicts(cert.paper_violations, net),
             "violations_total": cert.paper_n_failed,
             "violations_truncated": max(0, cert.paper_n_failed - len(cert.paper_violations)),
+            "violations_counted_all": cert.paper_counted_all,
         }
     return out
 
@@ -129,12 +129,21 @@ def violation_places(violations, network) -> list[str]:
     return [where.of(v) for v in violations]
 
 
+def violation_counts(cert: Certificate) -> dict:
+    """``violations_total`` (every failure of the checks that decide), ``violations_truncated`` (those
+    not listed) and ``violations_counted_all`` (False: a check stopped counting, the totals are lower
+    bounds and ``exact.min_clearance_m`` the least among the pairs checked)."""
+    return {"violations_total": cert.n_failed, "violations_truncated": cert.violations_truncated,
+            "violations_counted_all": cert.counted_all}
+
+
 def _counts_by_rule(checks) -> dict:
     out: dict = {}
     for c in checks:
-        row = out.setdefault(c.rule, {"count": 0, "failed": 0})
+        row = out.setdefault(c.rule, {"count": 0, "failed": 0, "counted_all": True})
         row["count"] += len(c)
         row["failed"] += c.n_failed
+        row["counted_all"] = row["counted_all"] and c.counted_all
     return out
 
 

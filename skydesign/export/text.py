@@ -10,15 +10,32 @@ import math
 from skydesign.certify import Certificate
 from skydesign.export.outcome import EXIT_CODES, Outcome
 from skydesign.prepare.places import labelled, places
+from skydesign.rules import check as rule_check
 from skydesign.rules.check import MAX_PER_ELEMENT, MAX_PER_RULE
 from skydesign.terminal import shown, shown_lines
 
 
 # --------------------------------------------------------------------------- text
-def violations_text(violations, limit: int = 20, indent: str = "  ", network=None, total: int | None = None) -> list[str]:
+def count_text(n: int, counted_all: bool = True) -> str:
+    """A count of checks or failures: ``n``, or ``at least n`` where a check stopped counting
+    (`skydesign.rules.check.Check.counted_all`)."""
+    return f"{n}" if counted_all else f"at least {n}"
+
+
+def stopped_text(checks) -> str:
+    """Why the counts are lower bounds ('' where every check counted all its instances)."""
+    stopped = [f"{c.rule} at {c.n_failed}" for c in checks if not c.counted_all]
+    if not stopped:
+        return ""
+    return (f"counting stopped after {rule_check.MAX_FAILED} failures of a rule ({', '.join(stopped)}); its other instances were not "
+            f"checked, and the worst of those checked are listed")
+
+
+def violations_text(violations, limit: int = 20, indent: str = "  ", network=None, total: int | None = None,
+                    counted_all: bool = True) -> list[str]:
     """The first ``limit`` violations, one line each with its place in street names when
     ``network`` has them (`skydesign.prepare.places`), and the fix; then how many more there are
-    (``total``: every failure, listed or not)."""
+    (``total``: every failure, listed or not; a lower bound where not ``counted_all``)."""
     lines = []
     where = places(network) if network is not None and violations else None
     for v in violations[:limit]:
@@ -30,7 +47,7 @@ def violations_text(violations, limit: int = 20, indent: str = "  ", network=Non
     if len(violations) > limit:
         lines.append(f"{indent}... and {len(violations) - limit} more listed (see --json or the report)")
     if total > len(violations):
-        lines.append(f"{indent}{total - len(violations)} more failures are counted, not listed "
+        lines.append(f"{indent}{count_text(total - len(violations), counted_all)} more failures are counted, not listed "
                      f"(at most {MAX_PER_ELEMENT} per rule and element, {MAX_PER_RULE} per rule, the worst first)")
     return lines
 
@@ -53,15 +70,22 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
         if cert.min_clearance_m is None:
             lines.append(f"  exact clearance: no foreign volumes within {cert.clearance_cutoff_m:g} m of each other")
         else:
-            lines.append(f"  exact clearance: {cert.min_clearance_m:.3f} m at the closest foreign pair (r_a = {d.params.r_a:g} m)")
+            most = "" if cert.counted_all else "at most "
+            lines.append(f"  exact clearance: {most}{cert.min_clearance_m:.3f} m at the closest foreign pair (r_a = {d.params.r_a:g} m)")
     verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
-    lines.append(f"  {verdict}: {cert.n_checks} checks, {cert.n_failed} failed")
-    lines += violations_text(cert.violations, limit, network=d.network, total=cert.n_failed)
+    every = cert.counted_all
+    lines.append(f"  {verdict}: {count_text(cert.n_checks, every)} checks, {count_text(cert.n_failed, every)} failed")
+    if not every:
+        lines.append(f"  note: {stopped_text(cert.checks)}")
+    lines += violations_text(cert.violations, limit, network=d.network, total=cert.n_failed, counted_all=every)
     if cert.method == "both":
-        word = "hold" if cert.paper_certified else f"fail in {cert.paper_n_failed} places"
+        every = cert.paper_counted_all
+        word = "hold" if cert.paper_certified else f"fail in {count_text(cert.paper_n_failed, every)} places"
         lines.append(f"  the paper's conditions (Propositions 1-4, C1-C4, T, V) {word}; they are sufficient, not necessary, and do not decide")
+        if not every:
+            lines.append(f"    note: {stopped_text(cert.paper_checks)}")
         lines += violations_text(cert.paper_violations, min(limit, 10), indent="    ", network=d.network,
-                                 total=cert.paper_n_failed)
+                                 total=cert.paper_n_failed, counted_all=every)
     return shown_lines(lines)
 
 
@@ -69,7 +93,7 @@ def _clearance(cert: Certificate) -> str:
     """The least exact clearance, or the distance within which no foreign volumes are."""
     if cert.min_clearance_m is None:
         return f"over {cert.clearance_cutoff_m:g} m"
-    return f"{cert.min_clearance_m:.3f} m"
+    return f"{'' if cert.counted_all else 'at most '}{cert.min_clearance_m:.3f} m"
 
 
 def outcome_line(outcome: Outcome) -> str:
@@ -80,7 +104,9 @@ def outcome_line(outcome: Outcome) -> str:
         return f"{outcome.path}: ERROR: {outcome.problems[0]}{more}"
     verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
     clearance = "" if cert.method == "paper" else f", exact clearance {_clearance(cert)}"
-    return f"{outcome.path}: {verdict} ({cert.n_checks} checks, {cert.n_failed} failed{clearance}, method {cert.method})"
+    every = cert.counted_all
+    return (f"{outcome.path}: {verdict} ({count_text(cert.n_checks, every)} checks, {count_text(cert.n_failed, every)} failed"
+            f"{clearance}, method {cert.method})")
 
 
 def outcomes_text(outcomes, limit: int = 5) -> str:
@@ -121,15 +147,17 @@ def outcomes_markdown(outcomes, limit: int = 5) -> str:
             lines += ["| verdict | problem |", "|---|---|"] + [f"| {o.status.replace('_', ' ')} | {_md(p)} |" for p in o.problems] + [""]
             continue
         clearance = "—" if cert.method == "paper" else _clearance(cert)
-        paper = {None: "—", True: "hold", False: f"fail ({cert.paper_n_failed})"}[cert.paper_certified]
+        paper = {None: "—", True: "hold", False: f"fail ({count_text(cert.paper_n_failed, cert.paper_counted_all)})"}[cert.paper_certified]
+        every = cert.counted_all
         lines += ["| verdict | method | checks | failed | least exact clearance | r_a | paper's conditions |",
                   "|---|---|---|---|---|---|---|",
-                  f"| {cert.status.replace('_', ' ')} | {cert.method} | {cert.n_checks} | {cert.n_failed} | {clearance} "
+                  f"| {cert.status.replace('_', ' ')} | {cert.method} | {count_text(cert.n_checks, every)} "
+                  f"| {count_text(cert.n_failed, every)} | {clearance} "
                   f"| {cert.design.params.r_a:g} m | {paper} |", ""]
         if cert.violations:
             shown = cert.violations[:limit]
             where = places(cert.design.network)
-            lines += [f"Worst violations ({len(shown)} of {cert.n_failed}):", "",
+            lines += [f"Worst violations ({len(shown)} of {count_text(cert.n_failed, every)}):", "",
                       "| rule | where | required (m) | actual (m) | fix |", "|---|---|---|---|---|"]
             lines += [f"| {_md(v.rule)} | {_md(labelled(v.label, where.of(v)))} | {_md_metres(v.required)} "
                       f"| {_md_metres(v.actual)} | {_md(v.fix)} |" for v in shown] + [""]

@@ -18,7 +18,7 @@ import numpy as np
 from markupsafe import Markup
 
 from skydesign.certify import airway_requirements, node_requirements
-from skydesign.export import airway_rows, node_rows, violation_places
+from skydesign.export import airway_rows, count_text, node_rows, stopped_text, violation_places
 from skydesign.io import json_number, write_text_atomic
 from skydesign.rules.catalogue import RULE_TITLES, painted_elements
 from skydesign.report import mapdata, svg
@@ -59,9 +59,11 @@ def _counts(design) -> dict:
 def _rule_table(checks) -> list[dict]:
     rows: dict = {}
     for c in checks:
-        row = rows.setdefault(c.rule, {"rule": c.rule, "title": RULE_TITLES.get(c.rule, c.rule), "count": 0, "failed": 0})
+        row = rows.setdefault(c.rule, {"rule": c.rule, "title": RULE_TITLES.get(c.rule, c.rule), "count": 0, "failed": 0,
+                                       "counted_all": True})
         row["count"] += len(c)
         row["failed"] += c.n_failed
+        row["counted_all"] = row["counted_all"] and c.counted_all
     return list(rows.values())
 
 
@@ -341,9 +343,9 @@ def _sizing_sentence(result, n_checks: int) -> str:
         if result.max_r_AW is not None:
             s += f"; the widest uniform carriageway it hosts is r_AW = {result.max_r_AW:.4g} m"
         return s + "."
-    v = result.violations
+    v, cert = result.violations, result.certificate
     s = (f"Infeasible: no design exists with these parameters — the least design by {method} fails "
-         f"{len(v)} of {n_checks} checks")
+         f"{count_text(violations_total(result, v), cert.counted_all)} of {count_text(n_checks, cert.counted_all)} checks")
     if v:
         w = v[0]
         short = "" if w.required is None or w.actual is None else f" (short by {w.required - w.actual:.3f} m)"
@@ -373,6 +375,7 @@ def sizing_context(result, simulation=None, now=None) -> dict:
         n_checks=n_checks,
         n_violations=violations_total(result, result.violations),
         n_listed=len(result.violations),
+        stopped=stopped_text(cert.checks),
         largest=_largest(d),
         max_r_AW=result.max_r_AW,
         min_clearance=cert.min_clearance_m,
@@ -475,14 +478,16 @@ def _certificate_sentence(cert) -> str:
             s += f"; the closest two foreign volumes are {cert.min_clearance_m:.3f} m apart (r_a = {d.params.r_a:g} m)"
     else:
         v = cert.violations
-        s = f"Not certified: {len(v)} of {n} checks of {base} fail"
+        every = cert.counted_all
+        s = f"Not certified: {count_text(violations_total(cert, v), every)} of {count_text(n, every)} checks of {base} fail"
         if v:
             w = v[0]
             short = "" if w.required is None or w.actual is None else f" (short by {w.required - w.actual:.3f} m)"
             s += f"; the worst is {w.label}{short}"
     if cert.method == "both":
         s += (". The paper's sufficient conditions hold too" if cert.paper_certified
-              else f". The paper's sufficient conditions fail in {len(cert.paper_violations)} places (they do not decide)")
+              else f". The paper's sufficient conditions fail in {count_text(cert.paper_n_failed, cert.paper_counted_all)} places "
+                   "(they do not decide)")
     return s + "."
 
 
@@ -500,6 +505,7 @@ def certificate_context(cert, now=None) -> dict:
         n_checks=cert.n_checks,
         n_violations=violations_total(cert, cert.violations),
         n_listed=len(cert.violations),
+        stopped=stopped_text(cert.checks),
         largest=_largest(d),
         max_r_AW=None,
         min_clearance=cert.min_clearance_m,

@@ -33,8 +33,8 @@ class Check:
     The arrays hold every instance, unless ``bound`` is given (`bounded_check`): then they hold the
     failed instances `reported` may list (in their order among all instances), ``len`` is the number
     of instances, `n_failed` and `least_actual` are those of every instance, and ``bound`` is
-    (instances, failed, least actual, per_element, per_rule): the limits up to which `reported` is
-    that of every instance.
+    (instances, failed, least actual, per_element, per_rule, counted_all): the limits up to which
+    `reported` is that of every instance, and whether every instance was checked (`counted_all`).
     """
 
     rule: RuleCode
@@ -69,6 +69,14 @@ class Check:
     def complete(self) -> bool:
         """The arrays hold every instance."""
         return self.bound is None
+
+    @property
+    def counted_all(self) -> bool:
+        """Every instance was checked. When not (`bounded_check` stopped after `MAX_FAILED` failures),
+        ``len``, `n_failed` and `least_actual` are those of the instances checked: the first two are
+        lower bounds of the whole check's, the third an upper bound, and `reported` lists the worst
+        failures among them."""
+        return self.bound is None or self.bound[5]
 
     @property
     def n_failed(self) -> int:
@@ -253,28 +261,39 @@ def _rank_in_groups(group: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- checks built in pieces
-#: `bounded_check` keeps every row of a check of at most this many instances.
+#: `bounded_check` keeps every row of a check of at most this many instances ...
 FULL_ROWS = 1 << 16
+#: ... and checks no further piece once this many have failed (2,097,152: about a second of one rule's
+#: pairs; past it a count tells nothing more, and a crowded place can fail a check n² times).
+MAX_FAILED = 1 << 21
 
 _ROWS = ("required", "actual", "strict", "node", "airway", "node2", "airway2")
 
 
 def bounded_check(pieces: Iterable[Check], full_rows: int | None = None, per_element: int = MAX_PER_ELEMENT,
-                  per_rule: int = MAX_PER_RULE, progress: Callable[[str], None] | None = None) -> Check:
+                  per_rule: int = MAX_PER_RULE, progress: Callable[[str], None] | None = None,
+                  max_failed: int | None = None) -> Check:
     """One check from consecutive pieces of it (one at least; their instances, in order, are the check's).
 
     While they hold at most ``full_rows`` (default `FULL_ROWS`) instances, every row (their concatenation). Beyond, a bounded
     check (`Check`): the counts of every instance, and the failed instances `reported` may list up to
     ``per_element`` and ``per_rule`` (`listable`), reduced after each piece, so that it holds
     O(elements + piece) rows however many instances fail. Time is that of the pieces plus a sort of the
-    rows held at each piece. ``progress(message)``, when given, hears the counts so far before a piece
-    when one is due (`skydesign.progress.Every`).
+    rows held at each piece. Once ``max_failed`` (default `MAX_FAILED`) instances have failed and a
+    piece is left, the pieces left are not checked: the counts are then those of the instances before
+    (`Check.counted_all` is False), so that the time stays bounded however many fail.
+    ``progress(message)``, when given, hears the counts so far before a piece when one is due
+    (`skydesign.progress.Every`).
     """
     full_rows = FULL_ROWS if full_rows is None else full_rows
-    held, bounded = None, False
+    max_failed = MAX_FAILED if max_failed is None else max_failed
+    held, bounded, counted_all = None, False, True
     instances, failed, least = 0, 0, []
     clock = Every()
     for piece in pieces:
+        if held is not None and failed >= max_failed:
+            counted_all = False
+            break
         if progress is not None and clock.due():
             progress(f"{piece.rule}: {instances:,} instances checked so far, {failed:,} failed")
         instances += len(piece)
@@ -289,9 +308,15 @@ def bounded_check(pieces: Iterable[Check], full_rows: int | None = None, per_ele
                 held, bounded = _rows(held, ~held.passed), True
             keep = listable(held, per_element, per_rule)
             held = _made(held, {name: getattr(held, name)[keep] for name in _ROWS},
-                         (instances, failed, float(np.min(least)), per_element, per_rule))
+                         (instances, failed, float(np.min(least)), per_element, per_rule, True))
     if held is None:
         raise ValueError("bounded_check needs one piece at least")
+    if not counted_all:
+        if not bounded:
+            held = _rows(held, ~held.passed)
+            held = _made(held, {name: getattr(held, name)[listable(held, per_element, per_rule)] for name in _ROWS})
+        held = _made(held, {name: getattr(held, name) for name in _ROWS},
+                     (instances, failed, float(np.min(least)) if least else None, per_element, per_rule, False))
     return held
 
 
