@@ -361,9 +361,15 @@ def azimuth_window_pairs(group: np.ndarray, azimuth: np.ndarray, window: np.ndar
         p, offset = ranges(np.ones(k, dtype=np.int64), n)
         out_p.append(p)
         out_q.append(first[p] + (pos[p] + step * offset) % d[p])
-    p, q = order[np.concatenate(out_p)], order[np.concatenate(out_q)]
-    pairs = np.unique(np.stack([np.minimum(p, q), np.maximum(p, q)], axis=1), axis=0)
-    return pairs[:, 0], pairs[:, 1]
+    return distinct_pairs(order[np.concatenate(out_p)], order[np.concatenate(out_q)], k)
+
+
+def distinct_pairs(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct unordered pairs of indices ``p[i], q[i]`` (each below ``n``) as ``(lo, hi)``, lo ≤ hi,
+    sorted by (lo, hi): one sort of int64 keys (rows compared as records sort several times slower)."""
+    n = np.int64(max(n, 1))
+    key = np.unique(np.minimum(p, q).astype(np.int64) * n + np.maximum(p, q))
+    return key // n, key % n
 
 
 def member_position(stars: Stars, network, star: np.ndarray, node: np.ndarray) -> np.ndarray:
@@ -854,8 +860,7 @@ def star_window_pairs(stars: Stars, sel: np.ndarray, window: np.ndarray, skip: i
     q, o = ranges(np.full(len(at), skip + 1, dtype=np.int64), count)
     p, fs, ds = at[q], first[q], d[q]
     b = fs + (p - fs + o) % ds
-    pairs = np.unique(np.stack([np.minimum(p, b), np.maximum(p, b)], axis=1), axis=0)
-    return pairs[:, 0], pairs[:, 1]
+    return distinct_pairs(p, b, len(stars.member))
 
 
 def _star_windows(stars: Stars, design: Design, within: float) -> np.ndarray:
