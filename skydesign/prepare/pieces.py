@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from skydesign.geometry import distinct_pairs
 from skydesign.prepare.bends import prune_bends
 from skydesign.prepare.chains import Chains, clip_stubs
 from skydesign.prepare.points import (
@@ -161,10 +162,10 @@ def _merged_pieces(nodes: _Nodes, seqs: list, st: Streets, tol: Tolerances, coun
 
 def _unique_pieces(seqs: list) -> np.ndarray:
     """(m, 2) the distinct node pairs, smaller first, of consecutive nodes of the chains."""
-    pairs = [(p, q) for seq in seqs for p, q in itertools.pairwise(seq) if p != q]
-    if not pairs:
-        return np.zeros((0, 2), dtype=np.int64)
-    return np.unique(np.sort(np.array(pairs, dtype=np.int64), axis=1), axis=0)
+    pairs = np.array([(p, q) for seq in seqs for p, q in itertools.pairwise(seq) if p != q], dtype=np.int64).reshape(-1, 2)
+    if not len(pairs):
+        return pairs
+    return np.column_stack(distinct_pairs(pairs[:, 0], pairs[:, 1], int(pairs.max()) + 1))
 
 
 def _dedup_runs(seq: list) -> list:
@@ -177,10 +178,9 @@ def _snap_chains(xy_m: np.ndarray, seqs: list, tolerance_m: float) -> tuple[list
 
     Returns the new sequences and the number of nodes snapped.
     """
-    pieces = [(p, q) for seq in seqs for p, q in itertools.pairwise(seq)]
-    if not pieces:
+    edges = _unique_pieces(seqs)  # all the pieces: the chains repeat no node in a row (`_dedup_runs`)
+    if not len(edges):
         return seqs, 0
-    edges = np.unique(np.sort(np.array(pieces, dtype=np.int64), axis=1), axis=0)
     node, airway, t = snap_points_to_airways(xy_m, edges, tolerance_m)
     if not len(node):
         return seqs, 0
