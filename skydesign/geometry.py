@@ -135,6 +135,14 @@ def grown_box_pair_pieces(lo: np.ndarray, hi: np.ndarray, grow: np.ndarray, pair
         start = stop
 
 
+def distinct(values: np.ndarray) -> np.ndarray:
+    """The distinct integers of ``values``, sorted: ``np.unique(values)`` by one sort (numpy 2.3 and later
+    hash integers when unique is asked for nothing else, 50-100x slower from a million values on: 5 s
+    for 4 M against 0.05 s)."""
+    values = np.sort(np.asarray(values).ravel())
+    return values[np.r_[True, values[1:] != values[:-1]]] if len(values) else values
+
+
 def ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(query, position) of the positions ``first[q] <= position < first[q] + count[q]`` of each query
     ``q``, by query then position (the rows of a CSR index, expanded)."""
@@ -207,7 +215,7 @@ def stars_of(xy: np.ndarray, edges: np.ndarray, degree: np.ndarray, level: np.nd
     vec = xy[np.where(to_b, a, b)] - xy[hub]
     length = np.hypot(vec[:, 0], vec[:, 1])
     own = (degree[hub] > STAR_DEGREE) & level & (length > 0)
-    centre = np.unique(hub[own])
+    centre = distinct(hub[own])
     star_of = np.full(len(xy), -1, dtype=np.int64)
     star_of[centre] = np.arange(len(centre))
     owner = np.full(len(edges), -1, dtype=np.int64)
@@ -366,9 +374,9 @@ def azimuth_window_pairs(group: np.ndarray, azimuth: np.ndarray, window: np.ndar
 
 def distinct_pairs(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """The distinct unordered pairs of indices ``p[i], q[i]`` (each below ``n``) as ``(lo, hi)``, lo ≤ hi,
-    sorted by (lo, hi): one sort of int64 keys (rows compared as records sort several times slower)."""
+    sorted by (lo, hi): one sort of int64 keys (`distinct`; rows compared as records sort several times slower)."""
     n = np.int64(max(n, 1))
-    key = np.unique(np.minimum(p, q).astype(np.int64) * n + np.maximum(p, q))
+    key = distinct(np.minimum(p, q).astype(np.int64) * n + np.maximum(p, q))
     return key // n, key % n
 
 

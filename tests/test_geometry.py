@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from skydesign.certify import certify
 from skydesign.design import Design, design_from_network
-from skydesign.geometry import CIRCLE_VERTICES, exact_clearances, segment_distance
+from skydesign.geometry import CIRCLE_VERTICES, distinct, distinct_pairs, exact_clearances, segment_distance
 from skydesign.network import from_arrays
 from skydesign.params import Params
 from skydesign.rules.paper import p3_intersection
@@ -329,3 +329,16 @@ def test_exact_clearances_at_a_fan_reach_past_the_listed_neighbours(monkeypatch)
     assert len(far) > 20 and min(got.values()) > design.params.r_a
     assert got.keys() == want.keys()
     assert all(got[k] == pytest.approx(want[k], abs=1e-9) for k in want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 400), n=st.integers(1, 50))
+def test_distinct_and_distinct_pairs_are_the_sorted_distinct_values_and_pairs(seed, k, n):
+    """`geometry.distinct` is ``np.unique`` of integers; `geometry.distinct_pairs` the distinct unordered
+    pairs sorted by (lo, hi), as a set of Python tuples sorts them."""
+    rng = np.random.default_rng(seed)
+    values = rng.integers(-n, n, k)
+    np.testing.assert_array_equal(distinct(values), np.unique(values))
+    p, q = rng.integers(0, n, k), rng.integers(0, n, k)
+    lo, hi = distinct_pairs(p, q, n)
+    assert list(zip(lo.tolist(), hi.tolist())) == sorted({(min(a, b), max(a, b)) for a, b in zip(p.tolist(), q.tolist())})

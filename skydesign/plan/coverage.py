@@ -21,7 +21,7 @@ import numpy as np
 import shapely
 from scipy.sparse import csr_matrix
 
-from skydesign.geometry import ranges
+from skydesign.geometry import distinct, ranges
 
 #: Junctions a tree node holds before it is split in four.
 LEAF_JUNCTIONS = 16
@@ -80,7 +80,7 @@ class Coverage:
         ranges of positions (a chain's blocks and singles disjoint)."""
         bc, bn = blocks
         sc, sp = singles
-        pos, node = _holding(np.unique(bn), node_lo, node_hi)
+        pos, node = _holding(distinct(bn), node_lo, node_hi)
 
         def by(key):
             return np.argsort(key, kind="stable")
@@ -139,7 +139,7 @@ class Coverage:
 
     def covered_by(self, chains) -> np.ndarray:
         """(J,) over positions: covered by one of ``chains``."""
-        chains = np.unique(np.asarray(chains, dtype=np.int64))
+        chains = distinct(np.asarray(chains, dtype=np.int64))
         out = np.zeros(self.n_junctions + 1, dtype=np.int64)
         _, b = ranges(self.block_start[chains], np.diff(self.block_start)[chains])
         nodes = self.block_node[b]

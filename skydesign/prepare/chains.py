@@ -17,6 +17,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from skydesign.geometry import distinct
 from skydesign.prepare.carriageways import dual_carriageway_links
 from skydesign.prepare.consolidate import cluster_geometry, consolidate_labels, rewire
 from skydesign.prepare.simplify import simplify_lines
@@ -169,7 +170,7 @@ def street_chains(st: Streets, tol: Tolerances, counts: dict, warnings: list, so
     before = shapely.get_num_coordinates(lines)
     lines = shapely.remove_repeated_points(simplify_lines(lines, tol.simplify_m), SAME_POINT_M)  # GEOS recursion bounded
     rep = merge_parallel(lines, a, b, tol.merge_m)
-    reps = np.unique(rep)
+    reps = distinct(rep)
     # counted on the chains kept (a two-way street's twin would count every vertex twice)
     counts["vertices_simplified"] = int((dropped_inside + before - shapely.get_num_coordinates(lines))[reps].sum())
     fwd_count = np.bincount(rep, weights=forward, minlength=len(rep))[reps]
@@ -178,7 +179,7 @@ def street_chains(st: Streets, tol: Tolerances, counts: dict, warnings: list, so
     recip = np.minimum(fwd_count, all_count - fwd_count).astype(int) if st.directed else np.zeros(len(reps), dtype=int)
     pair_key = a[reps] * (len(centre) + 1) + b[reps]
     counts.update(reciprocal_merged=int(recip.sum()), parallel_merged=int((all_count - 1 - recip).sum()),
-                  parallel_kept=int(len(pair_key) - len(np.unique(pair_key))))
+                  parallel_kept=int(len(pair_key) - len(distinct(pair_key))))
     length_m = shapely.length(lines[reps]) if len(reps) else np.zeros(0)
     kept = clip_stubs(a[reps], b[reps], length_m, tol.min_stub_m)
     counts.update(stubs_clipped=int(np.count_nonzero(~kept)), stub_length_clipped_m=float(length_m[~kept].sum()))

@@ -12,7 +12,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from skydesign.geometry import ranges
+from skydesign.geometry import distinct, ranges
 from skydesign.prepare.tolerances import SAME_POINT_M
 
 
@@ -156,7 +156,7 @@ _HALF_NEIGHBOURHOOD = np.array([(dx, dy) for dx in range(3) for dy in range(-2, 
 def _neighbour_cells(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pairs ``(a, b)`` of the cells ``cells`` ((k, 2) integer cell coordinates, sorted by x then y)
     at most 2 apart along each axis, each pair once."""
-    xs, ys = np.unique(cells[:, 0]), np.unique(cells[:, 1])
+    xs, ys = distinct(cells[:, 0]), distinct(cells[:, 1])
     key = np.searchsorted(xs, cells[:, 0]) * len(ys) + np.searchsorted(ys, cells[:, 1])  # sorted as cells
     a, b = [], []
     for dx, dy in _HALF_NEIGHBOURHOOD:

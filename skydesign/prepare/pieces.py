@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from skydesign.geometry import distinct_pairs
+from skydesign.geometry import distinct, distinct_pairs
 from skydesign.prepare.bends import prune_bends
 from skydesign.prepare.chains import Chains, clip_stubs
 from skydesign.prepare.points import (
@@ -49,7 +49,7 @@ class Pieces:
 
 def airway_pieces(st: Streets, chains: Chains, labels: np.ndarray, centre: np.ndarray, tol: Tolerances, counts: dict) -> Pieces:
     """Steps 6-7: split the chains at their bends (pruned), then merge close points and twice-made airways."""
-    used = np.unique(np.concatenate([chains.a, chains.b])) if len(chains.a) else np.zeros(0, dtype=np.int64)
+    used = distinct(np.concatenate([chains.a, chains.b])) if len(chains.a) else np.zeros(0, dtype=np.int64)
     where = np.full(len(centre), -1, dtype=np.int64)
     where[used] = np.arange(len(used))
     members_of: list[list[int]] = [[] for _ in range(len(centre))]

@@ -26,7 +26,7 @@ import numpy as np
 import shapely
 
 from skydesign.design import Design
-from skydesign.geometry import ARC_STEP_RAD, Strips, strip_frames
+from skydesign.geometry import ARC_STEP_RAD, Strips, distinct, strip_frames
 from skydesign.network import TERMINATION
 from skydesign.rules.added import level_ends, v_required, vertical_ends
 from skydesign.rules.codes import RuleCode
@@ -116,7 +116,7 @@ def exact_radii(design: Design, paper_binding: np.ndarray) -> tuple[np.ndarray, 
         out[nodes] = least[nodes] - r_a_needed
         return out
 
-    nodes = np.unique(pn)
+    nodes = distinct(pn)
     g_lo = gap(lo, nodes)
     todo = np.zeros(n, dtype=bool)
     todo[nodes[g_lo[nodes] < 0]] = True

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skydesign.design import Design
-from skydesign.geometry import grown_box_pairs, grown_boxes, ranges
+from skydesign.geometry import distinct_pairs, grown_box_pairs, grown_boxes, ranges
 from skydesign.network import Network
 from skydesign.params import Params
 from skydesign.rules.added import c2_candidates, c2_reach, c3_candidates, least_h_IT, v_required
@@ -293,7 +293,7 @@ def _c2_pairs(trial: Design, radius: "_RadiusAt") -> tuple[np.ndarray, np.ndarra
     n = net.n_nodes
     xy = net.xyz[:, :2]
     u, v = _sorted_neighbours(xy, SETTLE_NEIGHBOURS)
-    a, b, d_ab, gap = c2_candidates(trial, _unique_pairs(u, v, n))
+    a, b, d_ab, gap = c2_candidates(trial, distinct_pairs(u, v, n))
     zero = np.zeros(len(a))
     fail = ~_c2_clear(trial.params, radius, a, b, d_ab, gap, zero)
     settled = np.zeros(n, dtype=bool)
@@ -304,7 +304,7 @@ def _c2_pairs(trial: Design, radius: "_RadiusAt") -> tuple[np.ndarray, np.ndarra
     u = open_[q]
     keep = u != v
     u, v = np.minimum(u, v)[keep], np.maximum(u, v)[keep]
-    return _unique_pairs(np.concatenate([a[fail], u]), np.concatenate([b[fail], v]), n)
+    return distinct_pairs(np.concatenate([a[fail], u]), np.concatenate([b[fail], v]), n)
 
 
 def _sorted_neighbours(xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -317,12 +317,6 @@ def _sorted_neighbours(xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
             vs.append(order[step:])
     u, v = np.concatenate([np.zeros(0, dtype=np.int64), *us]), np.concatenate([np.zeros(0, dtype=np.int64), *vs])
     return np.minimum(u, v), np.maximum(u, v)
-
-
-def _unique_pairs(u: np.ndarray, v: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct pairs (u, v) in increasing order of ``u * n + v``."""
-    key = np.unique(u * n + v)
-    return key // n, key % n
 
 
 def _spacing_limits(network: Network, params: Params, radius: "_RadiusAt", r_IS: np.ndarray, found: _Limits) -> None:
