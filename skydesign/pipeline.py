@@ -86,7 +86,7 @@ def size_json(result: SizingResult, simulation=None) -> dict:
         for row, lim in zip(out["airways"], result.max_r_AW_local):
             row["max_r_AW"] = json_number(lim)
     out["violations"] = violation_dicts(result.violations, net)
-    out.update(violation_counts(cert))
+    out.update(violation_counts(cert.n_failed, cert.violations, cert.counted_all))
     if result.max_r_AW is not None:
         out["max_r_AW"] = json_number(result.max_r_AW)
     if result.method == "exact":

@@ -94,7 +94,7 @@ def certificate_json(cert: Certificate) -> dict:
     out["nodes"] = node_rows(net, d.r_IT, table_checks)
     out["airways"] = airway_rows(net, d.r_IS, table_checks)
     out["violations"] = violation_dicts(cert.violations, net)
-    out.update(violation_counts(cert))
+    out.update(violation_counts(cert.n_failed, cert.violations, cert.counted_all))
     out["checks"] = {
         "count": cert.n_checks,
         "failed": cert.n_failed,
@@ -108,9 +108,7 @@ def certificate_json(cert: Certificate) -> dict:
             "checks": {"count": sum(len(c) for c in cert.paper_checks), "failed": cert.paper_n_failed,
                        "by_rule": _counts_by_rule(cert.paper_checks)},
             "violations": violation_dicts(cert.paper_violations, net),
-            "violations_total": cert.paper_n_failed,
-            "violations_truncated": max(0, cert.paper_n_failed - len(cert.paper_violations)),
-            "violations_counted_all": cert.paper_counted_all,
+            **violation_counts(cert.paper_n_failed, cert.paper_violations, cert.paper_counted_all),
         }
     return out
 
@@ -129,12 +127,12 @@ def violation_places(violations, network) -> list[str]:
     return [where.of(v) for v in violations]
 
 
-def violation_counts(cert: Certificate) -> dict:
-    """``violations_total`` (every failure of the checks that decide), ``violations_truncated`` (those
-    not listed) and ``violations_counted_all`` (False: a check stopped counting, the totals are lower
-    bounds and ``exact.min_clearance_m`` the least among the pairs checked)."""
-    return {"violations_total": cert.n_failed, "violations_truncated": cert.violations_truncated,
-            "violations_counted_all": cert.counted_all}
+def violation_counts(total: int, listed, counted_all: bool) -> dict:
+    """``violations_total`` (every failure, ``total``), ``violations_truncated`` (those not among the
+    ``listed`` violations) and ``violations_counted_all`` (False: a check stopped counting, the totals
+    are lower bounds and ``exact.min_clearance_m`` the least among the pairs checked)."""
+    return {"violations_total": total, "violations_truncated": max(0, total - len(listed)),
+            "violations_counted_all": counted_all}
 
 
 def _counts_by_rule(checks) -> dict:

@@ -70,8 +70,7 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
         if cert.min_clearance_m is None:
             lines.append(f"  exact clearance: no foreign volumes within {cert.clearance_cutoff_m:g} m of each other")
         else:
-            most = "" if cert.counted_all else "at most "
-            lines.append(f"  exact clearance: {most}{cert.min_clearance_m:.3f} m at the closest foreign pair (r_a = {d.params.r_a:g} m)")
+            lines.append(f"  exact clearance: {_clearance(cert)} at the closest foreign pair (r_a = {d.params.r_a:g} m)")
     verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
     every = cert.counted_all
     lines.append(f"  {verdict}: {count_text(cert.n_checks, every)} checks, {count_text(cert.n_failed, every)} failed")
@@ -90,7 +89,8 @@ def certificate_text(cert: Certificate, limit: int = 20) -> str:
 
 
 def _clearance(cert: Certificate) -> str:
-    """The least exact clearance, or the distance within which no foreign volumes are."""
+    """The least exact clearance ("at most" where a check stopped counting), or the distance within
+    which no foreign volumes are."""
     if cert.min_clearance_m is None:
         return f"over {cert.clearance_cutoff_m:g} m"
     return f"{'' if cert.counted_all else 'at most '}{cert.min_clearance_m:.3f} m"

@@ -306,18 +306,21 @@ def bounded_check(pieces: Iterable[Check], full_rows: int | None = None, per_ele
         if instances > full_rows:
             if not bounded:
                 held, bounded = _rows(held, ~held.passed), True
-            keep = listable(held, per_element, per_rule)
-            held = _made(held, {name: getattr(held, name)[keep] for name in _ROWS},
-                         (instances, failed, float(np.min(least)), per_element, per_rule, True))
+            held = _reduced(held, (instances, failed, float(np.min(least)), per_element, per_rule, True))
     if held is None:
         raise ValueError("bounded_check needs one piece at least")
     if not counted_all:
-        if not bounded:
-            held = _rows(held, ~held.passed)
-            held = _made(held, {name: getattr(held, name)[listable(held, per_element, per_rule)] for name in _ROWS})
-        held = _made(held, {name: getattr(held, name) for name in _ROWS},
-                     (instances, failed, float(np.min(least)) if least else None, per_element, per_rule, False))
+        held = _reduced(held if bounded else _rows(held, ~held.passed),
+                        (instances, failed, float(np.min(least)) if least else None, per_element, per_rule, False))
     return held
+
+
+def _reduced(failures: Check, bound: tuple) -> Check:
+    """The bounded check ``bound`` (as `Check.bound`) of the rows of ``failures`` (failed rows only)
+    that `reported` may list up to its limits (`listable`). The rows of a check reduced so already
+    are kept whole."""
+    keep = listable(failures, bound[3], bound[4])
+    return _made(failures, {name: getattr(failures, name)[keep] for name in _ROWS}, bound)
 
 
 def _joined(a: Check, b: Check) -> Check:
