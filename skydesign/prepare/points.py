@@ -145,9 +145,11 @@ class _Segments:
 
 def _middle_pieces(seg: _Segments, airways: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The middle of each of ``airways`` (farther than the tolerance from both ends, widened by the
-    margin) cut into pieces whose extent across the nearer axis is at most the tolerance or the
-    median length of ``airways``, whichever is larger (a piece's box no fatter than a typical
-    airway's), `SNAP_MAX_PIECES` at most.
+    margin) cut into pieces no longer than the tolerance or the median length of ``airways``,
+    whichever is larger (a piece's box no larger than a typical airway's), `SNAP_MAX_PIECES` at most.
+    Cut by length, not by the extent across the nearer axis: a long airway a fraction of a degree
+    off an axis has a thin box, but in a braid of such airways every node along it lies in that box
+    (the snapping of `design`'s street read of a 0.5° fan of 30,000 streets: 22 s, now 8.5 s).
 
     Returns ``(airway, lines)``: the airway of each piece and the pieces as shapely segments.
     """
@@ -157,8 +159,8 @@ def _middle_pieces(seg: _Segments, airways: np.ndarray) -> tuple[np.ndarray, np.
         return keep, shapely.linestrings(np.zeros((0, 2, 2)))
     middle_m = seg.length[keep] - 2 * inset_m
     u = seg.d[keep] / seg.length[keep, None]
-    across_m = max(seg.tolerance_m, float(np.median(seg.length[airways])))
-    count = np.clip(np.ceil(middle_m * np.min(np.abs(u), axis=1) / across_m), 1, SNAP_MAX_PIECES).astype(np.int64)
+    piece_m = max(seg.tolerance_m, float(np.median(seg.length[airways])))
+    count = np.clip(np.ceil(middle_m / piece_m), 1, SNAP_MAX_PIECES).astype(np.int64)
     row, k = ranges(np.zeros(len(keep), dtype=np.int64), count)
     step_m = (middle_m / count)[row]
     s0 = inset_m + k * step_m
