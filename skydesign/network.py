@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import networkx as nx
@@ -466,14 +466,25 @@ def read_network(path, crs: str | None = None) -> Network:
     return build_network(read_graph(path), crs=crs)
 
 
-def from_arrays(xyz, edges, node_ids=None, r_IT=None, h_IT=None, r_IS=None, kind=None) -> Network:
-    """A `Network` straight from arrays in metres (for tests, generators and the API)."""
+def from_arrays(xyz, edges, node_ids=None, r_IT=None, h_IT=None, r_IS=None, kind=None, graph: bool = True) -> Network:
+    """A `Network` straight from arrays in metres (for tests, generators and the API).
+
+    ``graph=False`` builds no networkx graph (``Network.graph`` is None, so there is nothing to write
+    results into) and, where every node has an airway, no two airways join the same nodes and only
+    positions are given, reads the arrays directly instead of through one (`_plain_network`): the
+    same network, several times faster on a city (`skydesign.plan` builds one per design round).
+    """
     xyz = np.asarray(xyz, dtype=float)
     if xyz.shape[1] == 2:
         xyz = np.column_stack([xyz, np.zeros(len(xyz))])
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     n = len(xyz)
     ids = node_ids if node_ids is not None else [str(i) for i in range(n)]
+    if not graph:
+        plain = _plain_network(xyz, edges, ids) if (r_IT, h_IT, r_IS, kind) == (None,) * 4 else None
+        if plain is not None:
+            return plain
+        return replace(from_arrays(xyz, edges, ids, r_IT, h_IT, r_IS, kind), graph=None)
     G = nx.Graph()
     for i, node in enumerate(ids):
         attrs = {"x": float(xyz[i, 0]), "y": float(xyz[i, 1]), "z": float(xyz[i, 2])}
@@ -490,3 +501,34 @@ def from_arrays(xyz, edges, node_ids=None, r_IT=None, h_IT=None, r_IS=None, kind
             attrs["r_IS"] = float(r_IS[e])
         G.add_edge(str(ids[u]), str(ids[v]), **attrs)
     return build_network(G)
+
+
+def _plain_network(xyz: np.ndarray, edges: np.ndarray, ids) -> Network | None:
+    """`from_arrays` of positions and airways without its networkx graph: the nodes in the order given,
+    the airways in the order networkx gives them (by their first node, in the order added, each from
+    its first node); None where that needs the graph (a repeated id, a node without an airway, a loop,
+    two airways between the same nodes, a position that is not a number), whose checks say why."""
+    node_ids = tuple(str(i) for i in ids)
+    n = len(node_ids)
+    lo, hi = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
+    key = np.sort(lo * np.int64(max(n, 1)) + hi)
+    if (not len(edges) or len(set(node_ids)) < n or (lo == hi).any() or not np.isfinite(xyz).all()
+            or np.count_nonzero(np.bincount(edges.ravel(), minlength=n)) < n or (key[1:] == key[:-1]).any()):
+        return None
+    order = np.lexsort((np.arange(len(edges)), lo))
+    ends = np.column_stack([lo[order], hi[order]])
+    problems = _Problems("<graph>")
+    crs_text, warnings = frames.input_crs("<graph>", None, None, xyz[:, :2], lonlat=False)
+    frame, xyz_m = _to_frame(crs_text, xyz, problems, lonlat=False)
+    if frame is not None:
+        _check_shapes(xyz_m, ends, np.ones(n, dtype=bool), node_ids, problems)
+    kind = _node_kinds(ends, [None] * n, node_ids, problems)
+    problems.raise_if_any()
+    assert frame is not None  # _to_frame gives none only after adding the CRS's problems, raised just above
+    for w in warnings:
+        log.warning(w)
+    return Network(node_ids=node_ids, xyz=xyz_m, edges=ends, kind=kind, r_IT=np.full(n, np.nan),
+                   h_IT=np.full(n, np.nan), r_IS=np.full(len(ends), np.nan),
+                   crs=None if crs_text is None else str(crs_text), frame=frame,
+                   edge_refs=tuple(((node_ids[a], node_ids[b]),) for a, b in ends.tolist()), source="<graph>",
+                   warnings=tuple(warnings))

@@ -210,6 +210,71 @@ def test_sized_outputs_of_a_network_without_its_input_graph_say_so(tmp_path):
     assert not out.exists()
 
 
+def _network_fields(net):
+    """The fields of a Network as comparable values (arrays as lists, NaN as None; the frame by its repr)."""
+    import numpy as np
+
+    arrays = [np.where(np.isnan(a), None, a).tolist() if a.dtype.kind == "f" else a.tolist()
+              for a in (net.xyz, net.edges, net.kind, net.r_IT, net.h_IT, net.r_IS)]
+    return (net.node_ids, *arrays, net.crs, repr(net.frame), net.edge_refs, net.source, net.sha256, net.graph_attrs,
+            net.warnings)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 25), extra=st.integers(0, 40),
+       odd=st.sampled_from(["none", "loop", "repeat", "isolated", "zero-length", "lonlat"]))
+def test_from_arrays_without_a_graph_is_the_network_built_through_one(seed, n, extra, odd):
+    # every node on a random path plus random extra airways in random order and orientation, read
+    # directly; with a loop, a repeated airway or a node without one, through the graph; positions
+    # on a 50 m grid (airways that cross nodes), two at one place, or looking like lon/lat
+    import numpy as np
+
+    from skydesign.errors import InputError
+    from skydesign.network import from_arrays
+
+    rng = np.random.default_rng(seed)
+    xyz = np.column_stack([np.round(rng.uniform(-400, 400, (n, 2)) / 50.0) * 50.0, np.zeros(n)])
+    xyz[:, 0] += np.arange(n)  # distinct positions
+    path = rng.permutation(n)
+    pairs = {(min(a, b), max(a, b)) for a, b in zip(path[:-1], path[1:])}
+    pairs |= {(min(a, b), max(a, b)) for a, b in rng.integers(0, n, (extra, 2)) if a != b}
+    edges = np.array(sorted(pairs))[rng.permutation(len(pairs))]
+    flip = rng.random(len(edges)) < 0.5
+    edges[flip] = edges[flip][:, ::-1]
+    if odd == "loop":
+        edges = np.vstack([edges, [[path[0], path[0]]]])
+    elif odd == "repeat":
+        edges = np.vstack([edges, edges[:1, ::-1]])
+    elif odd == "isolated":
+        xyz = np.vstack([xyz, [[1000.0, 1000.0, 0.0]]])
+    elif odd == "zero-length":
+        xyz[edges[0, 1]] = xyz[edges[0, 0]]
+    elif odd == "lonlat":
+        xyz[:, :2] = 24.0 + xyz[:, :2] / 2000.0
+    ids = [f"n{k}" for k in rng.permutation(len(xyz))]
+    built = []
+    for graph in (True, False):
+        try:
+            net = from_arrays(xyz, edges, node_ids=ids, graph=graph)
+        except InputError as err:
+            built.append(("error", err.problems))
+        else:
+            assert (net.graph is None) == (not graph)
+            built.append(_network_fields(net))
+    assert built[0] == built[1]
+
+
+def test_from_arrays_orders_airways_as_networkx_does_with_or_without_the_graph():
+    # networkx lists an edge from the node it meets first, in the order the edges touched that node:
+    # (2, 0) then (0, 1) from node 0, then (1, 2) from node 1
+    from skydesign.network import from_arrays
+
+    for graph in (True, False):
+        net = from_arrays([(0, 0), (300, 0), (0, 300)], [(2, 0), (0, 1), (1, 2)], graph=graph)
+        assert net.edges.tolist() == [[0, 2], [0, 1], [1, 2]]
+        assert net.edge_refs == ((("0", "2"),), (("0", "1"),), (("1", "2"),))
+
+
 def test_gc_deferred_frees_the_cycles_of_its_step_and_leaves_the_collector_as_it_found_it():
     import gc
     import weakref

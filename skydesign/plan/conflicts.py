@@ -191,15 +191,17 @@ class Built:
 
 # --------------------------------------------------------------------------- building networks
 def _network(xy: list, edges: list, ids: list) -> tuple[Network, np.ndarray]:
-    """The network of these nodes and edges, and for each of its airways the index into ``edges``
-    (networkx orders edges by adjacency, not by insertion)."""
+    """The network of these nodes and edges (no networkx graph), and for each of its airways the index
+    into ``edges`` (`from_arrays` orders airways by their first node, not by insertion)."""
     xyz = np.zeros((len(xy), 3))
     if xy:
         xyz[:, :2] = np.asarray(xy)
     edge_ends = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    net = from_arrays(xyz, edge_ends, node_ids=ids)
-    key = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(edge_ends.tolist())}
-    order = np.array([key[(min(a, b), max(a, b))] for a, b in net.edges.tolist()], dtype=np.int64)
+    net = from_arrays(xyz, edge_ends, node_ids=ids, graph=False)
+    n = np.int64(max(len(xy), 1))
+    key = np.minimum(edge_ends[:, 0], edge_ends[:, 1]) * n + np.maximum(edge_ends[:, 0], edge_ends[:, 1])
+    by_key = np.argsort(key, kind="stable")
+    order = by_key[np.searchsorted(key[by_key], net.edges[:, 0] * n + net.edges[:, 1], side="right") - 1]  # the last of repeats
     return net, order
 
 
