@@ -201,7 +201,7 @@ def _network(xy: list, edges: list, ids: list) -> tuple[Network, np.ndarray]:
     n = np.int64(max(len(xy), 1))
     key = np.minimum(edge_ends[:, 0], edge_ends[:, 1]) * n + np.maximum(edge_ends[:, 0], edge_ends[:, 1])
     by_key = np.argsort(key, kind="stable")
-    order = by_key[np.searchsorted(key[by_key], net.edges[:, 0] * n + net.edges[:, 1], side="right") - 1]  # the last of repeats
+    order = by_key[np.searchsorted(key[by_key], net.edges[:, 0] * n + net.edges[:, 1], side="right") - 1]  # an edge given twice: its last index
     return net, order
 
 

@@ -51,7 +51,7 @@ def merge_close_points(xy_m: np.ndarray, is_bend: np.ndarray, tolerance_m: float
 SNAP_CHUNK_NODES = 256
 
 #: Pieces of one airway's middle at most (`_middle_pieces`): keeps their number linear in the
-#: airways whatever the tolerance (at 0.5 m a 450 m diagonal airway would be 400 pieces).
+#: airways whatever their lengths (among airways of 1 m median length a 450 m one would be 450 pieces).
 SNAP_MAX_PIECES = 8
 
 #: The radii (fractions of the tolerance) at which `snap_points_to_airways` looks for airways, in
