@@ -98,7 +98,7 @@ def certificate_json(cert: Certificate) -> dict:
     out["checks"] = {
         "count": cert.n_checks,
         "failed": cert.n_failed,
-        "by_rule": _counts_by_rule(cert.checks),
+        "by_rule": counts_by_rule(cert.checks),
     }
     if cert.method != "paper":
         out["exact"] = {"min_clearance_m": json_number(cert.min_clearance_m), "pairs_within_m": json_number(cert.clearance_cutoff_m)}
@@ -106,7 +106,7 @@ def certificate_json(cert: Certificate) -> dict:
         out["paper"] = {
             "status": "certified" if cert.paper_certified else "not_certified",
             "checks": {"count": sum(len(c) for c in cert.paper_checks), "failed": cert.paper_n_failed,
-                       "by_rule": _counts_by_rule(cert.paper_checks)},
+                       "by_rule": counts_by_rule(cert.paper_checks)},
             "violations": violation_dicts(cert.paper_violations, net),
             **violation_counts(cert.paper_n_failed, cert.paper_violations, cert.paper_counted_all),
         }
@@ -135,7 +135,9 @@ def violation_counts(total: int, listed, counted_all: bool) -> dict:
             "violations_counted_all": counted_all}
 
 
-def _counts_by_rule(checks) -> dict:
+def counts_by_rule(checks) -> dict:
+    """Per rule (in the order first met), its instances, failures and whether every instance was
+    checked: ``{rule: {"count", "failed", "counted_all"}}``."""
     out: dict = {}
     for c in checks:
         row = out.setdefault(c.rule, {"count": 0, "failed": 0, "counted_all": True})

@@ -18,7 +18,7 @@ import numpy as np
 from markupsafe import Markup
 
 from skydesign.certify import airway_requirements, node_requirements
-from skydesign.export import airway_rows, count_text, node_rows, stopped_text, violation_places
+from skydesign.export import airway_rows, count_text, counts_by_rule, node_rows, stopped_text, violation_places
 from skydesign.io import json_number, write_text_atomic
 from skydesign.rules.catalogue import RULE_TITLES, painted_elements
 from skydesign.report import mapdata, svg
@@ -57,14 +57,7 @@ def _counts(design) -> dict:
 
 
 def _rule_table(checks) -> list[dict]:
-    rows: dict = {}
-    for c in checks:
-        row = rows.setdefault(c.rule, {"rule": c.rule, "title": RULE_TITLES.get(c.rule, c.rule), "count": 0, "failed": 0,
-                                       "counted_all": True})
-        row["count"] += len(c)
-        row["failed"] += c.n_failed
-        row["counted_all"] = row["counted_all"] and c.counted_all
-    return list(rows.values())
+    return [{"rule": rule, "title": RULE_TITLES.get(rule, rule), **row} for rule, row in counts_by_rule(checks).items()]
 
 
 def _place(label: str) -> str:
