@@ -162,10 +162,13 @@ def test_coverage_leaves_the_skipped_chains_empty_and_the_others_as_measured():
         assert got[c].tolist() == ([0.0] * 60 if c in (3, 7, 8) else near.astype(float).tolist())
 
 
+@pytest.mark.parametrize("stride", [8, plan_design.COARSE_STRIDE])
 @pytest.mark.parametrize("seed", range(6))
-def test_farthest_point_from_the_streets_is_the_largest_of_every_point_measured(seed):
+def test_farthest_point_from_the_streets_is_the_largest_of_every_point_measured(seed, stride, monkeypatch):
     """Runs of points along, over and beside a winding street: the largest distance to the nearest street
-    equals that of measuring every point (to CORRIDOR_SLACK_M, below it never above)."""
+    equals that of measuring every point (to CORRIDOR_SLACK_M, below it never above), whatever the
+    stride of the first search."""
+    monkeypatch.setattr(plan_design, "COARSE_STRIDE", stride)
     rng = np.random.default_rng(seed)
     G = grid_streets(3, 3, 150.0, wiggle_m=float(rng.uniform(0, 12)))
     streets = read_streets(G)
@@ -175,7 +178,7 @@ def test_farthest_point_from_the_streets_is_the_largest_of_every_point_measured(
         if rng.random() < 0.3:  # exactly along a street piece: every distance 0
             a, b = streets.edges[rng.integers(len(streets.edges))]
             p, q = streets.xy[a], streets.xy[b]
-        n = int(rng.integers(2, 90))
+        n = int(rng.integers(2, 300))
         runs.append(p + np.linspace(0, 1, n)[:, None] * (q - p))
     got = plan_design._farthest_of_runs(streets, np.vstack(runs), np.array([len(r) for r in runs]))
     want = np.array([streets.distance_m(r).max() for r in runs])

@@ -76,8 +76,8 @@ def test_blocks_and_single_junctions_are_the_pairs_measured_one_by_one(case, lea
     pos = rng.choice(len(xy), int(rng.integers(1, len(xy) + 1)), replace=False)
     hit, count = got.covering(pos)
     per_chain = want[:, got.order[pos]].sum(axis=1)
-    assert hit.tolist() == np.flatnonzero(per_chain).tolist()
-    assert count.tolist() == per_chain[per_chain > 0].tolist()
+    assert (count > 0).all()  # entries may repeat a chain: their counts add up to its own
+    assert np.bincount(hit, weights=count, minlength=len(polylines)).tolist() == per_chain.tolist()
 
 
 def test_a_fan_is_held_in_far_fewer_blocks_than_pairs():
@@ -124,4 +124,5 @@ def test_of_matrix_holds_every_entry_as_a_single_position():
     c = Coverage.of_matrix(m)
     assert np.array_equal(c.to_csr().toarray(), m)
     assert c.counts().tolist() == [2, 0, 2]
-    assert [x.tolist() for x in c.covering(np.array([1, 2]))] == [[0, 2], [1, 2]]
+    hit, count = c.covering(np.array([1, 2]))
+    assert sorted(zip(hit.tolist(), count.tolist())) == [(0, 1), (2, 1), (2, 1)]

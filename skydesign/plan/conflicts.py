@@ -255,17 +255,21 @@ def build(cands: Candidates, selected, params: Params, corridor_m: float, cache:
 
     removed = []
     for run, nodes in runs:
-        polyline, piece_vertices = _run_polyline(cands, run, nodes)
-        key = (tuple(run), tuple(nodes))
-        if cache is not None and key in cache:
-            keep = cache[key]
+        if len(run) == 1:  # one chain: its own straightened vertices, from nodes[0]
+            c = run[0]
+            verts = cands.vertices[c] if int(cands.ends[c, 0]) == nodes[0] else cands.vertices[c][::-1]
         else:
-            keep = straighten(polyline, params, corridor_m) if len(run) > 1 else None
-            if cache is not None:
-                cache[key] = keep
-        verts = polyline[keep] if keep is not None else piece_vertices
-        if len(run) > 1 and keep is not None:
-            removed.extend(nodes[1:-1])
+            polyline, piece_vertices = _run_polyline(cands, run, nodes)
+            key = (tuple(run), tuple(nodes))
+            if cache is not None and key in cache:
+                keep = cache[key]
+            else:
+                keep = straighten(polyline, params, corridor_m)
+                if cache is not None:
+                    cache[key] = keep
+            verts = polyline[keep] if keep is not None else piece_vertices
+            if keep is not None:
+                removed.extend(nodes[1:-1])
         seq = [cand_node(nodes[0])]
         for p in verts[1:-1]:
             hit = [v for v in nodes[1:-1] if np.allclose(cands.node_xy[v], p, atol=1e-9)]

@@ -119,23 +119,20 @@ class Coverage:
         return self.order[self.positions(c)]
 
     def covering(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The chains (increasing) covering any of the distinct positions ``pos``, and how many of them each
-        covers."""
+        """The chains covering any of the distinct positions ``pos`` and how many of them each covers, as
+        entries that may repeat a chain (its counts add up): one per single position it covers, one per
+        block of it holding some of ``pos``. Not made distinct: a caller adding the counts up
+        (``np.add.at``) needs no sort."""
         start = self.pos_chains_start
-        if len(pos) == 1 and self.pos_blocks_start[pos[0]] == self.pos_blocks_start[pos[0] + 1]:
-            hit = np.sort(self.pos_chains[start[pos[0]]:start[pos[0] + 1]])  # one position's chains are distinct
-            return hit, np.ones(len(hit), dtype=np.int64)
         _, k = ranges(start[pos], start[pos + 1] - start[pos])
         chains = self.pos_chains[k]
         b0, b1 = self.pos_blocks_start[pos], self.pos_blocks_start[pos + 1]
         if not (b1 > b0).any():
-            return np.unique(chains, return_counts=True)
+            return chains, np.ones(len(chains), dtype=np.int64)
         _, b = ranges(b0, b1 - b0)
         node, per_node = np.unique(self.pos_blocks[b], return_counts=True)
         q, m = ranges(self.node_chains_start[node], self.node_chains_start[node + 1] - self.node_chains_start[node])
-        weight = np.concatenate([np.ones(len(k), dtype=np.int64), per_node[q]])
-        hit, inverse = np.unique(np.concatenate([chains, self.node_chains[m]]), return_inverse=True)
-        return hit, np.bincount(inverse, weights=weight, minlength=len(hit)).astype(np.int64)
+        return np.concatenate([chains, self.node_chains[m]]), np.concatenate([np.ones(len(k), dtype=np.int64), per_node[q]])
 
     def covered_by(self, chains) -> np.ndarray:
         """(J,) over positions: covered by one of ``chains``."""

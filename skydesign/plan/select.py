@@ -115,6 +115,7 @@ class ProblemIndex:
         windows' among them, `ConflictRows`), then ``next_key`` on.
     next_key : the key of a conflict added next (`extended`).
     at : per intersection, the chains that end there.
+    ends : per chain, its two intersections as Python ints (the greedy loop reads them one chain at a time).
     """
 
     conflicts_of: np.ndarray
@@ -125,6 +126,7 @@ class ProblemIndex:
     key: np.ndarray
     next_key: int
     at: tuple
+    ends: list
 
     @classmethod
     def of(cls, problem: "Problem") -> "ProblemIndex":
@@ -132,14 +134,15 @@ class ProblemIndex:
             return problem.base.index.extended(problem.conflicts[len(problem.base.conflicts):], problem.n_chains)
         size, members, conflicts_of, conflicts_start = _static_rows(problem.static.members, problem.n_chains)
         at: list = [[] for _ in range(problem.n_nodes)]
-        for c, (a, b) in enumerate(problem.ends.tolist()):
+        ends = problem.ends.tolist()
+        for c, (a, b) in enumerate(ends):
             at[a].append(c)
             if b != a:
                 at[b].append(c)
         key, key_end = problem.static.key, problem.static.key_end
         assert key is not None and key_end is not None  # ConflictRows.__post_init__ fills those not given
         static = cls(conflicts_of=conflicts_of, conflicts_start=conflicts_start, members=members,
-                     members_start=np.r_[0, np.cumsum(size)], size=size, key=key, next_key=key_end, at=tuple(at))
+                     members_start=np.r_[0, np.cumsum(size)], size=size, key=key, next_key=key_end, at=tuple(at), ends=ends)
         return static.extended(problem.conflicts, problem.n_chains) if problem.conflicts else static
 
     def extended(self, more, n_chains: int) -> "ProblemIndex":
@@ -269,12 +272,13 @@ class _State:
             partners, keys = self.p.static.windows.partners(c)
             free = ~self.kept[partners]
             np.minimum.at(self.armed, partners[free], keys[free])
-        self.in_node[self.p.ends[c]] = True
+        a, b = ix.ends[c]
+        self.in_node[a] = self.in_node[b] = True
         pos = self.cov.positions(c)
         new = pos[~self.covered[pos]]
         if len(new):  # the chains covering them, with how many each (not a count over every chain)
             hit, lost = self.cov.covering(new)
-            self.gains[hit] -= lost
+            np.subtract.at(self.gains, hit, lost)
             self.covered[new] = True
             self.scores[hit] = (1.0 + self.gains[hit]) * self.weight[hit]
 
@@ -333,7 +337,7 @@ def _grow(problem: Problem, seed: int | None) -> Selection:
             reasons[c] = b
             continue
         reasons.pop(c, None)
-        new_nodes = [v for v in problem.ends[c] if not st.in_node[v]]
+        new_nodes = [v for v in st.ix.ends[c] if not st.in_node[v]]
         st.add(c)
         for v in new_nodes:
             for d in st.at[v]:
@@ -380,7 +384,7 @@ def _shortest(st: _State, target: int, skip: set):
         for c in st.at[v]:
             if c in st.sel or c in skip or st.blocker(c) is not None:
                 continue
-            a, b = (int(x) for x in p.ends[c])
+            a, b = st.ix.ends[c]
             u = b if a == v else a
             nd = d + float(p.length_m[c])
             if nd < dist.get(u, math.inf):
