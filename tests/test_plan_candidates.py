@@ -149,3 +149,16 @@ def test_max_deviation_bounds_the_distance_from_each_piece_to_the_polyline(n, no
         t = np.linspace(0.0, 1.0, 101)[:, None]
         on_piece = points[0] + t * (points[j] - points[0])
         assert shapely.distance(shapely.points(on_piece), line).max() <= dev[j - 1] + 1e-9
+
+
+@settings(max_examples=80, deadline=None)
+@given(labels=st.lists(st.integers(-1, 6), max_size=40), extra=st.integers(0, 3))
+def test_members_of_each_intersection_are_the_nodes_labelled_with_it(labels, extra):
+    """`candidates._members` (one sort) against a pass over the labels per intersection: the same
+    increasing street nodes, as Python ints, intersections without a node left empty."""
+    label = np.asarray(labels, dtype=np.int64)
+    k = int(label.max(initial=-1)) + 1 + extra
+    want = tuple(tuple(int(i) for i in np.flatnonzero(label == c)) for c in range(k))
+    got = candidates._members(label, k)
+    assert got == want
+    assert all(type(i) is int for m in got for i in m)

@@ -124,13 +124,13 @@ class Candidates:
 
 
 # --------------------------------------------------------------------------- clusters
-def cluster_junctions(streets: Streets, forced: np.ndarray, radius_m: float) -> tuple[np.ndarray, list]:
+def cluster_junctions(streets: Streets, forced: np.ndarray, radius_m: float, adj: list | None = None) -> tuple[np.ndarray, list]:
     """Merge junctions into intersections: each centre absorbs the unassigned junctions within
     ``radius_m`` along the streets. Centres are taken forced nodes first, then by best highway class
     and degree, so an intersection stands at the most important junction of its cluster.
 
     Returns ``label`` ((n,) intersection of each street node, -1 for non-junctions) and the centre
-    street node of each intersection.
+    street node of each intersection. ``adj``: the streets' `_adjacency`, if already made.
     """
     n = len(streets.xy)
     is_end = streets.junction | forced
@@ -138,10 +138,11 @@ def cluster_junctions(streets: Streets, forced: np.ndarray, radius_m: float) -> 
     np.minimum.at(best, streets.edges[:, 0], streets.rank)
     np.minimum.at(best, streets.edges[:, 1], streets.rank)
     degree = np.bincount(streets.edges.ravel(), minlength=n)
-    order = sorted(np.flatnonzero(is_end).tolist(), key=lambda i: (not forced[i], best[i], -degree[i], i))
+    forced_, best_, degree_ = forced.tolist(), best.tolist(), degree.tolist()
+    order = sorted(np.flatnonzero(is_end).tolist(), key=lambda i: (not forced_[i], best_[i], -degree_[i], i))
     label = np.full(n, -1, dtype=np.int64)
     centres: list[int] = []
-    adj = _adjacency(streets)
+    adj = _adjacency(streets) if adj is None else adj
     for c in order:
         if label[c] >= 0:
             continue
@@ -300,6 +301,9 @@ def straighten(points: np.ndarray, params: Params, corridor_m: float, end_radius
         return None
     w = least_w(params)
     r_end = w if end_radius_m is None else end_radius_m
+    if k == 1:  # one piece, which always passes (`piece_row`): kept when it holds its two ends (C1)
+        length_m = float(np.hypot(*(points[1] - points[0])))
+        return [0, 1] if length_m > 0 and length_m > r_end + r_end + params.r_a else None
     line = shapely.linestrings(points)
     limit = corridor_m - SAMPLE_M / 2.0
     rows: dict = {}
@@ -345,6 +349,15 @@ def _next_level(points, params, level, best, length, out_of, k) -> list:
     return sorted(reached, key=lambda s: (s[1], s[0]))
 
 
+def _members(label: np.ndarray, k: int) -> tuple:
+    """Per intersection ``0 .. k - 1``, the street nodes labelled with it (increasing): one sort, not a
+    pass over the labels per intersection."""
+    order = np.argsort(label, kind="stable")
+    order = order[label[order] >= 0]
+    cut = np.cumsum(np.bincount(label[order], minlength=k))[:-1]
+    return tuple(tuple(m.tolist()) for m in np.split(order, cut)) if k else ()
+
+
 def _kept(best: dict, final: tuple, k: int) -> list[int]:
     keep = [k]
     state = final
@@ -365,8 +378,8 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
     forced = np.zeros(n, dtype=bool)
     forced[list(forced_nodes)] = True
     radius = merge_radius_m(params)
-    label, centres = cluster_junctions(streets, forced, radius)
     adj = _adjacency(streets)
+    label, centres = cluster_junctions(streets, forced, radius, adj)
     chains = street_chains(streets, streets.junction | forced)
     rank_of: dict[tuple[int, int], int] = {}
     name_of: dict[tuple[int, int], str] = {}
@@ -401,12 +414,13 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
         nodes_of.append(full)
         ranks.append(rank)
         names.append(name)
-        lengths.append(float(np.linalg.norm(np.diff(pts[keep], axis=0), axis=1).sum()))
+        d = verts[-1][1:] - verts[-1][:-1]  # the pieces' lengths as np.linalg.norm(axis=1) adds them, without its overhead
+        lengths.append(float(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).sum()))
     k = len(centres)
     return Candidates(
         node_xy=streets.xy[centres] if k else np.zeros((0, 2)),
         node_street=np.asarray(centres, dtype=np.int64),
-        members=tuple(tuple(np.flatnonzero(label == c).tolist()) for c in range(k)),
+        members=_members(label, k),
         forced=forced[centres] if k else np.zeros(0, dtype=bool),
         vertiport=("",) * k,
         ends=np.asarray(ends, dtype=np.int64).reshape(-1, 2),

@@ -230,17 +230,17 @@ def build(cands: Candidates, selected, params: Params, corridor_m: float, cache:
     re-straightened as one polyline (`straighten`), so it disappears where the corridor allows.
     ``cache`` (a dict kept between calls) holds the straightened runs already computed."""
     selected = sorted(set(int(c) for c in selected))
-    deg = np.zeros(cands.n_nodes, dtype=np.int64)
+    ends = cands.ends.tolist()  # read one chain at a time below: Python ints, not numpy scalars
+    deg = np.bincount(cands.ends[selected].ravel(), minlength=cands.n_nodes)
     at: dict = {}
     for c in selected:
-        for v in cands.ends[c]:
-            deg[v] += 1
-            at.setdefault(int(v), []).append(c)
+        for v in ends[c]:
+            at.setdefault(v, []).append(c)
     through = (deg == 2) & ~cands.forced
     for v in np.flatnonzero(through):  # a street that starts and ends at v is no run through v
         if len(set(at[int(v)])) < 2:
             through[v] = False
-    runs = _runs(cands, selected, at, through)
+    runs = _runs(ends, selected, at, through.tolist())
     xy: list[np.ndarray] = []
     edges, ids, node_cand, airway_chains = [], [], [], []
     index: dict = {}
@@ -257,7 +257,7 @@ def build(cands: Candidates, selected, params: Params, corridor_m: float, cache:
     for run, nodes in runs:
         if len(run) == 1:  # one chain: its own straightened vertices, from nodes[0]
             c = run[0]
-            verts = cands.vertices[c] if int(cands.ends[c, 0]) == nodes[0] else cands.vertices[c][::-1]
+            verts = cands.vertices[c] if ends[c][0] == nodes[0] else cands.vertices[c][::-1]
         else:
             polyline, piece_vertices = _run_polyline(cands, run, nodes)
             key = (tuple(run), tuple(nodes))
@@ -290,15 +290,15 @@ def build(cands: Candidates, selected, params: Params, corridor_m: float, cache:
                  tuple(r for r, _ in runs), tuple(removed))
 
 
-def _runs(cands, selected, at, through) -> list:
-    """Maximal paths of chains through ``through`` nodes: [(chains, intersections along it)]."""
+def _runs(ends: list, selected, at, through: list) -> list:
+    """Maximal paths of chains (their ``ends``) through ``through`` nodes: [(chains, intersections along it)]."""
     done = set()
     runs = []
-    starts = [c for c in selected if not (through[cands.ends[c, 0]] and through[cands.ends[c, 1]])]
+    starts = [c for c in selected if not (through[ends[c][0]] and through[ends[c][1]])]
     for c0 in starts + selected:  # the second pass picks up cycles of through nodes
         if c0 in done:
             continue
-        a, b = (int(x) for x in cands.ends[c0])
+        a, b = ends[c0]
         if through[a] and not through[b]:
             a, b = b, a
         chain, nodes = [c0], [a, b]
@@ -309,7 +309,7 @@ def _runs(cands, selected, at, through) -> list:
                 break
             c = nxt[0]
             done.add(c)
-            e0, e1 = (int(x) for x in cands.ends[c])
+            e0, e1 = ends[c]
             nodes.append(e1 if e0 == nodes[-1] else e0)
             chain.append(c)
         runs.append((chain, nodes))

@@ -128,7 +128,14 @@ def _max_offset(chains: Chains, pieces: Pieces) -> float:
     """The farthest a street centre line lies from the airways made of it (Hausdorff), metres."""
     if not len(chains.street_m):
         return 0.0
-    made = np.array([shapely.linestrings(pieces.node_xy_m[s]) if len(s) > 1 else shapely.points(pieces.node_xy_m[s[0]])
-                     for s in pieces.chain_nodes if len(s)], dtype=object)
-    streets = chains.street_m[[len(s) > 0 for s in pieces.chain_nodes]]
+    size = np.fromiter(map(len, pieces.chain_nodes), dtype=np.int64, count=len(pieces.chain_nodes))
+    made = np.empty(int(np.count_nonzero(size)), dtype=object)  # each chain's airways as one line (a point if one node)
+    live = size[size > 0]
+    flat = np.fromiter((i for s in pieces.chain_nodes for i in s), dtype=np.int64, count=int(size.sum()))
+    owner = np.repeat(np.arange(len(live)), live)
+    line = live[owner] > 1
+    if line.any():
+        made[live > 1] = shapely.linestrings(pieces.node_xy_m[flat[line]], indices=(np.cumsum(live > 1) - 1)[owner[line]])
+    made[live == 1] = shapely.points(pieces.node_xy_m[flat[~line]])
+    streets = chains.street_m[size > 0]
     return float(np.max(shapely.hausdorff_distance(streets, made))) if len(made) else 0.0
