@@ -389,10 +389,11 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
         if streets.names[e]:
             name_of.setdefault(key, streets.names[e])
     ends, raw, verts, nodes_of, ranks, names, lengths, dropped = [], [], [], [], [], [], [], []
+    labels = label.tolist()
     for seq in chains:
-        ca, cb = int(label[seq[0]]), int(label[seq[-1]])
-        keys = [(min(x, y), max(x, y)) for x, y in zip(seq[:-1], seq[1:])]
-        rank = min(rank_of.get(kk, 99) for kk in keys)
+        ca, cb = labels[seq[0]], labels[seq[-1]]
+        keys = [(x, y) if x < y else (y, x) for x, y in zip(seq[:-1], seq[1:])]
+        rank = min([rank_of.get(kk, 99) for kk in keys])
         street_names = list(dict.fromkeys(name_of[kk] for kk in keys if kk in name_of))
         name = "; ".join(street_names)
         if ca == cb:
@@ -410,7 +411,7 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
             continue
         ends.append((ca, cb))
         raw.append(pts)
-        verts.append(pts[keep])
+        verts.append(pts.copy() if len(keep) == len(pts) else pts[keep])  # keep is increasing: all of them is pts
         nodes_of.append(full)
         ranks.append(rank)
         names.append(name)

@@ -664,12 +664,12 @@ def levers(result: DesignResult, banned: dict, problem: Problem) -> dict:
     for seq, name, why in cands.dropped:
         dropped.setdefault(why, []).append(name or f"unnamed street {_street_id(streets, seq[0])}-{_street_id(streets, seq[-1])}")
     reasons = result.selection.reasons
-    same_as = conflicts.coincident_chains(cands)
+    same_as = conflicts.coincident_chains(cands) if conflicts.COINCIDENT in banned.values() else None
     for c in range(cands.n_chains):
         if c in sel:
             continue
         b = reasons.get(c)
-        if banned.get(c) == conflicts.COINCIDENT:
+        if same_as is not None and banned.get(c) == conflicts.COINCIDENT:
             why = f"the same airway as {label(int(same_as[c]))} (coincident streets: one kept at most)"
         elif c in banned:
             why = conflicts.RULE_CAUSE.get(banned[c], banned[c]) + " (on its own)"

@@ -292,11 +292,13 @@ def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
         raise ValueError(f"greedy needs at least one seed to grow (starts = {starts})")
     if problem.n_chains == 0:
         return Selection((), {}, "greedy", 0)
-    st = _State(problem)
     if problem.forced:
         return _grow(problem, None)
-    seeds = sorted((c for c in range(problem.n_chains) if st.blocker(c) is None),
-                   key=lambda c: (-st.score(c), -problem.length_m[c], c))
+    st = _State(problem)
+    free = st.armed == st.FREE  # no ban and no single-chain conflict (`_State.blocker` is None)
+    free[np.fromiter(problem.banned, dtype=np.int64, count=len(problem.banned))] = False
+    c = np.flatnonzero(free)
+    seeds = c[np.lexsort((c, -np.asarray(problem.length_m, dtype=float)[c], -st.scores[c]))].tolist()  # best score, then longest
     if not seeds:
         return Selection((), {c: Conflict((c,), problem.banned.get(c, "")) for c in range(problem.n_chains)}, "greedy", 0)
     bound = covered_count(problem, seeds)
