@@ -29,6 +29,8 @@ PROVENANCE_ATTRS = ("prepared_by", "prepared_from", "prepared_sha256", "simplify
 #: Node attributes not copied to the prepared graph: positions (rewritten), and values that
 #: describe the street graph and would be stale or contradictory for the airway network.
 _NODE_ATTRS_DROPPED = frozenset({"x", "y", "z", "lon", "lat", "street_count", "kind", "r_IT", "h_IT"})
+#: ``json.dumps(value, default=str)``, one encoder for every attribute (the same text, without an encoder a call).
+_dumps = json.JSONEncoder(default=str).encode
 
 
 @dataclass(frozen=True)
@@ -181,7 +183,7 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
     order = np.lexsort((edges[:, 1], edges[:, 0])) if len(edges) else np.zeros(0, dtype=np.int64)
     chain_attrs = [_chain_attrs(st, chains, c, ids, pieces) for c in range(len(chains.a))]
     street_names: list[set] = [set() for _ in range(len(ids))]
-    for row, (p, q) in enumerate(pieces.edges):
+    for row, (p, q) in enumerate(pieces.edges.tolist()):
         for c in pieces.chains_of[row]:
             for name in chain_attrs[c].get("_names", ()):
                 street_names[p].add(str(name))
@@ -190,13 +192,14 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
     bend_streets: dict = {}
     for c, seq in enumerate(pieces.chain_nodes):
         for i in seq[1:-1]:
-            bend_streets.setdefault(i, json.dumps(chain_attrs[c]["source_edges"], default=str))
-    for i in np.argsort(rank, kind="stable"):
+            bend_streets.setdefault(i, _dumps(chain_attrs[c]["source_edges"]))
+    xy_in, is_bend, degree_ = pieces.node_xy_in.tolist(), pieces.is_bend.tolist(), degree.tolist()  # read a node at a time
+    for i in np.argsort(rank, kind="stable").tolist():
         attrs: dict[str, str | float] = {k: str(v) for k, v in pieces.node_attrs[i].items()
                                          if k not in _NODE_ATTRS_DROPPED and v is not None}
-        x, y = pieces.node_xy_in[i]
-        attrs.update(x=float(x), y=float(y), role="bend" if pieces.is_bend[i] and degree[i] == 2 else "junction",
-                     source_nodes=json.dumps(pieces.node_sources[i], default=str))
+        x, y = xy_in[i]
+        attrs.update(x=float(x), y=float(y), role="bend" if is_bend[i] and degree_[i] == 2 else "junction",
+                     source_nodes=_dumps(pieces.node_sources[i]))
         if street_names[i]:
             attrs["streets"] = "; ".join(sorted(street_names[i]))
         if attrs["role"] == "bend" and i in bend_streets:
@@ -204,10 +207,11 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
         G.add_node(ids[i], **attrs)
     length_m = np.linalg.norm(pieces.node_xy_m[pieces.edges[:, 0]] - pieces.node_xy_m[pieces.edges[:, 1]], axis=1) \
         if len(pieces.edges) else np.zeros(0)
-    for k, row in enumerate(order):
-        p, q = pieces.edges[row]
+    edge_ends, lengths = pieces.edges.tolist(), length_m.tolist()
+    for k, row in enumerate(order.tolist()):
+        p, q = edge_ends[row]
         edge_attrs = _airway_attrs([chain_attrs[c] for c in pieces.chains_of[row]])
-        G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **edge_attrs, length_m=float(length_m[row]))
+        G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **edge_attrs, length_m=lengths[row])
     return G, length_m
 
 
@@ -241,7 +245,7 @@ def _airway_attrs(chain_attrs: list) -> dict:
     for ca in chain_attrs:
         for key, values in merged.items():
             values += [x for x in ca[key] if x not in values]
-    out = {"source_edges": json.dumps(merged["source_edges"], default=str),
+    out = {"source_edges": _dumps(merged["source_edges"]),
            "chain": "; ".join(dict.fromkeys(ca["chain"] for ca in chain_attrs)),
            "oneway": bool(first["oneway"]) and len(chain_attrs) == 1}
     if out["oneway"] and "oneway_from" in first:
@@ -249,7 +253,7 @@ def _airway_attrs(chain_attrs: list) -> dict:
     if merged["_names"]:
         out["name"] = "; ".join(map(str, merged["_names"]))
     if merged["_osmids"]:
-        out["osmid"] = json.dumps(merged["_osmids"], default=str)
+        out["osmid"] = _dumps(merged["_osmids"])
     if merged["_highways"]:
         out["highway"] = "; ".join(map(str, merged["_highways"]))
     return out
