@@ -74,10 +74,13 @@ def test_blocks_and_single_junctions_are_the_pairs_measured_one_by_one(case, lea
     some = rng.choice(len(polylines), int(rng.integers(0, len(polylines) + 1)))
     assert np.sort(got.order[got.covered_by(some)]).tolist() == np.flatnonzero(want[some].any(axis=0)).tolist()
     pos = rng.choice(len(xy), int(rng.integers(1, len(xy) + 1)), replace=False)
-    hit, count = got.covering(pos)
     per_chain = want[:, got.order[pos]].sum(axis=1)
-    assert (count > 0).all()  # entries may repeat a chain: their counts add up to its own
-    assert np.bincount(hit, weights=count, minlength=len(polylines)).tolist() == per_chain.tolist()
+    for few in (0, cov.FEW_POSITIONS):  # gathered through `ranges`, and by slices
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(cov, "FEW_POSITIONS", few)
+            hit, count = got.covering(pos)
+        assert (count > 0).all()  # entries may repeat a chain: their counts add up to its own
+        assert np.bincount(hit, weights=count, minlength=len(polylines)).tolist() == per_chain.tolist()
 
 
 def test_a_fan_is_held_in_far_fewer_blocks_than_pairs():

@@ -15,6 +15,7 @@ single junctions are disjoint, so counts are sums.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -34,6 +35,8 @@ SPARSE_JUNCTIONS = 256
 SINGLES_PIECE = 1 << 18
 #: Margin of the block and far tests against rounding, metres (plus 1e-12 of the coordinates' size).
 MARGIN_M = 1e-6
+#: `Coverage.covering` gathers at most this many positions by slices, more through `ranges`.
+FEW_POSITIONS = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,10 +108,18 @@ class Coverage:
         size = (self.node_hi - self.node_lo)[self.block_node]
         return np.bincount(owner, weights=size, minlength=self.n_chains).astype(np.int64) + np.diff(self.single_start)
 
+    @cached_property
+    def _starts(self) -> tuple[list, list, list, list]:
+        """The CSR starts as Python lists (the greedy reads them one chain or position at a time):
+        single_start, block_start, pos_chains_start, pos_blocks_start."""
+        return (self.single_start.tolist(), self.block_start.tolist(), self.pos_chains_start.tolist(),
+                self.pos_blocks_start.tolist())
+
     def positions(self, c: int) -> np.ndarray:
         """The positions chain ``c`` covers (its blocks' ranges, then its single positions)."""
-        singles = self.single_pos[self.single_start[c]:self.single_start[c + 1]]
-        if self.block_start[c] == self.block_start[c + 1]:
+        single_start, block_start, _, _ = self._starts
+        singles = self.single_pos[single_start[c]:single_start[c + 1]]
+        if block_start[c] == block_start[c + 1]:
             return singles
         nodes = self.block_node[self.block_start[c]:self.block_start[c + 1]]
         _, pos = ranges(self.node_lo[nodes], self.node_hi[nodes] - self.node_lo[nodes])
@@ -123,16 +134,22 @@ class Coverage:
         entries that may repeat a chain (its counts add up): one per single position it covers, one per
         block of it holding some of ``pos``. Not made distinct: a caller adding the counts up
         (``np.add.at``) needs no sort."""
-        start = self.pos_chains_start
-        _, k = ranges(start[pos], start[pos + 1] - start[pos])
-        chains = self.pos_chains[k]
+        _, _, start, blocks = self._starts
+        if len(pos) <= FEW_POSITIONS:  # slices: fewer numpy calls than `ranges` for a few positions
+            at = pos.tolist()
+            chains = np.concatenate([self.pos_chains[start[p]:start[p + 1]] for p in at])
+            if all(blocks[p] == blocks[p + 1] for p in at):
+                return chains, np.ones(len(chains), dtype=np.int64)
+        else:
+            first = self.pos_chains_start
+            chains = self.pos_chains[ranges(first[pos], first[pos + 1] - first[pos])[1]]
         b0, b1 = self.pos_blocks_start[pos], self.pos_blocks_start[pos + 1]
         if not (b1 > b0).any():
             return chains, np.ones(len(chains), dtype=np.int64)
         _, b = ranges(b0, b1 - b0)
         node, per_node = np.unique(self.pos_blocks[b], return_counts=True)
         q, m = ranges(self.node_chains_start[node], self.node_chains_start[node + 1] - self.node_chains_start[node])
-        return np.concatenate([chains, self.node_chains[m]]), np.concatenate([np.ones(len(k), dtype=np.int64), per_node[q]])
+        return np.concatenate([chains, self.node_chains[m]]), np.concatenate([np.ones(len(chains), dtype=np.int64), per_node[q]])
 
     def covered_by(self, chains) -> np.ndarray:
         """(J,) over positions: covered by one of ``chains``."""

@@ -128,6 +128,11 @@ class ProblemIndex:
     at: tuple
     ends: list
 
+    @cached_property
+    def conflict_starts(self) -> list:
+        """``conflicts_start`` as a Python list (read a chain at a time)."""
+        return self.conflicts_start.tolist()
+
     @classmethod
     def of(cls, problem: "Problem") -> "ProblemIndex":
         if problem.base is not None:
@@ -262,8 +267,9 @@ class _State:
         self.sel.add(c)
         self.kept[c] = True
         ix = self.ix
-        ks = ix.conflicts_of[ix.conflicts_start[c]:ix.conflicts_start[c + 1]]
-        if len(ks):
+        lo, hi = ix.conflict_starts[c], ix.conflict_starts[c + 1]
+        if hi > lo:
+            ks = ix.conflicts_of[lo:hi]
             self.count[ks] += 1
             armed = ks[self.count[ks] == ix.size[ks] - 1]
             if len(armed):
