@@ -21,6 +21,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as hst
 from pyproj import CRS, Geod, Transformer
+from scipy.spatial import cKDTree
 
 from skydesign.errors import InputError
 from skydesign.io import read_graph
@@ -272,7 +273,7 @@ def _points(rng, n, layout, origin):
     return xy + origin
 
 
-class _FarthestTree(consolidate.cKDTree):
+class _FarthestTree(cKDTree):
     """A k-d tree whose nearest point is the farthest within the bound: as if it rounded the
     distances otherwise than GEOS does."""
 
@@ -298,7 +299,7 @@ def test_proximity_pairs_join_what_every_pair_within_the_distance_joins(seed, n,
     all_i, all_j = shapely.STRtree(points).query(points, predicate="dwithin", distance=distance)
     with mock.patch.object(consolidate, "PROXIMITY_PAIRS_PER_POINT", 0):  # gridded whatever the pairs
         if farthest:
-            with mock.patch.object(consolidate, "cKDTree", _FarthestTree), mock.patch.object(consolidate, "GRID_SLACK", 0.3):
+            with mock.patch.object(consolidate, "kd_tree", _FarthestTree), mock.patch.object(consolidate, "GRID_SLACK", 0.3):
                 i, j = proximity_pairs(xy, distance)
         else:
             i, j = proximity_pairs(xy, distance)

@@ -10,7 +10,6 @@ import numpy as np
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from skydesign.geometry import distinct, ranges
 from skydesign.prepare.tolerances import SAME_POINT_M
@@ -171,6 +170,14 @@ def _neighbour_cells(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(a), np.concatenate(b)
 
 
+def kd_tree(points: np.ndarray):
+    """scipy's k-d tree of ``points``, imported here: ``scipy.spatial`` brings ``scipy.special``, about
+    0.3 s of imports that every process reading a street graph would pay for the dense cells only."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
+
+
 def _cell_witnesses(xy_m: np.ndarray, points: np.ndarray, cell: np.ndarray, order: np.ndarray, start: np.ndarray,
                     count: np.ndarray, a: np.ndarray, b: np.ndarray, distance_m: float) -> tuple[np.ndarray, np.ndarray]:
     """One pair within the distance for each cell pair ``(a, b)`` that holds one.
@@ -183,7 +190,7 @@ def _cell_witnesses(xy_m: np.ndarray, points: np.ndarray, cell: np.ndarray, orde
     """
     reach_m = distance_m * (1 + GRID_SLACK) + GRID_SLACK
     lift = 4.0 * reach_m
-    tree = cKDTree(np.column_stack([xy_m, cell * lift]))
+    tree = kd_tree(np.column_stack([xy_m, cell * lift]))
     small = count[a] <= count[b]
     src, dst = np.where(small, a, b), np.where(small, b, a)
     pair, position = ranges(start[src], count[src])
