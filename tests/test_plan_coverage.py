@@ -12,6 +12,7 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.sparse import csr_matrix
 
 from skydesign.plan import coverage as cov
 from skydesign.plan import select
@@ -129,3 +130,23 @@ def test_of_matrix_holds_every_entry_as_a_single_position():
     assert c.counts().tolist() == [2, 0, 2]
     hit, count = c.covering(np.array([1, 2]))
     assert sorted(zip(hit.tolist(), count.tolist())) == [(0, 1), (2, 1), (2, 1)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_unblocked_chains_are_those_blocker_finds_nothing_against(seed):
+    """`_State.unblocked` (the greedy's seeds, in one pass) against `_State.blocker` chain by chain, with
+    bans, single-chain conflicts and pairs, before and after chains are kept."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    ends = rng.integers(0, 8, (n, 2))
+    cover = csr_matrix(rng.random((n, 12)) < 0.3, dtype=float)
+    sets = [tuple(sorted(set(rng.integers(0, n, int(rng.integers(1, 3))).tolist()))) for _ in range(int(rng.integers(0, n)))]
+    banned = {int(c): "C1" for c in rng.choice(n, int(rng.integers(0, n // 2 + 1)), replace=False)}
+    problem = select.Problem(8, ends, rng.choice([1.0, 2.0], n), rng.uniform(50, 500, n), cover, banned=banned,
+                             conflicts=tuple(select.Conflict(s, "P2") for s in sets))
+    state = select._State(problem)
+    for c in [None, *rng.permutation(n)[: n // 2].tolist()]:
+        if c is not None:
+            state.add(int(c))
+        assert state.unblocked().tolist() == [state.blocker(d) is None for d in range(n)]

@@ -260,6 +260,12 @@ class _State:
         assert windows is not None  # a key that is no row's was armed by windows.partners in `add`
         return windows.conflict(int(key))
 
+    def unblocked(self) -> np.ndarray:
+        """(c,) True for the chains `blocker` finds nothing against: no ban and no conflict armed."""
+        free = self.armed == self.FREE
+        free[np.fromiter(self.p.banned, dtype=np.int64, count=len(self.p.banned))] = False
+        return free
+
     def score(self, c: int) -> float:
         return float(self.scores[c])
 
@@ -301,9 +307,7 @@ def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
     if problem.forced:
         return _grow(problem, None)
     st = _State(problem)
-    free = st.armed == st.FREE  # no ban and no single-chain conflict (`_State.blocker` is None)
-    free[np.fromiter(problem.banned, dtype=np.int64, count=len(problem.banned))] = False
-    c = np.flatnonzero(free)
+    c = np.flatnonzero(st.unblocked())  # no ban and no single-chain conflict
     seeds = c[np.lexsort((c, -np.asarray(problem.length_m, dtype=float)[c], -st.scores[c]))].tolist()  # best score, then longest
     if not seeds:
         return Selection((), {c: Conflict((c,), problem.banned.get(c, "")) for c in range(problem.n_chains)}, "greedy", 0)
