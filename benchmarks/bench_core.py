@@ -19,7 +19,8 @@ acute forks down to 0.1°), hubs of high degree (`hub_star`), coincident airways
 distinct airways in one sub-degree fan (`fan_star`), and (none by default) copies of one street between
 distinct junctions (`street_copies`) and hubs of streets shorter than the least airway (`short_spokes`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
-of each, and the fitted exponent of the CPU time over the sizes of each family given more than once.
+of each (skydesign's bytecode compiled first, as an install has it: `compile_bytecode`), and the fitted
+exponent of the CPU time over the sizes of each family given more than once.
 ``--only`` keeps the commands whose label starts with one of the words given (``--sizes``,
 ``--coincident`` and ``--fans`` with no value leave those families out), e.g. the design on the hubs alone:
 ``--pathological --sizes --coincident --fans --hubs 1000 3000 10000 --only design``, or on the cities alone:
@@ -217,8 +218,20 @@ def child_peak_rss_mb(args, cap_mb: float | None = None, timeout_s: float | None
     return wall, float(peak[-1]) / 1024.0 if peak else float("nan"), done.returncode
 
 
+def compile_bytecode() -> None:
+    """Compile the skydesign that runs to bytecode once, as ``pip install`` does. Otherwise an editable
+    install under ``PYTHONDONTWRITEBYTECODE=1`` (or a read-only checkout) compiles its sources again in
+    every timed process: about 0.2 s a process on a 2 GHz core."""
+    import compileall
+
+    import skydesign
+
+    compileall.compile_dir(Path(skydesign.__file__).parent, quiet=1)
+
+
 def pathological(args) -> None:
     """Every command on the generated worst cases, each a capped process (see the module docstring)."""
+    compile_bytecode()
     cases = [(f"city_{n}", street_city(n)) for n in args.sizes]
     cases += [(f"hub_{d}", hub_star(d)) for d in args.hubs]
     cases += [(f"coincident_{n}", coincident_star(n)) for n in args.coincident]

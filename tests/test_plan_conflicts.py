@@ -418,3 +418,34 @@ def test_greedy_keeps_the_best_growth_of_all_its_seeds(seed):
     grown = [select._grow(problem, s) for s in seeds]
     want = grown[int(np.argmax([g.covered for g in grown]))]
     assert (got.chains, got.covered, got.reasons) == (want.chains, want.covered, want.reasons)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6))
+def test_greedy_resumed_from_its_traces_selects_as_growing_afresh(seed, rounds):
+    """Round after round, as the design loop does (conflicts learned among the chains kept, a chain given
+    up alone now and then), the greedy resuming each seed's growth from its trace keeps the same chains
+    for the same reasons as growing every seed afresh, and its traces are those growing afresh records."""
+    problem = random_problem(seed)
+    rng = np.random.default_rng(seed + 1)
+    traces: dict = {}
+    learned: list = []
+    for _ in range(rounds):
+        current = problem.with_conflicts(learned)
+        got = select.greedy(current, traces=traces)
+        fresh: dict = {}
+        want = select.greedy(current, traces=fresh)
+        assert (got.chains, got.covered, got.reasons) == (want.chains, want.covered, want.reasons)
+        assert (got.chains, got.covered, got.reasons) == (lambda w: (w.chains, w.covered, w.reasons))(select.greedy(current))
+        for s, trace in fresh.items():
+            mine = traces[s]
+            assert (mine.added, mine.added_at, mine.entries, mine.pushed_at, mine.popped_at, mine.reasons) == (
+                trace.added, trace.added_at, trace.entries, trace.pushed_at, trace.popped_at, trace.reasons)
+        kept = list(got.chains)
+        if not kept:
+            break
+        if rng.random() < 0.2:
+            learned.append(select.Conflict((int(rng.choice(kept)),), "X"))
+        for _ in range(int(rng.integers(1, 4))):
+            k = rng.choice(kept, int(rng.integers(1, min(len(kept), 3) + 1)), replace=False)
+            learned.append(select.Conflict(tuple(sorted(int(c) for c in k)), "C1"))

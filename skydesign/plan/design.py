@@ -337,10 +337,10 @@ def _segment_distance_m(xy: np.ndarray, streets: Streets, piece: np.ndarray) -> 
 
 
 # --------------------------------------------------------------------------- the loop
-def _select(problem: Problem, settings: DesignSettings) -> Selection:
+def _select(problem: Problem, settings: DesignSettings, traces: dict | None = None) -> Selection:
     if settings.selection == "milp":
         return milp_select(problem, settings.milp_time_s)
-    return greedy(problem)
+    return greedy(problem, traces=traces)
 
 
 def _round_trip(built: conflicts.Built, cands: Candidates, streets: Streets, params: Params, settings: DesignSettings, vertiports):
@@ -455,13 +455,14 @@ def _certify_loop(problem: Problem, cands: Candidates, base: Streets, params: Pa
     static = problem  # the static conflicts, indexed once
     learned: dict = {}
     runs_cache: dict = {}
+    traces: dict = {}  # the greedy's growths, resumed by the next round (`GrowthTrace`)
     rounds = 0
     clock = Every()
     while rounds < MAX_ROUNDS:
         with gc_deferred():  # a round's networks and checks, collected when it ends
             rounds += 1
             problem = static.with_conflicts(learned.values())
-            sel = _select(problem, settings)
+            sel = _select(problem, settings, traces)
             if not sel.chains:
                 break
             if clock.due():

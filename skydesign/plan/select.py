@@ -17,6 +17,7 @@ Two methods on the same model (`Problem`):
 
 from __future__ import annotations
 
+import bisect
 import heapq
 import itertools
 import math
@@ -295,11 +296,15 @@ class _State:
             self.scores[hit] = (1.0 + self.gains[hit]) * self.weight[hit]
 
 
-def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
+def greedy(problem: Problem, starts: int = GREEDY_STARTS, traces: dict | None = None) -> Selection:
     """The greedy selection (module docstring), from each of the ``starts`` best seeds; the one
     covering most junctions is kept (ties: the first seed). A selection that covers every junction
     some keepable chain covers (one no ban and no single-chain conflict rules out) cannot be beaten:
-    the seeds after it are not grown. ``starts`` must be at least 1 (ValueError)."""
+    the seeds after it are not grown. ``starts`` must be at least 1 (ValueError).
+
+    ``traces`` (seed -> `GrowthTrace`, filled here) lets a later call on a problem with more
+    conflicts resume each seed's growth where the new conflicts first change it (`GrowthTrace`):
+    the selection is the one growing afresh gives."""
     if starts < 1:
         raise ValueError(f"greedy needs at least one seed to grow (starts = {starts})")
     if problem.n_chains == 0:
@@ -312,54 +317,167 @@ def greedy(problem: Problem, starts: int = GREEDY_STARTS) -> Selection:
     if not seeds:
         return Selection((), {c: Conflict((c,), problem.banned.get(c, "")) for c in range(problem.n_chains)}, "greedy", 0)
     bound = covered_count(problem, seeds)
-    best = _grow(problem, seeds[0])
+    best = _grow(problem, seeds[0], traces)
     for seed in seeds[1:starts]:
         if best.covered == bound:
             break
-        sel = _grow(problem, seed)
+        sel = _grow(problem, seed, traces)
         if sel.covered > best.covered:
             best = sel
     return best
 
 
-def _grow(problem: Problem, seed: int | None) -> Selection:
-    """Grow one network from ``seed`` (a chain), or from the vertiports when ``seed`` is None."""
+@dataclass
+class GrowthTrace:
+    """One growth of the greedy from a seed, as events numbered by the heap's pops.
+
+    A problem with more conflicts after this one's (`Problem.with_conflicts`) grows the same way up to
+    the pop at which keeping a chain first completes one of the new conflicts: until then every
+    blocker is the same (the new conflicts come last in the order) and so is the heap. `_grow`
+    resumes there from the state these events rebuild. The heap's pops depend only on its contents
+    (its entries are numbered, so they differ), not on its layout.
+
+    Attributes
+    ----------
+    conflicts, static : the conflicts of the problem grown (a prefix of the next one's) and its static
+        rows (the same object).
+    added, added_at : the chains kept, in order, and the pop that kept each (-1: the seed).
+    entries, pushed_at, popped_at : every heap entry ``(-score, chain, number)`` (numbered in push
+        order: the first heap may hold a chain twice, at its two ends), the pop after which it was
+        pushed (-1: into the first heap) and the pop that took it out (`NEVER`: still in).
+    reasons : ``(pop, chain, conflict or None)`` in order: the conflict that blocked the chain at that
+        pop, or None when it was kept (its reason dropped).
+    """
+
+    #: ``popped_at`` of an entry still in the heap.
+    NEVER = 1 << 62
+
+    conflicts: tuple
+    static: ConflictRows
+    added: list = field(default_factory=list)
+    added_at: list = field(default_factory=list)
+    entries: list = field(default_factory=list)
+    pushed_at: list = field(default_factory=list)
+    popped_at: list = field(default_factory=list)
+    reasons: list = field(default_factory=list)
+
+    def resume_pop(self, problem: Problem) -> int | None:
+        """The first pop at which growing on ``problem`` differs from this trace (`NEVER`: none), or
+        None when it must grow afresh: ``problem`` does not extend the problem grown, or the seed
+        alone completes one of its new conflicts."""
+        n = len(self.conflicts)
+        if problem.static is not self.static or len(problem.conflicts) < n or any(
+                a is not b for a, b in zip(problem.conflicts, self.conflicts)):
+            return None
+        where = {c: i for i, c in enumerate(self.added)}
+        never = first = len(self.added)
+        for k in problem.conflicts[n:]:  # a conflict completes when the last of its chains is kept
+            first = min(first, max(where.get(c, never) for c in k.chains))
+        if first == never:
+            return self.NEVER
+        return None if first == 0 else self.added_at[first]
+
+    def until(self, pop: int, problem: Problem) -> "GrowthTrace":
+        """This trace's events before ``pop``, as the trace of growing on ``problem``."""
+        kept = bisect.bisect_left(self.added_at, pop)
+        pushed = bisect.bisect_left(self.pushed_at, pop)
+        held = bisect.bisect_left(self.reasons, pop, key=lambda e: e[0])
+        return GrowthTrace(problem.conflicts, problem.static, self.added[:kept], self.added_at[:kept],
+                           self.entries[:pushed], self.pushed_at[:pushed],
+                           [t if t < pop else self.NEVER for t in self.popped_at[:pushed]], self.reasons[:held])
+
+    def replay(self, st: _State) -> tuple[list, set, dict]:
+        """Keep this trace's chains in ``st``; the heap, the chains ever queued and the reasons at its end."""
+        for c in self.added:
+            st.add(c)
+        reasons: dict = {}
+        for _, c, why in self.reasons:
+            if why is None:
+                reasons.pop(c, None)
+            else:
+                reasons[c] = why
+        heap = [e for e, t in zip(self.entries, self.popped_at) if t == self.NEVER]
+        heapq.heapify(heap)
+        return heap, {e[1] for e in self.entries}, reasons
+
+
+def _grow(problem: Problem, seed: int | None, traces: dict | None = None) -> Selection:
+    """Grow one network from ``seed`` (a chain), or from the vertiports when ``seed`` is None; with
+    ``traces``, resume the growth ``traces[seed]`` recorded (`GrowthTrace`) and record this one there."""
     st = _State(problem)
     reasons: dict = {}
-    if seed is None:
-        st.in_node[problem.forced[0]] = True
-        for f in problem.forced[1:]:
-            _connect(st, int(f), reasons)
+    old = traces.get(seed) if traces is not None and seed is not None else None
+    pop_at = old.resume_pop(problem) if old is not None else None
+    if old is not None and pop_at is not None:
+        trace = old.until(pop_at, problem)
+        heap, queued, reasons = trace.replay(st)
+        t = pop_at - 1  # the pop before the one to make
     else:
-        st.add(seed)
-    heap = [(-st.score(c), c) for v in np.flatnonzero(st.in_node) for c in st.at[v] if c not in st.sel]
-    heapq.heapify(heap)
-    queued = {c for _, c in heap}
-    scores, pop, push = st.scores, heapq.heappop, heapq.heappush
+        trace, heap, queued = _start(st, seed, reasons)
+        t = -1
+    if traces is not None and seed is not None:
+        traces[seed] = trace
+    trace.popped_at += [GrowthTrace.NEVER] * (len(trace.entries) - len(trace.popped_at))
+    scores, pop = st.scores, heapq.heappop
+
+    def push(score: float, c: int) -> None:
+        item = (score, c, len(trace.entries))
+        trace.entries.append(item)
+        trace.pushed_at.append(t)
+        trace.popped_at.append(GrowthTrace.NEVER)
+        heapq.heappush(heap, item)
+
     while heap:
-        _, c = pop(heap)
+        t += 1  # this pop's number
+        _, c, i = pop(heap)
+        trace.popped_at[i] = t
         if c in st.sel:
             continue
         s = float(scores[c])
         if heap and s < -heap[0][0] - 1e-12:
-            push(heap, (-s, c))
+            push(-s, c)
             continue
         b = st.blocker(c)
         if b is not None:
             reasons[c] = b
+            trace.reasons.append((t, c, b))
             continue
         reasons.pop(c, None)
+        trace.reasons.append((t, c, None))
+        trace.added.append(c)
+        trace.added_at.append(t)
         new_nodes = [v for v in st.ix.ends[c] if not st.in_node[v]]
         st.add(c)
         for v in new_nodes:
             for d in st.at[v]:
                 if d not in st.sel and d not in queued:
                     queued.add(d)
-                    heapq.heappush(heap, (-st.score(d), d))
+                    push(-st.score(d), d)
     for c in range(problem.n_chains):
         if c not in st.sel and c not in reasons:
             reasons[c] = None  # not reachable from the network without a conflict
     return Selection(tuple(sorted(st.sel)), reasons, "greedy", int(st.covered.sum()))
+
+
+def _start(st: _State, seed: int | None, reasons: dict) -> tuple[GrowthTrace, list, set]:
+    """Keep the seed in ``st`` (or, when None, the paths between the vertiports); its trace, the first
+    heap (the chains at the network's nodes) and the chains queued."""
+    p = st.p
+    trace = GrowthTrace(p.conflicts, p.static)
+    if seed is None:
+        st.in_node[p.forced[0]] = True
+        for f in p.forced[1:]:
+            _connect(st, int(f), reasons)
+    else:
+        st.add(seed)
+        trace.added.append(seed)
+        trace.added_at.append(-1)
+    first = (c for v in np.flatnonzero(st.in_node) for c in st.at[v] if c not in st.sel)
+    heap = [(-st.score(c), c, i) for i, c in enumerate(first)]
+    trace.entries += heap
+    trace.pushed_at += [-1] * len(heap)
+    heapq.heapify(heap)
+    return trace, heap, {e[1] for e in heap}
 
 
 def _connect(st: _State, target: int, reasons: dict, attempts: int = 20) -> bool:
