@@ -241,10 +241,13 @@ def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces)
 def _airway_attrs(chain_attrs: list) -> dict:
     """Edge attributes of one airway from the attributes of the chains it lies on (usually one)."""
     first = chain_attrs[0]
-    merged: dict = {"source_edges": [], "_names": [], "_osmids": [], "_highways": []}
-    for ca in chain_attrs:
-        for key, values in merged.items():
-            values += [x for x in ca[key] if x not in values]
+    if len(chain_attrs) == 1:  # the usual airway: its chain's lists as they are
+        merged = first
+    else:
+        merged = {"source_edges": [], "_names": [], "_osmids": [], "_highways": []}
+        for ca in chain_attrs:
+            for key, values in merged.items():
+                values += [x for x in ca[key] if x not in values]
     out = {"source_edges": _dumps(merged["source_edges"]),
            "chain": "; ".join(dict.fromkeys(ca["chain"] for ca in chain_attrs)),
            "oneway": bool(first["oneway"]) and len(chain_attrs) == 1}

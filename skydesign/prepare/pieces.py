@@ -56,17 +56,19 @@ def airway_pieces(st: Streets, chains: Chains, labels: np.ndarray, centre: np.nd
     for i, lab in enumerate(labels):
         members_of[lab].append(i)
     xy_parts = [centre[used]]
+    where_ = where.tolist()
     sources = [[st.node_ids[i] for i in members_of[c]] for c in used]
     attrs = [dict(st.node_attrs[members_of[c][0]]) if len(members_of[c]) == 1 else {} for c in used]
     n = len(used)
     seqs, pruned = [], 0
-    for line, ca, cb in zip(chains.lines_m, chains.a, chains.b):
-        coords = shapely.get_coordinates(line)
+    coords_all, owner = shapely.get_coordinates(np.asarray(chains.lines_m), return_index=True)
+    cut = np.searchsorted(owner, np.arange(1, len(chains.a)))
+    for coords, ca, cb in zip(np.split(coords_all, cut), chains.a.tolist(), chains.b.tolist()):
         kept = prune_bends(coords, tol.min_airway_m)
         pruned += len(coords) - len(kept)
         inner = kept[1:-1]
         xy_parts.append(inner)
-        seqs.append([int(where[ca]), *range(n, n + len(inner)), int(where[cb])])
+        seqs.append([where_[ca], *range(n, n + len(inner)), where_[cb]])
         n += len(inner)
     xy_m = np.concatenate(xy_parts)
     is_bend = np.arange(n) >= len(used)
@@ -109,9 +111,10 @@ def _regroup(nodes: _Nodes, group: np.ndarray, frame, xy_m: np.ndarray | None = 
     xy_m[group[lone]] = nodes.xy_m[lone]
     sources: list[list] = [[] for _ in range(k)]
     attrs: list[dict] = [{} for _ in range(k)]
-    for i, g in enumerate(group):
+    size_ = size.tolist()
+    for i, g in enumerate(group.tolist()):
         sources[g].extend(nodes.sources[i])
-        if size[g] == 1:
+        if size_[g] == 1:
             attrs[g] = nodes.attrs[i]
     return _Nodes(xy_m=xy_m, xy_in=xy_in, is_bend=(junctions == 0) & (size == 1), sources=tuple(sources), attrs=tuple(attrs))
 
@@ -122,7 +125,7 @@ def _merged_pieces(nodes: _Nodes, seqs: list, st: Streets, tol: Tolerances, coun
     group = merge_close_points(nodes.xy_m, nodes.is_bend, tol.consolidate_m)
     counts["points_merged"] = len(group) - (int(group.max()) + 1 if len(group) else 0)
     nodes = _regroup(nodes, group, st.frame)
-    seqs = [_dedup_runs([int(group[s]) for s in seq]) for seq in seqs]
+    seqs = _relabel(seqs, group)
     counts.update(points_snapped=0, short_airways_contracted=0)
     for _ in range(MERGE_ROUNDS):  # a contraction can put a node beside another airway, and so on
         seqs, snapped = _snap_chains(nodes.xy_m, seqs, tol.consolidate_m)
@@ -130,7 +133,7 @@ def _merged_pieces(nodes: _Nodes, seqs: list, st: Streets, tol: Tolerances, coun
         counts["points_snapped"] += snapped
         counts["short_airways_contracted"] += len(group) - len(xy_m)
         nodes = _regroup(nodes, group, st.frame, xy_m)
-        seqs = [_dedup_runs([int(group[s]) for s in seq]) for seq in seqs]
+        seqs = _relabel(seqs, group)
         if not snapped and len(group) == len(xy_m):
             break
     pieces = [(p, q, c) for c, seq in enumerate(seqs) for p, q in itertools.pairwise(seq)]
@@ -170,7 +173,13 @@ def _unique_pieces(seqs: list) -> np.ndarray:
 
 def _dedup_runs(seq: list) -> list:
     """A node sequence without consecutive repeats (pieces that point merging made self-loops)."""
-    return [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
+    return [x for x, _ in itertools.groupby(seq)]
+
+
+def _relabel(seqs: list, group: np.ndarray) -> list:
+    """The node sequences with each node replaced by its group, without consecutive repeats."""
+    of = group.tolist()
+    return [_dedup_runs([of[s] for s in seq]) for seq in seqs]
 
 
 def _snap_chains(xy_m: np.ndarray, seqs: list, tolerance_m: float) -> tuple[list, int]:
@@ -185,10 +194,15 @@ def _snap_chains(xy_m: np.ndarray, seqs: list, tolerance_m: float) -> tuple[list
     if not len(node):
         return seqs, 0
     inserted: dict = {}
+    ends = edges.tolist()
     for n_, e, tt in sorted(zip(node.tolist(), airway.tolist(), t.tolist()), key=lambda r: r[2]):
-        inserted.setdefault(tuple(edges[e]), []).append(n_)
+        inserted.setdefault(tuple(ends[e]), []).append(n_)
+    touched = {p for key in inserted for p in key}
     out = []
     for seq in seqs:
+        if touched.isdisjoint(seq):  # no piece of it takes a node: as it is
+            out.append(seq)
+            continue
         new = [seq[0]]
         for p, q in itertools.pairwise(seq):
             if (p, q) in inserted:
