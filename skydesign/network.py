@@ -267,31 +267,56 @@ def _build_network(raw: RawGraph, crs: str | None) -> Network:
         problems.raise_if_any()
     crs_text, said = frames.input_crs(raw.path, crs, graph_attrs.get("crs"), xyz[:, :2], lonlat=x_name == "lon")
     warnings.extend(said)
-    frame, xyz_m = _to_frame(crs_text, xyz, problems, lonlat=x_name == "lon")
+    return _assembled(node_ids, xyz, placed, edges, crs_text, problems, warnings, lonlat=x_name == "lon", kind_attr=kind_attr,
+                      r_IT=r_IT, h_IT=h_IT, r_IS=r_IS, graph=G, edge_refs=tuple(tuple(r) for r in refs), source=raw.path,
+                      sha256=raw.sha256, graph_attrs=graph_attrs)
+
+
+def _assembled(node_ids: tuple, xyz: np.ndarray, placed: np.ndarray, edges: np.ndarray, crs_text, problems: _Problems,
+               warnings: list, lonlat: bool = False, kind_attr: list | None = None, r_IT: np.ndarray | None = None,
+               h_IT: np.ndarray | None = None, r_IS: np.ndarray | None = None, **meta) -> Network:
+    """The `Network` of checked nodes and airways: positions to the local frame of ``crs_text``, the
+    airways' shapes and the nodes' kinds checked, every problem raised, the warnings logged; ``meta``
+    the other fields (`Network`). Missing ``r_IT``, ``h_IT``, ``r_IS``: none stored."""
+    n = len(node_ids)
+    frame, xyz_m = _to_frame(crs_text, xyz, problems, lonlat=lonlat)
     if frame is not None:
         _check_shapes(xyz_m, edges, placed, node_ids, problems)
-    kind = _node_kinds(edges, kind_attr, node_ids, problems)
+    kind = _node_kinds(edges, kind_attr if kind_attr is not None else [None] * n, node_ids, problems)
     problems.raise_if_any()
     assert frame is not None  # _to_frame gives none only after adding the CRS's problems, raised just above
     for w in warnings:
         log.warning(w)
-    return Network(
-        node_ids=node_ids,
-        xyz=xyz_m,
-        edges=edges,
-        kind=kind,
-        r_IT=r_IT,
-        h_IT=h_IT,
-        r_IS=r_IS,
-        crs=None if crs_text is None else str(crs_text),
-        frame=frame,
-        graph=G,
-        edge_refs=tuple(tuple(r) for r in refs),
-        source=raw.path,
-        sha256=raw.sha256,
-        graph_attrs=graph_attrs,
-        warnings=tuple(warnings),
-    )
+    return Network(node_ids=node_ids, xyz=xyz_m, edges=edges, kind=kind,
+                   r_IT=r_IT if r_IT is not None else np.full(n, np.nan), h_IT=h_IT if h_IT is not None else np.full(n, np.nan),
+                   r_IS=r_IS if r_IS is not None else np.full(len(edges), np.nan),
+                   crs=None if crs_text is None else str(crs_text), frame=frame, warnings=tuple(warnings), **meta)
+
+
+def network_of_level_airways(node_ids, xy: np.ndarray, edges: np.ndarray, graph_attrs: dict, source: str = "<graph>",
+                             sha256: str = "") -> Network:
+    """The `Network` `build_network` makes of a graph of these nodes (ids, x and y in the CRS of
+    ``graph_attrs``'s ``crs``; metres without one) and airways (node indices, each once, the lower
+    first, in the order networkx gives a graph's edges), at the graph's ``altitude``, with no stored
+    radius, kind or strip, read from the arrays: what `skydesign.prepare.prepare_arrays` gives. The
+    same checks (a position that is not a number, a zero-length airway, the CRS); ``graph`` is None."""
+    node_ids = tuple(str(i) for i in node_ids)
+    problems = _Problems(source)
+    default_z = _default_altitude(graph_attrs, problems)
+    xyz = np.column_stack([np.asarray(xy, dtype=float).reshape(-1, 2), np.full(len(node_ids), default_z)])
+    placed = np.isfinite(xyz[:, :2]).all(axis=1)
+    for i in np.flatnonzero(~np.isfinite(xyz[:, :2])):
+        for name, value in zip(("x", "y"), xyz[i, :2]):
+            if not np.isfinite(value):
+                problems.add("coordinates", f"node {node_ids[i]!r} has {name} = {value!r}, not a finite number: give {name} in the CRS's units")
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if not len(edges):
+        problems.add("empty", "the network has no airways: a network needs at least one edge between two nodes with x and y")
+        problems.raise_if_any()
+    crs_text, warnings = frames.input_crs(source, None, graph_attrs.get("crs"), xyz[:, :2], lonlat=False)
+    return _assembled(node_ids, xyz, placed, edges, crs_text, problems, list(warnings),
+                      edge_refs=tuple(((node_ids[a], node_ids[b]),) for a, b in edges.tolist()), source=source,
+                      sha256=sha256, graph_attrs=dict(graph_attrs))
 
 
 def _check_declared(G: nx.Graph, declared: frozenset, problems: _Problems) -> None:
@@ -519,16 +544,5 @@ def _plain_network(xyz: np.ndarray, edges: np.ndarray, ids) -> Network | None:
     ends = np.column_stack([lo[order], hi[order]])
     problems = _Problems("<graph>")
     crs_text, warnings = frames.input_crs("<graph>", None, None, xyz[:, :2], lonlat=False)
-    frame, xyz_m = _to_frame(crs_text, xyz, problems, lonlat=False)
-    if frame is not None:
-        _check_shapes(xyz_m, ends, np.ones(n, dtype=bool), node_ids, problems)
-    kind = _node_kinds(ends, [None] * n, node_ids, problems)
-    problems.raise_if_any()
-    assert frame is not None  # _to_frame gives none only after adding the CRS's problems, raised just above
-    for w in warnings:
-        log.warning(w)
-    return Network(node_ids=node_ids, xyz=xyz_m, edges=ends, kind=kind, r_IT=np.full(n, np.nan),
-                   h_IT=np.full(n, np.nan), r_IS=np.full(len(ends), np.nan),
-                   crs=None if crs_text is None else str(crs_text), frame=frame,
-                   edge_refs=tuple(((node_ids[a], node_ids[b]),) for a, b in ends.tolist()), source="<graph>",
-                   warnings=tuple(warnings))
+    return _assembled(node_ids, xyz, np.ones(n, dtype=bool), ends, crs_text, problems, list(warnings),
+                      edge_refs=tuple(((node_ids[a], node_ids[b]),) for a, b in ends.tolist()), source="<graph>")

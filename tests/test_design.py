@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -91,6 +92,38 @@ def check_design(result, G_streets, corridor_m=15.0, radius_m=150.0):
     share = float((shapely.distance(shapely.points(J), design_lines) <= radius_m).mean())
     assert result.coverage == pytest.approx(share, abs=1e-12)
     return worst
+
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+
+@pytest.mark.parametrize("source", ["streets_osmnx_lonlat.graphml", "streets_osmnx_utm.graphml", "streets_dual.graphml",
+                                    "streets_feet.graphml", "streets_fork.graphml", "streets_bluesky.graphml", "grid"])
+def test_street_read_is_the_network_build_network_reads_from_prepare_s_graph(source):
+    """`read_streets` builds its network from `prepare_arrays`, not from prepare's graph read back: the
+    same node ids, positions (bit for bit), airways in the same order, kinds, CRS, frame, graph
+    attributes, warnings; the same classes, names, junctions and street ids as that graph gives."""
+    from skydesign.io import read_graph
+    from skydesign.network import build_network
+    from skydesign.plan import streets as plan_streets
+    from skydesign.prepare import prepare
+
+    raw = read_graph(FIXTURES / source) if source != "grid" else grid_streets(wiggle_m=3.0)
+    tolerance = plan_streets.STREET_TOLERANCE_M
+    G = prepare(raw, simplify_tolerance_m=tolerance, consolidate_tolerance_m=tolerance, min_stub_m=0.0,
+                merge_tolerance_m=tolerance, min_airway_m=0.0).graph
+    want = build_network(G)
+    got = read_streets(raw)
+    net = got.network
+    assert net.node_ids == want.node_ids and net.edge_refs == want.edge_refs
+    assert np.array_equal(net.xyz, want.xyz) and np.array_equal(net.edges, want.edges) and np.array_equal(net.kind, want.kind)
+    assert (net.crs, repr(net.frame), net.graph_attrs, net.warnings) == (want.crs, repr(want.frame), want.graph_attrs, want.warnings)
+    edge = [G.edges[refs[0]] for refs in want.edge_refs]
+    assert got.rank.tolist() == [plan_streets.highway_rank(d.get("highway")) for d in edge]
+    assert list(got.names) == [str(d.get("name") or "") for d in edge]
+    role = np.array([G.nodes[n]["role"] for n in want.node_ids])
+    assert np.array_equal(got.junction, (role == "junction") & (want.degree != 2))
+    assert got.source_nodes == tuple(tuple(json.loads(G.nodes[n]["source_nodes"])) for n in want.node_ids)
 
 
 def test_grid_design_is_certified_over_the_streets_and_covers_every_junction():

@@ -1,8 +1,9 @@
 """The street network a design is drawn over: centre lines and junctions in metres.
 
-The street graph is read with `skydesign.prepare.prepare` at fine tolerances (bends kept to within
-``STREET_TOLERANCE_M`` of the street, nothing clipped) and projected with
-`skydesign.network.build_network`, so every later distance is a ground distance in one local frame.
+The street graph is read with `skydesign.prepare.prepare_arrays` at fine tolerances (bends kept to
+within ``STREET_TOLERANCE_M`` of the street, nothing clipped) and projected with
+`skydesign.network.network_of_level_airways` (the network `skydesign.network.build_network` makes of
+prepare's graph, from arrays), so every later distance is a ground distance in one local frame.
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ import shapely
 
 from skydesign.errors import InputError
 from skydesign.io import RawGraph, read_graph
-from skydesign.network import Network, build_network
-from skydesign.prepare import prepare
+from skydesign.network import Network, network_of_level_airways
+from skydesign.prepare.run import prepare_arrays
 
 #: Douglas–Peucker tolerance and junction merge distance of the street base, metres: the street centre
 #: lines are kept to within this of the input geometry (coincident points become one).
@@ -131,30 +132,21 @@ def read_streets(source, crs: str | None = None) -> Streets:
     raw = read_graph(source) if isinstance(source, (str, Path)) else source
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
-    prepared = prepare(raw, crs=crs, simplify_tolerance_m=STREET_TOLERANCE_M,
-                       consolidate_tolerance_m=STREET_TOLERANCE_M, min_stub_m=0.0,
-                       merge_tolerance_m=STREET_TOLERANCE_M, min_airway_m=0.0)
-    G = prepared.graph
-    if G.number_of_edges() == 0:
+    made, _, _ = prepare_arrays(raw, crs=crs, simplify_tolerance_m=STREET_TOLERANCE_M,
+                                consolidate_tolerance_m=STREET_TOLERANCE_M, min_stub_m=0.0,
+                                merge_tolerance_m=STREET_TOLERANCE_M, min_airway_m=0.0)
+    if not len(made.edges):
         raise InputError(f"{raw.path}: the street graph has no street (no edge between two distinct places)")
-    net = build_network(RawGraph(graph=G, path=raw.path, sha256=raw.sha256, declared=frozenset(map(str, G.nodes))))
-    rank = np.full(net.n_airways, len(HIGHWAY_RANK), dtype=np.int64)
-    names = [""] * net.n_airways
-    for e, refs in enumerate(net.edge_refs):
-        d = G.edges[refs[0][0], refs[0][1]]
-        rank[e] = highway_rank(d.get("highway"))
-        names[e] = str(d.get("name") or "")
-    degree = net.degree
-    role = np.array([G.nodes[node].get("role", "junction") if node in G else "junction" for node in net.node_ids])
-    source_nodes = tuple(tuple(json.loads(G.nodes[node].get("source_nodes", "[]"))) if node in G else () for node in net.node_ids)
+    net = network_of_level_airways(made.node_ids, made.xy_in, made.edges, made.graph_attrs, raw.path, raw.sha256)
+    role = np.array(made.role)
     return Streets(
         network=net,
         xy=net.xyz[:, :2].copy(),
         edges=net.edges.copy(),
-        rank=rank,
-        names=tuple(names),
-        junction=(role == "junction") & (degree != 2),
-        source_nodes=source_nodes,
+        rank=np.array([highway_rank(h) for h in made.highway], dtype=np.int64).reshape(-1),
+        names=tuple(str(name or "") for name in made.name),
+        junction=(role == "junction") & (net.degree != 2),
+        source_nodes=made.source_nodes,
     )
 
 

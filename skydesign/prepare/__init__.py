@@ -23,7 +23,8 @@ The steps, in order, one module each (`run.prepare` chains them and logs one lin
 7. `points` and `pieces`: `merge_close_points`, `snap_points_to_airways`,
    `contract_short_airways`, `merge_duplicate_airways`;
 8. `output`: `airway_graph`, short ids in a stable order and the street attributes;
-   `write_prepared`.
+   `write_prepared`. `run.prepare_arrays` gives, instead of the graph, what `build_network` reads
+   from it (`AirwayArrays`): `skydesign.plan` reads its street base so.
 
 The default tolerances come from the design parameters (`tolerances`). `places` describes where a
 node or an airway of a prepared network is, in street names.
@@ -39,11 +40,12 @@ _MODULE_OF = {
     "Chains": "chains", "clip_stubs": "chains", "merge_parallel": "chains",
     "cluster_geometry": "consolidate", "consolidate_labels": "consolidate", "rewire": "consolidate",
     "PROVENANCE_ATTRS": "output", "PreparedNetwork": "output", "PrepareSummary": "output", "airway_graph": "output",
+    "AirwayArrays": "output", "airway_arrays": "output",
     "stable_order": "output", "write_prepared": "output",
     "Pieces": "pieces",
     "contract_short_airways": "points", "merge_close_points": "points", "merge_duplicate_airways": "points",
     "snap_points_to_airways": "points",
-    "prepare": "run",
+    "prepare": "run", "prepare_arrays": "run",
     "simplify_lines": "simplify",
     "Streets": "streets", "parse_value": "streets", "read_streets": "streets",
     "LeastLengths": "tolerances", "Tolerances": "tolerances", "default_tolerances": "tolerances",

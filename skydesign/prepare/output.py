@@ -1,7 +1,8 @@
 """Step 8, the prepared network: `airway_graph` gives short ids in a stable order (``n1``, ``n2`` ...
 west to east, ``a1`` ...), the street-graph ids (``source_nodes``, ``source_edges``, ``osmid``) and
 names as attributes; `write_prepared` writes it. All nodes are at one altitude (no ``z`` is
-written; a graph ``altitude`` attribute is kept).
+written; a graph ``altitude`` attribute is kept). `airway_arrays` gives what
+`skydesign.network.build_network` reads from that graph, in its order, as arrays (`AirwayArrays`).
 """
 
 from __future__ import annotations
@@ -168,19 +169,52 @@ def stable_order(xy_m: np.ndarray) -> np.ndarray:
     return rank
 
 
-def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph, np.ndarray]:
-    """The nx.Graph of straight airways with short ids (``n1`` ..., ``a1`` ...) and street attributes.
-
-    Returns the graph and the airway lengths, metres.
-    """
-    G = nx.Graph()
-    G.graph.update(st.graph_attrs)
+def graph_attributes(st: Streets, raw: RawGraph, tol: Tolerances, params: Params) -> dict:
+    """The prepared graph's attributes: the input's, its ``crs``, then `provenance`."""
+    attrs = dict(st.graph_attrs)
     if st.frame.crs is not None:
-        G.graph["crs"] = st.frame.crs
+        attrs["crs"] = st.frame.crs
+    attrs.update(provenance(raw, tol, params))
+    return attrs
+
+
+def _graph_order(pieces: Pieces) -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
+    """Each node's rank (its place among the graph's nodes, id ``n{rank + 1}``), the ids of the nodes,
+    the airways' ends as ranks (lower first) and the order the airways are added in (by those ends)."""
     rank = stable_order(pieces.node_xy_m)
     ids = [f"n{r + 1}" for r in rank]
     edges = np.sort(rank[pieces.edges], axis=1) if len(pieces.edges) else pieces.edges
     order = np.lexsort((edges[:, 1], edges[:, 0])) if len(edges) else np.zeros(0, dtype=np.int64)
+    return rank, ids, edges, order
+
+
+def airway_lengths_m(pieces: Pieces) -> np.ndarray:
+    """(m,) the length of each airway piece, metres."""
+    if not len(pieces.edges):
+        return np.zeros(0)
+    return np.linalg.norm(pieces.node_xy_m[pieces.edges[:, 0]] - pieces.node_xy_m[pieces.edges[:, 1]], axis=1)
+
+
+def _roles(pieces: Pieces) -> list:
+    """Per node, ``bend`` (a bend between two airways) or ``junction``."""
+    degree = np.bincount(pieces.edges.ravel(), minlength=len(pieces.node_xy_m)).tolist()
+    return ["bend" if bend and degree[i] == 2 else "junction" for i, bend in enumerate(pieces.is_bend.tolist())]
+
+
+def airway_graph(st: Streets, chains: Chains, pieces: Pieces, attrs: dict | None = None) -> tuple[nx.Graph, np.ndarray]:
+    """The nx.Graph of straight airways with short ids (``n1`` ..., ``a1`` ...) and street attributes;
+    ``attrs`` its graph attributes (`graph_attributes`; default the input's and its ``crs``).
+
+    Returns the graph and the airway lengths, metres.
+    """
+    G = nx.Graph()
+    if attrs is None:
+        G.graph.update(st.graph_attrs)
+        if st.frame.crs is not None:
+            G.graph["crs"] = st.frame.crs
+    else:
+        G.graph.update(attrs)
+    rank, ids, _, order = _graph_order(pieces)
     chain_attrs = [_chain_attrs(st, chains, c, ids, pieces) for c in range(len(chains.a))]
     street_names: list[set] = [set() for _ in range(len(ids))]
     for row, (p, q) in enumerate(pieces.edges.tolist()):
@@ -188,25 +222,22 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
             for name in chain_attrs[c].get("_names", ()):
                 street_names[p].add(str(name))
                 street_names[q].add(str(name))
-    degree = np.bincount(pieces.edges.ravel(), minlength=len(ids))
     bend_streets: dict = {}
     for c, seq in enumerate(pieces.chain_nodes):
         for i in seq[1:-1]:
             bend_streets.setdefault(i, _dumps(chain_attrs[c]["source_edges"]))
-    xy_in, is_bend, degree_ = pieces.node_xy_in.tolist(), pieces.is_bend.tolist(), degree.tolist()  # read a node at a time
+    xy_in, role = pieces.node_xy_in.tolist(), _roles(pieces)  # read a node at a time
     for i in np.argsort(rank, kind="stable").tolist():
-        attrs: dict[str, str | float] = {k: str(v) for k, v in pieces.node_attrs[i].items()
-                                         if k not in _NODE_ATTRS_DROPPED and v is not None}
+        attrs_i: dict[str, str | float] = {k: str(v) for k, v in pieces.node_attrs[i].items()
+                                           if k not in _NODE_ATTRS_DROPPED and v is not None}
         x, y = xy_in[i]
-        attrs.update(x=float(x), y=float(y), role="bend" if is_bend[i] and degree_[i] == 2 else "junction",
-                     source_nodes=_dumps(pieces.node_sources[i]))
+        attrs_i.update(x=float(x), y=float(y), role=role[i], source_nodes=_dumps(pieces.node_sources[i]))
         if street_names[i]:
-            attrs["streets"] = "; ".join(sorted(street_names[i]))
-        if attrs["role"] == "bend" and i in bend_streets:
-            attrs["source_edges"] = bend_streets[i]
-        G.add_node(ids[i], **attrs)
-    length_m = np.linalg.norm(pieces.node_xy_m[pieces.edges[:, 0]] - pieces.node_xy_m[pieces.edges[:, 1]], axis=1) \
-        if len(pieces.edges) else np.zeros(0)
+            attrs_i["streets"] = "; ".join(sorted(street_names[i]))
+        if role[i] == "bend" and i in bend_streets:
+            attrs_i["source_edges"] = bend_streets[i]
+        G.add_node(ids[i], **attrs_i)
+    length_m = airway_lengths_m(pieces)
     edge_ends, lengths = pieces.edges.tolist(), length_m.tolist()
     for k, row in enumerate(order.tolist()):
         p, q = edge_ends[row]
@@ -215,18 +246,71 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces) -> tuple[nx.Graph,
     return G, length_m
 
 
-def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces) -> dict:
-    """Street attributes of chain ``c``: its source edges, ids, names, classes and direction."""
-    src = chains.members[c]
+@dataclass(frozen=True, eq=False)
+class AirwayArrays:
+    """What `skydesign.network.build_network` and `skydesign.plan.streets.read_streets` read from
+    `airway_graph`'s graph, as arrays in the graph's order, without the other street attributes.
+
+    Attributes
+    ----------
+    node_ids : ``n1``, ``n2`` ... in the graph's order.
+    xy_in : (k, 2) their positions in the input CRS.
+    role : per node, ``junction`` or ``bend``.
+    source_nodes : per node, the street-graph node ids it stands for.
+    edges : (m, 2) the two nodes of each airway (indices into ``node_ids``, the lower first), in
+        the graph's order of airways (`skydesign.network.build_network`'s).
+    name, highway : per airway, the names and classes of its streets joined by "; " (None: none).
+    graph_attrs : the graph attributes (`graph_attributes`).
+    """
+
+    node_ids: tuple
+    xy_in: np.ndarray
+    role: tuple
+    source_nodes: tuple
+    edges: np.ndarray
+    name: tuple
+    highway: tuple
+    graph_attrs: dict
+
+
+def airway_arrays(st: Streets, chains: Chains, pieces: Pieces, attrs: dict) -> AirwayArrays:
+    """`AirwayArrays` of the graph `airway_graph` makes (``attrs``: its graph attributes)."""
+    rank, _, edges, order = _graph_order(pieces)
+    node = np.argsort(rank, kind="stable")  # the piece node at each place of the graph
+    streets = [_chain_streets(st, chains, c) for c in range(len(chains.a))]
+    role = _roles(pieces)
+    name, highway = [], []
+    for row in order.tolist():
+        of = [streets[c] for c in pieces.chains_of[row]]
+        names, highways = _merged([s[0] for s in of]), _merged([s[2] for s in of])
+        name.append("; ".join(map(str, names)) if names else None)
+        highway.append("; ".join(map(str, highways)) if highways else None)
+    nodes = node.tolist()
+    return AirwayArrays(
+        node_ids=tuple(f"n{j + 1}" for j in range(len(nodes))), xy_in=pieces.node_xy_in[node],
+        role=tuple(role[i] for i in nodes), source_nodes=tuple(tuple(pieces.node_sources[i]) for i in nodes),
+        edges=edges[order], name=tuple(name), highway=tuple(highway), graph_attrs=attrs,
+    )
+
+
+def _chain_streets(st: Streets, chains: Chains, c: int) -> tuple[list, list, list]:
+    """The names, OSM ids and classes on chain ``c``'s street edges, each once, in order."""
     names: list[object] = []
     osmids: list[object] = []
     highways: list[object] = []
-    for i in src:
+    for i in chains.members[c]:
         d = st.edge_attrs[i]
         for target, attr in ((names, "name"), (osmids, "osmid"), (highways, "highway")):
             for item in as_list(d.get(attr)):
                 if item is not None and item not in target:
                     target.append(item)
+    return names, osmids, highways
+
+
+def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces) -> dict:
+    """Street attributes of chain ``c``: its source edges, ids, names, classes and direction."""
+    src = chains.members[c]
+    names, osmids, highways = _chain_streets(st, chains, c)
     directions = {bool(f) for f in chains.forward[c]}
     oneway = len(directions) == 1 if st.directed else any(truthy(st.edge_attrs[i].get("oneway")) for i in src)
     seq = pieces.chain_nodes[c]
@@ -238,16 +322,21 @@ def _chain_attrs(st: Streets, chains: Chains, c: int, ids: list, pieces: Pieces)
     return out
 
 
+def _merged(lists: list) -> list:
+    """The items of the chains' lists of one airway: of one chain, its list as it is; of several, the
+    first's, then each next one's items not in the lists before it."""
+    if len(lists) == 1:
+        return lists[0]
+    out: list = []
+    for items in lists:
+        out += [x for x in items if x not in out]
+    return out
+
+
 def _airway_attrs(chain_attrs: list) -> dict:
     """Edge attributes of one airway from the attributes of the chains it lies on (usually one)."""
     first = chain_attrs[0]
-    if len(chain_attrs) == 1:  # the usual airway: its chain's lists as they are
-        merged = first
-    else:
-        merged = {"source_edges": [], "_names": [], "_osmids": [], "_highways": []}
-        for ca in chain_attrs:
-            for key, values in merged.items():
-                values += [x for x in ca[key] if x not in values]
+    merged = {key: _merged([ca[key] for ca in chain_attrs]) for key in ("source_edges", "_names", "_osmids", "_highways")}
     out = {"source_edges": _dumps(merged["source_edges"]),
            "chain": "; ".join(dict.fromkeys(ca["chain"] for ca in chain_attrs)),
            "oneway": bool(first["oneway"]) and len(chain_attrs) == 1}

@@ -14,7 +14,15 @@ from skydesign.errors import InputError
 from skydesign.io import RawGraph, gc_paused
 from skydesign.params import Params
 from skydesign.prepare.chains import Chains, street_chains
-from skydesign.prepare.output import PreparedNetwork, PrepareSummary, airway_graph, provenance
+from skydesign.prepare.output import (
+    AirwayArrays,
+    PreparedNetwork,
+    PrepareSummary,
+    airway_arrays,
+    airway_graph,
+    airway_lengths_m,
+    graph_attributes,
+)
 from skydesign.prepare.pieces import Pieces, airway_pieces
 from skydesign.prepare.streets import Streets, read_streets
 from skydesign.prepare.tolerances import Tolerances, resolve_tolerances
@@ -57,10 +65,27 @@ def prepare(
         Listing every problem: missing or non-numeric coordinates, bad WKT, unknown CRS, bad
         tolerances.
     """
+    made, summary, warnings = _prepare(raw, crs, params, True, simplify_tolerance_m=simplify_tolerance_m,
+                                       consolidate_tolerance_m=consolidate_tolerance_m, min_stub_m=min_stub_m,
+                                       merge_tolerance_m=merge_tolerance_m, min_airway_m=min_airway_m)
+    raw_path, sha256 = (raw.path, raw.sha256) if isinstance(raw, RawGraph) else ("<graph>", "")
+    return PreparedNetwork(graph=made, summary=summary, warnings=warnings, source=raw_path, sha256=sha256)
+
+
+def prepare_arrays(raw: RawGraph | nx.Graph, crs: str | None = None, params: Params | None = None,
+                   **tolerances) -> tuple[AirwayArrays, PrepareSummary, tuple]:
+    """`prepare` without its graph: what `skydesign.network.build_network` reads from it, as
+    `AirwayArrays` (the same nodes, positions and airways in the same order), with the summary and
+    the warnings (logged as `prepare` logs them). For `skydesign.plan.streets.read_streets`, which
+    needs no other street attribute: building and reading back the graph was most of a city's read."""
+    return _prepare(raw, crs, params, False, **tolerances)
+
+
+def _prepare(raw: RawGraph | nx.Graph, crs: str | None, params: Params | None, graph: bool, **tolerances):
+    """The steps of `prepare`; the graph (``graph``) or its `AirwayArrays`, the summary, the warnings."""
     t0 = time.perf_counter()
     params = (params or Params()).validated()
-    tol = resolve_tolerances(params, simplify_tolerance_m=simplify_tolerance_m, consolidate_tolerance_m=consolidate_tolerance_m,
-                             merge_tolerance_m=merge_tolerance_m, min_stub_m=min_stub_m, min_airway_m=min_airway_m)
+    tol = resolve_tolerances(params, **tolerances)
     if isinstance(raw, nx.Graph):
         raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
     clock = Every()
@@ -78,26 +103,26 @@ def prepare(
         stage("the airway pieces: bends split, close points and twice-made airways merged")
         pieces = airway_pieces(st, chains, labels, centre, tol, counts)
         stage("the airway graph")
-        graph, airway_m = airway_graph(st, chains, pieces)
-    graph.graph.update(provenance(raw, tol, params))
-    summary = _summary(st, tol, counts, graph, airway_m, _max_offset(chains, pieces), t0)
-    if graph.number_of_edges() == 0:
+        attrs = graph_attributes(st, raw, tol, params)
+        made = airway_graph(st, chains, pieces, attrs)[0] if graph else airway_arrays(st, chains, pieces, attrs)
+    summary = _summary(st, tol, counts, pieces, _max_offset(chains, pieces), t0)
+    if not len(pieces.edges):
         raise InputError(_nothing_left(raw.path, st, len(st.u)))
     log.info(summary.line())
     for w in warnings:
         log.warning(w)
-    return PreparedNetwork(graph=graph, summary=summary, warnings=tuple(warnings), source=raw.path, sha256=raw.sha256)
+    return made, summary, tuple(warnings)
 
 
-def _summary(st: Streets, tol: Tolerances, counts: dict, graph: nx.Graph, airway_m: np.ndarray, max_offset_m: float,
-             t0: float) -> PrepareSummary:
+def _summary(st: Streets, tol: Tolerances, counts: dict, pieces: Pieces, max_offset_m: float, t0: float) -> PrepareSummary:
     """The `PrepareSummary` of one run: the steps' ``counts``, the sizes in and out, the tolerances."""
+    airway_m = airway_lengths_m(pieces)
     return PrepareSummary(
         input_nodes=len(st.node_ids),
         input_edges=len(st.u),
         **counts,
-        output_nodes=graph.number_of_nodes(),
-        output_airways=graph.number_of_edges(),
+        output_nodes=len(pieces.node_xy_m),
+        output_airways=len(pieces.edges),
         min_airway_length_m=float(airway_m.min()) if len(airway_m) else 0.0,
         total_airway_length_m=float(airway_m.sum()),
         max_offset_m=max_offset_m,
