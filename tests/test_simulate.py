@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from skydesign.errors import InputError
@@ -15,7 +17,7 @@ from skydesign.network import from_arrays
 from skydesign.params import Params
 from skydesign.simulate import METRIC_KEYS, SwarmSettings, simulate
 from skydesign.simulate.control import avoidance, barrier_push, bump, curb_terms, lag_barrier, smooth_min1
-from skydesign.simulate.legs import ROTARY, LegBuilder
+from skydesign.simulate.legs import ROTARY, LegBuilder, cross3
 from skydesign.sizing import size
 
 R_A = 3.0
@@ -666,3 +668,13 @@ def test_paper_rotary_flies_the_ring_without_right_of_way(star, monkeypatch):
     assert sim.metrics["status"] == "pass" and np.any(sim.series["modes"] == ROTARY) and not calls
     simulate(star, SwarmSettings(uavs=1, routes=routes, hub="rotary"))
     assert calls
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.lists(st.floats(allow_nan=False, width=64), min_size=6, max_size=6))
+def test_leg_frames_cross_product_is_numpy_s_bit_for_bit(values):
+    """`cross3` (the legs' frames) gives ``np.cross``'s bits, signed zeros, infinities and NaNs included."""
+    a, b = np.array(values[:3]), np.array(values[3:])
+    with np.errstate(invalid="ignore", over="ignore"):
+        want = np.cross(a, b)
+    assert cross3(a, b).tobytes() == want.tobytes()

@@ -51,6 +51,14 @@ EZ = np.array([0.0, 0.0, 1.0])
 EX = np.array([1.0, 0.0, 0.0])
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, bit for bit (the same products and differences, each rounded),
+    without its array set-up: a leg's frame is made of a few of these, thousands of legs a run."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 #: The fields of a leg by type: vectors (3 components), scalars, integers (``C`` is the centre of
 #: the leg's node, ``opposed`` 0 or 1).
 LEG_VECTORS = ("A", "t", "n", "b", "C", "wp", "exit_t", "exit_n")
@@ -162,6 +170,8 @@ class LegBuilder:
             self.pair_to_airway[(int(u), int(v))] = (e, 0)
             self.pair_to_airway[(int(v), int(u))] = (e, 1)
         self._frames: dict = {}
+        self._centre = (design.r_IS / 2.0 + design.r_AW / 2.0).tolist()  # `centre_offset` of each airway
+        self._ring_inner: dict = {}  # `ring_inner` of each hub
 
     # ------------------------------------------------------------------ geometry helpers
     def frame(self, e: int, d: int):
@@ -181,7 +191,7 @@ class LegBuilder:
         t = vec / max(length, 1e-12)
         if net.vertical[e]:
             n = self.hand * (EX if d == 0 else -EX)
-            b = np.cross(t, n)
+            b = cross3(t, n)
         else:
             n = self.keep_normal(t)
             b = EZ
@@ -189,12 +199,20 @@ class LegBuilder:
 
     def keep_normal(self, t: np.ndarray) -> np.ndarray:
         """The horizontal unit normal to ``t`` on the keep side (right counter-clockwise, left clockwise)."""
-        n = np.cross(t, EZ)
+        n = cross3(t, EZ)
         return self.hand * n / max(float(np.linalg.norm(n)), 1e-12)
 
     def centre_offset(self, e: int) -> float:
-        d = self.design
-        return float(d.r_IS[e] / 2.0 + d.r_AW[e] / 2.0)
+        """Lateral offset of airway ``e``'s carriageway centres from its axis, ``r_IS / 2 + r_AW / 2``."""
+        return self._centre[e]
+
+    def ring_inner(self, node: int) -> float:
+        """Inner radius of the rotary ring at ``node``: the largest `centre_offset` of its level airways."""
+        if node not in self._ring_inner:
+            net = self.net
+            incident = net.half_edges.airway[net.half_edges.start[node]:net.half_edges.start[node + 1]]
+            self._ring_inner[node] = max(self._centre[e] for e in incident.tolist() if not net.vertical[e])
+        return self._ring_inner[node]
 
     def mouth(self, node: int, e: int) -> float:
         """Along-track distance from ``node`` where airway ``e``'s whole cross-section leaves the cylinder."""
@@ -289,9 +307,7 @@ class LegBuilder:
         common = dict(exit_t=np.zeros(3), exit_n=np.zeros(3), exit_lo=0.0, exit_hi=0.0, cw=-1, s_lo=0.0, s_hi=0.0,
                       airway=e1, airway2=e2, node=node, node2=-1, cw_in=2 * e1 + d1, cw_out=2 * e2 + d2, opposed=False)
         if kind == "ring":
-            incident = net.half_edges.airway[net.half_edges.start[node]:net.half_edges.start[node + 1]]
-            level = [int(e) for e in incident if not net.vertical[e]]
-            r_in = max(self.centre_offset(e) for e in level)
+            r_in = self.ring_inner(node)
             row = dict(kind=RING, mode=ROTARY, A=o, t=np.zeros(3), n=np.zeros(3), b=EZ, s_end=0.0,
                        lat_lo=r_in, lat_hi=R, b_lo=-des.params.h_AW / 2.0, b_hi=des.params.h_AW / 2.0, cyl_R=np.inf,
                        wp=o, label=f"rotary {name}", **common)
