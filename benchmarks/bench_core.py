@@ -20,7 +20,8 @@ distinct airways in one sub-degree fan (`fan_star`), and (none by default) copie
 distinct junctions (`street_copies`) and hubs of streets shorter than the least airway (`short_spokes`),
 and prints wall time, CPU time (user + system: less sensitive to a loaded machine), peak RSS and exit code
 of each (skydesign's bytecode compiled first, as an install has it: `compile_bytecode`), and the fitted
-exponent of the CPU time over the sizes of each family given more than once.
+exponent of the CPU time over the sizes of each family given more than once, between two readings of
+the host's speed (`host.say_probe`: compare figures measured when it read about the same).
 ``--only`` keeps the commands whose label starts with one of the words given (``--sizes``,
 ``--coincident`` and ``--fans`` with no value leave those families out), e.g. the design on the hubs alone:
 ``--pathological --sizes --coincident --fans --hubs 1000 3000 10000 --only design``, or on the cities alone:
@@ -40,6 +41,7 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
+from host import say_probe
 
 
 def grid_city(n_airways: int, spacing_m: float = 120.0, seed: int = 0) -> nx.Graph:
@@ -232,6 +234,7 @@ def compile_bytecode() -> None:
 def pathological(args) -> None:
     """Every command on the generated worst cases, each a capped process (see the module docstring)."""
     compile_bytecode()
+    say_probe("before")
     cases = [(f"city_{n}", street_city(n)) for n in args.sizes]
     cases += [(f"hub_{d}", hub_star(d)) for d in args.hubs]
     cases += [(f"coincident_{n}", coincident_star(n)) for n in args.coincident]
@@ -279,6 +282,7 @@ def pathological(args) -> None:
         if len(rows) >= 2:
             slope = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
             print(f"fitted exponent of {label} (process CPU time) vs airways, {families[family]}: {slope:.2f}")
+    say_probe("after")
 
 
 def process_wall_s(code: str) -> float:

@@ -27,7 +27,8 @@ route planning, legs, results); "ramp" the control periods before 95 % of the UA
 (departures); "steady x" the median real-time factor of the periods after; "whole/steady" their
 ratio (1 = the whole run as fast as its steady state; less load-sensitive than either figure).
 "whole x cpu" and "steady x cpu" are the same rates over the process's CPU time instead of wall
-time: on a loaded machine they show what the run costs, whatever else shares the cores.
+time: on a loaded machine they show what the run costs, whatever else shares the cores. The host's
+speed is read before and after (`host.say_probe`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import sys
 import time
 
 import numpy as np
+from host import say_probe
 from scipy.spatial import cKDTree
 
 from skydesign.network import from_arrays
@@ -124,6 +126,7 @@ def bench_whole(design, n: int, duration_s: float = 60.0, seed: int = 0) -> dict
 
 
 def main_whole(sizes: list[int]) -> None:
+    say_probe("before")
     design = size(grid_city(), Params()).design
     t0 = time.perf_counter()
     simulate(design, SwarmSettings(uavs=600, seed=0, duration_s=0.5))  # the compiled kernel: loaded or compiled
@@ -137,6 +140,7 @@ def main_whole(sizes: list[int]) -> None:
         print(f"{r['uavs']:>6} {r['wall_s']:>7.1f} {r['whole_x']:>8.2f} {r['setup_s']:>8.2f} "
               f"{r['ramp_s']:>7.1f} ({r['ramp_sim_s']:>4.1f}) {r['steady_s']:>9.1f} {r['steady_x']:>9.2f} "
               f"{r['ratio']:>12.2f} {r['cpu_s']:>6.1f} {r['whole_x_cpu']:>11.2f} {r['steady_x_cpu']:>12.2f}", flush=True)
+    say_probe("after")
 
 
 def main(argv: list[str]) -> None:
