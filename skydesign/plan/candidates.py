@@ -390,6 +390,13 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
             name_of.setdefault(key, streets.names[e])
     ends, raw, verts, nodes_of, ranks, names, lengths, dropped = [], [], [], [], [], [], [], []
     labels = label.tolist()
+    paths: dict = {}  # (from, to) -> `_path_to`'s path: the chains at one junction share its search
+
+    def path_to(source: int, target: int) -> list:
+        if (source, target) not in paths:
+            paths[source, target] = _path_to(adj, source, target, 2 * radius)
+        return paths[source, target]
+
     for seq in chains:
         ca, cb = labels[seq[0]], labels[seq[-1]]
         keys = [(x, y) if x < y else (y, x) for x, y in zip(seq[:-1], seq[1:])]
@@ -399,8 +406,8 @@ def candidates(streets: Streets, params: Params, corridor_m: float, forced_nodes
         if ca == cb:
             dropped.append((seq, name, "inside one merged intersection"))
             continue
-        head = _path_to(adj, centres[ca], seq[0], 2 * radius) if centres[ca] != seq[0] else [seq[0]]
-        tail = _path_to(adj, seq[-1], centres[cb], 2 * radius) if centres[cb] != seq[-1] else [seq[-1]]
+        head = path_to(centres[ca], seq[0]) if centres[ca] != seq[0] else [seq[0]]
+        tail = path_to(seq[-1], centres[cb]) if centres[cb] != seq[-1] else [seq[-1]]
         full = (head or [centres[ca], seq[0]])[:-1] + seq + (tail or [seq[-1], centres[cb]])[1:]
         full = [x for i, x in enumerate(full) if i == 0 or x != full[i - 1]]
         pts = streets.xy[full]
