@@ -239,10 +239,8 @@ def build_network(raw: RawGraph | nx.Graph, crs: str | None = None) -> Network:
     crs : CRS of x/y when the graph carries none (a ``crs`` graph attribute wins over it only when
         this is None).
     """
-    if isinstance(raw, nx.Graph):
-        raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
     with gc_paused():
-        return _build_network(raw, crs)
+        return _build_network(RawGraph.of(raw), crs)
 
 
 def _build_network(raw: RawGraph, crs: str | None) -> Network:

@@ -91,6 +91,13 @@ class RawGraph:
     sha256: str
     declared: frozenset
 
+    @classmethod
+    def of(cls, source: "RawGraph | nx.Graph") -> "RawGraph":
+        """``source`` as a `RawGraph`: a networkx graph built in memory (``<graph>``, every node declared)."""
+        if isinstance(source, RawGraph):
+            return source
+        return cls(graph=source, path="<graph>", sha256="", declared=frozenset(map(str, source.nodes)))
+
 
 def read_graph(path: str | Path) -> RawGraph:
     """Read a GraphML file with a size cap and no DTD, entities or external references."""

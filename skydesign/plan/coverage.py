@@ -121,7 +121,7 @@ class Coverage:
         singles = self.single_pos[single_start[c]:single_start[c + 1]]
         if block_start[c] == block_start[c + 1]:
             return singles
-        nodes = self.block_node[self.block_start[c]:self.block_start[c + 1]]
+        nodes = self.block_node[block_start[c]:block_start[c + 1]]
         _, pos = ranges(self.node_lo[nodes], self.node_hi[nodes] - self.node_lo[nodes])
         return np.concatenate([pos, singles])
 

@@ -129,9 +129,7 @@ def read_streets(source, crs: str | None = None) -> Streets:
     InputError
         The input problems `prepare` and `build_network` find, or no street at all.
     """
-    raw = read_graph(source) if isinstance(source, (str, Path)) else source
-    if isinstance(raw, nx.Graph):
-        raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
+    raw = read_graph(source) if isinstance(source, (str, Path)) else RawGraph.of(source)
     made, _, _ = prepare_arrays(raw, crs=crs, simplify_tolerance_m=STREET_TOLERANCE_M,
                                 consolidate_tolerance_m=STREET_TOLERANCE_M, min_stub_m=0.0,
                                 merge_tolerance_m=STREET_TOLERANCE_M, min_airway_m=0.0)

@@ -201,19 +201,12 @@ def _roles(pieces: Pieces) -> list:
     return ["bend" if bend and degree[i] == 2 else "junction" for i, bend in enumerate(pieces.is_bend.tolist())]
 
 
-def airway_graph(st: Streets, chains: Chains, pieces: Pieces, attrs: dict | None = None) -> tuple[nx.Graph, np.ndarray]:
+def airway_graph(st: Streets, chains: Chains, pieces: Pieces, attrs: dict, length_m: np.ndarray) -> nx.Graph:
     """The nx.Graph of straight airways with short ids (``n1`` ..., ``a1`` ...) and street attributes;
-    ``attrs`` its graph attributes (`graph_attributes`; default the input's and its ``crs``).
-
-    Returns the graph and the airway lengths, metres.
-    """
+    ``attrs`` its graph attributes (`graph_attributes`), ``length_m`` the pieces' lengths
+    (`airway_lengths_m`)."""
     G = nx.Graph()
-    if attrs is None:
-        G.graph.update(st.graph_attrs)
-        if st.frame.crs is not None:
-            G.graph["crs"] = st.frame.crs
-    else:
-        G.graph.update(attrs)
+    G.graph.update(attrs)
     rank, ids, _, order = _graph_order(pieces)
     chain_attrs = [_chain_attrs(st, chains, c, ids, pieces) for c in range(len(chains.a))]
     street_names: list[set] = [set() for _ in range(len(ids))]
@@ -237,13 +230,12 @@ def airway_graph(st: Streets, chains: Chains, pieces: Pieces, attrs: dict | None
         if role[i] == "bend" and i in bend_streets:
             attrs_i["source_edges"] = bend_streets[i]
         G.add_node(ids[i], **attrs_i)
-    length_m = airway_lengths_m(pieces)
     edge_ends, lengths = pieces.edges.tolist(), length_m.tolist()
     for k, row in enumerate(order.tolist()):
         p, q = edge_ends[row]
         edge_attrs = _airway_attrs([chain_attrs[c] for c in pieces.chains_of[row]])
         G.add_edge(ids[p], ids[q], id=f"a{k + 1}", **edge_attrs, length_m=lengths[row])
-    return G, length_m
+    return G
 
 
 @dataclass(frozen=True, eq=False)
@@ -275,7 +267,7 @@ class AirwayArrays:
 
 def airway_arrays(st: Streets, chains: Chains, pieces: Pieces, attrs: dict) -> AirwayArrays:
     """`AirwayArrays` of the graph `airway_graph` makes (``attrs``: its graph attributes)."""
-    rank, _, edges, order = _graph_order(pieces)
+    rank, ids, edges, order = _graph_order(pieces)
     node = np.argsort(rank, kind="stable")  # the piece node at each place of the graph
     streets = [_chain_streets(st, chains, c) for c in range(len(chains.a))]
     role = _roles(pieces)
@@ -287,7 +279,7 @@ def airway_arrays(st: Streets, chains: Chains, pieces: Pieces, attrs: dict) -> A
         highway.append("; ".join(map(str, highways)) if highways else None)
     nodes = node.tolist()
     return AirwayArrays(
-        node_ids=tuple(f"n{j + 1}" for j in range(len(nodes))), xy_in=pieces.node_xy_in[node],
+        node_ids=tuple(ids[i] for i in nodes), xy_in=pieces.node_xy_in[node],
         role=tuple(role[i] for i in nodes), source_nodes=tuple(tuple(pieces.node_sources[i]) for i in nodes),
         edges=edges[order], name=tuple(name), highway=tuple(highway), graph_attrs=attrs,
     )

@@ -65,11 +65,11 @@ def prepare(
         Listing every problem: missing or non-numeric coordinates, bad WKT, unknown CRS, bad
         tolerances.
     """
+    raw = RawGraph.of(raw)
     made, summary, warnings = _prepare(raw, crs, params, True, simplify_tolerance_m=simplify_tolerance_m,
                                        consolidate_tolerance_m=consolidate_tolerance_m, min_stub_m=min_stub_m,
                                        merge_tolerance_m=merge_tolerance_m, min_airway_m=min_airway_m)
-    raw_path, sha256 = (raw.path, raw.sha256) if isinstance(raw, RawGraph) else ("<graph>", "")
-    return PreparedNetwork(graph=made, summary=summary, warnings=warnings, source=raw_path, sha256=sha256)
+    return PreparedNetwork(graph=made, summary=summary, warnings=warnings, source=raw.path, sha256=raw.sha256)
 
 
 def prepare_arrays(raw: RawGraph | nx.Graph, crs: str | None = None, params: Params | None = None,
@@ -78,16 +78,14 @@ def prepare_arrays(raw: RawGraph | nx.Graph, crs: str | None = None, params: Par
     `AirwayArrays` (the same nodes, positions and airways in the same order), with the summary and
     the warnings (logged as `prepare` logs them). For `skydesign.plan.streets.read_streets`, which
     needs no other street attribute: building and reading back the graph was most of a city's read."""
-    return _prepare(raw, crs, params, False, **tolerances)
+    return _prepare(RawGraph.of(raw), crs, params, False, **tolerances)
 
 
-def _prepare(raw: RawGraph | nx.Graph, crs: str | None, params: Params | None, graph: bool, **tolerances):
+def _prepare(raw: RawGraph, crs: str | None, params: Params | None, graph: bool, **tolerances):
     """The steps of `prepare`; the graph (``graph``) or its `AirwayArrays`, the summary, the warnings."""
     t0 = time.perf_counter()
     params = (params or Params()).validated()
     tol = resolve_tolerances(params, **tolerances)
-    if isinstance(raw, nx.Graph):
-        raw = RawGraph(graph=raw, path="<graph>", sha256="", declared=frozenset(map(str, raw.nodes)))
     clock = Every()
 
     def stage(name: str) -> None:
@@ -104,8 +102,9 @@ def _prepare(raw: RawGraph | nx.Graph, crs: str | None, params: Params | None, g
         pieces = airway_pieces(st, chains, labels, centre, tol, counts)
         stage("the airway graph")
         attrs = graph_attributes(st, raw, tol, params)
-        made = airway_graph(st, chains, pieces, attrs)[0] if graph else airway_arrays(st, chains, pieces, attrs)
-    summary = _summary(st, tol, counts, pieces, _max_offset(chains, pieces), t0)
+        airway_m = airway_lengths_m(pieces)
+        made = airway_graph(st, chains, pieces, attrs, airway_m) if graph else airway_arrays(st, chains, pieces, attrs)
+    summary = _summary(st, tol, counts, pieces, airway_m, _max_offset(chains, pieces), t0)
     if not len(pieces.edges):
         raise InputError(_nothing_left(raw.path, st, len(st.u)))
     log.info(summary.line())
@@ -114,9 +113,10 @@ def _prepare(raw: RawGraph | nx.Graph, crs: str | None, params: Params | None, g
     return made, summary, tuple(warnings)
 
 
-def _summary(st: Streets, tol: Tolerances, counts: dict, pieces: Pieces, max_offset_m: float, t0: float) -> PrepareSummary:
-    """The `PrepareSummary` of one run: the steps' ``counts``, the sizes in and out, the tolerances."""
-    airway_m = airway_lengths_m(pieces)
+def _summary(st: Streets, tol: Tolerances, counts: dict, pieces: Pieces, airway_m: np.ndarray, max_offset_m: float,
+             t0: float) -> PrepareSummary:
+    """The `PrepareSummary` of one run: the steps' ``counts``, the sizes in and out (``airway_m`` the
+    airways' lengths), the tolerances."""
     return PrepareSummary(
         input_nodes=len(st.node_ids),
         input_edges=len(st.u),
