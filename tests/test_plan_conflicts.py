@@ -435,8 +435,9 @@ def test_greedy_resumed_from_its_traces_selects_as_growing_afresh(seed, rounds):
         got = select.greedy(current, traces=traces)
         fresh: dict = {}
         want = select.greedy(current, traces=fresh)
+        plain = select.greedy(current)  # no traces at all
         assert (got.chains, got.covered, got.reasons) == (want.chains, want.covered, want.reasons)
-        assert (got.chains, got.covered, got.reasons) == (lambda w: (w.chains, w.covered, w.reasons))(select.greedy(current))
+        assert (got.chains, got.covered, got.reasons) == (plain.chains, plain.covered, plain.reasons)
         for s, trace in fresh.items():
             mine = traces[s]
             assert (mine.added, mine.added_at, mine.entries, mine.pushed_at, mine.popped_at, mine.reasons) == (
