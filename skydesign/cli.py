@@ -350,7 +350,9 @@ def _report_dir_targets(report_dir, networks) -> dict:
 
 
 def _write_report_dir(reports: dict, outcomes) -> None:
-    from skydesign.report import write_certificate_report
+    if not reports:
+        return
+    from skydesign.report import write_certificate_report  # jinja2: only when a report is written
 
     for o in outcomes:
         if o.path in reports and o.certificate is not None:

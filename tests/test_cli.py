@@ -208,6 +208,23 @@ def test_version():
     assert proc.returncode == 0 and "skydesign" in proc.stdout
 
 
+def test_the_package_and_the_command_line_start_without_the_numerical_libraries():
+    """``import skydesign`` and ``skydesign --help`` import no numpy, networkx, pyproj, shapely or scipy (a
+    tenth of a second, not half a second); each public name is then the one its module defines."""
+    code = ("import sys, skydesign, skydesign.cli\n"
+            "from click.testing import CliRunner\n"
+            "assert CliRunner().invoke(skydesign.cli.main, ['--help']).exit_code == 0\n"
+            "print(sorted(m for m in ('numpy', 'networkx', 'pyproj', 'shapely', 'scipy') if m in sys.modules))\n"
+            "from skydesign import Design, InputError, Network, Params, read_network\n"
+            "import skydesign.design, skydesign.errors, skydesign.network, skydesign.params\n"
+            "print(Design is skydesign.design.Design, InputError is skydesign.errors.InputError,\n"
+            "      Network is skydesign.network.Network, Params is skydesign.params.Params,\n"
+            "      read_network is skydesign.network.read_network, hasattr(skydesign, 'nope'))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["[]", "True True True True True False"]
+
+
 def test_simulate_size_first_refuses_an_infeasible_network():
     net = Path(__file__).resolve().parent.parent / "cases" / "flight_experiment.graphml"
     code, out, err = cli("simulate", net, "--size", "--uavs", "2", "-q")
