@@ -581,6 +581,21 @@ def test_browser_a_violation_opens_a_view_with_its_context(browser, tmp_path, cr
         page.close()
 
 
+def test_a_violation_is_framed_by_its_elements_and_a_bounded_radius():
+    """A click on a row centres the map on the middle of the violation's elements, with their largest
+    radius round them (up to twice their half extent, at least 4 r_a): by hand on one airway."""
+    from types import SimpleNamespace
+
+    from skydesign.report.mapdata import focus_of
+
+    net = from_arrays([(0.0, 0.0), (300.0, 0.0), (300.0, 40.0)], [(0, 1), (1, 2)])
+    design = SimpleNamespace(network=net, r_IT=np.array([12.0, 30.0, 1e7]), w=np.array([9.0, 9.0]), params=Params(r_a=3.0))
+    assert focus_of([0], [0], design) == (150.0, 0.0, 150.0 + 12.0)  # half extent 150, radii 12 and w = 9
+    assert focus_of([2], [1], design) == (300.0, 20.0, 20.0 + 60.0)  # 1e7 m bounded by 20 r_a (> 2 x 20 m)
+    assert focus_of([1], [], design) == (300.0, 0.0, 30.0)
+    assert focus_of([], [], design) is None
+
+
 def test_map_fits_the_network_not_its_largest_circle():
     from dataclasses import replace
 

@@ -39,27 +39,23 @@ def _round(values, digits: int) -> list:
 
 
 def focus_of(nodes: list, airways: list, design) -> tuple[float, float, float] | None:
-    """Centre (x, y) and a radius (m) that frame the elements of a violation on the map."""
+    """Centre (x, y) and a radius (m) that frame the elements of a violation on the map.
+
+    A violation has a few elements: Python floats, not arrays (a table of thousands of rows calls it
+    once a row)."""
     net = design.network
-    pts, rad = [], []
-    for v in nodes:
-        pts.append(net.xyz[v, :2])
-        rad.append(float(design.r_IT[v]))
-    for e in airways:
-        a, b = net.xyz[net.edges[e], :2]
-        pts.extend([a, b])
-        rad.append(float(design.w[e]))
+    ends = [int(x) for e in airways for x in net.edges[e].tolist()]
+    pts = [net.xyz[v, :2].tolist() for v in [*nodes, *ends]]
     if not pts:
         return None
-    xy = np.asarray(pts)
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    centre = (lo + hi) / 2
-    span = float(np.max(hi - lo)) / 2
-    finite = [x for x in rad if math.isfinite(x)]
+    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+    lo_x, hi_x, lo_y, hi_y = min(xs), max(xs), min(ys), max(ys)
+    span = max(hi_x - lo_x, hi_y - lo_y) / 2
+    finite = [x for x in [*(float(design.r_IT[v]) for v in nodes), *(float(design.w[e]) for e in airways)] if math.isfinite(x)]
     # the elements' own radii frame them, up to a bound: a degenerate radius must not zoom out to a city
     reach = min(max(finite, default=0.0), max(2 * span, 20 * design.params.r_a))
     r = max(span + reach, 4 * design.params.r_a)
-    return float(centre[0]), float(centre[1]), r
+    return (lo_x + hi_x) / 2, (lo_y + hi_y) / 2, r
 
 
 def network_pad(design) -> float:
