@@ -226,6 +226,36 @@ def test_infeasible_report_lists_violations_worst_first(infeasible):
     assert keys["sentence"].startswith("Infeasible") and worst["label"].split("[")[0] in keys["sentence"]
 
 
+def test_templates_compile_once_and_a_cache_that_cannot_be_kept_is_no_error(infeasible, tmp_path, monkeypatch):
+    """The compiled template is kept in Jinja2's private folder of the temporary directory and loaded from
+    there by the next report, which is the same page; with no such folder, or one that cannot be written,
+    the template is compiled each time and the report is still written."""
+    import tempfile
+
+    from jinja2 import FileSystemBytecodeCache
+
+    from skydesign.report import page
+
+    cert = certify(infeasible.design, "both")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    first = render_certificate_html(cert, now=NOW)
+    kept = list((tmp_path / f"_jinja2-cache-{os.getuid()}").glob("__jinja2_*.cache"))
+    assert len(kept) == 1 and kept[0].stat().st_size > 0
+    assert render_certificate_html(cert, now=NOW) == first
+    (tmp_path / "not-a-folder").write_text("")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "not-a-folder"))
+    assert page.environment().bytecode_cache is None
+    assert render_certificate_html(cert, now=NOW) == first
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "elsewhere"))
+    (tmp_path / "elsewhere").mkdir()
+
+    def full_disk(self, bucket):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(FileSystemBytecodeCache, "dump_bytecode", full_disk)
+    assert render_certificate_html(cert, now=NOW) == first
+
+
 def test_certificate_report_shows_exact_and_paper(infeasible):
     cert = certify(infeasible.design, "both")
     html = render_certificate_html(cert, now=NOW)
