@@ -17,7 +17,7 @@ of the UAVs in flight (steady state), after the departures ramp up.
 measured window; a control period runs its sub-steps on Verlet lists (two trees, filtered and true
 positions, queried at r_a + skin and rebuilt every few periods), so "step / query" is the cost of
 a whole control period against one bare neighbour query. "kernel" is the sub-step used (numba when
-installed and >= 500 UAVs, else numpy: same numbers).
+installed and >= 500 UAVs or a run of >= 1,000 periods, else numpy: same numbers).
 
 ``--whole``: one 60 s run of `simulate` per size, after a short warm-up run (whose time is printed:
 the first time ever, numba compiles the kernel there, about 8 s; later it loads it from its cache),

@@ -503,6 +503,30 @@ def test_compiled_kernel_gives_the_same_numbers(small_city, monkeypatch, mode, h
     assert np.array_equal(a.traffic["arrive_s"], b.traffic["arrive_s"], equal_nan=True)
 
 
+def test_the_compiled_kernel_runs_many_uavs_and_long_runs(monkeypatch):
+    """``auto`` compiles from 500 UAVs on, or for a run expected to last 1,000 control periods: the size
+    command's short simulation of the bundled city (28 UAVs, 5,146 periods) took 18 s on numpy's small
+    arrays, 2.4 s compiled; below both, loading the compiled code would cost more than it saves."""
+    pytest.importorskip("numba")
+    from skydesign.simulate.kernel import AUTO_MIN_PERIODS, AUTO_MIN_UAVS, choose
+
+    monkeypatch.delenv("SKYDESIGN_SIM_KERNEL", raising=False)
+    assert choose(AUTO_MIN_UAVS).name == "numba" and choose(28, AUTO_MIN_PERIODS).name == "numba"
+    assert choose(AUTO_MIN_UAVS - 1, AUTO_MIN_PERIODS - 1).name == "numpy"
+    monkeypatch.setenv("SKYDESIGN_SIM_KERNEL", "numpy")
+    assert choose(10_000, 1e6).name == "numpy"
+    monkeypatch.delenv("SKYDESIGN_SIM_KERNEL")
+    from pathlib import Path
+
+    from skydesign.network import read_network
+    from skydesign.pipeline import short_simulation
+
+    design = size(read_network(Path(__file__).resolve().parent.parent / "cases" / "city16.graphml"), Params()).design
+    run = short_simulation(design)
+    assert run.metrics["kernel"] == "numba" and run.metrics["steps"] >= AUTO_MIN_PERIODS
+    assert run.metrics["completed"] == run.metrics["uavs"] == 28
+
+
 # ----------------------------------------------------------------------------- metrics that can fail
 def _leg_fields(builder, legs_idx):
     legs = builder.table()

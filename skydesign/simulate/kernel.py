@@ -9,8 +9,9 @@ is installed); the numpy one, `substep_numpy`, is the reference and works everyw
 
 Why a compiled kernel: at 10,000 UAVs a numpy sub-step is ~100 array passes of 10,000 rows, each
 paying memory traffic and temporaries; the fused loop does one pass (about 10x less time), which
-is what the field uses for swarm simulators (numba is a PyPI wheel). It is optional: without numba
-(or with ``SKYDESIGN_SIM_KERNEL=numpy``) the numpy sub-step runs, with the same results. The
+is what the field uses for swarm simulators (numba is a PyPI wheel, and a dependency). Where numba
+cannot be imported (a platform without its wheel), or with ``SKYDESIGN_SIM_KERNEL=numpy``, the numpy
+sub-step runs, with the same results. The
 compiled passes run on one thread: split over threads, every block of a sub-step ends with the
 threads waiting for each other, and on a shared machine that wait cost more than the split saved
 (measured at 10,000 UAVs under load: 3.5x the CPU time and 5x the wall time of one thread).
@@ -48,9 +49,12 @@ from skydesign.simulate.yielding import weights_numpy, yielding_numpy
 
 #: Environment variable choosing the sub-step: ``auto`` (default), ``numba`` or ``numpy``.
 KERNEL_ENV = "SKYDESIGN_SIM_KERNEL"
-#: With ``auto``, the compiled kernel is used from this many UAVs on (below it, loading the
-#: compiled code costs more than it saves).
+#: With ``auto``, the compiled kernel is used from this many UAVs on, or for a run expected to last
+#: `AUTO_MIN_PERIODS` control periods or more. Below both, loading the compiled code (1-3 s from its
+#: cache) costs more than it saves: with a few dozen UAVs a numpy period is ~3.5 ms of array calls
+#: on small arrays, a compiled one ~0.5 ms (the 16-node city's 28 UAVs, 5,146 periods: 18 s against 2.4 s).
 AUTO_MIN_UAVS = 500
+AUTO_MIN_PERIODS = 1000
 
 
 def substep_numpy(p, v, live, kind, A, T, Nn, B, lat_lo, lat_hi, b_lo, b_hi, cyl_R, C, wp, s_end,  # noqa: PLR0915 (the reference the compiled kernel mirrors block by block)
@@ -295,15 +299,17 @@ def _grid_passes():
     return index, pairs, near, closest, grid.canonical_pairs_numba
 
 
-def choose(n_uavs: int) -> Kernel:
+def choose(n_uavs: int, periods: float = 0.0) -> Kernel:
     """The passes to use: compiled (``name == "numba"``) or numpy.
 
     ``SKYDESIGN_SIM_KERNEL=numpy`` or ``numba`` forces one (``numba`` without numba installed
     falls back to numpy); ``auto`` (default) uses numba when installed and
-    ``n_uavs >= AUTO_MIN_UAVS``. The results are the same either way.
+    ``n_uavs >= AUTO_MIN_UAVS`` or the run is expected to last ``periods >= AUTO_MIN_PERIODS``
+    control periods. The results are the same either way.
     """
     want = os.environ.get(KERNEL_ENV, "auto").strip().lower() or "auto"
-    if want == "numpy" or (want == "auto" and n_uavs < AUTO_MIN_UAVS) or not numba_available():
+    small = n_uavs < AUTO_MIN_UAVS and periods < AUTO_MIN_PERIODS
+    if want == "numpy" or (want == "auto" and small) or not numba_available():
         return Kernel("numpy", step_numpy, stale_numpy, _outside_numpy, _out_of_lane_numpy, opposite_separation,
                       yielding_numpy, weights_numpy)
     from skydesign.simulate import _compiled as compiled

@@ -55,8 +55,9 @@ def route_lengths(xyz: np.ndarray, routes) -> np.ndarray:
     return np.array([hop_len[a:b].sum() for a, b in zip(np.r_[0, hop_end[:-1]], hop_end)])
 
 
-def _plan(design: Design, settings: SwarmSettings, traffic: Traffic, r_s: float) -> Plan:
-    """Legs, departure points, gains and the step's constants of a run."""
+def _plan(design: Design, settings: SwarmSettings, traffic: Traffic, r_s: float, route_len: np.ndarray) -> Plan:
+    """Legs, departure points, gains and the step's constants of a run (``route_len``: each route's
+    length, `route_lengths`)."""
     r_a = float(design.params.r_a)
     waypoint = settings.mode == "waypoint"
     spacing = (settings.waypoint_spacing_m or 10.0 * r_a) if waypoint else None
@@ -92,15 +93,26 @@ def _plan(design: Design, settings: SwarmSettings, traffic: Traffic, r_s: float)
                 avoid_k=settings.avoid_gain * vmax, curb_k=settings.curb_gain * vmax, prio=traffic.priority, dt_s=dt,
                 dts=dts, n_sub=n_sub, lrate=lrate, r_a=r_a, r_s=r_s, hand=builder.hand, waypoint=waypoint,
                 paper_rotary=settings.hub == "rotary-paper", half_skin=half_skin, list_r=r_a + 2.0 * half_skin,
-                check_every=check_every, clear_m=r_a + 2.0 * v_top * dt, consts=consts, kernel=choose(traffic.n))
+                check_every=check_every, clear_m=r_a + 2.0 * v_top * dt, consts=consts,
+                kernel=choose(traffic.n, _expected_periods(settings, traffic, route_len)))
 
 
-def _duration(design: Design, settings: SwarmSettings, traffic: Traffic, plan: Plan) -> float:
+def _expected_periods(settings: SwarmSettings, traffic: Traffic, route_len: np.ndarray) -> float:
+    """Control periods until the last UAV would arrive unhindered (its departure time plus its route
+    at its top speed), within the duration set: what the kernel's choice weighs (`kernel.choose`)."""
+    if not traffic.n:
+        return 0.0
+    last_s = float(np.max(traffic.depart_s + route_len / traffic.speed_max_mps))
+    if settings.duration_s is not None:
+        last_s = min(last_s, float(settings.duration_s))
+    return last_s / float(settings.dt_s)
+
+
+def _duration(settings: SwarmSettings, traffic: Traffic, plan: Plan, route_len: np.ndarray) -> float:
     """The simulated time limit: the setting, or long enough for the last departure's queue and the
     longest route at the slowest speed (three times over) plus 10 s."""
     if settings.duration_s is not None:
         return float(settings.duration_s)
-    route_len = route_lengths(design.network.xyz, traffic.routes)
     queue = np.bincount(np.array([r[0] for r in traffic.routes], dtype=np.int64)).max()
     vmax = traffic.speed_max_mps
     return float(traffic.depart_s.max() + queue * 2.0 * plan.clear_m / vmax.min() + 3.0 * (route_len / vmax).max()
@@ -143,8 +155,9 @@ def simulate(design: Design, settings: SwarmSettings | None = None, rng: np.rand
     r_s = float(settings.r_s_m) if settings.r_s_m is not None else r_a / 3.0
     rng = rng if rng is not None else np.random.default_rng(settings.seed)
     traffic = make_traffic(design.network, settings, r_a, rng)
-    plan = _plan(design, settings, traffic, r_s)
-    duration = _duration(design, settings, traffic, plan)
+    route_len = route_lengths(design.network.xyz, traffic.routes) if traffic.n else np.zeros(0)
+    plan = _plan(design, settings, traffic, r_s, route_len)
+    duration = _duration(settings, traffic, plan, route_len)
     n_steps_max = int(math.ceil(duration / plan.dt_s - 1e-9))
     sample_every = max(1, int(round(1.0 / (settings.sample_hz * plan.dt_s))))
     fleet, tally, slots, rec = Fleet.start(plan), Tally(), Slots(), Recorder(settings.record_trajectory)
