@@ -527,6 +527,36 @@ def test_the_compiled_kernel_runs_many_uavs_and_long_runs(monkeypatch):
     assert run.metrics["completed"] == run.metrics["uavs"] == 28
 
 
+def test_a_first_compile_of_the_kernel_is_announced(tmp_path, caplog):
+    """Numba's first call compiles the kernel (about half a minute on 2 cores): `choose` says so when the
+    kernel has no cached code, and says nothing once it has, or when numba does not say where its cache is."""
+    pytest.importorskip("numba")
+    from types import SimpleNamespace
+
+    from skydesign.simulate import _compiled
+    from skydesign.simulate.kernel import choose, compiled_cache_is_empty
+
+    def dispatcher(index):
+        return SimpleNamespace(_cache=SimpleNamespace(_cache_file=SimpleNamespace(_index_path=str(index))))
+
+    (tmp_path / "kept.nbi").write_bytes(b"")
+    assert compiled_cache_is_empty(dispatcher(tmp_path / "none.nbi"))
+    assert not compiled_cache_is_empty(dispatcher(tmp_path / "kept.nbi"))
+    assert not compiled_cache_is_empty(SimpleNamespace())
+    cache = _compiled.step_numba._cache._cache_file
+    index = cache._index_path
+    try:
+        with caplog.at_level("INFO", logger="skydesign"):
+            cache._index_path = str(tmp_path / "kept.nbi")
+            choose(1000)
+            assert "compiling" not in caplog.text
+            cache._index_path = str(tmp_path / "none.nbi")
+            choose(1000)
+    finally:
+        cache._index_path = index
+    assert "compiling the simulator's kernel for this machine" in caplog.text
+
+
 # ----------------------------------------------------------------------------- metrics that can fail
 def _leg_fields(builder, legs_idx):
     legs = builder.table()

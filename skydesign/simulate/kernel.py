@@ -34,6 +34,7 @@ in different carriageways) among the distances ``<= r_a``, ``inf`` if none.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,6 +47,8 @@ from skydesign.simulate.control import NORM_FLOOR_M, avoidance, barrier_push, cu
 from skydesign.simulate.legs import RING, LegRows
 from skydesign.simulate.metrics import opposite_separation
 from skydesign.simulate.yielding import weights_numpy, yielding_numpy
+
+log = logging.getLogger("skydesign")
 
 #: Environment variable choosing the sub-step: ``auto`` (default), ``numba`` or ``numpy``.
 KERNEL_ENV = "SKYDESIGN_SIM_KERNEL"
@@ -135,6 +138,17 @@ def use_one_thread() -> None:
         import numba
 
         numba.set_num_threads(1)
+
+
+def compiled_cache_is_empty(dispatcher) -> bool:
+    """True when numba has no cached code of ``dispatcher`` (a ``cache=True`` function) on this machine, so
+    that its first call compiles it; False when it has, or when this numba does not say where its cache
+    lies (the index file's path is numba's own attribute, not its documented API)."""
+    try:
+        index = dispatcher._cache._cache_file._index_path
+    except AttributeError:
+        return False
+    return not os.path.exists(index)
 
 
 def numba_available() -> bool:
@@ -314,6 +328,10 @@ def choose(n_uavs: int, periods: float = 0.0) -> Kernel:
                       yielding_numpy, weights_numpy)
     from skydesign.simulate import _compiled as compiled
     from skydesign.simulate.metrics import CONTAIN_TOL_M
+
+    if compiled_cache_is_empty(compiled.step_numba):
+        log.info("simulate: compiling the simulator's kernel for this machine (numba, once: about half a minute on "
+                 "2 cores; later runs load it from its cache)")
 
     def outside(vol, p, live, airway, node2, node, airway2, vm, until, now_s):
         return compiled.outside_numba(p, live, airway, node2, node, airway2, vol.O, vol.t, vol.n, vol.b, vol.length_m,
