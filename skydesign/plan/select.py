@@ -417,7 +417,6 @@ def _grow(problem: Problem, seed: int | None, traces: dict | None = None) -> Sel
         t = -1
     if traces is not None and seed is not None:
         traces[seed] = trace
-    trace.popped_at += [GrowthTrace.NEVER] * (len(trace.entries) - len(trace.popped_at))
     scores, pop = st.scores, heapq.heappop
 
     def push(score: float, c: int) -> None:
@@ -476,6 +475,7 @@ def _start(st: _State, seed: int | None, reasons: dict) -> tuple[GrowthTrace, li
     heap = [(-st.score(c), c, i) for i, c in enumerate(first)]
     trace.entries += heap
     trace.pushed_at += [-1] * len(heap)
+    trace.popped_at += [GrowthTrace.NEVER] * len(heap)
     heapq.heapify(heap)
     return trace, heap, {e[1] for e in heap}
 

@@ -275,8 +275,8 @@ def airway_arrays(st: Streets, chains: Chains, pieces: Pieces, attrs: dict) -> A
     for row in order.tolist():
         of = [streets[c] for c in pieces.chains_of[row]]
         names, highways = _merged([s[0] for s in of]), _merged([s[2] for s in of])
-        name.append("; ".join(map(str, names)) if names else None)
-        highway.append("; ".join(map(str, highways)) if highways else None)
+        name.append(_joined(names))
+        highway.append(_joined(highways))
     nodes = node.tolist()
     return AirwayArrays(
         node_ids=tuple(ids[i] for i in nodes), xy_in=pieces.node_xy_in[node],
@@ -335,12 +335,18 @@ def _airway_attrs(chain_attrs: list) -> dict:
     if out["oneway"] and "oneway_from" in first:
         out["oneway_from"] = first["oneway_from"]
     if merged["_names"]:
-        out["name"] = "; ".join(map(str, merged["_names"]))
+        out["name"] = _joined(merged["_names"])
     if merged["_osmids"]:
         out["osmid"] = _dumps(merged["_osmids"])
     if merged["_highways"]:
-        out["highway"] = "; ".join(map(str, merged["_highways"]))
+        out["highway"] = _joined(merged["_highways"])
     return out
+
+
+def _joined(items: list) -> str | None:
+    """An airway's street names or classes as its ``name`` / ``highway`` attribute: joined by "; " (None:
+    none), the one format of `airway_graph` and `airway_arrays`."""
+    return "; ".join(map(str, items)) if items else None
 
 
 def write_prepared(path: str | Path, prepared: PreparedNetwork) -> None:
